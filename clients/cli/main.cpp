@@ -1,0 +1,297 @@
+// procbake: the command-line client.
+//   procbake bake JOB.json --out DIR [--threads N]
+//   procbake eval FUNCTION X Y [Z] [--param KEY=VALUE ...] [--seed N]
+//   procbake explain JOB.json
+// Exit codes: 0 ok, 2 bad input, 1 internal failure.
+#include <unistd.h>
+
+#include <chrono>
+#include <cmath>
+#include <cstdio>
+#include <cstdlib>
+#include <cstring>
+#include <filesystem>
+#include <fstream>
+#include <sstream>
+#include <string>
+#include <thread>
+#include <vector>
+
+#include "artifacts.h"
+#include "engine/image_io.h"
+#include "engine/material.h"
+#include "engine/plan.h"
+#include "job_spec.h"
+
+namespace fs = std::filesystem;
+using namespace procbake;
+
+namespace {
+
+constexpr int kExitOk = 0;
+constexpr int kExitInternal = 1;
+constexpr int kExitBadInput = 2;
+
+void usage()
+{
+    std::fprintf(stderr,
+                 "usage:\n"
+                 "  procbake bake JOB.json --out DIR [--threads N]\n"
+                 "  procbake explain JOB.json\n"
+                 "  procbake eval FUNCTION X Y [Z] [--param KEY=VALUE ...] [--seed N]\n"
+                 "      KEY: octaves, H, lacunarity, offset, gain, scale, basis (perlin|worley)\n"
+                 "      FUNCTION: %s\n",
+                 function_kind_names().c_str());
+}
+
+int exit_code_of(const Error& e)
+{
+    switch (e.kind) {
+    case ErrorKind::invalid_input:
+    case ErrorKind::too_large: return kExitBadInput;
+    case ErrorKind::io: return e.field.empty() ? kExitInternal : kExitBadInput;
+    default: return kExitInternal;
+    }
+}
+
+int fail(const Error& e)
+{
+    std::fprintf(stderr, "procbake: %s\n", e.message.c_str());
+    return exit_code_of(e);
+}
+
+int bad_usage(const std::string& msg)
+{
+    std::fprintf(stderr, "procbake: %s\n", msg.c_str());
+    usage();
+    return kExitBadInput;
+}
+
+bool parse_number(const std::string& s, double* out)
+{
+    if (s.empty())
+        return false;
+    char* end = nullptr;
+    double v = std::strtod(s.c_str(), &end);
+    if (*end != '\0' || !std::isfinite(v))
+        return false;
+    *out = v;
+    return true;
+}
+
+bool parse_int(const std::string& s, long long lo, long long hi, long long* out)
+{
+    double v;
+    if (!parse_number(s, &v) || v != std::floor(v) || v < lo || v > hi)
+        return false;
+    *out = static_cast<long long>(v);
+    return true;
+}
+
+Result<Job> load_job(const std::string& path)
+{
+    std::ifstream f(path, std::ios::binary);
+    if (!f)
+        return Error{ErrorKind::io, "job", "job: cannot read " + path};
+    std::stringstream ss;
+    ss << f.rdbuf();
+    std::string base = fs::path(path).parent_path().string();
+    return parse_job(ss.str(), base);
+}
+
+// A progress bar on a terminal; silent otherwise.
+struct ProgressBar {
+    bool tty = ::isatty(2) != 0;
+    std::chrono::steady_clock::time_point start = std::chrono::steady_clock::now();
+    int last = -1;
+    bool operator()(double p)
+    {
+        if (!tty)
+            return true;
+        int pct = static_cast<int>(p * 100);
+        if (pct == last)
+            return true;
+        last = pct;
+        double el = std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
+        int bars = pct / 4;
+        std::fprintf(stderr, "\r[%.*s%*s] %3d%% %.1fs", bars, "=========================", 25 - bars, "", pct, el);
+        if (pct >= 100)
+            std::fprintf(stderr, "\n");
+        std::fflush(stderr);
+        return true;
+    }
+};
+
+int cmd_bake(const std::vector<std::string>& args)
+{
+    std::string job_path, out;
+    long long threads = std::max(1u, std::thread::hardware_concurrency());
+    for (size_t i = 0; i < args.size(); ++i) {
+        if (args[i] == "--out" && i + 1 < args.size())
+            out = args[++i];
+        else if (args[i] == "--threads" && i + 1 < args.size()) {
+            if (!parse_int(args[++i], 1, 256, &threads))
+                return bad_usage("--threads \"" + args[i] + "\": must be an integer in [1, 256]");
+        } else if (job_path.empty() && args[i].rfind("--", 0) != 0)
+            job_path = args[i];
+        else
+            return bad_usage("bake: unexpected argument \"" + args[i] + "\"");
+    }
+    if (job_path.empty() || out.empty())
+        return bad_usage("bake: JOB.json and --out DIR are required");
+    auto job = load_job(job_path);
+    if (!job)
+        return fail(job.error());
+    RunOptions opt;
+    opt.threads = static_cast<int>(threads);
+    ProgressBar bar;
+    opt.progress = [&bar](double p) { return bar(p); };
+    auto r = run_job(*job, out, opt);
+    if (!r)
+        return fail(r.error());
+    std::printf("baked %s → %s\n", job_path.c_str(), out.c_str());
+    for (const auto& a : r->artifacts)
+        std::printf("  %-28s %10lld bytes  sha256 %.16s…\n", a.name.c_str(), static_cast<long long>(a.bytes),
+                    a.sha256.c_str());
+    std::printf("  %-28s\n", "report.json");
+    for (const auto& s : r->report["stages"])
+        std::printf("  stage %-10s %.3f s\n", s["name"].get<std::string>().c_str(), s["seconds"].get<double>());
+    for (const auto& e : r->report["lut_errors"])
+        std::printf("  lut error %-22s rmse %.3g max %.3g\n", e["name"].get<std::string>().c_str(),
+                    e["rmse"].get<double>(), e["max"].get<double>());
+    return kExitOk;
+}
+
+int cmd_explain(const std::vector<std::string>& args)
+{
+    if (args.size() != 1)
+        return bad_usage("explain: exactly one JOB.json is required");
+    auto job = load_job(args[0]);
+    if (!job)
+        return fail(job.error());
+    Decode decode = Decode::automatic;
+    parse_decode(job->colorspace, &decode);
+    auto tex = read_image(job->texture, "texture", decode);
+    if (!tex)
+        return fail(tex.error());
+    if (Status s = check_output_size(*job, tex->width, tex->height); !s)
+        return fail(s.error());
+    std::optional<Image> labels, height;
+    if (!job->labels.empty()) {
+        auto l = read_image(job->labels, "labels", Decode::data);
+        if (!l)
+            return fail(l.error());
+        labels = std::move(*l);
+    }
+    if (!job->heightfield.empty()) {
+        auto h = read_image(job->heightfield, "heightfield", Decode::data);
+        if (!h)
+            return fail(h.error());
+        height = std::move(*h);
+    }
+    BakeInputs in{&*tex, height ? &*height : nullptr, labels ? &*labels : nullptr};
+    auto plan = make_plan(*job, in);
+    if (!plan)
+        return fail(plan.error());
+    std::fputs(to_string(*plan, *job).c_str(), stdout);
+    return kExitOk;
+}
+
+int cmd_eval(const std::vector<std::string>& args)
+{
+    std::vector<std::string> pos;
+    FunctionSpec f;
+    std::vector<std::pair<std::string, std::string>> params;
+    long long seed = 0;
+    for (size_t i = 0; i < args.size(); ++i) {
+        if (args[i] == "--param" && i + 1 < args.size()) {
+            std::string kv = args[++i];
+            auto eq = kv.find('=');
+            if (eq == std::string::npos)
+                return bad_usage("--param \"" + kv + "\": must be KEY=VALUE");
+            params.emplace_back(kv.substr(0, eq), kv.substr(eq + 1));
+        } else if (args[i] == "--seed" && i + 1 < args.size()) {
+            if (!parse_int(args[++i], 0, 9007199254740991LL, &seed))
+                return bad_usage("--seed \"" + args[i] + "\": must be an integer in [0, 9007199254740991]");
+        } else {
+            pos.push_back(args[i]);
+        }
+    }
+    if (pos.size() < 3 || pos.size() > 4)
+        return bad_usage("eval: FUNCTION X Y [Z] is required");
+    if (!parse_function_kind(pos[0], &f.kind))
+        return bad_usage("eval: function \"" + pos[0] + "\": must be one of " + function_kind_names());
+    f.params = default_params(f.kind);
+    double p[3] = {0, 0, 0};
+    const char* names[3] = {"X", "Y", "Z"};
+    for (size_t i = 1; i < pos.size(); ++i)
+        if (!parse_number(pos[i], &p[i - 1]))
+            return bad_usage(std::string("eval: ") + names[i - 1] + " \"" + pos[i] + "\": must be a finite number");
+    for (const auto& [k, v] : params) {
+        if (k == "basis") {
+            if (v == "perlin")
+                f.params.basis = Basis::perlin;
+            else if (v == "worley")
+                f.params.basis = Basis::worley;
+            else
+                return bad_usage("--param basis \"" + v + "\": must be one of perlin, worley");
+            continue;
+        }
+        double x;
+        if (!parse_number(v, &x))
+            return bad_usage("--param " + k + " \"" + v + "\": must be a finite number");
+        // Same ranges as the job schema.
+        struct Range {
+            const char* key;
+            double lo, hi;
+            bool lo_open;
+            double* dst;
+        } ranges[] = {{"octaves", 0, kMaxOctaves, false, &f.params.octaves},
+                      {"H", 0, 3, false, &f.params.H},
+                      {"lacunarity", 1, 16, true, &f.params.lacunarity},
+                      {"offset", -10, 10, false, &f.params.offset},
+                      {"gain", 0, 10, false, &f.params.gain},
+                      {"scale", 0, 1e6, true, &f.params.scale}};
+        bool found = false;
+        for (auto& r : ranges)
+            if (k == r.key) {
+                found = true;
+                if ((r.lo_open ? x <= r.lo : x < r.lo) || x > r.hi) {
+                    char buf[160];
+                    std::snprintf(buf, sizeof buf, "--param %s %s: must be in %s%g, %g]", k.c_str(), v.c_str(),
+                                  r.lo_open ? "(" : "[", r.lo, r.hi);
+                    return bad_usage(buf);
+                }
+                *r.dst = x;
+            }
+        if (!found)
+            return bad_usage("--param " + k + ": unknown key; allowed: octaves, H, lacunarity, offset, gain, scale, basis");
+    }
+    int dims = pos.size() == 4 ? 3 : 2;
+    double v = eval_function(f, static_cast<uint64_t>(seed), p[0], p[1], p[2], dims);
+    std::printf("%.17g\n", v);
+    return kExitOk;
+}
+
+}  // namespace
+
+int main(int argc, char** argv)
+{
+    if (argc < 2) {
+        usage();
+        return kExitBadInput;
+    }
+    std::string cmd = argv[1];
+    std::vector<std::string> args(argv + 2, argv + argc);
+    if (cmd == "bake")
+        return cmd_bake(args);
+    if (cmd == "eval")
+        return cmd_eval(args);
+    if (cmd == "explain")
+        return cmd_explain(args);
+    if (cmd == "-h" || cmd == "--help" || cmd == "help") {
+        usage();
+        return kExitOk;
+    }
+    return bad_usage("unknown command \"" + cmd + "\"");
+}

@@ -1,0 +1,5 @@
+file(GLOB ENGINE_SOURCES CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/src/*.cpp)
+add_library(procbake_engine STATIC ${ENGINE_SOURCES})
+target_include_directories(procbake_engine PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/include)
+target_compile_definitions(procbake_engine PUBLIC PROCBAKE_VERSION="${PROJECT_VERSION}")
+target_link_libraries(procbake_engine PUBLIC Threads::Threads PRIVATE PkgConfig::OIIO)

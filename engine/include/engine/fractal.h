@@ -1,0 +1,77 @@
+#pragma once
+/// Fractal sums of a noise basis (paper §3; F. K. Musgrave, "Procedural fractal
+/// terrains", in Ebert et al., Texturing & Modeling, 1994/2003).
+///
+/// Rules shared by every function here:
+///  - An `Octaves` table is built once per function and bake (`make_octaves`) and
+///    evaluation only reads it, so functions are thread-safe and deterministic.
+///  - Octave i has spectral weight w_i = λ^(−i·H) (erratum: the paper prints +H),
+///    frequency scale·λ^i, and its own offset (octave 0 has none) so octaves never
+///    share lattice zeros. A fractional octave count o weighs octave ⌊o⌋ by o − ⌊o⌋.
+///  - Band limit (SPEC §3): given the output pixel's footprint in domain units, an
+///    octave whose lattice cells per pixel c = freq·footprint exceeds 0.25 is faded by
+///    clamp((0.5 − c)/0.25, 0, 1): full at ≥ 4 pixels per cell, gone at ≤ 2.
+///    Normalisation uses the unfaded weights, so removing detail keeps the amplitude.
+///  - Periodic tables (for LUT tiles) round each octave's frequency to n/L with n a
+///    whole number of lattice cells per period L, and use periodic noise.
+///  - Dimension: `dims` 2 evaluates (x, y); 3 evaluates (x, y, z).
+#include <array>
+#include <cstdint>
+#include <string>
+
+#include "engine/job.h"
+#include "engine/noise.h"
+
+namespace procbake {
+
+struct Octaves {
+    int count = 0;  ///< octaves evaluated (faded-out octaves are dropped)
+    std::array<double, kMaxOctaves + 1> weight{};  ///< λ^(−iH) · fraction · fade
+    std::array<double, kMaxOctaves + 1> fade{};    ///< band-limit factor alone, [0, 1]
+    std::array<double, kMaxOctaves + 1> freq{};    ///< lattice cells per domain unit
+    std::array<int64_t, kMaxOctaves + 1> period{}; ///< cells per tile (periodic), else 0
+    std::array<std::array<double, 3>, kMaxOctaves + 1> offset{};
+    double norm = 0;    ///< Σ λ^(−iH)·fraction over the requested octaves (unfaded)
+    double offset_param = 1.0;  ///< Musgrave's offset
+    double gain = 2.0;          ///< Musgrave's gain
+    Basis basis = Basis::perlin;
+    uint64_t worley_seed = 0;
+    NoisePerm perm{};
+};
+
+/// Builds the table. `footprint`: domain units per output pixel (≤ 0: no band limit).
+/// `period`: tile period L in domain units (≤ 0: not periodic). `seed` picks the
+/// permutation (0: Perlin's) and the octave offsets; `salt` decorrelates functions
+/// that share a seed.
+Octaves make_octaves(const FractalParams& p, uint64_t seed, uint64_t salt, double footprint,
+                     double period);
+
+/// One octave's basis value at a point already scaled to that octave. Perlin range
+/// [−1.04, 1.04]; Worley basis is mapped to 1 − 2·clamp(F1, 0, 1) ∈ [−1, 1].
+double basis_value(const Octaves& t, int octave, double x, double y, double z, int dims);
+
+/// fBm: Σ w_i·n(λ^i P) / norm. Range [−1.04, 1.04] (a convex combination of noise).
+/// Returns 0 when the table has no octaves.
+double fbm(const Octaves& t, double x, double y, double z, int dims);
+/// Turbulence: Σ w_i·|n(λ^i P)| / norm. Range [0, 1.04].
+double turbulence(const Octaves& t, double x, double y, double z, int dims);
+/// Musgrave's multifractal: Π (offset + w_i·n_i). Range [Π(offset − 1.04·w_i), Π(offset + 1.04·w_i)].
+double multifractal(const Octaves& t, double x, double y, double z, int dims);
+/// Heterogeneous terrain: v = offset + n_0; v += (n_i + offset)·w_i·v. Range: see fractal_range.
+double hetero_terrain(const Octaves& t, double x, double y, double z, int dims);
+/// Hybrid multifractal: r = (n_0 + offset)·w_0, weight = r; per octave
+/// weight = min(weight, 1), s = (n_i + offset)·w_i, r += weight·s, weight *= s.
+double hybrid_multifractal(const Octaves& t, double x, double y, double z, int dims);
+/// Ridged multifractal: s = (offset − |n_0|)², r = s; per octave
+/// weight = clamp(s·gain, 0, 1), s = (offset − |n_i|)²·weight, r += s·w_i. Range [0, Σ offset²·w_i].
+double ridged_multifractal(const Octaves& t, double x, double y, double z, int dims);
+
+/// Bounds [lo, hi] that contain every value of `kind` for this table (conservative,
+/// from the noise bound 1.04). Used to remap a function to [0, 1].
+std::array<double, 2> fractal_range(FunctionKind kind, const Octaves& t);
+
+/// Evaluates any non-material FunctionKind (perlin: raw noise at P·scale, no offset;
+/// worley_*: F1, F2, F2 − F1 of P·scale). Range: the function's own (see above).
+double eval_fractal(FunctionKind kind, const Octaves& t, double x, double y, double z, int dims);
+
+}  // namespace procbake

@@ -1,0 +1,64 @@
+#pragma once
+/// Image files through OpenImageIO 2.4: the edge of the engine.
+/// Reading: PNG (8/16-bit, palette, grey, grey+alpha, RGB, RGBA), JPEG, TIFF, EXR.
+/// Every image is returned as 4-channel RGBA float (grey is expanded, a missing
+/// alpha becomes 1). Colour is decoded to linear on read when the file is sRGB.
+/// Threads: every function is reentrant. Errors name the file's role (`field`),
+/// never a server path unless the caller passes one.
+#include <cstdint>
+#include <string>
+#include <string_view>
+
+#include "engine/image.h"
+#include "engine/status.h"
+
+namespace procbake {
+
+struct ImageInfo {
+    int width = 0;
+    int height = 0;
+    int channels = 0;
+    int bits = 0;             ///< bits per channel of the stored data (8, 16, 32 for float, 16 for half)
+    bool is_float = false;    ///< half/float storage
+    std::string format;       ///< OIIO format name: "png", "openexr", "jpeg", "tiff"
+};
+
+struct ReadLimits {
+    int64_t max_width = 65536;
+    int64_t max_height = 65536;
+    int64_t max_pixels = int64_t(1) << 28;  ///< checked from the header, before decoding
+};
+
+/// How stored values become engine values.
+/// "auto": 8/16-bit integer files are sRGB, half/float files are linear.
+/// "srgb", "linear": forced. "data": no conversion at all (heights, labels).
+enum class Decode { automatic, srgb, linear, data };
+bool parse_decode(std::string_view name, Decode* out);  ///< "auto", "srgb", "linear", "data"
+
+/// Reads only the header. `field` names the input in messages ("texture", "heightfield").
+Result<ImageInfo> probe_image(const std::string& path, const std::string& field);
+Result<ImageInfo> probe_image_memory(std::string_view bytes, const std::string& field);
+
+/// Reads and decodes. Refuses dimensions above `limits` from the header, before
+/// decoding (a decompression bomb never allocates), 0×0 images, corrupt files, and
+/// NaN/Inf texels (the message gives the first bad texel's coordinates).
+/// The result has 4 channels; `colorspace` is linear (colour) or data.
+Result<Image> read_image(const std::string& path, const std::string& field, Decode decode,
+                         const ReadLimits& limits = {});
+Result<Image> read_image_memory(std::string_view bytes, const std::string& field, Decode decode,
+                                const ReadLimits& limits = {});
+
+enum class FileFormat { exr_half, exr_float, png8, png16 };
+
+/// Writes `img` (1–4 channels). `colorspace` is what the file's numbers mean and is
+/// recorded in its metadata ("procbake:colorspace" and "oiio:ColorSpace"):
+///  - ColorSpace::srgb: img holds linear values, they are sRGB-encoded on write (PNG only);
+///  - ColorSpace::linear / data: values are written as they are.
+/// PNG values are clamped to [0, 1] and quantised as floor(v·(2^bits − 1) + 0.5) (SPEC §8).
+/// EXR is ZIP-compressed. The format is given explicitly so that temporary names work.
+Status write_image(const std::string& path, const Image& img, FileFormat format, ColorSpace colorspace);
+
+/// The 16-bit quantisation of SPEC §8, for comparisons: floor(clamp(v, 0, 1)·65535 + 0.5).
+uint16_t quantize16(double v);
+
+}  // namespace procbake

@@ -1,0 +1,166 @@
+#pragma once
+/// Job: everything a bake needs, as plain values. The engine never sees JSON;
+/// server/job_spec.* turns a validated job file into this struct.
+///
+/// Rules shared by every field below: values are finite; ranges are the ones the
+/// job schema (server/job.schema.json) enforces; defaults are the SPEC's.
+#include <array>
+#include <cstdint>
+#include <optional>
+#include <string>
+#include <vector>
+
+#include "engine/color.h"
+
+namespace procbake {
+
+enum class WrapMode { repeat, clamp, mirror };
+enum class InterpMode { nearest, bilinear, fractal };
+enum class BlendMode { uniform, nonuniform };
+enum class Basis { perlin, worley };
+
+/// Every procedural function a job can name: noise and fractal functions that
+/// can be used directly as a pattern, and the named materials.
+enum class FunctionKind {
+    perlin,
+    fbm,
+    turbulence,
+    multifractal,
+    hetero_terrain,
+    hybrid_multifractal,
+    ridged_multifractal,
+    worley_f1,
+    worley_f2,
+    worley_f2_f1,
+    // named materials
+    water,
+    sand,
+    grass,
+    rock,
+    earth,
+    marble,
+    wood,
+    snow,
+};
+constexpr int kFunctionKindCount = 18;
+
+const char* to_string(WrapMode m);
+const char* to_string(InterpMode m);
+const char* to_string(BlendMode m);
+const char* to_string(Basis b);
+const char* to_string(FunctionKind k);
+/// Comma-separated list of every valid name, for error messages.
+std::string function_kind_names();
+bool parse_function_kind(const std::string& name, FunctionKind* out);
+bool is_material(FunctionKind k);
+
+/// Hard limits of the engine (the schema and the service may be stricter).
+constexpr int kMaxOctaves = 16;
+constexpr int kMaxLutSize = 8192;
+constexpr int kMinLutSize = 16;
+constexpr int kMaxDimension = 65536;
+
+/// Parameters of a fractal sum (SPEC §3). Ranges: octaves [0, 16] (fractional
+/// octaves blend the last one); H [0, 3]; lacunarity (1, 16]; scale (0, 1e6].
+struct FractalParams {
+    double octaves = 4.0;
+    double H = 1.0;           ///< spectral exponent: octave i weighs lacunarity^(-i·H)
+    double lacunarity = 2.0;  ///< frequency ratio between octaves
+    double offset = 1.0;      ///< Musgrave's offset (multifractals)
+    double gain = 2.0;        ///< Musgrave's gain (hybrid, ridged)
+    double scale = 1.0;       ///< base frequency in cycles per domain unit
+    Basis basis = Basis::perlin;
+};
+std::string to_string(const FractalParams& p);
+
+/// A procedural function with its parameters. For a named material, `params`
+/// starts from that material's defaults and the job's keys override it.
+struct FunctionSpec {
+    FunctionKind kind = FunctionKind::fbm;
+    FractalParams params;
+};
+
+/// Colour ramp of a material: pattern p in [0, 1] → colour.
+/// tinted (default): colour = Tex(U_i) · (lo + (hi − lo)·p), so the pattern
+/// takes the texture's own local colour; explicit: colour = c0 + (c1 − c0)·p (linear RGB).
+struct Ramp {
+    bool tinted = true;
+    double lo = 0.7;
+    double hi = 1.3;
+    Rgb c0{0, 0, 0};
+    Rgb c1{1, 1, 1};
+};
+
+struct MaterialSpec {
+    FunctionSpec function;
+    double coef = 0.5;           ///< eq. 3/4 blending coefficient, [0, 1]
+    std::optional<Rgb> match;    ///< reference colour (linear) for colour-table selection
+    std::optional<int> label;    ///< label-map value [0, 255] for label selection
+    Ramp ramp;
+};
+
+enum class Selection { single, color_table, label_map };
+const char* to_string(Selection s);
+
+struct InterpSpec {
+    InterpMode mode = InterpMode::bilinear;
+    WrapMode wrap = WrapMode::clamp;
+    // fractal weights (SPEC §2): r_i = r_min + (1 − r_min)·(1 − a + a·R(P·s_r + o(U_i)))
+    double r_min = 0.1;      ///< [0, 1]; 0 needs the explicit bilinear fallback
+    double amplitude = 1.0;  ///< a in [0, 1]; 0 gives exactly bilinear
+    double octaves = 3.0;
+    double H = 1.0;
+    double lacunarity = 2.0;
+    double scale = 1.0;      ///< s_r, cycles per texel
+};
+
+struct BlendSpec {
+    BlendMode mode = BlendMode::uniform;
+    FunctionSpec f2{FunctionKind::fbm, FractalParams{2.0, 1.0, 2.0, 1.0, 2.0, 0.25, Basis::perlin}};
+};
+
+struct LutSpec {
+    int size = 256;       ///< N, power of two in [16, 8192]
+    double period = 4.0;  ///< L, domain units covered by one tile, [1, 1024]
+};
+
+struct OutputSpec {
+    double scale = 0.0;   ///< magnification; used when width/height are 0
+    int width = 0;
+    int height = 0;
+    int samples = 1;      ///< samples per pixel: 1, 4 or 16 (n×n stratified grid)
+    bool band_limit = true;  ///< fade octaves finer than the output pixel (SPEC §3)
+};
+
+struct OutputSet {
+    bool refined = true;
+    bool luts = false;
+    bool normal = false;
+    bool height = false;
+    bool pov = false;
+};
+
+struct Job {
+    std::string texture;       ///< paths, already resolved against the job file's folder
+    std::string heightfield;   ///< empty: none
+    std::string labels;        ///< empty: none
+    std::string colorspace = "auto";  ///< texture's: auto, srgb, linear, data
+    OutputSpec output;
+    InterpSpec interpolation;
+    std::vector<MaterialSpec> materials;
+    BlendSpec blend;
+    std::optional<LutSpec> lut;
+    OutputSet outputs;
+    uint64_t seed = 0;
+    double height_scale = 8.0;  ///< domain z per unit of heightfield value (texel units)
+    double normal_strength = 1.0;
+};
+
+/// Which selection the materials imply: none of match/label → single (at most one
+/// material), match → colour table, label → label map.
+Selection selection_of(const Job& job);
+
+/// Defaults of a named material or function (used by the job parser).
+FractalParams default_params(FunctionKind k);
+
+}  // namespace procbake

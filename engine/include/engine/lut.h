@@ -1,0 +1,35 @@
+#pragma once
+/// Pre-evaluated look-up tiles of f, f2 and R (paper §4 "Optimization", SPEC §5).
+/// Layout, pinned so another renderer rebuilds it exactly: an N×N tile covers L
+/// domain units; texel (a, b), row b from the top, holds the value at
+/// ((a + 0.5)·L/N, (b + 0.5)·L/N); rows grow with +v; sampling is bilinear with texel
+/// centres at +0.5 and wraps. Values are patterns in [0, 1], stored quantised to
+/// 16 bits (k/65535) — exactly what the 16-bit PNG artifact holds, so a bake from the
+/// tile and a render from the PNG read the same numbers.
+#include <string>
+#include <vector>
+
+#include "engine/image.h"
+#include "engine/material.h"
+
+namespace procbake {
+
+struct LutTile {
+    std::string name;       ///< artifact stem: "lut_f_0_water", "lut_f2", "lut_r"
+    int size = 0;           ///< N
+    double period = 0;      ///< L
+    std::vector<uint16_t> codes;  ///< N·N, row-major, the 16-bit codes
+    std::vector<double> values;   ///< codes[i] / 65535
+};
+
+/// Evaluates a periodic pattern (built with period = L) at the N×N texel centres.
+/// `threads` ≥ 1; the result does not depend on it.
+LutTile bake_lut(const std::string& name, const Pattern& periodic, int size, double period, int threads);
+
+/// Bilinear, wrapping sample of the tile at domain point (x, y). Range [0, 1].
+double sample_lut(const LutTile& t, double x, double y);
+
+/// The tile as a 1-channel `data` image of its values (for EXR/PNG artifacts).
+Image lut_image(const LutTile& t);
+
+}  // namespace procbake

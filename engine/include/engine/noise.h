@@ -1,0 +1,68 @@
+#pragma once
+/// Noise bases (paper §3, SPEC §3). Rules shared by every function here:
+///  - Domain: any finite double. The lattice cell is computed in double and reduced
+///    exactly to an integer (int64, or an exact fmod for |x| ≥ 2^62), never by a
+///    narrowing cast, so |P| = 1e12 is still finite, continuous and in range.
+///  - Deterministic: the same (perm, point) gives the same bits on every thread and run.
+///  - Perlin noise is 0 at every lattice point (integer coordinates).
+#include <array>
+#include <cstdint>
+
+namespace procbake {
+
+/// Permutation table of improved noise, doubled to 512 entries.
+struct NoisePerm {
+    uint16_t p[512];
+};
+
+/// Ken Perlin's published permutation (seed 0).
+const NoisePerm& perlin_reference_perm();
+/// Seed 0 → Perlin's table; any other seed → a Fisher–Yates shuffle of 0…255 driven
+/// by splitmix64(seed). Every seed gives a valid permutation.
+NoisePerm make_perm(uint64_t seed);
+
+/// Improved gradient noise, 3-D (K. Perlin, "Improving Noise", SIGGRAPH 2002): fade
+/// 6t⁵−15t⁴+10t³, 12 edge gradients (16 hashed). With perlin_reference_perm() it equals
+/// Perlin's reference implementation bit for bit in double (for |x|,|y|,|z| < 2^31,
+/// where the reference's int cast is defined). Range: [−1.0363, 1.0363] (measured max
+/// |n| ≈ 1.036 over 10⁷ points; analytic bound < 1.04).
+double perlin3(const NoisePerm& perm, double x, double y, double z);
+/// 2-D improved noise: exactly perlin3(x, y, 0), computed with 4 corners. Range [−1, 1].
+double perlin2(const NoisePerm& perm, double x, double y);
+
+/// Periodic (tileable) improved noise: lattice coordinates are reduced modulo the
+/// integer periods (≥ 1) before hashing, so n(x + px, y) = n(x, y) for every x.
+double perlin3_periodic(const NoisePerm& perm, double x, double y, double z, int64_t px, int64_t py,
+                        int64_t pz);
+double perlin2_periodic(const NoisePerm& perm, double x, double y, int64_t px, int64_t py);
+
+/// Worley cellular noise (S. Worley, "A Cellular Texture Basis Function", SIGGRAPH 96):
+/// one feature point per unit cell, placed by a 64-bit hash of the cell and the seed;
+/// F1/F2 are the Euclidean distances to the nearest and second-nearest points (exact:
+/// the search covers every cell that can hold them). Ranges: 2-D F1 ∈ [0, 1.415],
+/// F2 ∈ [0, 2.0]; 3-D F1 ∈ [0, 1.74], F2 ∈ [0, 2.2]; F2 − F1 ≥ 0. Continuous.
+/// `period` ≤ 0: not periodic; otherwise cells are taken modulo period.
+struct Worley {
+    double f1;
+    double f2;
+};
+Worley worley2(uint64_t seed, double x, double y, int64_t period = 0);
+/// The feature point of 2-D cell (cx, cy), in [cx, cx+1)×[cy, cy+1) (cells already wrapped).
+std::array<double, 2> worley_point2(uint64_t seed, int64_t cx, int64_t cy);
+Worley worley3(uint64_t seed, double x, double y, double z, int64_t period = 0);
+
+/// 64-bit mixing hash (splitmix64 finaliser, S. Vigna). Bijective on uint64.
+uint64_t hash64(uint64_t x);
+/// Hash of several integers, order-dependent.
+uint64_t hash_combine(uint64_t h, uint64_t v);
+/// A double in [0, 1) from the top 53 bits of h.
+inline double hash_to_unit(uint64_t h)
+{
+    return static_cast<double>(h >> 11) * (1.0 / 9007199254740992.0);
+}
+
+/// floor(x) as an exact integer for |x| < 2^62; beyond that floor(x) mod 2^32, which
+/// keeps every lattice hash (they only use the low bits) consistent. x must be finite.
+int64_t lattice_floor(double x);
+
+}  // namespace procbake

@@ -1,0 +1,54 @@
+#pragma once
+/// The plan (SPEC §4, "simulate only what the job calls for"): resolved from the job
+/// and its images before any pixel is computed. It says which functions a bake will
+/// evaluate and which it skips, and why; `refine` evaluates nothing outside it.
+#include <cstdint>
+#include <string>
+#include <vector>
+
+#include "engine/image.h"
+#include "engine/job.h"
+#include "engine/status.h"
+
+namespace procbake {
+
+struct BakeInputs {
+    const Image* texture = nullptr;      ///< required, 4 channels, linear
+    const Image* heightfield = nullptr;  ///< optional, channel 0 is the height (data)
+    const Image* labels = nullptr;       ///< optional, channel 0 holds label/255 (data)
+};
+
+struct Plan {
+    int tex_w = 0, tex_h = 0;
+    int out_w = 0, out_h = 0;
+    double footprint = 0;      ///< texels per output pixel (max of x, y); band limit input
+    int dims = 2;              ///< 3 when a heightfield lifts P to (x, y, height) (direct only)
+    InterpMode interp = InterpMode::bilinear;
+    WrapMode wrap = WrapMode::clamp;
+    Selection selection = Selection::single;
+    BlendMode blend = BlendMode::uniform;
+    bool use_lut = false;
+    int samples = 1;
+    bool band_limit = true;
+    bool has_alpha = false;                ///< some texel has alpha ≠ 1
+    std::vector<int> texel_material;       ///< per texel: material index, −1 for none
+    std::vector<double> texel_coef;        ///< per texel: coef of its material (0 for none)
+    std::vector<int64_t> texels_per_material;
+    std::vector<int> materials_used;       ///< materials some texel uses with coef > 0
+    bool eval_f2 = false;                  ///< non-uniform blend with some material in use
+    bool eval_r = false;                   ///< fractal interpolation with amplitude > 0
+    bool eval_height = false, eval_normal = false;
+    std::vector<std::string> notes;        ///< what was skipped and why, ties, fallbacks
+};
+
+/// Resolves the plan. Errors: missing texture, label selection without a label map,
+/// a label map whose size differs from the texture's.
+Result<Plan> make_plan(const Job& job, const BakeInputs& in);
+
+/// Human-readable plan, one effect per line (`procbake explain`).
+std::string to_string(const Plan& p, const Job& job);
+
+/// Output size of a job for a texture of w×h: width/height, or max(1, round(w·scale)).
+void output_size(const Job& job, int w, int h, int* out_w, int* out_h);
+
+}  // namespace procbake

@@ -1,0 +1,81 @@
+#pragma once
+/// The refinement (paper eq. 5, SPEC §4):
+///   C(P) = Σ_i ŵ_i(P)·[Tex(U_i)·(1 − c_i·f2(P)) + f_{m_i}(P)·c_i·f2(P)]
+/// with ŵ_i the bilinear or fractal weights (eq. 2), m_i corner i's material, c_i its
+/// coef, f2 ≡ 1 for a uniform blend (eq. 3) and a procedural function for a
+/// non-uniform one (eq. 4). Nearest interpolation uses the one texel containing P.
+///
+/// Determinism: every output pixel is a function of the job and inputs alone, so the
+/// result is bit-identical for any thread count and tile order.
+/// Evaluation: only the plan's effects; each material at most once per sample point,
+/// f2 only for a non-uniform blend and only where some corner has c > 0.
+#include <array>
+#include <cstdint>
+#include <functional>
+#include <string>
+#include <vector>
+
+#include "engine/image.h"
+#include "engine/job.h"
+#include "engine/lut.h"
+#include "engine/plan.h"
+#include "engine/status.h"
+
+namespace procbake {
+
+/// Uniform blend, eq. 3: T = tex·(1 − c) + f·c.
+inline double blend_uniform(double tex, double f, double c) { return tex * (1 - c) + f * c; }
+/// Non-uniform blend, eq. 4: T = tex·(1 − c·f2) + f·c·f2.
+inline double blend_nonuniform(double tex, double f, double c, double f2)
+{
+    return tex * (1 - c * f2) + f * c * f2;
+}
+
+struct BakeOptions {
+    int threads = 1;
+    /// Called with progress in [0, 1] from worker threads (serialised); return false
+    /// to cancel: the bake stops at the next row block and returns ErrorKind::canceled.
+    std::function<bool(double)> progress;
+    bool measure_lut_error = true;  ///< LUT bakes: compare with direct evaluation
+};
+
+struct EvalCounts {
+    std::vector<uint64_t> material;  ///< pattern evaluations per material index
+    uint64_t f2 = 0;
+    uint64_t r = 0;                  ///< R evaluations (4 per fractal sample)
+    uint64_t lut_samples = 0;        ///< bilinear tile look-ups (LUT bakes)
+    uint64_t samples = 0;            ///< sample points computed
+};
+
+struct StageTime {
+    std::string name;
+    double seconds = 0;
+};
+
+struct ErrorStats {
+    std::string name;
+    int64_t samples = 0;
+    double rmse = 0;
+    double max = 0;
+};
+
+struct BakeResult {
+    Plan plan;
+    Image refined;  ///< out_w × out_h, RGBA (or RGB when the texture has no alpha), linear
+    Image height;   ///< 1 channel data, when asked
+    Image normal;   ///< 3 channels data, tangent space, OpenGL (+Y up), when asked
+    Image offsets;  ///< fractal: tex_w × tex_h, 2 channels, the o(U) integers k (o = k/256)
+    std::vector<LutTile> luts;
+    EvalCounts counts;
+    std::vector<StageTime> stages;
+    std::vector<ErrorStats> lut_errors;  ///< per tile vs direct, and "bake" for whole pixels
+};
+
+/// Runs the whole bake. Errors: invalid inputs (named), canceled.
+Result<BakeResult> bake(const Job& job, const BakeInputs& in, const BakeOptions& opt);
+
+/// Domain offset of material i's pattern (and f2: i = −1): non-integer, so patterns
+/// never sample raw lattice points. Multiples of 1/256 + 1/512 in [0, 256).
+std::array<double, 2> pattern_offset(uint64_t seed, int material);
+
+}  // namespace procbake

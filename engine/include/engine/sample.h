@@ -1,0 +1,44 @@
+#pragma once
+/// Texture sampling (paper §2, SPEC §1-2). Shared rules: texture-space point (u, v)
+/// has texel (i, j) at (i + 0.5, j + 0.5); lattice s = u − 0.5, i0 = ⌊s⌋, tx = s − i0,
+/// computed in double and int64; corners outside the grid follow the wrap mode.
+#include <array>
+#include <cstdint>
+
+#include "engine/job.h"
+
+namespace procbake {
+
+/// Maps any integer texel index into [0, n) (n ≥ 1). repeat: modulo; clamp: edge;
+/// mirror: reflect with the edge texel repeated (…2 1 0 0 1 2… at the left border).
+int64_t wrap_index(int64_t i, int64_t n, WrapMode mode);
+
+/// The k = 4 corners U1..U4 = (i0, j0), (i0+1, j0), (i0, j0+1), (i0+1, j0+1) of the
+/// cell around (u, v), their wrapped texel coordinates, and the bilinear weights
+/// w1 = (1−tx)(1−ty), w2 = tx(1−ty), w3 = (1−tx)ty, w4 = tx·ty (SPEC §2 erratum: the
+/// opposite areas, not the printed distances). Weights are in [0, 1] and sum to 1
+/// up to rounding.
+struct Corners {
+    std::array<int64_t, 4> x{};
+    std::array<int64_t, 4> y{};
+    std::array<double, 4> w{};
+};
+Corners bilinear_corners(double u, double v, int64_t width, int64_t height, WrapMode mode);
+
+/// The texel containing (u, v) — nearest interpolation, the jaggy baseline.
+std::array<int64_t, 2> nearest_texel(double u, double v, int64_t width, int64_t height, WrapMode mode);
+
+/// Per-corner offset o(U_i) of eq. 2, from the wrapped corner coordinates and the
+/// seed: multiples of 1/256 in [0, 64) per axis. `kx`, `ky` receive the integers
+/// (offset = k/256) so an offset map can store them exactly.
+void corner_offset(uint64_t seed, int64_t cx, int64_t cy, int* kx, int* ky);
+
+/// Fractal weights of eq. 2 (SPEC reading): given bilinear weights w_i and
+/// R_i = R(P·s_r + o(U_i)) ∈ [0, 1], r_i = r_min + (1 − r_min)·(1 − a + a·R_i) and
+/// ŵ_i = w_i·r_i / Σ w_j·r_j. The result is in [0, 1] and sums to 1. With r_min > 0 the
+/// denominator is ≥ r_min·Σw; when it is below 1e-12 (possible only with r_min = 0)
+/// the bilinear weights are returned. amplitude = 0 returns the bilinear weights exactly.
+std::array<double, 4> fractal_weights(const std::array<double, 4>& w, const std::array<double, 4>& R,
+                                      double r_min, double amplitude);
+
+}  // namespace procbake

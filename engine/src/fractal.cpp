@@ -1,0 +1,242 @@
+#include "engine/fractal.h"
+
+#include <algorithm>
+#include <cmath>
+
+namespace procbake {
+
+namespace {
+
+constexpr double kNoiseBound = 1.04;  // |perlin| < 1.0363 (see noise.h)
+
+double band_fade(double cells_per_pixel)
+{
+    return std::clamp((0.5 - cells_per_pixel) / 0.25, 0.0, 1.0);
+}
+
+}  // namespace
+
+Octaves make_octaves(const FractalParams& p, uint64_t seed, uint64_t salt, double footprint,
+                     double period)
+{
+    Octaves t;
+    t.offset_param = p.offset;
+    t.gain = p.gain;
+    t.basis = p.basis;
+    t.perm = make_perm(seed);
+    t.worley_seed = hash_combine(seed, salt);
+    double octaves = std::clamp(p.octaves, 0.0, static_cast<double>(kMaxOctaves));
+    int requested = static_cast<int>(std::ceil(octaves));
+    double lacunarity = p.lacunarity > 1.0 ? p.lacunarity : 2.0;
+    uint64_t h = hash_combine(hash64(seed), salt);
+    double freq = p.scale;
+    t.norm = 0;
+    for (int i = 0; i < requested; ++i, freq *= lacunarity) {
+        double spectral = std::pow(lacunarity, -static_cast<double>(i) * p.H);
+        double fraction = std::min(1.0, octaves - i);
+        t.norm += spectral * fraction;
+        double fade = footprint > 0 ? band_fade(freq * footprint) : 1.0;
+        if (fade <= 0)
+            continue;  // finer than the pixel: dropped, but still counted in norm
+        int k = t.count++;
+        t.weight[k] = spectral * fraction * fade;
+        t.fade[k] = fade;
+        if (period > 0) {
+            // Whole cells per tile, so the octave tiles exactly (λ = 2.1 cannot).
+            double cells = std::max(1.0, std::round(freq * period));
+            t.freq[k] = cells / period;
+            t.period[k] = static_cast<int64_t>(cells);
+        } else {
+            t.freq[k] = freq;
+            t.period[k] = 0;
+        }
+        if (i == 0) {
+            t.offset[k] = {0, 0, 0};
+        } else {
+            // Offsets in [0, 256) cells with 1/4096 steps: exact in double at any scale.
+            for (int c = 0; c < 3; ++c) {
+                h = hash64(h);
+                t.offset[k][c] = static_cast<double>(h >> 44) / 4096.0;
+            }
+        }
+    }
+    return t;
+}
+
+double basis_value(const Octaves& t, int i, double x, double y, double z, int dims)
+{
+    if (t.basis == Basis::worley) {
+        Worley w = dims == 3 ? worley3(t.worley_seed + i, x, y, z, t.period[i])
+                             : worley2(t.worley_seed + i, x, y, t.period[i]);
+        return 1.0 - 2.0 * std::min(w.f1, 1.0);
+    }
+    if (t.period[i] > 0) {
+        int64_t n = t.period[i];
+        return dims == 3 ? perlin3_periodic(t.perm, x, y, z, n, n, n) : perlin2_periodic(t.perm, x, y, n, n);
+    }
+    return dims == 3 ? perlin3(t.perm, x, y, z) : perlin2(t.perm, x, y);
+}
+
+namespace {
+
+// n_i: octave i's basis at P·freq_i + offset_i.
+inline double octave(const Octaves& t, int i, double x, double y, double z, int dims)
+{
+    const auto& o = t.offset[i];
+    double f = t.freq[i];
+    return basis_value(t, i, x * f + o[0], y * f + o[1], z * f + o[2], dims);
+}
+
+}  // namespace
+
+double fbm(const Octaves& t, double x, double y, double z, int dims)
+{
+    if (t.count == 0 || !(t.norm > 0))
+        return 0.0;
+    double sum = 0;
+    for (int i = 0; i < t.count; ++i)
+        sum += t.weight[i] * octave(t, i, x, y, z, dims);
+    return sum / t.norm;
+}
+
+double turbulence(const Octaves& t, double x, double y, double z, int dims)
+{
+    if (t.count == 0 || !(t.norm > 0))
+        return 0.0;
+    double sum = 0;
+    for (int i = 0; i < t.count; ++i)
+        sum += t.weight[i] * std::fabs(octave(t, i, x, y, z, dims));
+    return sum / t.norm;
+}
+
+double multifractal(const Octaves& t, double x, double y, double z, int dims)
+{
+    double v = 1.0;
+    for (int i = 0; i < t.count; ++i)
+        v *= t.offset_param + t.weight[i] * octave(t, i, x, y, z, dims);
+    return v;
+}
+
+double hetero_terrain(const Octaves& t, double x, double y, double z, int dims)
+{
+    if (t.count == 0)
+        return 0.0;
+    double v = (t.offset_param + octave(t, 0, x, y, z, dims)) * t.fade[0];
+    for (int i = 1; i < t.count; ++i)
+        v += (octave(t, i, x, y, z, dims) + t.offset_param) * t.weight[i] * v;
+    return v;
+}
+
+double hybrid_multifractal(const Octaves& t, double x, double y, double z, int dims)
+{
+    if (t.count == 0)
+        return 0.0;
+    double r = (octave(t, 0, x, y, z, dims) + t.offset_param) * t.weight[0];
+    double weight = r;
+    for (int i = 1; i < t.count; ++i) {
+        weight = std::min(weight, 1.0);
+        double s = (octave(t, i, x, y, z, dims) + t.offset_param) * t.weight[i];
+        r += weight * s;
+        weight *= s;
+    }
+    return r;
+}
+
+double ridged_multifractal(const Octaves& t, double x, double y, double z, int dims)
+{
+    if (t.count == 0)
+        return 0.0;
+    double s = t.offset_param - std::fabs(octave(t, 0, x, y, z, dims));
+    s *= s;
+    double r = s * t.weight[0];
+    for (int i = 1; i < t.count; ++i) {
+        double weight = std::clamp(s * t.gain, 0.0, 1.0);
+        s = t.offset_param - std::fabs(octave(t, i, x, y, z, dims));
+        s = s * s * weight;
+        r += s * t.weight[i];
+    }
+    return r;
+}
+
+std::array<double, 2> fractal_range(FunctionKind kind, const Octaves& t)
+{
+    const double b = kNoiseBound, off = t.offset_param;
+    switch (kind) {
+    case FunctionKind::perlin:
+    case FunctionKind::fbm: return {-b, b};
+    case FunctionKind::turbulence: return {0.0, b};
+    case FunctionKind::multifractal: {
+        double lo = 1, hi = 1;
+        for (int i = 0; i < t.count; ++i) {
+            double a = off - b * t.weight[i], c = off + b * t.weight[i];
+            double cands[4] = {lo * a, lo * c, hi * a, hi * c};
+            lo = *std::min_element(cands, cands + 4);
+            hi = *std::max_element(cands, cands + 4);
+        }
+        return {lo, hi};
+    }
+    case FunctionKind::hetero_terrain: {
+        double m = std::fabs(off) + b;
+        double hi = m;
+        for (int i = 1; i < t.count; ++i)
+            hi *= 1 + m * t.weight[i];
+        return {-hi, hi};
+    }
+    case FunctionKind::hybrid_multifractal: {
+        double m = std::fabs(off) + b;
+        double hi = m * (t.count > 0 ? t.weight[0] : 0);
+        for (int i = 1; i < t.count; ++i)
+            hi += m * t.weight[i] * std::max(1.0, m);
+        return {-hi, hi};
+    }
+    case FunctionKind::ridged_multifractal: {
+        // s = (offset − |n|)² with |n| ∈ [0, b]; the weights after octave 0 are ≤ 1.
+        double m = std::max(off * off, (off - b) * (off - b));
+        double hi = 0;
+        for (int i = 0; i < t.count; ++i)
+            hi += m * t.weight[i];
+        return {0.0, hi};
+    }
+    case FunctionKind::worley_f1: return {0.0, 1.75};
+    case FunctionKind::worley_f2: return {0.0, 2.25};
+    case FunctionKind::worley_f2_f1: return {0.0, 2.25};
+    default: return {0.0, 1.0};
+    }
+}
+
+double eval_fractal(FunctionKind kind, const Octaves& t, double x, double y, double z, int dims)
+{
+    switch (kind) {
+    case FunctionKind::perlin: {
+        if (t.count == 0)
+            return 0.0;
+        double f = t.freq[0];
+        double n = t.period[0] > 0
+                       ? (dims == 3 ? perlin3_periodic(t.perm, x * f, y * f, z * f, t.period[0],
+                                                       t.period[0], t.period[0])
+                                    : perlin2_periodic(t.perm, x * f, y * f, t.period[0], t.period[0]))
+                       : (dims == 3 ? perlin3(t.perm, x * f, y * f, z * f) : perlin2(t.perm, x * f, y * f));
+        return t.fade[0] * n;
+    }
+    case FunctionKind::fbm: return fbm(t, x, y, z, dims);
+    case FunctionKind::turbulence: return turbulence(t, x, y, z, dims);
+    case FunctionKind::multifractal: return multifractal(t, x, y, z, dims);
+    case FunctionKind::hetero_terrain: return hetero_terrain(t, x, y, z, dims);
+    case FunctionKind::hybrid_multifractal: return hybrid_multifractal(t, x, y, z, dims);
+    case FunctionKind::ridged_multifractal: return ridged_multifractal(t, x, y, z, dims);
+    case FunctionKind::worley_f1:
+    case FunctionKind::worley_f2:
+    case FunctionKind::worley_f2_f1: {
+        if (t.count == 0)
+            return 0.0;
+        double f = t.freq[0];
+        Worley w = dims == 3 ? worley3(t.worley_seed, x * f, y * f, z * f, t.period[0])
+                             : worley2(t.worley_seed, x * f, y * f, t.period[0]);
+        double v = kind == FunctionKind::worley_f1 ? w.f1 : kind == FunctionKind::worley_f2 ? w.f2 : w.f2 - w.f1;
+        return t.fade[0] * v;
+    }
+    default: return 0.0;
+    }
+}
+
+}  // namespace procbake

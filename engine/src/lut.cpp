@@ -1,0 +1,66 @@
+#include "engine/lut.h"
+
+#include <cmath>
+#include <thread>
+
+#include "engine/image_io.h"
+#include "engine/noise.h"
+
+namespace procbake {
+
+LutTile bake_lut(const std::string& name, const Pattern& periodic, int size, double period, int threads)
+{
+    LutTile t;
+    t.name = name;
+    t.size = size;
+    t.period = period;
+    size_t n = static_cast<size_t>(size) * static_cast<size_t>(size);
+    t.codes.resize(n);
+    t.values.resize(n);
+    double step = period / size;
+    auto rows = [&](int first, int stride) {
+        for (int b = first; b < size; b += stride)
+            for (int a = 0; a < size; ++a) {
+                double v = pattern_value(periodic, (a + 0.5) * step, (b + 0.5) * step, 0.0, 2);
+                uint16_t code = quantize16(v);
+                size_t i = static_cast<size_t>(b) * size + a;
+                t.codes[i] = code;
+                t.values[i] = code / 65535.0;
+            }
+    };
+    threads = std::max(1, std::min(threads, size));
+    std::vector<std::thread> pool;
+    for (int k = 1; k < threads; ++k)
+        pool.emplace_back(rows, k, threads);
+    rows(0, threads);
+    for (auto& th : pool)
+        th.join();
+    return t;
+}
+
+double sample_lut(const LutTile& t, double x, double y)
+{
+    const int64_t n = t.size;
+    double sx = x * (n / t.period) - 0.5, sy = y * (n / t.period) - 0.5;
+    double fx = std::floor(sx), fy = std::floor(sy);
+    double tx = sx - fx, ty = sy - fy;
+    int64_t i0 = lattice_floor(sx) % n, j0 = lattice_floor(sy) % n;
+    if (i0 < 0)
+        i0 += n;
+    if (j0 < 0)
+        j0 += n;
+    int64_t i1 = i0 + 1 == n ? 0 : i0 + 1, j1 = j0 + 1 == n ? 0 : j0 + 1;
+    const double* v = t.values.data();
+    double a = v[j0 * n + i0], b = v[j0 * n + i1], c = v[j1 * n + i0], d = v[j1 * n + i1];
+    return (1 - tx) * (1 - ty) * a + tx * (1 - ty) * b + (1 - tx) * ty * c + tx * ty * d;
+}
+
+Image lut_image(const LutTile& t)
+{
+    Image img(t.size, t.size, 1, ColorSpace::data);
+    for (size_t i = 0; i < t.values.size(); ++i)
+        img.pixels[i] = static_cast<float>(t.values[i]);
+    return img;
+}
+
+}  // namespace procbake

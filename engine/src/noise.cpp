@@ -1,0 +1,277 @@
+#include "engine/noise.h"
+
+#include <cmath>
+#include <limits>
+
+namespace procbake {
+
+namespace {
+
+// The permutation published with K. Perlin's reference implementation of improved
+// noise (2002). It is data that must match the reference exactly for seed 0.
+constexpr uint16_t kPerlinPermutation[256] = {
+    151, 160, 137, 91,  90,  15,  131, 13,  201, 95,  96,  53,  194, 233, 7,   225, 140, 36,  103,
+    30,  69,  142, 8,   99,  37,  240, 21,  10,  23,  190, 6,   148, 247, 120, 234, 75,  0,   26,
+    197, 62,  94,  252, 219, 203, 117, 35,  11,  32,  57,  177, 33,  88,  237, 149, 56,  87,  174,
+    20,  125, 136, 171, 168, 68,  175, 74,  165, 71,  134, 139, 48,  27,  166, 77,  146, 158, 231,
+    83,  111, 229, 122, 60,  211, 133, 230, 220, 105, 92,  41,  55,  46,  245, 40,  244, 102, 143,
+    54,  65,  25,  63,  161, 1,   216, 80,  73,  209, 76,  132, 187, 208, 89,  18,  169, 200, 196,
+    135, 130, 116, 188, 159, 86,  164, 100, 109, 198, 173, 186, 3,   64,  52,  217, 226, 250, 124,
+    123, 5,   202, 38,  147, 118, 126, 255, 82,  85,  212, 207, 206, 59,  227, 47,  16,  58,  17,
+    182, 189, 28,  42,  223, 183, 170, 213, 119, 248, 152, 2,   44,  154, 163, 70,  221, 153, 101,
+    155, 167, 43,  172, 9,   129, 22,  39,  253, 19,  98,  108, 110, 79,  113, 224, 232, 178, 185,
+    112, 104, 218, 246, 97,  228, 251, 34,  242, 193, 238, 210, 144, 12,  191, 179, 162, 241, 81,
+    51,  145, 235, 249, 14,  239, 107, 49,  192, 214, 31,  181, 199, 106, 157, 184, 84,  204, 176,
+    115, 121, 50,  45,  127, 4,   150, 254, 138, 236, 205, 93,  222, 114, 67,  29,  24,  72,  243,
+    141, 128, 195, 78,  66,  215, 61,  156, 180};
+
+NoisePerm build_reference()
+{
+    NoisePerm perm{};
+    for (int i = 0; i < 256; ++i)
+        perm.p[i] = perm.p[i + 256] = kPerlinPermutation[i];
+    return perm;
+}
+
+// Quintic fade 6t^5 - 15t^4 + 10t^3, in the reference's operation order.
+inline double fade(double t) { return t * t * t * (t * (t * 6 - 15) + 10); }
+inline double lerp(double t, double a, double b) { return a + t * (b - a); }
+
+// One of 12 cube-edge gradients (16 hashed), dotted with (x, y, z); reference order.
+inline double grad(int hash, double x, double y, double z)
+{
+    int h = hash & 15;
+    double u = h < 8 ? x : y;
+    double v = h < 4 ? y : (h == 12 || h == 14 ? x : z);
+    return ((h & 1) == 0 ? u : -u) + ((h & 2) == 0 ? v : -v);
+}
+
+inline int64_t positive_mod(int64_t a, int64_t m)
+{
+    int64_t r = a % m;
+    return r < 0 ? r + m : r;
+}
+
+// Splits x into lattice index (low 8 bits) and fraction in [0, 1].
+inline void split(double x, int* cell, double* frac)
+{
+    double f = std::floor(x);
+    *cell = static_cast<int>(lattice_floor(x) & 255);
+    *frac = x - f;
+}
+
+}  // namespace
+
+int64_t lattice_floor(double x)
+{
+    double f = std::floor(x);
+    // Avoid undefined behaviour of a double → int64 cast beyond 2^63; every hash uses
+    // only the low bits, and 2^32 divides 2^64, so reducing mod 2^32 is consistent.
+    if (std::fabs(f) < 4611686018427387904.0)  // 2^62
+        return static_cast<int64_t>(f);
+    return static_cast<int64_t>(std::fmod(f, 4294967296.0));
+}
+
+const NoisePerm& perlin_reference_perm()
+{
+    static const NoisePerm perm = build_reference();
+    return perm;
+}
+
+uint64_t hash64(uint64_t x)
+{
+    // splitmix64 finaliser (S. Vigna, public domain description of the algorithm).
+    x += 0x9e3779b97f4a7c15ull;
+    x = (x ^ (x >> 30)) * 0xbf58476d1ce4e5b9ull;
+    x = (x ^ (x >> 27)) * 0x94d049bb133111ebull;
+    return x ^ (x >> 31);
+}
+
+uint64_t hash_combine(uint64_t h, uint64_t v)
+{
+    return hash64(h ^ (v + 0x632be59bd9b4e019ull + (h << 6) + (h >> 2)));
+}
+
+NoisePerm make_perm(uint64_t seed)
+{
+    if (seed == 0)
+        return perlin_reference_perm();
+    uint16_t p[256];
+    for (int i = 0; i < 256; ++i)
+        p[i] = static_cast<uint16_t>(i);
+    uint64_t state = hash64(seed);
+    for (int i = 255; i > 0; --i) {
+        state = hash64(state);
+        int j = static_cast<int>(state % static_cast<uint64_t>(i + 1));
+        uint16_t t = p[i];
+        p[i] = p[j];
+        p[j] = t;
+    }
+    NoisePerm perm{};
+    for (int i = 0; i < 256; ++i)
+        perm.p[i] = perm.p[i + 256] = p[i];
+    return perm;
+}
+
+double perlin3(const NoisePerm& perm, double x, double y, double z)
+{
+    const uint16_t* p = perm.p;
+    int X, Y, Z;
+    split(x, &X, &x);
+    split(y, &Y, &y);
+    split(z, &Z, &z);
+    double u = fade(x), v = fade(y), w = fade(z);
+    int A = p[X] + Y, AA = p[A] + Z, AB = p[A + 1] + Z;
+    int B = p[X + 1] + Y, BA = p[B] + Z, BB = p[B + 1] + Z;
+    return lerp(w,
+                lerp(v, lerp(u, grad(p[AA], x, y, z), grad(p[BA], x - 1, y, z)),
+                     lerp(u, grad(p[AB], x, y - 1, z), grad(p[BB], x - 1, y - 1, z))),
+                lerp(v, lerp(u, grad(p[AA + 1], x, y, z - 1), grad(p[BA + 1], x - 1, y, z - 1)),
+                     lerp(u, grad(p[AB + 1], x, y - 1, z - 1), grad(p[BB + 1], x - 1, y - 1, z - 1))));
+}
+
+double perlin2(const NoisePerm& perm, double x, double y)
+{
+    // perlin3 at z = 0: Z = 0, w = fade(0) = 0 and lerp(0, a, b) = a + 0·(b − a) = a
+    // exactly (b − a is finite), so only the z = 0 face of the cell is needed.
+    const uint16_t* p = perm.p;
+    int X, Y;
+    split(x, &X, &x);
+    split(y, &Y, &y);
+    double u = fade(x), v = fade(y);
+    int A = p[X] + Y, AA = p[A], AB = p[A + 1];
+    int B = p[X + 1] + Y, BA = p[B], BB = p[B + 1];
+    return lerp(v, lerp(u, grad(p[AA], x, y, 0.0), grad(p[BA], x - 1, y, 0.0)),
+                lerp(u, grad(p[AB], x, y - 1, 0.0), grad(p[BB], x - 1, y - 1, 0.0)));
+}
+
+double perlin3_periodic(const NoisePerm& perm, double x, double y, double z, int64_t px, int64_t py,
+                        int64_t pz)
+{
+    const uint16_t* p = perm.p;
+    px = px < 1 ? 1 : px;
+    py = py < 1 ? 1 : py;
+    pz = pz < 1 ? 1 : pz;
+    int64_t cx = positive_mod(lattice_floor(x), px), cy = positive_mod(lattice_floor(y), py),
+            cz = positive_mod(lattice_floor(z), pz);
+    int X0 = static_cast<int>(cx & 255), X1 = static_cast<int>(((cx + 1) % px) & 255);
+    int Y0 = static_cast<int>(cy & 255), Y1 = static_cast<int>(((cy + 1) % py) & 255);
+    int Z0 = static_cast<int>(cz & 255), Z1 = static_cast<int>(((cz + 1) % pz) & 255);
+    x -= std::floor(x);
+    y -= std::floor(y);
+    z -= std::floor(z);
+    double u = fade(x), v = fade(y), w = fade(z);
+    auto h = [&](int X, int Y, int Z) { return p[p[p[X] + Y] + Z]; };
+    return lerp(w,
+                lerp(v, lerp(u, grad(h(X0, Y0, Z0), x, y, z), grad(h(X1, Y0, Z0), x - 1, y, z)),
+                     lerp(u, grad(h(X0, Y1, Z0), x, y - 1, z), grad(h(X1, Y1, Z0), x - 1, y - 1, z))),
+                lerp(v,
+                     lerp(u, grad(h(X0, Y0, Z1), x, y, z - 1), grad(h(X1, Y0, Z1), x - 1, y, z - 1)),
+                     lerp(u, grad(h(X0, Y1, Z1), x, y - 1, z - 1),
+                          grad(h(X1, Y1, Z1), x - 1, y - 1, z - 1))));
+}
+
+double perlin2_periodic(const NoisePerm& perm, double x, double y, int64_t px, int64_t py)
+{
+    const uint16_t* p = perm.p;
+    px = px < 1 ? 1 : px;
+    py = py < 1 ? 1 : py;
+    int64_t cx = positive_mod(lattice_floor(x), px), cy = positive_mod(lattice_floor(y), py);
+    int X0 = static_cast<int>(cx & 255), X1 = static_cast<int>(((cx + 1) % px) & 255);
+    int Y0 = static_cast<int>(cy & 255), Y1 = static_cast<int>(((cy + 1) % py) & 255);
+    x -= std::floor(x);
+    y -= std::floor(y);
+    double u = fade(x), v = fade(y);
+    auto h = [&](int X, int Y) { return p[p[p[X] + Y]]; };
+    return lerp(v, lerp(u, grad(h(X0, Y0), x, y, 0.0), grad(h(X1, Y0), x - 1, y, 0.0)),
+                lerp(u, grad(h(X0, Y1), x, y - 1, 0.0), grad(h(X1, Y1), x - 1, y - 1, 0.0)));
+}
+
+namespace {
+
+inline uint64_t cell_hash(uint64_t seed, int64_t cx, int64_t cy, int64_t cz)
+{
+    uint64_t h = hash64(seed ^ 0x5bd1e9955bd1e995ull);
+    h = hash_combine(h, static_cast<uint64_t>(cx));
+    h = hash_combine(h, static_cast<uint64_t>(cy));
+    return hash_combine(h, static_cast<uint64_t>(cz));
+}
+
+inline void keep_two(double d2, double* f1, double* f2)
+{
+    if (d2 < *f1) {
+        *f2 = *f1;
+        *f1 = d2;
+    } else if (d2 < *f2) {
+        *f2 = d2;
+    }
+}
+
+}  // namespace
+
+std::array<double, 2> worley_point2(uint64_t seed, int64_t cx, int64_t cy)
+{
+    uint64_t h = cell_hash(seed, cx, cy, 0);
+    return {static_cast<double>(cx) + hash_to_unit(h), static_cast<double>(cy) + hash_to_unit(hash64(h))};
+}
+
+Worley worley2(uint64_t seed, double x, double y, int64_t period)
+{
+    int64_t cx = lattice_floor(x), cy = lattice_floor(y);
+    double fx = x - std::floor(x), fy = y - std::floor(y);
+    double f1 = std::numeric_limits<double>::infinity(), f2 = f1;
+    // The second-nearest point can lie two cells away; cells whose nearest possible
+    // distance already exceeds F2 are skipped.
+    for (int dy = -2; dy <= 2; ++dy) {
+        double gy = dy < 0 ? fy + (-dy - 1) : (dy > 0 ? (dy - 1) + (1 - fy) : 0);
+        for (int dx = -2; dx <= 2; ++dx) {
+            double gx = dx < 0 ? fx + (-dx - 1) : (dx > 0 ? (dx - 1) + (1 - fx) : 0);
+            if (gx * gx + gy * gy >= f2)
+                continue;
+            int64_t hx = cx + dx, hy = cy + dy;
+            if (period > 0) {
+                hx = positive_mod(hx, period);
+                hy = positive_mod(hy, period);
+            }
+            uint64_t h = cell_hash(seed, hx, hy, 0);
+            double px = dx + hash_to_unit(h) - fx;  // same placement as worley_point2
+            double py = dy + hash_to_unit(hash64(h)) - fy;
+            keep_two(px * px + py * py, &f1, &f2);
+        }
+    }
+    return {std::sqrt(f1), std::sqrt(f2)};
+}
+
+Worley worley3(uint64_t seed, double x, double y, double z, int64_t period)
+{
+    int64_t cx = lattice_floor(x), cy = lattice_floor(y), cz = lattice_floor(z);
+    double fx = x - std::floor(x), fy = y - std::floor(y), fz = z - std::floor(z);
+    double f1 = std::numeric_limits<double>::infinity(), f2 = f1;
+    auto gap = [](int d, double f) { return d < 0 ? f + (-d - 1) : (d > 0 ? (d - 1) + (1 - f) : 0.0); };
+    for (int dz = -2; dz <= 2; ++dz) {
+        double gz = gap(dz, fz);
+        for (int dy = -2; dy <= 2; ++dy) {
+            double gy = gap(dy, fy);
+            for (int dx = -2; dx <= 2; ++dx) {
+                double gx = gap(dx, fx);
+                if (gx * gx + gy * gy + gz * gz >= f2)
+                    continue;
+                int64_t hx = cx + dx, hy = cy + dy, hz = cz + dz;
+                if (period > 0) {
+                    hx = positive_mod(hx, period);
+                    hy = positive_mod(hy, period);
+                    hz = positive_mod(hz, period);
+                }
+                uint64_t h = cell_hash(seed, hx, hy, hz);
+                uint64_t h2 = hash64(h);
+                double px = dx + hash_to_unit(h) - fx;
+                double py = dy + hash_to_unit(h2) - fy;
+                double pz = dz + hash_to_unit(hash64(h2)) - fz;
+                keep_two(px * px + py * py + pz * pz, &f1, &f2);
+            }
+        }
+    }
+    return {std::sqrt(f1), std::sqrt(f2)};
+}
+
+}  // namespace procbake

@@ -1,0 +1,181 @@
+#include "engine/plan.h"
+
+#include <algorithm>
+#include <cmath>
+#include <cstdio>
+
+#include "engine/color.h"
+
+namespace procbake {
+
+void output_size(const Job& job, int w, int h, int* out_w, int* out_h)
+{
+    if (job.output.width > 0 && job.output.height > 0) {
+        *out_w = job.output.width;
+        *out_h = job.output.height;
+        return;
+    }
+    double s = job.output.scale > 0 ? job.output.scale : 4.0;
+    *out_w = static_cast<int>(std::max(1.0, std::round(w * s)));
+    *out_h = static_cast<int>(std::max(1.0, std::round(h * s)));
+}
+
+namespace {
+
+std::string fmt(const char* f, double a, double b = 0)
+{
+    char buf[160];
+    std::snprintf(buf, sizeof buf, f, a, b);
+    return buf;
+}
+
+}  // namespace
+
+Result<Plan> make_plan(const Job& job, const BakeInputs& in)
+{
+    if (!in.texture || in.texture->empty() || in.texture->channels != 4)
+        return invalid("texture", "texture: an RGBA image is required");
+    const Image& tex = *in.texture;
+    Plan p;
+    p.tex_w = tex.width;
+    p.tex_h = tex.height;
+    output_size(job, tex.width, tex.height, &p.out_w, &p.out_h);
+    p.footprint = std::max(static_cast<double>(tex.width) / p.out_w, static_cast<double>(tex.height) / p.out_h);
+    p.interp = job.interpolation.mode;
+    p.wrap = job.interpolation.wrap;
+    p.selection = selection_of(job);
+    p.blend = job.blend.mode;
+    p.use_lut = job.lut.has_value();
+    p.samples = job.output.samples;
+    p.band_limit = job.output.band_limit;
+    p.dims = (in.heightfield && !p.use_lut) ? 3 : 2;
+    if (in.heightfield && p.use_lut)
+        p.notes.push_back("domain: LUT tiles are 2-D, so P = (x, y); the heightfield still gives the height map");
+    else if (in.heightfield)
+        p.notes.push_back("domain: P = (x, y, height·height_scale) on the heightfield");
+
+    const size_t n = static_cast<size_t>(tex.width) * tex.height;
+    for (size_t i = 0; i < n; ++i)
+        if (tex.pixels[i * 4 + 3] != 1.0f) {
+            p.has_alpha = true;
+            break;
+        }
+
+    const int nm = static_cast<int>(job.materials.size());
+    p.texel_material.assign(n, -1);
+    p.texel_coef.assign(n, 0.0);
+    p.texels_per_material.assign(nm, 0);
+    switch (p.selection) {
+    case Selection::single:
+        if (nm > 0)
+            std::fill(p.texel_material.begin(), p.texel_material.end(), 0);
+        break;
+    case Selection::color_table: {
+        std::vector<Lab> refs(nm);
+        for (int m = 0; m < nm; ++m)
+            refs[m] = linear_rgb_to_lab(*job.materials[m].match);
+        int64_t ties = 0;
+        for (size_t i = 0; i < n; ++i) {
+            const float* t = &tex.pixels[i * 4];
+            Lab lab = linear_rgb_to_lab({t[0], t[1], t[2]});
+            int best = 0;
+            double best_d = lab_distance2(lab, refs[0]);
+            bool tie = false;
+            for (int m = 1; m < nm; ++m) {
+                double d = lab_distance2(lab, refs[m]);
+                if (d < best_d) {
+                    best_d = d;
+                    best = m;
+                    tie = false;
+                } else if (d == best_d) {
+                    tie = true;  // the lower index keeps it: deterministic
+                }
+            }
+            ties += tie;
+            p.texel_material[i] = best;
+        }
+        if (ties > 0)
+            p.notes.push_back(fmt("selection: %.0f texel(s) equidistant from two reference colours; the first listed material was chosen", static_cast<double>(ties)));
+        break;
+    }
+    case Selection::label_map: {
+        if (!in.labels || in.labels->empty())
+            return invalid("labels", "labels: label selection needs a label map image");
+        if (in.labels->width != tex.width || in.labels->height != tex.height)
+            return invalid("labels", "labels: " + std::to_string(in.labels->width) + "x" +
+                                         std::to_string(in.labels->height) +
+                                         " must match the texture's size " + std::to_string(tex.width) +
+                                         "x" + std::to_string(tex.height));
+        int by_label[256];
+        std::fill(by_label, by_label + 256, -1);
+        for (int m = 0; m < nm; ++m)
+            by_label[*job.materials[m].label] = m;
+        int64_t unmatched = 0;
+        for (size_t i = 0; i < n; ++i) {
+            double v = in.labels->pixels[i * in.labels->channels];
+            int label = static_cast<int>(std::clamp(std::floor(v * 255.0 + 0.5), 0.0, 255.0));
+            p.texel_material[i] = by_label[label];
+            unmatched += by_label[label] < 0;
+        }
+        if (unmatched > 0)
+            p.notes.push_back(fmt("selection: %.0f texel(s) carry a label no material names; they keep the texture", static_cast<double>(unmatched)));
+        break;
+    }
+    }
+    for (size_t i = 0; i < n; ++i) {
+        int m = p.texel_material[i];
+        if (m >= 0) {
+            p.texel_coef[i] = job.materials[m].coef;
+            ++p.texels_per_material[m];
+        }
+    }
+    for (int m = 0; m < nm; ++m) {
+        if (p.texels_per_material[m] > 0 && job.materials[m].coef > 0)
+            p.materials_used.push_back(m);
+        else if (p.texels_per_material[m] == 0)
+            p.notes.push_back("material " + std::to_string(m) + " (" + to_string(job.materials[m].function.kind) +
+                              "): no texel selects it; never evaluated");
+        else
+            p.notes.push_back("material " + std::to_string(m) + " (" + to_string(job.materials[m].function.kind) +
+                              "): coef 0; never evaluated");
+    }
+    p.eval_f2 = p.blend == BlendMode::nonuniform && !p.materials_used.empty();
+    if (p.blend == BlendMode::nonuniform && !p.eval_f2)
+        p.notes.push_back("f2: no material in use; never evaluated");
+    p.eval_r = p.interp == InterpMode::fractal && job.interpolation.amplitude > 0 && job.interpolation.r_min < 1;
+    if (p.interp == InterpMode::fractal && !p.eval_r)
+        p.notes.push_back("R: amplitude 0 or r_min 1 makes fractal weights bilinear; R never evaluated");
+    p.eval_height = job.outputs.height || job.outputs.normal;
+    p.eval_normal = job.outputs.normal;
+    return p;
+}
+
+std::string to_string(const Plan& p, const Job& job)
+{
+    std::string s;
+    char buf[256];
+    std::snprintf(buf, sizeof buf, "texture      %dx%d → output %dx%d (footprint %.6g texel/pixel, %d sample(s)/pixel)\n",
+                  p.tex_w, p.tex_h, p.out_w, p.out_h, p.footprint, p.samples * p.samples);
+    s += buf;
+    std::snprintf(buf, sizeof buf, "interpolation %s, wrap %s%s\n", to_string(p.interp), to_string(p.wrap),
+                  p.eval_r ? ", fractal weights from R" : "");
+    s += buf;
+    std::snprintf(buf, sizeof buf, "evaluation   %s, domain %dD, band limit %s\n",
+                  p.use_lut ? "LUT tiles" : "direct", p.dims, p.band_limit ? "on" : "off");
+    s += buf;
+    std::snprintf(buf, sizeof buf, "selection    %s; blend %s%s\n", to_string(p.selection), to_string(p.blend),
+                  p.eval_f2 ? " (f2 evaluated)" : "");
+    s += buf;
+    for (int m : p.materials_used) {
+        const MaterialSpec& ms = job.materials[m];
+        std::snprintf(buf, sizeof buf, "material %-3d %-20s coef %.6g on %lld texel(s) %s\n", m,
+                      to_string(ms.function.kind), ms.coef, static_cast<long long>(p.texels_per_material[m]),
+                      to_string(ms.function.params).c_str());
+        s += buf;
+    }
+    for (const auto& n : p.notes)
+        s += "note         " + n + "\n";
+    return s;
+}
+
+}  // namespace procbake

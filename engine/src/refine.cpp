@@ -1,0 +1,456 @@
+#include "engine/refine.h"
+
+#include <algorithm>
+#include <atomic>
+#include <chrono>
+#include <cmath>
+#include <mutex>
+#include <thread>
+
+#include "engine/material.h"
+#include "engine/noise.h"
+#include "engine/sample.h"
+
+namespace procbake {
+
+namespace {
+
+using Clock = std::chrono::steady_clock;
+
+double seconds_since(Clock::time_point t0)
+{
+    return std::chrono::duration<double>(Clock::now() - t0).count();
+}
+
+// Salts that decorrelate the functions of one bake.
+constexpr uint64_t kSaltR = 0x52;
+constexpr uint64_t kSaltF2 = 0xf2;
+inline uint64_t material_salt(int m) { return 0x1000 + static_cast<uint64_t>(m); }
+
+/// Where the pattern values of a sample come from: direct evaluation or LUT tiles.
+struct Sources {
+    bool lut = false;
+    std::vector<Pattern> material;  // by material index (only used ones are built)
+    Pattern f2, r;
+    std::vector<const LutTile*> material_lut;
+    const LutTile* f2_lut = nullptr;
+    const LutTile* r_lut = nullptr;
+    std::vector<std::array<double, 2>> material_offset;
+    std::array<double, 2> f2_offset{};
+};
+
+struct Counters {
+    std::vector<uint64_t> material;
+    uint64_t f2 = 0, r = 0, lut = 0, samples = 0;
+};
+
+struct Context {
+    const Job* job;
+    const Plan* plan;
+    const Image* tex;
+    const Image* height;  // may be null
+    std::vector<std::array<int, 2>> texel_offset;  // o(U) integers per texel (fractal)
+};
+
+// Bilinear sample of channel 0 of an image at texture-space (u, v) of a W×H texture.
+double sample_height(const Image& h, double u, double v, int tw, int th, WrapMode wrap)
+{
+    double hu = u * h.width / tw, hv = v * h.height / th;
+    Corners c = bilinear_corners(hu, hv, h.width, h.height, wrap);
+    double s = 0;
+    for (int k = 0; k < 4; ++k)
+        s += c.w[k] * h.at(static_cast<int>(c.x[k]), static_cast<int>(c.y[k]))[0];
+    return s;
+}
+
+struct SampleOut {
+    double rgba[4];
+    double height;
+};
+
+// One sample of eq. 5 at texture-space (u, v).
+void refine_sample(const Context& cx, const Sources& src, Counters& cnt, double u, double v, bool want_height,
+                   SampleOut* out)
+{
+    const Plan& plan = *cx.plan;
+    const Job& job = *cx.job;
+    const Image& tex = *cx.tex;
+    ++cnt.samples;
+
+    // Corners and their normalised weights ŵ_i.
+    int nc;
+    std::array<int64_t, 4> kx{}, ky{};
+    std::array<double, 4> w{};
+    if (plan.interp == InterpMode::nearest) {
+        auto t = nearest_texel(u, v, plan.tex_w, plan.tex_h, plan.wrap);
+        nc = 1;
+        kx[0] = t[0];
+        ky[0] = t[1];
+        w[0] = 1.0;
+    } else {
+        Corners c = bilinear_corners(u, v, plan.tex_w, plan.tex_h, plan.wrap);
+        nc = 4;
+        kx = c.x;
+        ky = c.y;
+        w = c.w;
+        if (plan.eval_r) {
+            const InterpSpec& is = job.interpolation;
+            std::array<double, 4> R{};
+            for (int k = 0; k < 4; ++k) {
+                const auto& o = cx.texel_offset[static_cast<size_t>(ky[k]) * plan.tex_w + kx[k]];
+                double qx = u * is.scale + o[0] / 256.0, qy = v * is.scale + o[1] / 256.0;
+                if (src.lut) {
+                    R[k] = sample_lut(*src.r_lut, qx, qy);
+                    ++cnt.lut;
+                } else {
+                    R[k] = pattern_value(src.r, qx, qy, 0.0, 2);
+                }
+            }
+            cnt.r += 4;
+            w = fractal_weights(w, R, is.r_min, is.amplitude);
+        }
+    }
+
+    double z = 0;
+    if (plan.dims == 3 && cx.height)
+        z = sample_height(*cx.height, u, v, plan.tex_w, plan.tex_h, plan.wrap) * job.height_scale;
+
+    // Pattern values: each material at most once per sample, f2 at most once.
+    constexpr int kNone = -1;
+    int cached_m[4] = {kNone, kNone, kNone, kNone};
+    double cached_p[4] = {0, 0, 0, 0};
+    int ncached = 0;
+    double f2 = 1.0;
+    bool f2_done = plan.blend == BlendMode::uniform;
+    auto pattern = [&](int m) {
+        for (int i = 0; i < ncached; ++i)
+            if (cached_m[i] == m)
+                return cached_p[i];
+        const auto& o = src.material_offset[m];
+        double p;
+        if (src.lut) {
+            p = sample_lut(*src.material_lut[m], u + o[0], v + o[1]);
+            ++cnt.lut;
+        } else {
+            p = pattern_value(src.material[m], u + o[0], v + o[1], z, plan.dims);
+        }
+        ++cnt.material[m];
+        cached_m[ncached] = m;
+        cached_p[ncached++] = p;
+        return p;
+    };
+
+    double acc[4] = {0, 0, 0, 0};
+    double bump = 0;
+    for (int k = 0; k < nc; ++k) {
+        if (w[k] == 0.0)
+            continue;
+        const size_t ti = static_cast<size_t>(ky[k]) * plan.tex_w + kx[k];
+        const float* t = tex.at(static_cast<int>(kx[k]), static_cast<int>(ky[k]));
+        const int m = plan.texel_material[ti];
+        const double c = plan.texel_coef[ti];
+        double T[3] = {t[0], t[1], t[2]};
+        if (m >= 0 && c > 0) {
+            if (!f2_done) {
+                const auto& o = src.f2_offset;
+                if (src.lut) {
+                    f2 = sample_lut(*src.f2_lut, u + o[0], v + o[1]);
+                    ++cnt.lut;
+                } else {
+                    f2 = pattern_value(src.f2, u + o[0], v + o[1], z, plan.dims);
+                }
+                ++cnt.f2;
+                f2_done = true;
+            }
+            double p = pattern(m);
+            Rgb F = ramp_color(job.materials[m].ramp, p, t);
+            for (int ch = 0; ch < 3; ++ch)
+                T[ch] = plan.blend == BlendMode::uniform ? blend_uniform(t[ch], F[ch], c)
+                                                         : blend_nonuniform(t[ch], F[ch], c, f2);
+            if (want_height)
+                bump += w[k] * c * f2 * (p - 0.5);
+        }
+        for (int ch = 0; ch < 3; ++ch)
+            acc[ch] += w[k] * T[ch];
+        acc[3] += w[k] * t[3];
+    }
+    for (int ch = 0; ch < 4; ++ch)
+        out->rgba[ch] = acc[ch];
+    if (want_height) {
+        double base = cx.height ? sample_height(*cx.height, u, v, plan.tex_w, plan.tex_h, plan.wrap) : 0.5;
+        out->height = base + 0.05 * bump;
+    }
+}
+
+// Runs `rows(y0, y1, counters)` over row blocks on `threads` threads; blocks map to
+// fixed rows, so the result does not depend on the thread count.
+template <typename F>
+bool parallel_rows(int height, int threads, const std::function<bool(double)>& progress, std::vector<Counters>& per_thread,
+                   F&& rows)
+{
+    constexpr int kBlock = 8;
+    const int blocks = (height + kBlock - 1) / kBlock;
+    std::atomic<int> next{0};
+    std::atomic<int> done{0};
+    std::atomic<bool> cancel{false};
+    std::mutex progress_mutex;
+    auto work = [&](int id) {
+        for (;;) {
+            if (cancel.load(std::memory_order_relaxed))
+                return;
+            int b = next.fetch_add(1);
+            if (b >= blocks)
+                return;
+            rows(b * kBlock, std::min(height, (b + 1) * kBlock), per_thread[id]);
+            int d = done.fetch_add(1) + 1;
+            if (progress) {
+                std::lock_guard<std::mutex> lock(progress_mutex);
+                if (!progress(static_cast<double>(d) / blocks))
+                    cancel = true;
+            }
+        }
+    };
+    threads = std::max(1, threads);
+    std::vector<std::thread> pool;
+    for (int i = 1; i < threads; ++i)
+        pool.emplace_back(work, i);
+    work(0);
+    for (auto& t : pool)
+        t.join();
+    return !cancel.load();
+}
+
+// Fixed, quasi-random sample positions for error measurements (deterministic).
+std::array<double, 2> sample_point(uint64_t seed, int i, double w, double h)
+{
+    uint64_t a = hash_combine(hash64(seed ^ 0xe770ull), static_cast<uint64_t>(i));
+    return {hash_to_unit(a) * w, hash_to_unit(hash64(a)) * h};
+}
+
+void accumulate(ErrorStats& e, double d)
+{
+    d = std::fabs(d);
+    e.rmse += d * d;
+    e.max = std::max(e.max, d);
+    ++e.samples;
+}
+
+void finish(ErrorStats& e)
+{
+    e.rmse = e.samples > 0 ? std::sqrt(e.rmse / e.samples) : 0.0;
+}
+
+}  // namespace
+
+std::array<double, 2> pattern_offset(uint64_t seed, int material)
+{
+    uint64_t h = hash_combine(hash64(seed ^ 0x0ff5e7a11ull), static_cast<uint64_t>(material + 1));
+    double ox = static_cast<double>(h & 65535) / 256.0 + 1.0 / 512.0;
+    double oy = static_cast<double>((h >> 16) & 65535) / 256.0 + 1.0 / 512.0;
+    return {ox, oy};
+}
+
+Result<BakeResult> bake(const Job& job, const BakeInputs& in, const BakeOptions& opt)
+{
+    BakeResult res;
+    auto t0 = Clock::now();
+    auto plan_r = make_plan(job, in);
+    if (!plan_r)
+        return plan_r.error();
+    res.plan = std::move(*plan_r);
+    const Plan& plan = res.plan;
+    res.stages.push_back({"plan", seconds_since(t0)});
+
+    const int nm = static_cast<int>(job.materials.size());
+    const double footprint = plan.band_limit ? plan.footprint : 0.0;
+    const int threads = std::max(1, opt.threads);
+
+    // Build the functions the plan needs, and nothing else.
+    t0 = Clock::now();
+    Sources direct;
+    direct.material.resize(nm);
+    direct.material_offset.resize(nm);
+    for (int m = 0; m < nm; ++m)
+        direct.material_offset[m] = pattern_offset(job.seed, m);
+    direct.f2_offset = pattern_offset(job.seed, -1);
+    for (int m : plan.materials_used)
+        direct.material[m] = make_pattern(job.materials[m].function, job.seed, material_salt(m), footprint, 0);
+    if (plan.eval_f2)
+        direct.f2 = make_pattern(job.blend.f2, job.seed, kSaltF2, footprint, 0);
+    FunctionSpec r_spec{FunctionKind::fbm,
+                        FractalParams{job.interpolation.octaves, job.interpolation.H, job.interpolation.lacunarity,
+                                      1.0, 2.0, 1.0, Basis::perlin}};
+    // R's domain is q = P·s_r + o, so its footprint is scaled by s_r.
+    if (plan.eval_r)
+        direct.r = make_pattern(r_spec, job.seed, kSaltR, footprint * job.interpolation.scale, 0);
+
+    Sources lut = direct;
+    lut.lut = plan.use_lut;
+    Sources periodic = direct;
+    if (plan.use_lut) {
+        const int N = job.lut->size;
+        const double L = job.lut->period;
+        res.luts.reserve(plan.materials_used.size() + 2);
+        lut.material_lut.assign(nm, nullptr);
+        // `periodic` holds the tiled functions themselves: what the tiles tabulate,
+        // evaluated directly (the reference for the tiles' error).
+        for (int m : plan.materials_used) {
+            periodic.material[m] = make_pattern(job.materials[m].function, job.seed, material_salt(m), footprint, L);
+            res.luts.push_back(bake_lut("lut_f_" + std::to_string(m) + "_" + to_string(job.materials[m].function.kind),
+                                        periodic.material[m], N, L, threads));
+        }
+        if (plan.eval_f2) {
+            periodic.f2 = make_pattern(job.blend.f2, job.seed, kSaltF2, footprint, L);
+            res.luts.push_back(bake_lut("lut_f2", periodic.f2, N, L, threads));
+        }
+        if (plan.eval_r) {
+            periodic.r = make_pattern(r_spec, job.seed, kSaltR, footprint * job.interpolation.scale, L);
+            res.luts.push_back(bake_lut("lut_r", periodic.r, N, L, threads));
+        }
+        size_t i = 0;
+        for (int m : plan.materials_used)
+            lut.material_lut[m] = &res.luts[i++];
+        if (plan.eval_f2)
+            lut.f2_lut = &res.luts[i++];
+        if (plan.eval_r)
+            lut.r_lut = &res.luts[i++];
+    }
+    res.stages.push_back({plan.use_lut ? "luts" : "functions", seconds_since(t0)});
+
+    Context cx{&job, &plan, in.texture, in.heightfield, {}};
+    if (plan.interp == InterpMode::fractal) {
+        res.offsets = Image(plan.tex_w, plan.tex_h, 2, ColorSpace::data);
+        cx.texel_offset.resize(static_cast<size_t>(plan.tex_w) * plan.tex_h);
+        for (int y = 0; y < plan.tex_h; ++y)
+            for (int x = 0; x < plan.tex_w; ++x) {
+                int kx, ky;
+                corner_offset(job.seed, x, y, &kx, &ky);
+                cx.texel_offset[static_cast<size_t>(y) * plan.tex_w + x] = {kx, ky};
+                res.offsets.at(x, y)[0] = static_cast<float>(kx);
+                res.offsets.at(x, y)[1] = static_cast<float>(ky);
+            }
+    }
+
+    // The refinement itself.
+    t0 = Clock::now();
+    const Sources& src = plan.use_lut ? lut : direct;
+    const int out_ch = plan.has_alpha ? 4 : 3;
+    res.refined = Image(plan.out_w, plan.out_h, out_ch, ColorSpace::linear);
+    const bool want_height = plan.eval_height;
+    if (want_height)
+        res.height = Image(plan.out_w, plan.out_h, 1, ColorSpace::data);
+    std::vector<Counters> per_thread(threads);
+    for (auto& c : per_thread)
+        c.material.assign(nm, 0);
+    const int n = plan.samples;
+    const double sx = static_cast<double>(plan.tex_w) / plan.out_w, sy = static_cast<double>(plan.tex_h) / plan.out_h;
+    const double inv = 1.0 / (n * n);
+    bool finished = parallel_rows(plan.out_h, threads, opt.progress, per_thread, [&](int y0, int y1, Counters& cnt) {
+        SampleOut s;
+        for (int y = y0; y < y1; ++y)
+            for (int x = 0; x < plan.out_w; ++x) {
+                double acc[5] = {0, 0, 0, 0, 0};
+                for (int b = 0; b < n; ++b)
+                    for (int a = 0; a < n; ++a) {
+                        // Pixel centres (SPEC §1); n×n stratified sub-pixel centres.
+                        double u = (x + (a + 0.5) / n) * sx, v = (y + (b + 0.5) / n) * sy;
+                        refine_sample(cx, src, cnt, u, v, want_height, &s);
+                        for (int c = 0; c < 4; ++c)
+                            acc[c] += s.rgba[c];
+                        acc[4] += want_height ? s.height : 0.0;
+                    }
+                float* o = res.refined.at(x, y);
+                for (int c = 0; c < out_ch; ++c)
+                    o[c] = static_cast<float>(n == 1 ? acc[c] : acc[c] * inv);
+                if (want_height)
+                    res.height.at(x, y)[0] = static_cast<float>(n == 1 ? acc[4] : acc[4] * inv);
+            }
+    });
+    if (!finished)
+        return Error{ErrorKind::canceled, "", "bake canceled"};
+    res.counts.material.assign(nm, 0);
+    for (const auto& c : per_thread) {
+        for (int m = 0; m < nm; ++m)
+            res.counts.material[m] += c.material[m];
+        res.counts.f2 += c.f2;
+        res.counts.r += c.r;
+        res.counts.lut_samples += c.lut;
+        res.counts.samples += c.samples;
+    }
+    res.stages.push_back({"refine", seconds_since(t0)});
+
+    if (plan.eval_normal) {
+        // Tangent-space normals by central differences of the height map, OpenGL
+        // convention (+Y up: image rows grow downwards, so the y slope flips sign).
+        t0 = Clock::now();
+        res.normal = Image(plan.out_w, plan.out_h, 3, ColorSpace::data);
+        const double kx = job.height_scale * job.normal_strength / sx;  // height units → texels per pixel
+        const double ky = job.height_scale * job.normal_strength / sy;
+        for (int y = 0; y < plan.out_h; ++y)
+            for (int x = 0; x < plan.out_w; ++x) {
+                int xl = std::max(0, x - 1), xr = std::min(plan.out_w - 1, x + 1);
+                int yu = std::max(0, y - 1), yd = std::min(plan.out_h - 1, y + 1);
+                double dx = xr > xl ? (res.height.at(xr, y)[0] - res.height.at(xl, y)[0]) / (xr - xl) : 0.0;
+                double dy = yd > yu ? (res.height.at(x, yd)[0] - res.height.at(x, yu)[0]) / (yd - yu) : 0.0;
+                double nx = -dx * kx, ny = dy * ky, nz = 1.0;
+                double len = std::sqrt(nx * nx + ny * ny + nz * nz);
+                float* o = res.normal.at(x, y);
+                o[0] = static_cast<float>(0.5 + 0.5 * nx / len);
+                o[1] = static_cast<float>(0.5 + 0.5 * ny / len);
+                o[2] = static_cast<float>(0.5 + 0.5 * nz / len);
+            }
+        res.stages.push_back({"normal", seconds_since(t0)});
+    }
+
+    if (plan.use_lut && opt.measure_lut_error) {
+        // What the LUTs cost in accuracy: each tile against direct evaluation of the
+        // function it tabulates (the periodic one: a tile cannot hold any other), and
+        // whole pixels against a direct bake of those functions.
+        t0 = Clock::now();
+        constexpr int kSamples = 4096;
+        size_t li = 0;
+        auto tile_error = [&](const LutTile& t, const Pattern& p, std::array<double, 2> off, bool r) {
+            ErrorStats e;
+            e.name = t.name;
+            for (int i = 0; i < kSamples; ++i) {
+                auto q = sample_point(job.seed + li, i, plan.tex_w, plan.tex_h);
+                double qx = q[0] + off[0], qy = q[1] + off[1];
+                if (r) {
+                    qx = q[0] * job.interpolation.scale + off[0];
+                    qy = q[1] * job.interpolation.scale + off[1];
+                }
+                accumulate(e, sample_lut(t, qx, qy) - pattern_value(p, qx, qy, 0.0, 2));
+            }
+            finish(e);
+            ++li;
+            return e;
+        };
+        for (int m : plan.materials_used)
+            res.lut_errors.push_back(tile_error(*lut.material_lut[m], periodic.material[m], direct.material_offset[m], false));
+        if (plan.eval_f2)
+            res.lut_errors.push_back(tile_error(*lut.f2_lut, periodic.f2, direct.f2_offset, false));
+        if (plan.eval_r)
+            res.lut_errors.push_back(tile_error(*lut.r_lut, periodic.r, {0.5, 0.5}, true));
+        ErrorStats e;
+        e.name = "bake";
+        Counters scratch;
+        scratch.material.assign(nm, 0);
+        Context dcx = cx;
+        for (int i = 0; i < kSamples; ++i) {
+            auto q = sample_point(job.seed, i, plan.out_w, plan.out_h);
+            int x = std::min(plan.out_w - 1, static_cast<int>(q[0])), y = std::min(plan.out_h - 1, static_cast<int>(q[1]));
+            double u = (x + 0.5) * sx, v = (y + 0.5) * sy;
+            SampleOut a, b;
+            refine_sample(cx, lut, scratch, u, v, false, &a);
+            refine_sample(dcx, periodic, scratch, u, v, false, &b);
+            for (int c = 0; c < 3; ++c)
+                accumulate(e, a.rgba[c] - b.rgba[c]);
+        }
+        finish(e);
+        res.lut_errors.push_back(e);
+        res.stages.push_back({"lut_error", seconds_since(t0)});
+    }
+    return res;
+}
+
+}  // namespace procbake

@@ -1,0 +1,22 @@
+#!/usr/bin/env bash
+# Installs the Debian 12 packages procbake needs, only those missing.
+# Usage: scripts/deps.sh [build|test|all]   (root, or a user with sudo)
+set -euo pipefail
+what=${1:-all}
+pkgs=(cmake g++ make pkg-config python3
+      libopenimageio-dev openimageio-tools libcpp-httplib-dev libssl-dev zlib1g-dev libbrotli-dev
+      nlohmann-json3-dev libspdlog-dev catch2 libsqlite3-dev sqlite3)
+if [ "$what" != build ]; then
+  pkgs+=(povray bubblewrap curl)
+fi
+missing=()
+for p in "${pkgs[@]}"; do
+  dpkg-query -W -f='${Status}' "$p" 2>/dev/null | grep -q "install ok installed" || missing+=("$p")
+done
+if [ ${#missing[@]} -eq 0 ]; then exit 0; fi
+echo "deps: installing ${missing[*]}" >&2
+SUDO=""
+if [ "$(id -u)" -ne 0 ]; then SUDO="sudo"; fi
+export DEBIAN_FRONTEND=noninteractive
+$SUDO apt-get update -qq
+$SUDO apt-get install -y -qq --no-install-recommends "${missing[@]}" >/dev/null

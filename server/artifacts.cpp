@@ -1,0 +1,350 @@
+#include "artifacts.h"
+
+#include <fcntl.h>
+#include <openssl/evp.h>
+#include <sys/stat.h>
+#include <unistd.h>
+
+#include <atomic>
+#include <chrono>
+#include <cstdio>
+#include <filesystem>
+#include <fstream>
+#include <sstream>
+
+namespace procbake {
+
+namespace fs = std::filesystem;
+
+namespace {
+
+using Clock = std::chrono::steady_clock;
+
+std::string hex(const unsigned char* d, size_t n)
+{
+    static const char* digits = "0123456789abcdef";
+    std::string s(n * 2, '0');
+    for (size_t i = 0; i < n; ++i) {
+        s[2 * i] = digits[d[i] >> 4];
+        s[2 * i + 1] = digits[d[i] & 15];
+    }
+    return s;
+}
+
+Status io_error(const std::string& what)
+{
+    return Error{ErrorKind::io, "", what};
+}
+
+Status fsync_path(const std::string& path, bool directory)
+{
+    int fd = ::open(path.c_str(), directory ? (O_RDONLY | O_DIRECTORY) : O_RDONLY);
+    if (fd < 0)
+        return io_error("cannot open for fsync: " + fs::path(path).filename().string());
+    int rc = ::fsync(fd);
+    ::close(fd);
+    if (rc != 0)
+        return io_error("fsync failed: " + fs::path(path).filename().string());
+    return {};
+}
+
+std::string temp_name(const fs::path& final_path)
+{
+    static std::atomic<uint64_t> counter{0};
+    return (final_path.parent_path() /
+            ("." + final_path.filename().string() + ".tmp-" + std::to_string(::getpid()) + "-" +
+             std::to_string(counter.fetch_add(1))))
+        .string();
+}
+
+// Moves a finished temporary file into place: fsync(file) → rename → fsync(dir).
+Status commit_temp(const std::string& tmp, const fs::path& final_path)
+{
+    if (Status s = fsync_path(tmp, false); !s) {
+        std::error_code ec;
+        fs::remove(tmp, ec);
+        return s;
+    }
+    std::error_code ec;
+    fs::rename(tmp, final_path, ec);
+    if (ec) {
+        fs::remove(tmp, ec);
+        return io_error("cannot rename into place: " + final_path.filename().string());
+    }
+    return fsync_path(final_path.parent_path().string(), true);
+}
+
+struct Writer {
+    fs::path dir;
+    std::vector<ArtifactInfo> artifacts;
+
+    Status image(const std::string& name, const Image& img, FileFormat format, ColorSpace cs)
+    {
+        fs::path final_path = dir / name;
+        std::error_code ec;
+        fs::create_directories(final_path.parent_path(), ec);
+        std::string tmp = temp_name(final_path);
+        if (Status s = write_image(tmp, img, format, cs); !s) {
+            fs::remove(tmp, ec);
+            return s;
+        }
+        if (Status s = commit_temp(tmp, final_path); !s)
+            return s;
+        return record(name, to_string(cs));
+    }
+
+    Status bytes(const std::string& name, const std::string& data, const std::string& colorspace = "")
+    {
+        if (Status s = write_file_atomic(dir.string(), name, data); !s)
+            return s;
+        return record(name, colorspace);
+    }
+
+    Status record(const std::string& name, const std::string& colorspace)
+    {
+        ArtifactInfo a;
+        a.name = name;
+        fs::path p = dir / name;
+        std::error_code ec;
+        a.bytes = static_cast<int64_t>(fs::file_size(p, ec));
+        a.sha256 = sha256_file(p.string());
+        if (ec || a.sha256.empty())
+            return io_error("cannot read back artifact " + name);
+        a.content_type = content_type_of(name);
+        a.colorspace = colorspace;
+        artifacts.push_back(a);
+        return {};
+    }
+};
+
+// The offset map of eq. 2 as a 16-bit RGB image: R, G hold 4·k (k < 16384, so 4k/65535
+// is exact in 16 bits); the offset is k/256.
+Image offsets_image(const Image& offsets)
+{
+    Image img(offsets.width, offsets.height, 3, ColorSpace::data);
+    for (int y = 0; y < offsets.height; ++y)
+        for (int x = 0; x < offsets.width; ++x) {
+            const float* s = offsets.at(x, y);
+            float* d = img.at(x, y);
+            d[0] = static_cast<float>(4.0 * s[0] / 65535.0);
+            d[1] = static_cast<float>(4.0 * s[1] / 65535.0);
+            d[2] = 0.0f;
+        }
+    return img;
+}
+
+nlohmann::json error_stats_json(const ErrorStats& e)
+{
+    return {{"name", e.name}, {"samples", e.samples}, {"rmse", e.rmse}, {"max", e.max}};
+}
+
+}  // namespace
+
+std::string sha256_hex(const std::string& bytes)
+{
+    unsigned char md[EVP_MAX_MD_SIZE];
+    unsigned int len = 0;
+    EVP_Digest(bytes.data(), bytes.size(), md, &len, EVP_sha256(), nullptr);
+    return hex(md, len);
+}
+
+std::string sha256_file(const std::string& path)
+{
+    std::ifstream f(path, std::ios::binary);
+    if (!f)
+        return {};
+    EVP_MD_CTX* ctx = EVP_MD_CTX_new();
+    EVP_DigestInit_ex(ctx, EVP_sha256(), nullptr);
+    std::vector<char> buf(1 << 16);
+    while (f) {
+        f.read(buf.data(), static_cast<std::streamsize>(buf.size()));
+        if (f.gcount() > 0)
+            EVP_DigestUpdate(ctx, buf.data(), static_cast<size_t>(f.gcount()));
+    }
+    unsigned char md[EVP_MAX_MD_SIZE];
+    unsigned int len = 0;
+    EVP_DigestFinal_ex(ctx, md, &len);
+    EVP_MD_CTX_free(ctx);
+    return hex(md, len);
+}
+
+std::string content_type_of(const std::string& name)
+{
+    std::string ext = fs::path(name).extension().string();
+    if (ext == ".png")
+        return "image/png";
+    if (ext == ".exr")
+        return "image/x-exr";
+    if (ext == ".json")
+        return "application/json";
+    if (ext == ".pov" || ext == ".ini" || ext == ".inc" || ext == ".txt")
+        return "text/plain; charset=utf-8";
+    return "application/octet-stream";
+}
+
+Status write_file_atomic(const std::string& dir, const std::string& name, const std::string& bytes)
+{
+    fs::path final_path = fs::path(dir) / name;
+    std::error_code ec;
+    fs::create_directories(final_path.parent_path(), ec);
+    std::string tmp = temp_name(final_path);
+    {
+        std::ofstream f(tmp, std::ios::binary | std::ios::trunc);
+        if (!f)
+            return io_error("cannot create " + name);
+        f.write(bytes.data(), static_cast<std::streamsize>(bytes.size()));
+        f.flush();
+        if (!f) {
+            f.close();
+            fs::remove(tmp, ec);
+            return io_error("cannot write " + name);
+        }
+    }
+    return commit_temp(tmp, final_path);
+}
+
+nlohmann::json plan_to_json(const Plan& p, const Job& job)
+{
+    nlohmann::json mats = nlohmann::json::array();
+    for (size_t m = 0; m < job.materials.size(); ++m) {
+        bool used = std::find(p.materials_used.begin(), p.materials_used.end(), static_cast<int>(m)) !=
+                    p.materials_used.end();
+        mats.push_back({{"index", m},
+                        {"function", to_string(job.materials[m].function.kind)},
+                        {"texels", p.texels_per_material[m]},
+                        {"evaluated", used}});
+    }
+    return {{"texture", {{"width", p.tex_w}, {"height", p.tex_h}}},
+            {"output", {{"width", p.out_w}, {"height", p.out_h}, {"samples_per_pixel", p.samples * p.samples}}},
+            {"footprint_texels_per_pixel", p.footprint},
+            {"interpolation", to_string(p.interp)},
+            {"wrap", to_string(p.wrap)},
+            {"selection", to_string(p.selection)},
+            {"blend", to_string(p.blend)},
+            {"evaluation", p.use_lut ? "lut" : "direct"},
+            {"domain_dims", p.dims},
+            {"band_limit", p.band_limit},
+            {"materials", mats},
+            {"f2", p.eval_f2},
+            {"r", p.eval_r},
+            {"height", p.eval_height},
+            {"normal", p.eval_normal},
+            {"notes", p.notes}};
+}
+
+Result<RunResult> run_job(const Job& job, const std::string& out_dir, const RunOptions& opt)
+{
+    auto t_read = Clock::now();
+    Decode decode = Decode::automatic;
+    if (!parse_decode(job.colorspace, &decode))
+        return invalid("colorspace", "colorspace \"" + job.colorspace + "\": must be one of auto, srgb, linear, data");
+    auto tex = read_image(job.texture, "texture", decode, opt.read_limits);
+    if (!tex)
+        return tex.error();
+    if (Status s = check_output_size(job, tex->width, tex->height, opt.parse_limits); !s)
+        return s.error();
+    std::optional<Image> height, labels;
+    if (!job.heightfield.empty()) {
+        auto h = read_image(job.heightfield, "heightfield", Decode::data, opt.read_limits);
+        if (!h)
+            return h.error();
+        height = std::move(*h);
+    }
+    if (!job.labels.empty()) {
+        auto l = read_image(job.labels, "labels", Decode::data, opt.read_limits);
+        if (!l)
+            return l.error();
+        labels = std::move(*l);
+    }
+    double read_s = std::chrono::duration<double>(Clock::now() - t_read).count();
+
+    BakeInputs in{&*tex, height ? &*height : nullptr, labels ? &*labels : nullptr};
+    BakeOptions bo;
+    bo.threads = opt.threads;
+    bo.progress = opt.progress;
+    auto baked = bake(job, in, bo);
+    if (!baked)
+        return baked.error();
+    BakeResult& r = *baked;
+
+    auto t_write = Clock::now();
+    std::error_code ec;
+    fs::create_directories(out_dir, ec);
+    if (ec)
+        return Error{ErrorKind::io, "out", "cannot create the output folder"};
+    Writer w{fs::path(out_dir), {}};
+    auto check = [](const Status& s) { return s.ok(); };
+    Status st;
+    if (job.outputs.refined) {
+        if (!check(st = w.image("refined.exr", r.refined, FileFormat::exr_half, ColorSpace::linear)))
+            return st.error();
+        if (!check(st = w.image("refined.png", r.refined, FileFormat::png16, ColorSpace::srgb)))
+            return st.error();
+    }
+    if (job.outputs.luts) {
+        for (const auto& t : r.luts) {
+            Image img = lut_image(t);
+            if (!check(st = w.image("luts/" + t.name + ".png", img, FileFormat::png16, ColorSpace::data)))
+                return st.error();
+            if (!check(st = w.image("luts/" + t.name + ".exr", img, FileFormat::exr_float, ColorSpace::data)))
+                return st.error();
+        }
+        if (!r.offsets.empty() &&
+            !check(st = w.image("luts/offsets.png", offsets_image(r.offsets), FileFormat::png16, ColorSpace::data)))
+            return st.error();
+    }
+    if (job.outputs.height) {
+        if (!check(st = w.image("height.exr", r.height, FileFormat::exr_float, ColorSpace::data)))
+            return st.error();
+        if (!check(st = w.image("height.png", r.height, FileFormat::png16, ColorSpace::data)))
+            return st.error();
+    }
+    if (job.outputs.normal) {
+        if (!check(st = w.image("normal.png", r.normal, FileFormat::png16, ColorSpace::data)))
+            return st.error();
+        if (!check(st = w.image("normal.exr", r.normal, FileFormat::exr_half, ColorSpace::data)))
+            return st.error();
+    }
+    double write_s = std::chrono::duration<double>(Clock::now() - t_write).count();
+
+    nlohmann::json stages = nlohmann::json::array();
+    stages.push_back({{"name", "read"}, {"seconds", read_s}});
+    for (const auto& s : r.stages)
+        stages.push_back({{"name", s.name}, {"seconds", s.seconds}});
+    stages.push_back({{"name", "write"}, {"seconds", write_s}});
+
+    nlohmann::json mats = nlohmann::json::array();
+    for (size_t m = 0; m < r.counts.material.size(); ++m)
+        mats.push_back({{"index", m},
+                        {"function", to_string(job.materials[m].function.kind)},
+                        {"evaluations", r.counts.material[m]}});
+    nlohmann::json errs = nlohmann::json::array();
+    for (const auto& e : r.lut_errors)
+        errs.push_back(error_stats_json(e));
+    nlohmann::json arts = nlohmann::json::array();
+    for (const auto& a : w.artifacts) {
+        nlohmann::json j = {{"name", a.name}, {"bytes", a.bytes}, {"sha256", a.sha256}, {"content_type", a.content_type}};
+        if (!a.colorspace.empty())
+            j["colorspace"] = a.colorspace;
+        arts.push_back(j);
+    }
+    RunResult out;
+    out.report = {{"engine", {{"name", "procbake"}, {"version", PROCBAKE_VERSION}}},
+                  {"job", job_to_json(job)},
+                  {"plan", plan_to_json(r.plan, job)},
+                  {"evaluations",
+                   {{"samples", r.counts.samples},
+                    {"materials", mats},
+                    {"f2", r.counts.f2},
+                    {"r", r.counts.r},
+                    {"lut_samples", r.counts.lut_samples}}},
+                  {"stages", stages},
+                  {"lut_errors", errs},
+                  {"artifacts", arts}};
+    if (!check(st = write_file_atomic(out_dir, "report.json", out.report.dump(2) + "\n")))
+        return st.error();
+    out.artifacts = w.artifacts;
+    return out;
+}
+
+}  // namespace procbake

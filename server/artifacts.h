@@ -1,0 +1,59 @@
+#pragma once
+/// Running a job into a folder of artifacts: read inputs, bake, write every artifact
+/// atomically (temp → fsync → rename → fsync(dir)), and the report.json that lists
+/// them with their sha256. Shared by `procbake bake` and the daemon, so a local bake
+/// and a served one produce the same bytes.
+#include <cstdint>
+#include <functional>
+#include <string>
+#include <vector>
+
+#include <nlohmann/json.hpp>
+
+#include "engine/image_io.h"
+#include "engine/job.h"
+#include "engine/refine.h"
+#include "engine/status.h"
+#include "job_spec.h"
+
+namespace procbake {
+
+struct ArtifactInfo {
+    std::string name;          ///< relative to the output folder, e.g. "refined.exr", "pov/verify.pov"
+    int64_t bytes = 0;
+    std::string sha256;        ///< lowercase hex
+    std::string content_type;
+    std::string colorspace;    ///< linear, srgb, data, or "" for non-images
+};
+
+struct RunOptions {
+    int threads = 1;
+    std::function<bool(double)> progress;  ///< as BakeOptions::progress
+    ReadLimits read_limits;
+    ParseLimits parse_limits;
+};
+
+struct RunResult {
+    nlohmann::json report;
+    std::vector<ArtifactInfo> artifacts;
+};
+
+/// Reads the job's images, bakes, writes the artifacts and report.json into `out_dir`
+/// (created if missing). On error nothing half-written is left under a final name.
+Result<RunResult> run_job(const Job& job, const std::string& out_dir, const RunOptions& opt);
+
+/// Writes bytes to dir/name atomically: a temporary file in the same folder, fsync,
+/// rename, fsync of the folder. Creates intermediate folders of `name`.
+Status write_file_atomic(const std::string& dir, const std::string& name, const std::string& bytes);
+
+/// sha256 of a file's content (lowercase hex); empty on read failure.
+std::string sha256_file(const std::string& path);
+std::string sha256_hex(const std::string& bytes);
+
+/// Content-Type of an artifact name, from its extension.
+std::string content_type_of(const std::string& name);
+
+/// The plan as JSON (for report.json and GET /v1/jobs/{id}).
+nlohmann::json plan_to_json(const Plan& plan, const Job& job);
+
+}  // namespace procbake

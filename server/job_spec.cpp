@@ -1,0 +1,555 @@
+#include "job_spec.h"
+
+#include <algorithm>
+#include <cctype>
+#include <cmath>
+#include <filesystem>
+#include <map>
+#include <utility>
+
+#include "engine/color.h"
+#include "schema_validate.h"
+
+namespace procbake {
+
+extern const char* const kJobSchemaText;  // generated from job.schema.json (embed_schema.cmake)
+
+using nlohmann::json;
+
+namespace {
+
+/// The compiled job schema, built once; an Error when the checked-in schema is broken.
+const Result<SchemaValidator>& job_validator()
+{
+    static const Result<SchemaValidator> validator = SchemaValidator::compile(kJobSchemaText);
+    return validator;
+}
+
+const json* member(const json& obj, const char* key)
+{
+    auto it = obj.find(key);
+    return it == obj.end() ? nullptr : &*it;
+}
+
+double number_or(const json& obj, const char* key, double fallback)
+{
+    const json* v = member(obj, key);
+    return v ? v->get<double>() : fallback;
+}
+
+/// Only for schema-checked integers: they may arrive as 2.0.
+int64_t integer_of(const json& v)
+{
+    if (v.is_number_unsigned()) return static_cast<int64_t>(v.get<uint64_t>());
+    if (v.is_number_integer()) return v.get<int64_t>();
+    return static_cast<int64_t>(v.get<double>());
+}
+
+bool is_power_of_two(int64_t n)
+{
+    return n > 0 && (n & (n - 1)) == 0;
+}
+
+std::string lower(std::string s)
+{
+    for (char& c : s) c = static_cast<char>(std::tolower(static_cast<unsigned char>(c)));
+    return s;
+}
+
+/// Collects rule errors up to a cap, like the schema validator.
+struct RuleErrors {
+    std::vector<Error>& errors;
+    std::size_t max_errors;
+
+    void add(ErrorKind kind, const std::string& field, std::string message)
+    {
+        if (errors.size() < max_errors) errors.push_back(Error{kind, field, std::move(message)});
+    }
+    void invalid_value(const std::string& field, const json& value, const std::string& what)
+    {
+        add(ErrorKind::invalid_input, field, field + " " + describe_value(value) + ": " + what);
+    }
+    void invalid_field(const std::string& field, const std::string& what)
+    {
+        add(ErrorKind::invalid_input, field, field + ": " + what);
+    }
+};
+
+void check_octaves(const json* obj, const std::string& path, const ParseLimits& limits, RuleErrors& out)
+{
+    if (!obj) return;
+    const json* oct = member(*obj, "octaves");
+    if (oct && oct->get<double>() > limits.max_octaves)
+        out.invalid_value(join_path(path, "octaves"), *oct,
+                          "must be in [0, " + format_number(limits.max_octaves) + "] (this service's limit)");
+}
+
+void check_paths(const json& doc, RuleErrors& out)
+{
+    // A control character in a path (NUL above all) would cut or disguise the file name.
+    for (const char* key : {"texture", "heightfield", "labels"}) {
+        const json* p = member(doc, key);
+        if (!p) continue;
+        const std::string& s = p->get_ref<const std::string&>();
+        const bool bad = std::any_of(s.begin(), s.end(), [](char c) {
+            const auto u = static_cast<unsigned char>(c);
+            return u < 0x20 || u == 0x7F;
+        });
+        if (bad) out.invalid_value(key, *p, "must not contain control characters");
+    }
+}
+
+void check_output(const json& doc, const ParseLimits& limits, RuleErrors& out)
+{
+    const json* o = member(doc, "output");
+    if (!o) return;
+    const json* w = member(*o, "width");
+    const json* h = member(*o, "height");
+    if (member(*o, "scale") && (w || h)) {
+        out.invalid_field("output", "give either scale or width and height, not both");
+        return;
+    }
+    if (w && !h) out.invalid_field("output.height", "required key is missing (output.width needs it)");
+    if (h && !w) out.invalid_field("output.width", "required key is missing (output.height needs it)");
+    if (w && h) {
+        const int64_t pixels = integer_of(*w) * integer_of(*h);
+        if (pixels > limits.max_output_pixels)
+            out.add(ErrorKind::too_large, "output",
+                    "output " + std::to_string(integer_of(*w)) + "x" + std::to_string(integer_of(*h)) + ": " +
+                        std::to_string(pixels) + " pixels exceed the limit of " +
+                        std::to_string(limits.max_output_pixels));
+    }
+}
+
+void check_materials(const json& doc, const ParseLimits& limits, RuleErrors& out)
+{
+    const json* mats = member(doc, "materials");
+    const bool has_labels_file = member(doc, "labels") != nullptr;
+    if (!mats || mats->empty()) {
+        if (has_labels_file) out.invalid_field("labels", "given, but no material selects by \"label\"");
+        return;
+    }
+    if (static_cast<int64_t>(mats->size()) > limits.max_materials)
+        out.add(ErrorKind::too_large, "materials",
+                "materials: " + std::to_string(mats->size()) + " materials exceed this service's limit of " +
+                    std::to_string(limits.max_materials));
+
+    // The selection is decided by the first material that selects at all (SPEC §4:
+    // one material, a colour table or a label map, never a mixture).
+    std::ptrdiff_t first = -1;
+    bool by_match = false;
+    for (std::size_t i = 0; i < mats->size(); ++i) {
+        const json& m = (*mats)[i];
+        const bool hm = m.contains("match"), hl = m.contains("label");
+        if (hm && hl) {
+            out.invalid_field(index_path("materials", i), "give \"match\" or \"label\", not both");
+            return;
+        }
+        if ((hm || hl) && first < 0) {
+            first = static_cast<std::ptrdiff_t>(i);
+            by_match = hm;
+        }
+    }
+    if (first < 0 && mats->size() > 1)
+        out.invalid_field("materials[1]",
+                          "a second material needs \"match\" or \"label\"; without them one material covers the "
+                          "whole texture");
+    const std::string first_path = first >= 0 ? index_path("materials", static_cast<std::size_t>(first)) : "";
+    const char* want = by_match ? "match" : "label";
+    std::map<std::string, std::size_t> colours;
+    std::map<int64_t, std::size_t> labels;
+    for (std::size_t i = 0; i < mats->size(); ++i) {
+        const json& m = (*mats)[i];
+        const std::string p = index_path("materials", i);
+        if (first >= 0 && !m.contains(want))
+            out.invalid_field(p, std::string("needs \"") + want + "\" like " + first_path +
+                                     " (all materials must select the same way: " +
+                                     (by_match ? "by colour table" : "by label map") + ")");
+        if (const json* c = member(m, "match")) {
+            auto [it, fresh] = colours.emplace(lower(c->get<std::string>()), i);
+            if (!fresh) out.invalid_value(p + ".match", *c, "same colour as " + index_path("materials", it->second));
+        }
+        if (const json* l = member(m, "label")) {
+            auto [it, fresh] = labels.emplace(integer_of(*l), i);
+            if (!fresh) out.invalid_value(p + ".label", *l, "same label as " + index_path("materials", it->second));
+        }
+        check_octaves(&m, p, limits, out);
+        if (const json* r = member(m, "ramp"))
+            if (r->contains("colors") && (r->contains("lo") || r->contains("hi")))
+                out.invalid_field(p + ".ramp", "give lo/hi (tinted ramp) or colors (explicit ramp), not both");
+    }
+    const bool by_label = first >= 0 && !by_match;
+    if (by_label && !has_labels_file)
+        out.invalid_field("labels", "required key is missing (materials select by label, from " + first_path + ")");
+    if (!by_label && has_labels_file) out.invalid_field("labels", "given, but no material selects by \"label\"");
+}
+
+void check_lut_and_outputs(const json& doc, const ParseLimits& limits, RuleErrors& out)
+{
+    const json* lut = member(doc, "lut");
+    if (lut) {
+        if (const json* size = member(*lut, "size")) {
+            const int64_t n = integer_of(*size);
+            if (!is_power_of_two(n))
+                out.invalid_value("lut.size", *size,
+                                  "must be a power of two in [" + std::to_string(kMinLutSize) + ", " +
+                                      std::to_string(kMaxLutSize) + "]");
+            else if (n > limits.max_lut_size)
+                out.add(ErrorKind::too_large, "lut.size",
+                        "lut.size " + std::to_string(n) + ": exceeds this service's limit of " +
+                            std::to_string(limits.max_lut_size));
+        } else if (LutSpec{}.size > limits.max_lut_size) {
+            out.add(ErrorKind::too_large, "lut.size",
+                    "lut.size: the default " + std::to_string(LutSpec{}.size) +
+                        " exceeds this service's limit of " + std::to_string(limits.max_lut_size));
+        }
+    }
+    if (const json* outs = member(doc, "outputs")) {
+        for (std::size_t i = 0; i < outs->size(); ++i)
+            if ((*outs)[i] == "luts" && !lut)
+                out.invalid_value(index_path("outputs", i), (*outs)[i],
+                                  "needs the \"lut\" key (LUT tiles exist only for a job evaluated through LUTs)");
+    }
+}
+
+void check_rules(const json& doc, const ParseLimits& limits, RuleErrors& out)
+{
+    check_paths(doc, out);
+    check_output(doc, limits, out);
+    check_octaves(member(doc, "interpolation"), "interpolation", limits, out);
+    check_materials(doc, limits, out);
+    if (const json* blend = member(doc, "blend")) check_octaves(member(*blend, "f2"), "blend.f2", limits, out);
+    check_lut_and_outputs(doc, limits, out);
+}
+
+// ---------------------------------------------------------------------------
+// JSON → Job (the document is schema- and rule-checked already)
+
+std::string resolve_path(const std::string& base_dir, const std::string& p)
+{
+    namespace fs = std::filesystem;
+    if (base_dir.empty() || fs::path(p).is_absolute()) return p;
+    return (fs::path(base_dir) / p).lexically_normal().string();
+}
+
+Rgb rgb_from_hex(const std::string& hex)
+{
+    Rgb out{};
+    for (int c = 0; c < 3; ++c) {
+        const int v = std::stoi(hex.substr(1 + 2 * c, 2), nullptr, 16);
+        out[c] = srgb_to_linear(v / 255.0);
+    }
+    return out;
+}
+
+std::string hex_from_rgb(const Rgb& rgb)
+{
+    static constexpr char kHex[] = "0123456789abcdef";
+    std::string out = "#";
+    for (double c : rgb) {
+        const double s = std::isfinite(c) ? linear_to_srgb(std::clamp(c, 0.0, 1.0)) : 0.0;
+        const int v = static_cast<int>(std::lround(std::clamp(s, 0.0, 1.0) * 255.0));
+        out += kHex[v >> 4];
+        out += kHex[v & 15];
+    }
+    return out;
+}
+
+Result<FunctionKind> function_of(const json& v, const std::string& field)
+{
+    FunctionKind k{};
+    if (!parse_function_kind(v.get<std::string>(), &k))
+        return invalid(field, field + " " + describe_value(v) + ": must be one of " + function_kind_names());
+    return k;
+}
+
+Basis basis_of(const std::string& s)
+{
+    return s == "worley" ? Basis::worley : Basis::perlin;
+}
+
+/// Applies the fractal keys a job gave over `p` (the function's defaults).
+void apply_params(const json& obj, FractalParams& p)
+{
+    p.octaves = number_or(obj, "octaves", p.octaves);
+    p.H = number_or(obj, "H", p.H);
+    p.lacunarity = number_or(obj, "lacunarity", p.lacunarity);
+    p.offset = number_or(obj, "offset", p.offset);
+    p.gain = number_or(obj, "gain", p.gain);
+    p.scale = number_or(obj, "scale", p.scale);
+    if (const json* b = member(obj, "basis")) p.basis = basis_of(b->get<std::string>());
+}
+
+template <typename Enum, std::size_t N>
+Enum enum_of(const std::string& s, const std::array<Enum, N>& all, Enum fallback)
+{
+    for (Enum e : all)
+        if (s == to_string(e)) return e;
+    return fallback;
+}
+
+Result<Job> build_job(const json& doc, const std::string& base_dir)
+{
+    Job job;
+    job.texture = resolve_path(base_dir, doc.at("texture").get<std::string>());
+    if (const json* p = member(doc, "heightfield")) job.heightfield = resolve_path(base_dir, p->get<std::string>());
+    if (const json* p = member(doc, "labels")) job.labels = resolve_path(base_dir, p->get<std::string>());
+    if (const json* c = member(doc, "colorspace")) job.colorspace = c->get<std::string>();
+
+    // Output: scale 4 unless width and height are given.
+    job.output.scale = 4.0;
+    if (const json* o = member(doc, "output")) {
+        if (o->contains("width")) {
+            job.output.scale = 0.0;
+            job.output.width = static_cast<int>(integer_of(o->at("width")));
+            job.output.height = static_cast<int>(integer_of(o->at("height")));
+        } else {
+            job.output.scale = number_or(*o, "scale", 4.0);
+        }
+        if (const json* s = member(*o, "samples")) job.output.samples = static_cast<int>(integer_of(*s));
+        if (const json* b = member(*o, "band_limit")) job.output.band_limit = b->get<bool>();
+    }
+
+    if (const json* in = member(doc, "interpolation")) {
+        InterpSpec& s = job.interpolation;
+        if (const json* m = member(*in, "mode"))
+            s.mode = enum_of(m->get<std::string>(),
+                             std::array{InterpMode::nearest, InterpMode::bilinear, InterpMode::fractal}, s.mode);
+        if (const json* w = member(*in, "wrap"))
+            s.wrap = enum_of(w->get<std::string>(), std::array{WrapMode::repeat, WrapMode::clamp, WrapMode::mirror},
+                             s.wrap);
+        s.r_min = number_or(*in, "r_min", s.r_min);
+        s.amplitude = number_or(*in, "amplitude", s.amplitude);
+        s.octaves = number_or(*in, "octaves", s.octaves);
+        s.H = number_or(*in, "H", s.H);
+        s.lacunarity = number_or(*in, "lacunarity", s.lacunarity);
+        s.scale = number_or(*in, "scale", s.scale);
+    }
+
+    if (const json* mats = member(doc, "materials")) {
+        for (std::size_t i = 0; i < mats->size(); ++i) {
+            const json& m = (*mats)[i];
+            const std::string p = index_path("materials", i);
+            auto kind = function_of(m.at("function"), p + ".function");
+            if (!kind) return kind.error();
+            MaterialSpec spec;
+            spec.function.kind = *kind;
+            spec.function.params = default_params(*kind);
+            apply_params(m, spec.function.params);
+            spec.coef = number_or(m, "coef", spec.coef);
+            if (const json* c = member(m, "match")) spec.match = rgb_from_hex(c->get<std::string>());
+            if (const json* l = member(m, "label")) spec.label = static_cast<int>(integer_of(*l));
+            if (const json* r = member(m, "ramp")) {
+                if (const json* colors = member(*r, "colors")) {
+                    spec.ramp.tinted = false;
+                    spec.ramp.c0 = rgb_from_hex((*colors)[0].get<std::string>());
+                    spec.ramp.c1 = rgb_from_hex((*colors)[1].get<std::string>());
+                } else {
+                    spec.ramp.lo = number_or(*r, "lo", spec.ramp.lo);
+                    spec.ramp.hi = number_or(*r, "hi", spec.ramp.hi);
+                }
+            }
+            job.materials.push_back(spec);
+        }
+    }
+
+    if (const json* b = member(doc, "blend")) {
+        if (const json* m = member(*b, "mode"))
+            job.blend.mode = m->get<std::string>() == "nonuniform" ? BlendMode::nonuniform : BlendMode::uniform;
+        if (const json* f2 = member(*b, "f2")) {
+            const BlendSpec defaults;
+            FunctionKind kind = defaults.f2.kind;
+            if (const json* f = member(*f2, "function")) {
+                auto k = function_of(*f, "blend.f2.function");
+                if (!k) return k.error();
+                kind = *k;
+            }
+            // The blend's own f2 defaults (a soft, low-frequency mask) hold for its default
+            // function; another function starts from that function's defaults.
+            job.blend.f2.kind = kind;
+            job.blend.f2.params = kind == defaults.f2.kind ? defaults.f2.params : default_params(kind);
+            apply_params(*f2, job.blend.f2.params);
+        }
+    }
+
+    if (const json* l = member(doc, "lut")) {
+        LutSpec lut;
+        if (const json* n = member(*l, "size")) lut.size = static_cast<int>(integer_of(*n));
+        lut.period = number_or(*l, "period", lut.period);
+        job.lut = lut;
+    }
+
+    if (const json* outs = member(doc, "outputs")) {
+        job.outputs = OutputSet{false, false, false, false, false};
+        for (const json& o : *outs) {
+            const std::string& s = o.get_ref<const std::string&>();
+            if (s == "refined") job.outputs.refined = true;
+            if (s == "luts") job.outputs.luts = true;
+            if (s == "normal") job.outputs.normal = true;
+            if (s == "height") job.outputs.height = true;
+            if (s == "pov") job.outputs.pov = true;
+        }
+    }
+
+    if (const json* s = member(doc, "seed")) job.seed = static_cast<uint64_t>(integer_of(*s));
+    job.height_scale = number_or(doc, "height_scale", job.height_scale);
+    job.normal_strength = number_or(doc, "normal_strength", job.normal_strength);
+    return job;
+}
+
+// ---------------------------------------------------------------------------
+// Job → JSON
+
+std::string file_name(const std::string& p)
+{
+    return std::filesystem::path(p).filename().string();
+}
+
+/// The engine's output_size() (plan.h) in int64, so that an oversized job is refused
+/// here instead of overflowing an int there.
+std::pair<int64_t, int64_t> output_size(const Job& job, int tex_w, int tex_h)
+{
+    if (job.output.width > 0 && job.output.height > 0) return {job.output.width, job.output.height};
+    const double scale = job.output.scale > 0 ? job.output.scale : 4.0;  // as the engine reads 0
+    const auto side = [&](int n) -> int64_t {
+        const double v = std::round(static_cast<double>(n) * scale);
+        // Keeps the conversion defined for any scale; such sizes fail the limit anyway.
+        if (!(v >= 1.0)) return 1;
+        return v > 1e15 ? int64_t(1e15) : static_cast<int64_t>(v);
+    };
+    return {side(tex_w), side(tex_h)};
+}
+
+json params_to_json(const FractalParams& p)
+{
+    return json{{"octaves", p.octaves}, {"H", p.H},         {"lacunarity", p.lacunarity},
+                {"offset", p.offset},   {"gain", p.gain},   {"scale", p.scale},
+                {"basis", to_string(p.basis)}};
+}
+
+}  // namespace
+
+std::vector<Error> validate_job_value(const json& doc, const ParseLimits& limits, std::size_t max_errors)
+{
+    const auto& validator = job_validator();
+    if (!validator) return {validator.error()};
+    std::vector<Error> errors = validator->validate(doc, max_errors);
+    // Rules read the document as the schema promises it (types, ranges), so they run
+    // only on a schema-valid job.
+    if (errors.empty()) {
+        RuleErrors out{errors, max_errors};
+        check_rules(doc, limits, out);
+    }
+    return errors;
+}
+
+std::vector<Error> validate_job_json(std::string_view json_text, const ParseLimits& limits, std::size_t max_errors)
+{
+    auto doc = parse_json_strict(json_text);
+    if (!doc) return {doc.error()};
+    return validate_job_value(*doc, limits, max_errors);
+}
+
+Result<Job> parse_job_value(const json& doc, const std::string& base_dir, const ParseLimits& limits)
+{
+    std::vector<Error> errors = validate_job_value(doc, limits, 1);
+    if (!errors.empty()) return errors.front();
+    try {
+        return build_job(doc, base_dir);
+    } catch (const std::exception& e) {
+        // Unreachable for a checked document; a bug here must not take the daemon down.
+        return Error{ErrorKind::internal, "",
+                     std::string("job: internal error while reading a checked job: ") + e.what()};
+    }
+}
+
+Result<Job> parse_job(std::string_view json_text, const std::string& base_dir, const ParseLimits& limits)
+{
+    auto doc = parse_json_strict(json_text);
+    if (!doc) return doc.error();
+    return parse_job_value(*doc, base_dir, limits);
+}
+
+Status check_output_size(const Job& job, int tex_w, int tex_h, const ParseLimits& limits)
+{
+    const auto [w, h] = output_size(job, tex_w, tex_h);
+    std::string what = "output " + std::to_string(w) + "x" + std::to_string(h);
+    if (!(job.output.width > 0 && job.output.height > 0))
+        what += " (texture " + std::to_string(tex_w) + "x" + std::to_string(tex_h) + " at scale " +
+                format_number(job.output.scale) + ")";
+    if (w > kMaxDimension || h > kMaxDimension)
+        return Error{ErrorKind::too_large, "output",
+                     what + ": each side must be at most " + std::to_string(kMaxDimension) + " pixels"};
+    if (w * h > limits.max_output_pixels)
+        return Error{ErrorKind::too_large, "output",
+                     what + ": " + std::to_string(w * h) + " pixels exceed the limit of " +
+                         std::to_string(limits.max_output_pixels)};
+    return {};
+}
+
+json job_to_json(const Job& job)
+{
+    json j;
+    j["texture"] = file_name(job.texture);
+    if (!job.heightfield.empty()) j["heightfield"] = file_name(job.heightfield);
+    if (!job.labels.empty()) j["labels"] = file_name(job.labels);
+    j["colorspace"] = job.colorspace;
+
+    json out;
+    if (job.output.width > 0 && job.output.height > 0) {
+        out["width"] = job.output.width;
+        out["height"] = job.output.height;
+    } else {
+        out["scale"] = job.output.scale > 0 ? job.output.scale : 4.0;  // 0: the engine's default
+    }
+    out["samples"] = job.output.samples;
+    out["band_limit"] = job.output.band_limit;
+    j["output"] = out;
+
+    const InterpSpec& in = job.interpolation;
+    j["interpolation"] = json{{"mode", to_string(in.mode)}, {"wrap", to_string(in.wrap)},
+                              {"r_min", in.r_min},          {"amplitude", in.amplitude},
+                              {"octaves", in.octaves},      {"H", in.H},
+                              {"lacunarity", in.lacunarity}, {"scale", in.scale}};
+
+    json mats = json::array();
+    for (const MaterialSpec& m : job.materials) {
+        json e = params_to_json(m.function.params);
+        e["function"] = to_string(m.function.kind);
+        e["coef"] = m.coef;
+        if (m.match) e["match"] = hex_from_rgb(*m.match);
+        if (m.label) e["label"] = *m.label;
+        if (m.ramp.tinted)
+            e["ramp"] = json{{"lo", m.ramp.lo}, {"hi", m.ramp.hi}};
+        else
+            e["ramp"] = json{{"colors", json::array({hex_from_rgb(m.ramp.c0), hex_from_rgb(m.ramp.c1)})}};
+        mats.push_back(e);
+    }
+    j["materials"] = mats;
+
+    json f2 = params_to_json(job.blend.f2.params);
+    f2["function"] = to_string(job.blend.f2.kind);
+    j["blend"] = json{{"mode", to_string(job.blend.mode)}, {"f2", f2}};
+
+    if (job.lut) j["lut"] = json{{"size", job.lut->size}, {"period", job.lut->period}};
+
+    json outs = json::array();
+    if (job.outputs.refined) outs.push_back("refined");
+    if (job.outputs.luts) outs.push_back("luts");
+    if (job.outputs.normal) outs.push_back("normal");
+    if (job.outputs.height) outs.push_back("height");
+    if (job.outputs.pov) outs.push_back("pov");
+    j["outputs"] = outs;
+
+    j["seed"] = job.seed;
+    j["height_scale"] = job.height_scale;
+    j["normal_strength"] = job.normal_strength;
+    return j;
+}
+
+std::string job_schema_text()
+{
+    return kJobSchemaText;
+}
+
+}  // namespace procbake

@@ -1,0 +1,219 @@
+// Noise bases: reference agreement, lattice zeros, ranges, continuity, large
+// coordinates, periodicity, Worley exactness. Perlin's reference values themselves are
+// checked from outside the code by tests/e2e/perlin_reference_test.py.
+#include <catch2/catch.hpp>
+
+#include <algorithm>
+#include <cmath>
+#include <cstring>
+#include <random>
+
+#include "engine/noise.h"
+
+using namespace procbake;
+
+namespace {
+
+bool same_bits(double a, double b)
+{
+    return std::memcmp(&a, &b, sizeof a) == 0;
+}
+
+}  // namespace
+
+TEST_CASE("perlin permutation tables are permutations of 0..255", "[noise]")
+{
+    for (uint64_t seed : {0ull, 1ull, 7ull, 123456789ull}) {
+        NoisePerm p = make_perm(seed);
+        bool seen[256] = {};
+        for (int i = 0; i < 256; ++i) {
+            REQUIRE(p.p[i] < 256);
+            REQUIRE_FALSE(seen[p.p[i]]);
+            seen[p.p[i]] = true;
+            REQUIRE(p.p[i + 256] == p.p[i]);
+        }
+    }
+    // Perlin's table starts 151, 160, 137, 91 and ends 156, 180 (published table).
+    const NoisePerm& r = perlin_reference_perm();
+    CHECK(r.p[0] == 151);
+    CHECK(r.p[1] == 160);
+    CHECK(r.p[254] == 156);
+    CHECK(r.p[255] == 180);
+    CHECK(std::memcmp(make_perm(1).p, r.p, sizeof r.p) != 0);
+}
+
+TEST_CASE("gradient noise is zero at every lattice point", "[noise]")
+{
+    const NoisePerm& p = perlin_reference_perm();
+    for (int x = -20; x <= 20; x += 3)
+        for (int y = -20; y <= 20; y += 5)
+            for (int z = -6; z <= 6; z += 2) {
+                CHECK(perlin3(p, x, y, z) == 0.0);
+                CHECK(perlin2(p, x, y) == 0.0);
+            }
+    CHECK(perlin3(p, 1e9, -3e9, 4e12) == 0.0);
+}
+
+TEST_CASE("perlin2 is exactly perlin3 at z = 0", "[noise]")
+{
+    std::mt19937_64 rng(42);
+    std::uniform_real_distribution<double> d(-300, 300);
+    for (uint64_t seed : {0ull, 5ull}) {
+        NoisePerm p = make_perm(seed);
+        for (int i = 0; i < 100000; ++i) {
+            double x = d(rng), y = d(rng);
+            REQUIRE(same_bits(perlin2(p, x, y), perlin3(p, x, y, 0.0)));
+        }
+    }
+}
+
+TEST_CASE("perlin noise stays in its documented range over 10^6 points", "[noise][range]")
+{
+    std::mt19937_64 rng(1);
+    std::uniform_real_distribution<double> d(-1000, 1000);
+    const NoisePerm& p = perlin_reference_perm();
+    double lo3 = 0, hi3 = 0, lo2 = 0, hi2 = 0;
+    for (int i = 0; i < 1000000; ++i) {
+        double v3 = perlin3(p, d(rng), d(rng), d(rng));
+        double v2 = perlin2(p, d(rng), d(rng));
+        lo3 = std::min(lo3, v3);
+        hi3 = std::max(hi3, v3);
+        lo2 = std::min(lo2, v2);
+        hi2 = std::max(hi2, v2);
+    }
+    CHECK(lo3 >= -1.0363);
+    CHECK(hi3 <= 1.0363);
+    CHECK(lo2 >= -1.0);
+    CHECK(hi2 <= 1.0);
+    // The range is used, not collapsed (a broken gradient table would shrink it).
+    CHECK(hi3 > 0.8);
+    CHECK(lo3 < -0.8);
+}
+
+TEST_CASE("perlin noise is continuous, across lattice borders too", "[noise][continuity]")
+{
+    const NoisePerm& p = perlin_reference_perm();
+    // |∇n| ≤ about 2.5 for improved noise, so a step of h changes n by < 2.5h.
+    const double h = 1e-7;
+    std::mt19937_64 rng(3);
+    std::uniform_real_distribution<double> d(-50, 50);
+    for (int i = 0; i < 20000; ++i) {
+        double x = d(rng), y = d(rng), z = d(rng);
+        CHECK(std::fabs(perlin3(p, x + h, y, z) - perlin3(p, x, y, z)) < 3 * h);
+    }
+    for (int k = -5; k <= 5; ++k) {
+        double x = k;  // exactly on a lattice plane
+        CHECK(std::fabs(perlin3(p, std::nextafter(x, -1e9), 0.3, 0.7) - perlin3(p, x, 0.3, 0.7)) < 1e-12);
+        CHECK(std::fabs(perlin2(p, std::nextafter(x, -1e9), 0.3) - perlin2(p, x, 0.3)) < 1e-12);
+    }
+}
+
+TEST_CASE("noise at huge and negative coordinates is finite, in range, continuous", "[noise][stability]")
+{
+    const NoisePerm& p = perlin_reference_perm();
+    for (double base : {1e3, 1e6, 1e9, -1e9, 1e12, -1e12, 1e15, 1e18, 1e300}) {
+        for (double f : {0.25, 0.5, 0.75}) {
+            double x = base + f * (std::fabs(base) < 1e15 ? 1 : 0);
+            double v = perlin3(p, x, 0.5 * x, 0.3);
+            REQUIRE(std::isfinite(v));
+            REQUIRE(std::fabs(v) <= 1.0363);
+            double w = perlin2(p, x, 0.37);
+            REQUIRE(std::isfinite(w));
+            REQUIRE(std::fabs(w) <= 1.0);
+        }
+        int64_t c = lattice_floor(base);
+        (void)c;
+    }
+    // At 1e9 the fraction still has ~1e-7 resolution: neighbouring samples agree.
+    double x = 1e9 + 0.25;
+    double step = 1.0 / 1024;
+    for (int i = 0; i < 100; ++i) {
+        double a = perlin2(p, x + i * step, 0.6), b = perlin2(p, x + (i + 1) * step, 0.6);
+        CHECK(std::fabs(a - b) < 3 * step);
+    }
+    CHECK(lattice_floor(-0.5) == -1);
+    CHECK(lattice_floor(3e9) == 3000000000LL);
+    CHECK(lattice_floor(-1e12) == -1000000000000LL);
+    CHECK((lattice_floor(1e30) & 255) == static_cast<int64_t>(std::fmod(1e30, 256.0)));
+}
+
+TEST_CASE("periodic noise tiles with its integer period", "[noise][lut]")
+{
+    NoisePerm p = make_perm(9);
+    std::mt19937_64 rng(5);
+    std::uniform_real_distribution<double> d(0, 10);
+    for (int64_t period : {1, 3, 8, 300}) {
+        for (int i = 0; i < 2000; ++i) {
+            double x = d(rng), y = d(rng), z = d(rng);
+            double a = perlin3_periodic(p, x, y, z, period, period, period);
+            double b = perlin3_periodic(p, x + period, y - period, z + 2 * period, period, period, period);
+            REQUIRE(std::fabs(a - b) < 1e-9);
+            double c = perlin2_periodic(p, x, y, period, period);
+            double e = perlin2_periodic(p, x - 3 * period, y + period, period, period);
+            REQUIRE(std::fabs(c - e) < 1e-9);
+        }
+    }
+    // With a period of 256 cells the periodic noise is the plain noise.
+    for (int i = 0; i < 1000; ++i) {
+        double x = d(rng), y = d(rng), z = d(rng);
+        REQUIRE(same_bits(perlin3_periodic(p, x, y, z, 256, 256, 256), perlin3(p, x, y, z)));
+    }
+}
+
+TEST_CASE("worley F1 and F2 equal a brute-force search", "[noise][worley]")
+{
+    // Brute force over a 9×9 block of cells around the query, from the documented
+    // one-point-per-cell placement: the pruned search must find exactly the same F1, F2.
+    std::mt19937_64 rng(8);
+    std::uniform_real_distribution<double> d(-100, 100);
+    for (int i = 0; i < 20000; ++i) {
+        double x = d(rng), y = d(rng);
+        double b1 = 1e9, b2 = 1e9;
+        int64_t cx = static_cast<int64_t>(std::floor(x)), cy = static_cast<int64_t>(std::floor(y));
+        for (int64_t j = cy - 4; j <= cy + 4; ++j)
+            for (int64_t k = cx - 4; k <= cx + 4; ++k) {
+                auto pt = worley_point2(3, k, j);
+                double dd = std::hypot(pt[0] - x, pt[1] - y);
+                if (dd < b1) {
+                    b2 = b1;
+                    b1 = dd;
+                } else if (dd < b2) {
+                    b2 = dd;
+                }
+            }
+        Worley w = worley2(3, x, y);
+        REQUIRE(w.f1 == Approx(b1).margin(1e-12));
+        REQUIRE(w.f2 == Approx(b2).margin(1e-12));
+    }
+    for (int i = 0; i < 200000; ++i) {
+        double x = d(rng), y = d(rng);
+        Worley w = worley2(3, x, y);
+        REQUIRE(w.f1 >= 0);
+        REQUIRE(w.f1 <= 1.415);
+        REQUIRE(w.f2 >= w.f1);
+        REQUIRE(w.f2 <= 2.0);
+        Worley w3 = worley3(3, x, y, 0.5 * x);
+        REQUIRE(w3.f1 <= 1.74);
+        REQUIRE(w3.f2 >= w3.f1);
+        REQUIRE(w3.f2 <= 2.2);
+    }
+    // Continuity: F1 and F2 are 1-Lipschitz.
+    for (int i = 0; i < 20000; ++i) {
+        double x = d(rng), y = d(rng), h = 1e-6;
+        Worley a = worley2(1, x, y), b = worley2(1, x + h, y);
+        REQUIRE(std::fabs(a.f1 - b.f1) <= h * 1.0000001);
+        REQUIRE(std::fabs(a.f2 - b.f2) <= h * 1.0000001);
+    }
+}
+
+TEST_CASE("periodic worley tiles", "[noise][worley][lut]")
+{
+    std::mt19937_64 rng(2);
+    std::uniform_real_distribution<double> d(0, 8);
+    for (int i = 0; i < 5000; ++i) {
+        double x = d(rng), y = d(rng);
+        Worley a = worley2(4, x, y, 4), b = worley2(4, x + 4, y - 8, 4);
+        REQUIRE(std::fabs(a.f1 - b.f1) < 1e-9);
+        REQUIRE(std::fabs(a.f2 - b.f2) < 1e-9);
+    }
+}

@@ -1,0 +1,237 @@
+// The refinement (eq. 3-5): closed forms, the plan's evaluation counts, determinism
+// across threads, hard sizes and magnifications, LUT error against direct evaluation.
+#include <catch2/catch.hpp>
+
+#include <cmath>
+#include <cstring>
+
+#include "engine/refine.h"
+#include "engine/sample.h"
+
+using namespace procbake;
+
+namespace {
+
+Image checker(int w, int h)
+{
+    Image img(w, h, 4, ColorSpace::linear);
+    for (int y = 0; y < h; ++y)
+        for (int x = 0; x < w; ++x) {
+            float* p = img.at(x, y);
+            bool water = ((x / 2 + y / 3) % 2) == 0;
+            p[0] = water ? 0.03f : 0.5f;
+            p[1] = water ? 0.08f : 0.4f;
+            p[2] = water ? 0.35f : 0.16f;
+            p[3] = 1.0f;
+        }
+    return img;
+}
+
+Job two_material_job()
+{
+    Job j;
+    j.output.scale = 4;
+    j.interpolation.mode = InterpMode::fractal;
+    MaterialSpec water;
+    water.function = {FunctionKind::water, default_params(FunctionKind::water)};
+    water.coef = 0.4;
+    water.match = Rgb{0.03, 0.08, 0.35};
+    MaterialSpec sand;
+    sand.function = {FunctionKind::sand, default_params(FunctionKind::sand)};
+    sand.coef = 0.5;
+    sand.match = Rgb{0.5, 0.4, 0.16};
+    j.materials = {water, sand};
+    j.blend.mode = BlendMode::nonuniform;
+    j.seed = 7;
+    return j;
+}
+
+BakeResult run(const Job& j, const Image& tex, int threads = 1)
+{
+    BakeInputs in{&tex, nullptr, nullptr};
+    BakeOptions o;
+    o.threads = threads;
+    auto r = bake(j, in, o);
+    REQUIRE(r.ok());
+    return std::move(*r);
+}
+
+// Reference bilinear magnification written from SPEC §1-2 directly.
+double bilinear_ref(const Image& t, double u, double v, int c, WrapMode wrap)
+{
+    double sx = u - 0.5, sy = v - 0.5;
+    double fx = std::floor(sx), fy = std::floor(sy);
+    double tx = sx - fx, ty = sy - fy;
+    auto at = [&](double i, double j) {
+        int64_t x = wrap_index(static_cast<int64_t>(i), t.width, wrap);
+        int64_t y = wrap_index(static_cast<int64_t>(j), t.height, wrap);
+        return static_cast<double>(t.at(static_cast<int>(x), static_cast<int>(y))[c]);
+    };
+    return (1 - tx) * (1 - ty) * at(fx, fy) + tx * (1 - ty) * at(fx + 1, fy) + (1 - tx) * ty * at(fx, fy + 1) +
+           tx * ty * at(fx + 1, fy + 1);
+}
+
+bool same_image(const Image& a, const Image& b)
+{
+    return a.width == b.width && a.height == b.height && a.channels == b.channels &&
+           std::memcmp(a.pixels.data(), b.pixels.data(), a.pixels.size() * sizeof(float)) == 0;
+}
+
+}  // namespace
+
+TEST_CASE("eq. 3 with c = 0 is the bilinear texture", "[refine]")
+{
+    Image tex = checker(9, 7);
+    Job j = two_material_job();
+    j.interpolation.mode = InterpMode::bilinear;
+    j.blend.mode = BlendMode::uniform;
+    for (auto& m : j.materials)
+        m.coef = 0;
+    for (WrapMode wrap : {WrapMode::clamp, WrapMode::repeat, WrapMode::mirror}) {
+        j.interpolation.wrap = wrap;
+        BakeResult r = run(j, tex);
+        REQUIRE(r.refined.width == 36);
+        for (int y = 0; y < r.refined.height; ++y)
+            for (int x = 0; x < r.refined.width; ++x)
+                for (int c = 0; c < 3; ++c) {
+                    double u = (x + 0.5) * 9 / 36.0, v = (y + 0.5) * 7 / 28.0;
+                    REQUIRE(r.refined.at(x, y)[c] == Approx(bilinear_ref(tex, u, v, c, wrap)).margin(1e-6));
+                }
+        // Nothing procedural ran: coef 0 everywhere.
+        CHECK(r.counts.material[0] == 0);
+        CHECK(r.counts.material[1] == 0);
+        CHECK(r.counts.f2 == 0);
+    }
+}
+
+TEST_CASE("fractal interpolation with amplitude 0 is exactly bilinear", "[refine][fractal]")
+{
+    Image tex = checker(8, 8);
+    Job j = two_material_job();
+    Job b = j;
+    b.interpolation.mode = InterpMode::bilinear;
+    j.interpolation.amplitude = 0;
+    CHECK(same_image(run(j, tex).refined, run(b, tex).refined));
+    CHECK(run(j, tex).counts.r == 0);
+}
+
+TEST_CASE("nearest at magnification 1 returns the texture", "[refine]")
+{
+    Image tex = checker(5, 3);
+    Job j;
+    j.output.scale = 1;
+    j.interpolation.mode = InterpMode::nearest;
+    BakeResult r = run(j, tex);
+    for (int y = 0; y < 3; ++y)
+        for (int x = 0; x < 5; ++x)
+            for (int c = 0; c < 3; ++c)
+                REQUIRE(r.refined.at(x, y)[c] == tex.at(x, y)[c]);
+}
+
+TEST_CASE("a material no texel selects is never evaluated", "[refine][plan]")
+{
+    Image tex = checker(8, 8);
+    Job j = two_material_job();
+    MaterialSpec rock;
+    rock.function = {FunctionKind::rock, default_params(FunctionKind::rock)};
+    rock.coef = 0.9;
+    rock.match = Rgb{0.9, 0.0, 0.9};  // magenta: no texel is closer to it
+    j.materials.push_back(rock);
+    BakeResult r = run(j, tex);
+    CHECK(r.counts.material[2] == 0);
+    CHECK(r.counts.material[0] > 0);
+    CHECK(r.counts.material[1] > 0);
+    // Each material at most once per sample point; f2 at most once.
+    CHECK(r.counts.material[0] <= r.counts.samples);
+    CHECK(r.counts.f2 <= r.counts.samples);
+    CHECK(r.counts.r == 4 * r.counts.samples);
+    REQUIRE(r.plan.materials_used.size() == 2);
+    // A uniform blend never evaluates f2.
+    j.blend.mode = BlendMode::uniform;
+    CHECK(run(j, tex).counts.f2 == 0);
+}
+
+TEST_CASE("bakes are bit-identical for 1, 2 and 8 threads", "[refine][determinism]")
+{
+    Image tex = checker(16, 12);
+    Job j = two_material_job();
+    BakeResult a = run(j, tex, 1), b = run(j, tex, 2), c = run(j, tex, 8);
+    CHECK(same_image(a.refined, b.refined));
+    CHECK(same_image(a.refined, c.refined));
+    CHECK(a.counts.material == c.counts.material);
+    j.lut = LutSpec{64, 4};
+    BakeResult d = run(j, tex, 1), e = run(j, tex, 8);
+    CHECK(same_image(d.refined, e.refined));
+}
+
+TEST_CASE("hard sizes: 1x1, 1xN, Nx1 textures and magnifications 1, 2.5, 64, 1/2", "[refine][stability]")
+{
+    for (auto [w, h] : {std::pair{1, 1}, std::pair{1, 7}, std::pair{7, 1}}) {
+        Image tex = checker(w, h);
+        for (double scale : {1.0, 2.5, 64.0, 0.5}) {
+            Job j = two_material_job();
+            j.output.scale = scale;
+            if (w * h * scale * scale > 70000)
+                continue;
+            BakeResult r = run(j, tex);
+            REQUIRE(r.refined.width == std::max(1, static_cast<int>(std::lround(w * scale))));
+            for (float v : r.refined.pixels)
+                REQUIRE(std::isfinite(v));
+        }
+    }
+    // A 1×1 texture with c = 0 is that colour everywhere.
+    Image one = checker(1, 1);
+    Job j;
+    j.output.scale = 64;
+    j.interpolation.mode = InterpMode::fractal;
+    BakeResult r = run(j, one);
+    for (int i = 0; i < r.refined.width * r.refined.height; ++i)
+        REQUIRE(r.refined.pixels[static_cast<size_t>(i) * 3] == Approx(one.pixels[0]).margin(1e-7));
+}
+
+TEST_CASE("fractal interpolation is continuous across cell borders", "[refine][continuity]")
+{
+    // A smooth texture at high magnification: neighbouring pixels differ by little,
+    // including where the lattice cell changes (every 32 pixels at 32×).
+    Image tex(6, 6, 4);
+    for (int y = 0; y < 6; ++y)
+        for (int x = 0; x < 6; ++x) {
+            float* p = tex.at(x, y);
+            p[0] = x / 5.0f;
+            p[1] = y / 5.0f;
+            p[2] = 0.5f;
+            p[3] = 1;
+        }
+    Job j;
+    j.output.scale = 32;
+    j.interpolation.mode = InterpMode::fractal;
+    BakeResult r = run(j, tex);
+    double worst = 0;
+    for (int y = 0; y < r.refined.height; ++y)
+        for (int x = 1; x < r.refined.width; ++x)
+            worst = std::max(worst, static_cast<double>(std::fabs(r.refined.at(x, y)[0] - r.refined.at(x - 1, y)[0])));
+    // Bilinear steps 0.2/32 = 0.00625 per pixel; the fractal weights may steepen that,
+    // never jump.
+    CHECK(worst < 0.05);
+}
+
+TEST_CASE("LUT error against direct evaluation falls as the tile grows", "[refine][lut]")
+{
+    Image tex = checker(16, 16);
+    Job j = two_material_job();
+    double prev = 1e9;
+    for (int n : {16, 64, 256}) {
+        j.lut = LutSpec{n, 4};
+        BakeResult r = run(j, tex);
+        const ErrorStats* bake_err = nullptr;
+        for (const auto& e : r.lut_errors)
+            if (e.name == "bake")
+                bake_err = &e;
+        REQUIRE(bake_err);
+        INFO("N = " << n << " rmse " << bake_err->rmse);
+        CHECK(bake_err->rmse < prev);
+        prev = bake_err->rmse;
+        CHECK(r.counts.lut_samples > 0);
+    }
+    CHECK(prev < 0.01);
+}

@@ -1,0 +1,120 @@
+// Sampling: wrap modes, bilinear weights (the erratum), fractal weights of eq. 2.
+#include <catch2/catch.hpp>
+
+#include <cmath>
+#include <random>
+
+#include "engine/sample.h"
+
+using namespace procbake;
+
+TEST_CASE("wrap modes map indices into the grid", "[sample]")
+{
+    CHECK(wrap_index(-1, 4, WrapMode::repeat) == 3);
+    CHECK(wrap_index(4, 4, WrapMode::repeat) == 0);
+    CHECK(wrap_index(-9, 4, WrapMode::repeat) == 3);
+    CHECK(wrap_index(-1, 4, WrapMode::clamp) == 0);
+    CHECK(wrap_index(7, 4, WrapMode::clamp) == 3);
+    // mirror: … 1 0 | 0 1 2 3 | 3 2 …
+    CHECK(wrap_index(-1, 4, WrapMode::mirror) == 0);
+    CHECK(wrap_index(-2, 4, WrapMode::mirror) == 1);
+    CHECK(wrap_index(4, 4, WrapMode::mirror) == 3);
+    CHECK(wrap_index(5, 4, WrapMode::mirror) == 2);
+    CHECK(wrap_index(8, 4, WrapMode::mirror) == 0);
+    for (WrapMode m : {WrapMode::repeat, WrapMode::clamp, WrapMode::mirror}) {
+        CHECK(wrap_index(-5, 1, m) == 0);
+        CHECK(wrap_index(1LL << 40, 3, m) >= 0);
+        CHECK(wrap_index(1LL << 40, 3, m) < 3);
+    }
+}
+
+TEST_CASE("bilinear weights are the opposite areas and reproduce a linear ramp", "[sample]")
+{
+    // At a texel centre the whole weight is on that texel (the printed eq. 1 would put
+    // it on the farthest corner).
+    Corners c = bilinear_corners(2.5, 1.5, 8, 8, WrapMode::clamp);
+    CHECK(c.x[0] == 2);
+    CHECK(c.y[0] == 1);
+    CHECK(c.w[0] == 1.0);
+    CHECK(c.w[1] == 0.0);
+    CHECK(c.w[3] == 0.0);
+    // f(i, j) = 3i − 2j + 1 sampled bilinearly equals the plane at every interior point.
+    std::mt19937_64 rng(1);
+    std::uniform_real_distribution<double> d(0.5, 7.5);
+    for (int k = 0; k < 10000; ++k) {
+        double u = d(rng), v = d(rng);
+        Corners q = bilinear_corners(u, v, 8, 8, WrapMode::clamp);
+        double s = 0, wsum = 0;
+        for (int i = 0; i < 4; ++i) {
+            s += q.w[i] * (3.0 * q.x[i] - 2.0 * q.y[i] + 1);
+            wsum += q.w[i];
+            REQUIRE(q.w[i] >= 0.0);
+            REQUIRE(q.w[i] <= 1.0);
+        }
+        REQUIRE(wsum == Approx(1.0).epsilon(1e-15));
+        REQUIRE(s == Approx(3.0 * (u - 0.5) - 2.0 * (v - 0.5) + 1).margin(1e-12));
+    }
+}
+
+TEST_CASE("nearest picks the texel containing the point", "[sample]")
+{
+    auto t = nearest_texel(2.999, 0.0, 4, 4, WrapMode::clamp);
+    CHECK(t[0] == 2);
+    CHECK(t[1] == 0);
+    t = nearest_texel(-0.1, 4.2, 4, 4, WrapMode::repeat);
+    CHECK(t[0] == 3);
+    CHECK(t[1] == 0);
+}
+
+TEST_CASE("fractal weights of eq. 2 are normalised, bounded and degenerate safely", "[sample][fractal]")
+{
+    std::mt19937_64 rng(2);
+    std::uniform_real_distribution<double> d(0, 1);
+    for (int k = 0; k < 100000; ++k) {
+        double tx = d(rng), ty = d(rng);
+        std::array<double, 4> w{(1 - tx) * (1 - ty), tx * (1 - ty), (1 - tx) * ty, tx * ty};
+        std::array<double, 4> R{d(rng), d(rng), d(rng), d(rng)};
+        for (double r_min : {0.0, 0.1, 0.9}) {
+            auto f = fractal_weights(w, R, r_min, 1.0);
+            double s = f[0] + f[1] + f[2] + f[3];
+            REQUIRE(s == Approx(1.0).epsilon(1e-14));
+            for (int i = 0; i < 4; ++i) {
+                REQUIRE(f[i] >= 0.0);
+                REQUIRE(f[i] <= 1.0 + 1e-15);
+                // A corner with zero bilinear weight keeps zero weight: continuity at borders.
+                if (w[i] == 0.0)
+                    REQUIRE(f[i] == 0.0);
+            }
+        }
+        // Amplitude 0 is exactly bilinear; equal R everywhere is bilinear up to rounding.
+        auto a0 = fractal_weights(w, R, 0.1, 0.0);
+        for (int i = 0; i < 4; ++i)
+            REQUIRE(a0[i] == w[i]);
+        auto eq = fractal_weights(w, {0.3, 0.3, 0.3, 0.3}, 0.1, 1.0);
+        for (int i = 0; i < 4; ++i)
+            REQUIRE(eq[i] == Approx(w[i]).margin(1e-15));
+    }
+    // The 0/0 of eq. 2: r_min = 0 and R = 0 at every corner falls back to bilinear.
+    std::array<double, 4> w{0.25, 0.25, 0.25, 0.25};
+    auto z = fractal_weights(w, {0, 0, 0, 0}, 0.0, 1.0);
+    for (int i = 0; i < 4; ++i)
+        CHECK(z[i] == w[i]);
+}
+
+TEST_CASE("corner offsets are multiples of 1/256 in [0, 64), fixed per corner", "[sample][fractal]")
+{
+    int kx, ky, kx2, ky2;
+    corner_offset(7, 3, 4, &kx, &ky);
+    corner_offset(7, 3, 4, &kx2, &ky2);
+    CHECK(kx == kx2);
+    CHECK(ky == ky2);
+    corner_offset(8, 3, 4, &kx2, &ky2);
+    CHECK((kx != kx2 || ky != ky2));
+    for (int i = 0; i < 1000; ++i) {
+        corner_offset(1, i, -i, &kx, &ky);
+        REQUIRE(kx >= 0);
+        REQUIRE(kx < 16384);
+        REQUIRE(ky >= 0);
+        REQUIRE(ky < 16384);
+    }
+}

@@ -1,0 +1,733 @@
+// The job file: schema, validator messages, JSON ⇄ Job mapping (server/job_spec.*).
+#include <catch2/catch.hpp>
+
+#include <cmath>
+#include <functional>
+#include <set>
+#include <string>
+
+#include <nlohmann/json.hpp>
+
+#include "engine/color.h"
+#include "engine/job.h"
+#include "job_spec.h"
+#include "schema_validate.h"
+
+using namespace procbake;
+using nlohmann::json;
+
+namespace {
+
+// The example job of the engine issue, verbatim.
+const char* const kIssueExample = R"({
+  "texture": "sample/texture.png",
+  "heightfield": "sample/height.png",
+  "colorspace": "srgb",
+  "output": { "scale": 8 },
+  "interpolation": { "mode": "fractal", "r_min": 0.1, "octaves": 3, "H": 0.9, "lacunarity": 2.1, "scale": 1.0 },
+  "materials": [ { "match": "#3050a0", "function": "water", "coef": 0.4 },
+                 { "match": "#c0a870", "function": "sand",  "coef": 0.5 } ],
+  "blend": { "mode": "nonuniform", "f2": { "function": "fbm", "octaves": 2, "H": 1.0, "scale": 0.25 } },
+  "lut": { "size": 256, "period": 4 },
+  "outputs": [ "refined", "luts", "normal", "height" ],
+  "seed": 7
+})";
+
+/// A minimal job with extra top-level members, e.g. with(R"("seed": 3)").
+std::string with(const std::string& members)
+{
+    return R"({"texture": "t.png")" + (members.empty() ? std::string() : ", " + members) + "}";
+}
+
+/// The message of the error parse_job reports; "" when the job is accepted.
+std::string error_of(const std::string& text, const ParseLimits& limits = {})
+{
+    auto job = parse_job(text, "", limits);
+    return job ? std::string() : job.error().message;
+}
+
+Rgb linear_of_hex(int r, int g, int b)
+{
+    return {srgb_to_linear(r / 255.0), srgb_to_linear(g / 255.0), srgb_to_linear(b / 255.0)};
+}
+
+void require_params_equal(const FractalParams& a, const FractalParams& b)
+{
+    CHECK(a.octaves == b.octaves);
+    CHECK(a.H == b.H);
+    CHECK(a.lacunarity == b.lacunarity);
+    CHECK(a.offset == b.offset);
+    CHECK(a.gain == b.gain);
+    CHECK(a.scale == b.scale);
+    CHECK(a.basis == b.basis);
+}
+
+}  // namespace
+
+TEST_CASE("the issue's example job lands in every field of Job", "[job_spec]")
+{
+    auto parsed = parse_job(kIssueExample, "");
+    REQUIRE(parsed.ok());
+    const Job& job = *parsed;
+
+    CHECK(job.texture == "sample/texture.png");
+    CHECK(job.heightfield == "sample/height.png");
+    CHECK(job.labels.empty());
+    CHECK(job.colorspace == "srgb");
+
+    CHECK(job.output.scale == 8.0);
+    CHECK(job.output.width == 0);
+    CHECK(job.output.height == 0);
+    CHECK(job.output.samples == 1);
+    CHECK(job.output.band_limit);
+
+    CHECK(job.interpolation.mode == InterpMode::fractal);
+    CHECK(job.interpolation.wrap == WrapMode::clamp);
+    CHECK(job.interpolation.r_min == 0.1);
+    CHECK(job.interpolation.amplitude == 1.0);
+    CHECK(job.interpolation.octaves == 3.0);
+    CHECK(job.interpolation.H == 0.9);
+    CHECK(job.interpolation.lacunarity == 2.1);
+    CHECK(job.interpolation.scale == 1.0);
+
+    REQUIRE(job.materials.size() == 2);
+    const MaterialSpec& water = job.materials[0];
+    CHECK(water.function.kind == FunctionKind::water);
+    require_params_equal(water.function.params, default_params(FunctionKind::water));
+    CHECK(water.coef == 0.4);
+    REQUIRE(water.match.has_value());
+    const Rgb w = linear_of_hex(0x30, 0x50, 0xa0);
+    CHECK((*water.match)[0] == w[0]);
+    CHECK((*water.match)[1] == w[1]);
+    CHECK((*water.match)[2] == w[2]);
+    CHECK_FALSE(water.label.has_value());
+    CHECK(water.ramp.tinted);
+    CHECK(water.ramp.lo == 0.7);
+    CHECK(water.ramp.hi == 1.3);
+
+    const MaterialSpec& sand = job.materials[1];
+    CHECK(sand.function.kind == FunctionKind::sand);
+    require_params_equal(sand.function.params, default_params(FunctionKind::sand));
+    CHECK(sand.coef == 0.5);
+    REQUIRE(sand.match.has_value());
+    CHECK((*sand.match)[0] == srgb_to_linear(0xc0 / 255.0));
+    CHECK((*sand.match)[1] == srgb_to_linear(0xa8 / 255.0));
+    CHECK((*sand.match)[2] == srgb_to_linear(0x70 / 255.0));
+    CHECK(selection_of(job) == Selection::color_table);
+
+    CHECK(job.blend.mode == BlendMode::nonuniform);
+    CHECK(job.blend.f2.kind == FunctionKind::fbm);
+    CHECK(job.blend.f2.params.octaves == 2.0);
+    CHECK(job.blend.f2.params.H == 1.0);
+    CHECK(job.blend.f2.params.scale == 0.25);
+    CHECK(job.blend.f2.params.lacunarity == 2.0);
+
+    REQUIRE(job.lut.has_value());
+    CHECK(job.lut->size == 256);
+    CHECK(job.lut->period == 4.0);
+
+    CHECK(job.outputs.refined);
+    CHECK(job.outputs.luts);
+    CHECK(job.outputs.normal);
+    CHECK(job.outputs.height);
+    CHECK_FALSE(job.outputs.pov);
+
+    CHECK(job.seed == 7);
+    CHECK(job.height_scale == 8.0);
+    CHECK(job.normal_strength == 1.0);
+}
+
+TEST_CASE("a minimal job gets every default", "[job_spec]")
+{
+    auto parsed = parse_job(R"({"texture": "t.png"})", "");
+    REQUIRE(parsed.ok());
+    const Job& job = *parsed;
+    const Job defaults;
+    CHECK(job.texture == "t.png");
+    CHECK(job.heightfield.empty());
+    CHECK(job.colorspace == "auto");
+    CHECK(job.output.scale == 4.0);
+    CHECK(job.output.width == 0);
+    CHECK(job.output.samples == 1);
+    CHECK(job.output.band_limit);
+    CHECK(job.interpolation.mode == InterpMode::bilinear);
+    CHECK(job.interpolation.wrap == WrapMode::clamp);
+    CHECK(job.interpolation.r_min == defaults.interpolation.r_min);
+    CHECK(job.interpolation.octaves == defaults.interpolation.octaves);
+    CHECK(job.materials.empty());
+    CHECK(selection_of(job) == Selection::single);
+    CHECK(job.blend.mode == BlendMode::uniform);
+    CHECK(job.blend.f2.kind == FunctionKind::fbm);
+    require_params_equal(job.blend.f2.params, defaults.blend.f2.params);
+    CHECK_FALSE(job.lut.has_value());
+    CHECK(job.outputs.refined);
+    CHECK_FALSE(job.outputs.luts);
+    CHECK_FALSE(job.outputs.normal);
+    CHECK_FALSE(job.outputs.height);
+    CHECK_FALSE(job.outputs.pov);
+    CHECK(job.seed == 0);
+    CHECK(job.height_scale == 8.0);
+    CHECK(job.normal_strength == 1.0);
+}
+
+TEST_CASE("material keys override the function's defaults; ramps map to Ramp", "[job_spec]")
+{
+    auto parsed = parse_job(with(R"("materials": [
+        {"function": "rock", "octaves": 6.5, "gain": 3, "basis": "worley",
+         "ramp": {"colors": ["#000000", "#ff8000"]}}])"),
+                            "");
+    REQUIRE(parsed.ok());
+    const MaterialSpec& m = parsed->materials.at(0);
+    FractalParams want = default_params(FunctionKind::rock);
+    want.octaves = 6.5;
+    want.gain = 3;
+    want.basis = Basis::worley;
+    require_params_equal(m.function.params, want);
+    CHECK(m.coef == 0.5);
+    CHECK_FALSE(m.match.has_value());
+    CHECK_FALSE(m.label.has_value());
+    CHECK_FALSE(m.ramp.tinted);
+    CHECK(m.ramp.c0 == Rgb{0, 0, 0});
+    CHECK(m.ramp.c1[0] == 1.0);
+    CHECK(m.ramp.c1[1] == srgb_to_linear(128 / 255.0));
+    CHECK(m.ramp.c1[2] == 0.0);
+    CHECK(selection_of(*parsed) == Selection::single);
+
+    auto tinted = parse_job(with(R"("materials": [{"function": "snow", "ramp": {"lo": 0.2, "hi": 2}}])"), "");
+    REQUIRE(tinted.ok());
+    CHECK(tinted->materials[0].ramp.tinted);
+    CHECK(tinted->materials[0].ramp.lo == 0.2);
+    CHECK(tinted->materials[0].ramp.hi == 2.0);
+
+    // f2 with another function starts from that function's defaults.
+    auto f2 = parse_job(with(R"("blend": {"mode": "nonuniform", "f2": {"function": "worley_f1", "scale": 3}})"), "");
+    REQUIRE(f2.ok());
+    FractalParams want_f2 = default_params(FunctionKind::worley_f1);
+    want_f2.scale = 3;
+    CHECK(f2->blend.f2.kind == FunctionKind::worley_f1);
+    require_params_equal(f2->blend.f2.params, want_f2);
+}
+
+TEST_CASE("label selection, width/height output and every enum value parse", "[job_spec]")
+{
+    auto parsed = parse_job(with(R"("labels": "labels.png", "colorspace": "data",
+        "output": {"width": 640, "height": 480, "samples": 16, "band_limit": false},
+        "interpolation": {"mode": "nearest", "wrap": "mirror", "amplitude": 0},
+        "materials": [{"function": "grass", "label": 3}, {"function": "wood", "label": 0}],
+        "blend": {"mode": "uniform"},
+        "outputs": ["pov", "height"], "seed": 9007199254740991, "height_scale": 0.5,
+        "normal_strength": 0)"),
+                            "");
+    REQUIRE(parsed.ok());
+    const Job& job = *parsed;
+    CHECK(job.labels == "labels.png");
+    CHECK(job.colorspace == "data");
+    CHECK(job.output.width == 640);
+    CHECK(job.output.height == 480);
+    CHECK(job.output.scale == 0.0);
+    CHECK(job.output.samples == 16);
+    CHECK_FALSE(job.output.band_limit);
+    CHECK(job.interpolation.mode == InterpMode::nearest);
+    CHECK(job.interpolation.wrap == WrapMode::mirror);
+    CHECK(job.interpolation.amplitude == 0.0);
+    CHECK(job.materials[0].label == 3);
+    CHECK(job.materials[1].label == 0);
+    CHECK(selection_of(job) == Selection::label_map);
+    CHECK(job.blend.mode == BlendMode::uniform);
+    CHECK_FALSE(job.outputs.refined);
+    CHECK(job.outputs.pov);
+    CHECK(job.outputs.height);
+    CHECK(job.seed == 9007199254740991ull);
+    CHECK(job.height_scale == 0.5);
+    CHECK(job.normal_strength == 0.0);
+}
+
+TEST_CASE("integer fields accept 2.0 and refuse 1.5", "[job_spec]")
+{
+    auto parsed = parse_job(with(R"("output": {"width": 64.0, "height": 32}, "seed": 2.0, "lut": {"size": 512.0})"), "");
+    REQUIRE(parsed.ok());
+    CHECK(parsed->output.width == 64);
+    CHECK(parsed->seed == 2);
+    CHECK(parsed->lut->size == 512);
+
+    CHECK(error_of(with(R"("output": {"width": 1.5, "height": 32})")) == "output.width 1.5: must be an integer");
+    CHECK(error_of(with(R"("seed": 1.5)")) == "seed 1.5: must be an integer");
+    CHECK(error_of(with(R"("materials": [{"function": "sand", "label": 2.5}], "labels": "l.png")")) ==
+          "materials[0].label 2.5: must be an integer");
+    CHECK(error_of(with(R"("output": {"samples": 4.5})")) == "output.samples 4.5: must be an integer");
+}
+
+TEST_CASE("malformed JSON names the byte", "[job_spec][errors]")
+{
+    const std::string msg = error_of(R"({"texture": "t.png",})");
+    CHECK_THAT(msg, Catch::StartsWith("job: malformed JSON at byte 21"));
+    CHECK_THAT(msg, Catch::Contains("line 1, column 21"));
+    CHECK_THAT(error_of(""), Catch::StartsWith("job: malformed JSON at byte"));
+    CHECK_THAT(error_of(R"({"texture": "t.png"} trailing)"), Catch::StartsWith("job: malformed JSON"));
+    CHECK_THAT(error_of("{\"texture\": \"t.png\" // comment\n}"), Catch::StartsWith("job: malformed JSON"));
+    auto job = parse_job("[", "");
+    REQUIRE_FALSE(job.ok());
+    CHECK(job.error().kind == ErrorKind::invalid_input);
+}
+
+TEST_CASE("duplicate keys and deep nesting are refused while reading", "[job_spec][errors]")
+{
+    CHECK(error_of(R"({"texture": "a.png", "output": {"scale": 2, "scale": 3}})") == "output.scale: duplicate key");
+    CHECK(error_of(R"({"texture": "a.png", "texture": "b.png"})") == "texture: duplicate key");
+    const std::string deep = with(R"("x": )" + std::string(100, '[') + std::string(100, ']'));
+    CHECK_THAT(error_of(deep), Catch::Contains("nesting deeper than 64 levels"));
+}
+
+TEST_CASE("unknown keys name the allowed keys", "[job_spec][errors]")
+{
+    CHECK(error_of(with(R"("output": {"scale": 2, "foo": 1})")) ==
+          "output.foo: unknown key; allowed keys: scale, width, height, samples, band_limit");
+    CHECK_THAT(error_of(with(R"("colour": "srgb")")),
+               Catch::StartsWith("colour: unknown key; allowed keys: texture, heightfield, labels, colorspace, "
+                                 "output, interpolation, materials, blend, lut, outputs, seed, height_scale, "
+                                 "normal_strength"));
+    CHECK_THAT(error_of(with(R"("materials": [{"function": "sand", "colour": 1}])")),
+               Catch::StartsWith("materials[0].colour: unknown key; allowed keys: function, coef, match, label"));
+    CHECK_THAT(error_of(with(R"("blend": {"f2": {"function": "fbm", "seed": 1}})")),
+               Catch::StartsWith("blend.f2.seed: unknown key; allowed keys: function, octaves"));
+}
+
+TEST_CASE("missing and wrongly typed values", "[job_spec][errors]")
+{
+    CHECK(error_of("{}") == "texture: required key is missing");
+    CHECK(error_of("[]") == "job []: must be an object");
+    CHECK(error_of(with(R"("materials": [{"coef": 0.3}])")) == "materials[0].function: required key is missing");
+    CHECK(error_of(with(R"("lut": {"size": "big"})")) == R"(lut.size "big": must be an integer)");
+    CHECK(error_of(R"({"texture": 5})") == "texture 5: must be a string");
+    CHECK(error_of(R"({"texture": null})") == "texture null: must be a string");
+    CHECK(error_of(with(R"("interpolation": {"r_min": "0.1"})")) == R"(interpolation.r_min "0.1": must be a number)");
+    CHECK(error_of(with(R"("output": [4])")) == "output [4]: must be an object");
+    CHECK(error_of(with(R"("output": {"band_limit": 1})")) == "output.band_limit 1: must be a boolean");
+    CHECK(error_of(with(R"("materials": {"function": "sand"})")) ==
+          R"(materials {"function": "sand"}: must be an array)");
+    CHECK(error_of(R"({"texture": ""})") == R"(texture "": must not be empty)");
+}
+
+TEST_CASE("non-finite numbers are refused, written as the user wrote them", "[job_spec][errors]")
+{
+    CHECK(error_of(with(R"("lut": {"period": 1e999})")) == "lut.period 1e999: must be a finite number");
+    CHECK(error_of(with(R"("materials": [{"function": "sand"}, {"function": "rock", "coef": -1E400}])")) ==
+          "materials[1].coef -1E400: must be a finite number");
+    CHECK(error_of(with(R"("outputs": ["refined", 1e999])")) == "outputs[1] 1e999: must be a finite number");
+
+    // A document built in code can hold inf/NaN directly.
+    json doc = json::parse(with(""));
+    doc["seed"] = std::numeric_limits<double>::infinity();
+    auto job = parse_job_value(doc, "");
+    REQUIRE_FALSE(job.ok());
+    CHECK(job.error().message == "seed inf: must be a finite number");
+    doc["seed"] = std::nan("");
+    CHECK_THAT(parse_job_value(doc, "").error().message, Catch::EndsWith(": must be a finite number"));
+}
+
+TEST_CASE("out-of-range values name the range", "[job_spec][errors]")
+{
+    CHECK(error_of(with(R"("materials": [{"function": "sand", "coef": 0.5}, {"function": "rock", "coef": 1.5}])")) ==
+          "materials[1].coef 1.5: must be in [0, 1]");
+    CHECK(error_of(with(R"("interpolation": {"r_min": -0.1})")) == "interpolation.r_min -0.1: must be in [0, 1]");
+    CHECK(error_of(with(R"("output": {"scale": 0})")) == "output.scale 0: must be in (0, 256]");
+    CHECK(error_of(with(R"("output": {"scale": 256.5})")) == "output.scale 256.5: must be in (0, 256]");
+    CHECK(error_of(with(R"("interpolation": {"lacunarity": 1})")) ==
+          "interpolation.lacunarity 1: must be in (1, 16]");
+    CHECK(error_of(with(R"("interpolation": {"octaves": 17})")) == "interpolation.octaves 17: must be in [0, 16]");
+    CHECK(error_of(with(R"("seed": -1)")) == "seed -1: must be in [0, 9007199254740991]");
+    CHECK(error_of(with(R"("seed": 9007199254740992)")) == "seed 9007199254740992: must be in [0, 9007199254740991]");
+    CHECK(error_of(with(R"("height_scale": 0)")) == "height_scale 0: must be in (0, 1000000]");
+    CHECK(error_of(with(R"("output": {"width": 0, "height": 10})")) == "output.width 0: must be in [1, 65536]");
+    CHECK(error_of(with(R"("lut": {"size": 8})")) == "lut.size 8: must be in [16, 8192]");
+    CHECK(error_of(with(R"("lut": {"period": 2000})")) == "lut.period 2000: must be in [1, 1024]");
+    CHECK(error_of(with(R"("materials": [{"function": "rock", "offset": -11}])")) ==
+          "materials[0].offset -11: must be in [-10, 10]");
+}
+
+TEST_CASE("bad enum values list the allowed names", "[job_spec][errors]")
+{
+    CHECK(error_of(with(R"("interpolation": {"mode": "cubic"})")) ==
+          R"(interpolation.mode "cubic": must be one of nearest, bilinear, fractal)");
+    CHECK(error_of(with(R"("colorspace": "rec2020")")) ==
+          R"(colorspace "rec2020": must be one of auto, srgb, linear, data)");
+    CHECK(error_of(with(R"("output": {"samples": 2})")) == "output.samples 2: must be one of 1, 4, 16");
+    CHECK(error_of(with(R"("materials": [{"function": "lava"}])")) ==
+          R"(materials[0].function "lava": must be one of )" + function_kind_names());
+    CHECK(error_of(with(R"("outputs": ["refined", "gif"])")) ==
+          R"(outputs[1] "gif": must be one of refined, luts, normal, height, pov)");
+    CHECK(error_of(with(R"("outputs": ["refined", "normal", "refined"])")) ==
+          R"(outputs[2] "refined": duplicate of outputs[0])");
+    CHECK(error_of(with(R"("outputs": [])")) == "outputs: must have at least 1 item (has 0)");
+}
+
+TEST_CASE("bad hex colours are refused", "[job_spec][errors]")
+{
+    const std::string want = R"(: must match ^#[0-9a-fA-F]{6}$, e.g. "#3050a0")";
+    CHECK(error_of(with(R"("materials": [{"function": "sand", "match": "#3050a"}])")) ==
+          R"(materials[0].match "#3050a")" + want);
+    CHECK(error_of(with(R"("materials": [{"function": "sand", "match": "3050a0"}])")) ==
+          R"(materials[0].match "3050a0")" + want);
+    CHECK(error_of(with(R"("materials": [{"function": "sand", "match": "#3050g0"}])")) ==
+          R"(materials[0].match "#3050g0")" + want);
+    CHECK(error_of(with(R"("materials": [{"function": "sand", "match": "#3050a0 "}])")) ==
+          R"(materials[0].match "#3050a0 ")" + want);
+    CHECK(error_of(with(R"("materials": [{"function": "sand", "ramp": {"colors": ["#000000", "red"]}}])")) ==
+          R"(materials[0].ramp.colors[1] "red")" + want);
+    CHECK(error_of(with(R"("materials": [{"function": "sand", "ramp": {"colors": ["#000000"]}}])")) ==
+          "materials[0].ramp.colors: must have exactly 2 items (has 1)");
+    CHECK(error_of(with(R"("materials": [{"function": "sand", "match": "#3050A0"}])")).empty());
+}
+
+TEST_CASE("cross-field rules", "[job_spec][errors]")
+{
+    SECTION("lut.size must be a power of two")
+    {
+        CHECK(error_of(with(R"("lut": {"size": 100})")) == "lut.size 100: must be a power of two in [16, 8192]");
+        CHECK(error_of(with(R"("lut": {"size": 4096})")).empty());
+    }
+    SECTION("output takes scale or width and height")
+    {
+        CHECK(error_of(with(R"("output": {"scale": 2, "width": 100})")) ==
+              "output: give either scale or width and height, not both");
+        CHECK_THAT(error_of(with(R"("output": {"width": 100})")), Catch::StartsWith("output.height: required key"));
+        CHECK_THAT(error_of(with(R"("output": {"height": 100})")), Catch::StartsWith("output.width: required key"));
+        auto samples_only = parse_job(with(R"("output": {"samples": 4})"), "");
+        REQUIRE(samples_only.ok());
+        CHECK(samples_only->output.scale == 4.0);
+    }
+    SECTION("materials select all the same way")
+    {
+        CHECK(error_of(with(R"("labels": "l.png", "materials": [{"function": "sand", "match": "#102030"},
+                                                                {"function": "rock", "label": 2}])")) ==
+              R"(materials[1]: needs "match" like materials[0] (all materials must select the same way: by colour table))");
+        CHECK(error_of(with(R"("materials": [{"function": "sand", "match": "#102030"}, {"function": "rock"}])")) ==
+              R"(materials[1]: needs "match" like materials[0] (all materials must select the same way: by colour table))");
+        CHECK(error_of(with(R"("labels": "l.png", "materials": [{"function": "sand"}, {"function": "rock", "label": 1}])")) ==
+              R"(materials[0]: needs "label" like materials[1] (all materials must select the same way: by label map))");
+        CHECK_THAT(error_of(with(R"("materials": [{"function": "sand"}, {"function": "rock"}])")),
+                   Catch::StartsWith(R"(materials[1]: a second material needs "match" or "label")"));
+        CHECK(error_of(with(R"("labels": "l.png", "materials": [{"function": "sand", "label": 1, "match": "#102030"}])")) ==
+              R"(materials[0]: give "match" or "label", not both)");
+    }
+    SECTION("match colours and labels are unique")
+    {
+        CHECK(error_of(with(R"("materials": [{"function": "sand", "match": "#3050a0"},
+                                             {"function": "rock", "match": "#3050A0"}])")) ==
+              R"(materials[1].match "#3050A0": same colour as materials[0])");
+        CHECK(error_of(with(R"("labels": "l.png", "materials": [{"function": "sand", "label": 4},
+                                                                {"function": "rock", "label": 5},
+                                                                {"function": "snow", "label": 4}])")) ==
+              "materials[2].label 4: same label as materials[0]");
+    }
+    SECTION("label selection needs a label map, and a label map needs label selection")
+    {
+        CHECK(error_of(with(R"("materials": [{"function": "sand", "label": 1}])")) ==
+              "labels: required key is missing (materials select by label, from materials[0])");
+        CHECK(error_of(with(R"("labels": "l.png", "materials": [{"function": "sand", "match": "#000000"}])")) ==
+              R"(labels: given, but no material selects by "label")");
+        CHECK(error_of(with(R"("labels": "l.png")")) == R"(labels: given, but no material selects by "label")");
+    }
+    SECTION("a ramp is tinted or explicit")
+    {
+        CHECK(error_of(with(R"("materials": [{"function": "sand", "ramp": {"lo": 0.5, "colors": ["#000000", "#ffffff"]}}])")) ==
+              "materials[0].ramp: give lo/hi (tinted ramp) or colors (explicit ramp), not both");
+    }
+    SECTION("the luts output needs LUT evaluation")
+    {
+        CHECK_THAT(error_of(with(R"("outputs": ["refined", "luts"])")),
+                   Catch::StartsWith(R"(outputs[1] "luts": needs the "lut" key)"));
+        CHECK(error_of(with(R"("outputs": ["refined", "luts"], "lut": {})")).empty());
+    }
+    SECTION("paths hold no control characters")
+    {
+        CHECK(error_of(R"({"texture": "a\u0000.png"})") == R"(texture "a\u0000.png": must not contain control characters)");
+    }
+}
+
+TEST_CASE("limits give too_large or a tighter range", "[job_spec][errors]")
+{
+    auto big = parse_job(with(R"("output": {"width": 65536, "height": 65536})"), "");
+    REQUIRE_FALSE(big.ok());
+    CHECK(big.error().kind == ErrorKind::too_large);
+    CHECK(big.error().field == "output");
+    CHECK(big.error().message == "output 65536x65536: 4294967296 pixels exceed the limit of 1073741824");
+    CHECK(parse_job(with(R"("output": {"width": 32768, "height": 32768})"), "").ok());
+
+    ParseLimits tight;
+    tight.max_lut_size = 1024;
+    tight.max_octaves = 8;
+    tight.max_materials = 1;
+    tight.max_output_pixels = 1000;
+    auto lut = parse_job(with(R"("lut": {"size": 2048})"), "", tight);
+    REQUIRE_FALSE(lut.ok());
+    CHECK(lut.error().kind == ErrorKind::too_large);
+    CHECK(lut.error().message == "lut.size 2048: exceeds this service's limit of 1024");
+    CHECK(error_of(with(R"("interpolation": {"octaves": 9})"), tight) ==
+          "interpolation.octaves 9: must be in [0, 8] (this service's limit)");
+    CHECK(error_of(with(R"("blend": {"f2": {"octaves": 8.5}})"), tight) ==
+          "blend.f2.octaves 8.5: must be in [0, 8] (this service's limit)");
+    CHECK(error_of(with(R"("materials": [{"function": "sand", "match": "#000000"},
+                                         {"function": "rock", "match": "#ffffff"}])"),
+                   tight) == "materials: 2 materials exceed this service's limit of 1");
+    CHECK(error_of(with(R"("output": {"width": 40, "height": 30})"), tight) ==
+          "output 40x30: 1200 pixels exceed the limit of 1000");
+    CHECK(error_of(with(R"("materials": [{"function": "sand", "octaves": 16}])")).empty());
+}
+
+TEST_CASE("check_output_size computes W' = max(1, round(W*scale))", "[job_spec]")
+{
+    Job job;
+    ParseLimits exact;
+    // The limit is met exactly at W'·H' and missed one pixel below, which pins W' and H'.
+    const auto size_is = [&](int tw, int th, int64_t w, int64_t h) {
+        exact.max_output_pixels = w * h;
+        CHECK(check_output_size(job, tw, th, exact).ok());
+        exact.max_output_pixels = w * h - 1;
+        CHECK_FALSE(check_output_size(job, tw, th, exact).ok());
+    };
+    job.output.scale = 4;
+    size_is(100, 50, 400, 200);
+    job.output.scale = 0.001;
+    size_is(100, 50, 1, 1);
+    job.output.scale = 2.5;
+    size_is(3, 1, 8, 3);  // 7.5 rounds away from zero
+    CHECK(check_output_size(job, 3, 1).ok());
+    exact.max_output_pixels = 0;
+    CHECK(check_output_size(job, 3, 1, exact).error().message ==
+          "output 8x3 (texture 3x1 at scale 2.5): 24 pixels exceed the limit of 0");
+
+    job.output.scale = 256;
+    Status s = check_output_size(job, 1024, 1024);
+    REQUIRE_FALSE(s.ok());
+    CHECK(s.error().kind == ErrorKind::too_large);
+    CHECK(s.error().field == "output");
+    CHECK(s.error().message ==
+          "output 262144x262144 (texture 1024x1024 at scale 256): each side must be at most 65536 pixels");
+
+    job.output.scale = 64;
+    s = check_output_size(job, 600, 600);
+    REQUIRE_FALSE(s.ok());
+    CHECK(s.error().message ==
+          "output 38400x38400 (texture 600x600 at scale 64): 1474560000 pixels exceed the limit of 1073741824");
+    CHECK(check_output_size(job, 500, 500).ok());
+
+    job.output.width = 100;
+    job.output.height = 100;
+    CHECK(check_output_size(job, 100000, 100000).ok());  // explicit size ignores the texture
+    ParseLimits tiny;
+    tiny.max_output_pixels = 9999;
+    CHECK(check_output_size(job, 1, 1, tiny).error().message ==
+          "output 100x100: 10000 pixels exceed the limit of 9999");
+}
+
+TEST_CASE("messages are bounded and escape what a client must not see raw", "[job_spec][errors]")
+{
+    const std::string long_name(500, 'x');
+    const std::string msg = error_of(with(R"("colorspace": ")" + long_name + R"(")"));
+    CHECK(msg.size() < 200);
+    CHECK_THAT(msg, Catch::StartsWith("colorspace \"xxxxxxxx"));
+    CHECK_THAT(msg, Catch::Contains("...\": must be one of"));
+
+    // Control characters and bidi overrides come back escaped; UTF-8 is never cut.
+    const std::string ctl = error_of(with(R"("colorspace": "a\nb\u001b[31m\u202e")"));
+    CHECK(ctl == R"(colorspace "a\nb\u001b[31m\u202e": must be one of auto, srgb, linear, data)");
+    const std::string accents = error_of(with("\"colorspace\": \"" + std::string(100, 'a') + "\xc3\xa9\xc3\xa9\""));
+    CHECK_NOTHROW(json(accents).dump());  // valid UTF-8, or dump() would throw
+    std::string many;
+    for (int i = 0; i < 70; ++i) many += "\xc3\xa9";
+    CHECK_NOTHROW(json(error_of(with("\"colorspace\": \"" + many + "\""))).dump());
+
+    // Unknown keys are escaped too.
+    CHECK_THAT(error_of(with(R"("a\u0007": 1)")), Catch::StartsWith(R"(a\u0007: unknown key)"));
+    // Invalid UTF-8 in the input is a JSON error whose text is still valid UTF-8.
+    CHECK_NOTHROW(json(error_of("{\"texture\": \"\xff\xfe\"}")).dump());
+
+    CHECK(quote_for_message("ab\xff") == R"("ab\xff")");
+    CHECK(describe_value(json::parse(R"([1, 2.5, "x", {"k": null}])")) == R"([1, 2.5, "x", {"k": null}])");
+    CHECK(format_number(1e6) == "1000000");
+    CHECK(format_number(0.1) == "0.1");
+    CHECK(format_number(-std::numeric_limits<double>::infinity()) == "-inf");
+}
+
+TEST_CASE("validate_job_json returns every error", "[job_spec][errors]")
+{
+    const auto errors = validate_job_json(with(R"("output": {"scale": -1, "foo": 2}, "seed": "x",
+                                                   "interpolation": {"mode": "cubic"})"));
+    REQUIRE(errors.size() == 4);
+    std::set<std::string> fields;
+    for (const Error& e : errors) {
+        fields.insert(e.field);
+        CHECK(e.kind == ErrorKind::invalid_input);
+    }
+    CHECK(fields == std::set<std::string>{"output.foo", "output.scale", "seed", "interpolation.mode"});
+    // parse_job reports the first of them.
+    CHECK(error_of(with(R"("output": {"scale": -1, "foo": 2}, "seed": "x", "interpolation": {"mode": "cubic"})")) ==
+          errors.front().message);
+
+    std::string flood = R"({"texture": "t.png")";
+    for (int i = 0; i < 50; ++i) flood += ", \"k" + std::to_string(i) + "\": 0";
+    flood += "}";
+    CHECK(validate_job_json(flood).size() == 20);
+    CHECK(validate_job_json(kIssueExample).empty());
+    CHECK(validate_job_json("{").size() == 1);
+}
+
+TEST_CASE("paths resolve against the job file's folder", "[job_spec]")
+{
+    const std::string text = R"({"texture": "sample/t.png", "heightfield": "/abs/h.png", "labels": "../l.png",
+                                 "materials": [{"function": "sand", "label": 1}]})";
+    auto in_dir = parse_job(text, "/data/jobs");
+    REQUIRE(in_dir.ok());
+    CHECK(in_dir->texture == "/data/jobs/sample/t.png");
+    CHECK(in_dir->heightfield == "/abs/h.png");
+    CHECK(in_dir->labels == "/data/l.png");
+    auto trailing = parse_job(text, "/data/jobs/");
+    REQUIRE(trailing.ok());
+    CHECK(trailing->texture == "/data/jobs/sample/t.png");
+    auto relative = parse_job(text, "jobs");
+    REQUIRE(relative.ok());
+    CHECK(relative->texture == "jobs/sample/t.png");
+    auto unchanged = parse_job(text, "");
+    REQUIRE(unchanged.ok());
+    CHECK(unchanged->texture == "sample/t.png");
+    CHECK(unchanged->labels == "../l.png");
+
+    // job_to_json keeps only file names: a report never shows the server's folders.
+    const json j = job_to_json(*in_dir);
+    CHECK(j["texture"] == "t.png");
+    CHECK(j["heightfield"] == "h.png");
+    CHECK(j["labels"] == "l.png");
+}
+
+TEST_CASE("job_to_json is the job as understood and round-trips", "[job_spec]")
+{
+    const std::vector<std::string> jobs = {
+        kIssueExample,
+        R"({"texture": "t.png"})",
+        with(R"("labels": "l.png", "output": {"width": 7, "height": 9, "samples": 4},
+                "materials": [{"function": "marble", "label": 7, "ramp": {"colors": ["#102030", "#fedcba"]}},
+                              {"function": "ridged_multifractal", "label": 8, "gain": 0.5, "coef": 0}],
+                "blend": {"mode": "nonuniform", "f2": {"function": "worley_f2_f1", "basis": "worley"}},
+                "outputs": ["pov"], "seed": 123456789012345)"),
+    };
+    for (const std::string& text : jobs) {
+        auto first = parse_job(text, "/some/dir");
+        REQUIRE(first.ok());
+        const json j1 = job_to_json(*first);
+        INFO(j1.dump(2));
+        // The emitted document is itself a valid job...
+        CHECK(validate_job_value(j1).empty());
+        auto second = parse_job(j1.dump(), "");
+        REQUIRE(second.ok());
+        // ...that reads back to the same job.
+        CHECK(job_to_json(*second) == j1);
+    }
+
+    auto parsed = parse_job(kIssueExample, "");
+    REQUIRE(parsed.ok());
+    const json j = job_to_json(*parsed);
+    CHECK(j["materials"][0]["match"] == "#3050a0");
+    CHECK(j["materials"][1]["match"] == "#c0a870");
+    CHECK(j["materials"][0]["octaves"] == default_params(FunctionKind::water).octaves);
+    CHECK(j["output"] == json{{"scale", 8.0}, {"samples", 1}, {"band_limit", true}});
+    CHECK(j["outputs"] == json{"refined", "luts", "normal", "height"});
+    CHECK(j["lut"] == json{{"size", 256}, {"period", 4.0}});
+    CHECK(j["interpolation"]["wrap"] == "clamp");
+    CHECK(j["blend"]["f2"]["lacunarity"] == 2.0);
+    CHECK(j["seed"] == 7);
+    CHECK_FALSE(job_to_json(Job{}).contains("lut"));
+    CHECK(job_to_json(Job{})["output"]["scale"] == 4.0);  // the engine reads scale 0 as 4
+}
+
+TEST_CASE("the schema is valid JSON and documents every property", "[job_spec][schema]")
+{
+    const std::string text = job_schema_text();
+    REQUIRE_NOTHROW(json::parse(text));
+    const json schema = json::parse(text);
+    CHECK(schema["$schema"] == "https://json-schema.org/draft/2020-12/schema");
+    REQUIRE(SchemaValidator::compile(text).ok());
+
+    // Every property, at any depth, carries a description; every object is closed.
+    int properties = 0;
+    std::function<void(const json&, const std::string&)> walk = [&](const json& node, const std::string& where) {
+        REQUIRE(node.is_object());
+        if (node.value("type", "") == "object") {
+            INFO(where);
+            CHECK(node.value("additionalProperties", true) == false);
+        }
+        if (node.contains("properties"))
+            for (auto it = node["properties"].begin(); it != node["properties"].end(); ++it) {
+                ++properties;
+                INFO(where + "/" + it.key());
+                CHECK(it->contains("description"));
+                CHECK_FALSE(it->value("description", "").empty());
+                walk(*it, where + "/" + it.key());
+            }
+        if (node.contains("items")) walk(node["items"], where + "/items");
+        if (node.contains("$defs"))
+            for (auto it = node["$defs"].begin(); it != node["$defs"].end(); ++it) walk(*it, where + "/$defs/" + it.key());
+    };
+    walk(schema, "#");
+    CHECK(properties > 50);
+
+    // The function names are exactly the engine's.
+    const json& names = schema["$defs"]["function"]["enum"];
+    CHECK(names.size() == static_cast<std::size_t>(kFunctionKindCount));
+    std::string joined;
+    for (const json& n : names) {
+        FunctionKind k{};
+        INFO(n);
+        CHECK(parse_function_kind(n.get<std::string>(), &k));
+        joined += (joined.empty() ? "" : ", ") + n.get<std::string>();
+    }
+    CHECK(joined == function_kind_names());
+}
+
+TEST_CASE("the schema's defaults are the ones the parser fills in", "[job_spec][schema]")
+{
+    const json schema = json::parse(job_schema_text());
+    auto minimal = parse_job(with(R"("lut": {}, "blend": {"f2": {}})"), "");
+    REQUIRE(minimal.ok());
+    const json filled = job_to_json(*minimal);
+    // Walk the schema's objects alongside the filled document (materials' defaults
+    // depend on their function and are checked against default_params above).
+    int compared = 0;
+    std::function<void(const json&, const json&, const std::string&)> walk = [&](const json& node, const json& doc,
+                                                                                  const std::string& where) {
+        if (!node.contains("properties")) return;
+        for (auto it = node["properties"].begin(); it != node["properties"].end(); ++it) {
+            if (it.key() == "materials") continue;
+            if (!doc.contains(it.key())) continue;
+            const json& value = doc[it.key()];
+            if (it->contains("default") && !value.is_object()) {
+                INFO(where + "/" + it.key());
+                CHECK((*it)["default"] == value);
+                ++compared;
+            }
+            if (value.is_object()) walk(*it, value, where + "/" + it.key());
+        }
+    };
+    walk(schema, filled, "#");
+    CHECK(compared >= 25);
+    CHECK(schema["properties"]["output"]["default"] == json{{"scale", 4}});
+    CHECK(schema["properties"]["materials"]["items"]["properties"]["coef"]["default"] == MaterialSpec{}.coef);
+    CHECK(schema["properties"]["materials"]["items"]["properties"]["ramp"]["properties"]["lo"]["default"] ==
+          Ramp{}.lo);
+    CHECK(schema["properties"]["materials"]["items"]["properties"]["ramp"]["properties"]["hi"]["default"] ==
+          Ramp{}.hi);
+}
+
+TEST_CASE("the validator refuses schemas it cannot honour", "[job_spec][schema]")
+{
+    CHECK_FALSE(SchemaValidator::compile(R"({"oneOf": []})").ok());
+    CHECK_FALSE(SchemaValidator::compile(R"({"properties": {"a": {"$ref": "#/$defs/missing"}}})").ok());
+    CHECK_FALSE(SchemaValidator::compile(R"({"pattern": "("})").ok());
+    CHECK_FALSE(SchemaValidator::compile(R"({"additionalProperties": {"type": "string"}})").ok());
+    CHECK_FALSE(SchemaValidator::compile("{").ok());
+    auto small = SchemaValidator::compile(R"({"type": ["string", "null"], "const": "x"})");
+    REQUIRE(small.ok());
+    CHECK(small->validate(json("x")).empty());
+    CHECK(small->validate(json(nullptr)).size() == 1);  // right type, wrong const
+    CHECK(small->validate(json(3)).at(0).message == "job 3: must be a string or null");
+}
