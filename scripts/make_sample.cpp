@@ -1,6 +1,7 @@
 // Generates the bundled sample: a 64×64 terrain colour map (water, sand, grass,
 // rock), its heightfield and label map, from an fBm height with a fixed seed.
 //   procbake_make_sample OUT_DIR
+#include <algorithm>
 #include <cmath>
 #include <cstdio>
 #include <string>

@@ -26,3 +26,5 @@ add_test(NAME jobspec COMMAND jobspec_tests --reporter compact)
 find_package(Python3 REQUIRED COMPONENTS Interpreter)
 add_test(NAME perlin_reference
          COMMAND ${Python3_EXECUTABLE} ${CMAKE_CURRENT_SOURCE_DIR}/e2e/perlin_reference_test.py $<TARGET_FILE:procbake>)
+add_test(NAME cli_e2e
+         COMMAND ${Python3_EXECUTABLE} ${CMAKE_CURRENT_SOURCE_DIR}/e2e/cli_test.py $<TARGET_FILE:procbake> ${PROJECT_SOURCE_DIR})

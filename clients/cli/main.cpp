@@ -18,6 +18,7 @@
 #include <vector>
 
 #include "artifacts.h"
+#include "engine/compare.h"
 #include "engine/image_io.h"
 #include "engine/material.h"
 #include "engine/plan.h"
@@ -38,6 +39,7 @@ void usage()
                  "usage:\n"
                  "  procbake bake JOB.json --out DIR [--threads N]\n"
                  "  procbake explain JOB.json\n"
+                 "  procbake compare A.png B.png [--tolerance LSB16]   (exit 1 when max exceeds it)\n"
                  "  procbake eval FUNCTION X Y [Z] [--param KEY=VALUE ...] [--seed N]\n"
                  "      KEY: octaves, H, lacunarity, offset, gain, scale, basis (perlin|worley)\n"
                  "      FUNCTION: %s\n",
@@ -273,6 +275,34 @@ int cmd_eval(const std::vector<std::string>& args)
     return kExitOk;
 }
 
+int cmd_compare(const std::vector<std::string>& args)
+{
+    std::vector<std::string> files;
+    long long tol = 1;
+    for (size_t i = 0; i < args.size(); ++i) {
+        if (args[i] == "--tolerance" && i + 1 < args.size()) {
+            if (!parse_int(args[++i], 0, 65535, &tol))
+                return bad_usage("--tolerance \"" + args[i] + "\": must be an integer in [0, 65535]");
+        } else {
+            files.push_back(args[i]);
+        }
+    }
+    if (files.size() != 2)
+        return bad_usage("compare: exactly two images are required");
+    auto a = read_image(files[0], "A", Decode::data);
+    if (!a)
+        return fail(a.error());
+    auto b = read_image(files[1], "B", Decode::data);
+    if (!b)
+        return fail(b.error());
+    auto d = compare_images(*a, *b, tol, 3);
+    if (!d)
+        return fail(d.error());
+    bool ok = d->max_lsb <= tol;
+    std::printf("%s: %s (tolerance %lld LSB16)\n", ok ? "MATCH" : "MISMATCH", to_string(*d).c_str(), tol);
+    return ok ? kExitOk : kExitInternal;
+}
+
 }  // namespace
 
 int main(int argc, char** argv)
@@ -289,6 +319,8 @@ int main(int argc, char** argv)
         return cmd_eval(args);
     if (cmd == "explain")
         return cmd_explain(args);
+    if (cmd == "compare")
+        return cmd_compare(args);
     if (cmd == "-h" || cmd == "--help" || cmd == "help") {
         usage();
         return kExitOk;

@@ -441,6 +441,9 @@ Status write_image(const std::string& path, const Image& img, FileFormat format,
         spec.attribute("oiio:UnassociatedAlpha", 1);  // values are straight alpha: no division
     else
         spec.attribute("compression", "zip");
+    // OIIO's EXR writer stamps the current time unless DateTime is set; a fixed value
+    // keeps artifacts bit-identical between runs (SPEC §7).
+    spec.attribute("DateTime", "1970:01:01 00:00:00");
 
     // Quantise here, not in OIIO, so the rounding is exactly SPEC §8's.
     const size_t n = img.pixels.size();
