@@ -10,7 +10,10 @@ namespace {
 constexpr double kTwoPi = 6.283185307179586476925286766559;
 
 inline double unit(double v) { return std::clamp(v, 0.0, 1.0); }
-inline double signed_to_unit(double v) { return unit(0.5 + 0.5 * v); }
+// Signed noise → [0, 1]. Gradient noise has a standard deviation of about 0.2, so
+// 0.5 + 0.5·v would use only [0.4, 0.6]; 0.5 + v spans [0, 1] at ±2.5σ and clamps the
+// rare excursions beyond (continuous, like the clamp POV-Ray applies).
+inline double signed_to_unit(double v) { return unit(0.5 + v); }
 
 FractalParams with(FractalParams p, double octaves, double scale_mul, Basis basis)
 {

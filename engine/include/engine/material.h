@@ -4,7 +4,7 @@
 /// A Pattern is a FunctionSpec compiled for one bake: its octave tables are built
 /// once (with the bake's band limit, seed and, for LUT tiles, period), then
 /// `pattern_value` maps a domain point to [0, 1]. Every FunctionKind has a pattern:
-///  - perlin, fbm: 0.5 + 0.5·v, clamped;  turbulence: v, clamped;
+///  - perlin, fbm: 0.5 + v, clamped (noise's σ ≈ 0.2: ±2.5σ fills [0, 1]);  turbulence: v, clamped;
 ///  - multifractals: (v − lo)/(hi − lo) with fractal_range's bounds, clamped;
 ///  - worley_f1/f2/f2_f1: the distance, divided by 1, 1.5, 1, clamped;
 ///  - materials: their own recipe below, in [0, 1] by construction.
