@@ -28,3 +28,7 @@ add_test(NAME perlin_reference
          COMMAND ${Python3_EXECUTABLE} ${CMAKE_CURRENT_SOURCE_DIR}/e2e/perlin_reference_test.py $<TARGET_FILE:procbake>)
 add_test(NAME cli_e2e
          COMMAND ${Python3_EXECUTABLE} ${CMAKE_CURRENT_SOURCE_DIR}/e2e/cli_test.py $<TARGET_FILE:procbake> ${PROJECT_SOURCE_DIR})
+
+procbake_test_exe(stability_tests ${CMAKE_CURRENT_SOURCE_DIR}/stability/*_test.cpp)
+target_link_libraries(stability_tests PRIVATE procbake_jobspec)
+add_test(NAME stability COMMAND stability_tests --reporter compact)

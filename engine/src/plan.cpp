@@ -55,6 +55,22 @@ Result<Plan> make_plan(const Job& job, const BakeInputs& in)
         p.notes.push_back("domain: P = (x, y, height·height_scale) on the heightfield");
 
     const size_t n = static_cast<size_t>(tex.width) * tex.height;
+    // read_image refuses NaN/Inf already; images built in code are checked here too,
+    // since one NaN texel would spread through every weight that touches it.
+    for (const Image* img : {in.texture, in.heightfield, in.labels}) {
+        if (!img)
+            continue;
+        const char* field = img == in.texture ? "texture" : img == in.heightfield ? "heightfield" : "labels";
+        for (size_t i = 0; i < img->pixels.size(); ++i)
+            if (!std::isfinite(img->pixels[i])) {
+                size_t texel = i / static_cast<size_t>(img->channels);
+                return invalid(field, std::string(field) + ": texel (" + std::to_string(texel % img->width) + ", " +
+                                          std::to_string(texel / img->width) + ") channel " +
+                                          std::to_string(i % img->channels) + " is " +
+                                          (std::isnan(img->pixels[i]) ? "NaN" : "infinite") +
+                                          ": image values must be finite");
+            }
+    }
     for (size_t i = 0; i < n; ++i)
         if (tex.pixels[i * 4 + 3] != 1.0f) {
             p.has_alpha = true;
