@@ -37,13 +37,39 @@ NoisePerm build_reference()
 inline double fade(double t) { return t * t * t * (t * (t * 6 - 15) + 10); }
 inline double lerp(double t, double a, double b) { return a + t * (b - a); }
 
-// One of 12 cube-edge gradients (16 hashed), dotted with (x, y, z); reference order.
-inline double grad(int hash, double x, double y, double z)
+// The reference's gradient selection: one of 12 cube-edge gradients (16 hashed).
+// Used once, to build kGrad; the hot path must not branch on a random hash.
+constexpr double reference_grad(int h, double x, double y, double z)
 {
-    int h = hash & 15;
     double u = h < 8 ? x : y;
     double v = h < 4 ? y : (h == 12 || h == 14 ? x : z);
     return ((h & 1) == 0 ? u : -u) + ((h & 2) == 0 ? v : -v);
+}
+
+struct GradTable {
+    double g[16][3];
+};
+
+constexpr GradTable make_grad_table()
+{
+    GradTable t{};
+    for (int h = 0; h < 16; ++h) {
+        t.g[h][0] = reference_grad(h, 1, 0, 0);
+        t.g[h][1] = reference_grad(h, 0, 1, 0);
+        t.g[h][2] = reference_grad(h, 0, 0, 1);
+    }
+    return t;
+}
+
+constexpr GradTable kGrad = make_grad_table();
+
+// Gradient dot (x, y, z), branch-free. Bit-identical to the reference: each gradient has
+// exactly two non-zero components ±1, so the sum is (±a ± b) plus a signed zero, and the
+// fractions are never −0, so the zero term cannot change any bit.
+inline double grad(int hash, double x, double y, double z)
+{
+    const double* g = kGrad.g[hash & 15];
+    return g[0] * x + g[1] * y + g[2] * z;
 }
 
 inline int64_t positive_mod(int64_t a, int64_t m)
@@ -55,8 +81,11 @@ inline int64_t positive_mod(int64_t a, int64_t m)
 // Splits x into lattice index (low 8 bits) and fraction in [0, 1].
 inline void split(double x, int* cell, double* frac)
 {
-    double f = std::floor(x);
-    *cell = static_cast<int>(lattice_floor(x) & 255);
+    double f = fast_floor(x);
+    // |f| < 2^62 covers every coordinate whose fraction still means anything; beyond,
+    // lattice_floor reduces exactly.
+    *cell = std::fabs(f) < 4611686018427387904.0 ? static_cast<int>(static_cast<int64_t>(f) & 255)
+                                                  : static_cast<int>(lattice_floor(x) & 255);
     *frac = x - f;
 }
 
@@ -64,7 +93,7 @@ inline void split(double x, int* cell, double* frac)
 
 int64_t lattice_floor(double x)
 {
-    double f = std::floor(x);
+    double f = fast_floor(x);
     // Avoid undefined behaviour of a double → int64 cast beyond 2^63; every hash uses
     // only the low bits, and 2^32 divides 2^64, so reducing mod 2^32 is consistent.
     if (std::fabs(f) < 4611686018427387904.0)  // 2^62
@@ -157,9 +186,9 @@ double perlin3_periodic(const NoisePerm& perm, double x, double y, double z, int
     int X0 = static_cast<int>(cx & 255), X1 = static_cast<int>(((cx + 1) % px) & 255);
     int Y0 = static_cast<int>(cy & 255), Y1 = static_cast<int>(((cy + 1) % py) & 255);
     int Z0 = static_cast<int>(cz & 255), Z1 = static_cast<int>(((cz + 1) % pz) & 255);
-    x -= std::floor(x);
-    y -= std::floor(y);
-    z -= std::floor(z);
+    x -= fast_floor(x);
+    y -= fast_floor(y);
+    z -= fast_floor(z);
     double u = fade(x), v = fade(y), w = fade(z);
     auto h = [&](int X, int Y, int Z) { return p[p[p[X] + Y] + Z]; };
     return lerp(w,
@@ -179,8 +208,8 @@ double perlin2_periodic(const NoisePerm& perm, double x, double y, int64_t px, i
     int64_t cx = positive_mod(lattice_floor(x), px), cy = positive_mod(lattice_floor(y), py);
     int X0 = static_cast<int>(cx & 255), X1 = static_cast<int>(((cx + 1) % px) & 255);
     int Y0 = static_cast<int>(cy & 255), Y1 = static_cast<int>(((cy + 1) % py) & 255);
-    x -= std::floor(x);
-    y -= std::floor(y);
+    x -= fast_floor(x);
+    y -= fast_floor(y);
     double u = fade(x), v = fade(y);
     auto h = [&](int X, int Y) { return p[p[p[X] + Y]]; };
     return lerp(v, lerp(u, grad(h(X0, Y0), x, y, 0.0), grad(h(X1, Y0), x - 1, y, 0.0)),
@@ -218,7 +247,7 @@ std::array<double, 2> worley_point2(uint64_t seed, int64_t cx, int64_t cy)
 Worley worley2(uint64_t seed, double x, double y, int64_t period)
 {
     int64_t cx = lattice_floor(x), cy = lattice_floor(y);
-    double fx = x - std::floor(x), fy = y - std::floor(y);
+    double fx = x - fast_floor(x), fy = y - fast_floor(y);
     double f1 = std::numeric_limits<double>::infinity(), f2 = f1;
     // The second-nearest point can lie two cells away; cells whose nearest possible
     // distance already exceeds F2 are skipped.
@@ -245,7 +274,7 @@ Worley worley2(uint64_t seed, double x, double y, int64_t period)
 Worley worley3(uint64_t seed, double x, double y, double z, int64_t period)
 {
     int64_t cx = lattice_floor(x), cy = lattice_floor(y), cz = lattice_floor(z);
-    double fx = x - std::floor(x), fy = y - std::floor(y), fz = z - std::floor(z);
+    double fx = x - fast_floor(x), fy = y - fast_floor(y), fz = z - fast_floor(z);
     double f1 = std::numeric_limits<double>::infinity(), f2 = f1;
     auto gap = [](int d, double f) { return d < 0 ? f + (-d - 1) : (d > 0 ? (d - 1) + (1 - f) : 0.0); };
     for (int dz = -2; dz <= 2; ++dz) {

@@ -217,3 +217,58 @@ TEST_CASE("periodic worley tiles", "[noise][worley][lut]")
         REQUIRE(std::fabs(a.f2 - b.f2) < 1e-9);
     }
 }
+
+namespace {
+
+// The reference's gradient selection with its branches, written from Perlin's published
+// algorithm, to check the engine's branch-free table against it.
+double branchy_grad(int hash, double x, double y, double z)
+{
+    int h = hash & 15;
+    double u = h < 8 ? x : y;
+    double v = h < 4 ? y : (h == 12 || h == 14 ? x : z);
+    return ((h & 1) == 0 ? u : -u) + ((h & 2) == 0 ? v : -v);
+}
+
+double branchy_noise(const NoisePerm& perm, double x, double y, double z)
+{
+    const uint16_t* p = perm.p;
+    auto fade = [](double t) { return t * t * t * (t * (t * 6 - 15) + 10); };
+    auto lerp = [](double t, double a, double b) { return a + t * (b - a); };
+    int X = static_cast<int>(std::floor(x)) & 255, Y = static_cast<int>(std::floor(y)) & 255,
+        Z = static_cast<int>(std::floor(z)) & 255;
+    x -= std::floor(x);
+    y -= std::floor(y);
+    z -= std::floor(z);
+    double u = fade(x), v = fade(y), w = fade(z);
+    int A = p[X] + Y, AA = p[A] + Z, AB = p[A + 1] + Z, B = p[X + 1] + Y, BA = p[B] + Z, BB = p[B + 1] + Z;
+    return lerp(w,
+                lerp(v, lerp(u, branchy_grad(p[AA], x, y, z), branchy_grad(p[BA], x - 1, y, z)),
+                     lerp(u, branchy_grad(p[AB], x, y - 1, z), branchy_grad(p[BB], x - 1, y - 1, z))),
+                lerp(v, lerp(u, branchy_grad(p[AA + 1], x, y, z - 1), branchy_grad(p[BA + 1], x - 1, y, z - 1)),
+                     lerp(u, branchy_grad(p[AB + 1], x, y - 1, z - 1), branchy_grad(p[BB + 1], x - 1, y - 1, z - 1))));
+}
+
+}  // namespace
+
+TEST_CASE("branch-free gradients and fast floor equal the reference's, bit for bit", "[noise]")
+{
+    std::mt19937_64 rng(77);
+    std::uniform_real_distribution<double> d(-300, 300);
+    for (uint64_t seed : {0ull, 3ull}) {
+        NoisePerm p = make_perm(seed);
+        for (int i = 0; i < 1000000; ++i) {
+            double x = d(rng), y = d(rng), z = d(rng);
+            // Lattice-aligned coordinates give zero fractions and signed-zero terms.
+            if (i % 3 == 0)
+                x = std::round(x);
+            if (i % 5 == 0)
+                y = std::round(y) + 0.5;
+            if (i % 7 == 0)
+                z = std::round(z);
+            REQUIRE(same_bits(perlin3(p, x, y, z), branchy_noise(p, x, y, z)));
+        }
+    }
+    for (double x : {-0.0, 0.0, 0.3, -0.3, 1.0, -1.0, -1e-320, 4503599627370495.5, -4503599627370497.0, 1e300, -2.5})
+        CHECK(same_bits(fast_floor(x), std::floor(x)));
+}

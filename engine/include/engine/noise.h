@@ -6,6 +6,7 @@
 ///  - Deterministic: the same (perm, point) gives the same bits on every thread and run.
 ///  - Perlin noise is 0 at every lattice point (integer coordinates).
 #include <array>
+#include <cmath>
 #include <cstdint>
 
 namespace procbake {
@@ -59,6 +60,17 @@ uint64_t hash_combine(uint64_t h, uint64_t v);
 inline double hash_to_unit(uint64_t h)
 {
     return static_cast<double>(h >> 11) * (1.0 / 9007199254740992.0);
+}
+
+/// std::floor(x) bit for bit (signed zero included) without a libm call: the x86-64
+/// baseline has no rounding instruction, and floor is on every noise evaluation's path.
+inline double fast_floor(double x)
+{
+    if (!(x > -4503599627370496.0 && x < 4503599627370496.0))  // |x| ≥ 2^52 is integral (or NaN)
+        return x;
+    double t = static_cast<double>(static_cast<int64_t>(x));
+    t = t > x ? t - 1.0 : t;
+    return t == 0.0 ? std::copysign(0.0, x) : t;  // floor(−0.0) is −0.0
 }
 
 /// floor(x) as an exact integer for |x| < 2^62; beyond that floor(x) mod 2^32, which
