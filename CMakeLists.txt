@@ -27,6 +27,7 @@ pkg_check_modules(SQLITE3 REQUIRED IMPORTED_TARGET sqlite3)
 add_subdirectory(engine)
 add_subdirectory(server)
 add_subdirectory(clients/cli)
+add_subdirectory(bench)
 
 include(CTest)
 if(BUILD_TESTING)

@@ -1,0 +1,86 @@
+// Peer benchmarks, measured one after the other in the same run (issue 6):
+//  - libnoise (Debian libnoise-dev): 3-D Perlin fBm, 6 octaves, lacunarity 2,
+//    persistence 0.5, over a size² grid, one thread — against our fbm with H = 1.
+//  - the floor: a plain streaming write of a size² RGBA float buffer.
+// Prints medians of several runs with the spread, and ratios ours/theirs.
+//   procbake_peers [--quick] [--size N] [--runs N]
+#include <libnoise/noise.h>
+
+#include <cstdio>
+#include <cstdlib>
+#include <cstring>
+#include <string>
+#include <vector>
+
+#include "engine/fractal.h"
+#include "timing.h"
+
+using namespace procbake;
+
+int main(int argc, char** argv)
+{
+    long size = 2048, runs = 5;
+    for (int i = 1; i < argc; ++i) {
+        std::string a = argv[i];
+        if (a == "--quick") {
+            size = 128;
+            runs = 1;
+        } else if (a == "--size" && i + 1 < argc) {
+            size = std::strtol(argv[++i], nullptr, 10);
+        } else if (a == "--runs" && i + 1 < argc) {
+            runs = std::strtol(argv[++i], nullptr, 10);
+        } else {
+            std::fprintf(stderr, "usage: procbake_peers [--quick] [--size N] [--runs N]\n");
+            return 2;
+        }
+    }
+    if (size < 1 || size > 16384 || runs < 1 || runs > 100) {
+        std::fprintf(stderr, "procbake_peers: --size must be in [1, 16384] and --runs in [1, 100]\n");
+        return 2;
+    }
+    const double n = static_cast<double>(size) * size;
+    double sink = 0;
+
+    noise::module::Perlin peer;
+    peer.SetOctaveCount(6);
+    peer.SetFrequency(1.0);
+    peer.SetLacunarity(2.0);
+    peer.SetPersistence(0.5);
+    peer.SetNoiseQuality(noise::QUALITY_STD);
+    auto theirs = bench::time_runs(static_cast<int>(runs), [&] {
+        for (long y = 0; y < size; ++y)
+            for (long x = 0; x < size; ++x)
+                sink += peer.GetValue(x / 64.0 + 0.3, y / 64.0 + 0.7, 0.5);
+    });
+
+    FractalParams p{6, 1.0, 2.0, 1.0, 2.0, 1.0, Basis::perlin};
+    Octaves t = make_octaves(p, 0, 0, 0.0, 0.0);
+    auto ours = bench::time_runs(static_cast<int>(runs), [&] {
+        for (long y = 0; y < size; ++y)
+            for (long x = 0; x < size; ++x)
+                sink += fbm(t, x / 64.0 + 0.3, y / 64.0 + 0.7, 0.5, 3);
+    });
+
+    std::vector<float> buf(static_cast<size_t>(n) * 4);
+    auto floor = bench::time_runs(static_cast<int>(runs), [&] {
+        float v = static_cast<float>(sink != 0 ? 0.5 : 0.25);
+        for (size_t i = 0; i < buf.size(); ++i)
+            buf[i] = v;
+        sink += buf[buf.size() / 2];
+    });
+
+    auto row = [&](const char* name, const bench::Stats& s) {
+        std::printf("| %-34s | %9.2f | %9.2f | %9.2f |\n", name, s.median / n * 1e9, s.min / n * 1e9, s.max / n * 1e9);
+    };
+    std::printf("grid %ldx%ld, %ld run(s), one thread\n\n", size, size, runs);
+    std::printf("| %-34s | %9s | %9s | %9s |\n", "work", "ns/sample", "min", "max");
+    std::printf("|%s|%s|%s|%s|\n", std::string(36, '-').c_str(), std::string(11, '-').c_str(),
+                std::string(11, '-').c_str(), std::string(11, '-').c_str());
+    row("libnoise Perlin fBm, 6 octaves, 3-D", theirs);
+    row("procbake fbm, 6 octaves, 3-D", ours);
+    row("floor: streaming RGBA float write", floor);
+    std::printf("\nthroughput ratio procbake/libnoise: %.2fx (target 25x)\n", theirs.median / ours.median);
+    std::printf("procbake fbm per sample as a multiple of the write floor: %.1fx\n", ours.median / floor.median);
+    std::printf("(checksum %.6g)\n", sink);
+    return 0;
+}

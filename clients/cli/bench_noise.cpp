@@ -1,0 +1,112 @@
+// `procbake bench noise`: the cost of one function per sample, so anyone can put our
+// noise beside another library's. Points form a size×size grid with spacing 1/64 (and
+// z = 0.5 in 3-D), evaluated on `threads` threads with rows split evenly.
+#include "bench_noise.h"
+
+#include <cmath>
+#include <cstdio>
+#include <cstdlib>
+#include <string>
+#include <thread>
+#include <vector>
+
+#include "../../bench/timing.h"
+#include "engine/fractal.h"
+#include "engine/material.h"
+
+namespace procbake {
+
+namespace {
+
+bool parse_long(const std::string& s, long lo, long hi, long* out)
+{
+    char* end = nullptr;
+    long v = std::strtol(s.c_str(), &end, 10);
+    if (s.empty() || *end != '\0' || v < lo || v > hi)
+        return false;
+    *out = v;
+    return true;
+}
+
+int usage_error(const std::string& msg)
+{
+    std::fprintf(stderr, "procbake: %s\n", msg.c_str());
+    std::fprintf(stderr,
+                 "usage: procbake bench noise [--function NAME] [--octaves N] [--dims 2|3] [--size N] "
+                 "[--threads N] [--runs N]\n");
+    return 2;
+}
+
+}  // namespace
+
+int bench_noise_command(const std::vector<std::string>& args)
+{
+    FunctionSpec f{FunctionKind::fbm, default_params(FunctionKind::fbm)};
+    long dims = 3, size = 2048, threads = 1, runs = 5;
+    double octaves = 6;
+    for (size_t i = 0; i < args.size(); ++i) {
+        const std::string& a = args[i];
+        if (i + 1 >= args.size())
+            return usage_error("bench noise: \"" + a + "\" needs a value");
+        const std::string& v = args[++i];
+        if (a == "--function") {
+            if (!parse_function_kind(v, &f.kind))
+                return usage_error("--function \"" + v + "\": must be one of " + function_kind_names());
+            f.params = default_params(f.kind);
+        } else if (a == "--octaves") {
+            char* end = nullptr;
+            octaves = std::strtod(v.c_str(), &end);
+            if (v.empty() || *end != '\0' || !(octaves >= 0 && octaves <= kMaxOctaves))
+                return usage_error("--octaves \"" + v + "\": must be a number in [0, 16]");
+        } else if (a == "--dims") {
+            if (!parse_long(v, 2, 3, &dims))
+                return usage_error("--dims \"" + v + "\": must be 2 or 3");
+        } else if (a == "--size") {
+            if (!parse_long(v, 1, 16384, &size))
+                return usage_error("--size \"" + v + "\": must be an integer in [1, 16384]");
+        } else if (a == "--threads") {
+            if (!parse_long(v, 1, 256, &threads))
+                return usage_error("--threads \"" + v + "\": must be an integer in [1, 256]");
+        } else if (a == "--runs") {
+            if (!parse_long(v, 1, 100, &runs))
+                return usage_error("--runs \"" + v + "\": must be an integer in [1, 100]");
+        } else {
+            return usage_error("bench noise: unknown option \"" + a + "\"");
+        }
+    }
+    f.params.octaves = octaves;
+    // H = 1, lacunarity 2: persistence 0.5, the usual peer setting.
+    Pattern p = make_pattern(f, 0, 0, 0.0, 0.0);
+    const bool material = is_material(f.kind);
+    std::vector<double> sums(static_cast<size_t>(threads), 0.0);
+    auto rows = [&](int t) {
+        double s = 0;
+        for (long y = t; y < size; y += threads)
+            for (long x = 0; x < size; ++x) {
+                double px = x / 64.0 + 0.3, py = y / 64.0 + 0.7;
+                s += material ? pattern_value(p, px, py, 0.5, static_cast<int>(dims))
+                              : eval_fractal(f.kind, p.main, px, py, 0.5, static_cast<int>(dims));
+            }
+        sums[static_cast<size_t>(t)] += s;
+    };
+    bench::Stats st = bench::time_runs(static_cast<int>(runs), [&] {
+        std::vector<std::thread> pool;
+        for (long t = 1; t < threads; ++t)
+            pool.emplace_back(rows, static_cast<int>(t));
+        rows(0);
+        for (auto& th : pool)
+            th.join();
+    });
+    const double n = static_cast<double>(size) * static_cast<double>(size);
+    double checksum = 0;
+    for (double s : sums)
+        checksum += s;
+    std::printf("function %s, octaves %g, %ldD, %ldx%ld samples, %ld thread(s), %ld run(s)\n", to_string(f.kind),
+                octaves, dims, size, size, threads, runs);
+    std::printf("ns/sample  %.2f (min %.2f, max %.2f)\n", st.median / n * 1e9, st.min / n * 1e9, st.max / n * 1e9);
+    std::printf("Msamples/s %.2f\n", n / st.median / 1e6);
+    std::printf("checksum   %.17g\n", checksum / runs);
+    return 0;
+}
+
+}  // namespace procbake
