@@ -7,7 +7,7 @@ pkgs=(cmake g++ make pkg-config python3
       libopenimageio-dev openimageio-tools libcpp-httplib-dev libssl-dev zlib1g-dev libbrotli-dev
       nlohmann-json3-dev libspdlog-dev catch2 libsqlite3-dev sqlite3)
 if [ "$what" != build ]; then
-  pkgs+=(povray bubblewrap curl)
+  pkgs+=(povray bubblewrap curl libnoise-dev)
 fi
 missing=()
 for p in "${pkgs[@]}"; do
