@@ -8,6 +8,12 @@ pkgs=(cmake g++ make pkg-config python3
       nlohmann-json3-dev libspdlog-dev catch2 libsqlite3-dev sqlite3)
 if [ "$what" != build ]; then
   pkgs+=(povray bubblewrap curl libnoise-dev)
+  # Client tests (issue 7): the add-on in Blender (numpy for its image checks), the page in
+  # Chromium (playwright-core from npm: scripts/clients_node.sh), nginx in front of procbaked.
+  pkgs+=(blender python3-numpy chromium nginx)
+  # Node.js may come from elsewhere (NodeSource bundles npm, and Debian's npm conflicts with it).
+  command -v node >/dev/null || pkgs+=(nodejs)
+  command -v npm >/dev/null || pkgs+=(npm)
 fi
 missing=()
 for p in "${pkgs[@]}"; do

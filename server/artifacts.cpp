@@ -6,11 +6,17 @@
 #include <unistd.h>
 
 #include <atomic>
+#include <cmath>
+#include <optional>
 #include <chrono>
 #include <cstdio>
 #include <filesystem>
 #include <fstream>
 #include <sstream>
+
+#include "accuracy.h"
+#include "pov.h"
+#include "sandbox.h"
 
 namespace procbake {
 
@@ -215,7 +221,7 @@ nlohmann::json plan_to_json(const Plan& p, const Job& job)
                         {"evaluated", used}});
     }
     return {{"texture", {{"width", p.tex_w}, {"height", p.tex_h}}},
-            {"output", {{"width", p.out_w}, {"height", p.out_h}, {"samples_per_pixel", p.samples * p.samples}}},
+            {"output", {{"width", p.out_w}, {"height", p.out_h}, {"samples_per_pixel", p.samples}}},
             {"footprint_texels_per_pixel", p.footprint},
             {"interpolation", to_string(p.interp)},
             {"wrap", to_string(p.wrap)},
@@ -232,8 +238,140 @@ nlohmann::json plan_to_json(const Plan& p, const Job& job)
             {"notes", p.notes}};
 }
 
-Result<RunResult> run_job(const Job& job, const std::string& out_dir, const RunOptions& opt)
+namespace {
+
+nlohmann::json diff_json(const ImageDiff& d)
 {
+    nlohmann::json j = {{"max_lsb16", d.max_lsb16},
+                        {"rmse_lsb16", d.rmse_lsb16},
+                        {"values_over_1_lsb16", d.values_over_1},
+                        {"values", d.values}};
+    // JSON has no infinity: identical images have no PSNR.
+    j["psnr_db"] = std::isfinite(d.psnr_db) ? nlohmann::json(d.psnr_db) : nlohmann::json(nullptr);
+    return j;
+}
+
+// The pov/ folder (SPEC §8): the verification scene rebuilt from LUT tiles, and with
+// opt.verify its sandboxed render and comparison. A job evaluated directly gets LUTs
+// baked for the purpose, and its tolerance is the measured LUT-versus-direct error.
+Status write_pov(const Job& job, const BakeInputs& in, const BakeResult& r, const RunOptions& opt, Writer& w,
+                 nlohmann::json* pov_report, nlohmann::json* verify_report)
+{
+    const BakeResult* rebuild = &r;
+    Job lut_job = job;
+    std::optional<BakeResult> aux;
+    nlohmann::json tol;
+    int64_t tolerance = 1;
+    if (!r.plan.use_lut) {
+        lut_job.lut = LutSpec{};
+        BakeOptions bo;
+        bo.threads = opt.threads;
+        bo.measure_lut_error = false;
+        auto b = bake(lut_job, in, bo);
+        if (!b)
+            return b.error();
+        aux = std::move(*b);
+        rebuild = &*aux;
+        auto d = diff_images16(r.refined, aux->refined, 3);
+        if (!d)
+            return d.error();
+        // The render rebuilds the LUT bake (≤ 1 LSB16), which differs from the direct bake
+        // by this much: the tiles hold periodic realisations of the functions (SPEC §5).
+        tolerance = d->max_lsb16 + 1;
+        tol = {{"basis", "measured: direct bake vs the same job baked with LUTs (size 256, period 4), all pixels, + 1"},
+               {"lut_vs_direct", diff_json(*d)}};
+    } else {
+        tol = {{"basis", "SPEC §8: the scene rebuilds the LUT bake exactly up to rounding ties"}};
+    }
+    tol["max_lsb16"] = tolerance;
+
+    PovInputs pin{&lut_job, rebuild, in.texture, &r.refined, in.heightfield};
+    auto files = emit_pov(pin);
+    if (!files)
+        return files.error();
+    for (const PovFile& f : *files) {
+        Status st = f.is_image ? w.image("pov/" + f.name, f.image, FileFormat::png16, f.colorspace)
+                               : w.bytes("pov/" + f.name, f.text);
+        if (!st)
+            return st;
+    }
+    // A direct bake also ships the LUT bake the scene rebuilds, which the render must
+    // match within 1 LSB16 whatever the realisations' difference.
+    if (aux) {
+        Image rgb(aux->refined.width, aux->refined.height, 3, ColorSpace::linear);
+        for (size_t i = 0; i < rgb.pixels.size() / 3; ++i)
+            for (int c = 0; c < 3; ++c)
+                rgb.pixels[i * 3 + c] = aux->refined.pixels[i * aux->refined.channels + c];
+        if (Status st = w.image("pov/reference_lut.png", rgb, FileFormat::png16, ColorSpace::linear); !st)
+            return st;
+    }
+    const int W = r.plan.out_w, H = r.plan.out_h;
+    *pov_report = {{"folder", "pov"},
+                   {"command", povray_verify_command(W, H)},
+                   {"argv", povray_verify_args(W, H)},
+                   {"ini", "cd pov && LC_ALL=C povray verify.ini"},
+                   {"render", "pov/verify.png"},
+                   {"reference", "pov/reference.png"},
+                   {"evaluation", r.plan.use_lut ? "lut" : "direct (scene rebuilt from LUTs baked for it)"},
+                   {"reference_lut", aux ? nlohmann::json("pov/reference_lut.png") : nlohmann::json(nullptr)},
+                   {"tolerance", tol}};
+    if (!opt.verify)
+        return {};
+
+    // The render itself, sandboxed; never fails the job.
+    nlohmann::json v = {{"command", povray_verify_command(W, H)}, {"tolerance_max_lsb16", tolerance}};
+    const std::string pov_dir = (w.dir / "pov").string();
+    const std::string povray = find_executable("povray");
+    SandboxLimits lim;
+    lim.wall_seconds = opt.verify_seconds;
+    SandboxResult sr = povray.empty() ? SandboxResult{SandboxOutcome::unavailable, -1, 0,
+                                                      "povray (POV-Ray 3.7) is not installed", ""}
+                                      : run_sandboxed(povray, povray_verify_args(W, H), pov_dir, lim);
+    v["sandbox"] = {{"outcome", to_string(sr.outcome)}, {"seconds", sr.seconds}, {"exit_code", sr.exit_code}};
+    if (sr.outcome == SandboxOutcome::unavailable) {
+        v["status"] = "unavailable";
+        v["message"] = sr.message;
+    } else if (sr.outcome != SandboxOutcome::ok) {
+        v["status"] = "error";
+        v["message"] = sr.message;
+        v["log_tail"] = sr.log_tail;
+    } else {
+        auto d = compare_png16((w.dir / "pov/verify.png").string(), (w.dir / "pov/reference.png").string());
+        if (!d) {
+            v["status"] = "error";
+            v["message"] = d.error().message;
+        } else {
+            v["diff"] = diff_json(*d);
+            v["max_lsb16"] = d->max_lsb16;
+            v["rmse_lsb16"] = d->rmse_lsb16;
+            v["psnr_db"] = v["diff"]["psnr_db"];
+            bool pass = d->max_lsb16 <= tolerance;
+            if (aux) {
+                auto dl = compare_png16((w.dir / "pov/verify.png").string(), (w.dir / "pov/reference_lut.png").string());
+                if (dl) {
+                    v["rebuild"] = diff_json(*dl);
+                    v["rebuild"]["tolerance_max_lsb16"] = 1;
+                    pass = pass && dl->max_lsb16 <= 1;
+                } else {
+                    pass = false;
+                }
+            }
+            v["status"] = pass ? "passed" : "failed";
+            if (Status st = w.record("pov/verify.png", "linear"); !st)
+                return st;
+        }
+    }
+    *verify_report = v;
+    return {};
+}
+
+}  // namespace
+
+Result<RunResult> run_job(const Job& job_in, const std::string& out_dir, const RunOptions& opt)
+{
+    // Accuracy (issue 5): an error budget resolves lut.size and octaves in bake_measured();
+    // everything after the bake reads the job as baked.
+    Job job = job_in;
     auto t_read = Clock::now();
     Decode decode = Decode::automatic;
     if (!parse_decode(job.colorspace, &decode))
@@ -256,16 +394,23 @@ Result<RunResult> run_job(const Job& job, const std::string& out_dir, const RunO
             return l.error();
         labels = std::move(*l);
     }
+    // The scene reads the texture as a 16-bit PNG: bake from exactly those numbers, so
+    // the render can match the bake within 1 LSB16 (SPEC §8).
+    bool tex_exact16 = true;
+    if (job.outputs.pov)
+        *tex = quantize_texture16(*tex, &tex_exact16);
     double read_s = std::chrono::duration<double>(Clock::now() - t_read).count();
 
     BakeInputs in{&*tex, height ? &*height : nullptr, labels ? &*labels : nullptr};
     BakeOptions bo;
     bo.threads = opt.threads;
     bo.progress = opt.progress;
-    auto baked = bake(job, in, bo);
-    if (!baked)
-        return baked.error();
-    BakeResult& r = *baked;
+    // Accuracy (issue 5): the bake plus its error against the reference on sparse pixels.
+    auto measured = bake_measured(job, in, bo, opt.parse_limits.max_lut_size);
+    if (!measured)
+        return measured.error();
+    job = measured->job;
+    BakeResult& r = measured->result;
 
     auto t_write = Clock::now();
     std::error_code ec;
@@ -305,6 +450,17 @@ Result<RunResult> run_job(const Job& job, const std::string& out_dir, const RunO
         if (!check(st = w.image("normal.exr", r.normal, FileFormat::exr_half, ColorSpace::data)))
             return st.error();
     }
+    nlohmann::json pov_report, verify_report;
+    if (job.outputs.pov) {
+        auto p = write_pov(job, in, r, opt, w, &pov_report, &verify_report);
+        if (!p)
+            return p.error();
+    }
+    if (job.outputs.pov)
+        pov_report["texture_quantized_16bit"] = {
+            {"exact", tex_exact16},
+            {"note", tex_exact16 ? "the texture was baked as the 16-bit codes pov/texture.png holds"
+                                 : "texture values outside [0, 1]: pov/texture.png clamps them, the render cannot match there"}};
     double write_s = std::chrono::duration<double>(Clock::now() - t_write).count();
 
     nlohmann::json stages = nlohmann::json::array();
@@ -340,7 +496,15 @@ Result<RunResult> run_job(const Job& job, const std::string& out_dir, const RunO
                     {"lut_samples", r.counts.lut_samples}}},
                   {"stages", stages},
                   {"lut_errors", errs},
+                  {"accuracy", measured->accuracy},  // issue 5
                   {"artifacts", arts}};
+    if (job.outputs.pov) {
+        out.report["pov"] = pov_report;
+        if (opt.verify)
+            out.report["verify"] = verify_report;
+    }
+    if (!measured->quality.is_null())
+        out.report["quality"] = measured->quality;  // issue 5: the error budget's choice
     if (!check(st = write_file_atomic(out_dir, "report.json", out.report.dump(2) + "\n")))
         return st.error();
     out.artifacts = w.artifacts;

@@ -31,6 +31,12 @@ struct RunOptions {
     std::function<bool(double)> progress;  ///< as BakeOptions::progress
     ReadLimits read_limits;
     ParseLimits parse_limits;
+    /// Jobs with the `pov` output: render pov/verify.pov inside the sandbox (sandbox.h)
+    /// and compare it with pov/reference.png; report.json's "verify" records max error,
+    /// RMSE and PSNR in LSB16 and passed/failed/unavailable. A failed or impossible
+    /// verification never fails the job: the bake is kept.
+    bool verify = false;
+    double verify_seconds = 300;  ///< wall-time limit of the render
 };
 
 struct RunResult {

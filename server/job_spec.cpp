@@ -206,14 +206,25 @@ void check_lut_and_outputs(const json& doc, const ParseLimits& limits, RuleError
     }
     if (const json* outs = member(doc, "outputs")) {
         for (std::size_t i = 0; i < outs->size(); ++i)
-            if ((*outs)[i] == "luts" && !lut)
+            if ((*outs)[i] == "luts" && !lut && !member(doc, "quality"))
                 out.invalid_value(index_path("outputs", i), (*outs)[i],
                                   "needs the \"lut\" key (LUT tiles exist only for a job evaluated through LUTs)");
     }
 }
 
+// quality.max_rmse chooses lut.size (issue 5); giving both would leave one unused.
+void check_quality(const json& doc, RuleErrors& out)
+{
+    const json* q = member(doc, "quality");
+    const json* lut = member(doc, "lut");
+    if (!q || !lut) return;
+    if (const json* size = member(*lut, "size"))
+        out.invalid_value("lut.size", *size, "chosen by quality.max_rmse; give lut.period only, or drop quality");
+}
+
 void check_rules(const json& doc, const ParseLimits& limits, RuleErrors& out)
 {
+    check_quality(doc, out);
     check_paths(doc, out);
     check_output(doc, limits, out);
     check_octaves(member(doc, "interpolation"), "interpolation", limits, out);
@@ -379,6 +390,12 @@ Result<Job> build_job(const json& doc, const std::string& base_dir)
         job.lut = lut;
     }
 
+    if (const json* q = member(doc, "quality")) {
+        // An error budget bakes through LUT tiles whose size the engine chooses.
+        job.quality = QualitySpec{q->at("max_rmse").get<double>()};
+        if (!job.lut) job.lut = LutSpec{};
+    }
+
     if (const json* outs = member(doc, "outputs")) {
         job.outputs = OutputSet{false, false, false, false, false};
         for (const json& o : *outs) {
@@ -531,7 +548,13 @@ json job_to_json(const Job& job)
     f2["function"] = to_string(job.blend.f2.kind);
     j["blend"] = json{{"mode", to_string(job.blend.mode)}, {"f2", f2}};
 
-    if (job.lut) j["lut"] = json{{"size", job.lut->size}, {"period", job.lut->period}};
+    if (job.quality) {
+        // The size is the engine's choice (report.json "quality"), so it is not part of the job.
+        j["quality"] = json{{"max_rmse", job.quality->max_rmse}};
+        if (job.lut) j["lut"] = json{{"period", job.lut->period}};
+    } else if (job.lut) {
+        j["lut"] = json{{"size", job.lut->size}, {"period", job.lut->period}};
+    }
 
     json outs = json::array();
     if (job.outputs.refined) outs.push_back("refined");

@@ -32,3 +32,44 @@ add_test(NAME cli_e2e
 procbake_test_exe(stability_tests ${CMAKE_CURRENT_SOURCE_DIR}/stability/*_test.cpp)
 target_link_libraries(stability_tests PRIVATE procbake_jobspec)
 add_test(NAME stability COMMAND stability_tests --reporter compact)
+
+# POV-Ray verification (SPEC §8): scenes rendered with a plain povray and diffed against
+# the bakes; the hostile-job and sandbox-escape tests. Renders are small (128², the sample
+# 512²); without povray/bwrap the render cases warn and pass.
+procbake_test_exe(pov_tests ${CMAKE_CURRENT_SOURCE_DIR}/pov/*_test.cpp)
+target_link_libraries(pov_tests PRIVATE procbake_jobspec)
+add_test(NAME pov_template COMMAND pov_tests "[template]" --reporter compact)
+add_test(NAME pov_matrix COMMAND pov_tests "[matrix]" --reporter compact)
+add_test(NAME pov_direct COMMAND pov_tests "[direct]" --reporter compact)
+add_test(NAME pov_sample COMMAND pov_tests "[sample]" --reporter compact)
+add_test(NAME pov_safety COMMAND pov_tests "[safety]" --reporter compact)
+set_tests_properties(pov_matrix pov_direct pov_sample pov_safety PROPERTIES TIMEOUT 300)
+
+# Accuracy against time (issue 5): the quick bench writes CSV, Markdown and SVG with a row
+# for every knob setting; checks structure and convergence, never timings.
+add_test(NAME bench_accuracy
+         COMMAND ${Python3_EXECUTABLE} ${PROJECT_SOURCE_DIR}/bench/accuracy_test.py $<TARGET_FILE:procbake> ${PROJECT_SOURCE_DIR})
+set_tests_properties(bench_accuracy PROPERTIES TIMEOUT 300)
+
+# Service tests (issue 3): procbaked over real loopback HTTP with a real SQLite file.
+# Python 3 standard library only; each test stops by itself and is bounded in time.
+foreach(t roundtrip bad_input auth idempotency crash overload)
+  add_test(NAME service_${t}
+           COMMAND ${Python3_EXECUTABLE} ${CMAKE_CURRENT_SOURCE_DIR}/service/${t}_test.py
+                   $<TARGET_FILE:procbaked> $<TARGET_FILE:procbake> ${PROJECT_SOURCE_DIR})
+  set_tests_properties(service_${t} PROPERTIES TIMEOUT 180 LABELS service)
+endforeach()
+
+# Clients (issue 7): batch manifests (local and through procbaked), the Blender add-on in
+# Debian's Blender, the tuning page in headless Chromium, procbaked behind nginx with
+# docker/nginx.conf. All on 127.0.0.1; exit 77 = skipped when blender/chromium/nginx is missing.
+add_test(NAME clients_batch
+         COMMAND ${Python3_EXECUTABLE} ${CMAKE_CURRENT_SOURCE_DIR}/clients/batch_test.py
+                 $<TARGET_FILE:procbake> $<TARGET_FILE:procbaked>)
+foreach(t blender page nginx)
+  add_test(NAME clients_${t}
+           COMMAND ${Python3_EXECUTABLE} ${CMAKE_CURRENT_SOURCE_DIR}/clients/${t}_test.py
+                   $<TARGET_FILE:procbaked> ${PROJECT_SOURCE_DIR})
+  set_tests_properties(clients_${t} PROPERTIES SKIP_RETURN_CODE 77)
+endforeach()
+set_tests_properties(clients_batch clients_blender clients_page clients_nginx PROPERTIES TIMEOUT 300 LABELS clients)

@@ -1,7 +1,9 @@
 // procbake: the command-line client.
-//   procbake bake JOB.json --out DIR [--threads N]
+//   procbake bake JOB.json --out DIR [--threads N] [--verify]
 //   procbake eval FUNCTION X Y [Z] [--param KEY=VALUE ...] [--seed N]
 //   procbake explain JOB.json
+//   procbake submit|status|fetch|cancel …  (remote mode, clients/cli/remote.h)
+//   procbake batch MANIFEST.json (--local | --server URL) --out DIR  (clients/cli/batch.h)
 // Exit codes: 0 ok, 2 bad input, 1 internal failure.
 #include <unistd.h>
 
@@ -18,11 +20,15 @@
 #include <vector>
 
 #include "artifacts.h"
+#include "bench_noise.h"
+#include "batch.h"
+#include "bench_accuracy.h"
 #include "engine/compare.h"
 #include "engine/image_io.h"
 #include "engine/material.h"
 #include "engine/plan.h"
 #include "job_spec.h"
+#include "remote.h"
 
 namespace fs = std::filesystem;
 using namespace procbake;
@@ -37,13 +43,17 @@ void usage()
 {
     std::fprintf(stderr,
                  "usage:\n"
-                 "  procbake bake JOB.json --out DIR [--threads N]\n"
+                 "  procbake bake JOB.json --out DIR [--threads N] [--verify]\n"
                  "  procbake explain JOB.json\n"
+                 "  procbake batch MANIFEST.json (--local | --server URL [--token T]) --out DIR [--jobs N] [--force]\n"
                  "  procbake compare A.png B.png [--tolerance LSB16]   (exit 1 when max exceeds it)\n"
+                 "  procbake bench noise [--function fbm] [--octaves 6] [--dims 3] [--size 2048] [--threads 1]\n"
+                 "  procbake bench accuracy [--quick] [--out DIR] [--threads N] [--size PIXELS] [--sample JOB.json]\n"
                  "  procbake eval FUNCTION X Y [Z] [--param KEY=VALUE ...] [--seed N]\n"
                  "      KEY: octaves, H, lacunarity, offset, gain, scale, basis (perlin|worley)\n"
-                 "      FUNCTION: %s\n",
-                 function_kind_names().c_str());
+                 "      FUNCTION: %s\n"
+                 "%s",
+                 function_kind_names().c_str(), remote_usage());
 }
 
 int exit_code_of(const Error& e)
@@ -127,10 +137,13 @@ struct ProgressBar {
 int cmd_bake(const std::vector<std::string>& args)
 {
     std::string job_path, out;
+    bool verify = false;
     long long threads = std::max(1u, std::thread::hardware_concurrency());
     for (size_t i = 0; i < args.size(); ++i) {
         if (args[i] == "--out" && i + 1 < args.size())
             out = args[++i];
+        else if (args[i] == "--verify")
+            verify = true;
         else if (args[i] == "--threads" && i + 1 < args.size()) {
             if (!parse_int(args[++i], 1, 256, &threads))
                 return bad_usage("--threads \"" + args[i] + "\": must be an integer in [1, 256]");
@@ -146,6 +159,7 @@ int cmd_bake(const std::vector<std::string>& args)
         return fail(job.error());
     RunOptions opt;
     opt.threads = static_cast<int>(threads);
+    opt.verify = verify;
     ProgressBar bar;
     opt.progress = [&bar](double p) { return bar(p); };
     auto r = run_job(*job, out, opt);
@@ -161,6 +175,16 @@ int cmd_bake(const std::vector<std::string>& args)
     for (const auto& e : r->report["lut_errors"])
         std::printf("  lut error %-22s rmse %.3g max %.3g\n", e["name"].get<std::string>().c_str(),
                     e["rmse"].get<double>(), e["max"].get<double>());
+    if (r->report.contains("verify")) {
+        const auto& v = r->report["verify"];
+        std::printf("  verify %s", v["status"].get<std::string>().c_str());
+        if (v.contains("max_lsb16"))
+            std::printf(": max %lld LSB16 (tolerance %lld), rmse %.4g LSB16", v["max_lsb16"].get<long long>(),
+                        v["tolerance_max_lsb16"].get<long long>(), v["rmse_lsb16"].get<double>());
+        else if (v.contains("message"))
+            std::printf(": %s", v["message"].get<std::string>().c_str());
+        std::printf("\n");
+    }
     return kExitOk;
 }
 
@@ -319,8 +343,22 @@ int main(int argc, char** argv)
         return cmd_eval(args);
     if (cmd == "explain")
         return cmd_explain(args);
+    if (cmd == "submit")
+        return cmd_submit(args);
+    if (cmd == "status")
+        return cmd_status(args);
+    if (cmd == "fetch")
+        return cmd_fetch(args);
+    if (cmd == "cancel")
+        return cmd_cancel(args);
+    if (cmd == "batch")
+        return cmd_batch(args);
     if (cmd == "compare")
         return cmd_compare(args);
+    if (cmd == "bench" && !args.empty() && args[0] == "noise")
+        return bench_noise_command(std::vector<std::string>(args.begin() + 1, args.end()));
+    if (cmd == "bench")
+        return procbake::cmd_bench(args);
     if (cmd == "-h" || cmd == "--help" || cmd == "help") {
         usage();
         return kExitOk;

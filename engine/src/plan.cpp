@@ -47,6 +47,8 @@ Result<Plan> make_plan(const Job& job, const BakeInputs& in)
     p.blend = job.blend.mode;
     p.use_lut = job.lut.has_value();
     p.samples = job.output.samples;
+    p.sample_grid = p.samples >= 16 ? 4 : (p.samples >= 4 ? 2 : 1);
+    p.samples = p.sample_grid * p.sample_grid;
     p.band_limit = job.output.band_limit;
     p.dims = (in.heightfield && !p.use_lut) ? 3 : 2;
     if (in.heightfield && p.use_lut)
@@ -171,7 +173,7 @@ std::string to_string(const Plan& p, const Job& job)
     std::string s;
     char buf[256];
     std::snprintf(buf, sizeof buf, "texture      %dx%d → output %dx%d (footprint %.6g texel/pixel, %d sample(s)/pixel)\n",
-                  p.tex_w, p.tex_h, p.out_w, p.out_h, p.footprint, p.samples * p.samples);
+                  p.tex_w, p.tex_h, p.out_w, p.out_h, p.footprint, p.samples);
     s += buf;
     std::snprintf(buf, sizeof buf, "interpolation %s, wrap %s%s\n", to_string(p.interp), to_string(p.wrap),
                   p.eval_r ? ", fractal weights from R" : "");

@@ -240,6 +240,142 @@ void finish(ErrorStats& e)
     e.rmse = e.samples > 0 ? std::sqrt(e.rmse / e.samples) : 0.0;
 }
 
+FunctionSpec r_spec_of(const Job& job)
+{
+    const InterpSpec& is = job.interpolation;
+    return {FunctionKind::fbm, FractalParams{is.octaves, is.H, is.lacunarity, 1.0, 2.0, 1.0, Basis::perlin}};
+}
+
+// The patterns the plan needs, periodic with `period` (> 0: what LUT tiles tabulate)
+// or not (0); nothing the plan skips is built.
+Sources make_sources(const Job& job, const Plan& plan, double period)
+{
+    const int nm = static_cast<int>(job.materials.size());
+    const double footprint = plan.band_limit ? plan.footprint : 0.0;
+    Sources s;
+    s.material.resize(nm);
+    s.material_offset.resize(nm);
+    for (int m = 0; m < nm; ++m)
+        s.material_offset[m] = pattern_offset(job.seed, m);
+    s.f2_offset = pattern_offset(job.seed, -1);
+    for (int m : plan.materials_used)
+        s.material[m] = make_pattern(job.materials[m].function, job.seed, material_salt(m), footprint, period);
+    if (plan.eval_f2)
+        s.f2 = make_pattern(job.blend.f2, job.seed, kSaltF2, footprint, period);
+    // R's domain is q = P·s_r + o, so its footprint is scaled by s_r.
+    if (plan.eval_r)
+        s.r = make_pattern(r_spec_of(job), job.seed, kSaltR, footprint * job.interpolation.scale, period);
+    return s;
+}
+
+// Tabulates the periodic patterns into `luts` and points `lut` at them (`lut` may be
+// `periodic` itself). `luts` must not be resized afterwards.
+void build_tiles(const Job& job, const Plan& plan, const Sources& periodic, int threads, std::vector<LutTile>& luts,
+                 Sources& lut)
+{
+    const int nm = static_cast<int>(job.materials.size());
+    const int N = job.lut->size;
+    const double L = job.lut->period;
+    luts.clear();
+    luts.reserve(plan.materials_used.size() + 2);
+    for (int m : plan.materials_used)
+        luts.push_back(bake_lut("lut_f_" + std::to_string(m) + "_" + to_string(job.materials[m].function.kind),
+                                periodic.material[m], N, L, threads));
+    if (plan.eval_f2)
+        luts.push_back(bake_lut("lut_f2", periodic.f2, N, L, threads));
+    if (plan.eval_r)
+        luts.push_back(bake_lut("lut_r", periodic.r, N, L, threads));
+    lut.lut = true;
+    lut.material_lut.assign(nm, nullptr);
+    size_t i = 0;
+    for (int m : plan.materials_used)
+        lut.material_lut[m] = &luts[i++];
+    if (plan.eval_f2)
+        lut.f2_lut = &luts[i++];
+    if (plan.eval_r)
+        lut.r_lut = &luts[i++];
+}
+
+// The per-texel corner offsets o(U) of eq. 2 (fractal only); `offsets` (may be null)
+// receives them as an image for the offset-map artifact.
+Context make_context(const Job& job, const Plan& plan, const BakeInputs& in, Image* offsets)
+{
+    Context cx{&job, &plan, in.texture, in.heightfield, {}};
+    if (plan.interp != InterpMode::fractal)
+        return cx;
+    if (offsets)
+        *offsets = Image(plan.tex_w, plan.tex_h, 2, ColorSpace::data);
+    cx.texel_offset.resize(static_cast<size_t>(plan.tex_w) * plan.tex_h);
+    for (int y = 0; y < plan.tex_h; ++y)
+        for (int x = 0; x < plan.tex_w; ++x) {
+            int kx, ky;
+            corner_offset(job.seed, x, y, &kx, &ky);
+            cx.texel_offset[static_cast<size_t>(y) * plan.tex_w + x] = {kx, ky};
+            if (offsets) {
+                offsets->at(x, y)[0] = static_cast<float>(kx);
+                offsets->at(x, y)[1] = static_cast<float>(ky);
+            }
+        }
+    return cx;
+}
+
+// One output pixel exactly as bake() computes it (same sub-sample order and float
+// rounding), so a sparse estimate reads the numbers a full bake would write.
+void pixel_rgb(const Context& cx, const Sources& src, Counters& cnt, int x, int y, float out[3])
+{
+    const Plan& plan = *cx.plan;
+    const int n = plan.sample_grid;
+    const double sx = static_cast<double>(plan.tex_w) / plan.out_w, sy = static_cast<double>(plan.tex_h) / plan.out_h;
+    const double inv = 1.0 / (n * n);
+    double acc[3] = {0, 0, 0};
+    SampleOut s;
+    for (int b = 0; b < n; ++b)
+        for (int a = 0; a < n; ++a) {
+            double u = (x + (a + 0.5) / n) * sx, v = (y + (b + 0.5) / n) * sy;
+            refine_sample(cx, src, cnt, u, v, false, &s);
+            for (int c = 0; c < 3; ++c)
+                acc[c] += s.rgba[c];
+        }
+    for (int c = 0; c < 3; ++c)
+        out[c] = static_cast<float>(n == 1 ? acc[c] : acc[c] * inv);
+}
+
+// The error of the job behind (cx, src) against `reference` (evaluated directly) on
+// sparse pixels. Positions depend on the reference's seed only, so every setting of a
+// job is measured on the same pixels.
+Result<ErrorStats> estimate_against(const Context& cx, const Sources& src, const Job& reference,
+                                    const BakeInputs& in, int pixels)
+{
+    if (pixels < 1 || pixels > 1000000)
+        return invalid("accuracy_pixels", "accuracy_pixels " + std::to_string(pixels) + ": must be in [1, 1000000]");
+    auto rplan = make_plan(reference, in);
+    if (!rplan)
+        return rplan.error();
+    const Plan& plan = *cx.plan;
+    if (rplan->out_w != plan.out_w || rplan->out_h != plan.out_h)
+        return invalid("reference", "reference output " + std::to_string(rplan->out_w) + "x" +
+                                        std::to_string(rplan->out_h) + ": must equal the job's " +
+                                        std::to_string(plan.out_w) + "x" + std::to_string(plan.out_h));
+    Sources rsrc = make_sources(reference, *rplan, rplan->use_lut ? reference.lut->period : 0.0);
+    Context rcx = make_context(reference, *rplan, in, nullptr);
+    Counters scratch, rscratch;
+    scratch.material.assign(cx.job->materials.size(), 0);
+    rscratch.material.assign(reference.materials.size(), 0);
+    ErrorStats e;
+    e.name = "accuracy";
+    for (int i = 0; i < pixels; ++i) {
+        auto q = sample_point(reference.seed ^ 0xacc0ull, i, plan.out_w, plan.out_h);
+        int x = std::min(plan.out_w - 1, static_cast<int>(q[0])), y = std::min(plan.out_h - 1, static_cast<int>(q[1]));
+        float a[3], b[3];
+        pixel_rgb(cx, src, scratch, x, y, a);
+        pixel_rgb(rcx, rsrc, rscratch, x, y, b);
+        for (int c = 0; c < 3; ++c)
+            accumulate(e, static_cast<double>(a[c]) - b[c]);
+    }
+    finish(e);
+    return e;
+}
+
 }  // namespace
 
 std::array<double, 2> pattern_offset(uint64_t seed, int material)
@@ -262,78 +398,26 @@ Result<BakeResult> bake(const Job& job, const BakeInputs& in, const BakeOptions&
     res.stages.push_back({"plan", seconds_since(t0)});
 
     const int nm = static_cast<int>(job.materials.size());
-    const double footprint = plan.band_limit ? plan.footprint : 0.0;
     const int threads = std::max(1, opt.threads);
+    const bool tiles = plan.use_lut && opt.lut_evaluation == LutEvaluation::tiles;
 
     // Build the functions the plan needs, and nothing else.
     t0 = Clock::now();
-    Sources direct;
-    direct.material.resize(nm);
-    direct.material_offset.resize(nm);
-    for (int m = 0; m < nm; ++m)
-        direct.material_offset[m] = pattern_offset(job.seed, m);
-    direct.f2_offset = pattern_offset(job.seed, -1);
-    for (int m : plan.materials_used)
-        direct.material[m] = make_pattern(job.materials[m].function, job.seed, material_salt(m), footprint, 0);
-    if (plan.eval_f2)
-        direct.f2 = make_pattern(job.blend.f2, job.seed, kSaltF2, footprint, 0);
-    FunctionSpec r_spec{FunctionKind::fbm,
-                        FractalParams{job.interpolation.octaves, job.interpolation.H, job.interpolation.lacunarity,
-                                      1.0, 2.0, 1.0, Basis::perlin}};
-    // R's domain is q = P·s_r + o, so its footprint is scaled by s_r.
-    if (plan.eval_r)
-        direct.r = make_pattern(r_spec, job.seed, kSaltR, footprint * job.interpolation.scale, 0);
-
+    Sources direct = make_sources(job, plan, 0.0);
     Sources lut = direct;
-    lut.lut = plan.use_lut;
-    Sources periodic = direct;
-    if (plan.use_lut) {
-        const int N = job.lut->size;
-        const double L = job.lut->period;
-        res.luts.reserve(plan.materials_used.size() + 2);
-        lut.material_lut.assign(nm, nullptr);
-        // `periodic` holds the tiled functions themselves: what the tiles tabulate,
-        // evaluated directly (the reference for the tiles' error).
-        for (int m : plan.materials_used) {
-            periodic.material[m] = make_pattern(job.materials[m].function, job.seed, material_salt(m), footprint, L);
-            res.luts.push_back(bake_lut("lut_f_" + std::to_string(m) + "_" + to_string(job.materials[m].function.kind),
-                                        periodic.material[m], N, L, threads));
-        }
-        if (plan.eval_f2) {
-            periodic.f2 = make_pattern(job.blend.f2, job.seed, kSaltF2, footprint, L);
-            res.luts.push_back(bake_lut("lut_f2", periodic.f2, N, L, threads));
-        }
-        if (plan.eval_r) {
-            periodic.r = make_pattern(r_spec, job.seed, kSaltR, footprint * job.interpolation.scale, L);
-            res.luts.push_back(bake_lut("lut_r", periodic.r, N, L, threads));
-        }
-        size_t i = 0;
-        for (int m : plan.materials_used)
-            lut.material_lut[m] = &res.luts[i++];
-        if (plan.eval_f2)
-            lut.f2_lut = &res.luts[i++];
-        if (plan.eval_r)
-            lut.r_lut = &res.luts[i++];
-    }
-    res.stages.push_back({plan.use_lut ? "luts" : "functions", seconds_since(t0)});
+    lut.lut = tiles;
+    // `periodic` holds the tiled functions themselves: what the tiles tabulate,
+    // evaluated directly (the reference for the tiles' error).
+    Sources periodic = plan.use_lut ? make_sources(job, plan, job.lut->period) : direct;
+    if (tiles)
+        build_tiles(job, plan, periodic, threads, res.luts, lut);
+    res.stages.push_back({tiles ? "luts" : "functions", seconds_since(t0)});
 
-    Context cx{&job, &plan, in.texture, in.heightfield, {}};
-    if (plan.interp == InterpMode::fractal) {
-        res.offsets = Image(plan.tex_w, plan.tex_h, 2, ColorSpace::data);
-        cx.texel_offset.resize(static_cast<size_t>(plan.tex_w) * plan.tex_h);
-        for (int y = 0; y < plan.tex_h; ++y)
-            for (int x = 0; x < plan.tex_w; ++x) {
-                int kx, ky;
-                corner_offset(job.seed, x, y, &kx, &ky);
-                cx.texel_offset[static_cast<size_t>(y) * plan.tex_w + x] = {kx, ky};
-                res.offsets.at(x, y)[0] = static_cast<float>(kx);
-                res.offsets.at(x, y)[1] = static_cast<float>(ky);
-            }
-    }
+    Context cx = make_context(job, plan, in, &res.offsets);
 
     // The refinement itself.
     t0 = Clock::now();
-    const Sources& src = plan.use_lut ? lut : direct;
+    const Sources& src = tiles ? lut : plan.use_lut ? periodic : direct;
     const int out_ch = plan.has_alpha ? 4 : 3;
     res.refined = Image(plan.out_w, plan.out_h, out_ch, ColorSpace::linear);
     const bool want_height = plan.eval_height;
@@ -342,7 +426,7 @@ Result<BakeResult> bake(const Job& job, const BakeInputs& in, const BakeOptions&
     std::vector<Counters> per_thread(threads);
     for (auto& c : per_thread)
         c.material.assign(nm, 0);
-    const int n = plan.samples;
+    const int n = plan.sample_grid;
     const double sx = static_cast<double>(plan.tex_w) / plan.out_w, sy = static_cast<double>(plan.tex_h) / plan.out_h;
     const double inv = 1.0 / (n * n);
     bool finished = parallel_rows(plan.out_h, threads, opt.progress, per_thread, [&](int y0, int y1, Counters& cnt) {
@@ -402,7 +486,7 @@ Result<BakeResult> bake(const Job& job, const BakeInputs& in, const BakeOptions&
         res.stages.push_back({"normal", seconds_since(t0)});
     }
 
-    if (plan.use_lut && opt.measure_lut_error) {
+    if (tiles && opt.measure_lut_error) {
         // What the LUTs cost in accuracy: each tile against direct evaluation of the
         // function it tabulates (the periodic one: a tile cannot hold any other), and
         // whole pixels against a direct bake of those functions.
@@ -450,7 +534,31 @@ Result<BakeResult> bake(const Job& job, const BakeInputs& in, const BakeOptions&
         res.lut_errors.push_back(e);
         res.stages.push_back({"lut_error", seconds_since(t0)});
     }
+
+    if (opt.accuracy_reference) {
+        t0 = Clock::now();
+        auto acc = estimate_against(cx, src, *opt.accuracy_reference, in, opt.accuracy_pixels);
+        if (!acc)
+            return acc.error();
+        res.accuracy = std::move(*acc);
+        res.stages.push_back({"accuracy", seconds_since(t0)});
+    }
     return res;
+}
+
+Result<ErrorStats> estimate_error(const Job& job, const BakeInputs& in, const Job& reference, int pixels,
+                                  LutEvaluation job_evaluation, int threads)
+{
+    auto plan = make_plan(job, in);
+    if (!plan)
+        return plan.error();
+    const bool tiles = plan->use_lut && job_evaluation == LutEvaluation::tiles;
+    Sources src = make_sources(job, *plan, plan->use_lut ? job.lut->period : 0.0);
+    std::vector<LutTile> luts;
+    if (tiles)
+        build_tiles(job, *plan, src, std::max(1, threads), luts, src);
+    Context cx = make_context(job, *plan, in, nullptr);
+    return estimate_against(cx, src, reference, in, pixels);
 }
 
 }  // namespace procbake

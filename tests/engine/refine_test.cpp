@@ -235,3 +235,32 @@ TEST_CASE("LUT error against direct evaluation falls as the tile grows", "[refin
     }
     CHECK(prev < 0.01);
 }
+
+TEST_CASE("samples per pixel 1, 4, 16 evaluate that many points on a stratified grid", "[refine]")
+{
+    Image tex = checker(4, 4);
+    for (int spp : {1, 4, 16}) {
+        Job j = two_material_job();
+        j.output.samples = spp;
+        BakeResult r = run(j, tex);
+        CHECK(r.plan.samples == spp);
+        CHECK(r.counts.samples == static_cast<uint64_t>(spp) * 16 * 16);
+    }
+    // With c = 0 and a bilinear ramp, averaging a 2×2 grid of a linear function equals
+    // the value at the pixel centre.
+    Image ramp(4, 1, 4);
+    for (int x = 0; x < 4; ++x) {
+        float* p = ramp.at(x, 0);
+        p[0] = x / 3.0f;
+        p[1] = p[2] = 0;
+        p[3] = 1;
+    }
+    Job j;
+    j.output.scale = 4;
+    j.output.samples = 4;
+    BakeResult a = run(j, ramp);
+    j.output.samples = 1;
+    BakeResult b = run(j, ramp);
+    for (int x = 2; x < 14; ++x)
+        CHECK(a.refined.at(x, 0)[0] == Approx(b.refined.at(x, 0)[0]).margin(1e-6));
+}

@@ -140,6 +140,13 @@ struct OutputSet {
     bool pov = false;
 };
 
+/// Error budget (issue 5): instead of lut.size and the octave counts, the engine picks
+/// the cheapest LUT size and octaves whose RMSE (linear RGB) against the converged
+/// reference is at most max_rmse, then measures what it got (engine/quality.h).
+struct QualitySpec {
+    double max_rmse = 0.01;  ///< (0, 1]
+};
+
 struct Job {
     std::string texture;       ///< paths, already resolved against the job file's folder
     std::string heightfield;   ///< empty: none
@@ -150,6 +157,7 @@ struct Job {
     std::vector<MaterialSpec> materials;
     BlendSpec blend;
     std::optional<LutSpec> lut;
+    std::optional<QualitySpec> quality;  ///< set: lut.size and octaves are chosen
     OutputSet outputs;
     uint64_t seed = 0;
     double height_scale = 8.0;  ///< domain z per unit of heightfield value (texel units)

@@ -28,7 +28,8 @@ struct Plan {
     Selection selection = Selection::single;
     BlendMode blend = BlendMode::uniform;
     bool use_lut = false;
-    int samples = 1;
+    int samples = 1;           ///< samples per pixel: 1, 4 or 16
+    int sample_grid = 1;       ///< side of the stratified grid: 1, 2 or 4 (samples = grid²)
     bool band_limit = true;
     bool has_alpha = false;                ///< some texel has alpha ≠ 1
     std::vector<int> texel_material;       ///< per texel: material index, −1 for none

@@ -12,6 +12,7 @@
 #include <array>
 #include <cstdint>
 #include <functional>
+#include <optional>
 #include <string>
 #include <vector>
 
@@ -31,12 +32,25 @@ inline double blend_nonuniform(double tex, double f, double c, double f2)
     return tex * (1 - c * f2) + f * c * f2;
 }
 
+/// How a job with a `lut` is evaluated. `tiles`: through its N×N tiles (a LUT bake).
+/// `direct`: the periodic functions the tiles would tabulate, evaluated in double at
+/// every sample without building tiles — the reference a LUT bake is measured against
+/// (a non-periodic direct bake is another realisation of the noise, not a reference).
+/// Jobs without `lut` are always evaluated directly, non-periodic.
+enum class LutEvaluation { tiles, direct };
+
 struct BakeOptions {
     int threads = 1;
     /// Called with progress in [0, 1] from worker threads (serialised); return false
     /// to cancel: the bake stops at the next row block and returns ErrorKind::canceled.
     std::function<bool(double)> progress;
     bool measure_lut_error = true;  ///< LUT bakes: compare with direct evaluation
+    LutEvaluation lut_evaluation = LutEvaluation::tiles;
+    /// When set: after the bake, estimate its error against this reference job on
+    /// `accuracy_pixels` sparse pixels (see estimate_error), reusing the bake's own
+    /// functions and tiles. The result lands in BakeResult::accuracy.
+    const Job* accuracy_reference = nullptr;
+    int accuracy_pixels = 1024;
 };
 
 struct EvalCounts {
@@ -69,10 +83,22 @@ struct BakeResult {
     EvalCounts counts;
     std::vector<StageTime> stages;
     std::vector<ErrorStats> lut_errors;  ///< per tile vs direct, and "bake" for whole pixels
+    std::optional<ErrorStats> accuracy;  ///< "accuracy": vs BakeOptions::accuracy_reference
 };
 
 /// Runs the whole bake. Errors: invalid inputs (named), canceled.
 Result<BakeResult> bake(const Job& job, const BakeInputs& in, const BakeOptions& opt);
+
+/// Estimated error of `job` against `reference` on `pixels` sparse output pixels
+/// (fixed hashed positions, the same for both; each pixel averaged over its own job's
+/// output.samples), RGB channels in linear units: rmse over all channel values, max of
+/// |difference|. `job` is evaluated as `job_evaluation` says (tiles: its tiles are built
+/// first, at their full cost); the reference always directly (LutEvaluation::direct).
+/// Both jobs must give the same output size; errors: as bake(), or invalid_input when
+/// the sizes differ. Deterministic; `pixels` in [1, 1e6]. Cost ≈ pixels·(spp_job +
+/// spp_ref) samples, plus the job's tiles.
+Result<ErrorStats> estimate_error(const Job& job, const BakeInputs& in, const Job& reference, int pixels,
+                                  LutEvaluation job_evaluation = LutEvaluation::tiles, int threads = 1);
 
 /// Domain offset of material i's pattern (and f2: i = −1): non-integer, so patterns
 /// never sample raw lattice points. Multiples of 1/256 + 1/512 in [0, 256).

@@ -1,0 +1,160 @@
+#include "engine/quality.h"
+
+#include <algorithm>
+#include <cmath>
+#include <cstdio>
+
+namespace procbake {
+
+namespace {
+
+// Octave weights as make_octaves() builds them (fractal.cpp): spectral λ^(−iH), the
+// fractional last octave, and the band-limit fade of octaves near the pixel size.
+double fade_of(double cells_per_pixel)
+{
+    return std::clamp((0.5 - cells_per_pixel) / 0.25, 0.0, 1.0);
+}
+
+// How far a k-octave sum is from the converged one, in units of one octave's noise:
+// octave i enters a sum with coefficient w_i·fade_i / norm, where norm counts every
+// requested octave, even those the band limit drops (fractal.cpp). So octaves beyond
+// the band limit still change the result: they lower the contrast of the visible ones.
+// Octaves being nearly uncorrelated, the rms difference is sqrt(Σ (a_i − b_i)²).
+struct Weights {
+    double distance = 0;  // sqrt(Σ (a_i − b_i)²), a: `octaves`, b: kReferenceOctaves
+    int visible = 0;      // octaves with fade > 0 up to kReferenceOctaves
+};
+
+Weights weights_of(const FractalParams& p, double footprint, double octaves)
+{
+    Weights w;
+    const double lac = p.lacunarity > 1.0 ? p.lacunarity : 2.0;
+    double spectral[kReferenceOctaves], fade[kReferenceOctaves];
+    double norm_k = 0, norm_ref = 0, freq = p.scale;
+    for (int i = 0; i < kReferenceOctaves; ++i, freq *= lac) {
+        spectral[i] = std::pow(lac, -static_cast<double>(i) * p.H);
+        fade[i] = footprint > 0 ? fade_of(freq * footprint) : 1.0;
+        norm_ref += spectral[i];
+        norm_k += spectral[i] * std::clamp(octaves - i, 0.0, 1.0);
+        w.visible += fade[i] > 0;
+    }
+    double d2 = 0;
+    for (int i = 0; i < kReferenceOctaves; ++i) {
+        const double a = norm_k > 0 ? spectral[i] * std::clamp(octaves - i, 0.0, 1.0) * fade[i] / norm_k : 0.0;
+        const double b = spectral[i] * fade[i] / norm_ref;
+        d2 += (a - b) * (a - b);
+    }
+    w.distance = std::sqrt(d2);
+    return w;
+}
+
+template <typename F> void for_each_function(const Job& job, const Plan& plan, F&& f)
+{
+    const double fp = plan.band_limit ? plan.footprint : 0.0;
+    for (int m : plan.materials_used)
+        f(job.materials[m].function.params, fp);
+    if (plan.eval_r) {
+        const InterpSpec& is = job.interpolation;
+        f(FractalParams{is.octaves, is.H, is.lacunarity, 1.0, 2.0, 1.0, Basis::perlin}, fp * is.scale);
+    }
+}
+
+int tile_count(const Plan& plan)
+{
+    return static_cast<int>(plan.materials_used.size()) + (plan.eval_f2 ? 1 : 0) + (plan.eval_r ? 1 : 0);
+}
+
+}  // namespace
+
+Job with_octaves(Job job, double octaves)
+{
+    for (auto& m : job.materials)
+        m.function.params.octaves = octaves;
+    job.interpolation.octaves = octaves;
+    return job;
+}
+
+Job reference_job(const Job& job, bool converged)
+{
+    Job r = converged ? with_octaves(job, kReferenceOctaves) : job;
+    r.output.samples = 16;
+    r.output.band_limit = true;
+    r.quality.reset();
+    return r;
+}
+
+double octave_tail(const Job& job, const Plan& plan, double octaves)
+{
+    double worst = 0;
+    for_each_function(job, plan, [&](const FractalParams& p, double fp) {
+        worst = std::max(worst, weights_of(p, fp, octaves).distance);
+    });
+    return std::clamp(worst, 0.0, 1.0);
+}
+
+int visible_octaves(const Job& job, const Plan& plan)
+{
+    int v = 1;
+    for_each_function(job, plan, [&](const FractalParams& p, double fp) { v = std::max(v, weights_of(p, fp, 0).visible); });
+    return v;
+}
+
+QualityModel fitted_quality_model()
+{
+    // docs/accuracy.md, "Fitted model" (procbake bench accuracy, full run of 256² outputs):
+    // lut_a, lut_b from 12 LUT points of the three jobs, oct_c from 21 octave points.
+    return QualityModel{0.01164, 1.756, 0.04132};
+}
+
+double predicted_rmse(const QualityModel& m, const Job& job, const Plan& plan, int lut_size, double octaves,
+                      double floor)
+{
+    const double period = job.lut ? job.lut->period : LutSpec{}.period;
+    const double e_lut = m.lut_a * std::pow(lut_size / period, -m.lut_b);
+    const double e_oct = m.oct_c * octave_tail(job, plan, octaves);
+    return std::sqrt(floor * floor + e_lut * e_lut + e_oct * e_oct);
+}
+
+double predicted_cost(const Job& job, const Plan& plan, int lut_size, double octaves)
+{
+    const double evaluated = std::min(std::ceil(octaves), static_cast<double>(visible_octaves(job, plan)));
+    const double samples = static_cast<double>(plan.out_w) * plan.out_h * plan.samples * plan.samples;
+    return static_cast<double>(lut_size) * lut_size * tile_count(plan) * std::max(1.0, evaluated) + samples;
+}
+
+Result<QualityChoice> choose_quality(const QualityModel& m, const Job& job, const Plan& plan, double target,
+                                     double floor, int max_lut_size, const QualityChoice* better_than)
+{
+    QualityChoice best, most_accurate;
+    bool found = false, any = false;
+    const int top = std::min(max_lut_size, kMaxLutSize);
+    for (int n = kMinLutSize; n <= top; n *= 2)
+        for (int k = 1; k <= kMaxOctaves; ++k) {
+            QualityChoice c{n, k, predicted_rmse(m, job, plan, n, k, floor), predicted_cost(job, plan, n, k)};
+            if (better_than && !(c.predicted_rmse < better_than->predicted_rmse))
+                continue;
+            if (!any || c.predicted_rmse < most_accurate.predicted_rmse ||
+                (c.predicted_rmse == most_accurate.predicted_rmse && c.cost < most_accurate.cost))
+                most_accurate = c;
+            any = true;
+            if (c.predicted_rmse <= target && (!found || c.cost < best.cost)) {
+                best = c;
+                found = true;
+            }
+        }
+    if (!any)
+        return invalid("quality.max_rmse", "quality.max_rmse: no LUT size up to " + std::to_string(top) +
+                                               " and no octave count is more accurate than " +
+                                               to_string(*better_than));
+    return found ? best : most_accurate;
+}
+
+std::string to_string(const QualityChoice& c)
+{
+    char buf[160];
+    std::snprintf(buf, sizeof buf, "lut.size %d, octaves %d (predicted rmse %.3g)", c.lut_size, c.octaves,
+                  c.predicted_rmse);
+    return buf;
+}
+
+}  // namespace procbake

@@ -1,0 +1,59 @@
+#pragma once
+/// The daemon's configuration: one struct, filled from defaults, then an optional
+/// config file (`key = value` lines, `#` comments), then the command line, which wins.
+/// Every limit has a key; docs/api.md lists them. Nothing here sees HTTP or SQLite.
+#include <cstdint>
+#include <string>
+
+#include "engine/image_io.h"
+#include "job_spec.h"
+
+namespace procbake {
+
+struct ServerConfig {
+    std::string host = "127.0.0.1";
+    int port = 8080;
+    std::string data_dir;           ///< required: SQLite file, job folders
+    std::string config_file;
+    std::string tokens_file;        ///< `token tenant` per line; reloaded on SIGHUP
+    bool insecure_no_auth = false;  ///< local demo only: every caller is tenant "local"
+    std::string log_level = "info";
+
+    // Threads: HTTP connections and bakes are separate resources.
+    int http_threads = 16;
+    int workers = 1;       ///< jobs baked at once
+    int bake_threads = 2;  ///< threads per bake
+
+    // Request limits (SPEC §9: guard in-process against cpp-httplib 0.11.4's weaknesses).
+    int64_t max_upload_bytes = int64_t(64) << 20;  ///< whole multipart body → 413
+    int max_header_count = 64;                      ///< → 431
+    int64_t max_header_bytes = 16384;               ///< sum of names and values → 431
+    int read_timeout_s = 5;                         ///< per read on a connection
+    int write_timeout_s = 5;
+    int max_request_s = 60;                          ///< a whole upload, start to end → 408
+    int keep_alive_max = 32;                        ///< requests per connection
+
+    // Job limits.
+    int max_queue = 64;             ///< queued jobs → 503 + Retry-After
+    int max_jobs_per_tenant = 32;   ///< queued + running jobs of one tenant → 429
+    int retry_after_s = 5;
+    int max_attempts = 3;           ///< restarts a job may survive while running
+    ReadLimits read_limits{16384, 16384, int64_t(1) << 26};
+    ParseLimits parse_limits{int64_t(1) << 26, 4096, 12, 64};
+
+    // Preview: synchronous, small.
+    int preview_max_side = 512;
+    int max_previews = 2;       ///< at once → 503
+    int preview_timeout_s = 20;
+};
+
+enum class ParseOutcome { ok, help, error };
+
+/// Fills `cfg` from argv (and the file named by --config). On error, `message` names
+/// the option, the value and what is allowed.
+ParseOutcome parse_command_line(int argc, char** argv, ServerConfig& cfg, std::string& message);
+
+/// The usage text, listing every option with its default.
+std::string usage_text();
+
+}  // namespace procbake

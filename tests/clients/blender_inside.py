@@ -1,0 +1,217 @@
+"""Runs inside `blender -b --factory-startup -P blender_inside.py -- ARGS.json` (see
+blender_test.py): installs the add-on from its zip, submits the bundled sample through the
+panel's operator against a real procbaked, waits (draining on the main thread, as timers do
+not fire in background mode), checks the loaded images and the rebuild node tree, renders
+the rebuilt material with Cycles on an orthographic plane and compares it with the bake.
+Writes its findings to ARGS["result"] as JSON."""
+import json
+import math
+import os
+import sys
+import time
+import traceback
+
+import bpy
+import numpy as np
+
+args = json.load(open(sys.argv[sys.argv.index("--") + 1]))
+result = {"checks": [], "failures": []}
+
+
+def check(cond, what):
+    (result["checks"] if cond else result["failures"]).append(what)
+    if not cond:
+        print("FAIL", what, flush=True)
+
+
+def pixels(img):
+    a = np.empty(img.size[0] * img.size[1] * img.channels, dtype=np.float32)
+    img.pixels.foreach_get(a)
+    return a.reshape(img.size[1], img.size[0], img.channels)
+
+
+def srgb_to_linear(a):
+    a = a.astype(np.float64)
+    return np.where(a <= 0.04045, a / 12.92, ((a + 0.055) / 1.055) ** 2.4)
+
+
+def main():
+    bpy.ops.preferences.addon_install(filepath=args["zip"], overwrite=True)
+    bpy.ops.preferences.addon_enable(module="procbake_blender")
+    import procbake_blender
+    from procbake_blender import jobs, ui
+    p = procbake_blender.prefs()
+    p.server_url, p.token, p.download_dir = args["server"], args["token"], args["downloads"]
+
+    # Scene: a 1×1 plane with UVs = xy, a material with the sample texture.
+    for o in list(bpy.data.objects):
+        bpy.data.objects.remove(o)
+    scene = bpy.context.scene
+    mesh = bpy.data.meshes.new("plane")
+    mesh.from_pydata([(0, 0, 0), (1, 0, 0), (1, 1, 0), (0, 1, 0)], [], [(0, 1, 2, 3)])
+    uv = mesh.uv_layers.new(name="UVMap")
+    for loop in mesh.loops:
+        co = mesh.vertices[loop.vertex_index].co
+        uv.data[loop.index].uv = (co.x, co.y)
+    plane = bpy.data.objects.new("plane", mesh)
+    scene.collection.objects.link(plane)
+    bpy.context.view_layer.objects.active = plane
+    mat = bpy.data.materials.new("sample")
+    mat.use_nodes = True
+    plane.data.materials.append(mat)
+    nt = mat.node_tree
+    tex = nt.nodes.new("ShaderNodeTexImage")
+    tex.image = bpy.data.images.load(args["texture"])
+    tex.image.colorspace_settings.name = ui.colorspace("srgb")
+    bsdf = nt.nodes["Principled BSDF"]
+    nt.links.new(tex.outputs["Color"], bsdf.inputs["Base Color"])
+    nt.nodes.active = tex
+
+    # The panel's settings, from the sample job.
+    job = json.load(open(args["job"]))
+    s = scene.procbake
+    for m in job["materials"]:
+        e = s.materials.add()
+        e.function, e.coef = m["function"], m["coef"]
+        hexs = m["match"]
+        e.match = [((int(hexs[i:i + 2], 16) / 255 + 0.055) / 1.055) ** 2.4 if int(hexs[i:i + 2], 16) / 255 > 0.04045
+                   else int(hexs[i:i + 2], 16) / 255 / 12.92 for i in (1, 3, 5)]
+    ip = job["interpolation"]
+    s.interpolation, s.r_min, s.H, s.lacunarity, s.octaves = ip["mode"], ip["r_min"], ip["H"], ip["lacunarity"], ip["octaves"]
+    s.blend = job["blend"]["mode"]
+    s.scale = job["output"]["scale"]
+    s.lut_size, s.lut_period = str(job["lut"]["size"]), job["lut"]["period"]
+    s.seed = job["seed"]
+    s.result = "REBUILD"
+    sent = ui.build_job(s)
+    check([m["match"] for m in sent["materials"]] == [m["match"] for m in job["materials"]],
+          "panel colours round-trip to the job's hex colours: %s" % [m["match"] for m in sent["materials"]])
+
+    # Submit through the operator: it must return at once (the work is on a thread).
+    t0 = time.monotonic()
+    r = bpy.ops.procbake.submit()
+    t_submit = time.monotonic() - t0
+    check(r == {"FINISHED"}, "submit operator: %s" % r)
+    check(t_submit < 1.0, "submit operator returned in %.3f s (the UI must not block)" % t_submit)
+    result["submit_operator_s"] = t_submit
+    job_obj = ui._current["job"]
+    state = jobs.wait(job_obj, timeout=args.get("timeout", 120))
+    result["bake_wall_s"] = time.monotonic() - t0
+    check(state == "succeeded", "job state %s: %s" % (state, job_obj.error))
+    if state != "succeeded":
+        return
+    check(bool(job_obj.job_id), "job id recorded")
+    check(s.status.startswith("succeeded"), "panel status shows the outcome: %r" % s.status)
+    folder = job_obj.folder
+    check(os.path.isfile(os.path.join(folder, "refined.exr")), "refined.exr downloaded")
+    check(not [f for f in os.listdir(os.path.dirname(folder)) if ".partial-" in f], "no partial download folders")
+
+    # Images and colour spaces.
+    imgs = {i.name: i for i in bpy.data.images}
+    tag = job_obj.job_id
+    refined = imgs.get("%s refined" % tag)
+    check(refined is not None and refined.colorspace_settings.name == ui.colorspace("linear"),
+          "refined.exr loaded as linear")
+    for stem in ("lut_r", "lut_f2", "offsets", "materials", "height", "normal"):
+        im = imgs.get("%s %s" % (tag, stem))
+        check(im is not None and im.colorspace_settings.name == ui.colorspace("data"), "%s loaded as Non-Color" % stem)
+
+    # The rebuild tree replaced the texture's Color link.
+    groups = [g for g in bpy.data.node_groups if g.name.startswith("procbake rebuild")]
+    check(len(groups) == 1, "one rebuild group: %s" % [g.name for g in groups])
+    g = groups[0]
+    result["group_nodes"] = len(g.nodes)
+    gnode = [n for n in nt.nodes if n.type == "GROUP" and n.node_tree == g]
+    check(len(gnode) == 1, "group node inserted in the material")
+    links = [l for l in nt.links if l.to_socket == bsdf.inputs["Base Color"]]
+    check(links and links[0].from_node == gnode[0], "Base Color now comes from the rebuild group")
+    kinds = {n.bl_idname for n in g.nodes}
+    check("ShaderNodeTexImage" in kinds and "ShaderNodeMath" in kinds, "group holds image and math nodes")
+    lut_nodes = [n for n in g.nodes if n.bl_idname == "ShaderNodeTexImage" and n.image and "lut_" in n.image.name]
+    check(lut_nodes and all(n.interpolation == "Linear" and n.extension == "REPEAT" for n in lut_nodes),
+          "LUT tiles sampled Linear + Repeat")
+
+    # Render the rebuilt colour (Emission) on an orthographic plane, one sample per pixel
+    # centre, Standard view, into a float EXR, and compare with the bake.
+    gnode[0].inputs["Snap"].default_value = 1.0
+    for link in list(nt.links):
+        if link.to_node.type == "OUTPUT_MATERIAL":
+            nt.links.remove(link)
+    emit = nt.nodes.new("ShaderNodeEmission")
+    nt.links.new(gnode[0].outputs["Color"], emit.inputs["Color"])
+    nt.links.new(emit.outputs["Emission"], nt.nodes["Material Output"].inputs["Surface"])
+    rep = json.load(open(os.path.join(folder, "report.json")))
+    OW, OH = rep["plan"]["output"]["width"], rep["plan"]["output"]["height"]
+    cam_data = bpy.data.cameras.new("cam")
+    cam_data.type = "ORTHO"
+    cam_data.ortho_scale = 1.0
+    cam = bpy.data.objects.new("cam", cam_data)
+    cam.location = (0.5, 0.5, 1.0)
+    scene.collection.objects.link(cam)
+    scene.camera = cam
+    scene.render.engine = "CYCLES"
+    scene.cycles.device = "CPU"
+    scene.cycles.samples = 1
+    scene.cycles.use_adaptive_sampling = False
+    scene.cycles.use_denoising = False
+    scene.cycles.pixel_filter_type = "BOX"
+    scene.cycles.filter_width = 0.01
+    scene.cycles.max_bounces = 0
+    scene.render.resolution_x, scene.render.resolution_y = OW, OH
+    scene.render.resolution_percentage = 100
+    scene.render.dither_intensity = 0.0
+    scene.view_settings.view_transform = "Standard"
+    scene.view_settings.look = "None"
+    scene.view_settings.exposure = 0.0
+    scene.view_settings.gamma = 1.0
+    scene.render.image_settings.file_format = "OPEN_EXR"
+    scene.render.image_settings.color_depth = "32"
+    scene.render.image_settings.exr_codec = "ZIP"
+    out = os.path.join(args["downloads"], "render.exr")
+    scene.render.filepath = out
+    t0 = time.monotonic()
+    bpy.ops.render.render(write_still=True)
+    result["render_s"] = time.monotonic() - t0
+    check(os.path.isfile(out), "render written")
+    rend = pixels(bpy.data.images.load(out))[..., :3].astype(np.float64)
+    ref_exr = pixels(refined)[..., :3].astype(np.float64)
+    png = bpy.data.images.load(os.path.join(folder, "refined.png"))
+    png.colorspace_settings.name = ui.colorspace("data")
+    ref_png = srgb_to_linear(pixels(png)[..., :3])
+    b = 2  # interior: away from the image border
+    inner = (slice(b, OH - b), slice(b, OW - b))
+    d_exr = np.abs(rend - ref_exr)[inner]
+    d_png = np.abs(rend - ref_png)[inner]
+    result["max_vs_exr"] = float(d_exr.max())
+    result["rmse_vs_exr"] = float(math.sqrt((d_exr ** 2).mean()))
+    result["max_vs_png16"] = float(d_png.max())
+    result["rmse_vs_png16"] = float(math.sqrt((d_png ** 2).mean()))
+    result["max_all_pixels_vs_png16"] = float(np.abs(rend - ref_png).max())
+    idx = np.unravel_index(np.argmax(d_png.max(axis=2)), d_png.shape[:2])
+    result["worst_pixel_png16"] = [int(idx[1]) + b, int(OH - 1 - (idx[0] + b))]
+    check(result["max_vs_png16"] <= 1e-3, "render vs bake (16-bit PNG) max %.3g on interior pixels (target 1e-3)"
+          % result["max_vs_png16"])
+
+    # Cancel: a larger job is canceled through the worker; the main thread stays free.
+    big = ui.build_job(s)
+    big["output"] = {"width": 2048, "height": 2048}
+    folder2 = os.path.join(args["downloads"], "cancel")
+    j2 = jobs.submit(p.server_url, p.token, big, {"texture": open(args["texture"], "rb").read()}, folder2,
+                     lambda job: None)
+    deadline = time.time() + 20
+    while time.time() < deadline and j2.state not in ("running",):
+        jobs.drain()
+        time.sleep(0.05)
+    jobs.cancel(j2)
+    st2 = jobs.wait(j2, timeout=30)
+    check(st2 == "canceled", "cancel from Blender: state %s (%s)" % (st2, j2.error))
+    check(not os.path.exists(folder2), "a canceled job downloads nothing")
+
+
+try:
+    main()
+except Exception:
+    result["failures"].append("exception: " + traceback.format_exc())
+    print(traceback.format_exc(), flush=True)
+with open(args["result"], "w") as f:
+    json.dump(result, f, indent=1)

@@ -1,0 +1,384 @@
+// POV-Ray verification (SPEC §8): the template filler, the emitted scenes (only the
+// effects a job uses, numbers only), and renders with a plain `povray` diffed against the
+// bakes: every interpolation × blend × wrap mode with materials chosen by colour table and
+// by label map, supersampling, a non-integer magnification, direct evaluation within its
+// measured bound, and the sample job.
+//
+// Renders need POV-Ray 3.7 (`povray` on PATH); without it those cases warn and pass.
+#include <catch2/catch.hpp>
+
+#include <unistd.h>
+
+#include <cmath>
+#include <cstdio>
+#include <cstdlib>
+#include <filesystem>
+#include <fstream>
+#include <sstream>
+
+#include <nlohmann/json.hpp>
+
+#include "artifacts.h"
+#include "engine/color.h"
+#include "engine/image_io.h"
+#include "job_spec.h"
+#include "pov.h"
+#include "sandbox.h"
+
+using namespace procbake;
+namespace fs = std::filesystem;
+using nlohmann::json;
+
+namespace {
+
+fs::path scratch(const std::string& name)
+{
+    fs::path d = fs::temp_directory_path() / ("procbake_pov_" + std::to_string(::getpid())) / name;
+    fs::remove_all(d);
+    fs::create_directories(d);
+    return d;
+}
+
+std::string read_text(const fs::path& p)
+{
+    std::ifstream f(p, std::ios::binary);
+    std::stringstream s;
+    s << f.rdbuf();
+    return s.str();
+}
+
+bool have_povray()
+{
+    static const bool ok = !find_executable("povray").empty();
+    return ok;
+}
+
+// Region colours of the test texture, as sRGB hex (the materials' `match`).
+const char* const kRegionHex[4] = {"#3050a0", "#c0a870", "#4a7a30", "#7a7068"};
+
+Rgb hex_to_linear(const char* hex)
+{
+    auto byte = [&](int i) { return std::stoi(std::string(hex + 1 + 2 * i, 2), nullptr, 16) / 255.0; };
+    return {srgb_to_linear(byte(0)), srgb_to_linear(byte(1)), srgb_to_linear(byte(2))};
+}
+
+// 16×16 island: water, sand, grass, rock rings, a left-right gradient (so the wrap
+// modes differ at the borders) and a little per-texel noise; labels follow the rings,
+// with a few texels labelled 9, a label no material names.
+void write_inputs(const fs::path& dir, int n = 16)
+{
+    Image tex(n, n, 4, ColorSpace::linear), labels(n, n, 1, ColorSpace::data);
+    for (int y = 0; y < n; ++y)
+        for (int x = 0; x < n; ++x) {
+            double r = std::hypot(x - 0.45 * n, y - 0.55 * n) / n * 16;
+            int region = r > 6.5 ? 0 : r > 5.2 ? 1 : r > 2.8 ? 2 : 3;
+            Rgb c = hex_to_linear(kRegionHex[region]);
+            double jitter = ((x * 7 + y * 13) % 5) * 0.012 + 0.03 * x / n;
+            float* p = tex.at(x, y);
+            for (int k = 0; k < 3; ++k)
+                p[k] = static_cast<float>(std::min(1.0, c[k] + jitter * (k == 0 ? 1.0 : 0.5)));
+            p[3] = 1.0f;
+            int label = (x + 2 * y) % 11 == 0 ? 9 : region;
+            labels.at(x, y)[0] = static_cast<float>(label / 255.0);
+        }
+    REQUIRE(write_image((dir / "texture.png").string(), tex, FileFormat::png8, ColorSpace::srgb).ok());
+    REQUIRE(write_image((dir / "labels.png").string(), labels, FileFormat::png8, ColorSpace::data).ok());
+}
+
+json materials_json(bool by_label)
+{
+    json mats = json::array();
+    const char* fn[4] = {"water", "sand", "grass", "rock"};
+    const double coef[4] = {0.4, 0.5, 0.45, 0.0};  // rock: coef 0, never evaluated
+    for (int k = 0; k < 4; ++k) {
+        json m = {{"function", fn[k]}, {"coef", coef[k]}};
+        if (by_label)
+            m["label"] = k;
+        else
+            m["match"] = kRegionHex[k];
+        if (k == 1)
+            m["ramp"] = {{"colors", {"#a08050", "#f0e0b0"}}};  // explicit ramp
+        if (k == 2)
+            m["ramp"] = {{"lo", 0.5}, {"hi", 1.5}};
+        mats.push_back(m);
+    }
+    return mats;
+}
+
+struct Case {
+    std::string interp, blend, wrap;
+    bool by_label = false;
+};
+
+json case_job(const Case& c)
+{
+    json j = {{"texture", "texture.png"},
+              {"colorspace", "srgb"},
+              {"output", {{"scale", 8}}},
+              {"interpolation", {{"mode", c.interp}, {"wrap", c.wrap}, {"r_min", 0.1}, {"octaves", 3}, {"scale", 1.0}}},
+              {"lut", {{"size", 128}, {"period", 4}}},
+              {"outputs", {"refined", "pov"}},
+              {"seed", 11}};
+    if (c.blend != "none") {
+        j["materials"] = materials_json(c.by_label);
+        j["blend"] = {{"mode", c.blend}};
+        if (c.by_label)
+            j["labels"] = "labels.png";
+    }
+    return j;
+}
+
+Result<RunResult> bake_json(const json& j, const fs::path& dir, const fs::path& out, bool verify = false)
+{
+    auto job = parse_job(j.dump(), dir.string());
+    if (!job)
+        return job.error();
+    RunOptions opt;
+    opt.threads = 2;
+    opt.verify = verify;
+    return run_job(*job, out.string(), opt);
+}
+
+// Renders pov/verify.ini with a plain povray, outside our code, as a user would.
+bool render_plain(const fs::path& pov_dir)
+{
+    std::string cmd = "cd '" + pov_dir.string() + "' && LC_ALL=C povray verify.ini > render.log 2>&1";
+    return std::system(cmd.c_str()) == 0;
+}
+
+ImageDiff render_and_diff(const fs::path& out)
+{
+    REQUIRE(render_plain(out / "pov"));
+    auto d = compare_png16((out / "pov/verify.png").string(), (out / "pov/reference.png").string());
+    REQUIRE(d.ok());
+    return *d;
+}
+
+}  // namespace
+
+TEST_CASE("template slots hold numbers and fixed keywords only", "[template]")
+{
+    PovScope root;
+    root.slots["a"] = PovValue::number(0.1);
+    root.slots["n"] = PovValue::integer(-42);
+    root.slots["k"] = PovValue::keyword(PovKeyword::mirror);
+    root.flags["on"] = true;
+    root.flags["off"] = false;
+    PovScope i1, i2;
+    i1.slots["v"] = PovValue::number(1.0 / 3.0);
+    i2.slots["v"] = PovValue::number(1e-300);
+    root.lists["items"] = {i1, i2};
+    auto r = render_pov_template("a={{a}} n={{n}} k={{k}}\n{{#on}}\nON\n{{/on}}\n{{^off}}OFF{{/off}}"
+                                 "{{#off}}never{{/off}} [{{#items}}{{v}}/{{a}};{{/items}}]",
+                                 root);
+    REQUIRE(r.ok());
+    CHECK(*r == "a=0.10000000000000001 n=-42 k=mirror\nON\nOFF [0.33333333333333331/0.10000000000000001;1e-300/"
+                "0.10000000000000001;]");
+    // %.17g round-trips every double.
+    for (double v : {0.1, 1.0 / 3.0, 6.02214076e23, -2.5e-310, 0.4}) {
+        PovScope s;
+        s.slots["v"] = PovValue::number(v);
+        auto t = render_pov_template("{{v}}", s);
+        REQUIRE(t.ok());
+        CHECK(std::strtod(t->c_str(), nullptr) == v);
+    }
+    PovScope bad;
+    bad.slots["v"] = PovValue::number(std::nan(""));
+    CHECK_FALSE(render_pov_template("{{v}}", bad).ok());
+    bad.slots["v"] = PovValue::number(HUGE_VAL);
+    CHECK_FALSE(render_pov_template("{{v}}", bad).ok());
+    CHECK_FALSE(render_pov_template("{{missing}}", root).ok());
+    CHECK_FALSE(render_pov_template("{{#on}}unclosed", root).ok());
+    CHECK_FALSE(render_pov_template("{{/on}}", root).ok());
+    CHECK_FALSE(render_pov_template("{{A\"}}", root).ok());
+    for (const char* t : {"verify.pov.in", "verify.ini.in", "verify_srgb.ini.in", "showcase.pov.in", "showcase.ini.in"})
+        CHECK_FALSE(pov_template_source(t).empty());
+}
+
+TEST_CASE("the verify scene holds only the effects the job uses", "[template]")
+{
+    fs::path dir = scratch("effects");
+    write_inputs(dir);
+    struct Expect {
+        Case c;
+        std::vector<std::string> present, absent;
+    };
+    const Expect cases[] = {
+        {{"bilinear", "none", "clamp"},
+         {"PB_Mix_red", "min(max(i, 0), n - 1)"},
+         {"PB_TileR", "\"lut_f2.png\"", "\"materials.png\"", "PB_Tile1", "PB_Mirror", "PB_F2"}},
+        {{"nearest", "uniform", "mirror"},
+         {"PB_Mirror", "\"lut_f_0.png\"", "\"lut_f_2.png\"", "\"materials.png\""},
+         {"PB_Mix_red", "\"lut_f2.png\"", "\"lut_r.png\"", "\"lut_f_3.png\"", "PB_F2"}},
+        {{"fractal", "nonuniform", "repeat", true},
+         {"\"lut_r.png\"", "\"lut_f2.png\"", "\"offsets.png\"", "floor(i / n)", "PB_F2(su, sv)"},
+         {"\"lut_f_3.png\"", "PB_Mirror"}},
+    };
+    for (const auto& e : cases) {
+        fs::path out = dir / (e.c.interp + "_" + e.c.blend);
+        auto r = bake_json(case_job(e.c), dir, out);
+        REQUIRE(r.ok());
+        std::string scene = read_text(out / "pov/verify.pov");
+        for (const auto& s : e.present) {
+            INFO(e.c.interp << "/" << e.c.blend << " needs " << s);
+            CHECK(scene.find(s) != std::string::npos);
+        }
+        for (const auto& s : e.absent) {
+            INFO(e.c.interp << "/" << e.c.blend << " must not hold " << s);
+            CHECK(scene.find(s) == std::string::npos);
+        }
+        CHECK(scene.find("{{") == std::string::npos);
+        const auto& rep = r->report["pov"];
+        CHECK(rep["command"] == povray_verify_command(128, 128));
+        CHECK(rep["tolerance"]["max_lsb16"] == 1);
+        CHECK(fs::exists(out / "pov/reference.png"));
+        CHECK(fs::exists(out / "pov/showcase.pov"));
+    }
+}
+
+TEST_CASE("verify renders match LUT bakes within 1 LSB16 in every mode", "[matrix]")
+{
+    if (!have_povray()) {
+        WARN("povray not installed: renders skipped");
+        return;
+    }
+    fs::path dir = scratch("matrix");
+    write_inputs(dir);
+    int k = 0;
+    for (const char* interp : {"nearest", "bilinear", "fractal"})
+        for (const char* blend : {"none", "uniform", "nonuniform"})
+            for (const char* wrap : {"repeat", "clamp", "mirror"}) {
+                Case c{interp, blend, wrap, (k++ % 2) == 1};
+                fs::path out = dir / (std::string(interp) + "_" + blend + "_" + wrap);
+                auto r = bake_json(case_job(c), dir, out);
+                REQUIRE(r.ok());
+                ImageDiff d = render_and_diff(out);
+                std::printf("pov %-8s %-10s %-6s %-6s max %lld LSB16  rmse %.4f LSB16  >1: %lld of %lld\n", interp,
+                            blend, wrap, c.blend == "none" ? "-" : c.by_label ? "label" : "colour",
+                            static_cast<long long>(d.max_lsb16), d.rmse_lsb16, static_cast<long long>(d.values_over_1),
+                            static_cast<long long>(d.values));
+                INFO(interp << "/" << blend << "/" << wrap << (c.by_label ? " label map" : " colour table"));
+                CHECK(d.max_lsb16 <= 1);
+            }
+}
+
+TEST_CASE("supersampling, odd sizes and other LUT layouts render within 1 LSB16", "[matrix]")
+{
+    if (!have_povray()) {
+        WARN("povray not installed: renders skipped");
+        return;
+    }
+    fs::path dir = scratch("odd");
+    write_inputs(dir);
+    struct Variant {
+        const char* name;
+        json output;
+        json lut;
+        json interp_extra;
+    };
+    const Variant variants[] = {
+        {"samples 4, 100x72", {{"width", 100}, {"height", 72}, {"samples", 4}}, {{"size", 64}, {"period", 4}}, json::object()},
+        {"scale 5.5, L 8 N 256, r_min 0", {{"scale", 5.5}}, {{"size", 256}, {"period", 8}},
+         {{"r_min", 0.0}, {"amplitude", 0.7}, {"scale", 0.6}}},
+        {"scale 3, no band limit", {{"scale", 3}, {"band_limit", false}}, {{"size", 128}, {"period", 2}}, json::object()},
+    };
+    for (const auto& v : variants) {
+        json j = case_job({"fractal", "nonuniform", "repeat", false});
+        j["output"] = v.output;
+        j["lut"] = v.lut;
+        for (auto it = v.interp_extra.begin(); it != v.interp_extra.end(); ++it)
+            j["interpolation"][it.key()] = it.value();
+        fs::path out = dir / std::to_string(&v - variants);
+        auto r = bake_json(j, dir, out);
+        REQUIRE(r.ok());
+        ImageDiff d = render_and_diff(out);
+        std::printf("pov fractal nonuniform repeat (%s): max %lld LSB16  rmse %.4f LSB16\n", v.name,
+                    static_cast<long long>(d.max_lsb16), d.rmse_lsb16);
+        INFO(v.name);
+        CHECK(d.max_lsb16 <= 1);
+    }
+}
+
+TEST_CASE("a direct-evaluation bake verifies within its measured LUT-versus-direct bound", "[direct]")
+{
+    fs::path dir = scratch("direct");
+    write_inputs(dir);
+    json j = case_job({"fractal", "nonuniform", "clamp", false});
+    j.erase("lut");
+    auto r = bake_json(j, dir, dir / "out", true);
+    REQUIRE(r.ok());
+    const json& tol = r->report["pov"]["tolerance"];
+    REQUIRE(tol.contains("lut_vs_direct"));
+    const int64_t bound = tol["max_lsb16"].get<int64_t>();
+    CHECK(bound == tol["lut_vs_direct"]["max_lsb16"].get<int64_t>() + 1);
+    std::printf("pov direct: LUT-vs-direct max %lld LSB16 rmse %.3f LSB16 → tolerance %lld\n",
+                static_cast<long long>(tol["lut_vs_direct"]["max_lsb16"].get<int64_t>()),
+                tol["lut_vs_direct"]["rmse_lsb16"].get<double>(), static_cast<long long>(bound));
+    const json& v = r->report["verify"];
+    if (v["status"] == "unavailable") {
+        WARN("verify unavailable: " << v["message"].get<std::string>());
+        return;
+    }
+    REQUIRE(v["status"] == "passed");
+    CHECK(v["max_lsb16"].get<int64_t>() <= bound);
+    CHECK(v["tolerance_max_lsb16"] == bound);
+    std::printf("pov direct: render vs direct bake max %lld LSB16 rmse %.3f LSB16\n",
+                static_cast<long long>(v["max_lsb16"].get<int64_t>()), v["rmse_lsb16"].get<double>());
+    REQUIRE(v.contains("rebuild"));
+    CHECK(v["rebuild"]["max_lsb16"].get<int64_t>() <= 1);
+
+    // The render rebuilds exactly the LUT bake of the same job (the scene's own LUTs).
+    json jl = j;
+    jl["lut"] = {{"size", 256}, {"period", 4}};
+    auto rl = bake_json(jl, dir, dir / "lut");
+    REQUIRE(rl.ok());
+    auto d = compare_png16((dir / "out/pov/verify.png").string(), (dir / "lut/pov/reference.png").string());
+    REQUIRE(d.ok());
+    std::printf("pov direct: render vs LUT bake max %lld LSB16 rmse %.4f LSB16\n", static_cast<long long>(d->max_lsb16),
+                d->rmse_lsb16);
+    CHECK(d->max_lsb16 <= 1);
+}
+
+TEST_CASE("the sample job's scene matches its bake, standalone and through verify", "[sample]")
+{
+    fs::path dir = scratch("sample");
+    json j = json::parse(read_text(fs::path(PROCBAKE_SOURCE_DIR) / "scripts/sample/job.json"));
+    j["outputs"] = {"refined", "luts", "pov"};
+    fs::path base = fs::path(PROCBAKE_SOURCE_DIR) / "scripts/sample";
+    auto r = bake_json(j, base, dir / "out", true);
+    REQUIRE(r.ok());
+    const json& v = r->report["verify"];
+    if (v["status"] == "unavailable") {
+        WARN("verify unavailable: " << v["message"].get<std::string>());
+        return;
+    }
+    std::printf("pov sample (sandboxed verify): max %lld LSB16 rmse %.4f LSB16 psnr %.2f dB\n",
+                static_cast<long long>(v["max_lsb16"].get<int64_t>()), v["rmse_lsb16"].get<double>(),
+                v["psnr_db"].is_null() ? INFINITY : v["psnr_db"].get<double>());
+    CHECK(v["status"] == "passed");
+    CHECK(v["max_lsb16"].get<int64_t>() <= 1);
+    // A copy of pov/ elsewhere renders on its own: `cd pov && povray verify.ini`.
+    fs::path copy = dir / "copy";
+    fs::copy(dir / "out/pov", copy, fs::copy_options::recursive);
+    fs::remove(copy / "verify.png");
+    REQUIRE(render_plain(copy));
+    auto d = compare_png16((copy / "verify.png").string(), (copy / "reference.png").string());
+    REQUIRE(d.ok());
+    CHECK(d->max_lsb16 == v["max_lsb16"].get<int64_t>());
+    CHECK(d->rmse_lsb16 == Approx(v["rmse_lsb16"].get<double>()));
+    // verify_srgb.ini writes the same render sRGB-encoded: it matches refined.png.
+    std::string cmd = "cd '" + copy.string() + "' && LC_ALL=C povray verify_srgb.ini > render_srgb.log 2>&1";
+    REQUIRE(std::system(cmd.c_str()) == 0);
+    auto ds = compare_png16((copy / "verify_srgb.png").string(), (dir / "out/refined.png").string());
+    REQUIRE(ds.ok());
+    std::printf("pov sample: verify_srgb.png vs refined.png max %lld LSB16 rmse %.4f LSB16\n",
+                static_cast<long long>(ds->max_lsb16), ds->rmse_lsb16);
+    CHECK(ds->max_lsb16 <= 1);
+    // reference.png is the bake: refined.exr (half) agrees to half precision.
+    auto ref = read_image((dir / "out/pov/reference.png").string(), "ref", Decode::data);
+    auto exr = read_image((dir / "out/refined.exr").string(), "exr", Decode::data);
+    REQUIRE((ref.ok() && exr.ok()));
+    auto dh = diff_images16(*ref, *exr, 3);
+    REQUIRE(dh.ok());
+    CHECK(dh->max_lsb16 <= 40);  // half has 11 significant bits
+}

@@ -1,0 +1,139 @@
+"""Bad-input matrix: every case answers its status with application/problem+json whose
+`field` names the culprit and whose `detail` names it too; nothing leaks a server path.
+The daemon runs with a 1 MiB upload cap so the oversized cases stay small."""
+import json
+import os
+import time
+
+from common import (Checker, Daemon, TOKENS, cleanup, multipart, parse_args, png, png_header_only, raw, request,
+                    small_job, status_of, submit, tmpdir, wait_state)
+
+procbaked, procbake, src = parse_args()
+c = Checker("bad_input")
+root = tmpdir("pb-bad-")
+CAP = 1 << 20
+tok = TOKENS["alice"]
+d = Daemon(procbaked, os.path.join(root, "data"), args=["--max-upload-bytes", str(CAP), "--max-lut-size", "1024",
+                                                        "--max-octaves", "8"]).start()
+
+
+def expect(what, st, body, status, field, hd=None):
+    try:
+        p = json.loads(body)
+    except ValueError:
+        p = {}
+    ok = st == status and p.get("status") == status and p.get("field") == field
+    if hd is not None:
+        ok = ok and hd.get("content-type") == "application/problem+json"
+    detail = p.get("detail", "")
+    key = field.split(".")[-1].split("[")[0]
+    ok = ok and key.lower() in detail.lower()
+    ok = ok and root not in detail and "/tmp" not in detail
+    c.check(ok, "%s: want %d field %r, got %d %s" % (what, status, field, st, body[:300]))
+
+
+def job_case(what, job_bytes, status, field, images=None):
+    st, hd, p = submit(d, job_bytes, images, token=tok)
+    expect(what, st, json.dumps(p).encode() if isinstance(p, dict) else p, status, field, hd)
+
+
+try:
+    # The job JSON.
+    job_case("malformed JSON", b'{"texture": "t.png", ', 400, "job")
+    job_case("unknown key", json.dumps(small_job(colour="red")).encode(), 422, "colour")
+    job_case("wrong type", json.dumps(small_job(seed="seven")).encode(), 422, "seed")
+    job_case("NaN", b'{"texture": "t.png", "seed": NaN}', 400, "job")
+    job_case("1e999", b'{"texture": "t.png", "output": {"scale": 1e999}}', 422, "output.scale")
+    job_case("out of range", json.dumps(small_job(output={"scale": 1000})).encode(), 422, "output.scale")
+    job_case("bad enum", json.dumps(small_job(interpolation={"mode": "cubic"})).encode(), 422, "interpolation.mode")
+    job_case("lut over the server's limit", json.dumps(small_job(lut={"size": 2048})).encode(), 413, "lut.size")
+    job_case("octaves over the server's limit",
+             json.dumps(small_job(materials=[{"function": "fbm", "octaves": 10, "coef": 0.5}])).encode(), 422,
+             "materials[0].octaves")
+    job_case("output pixels over the limit", json.dumps(small_job(output={"width": 60000, "height": 60000})).encode(),
+             413, "output")
+    job_case("job is not an object", b'[1, 2]', 422, "job")
+
+    # Images.
+    job_case("corrupt PNG", json.dumps(small_job()).encode(), 422, "texture",
+             {"texture": b"\x89PNG\r\n\x1a\n" + os.urandom(200)})
+    job_case("not an image", json.dumps(small_job()).encode(), 422, "texture", {"texture": b"hello world"})
+    job_case("0x0 image", json.dumps(small_job()).encode(), 422, "texture", {"texture": png_header_only(0, 0)})
+    t0 = time.time()
+    job_case("header claims 100000x100000", json.dumps(small_job()).encode(), 413, "texture",
+             {"texture": png_header_only(100000, 100000)})
+    c.check(time.time() - t0 < 2, "the bomb was refused from its header (%.2f s)" % (time.time() - t0))
+    job_case("missing texture part", json.dumps(small_job()).encode(), 422, "texture", {})
+    job_case("part the job does not name", json.dumps(small_job()).encode(), 422, "heightfield",
+             {"texture": png(8, 8), "heightfield": png(8, 8)})
+    job_case("unknown part", json.dumps(small_job()).encode(), 422, "extra", {"texture": png(8, 8), "extra": b"x"})
+    body, ctype = multipart([("texture", "t.png", png(8, 8), "image/png")])
+    st, hd, data = request(d, "POST", "/v1/jobs", body, {"Content-Type": ctype}, tok)
+    expect("missing job part", st, data, 422, "job", hd)
+
+    # The request itself.
+    st, hd, data = request(d, "POST", "/v1/jobs", json.dumps(small_job()), {"Content-Type": "application/json"}, tok)
+    expect("wrong Content-Type", st, data, 415, "Content-Type", hd)
+    body, _ = multipart([("job", None, b"{}", None)])
+    st, hd, data = request(d, "POST", "/v1/jobs", body, {"Content-Type": "multipart/form-data"}, tok)
+    expect("multipart without boundary", st, data, 415, "Content-Type", hd)
+    st, hd, data = request(d, "POST", "/v1/jobs", b"--x\r\nno headers end", {"Content-Type": "multipart/form-data; boundary=x"}, tok)
+    expect("broken multipart", st, data, 400, "body", hd)
+    job_case_key = submit(d, small_job(), token=tok, key="bad key with spaces")
+    expect("bad Idempotency-Key", job_case_key[0], json.dumps(job_case_key[2]).encode(), 400, "Idempotency-Key")
+
+    auth = "Authorization: Bearer %s\r\n" % tok
+    head = "POST /v1/jobs HTTP/1.1\r\nHost: x\r\n" + auth
+    r = raw(d, (head + "Content-Type: multipart/form-data; boundary=x\r\nContent-Length: %d\r\n\r\n" % (2 * CAP)).encode())
+    expect("oversized upload (Content-Length)", status_of(r), r.split(b"\r\n\r\n", 1)[-1], 413, "Content-Length")
+    r = raw(d, (head + "Content-Type: multipart/form-data; boundary=x\r\n\r\n").encode())
+    expect("body without Content-Length", status_of(r), r.split(b"\r\n\r\n", 1)[-1], 411, "Content-Length")
+    # Chunked over the cap: 1.5 MiB in 64 KiB chunks.
+    chunk = b"a" * 65536
+    payload = (head + "Content-Type: multipart/form-data; boundary=x\r\nTransfer-Encoding: chunked\r\n\r\n").encode()
+    payload += (b"%x\r\n" % len(chunk) + chunk + b"\r\n") * 24 + b"0\r\n\r\n"
+    r = raw(d, payload, timeout=20)
+    expect("chunked upload over the cap", status_of(r), r.split(b"\r\n\r\n", 1)[-1], 413, "body")
+    # Chunked under the cap is a streamed upload and works.
+    body, ctype = multipart([("job", None, json.dumps(small_job()).encode(), "application/json"),
+                             ("texture", "t.png", png(8, 8), "image/png")])
+    chunks = b"".join(b"%x\r\n" % len(body[i:i + 1000]) + body[i:i + 1000] + b"\r\n" for i in range(0, len(body), 1000))
+    r = raw(d, (head + "Content-Type: %s\r\nTransfer-Encoding: chunked\r\nConnection: close\r\n\r\n" % ctype).encode() +
+            chunks + b"0\r\n\r\n")
+    c.check(status_of(r) == 202, "chunked upload under the cap → 202: %s" % r[:300])
+    r = raw(d, (head + "Content-Type: x\r\nTransfer-Encoding: gzip\r\n\r\n").encode())
+    expect("Transfer-Encoding gzip", status_of(r), r.split(b"\r\n\r\n", 1)[-1], 501, "Transfer-Encoding")
+    st, hd, data = request(d, "POST", "/v1/jobs", b"x" * 10, {"Content-Type": "multipart/form-data; boundary=x",
+                                                               "Content-Encoding": "gzip"}, tok)
+    expect("Content-Encoding gzip", st, data, 415, "Content-Encoding", hd)
+    r = raw(d, ("GET /healthz HTTP/1.1\r\nHost: x\r\n" + "".join("X-H%d: v\r\n" % i for i in range(200)) + "\r\n").encode())
+    expect("header flood", status_of(r), r.split(b"\r\n\r\n", 1)[-1], 431, "headers")
+    r = raw(d, b"GET /" + b"a" * 100000 + b" HTTP/1.1\r\nHost: x\r\n\r\n")
+    c.check(status_of(r) in (414, 400, None), "100 KB request line refused: %s" % r[:100])
+    st, _, _ = request(d, "GET", "/healthz", timeout=2)
+    c.check(st == 200, "healthy after the floods")
+
+    # Artifact names that try to leave the job's folder.
+    st, hd, p = submit(d, small_job(), token=tok)
+    jid = p["id"]
+    wait_state(d, jid, token=tok)
+    for name in ("../x", "..%2fjobs.sqlite", "%2e%2e/jobs.sqlite", "%2e%2e%2f%2e%2e%2fjobs.sqlite", "/etc/passwd",
+                 "%2fetc%2fpasswd", "luts/../../x", ".hidden", "refined.png%00.txt"):
+        for path in ("/v1/jobs/%s/artifacts/%s" % (jid, name),):
+            st, hd, data = request(d, "GET", path, token=tok)
+            expect("artifact name " + name, st, data, 400, "name", hd)
+    st, hd, data = request(d, "GET", "/v1/jobs/%s/artifacts/nothing.png" % jid, token=tok)
+    expect("unknown artifact", st, data, 404, "name", hd)
+    c.check(b"refined.png" in data, "the 404 lists the valid names")
+    st, hd, data = request(d, "GET", "/v1/jobs/%s/artifacts/refined.png" % jid, token=tok)
+    c.check(st == 200, "a good name still works")
+    st, hd, data = request(d, "GET", "/v1/jobs/..%2f..%2fetc", token=tok)
+    c.check(st == 404, "job id with ../ → 404, got %d" % st)
+    st, hd, data = request(d, "GET", "/v1/nothing", token=tok)
+    c.check(st == 404 and hd.get("content-type") == "application/problem+json", "unknown route → 404 problem")
+finally:
+    d.stop()
+    if c.failed:
+        print(d.tail())
+    cleanup(root)
+c.done()
