@@ -32,6 +32,14 @@ echo "procbaked listening on $url (data: $data, log: $out/procbaked.log)"
 echo "artifacts: $arts"
 ls -1 "$arts" | sed 's/^/  /'
 
-echo "POV-Ray check: rendering pov/verify.pov with plain povray"
+python3 - "$arts/report.json" <<'PY'
+import json, sys
+r = json.load(open(sys.argv[1]))
+v = r.get("verify", {})
+d = v.get("diff", {})
+print(f"daemon's sandboxed POV-Ray check: {v.get('status', 'not run')}: max {d.get('max_lsb16')} LSB16, "
+      f"RMSE {d.get('rmse_lsb16', 0):.4g} LSB16, PSNR {d.get('psnr_db', 0):.1f} dB (tolerance {v.get('tolerance_max_lsb16')})")
+PY
+echo "independent POV-Ray check: rendering pov/verify.pov with a plain povray"
 ( cd "$arts/pov" && LC_ALL=C povray verify.ini >"$out/povray.log" 2>&1 )
 "$bin" compare "$arts/pov/verify.png" "$arts/pov/reference.png" --tolerance 1

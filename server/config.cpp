@@ -38,6 +38,7 @@ std::vector<Option> options(ServerConfig& c)
     text("data", "folder for jobs.sqlite and job folders (required)", c.data_dir);
     text("tokens", "token file: one `token tenant` per line, reloaded on SIGHUP", c.tokens_file);
     flag("insecure-no-auth", "no tokens: every caller is tenant `local` (local demo only)", c.insecure_no_auth);
+    flag("no-verify", "skip the sandboxed POV-Ray render + compare of jobs asking for `pov` (on by default)", c.no_verify);
     text("log-level", "trace, debug, info, warn, error", c.log_level);
     num("http-threads", "HTTP connection threads", i32(c.http_threads), 1, 256);
     num("workers", "jobs baked at once", i32(c.workers), 1, 64);

@@ -17,6 +17,7 @@ struct ServerConfig {
     std::string config_file;
     std::string tokens_file;        ///< `token tenant` per line; reloaded on SIGHUP
     bool insecure_no_auth = false;  ///< local demo only: every caller is tenant "local"
+    bool no_verify = false;         ///< skip the sandboxed POV-Ray check of jobs with `pov` output
     std::string log_level = "info";
 
     // Threads: HTTP connections and bakes are separate resources.

@@ -168,6 +168,7 @@ void JobQueue::run_one(const std::string& id)
     }
     RunOptions opt;
     opt.threads = m_cfg.bake_threads;
+    opt.verify = !m_cfg.no_verify;  // only acts on jobs whose outputs include "pov"
     opt.read_limits = m_cfg.read_limits;
     opt.parse_limits = m_cfg.parse_limits;
     opt.progress = [this, &id](double p) {

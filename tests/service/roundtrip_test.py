@@ -42,19 +42,28 @@ try:
     job_id = r.stdout.split(" as job ")[1].split()[0] if " as job " in r.stdout else ""
 
     local_out = os.path.join(root, "local")
-    r = subprocess.run([procbake, "bake", sample, "--out", local_out, "--threads", "1"], capture_output=True,
+    r = subprocess.run([procbake, "bake", sample, "--out", local_out, "--threads", "1", "--verify"], capture_output=True,
                        text=True, timeout=180)
     c.check(r.returncode == 0, "local bake: " + r.stderr)
     lf, rf = files(local_out), files(remote_out)
     lf.pop("report.json", None)
     rf_report = rf.pop("report.json", None)
+    rf_all = dict(rf)
+    # POV-Ray stamps its render date into verify.png: compare that one by its pixels.
+    if "pov/verify.png" in lf or "pov/verify.png" in rf:
+        lf.pop("pov/verify.png", None)
+        rf.pop("pov/verify.png", None)
+        r = subprocess.run([procbake, "compare", os.path.join(local_out, "pov", "verify.png"),
+                            os.path.join(remote_out, "pov", "verify.png"), "--tolerance", "0"],
+                           capture_output=True, text=True, timeout=60)
+        c.check(r.returncode == 0, "verify renders differ: " + r.stdout + r.stderr)
     c.check(len(lf) >= 10, "local bake made %d artifacts" % len(lf))
     c.check(lf == rf, "remote artifacts differ from the local bake: %s" %
             sorted(k for k in set(lf) | set(rf) if lf.get(k) != rf.get(k)))
     c.check(rf_report is not None, "report.json fetched")
     rep = json.load(open(os.path.join(remote_out, "report.json")))
     for a in rep["artifacts"]:
-        c.check(rf.get(a["name"]) == a["sha256"], "report sha256 of " + a["name"])
+        c.check(rf_all.get(a["name"]) == a["sha256"], "report sha256 of " + a["name"])
 
     # The API as curl sees it.
     st, h, body = request(d, "GET", "/v1/jobs/" + job_id)
