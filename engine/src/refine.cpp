@@ -395,6 +395,16 @@ Result<BakeResult> bake(const Job& job, const BakeInputs& in, const BakeOptions&
         return plan_r.error();
     res.plan = std::move(*plan_r);
     const Plan& plan = res.plan;
+    res.region = {0, 0, plan.out_w, plan.out_h};
+    if (opt.region) {
+        const Region& r = *opt.region;
+        if (r.x0 < 0 || r.y0 < 0 || r.x1 > plan.out_w || r.y1 > plan.out_h || r.x0 >= r.x1 || r.y0 >= r.y1)
+            return invalid("region", "region [" + std::to_string(r.x0) + ", " + std::to_string(r.x1) + ") x [" +
+                                         std::to_string(r.y0) + ", " + std::to_string(r.y1) +
+                                         "): must be a non-empty rectangle inside the " + std::to_string(plan.out_w) +
+                                         "x" + std::to_string(plan.out_h) + " output");
+        res.region = r;
+    }
     res.stages.push_back({"plan", seconds_since(t0)});
 
     const int nm = static_cast<int>(job.materials.size());
@@ -415,24 +425,33 @@ Result<BakeResult> bake(const Job& job, const BakeInputs& in, const BakeOptions&
 
     Context cx = make_context(job, plan, in, &res.offsets);
 
-    // The refinement itself.
+    // The refinement itself, over the region plus (for normals) a one-pixel apron of
+    // heights, clipped to the image: normals need their neighbours' heights.
     t0 = Clock::now();
     const Sources& src = tiles ? lut : plan.use_lut ? periodic : direct;
     const int out_ch = plan.has_alpha ? 4 : 3;
-    res.refined = Image(plan.out_w, plan.out_h, out_ch, ColorSpace::linear);
+    const Region reg = res.region;
+    const int apron = plan.eval_normal ? 1 : 0;
+    const Region hreg{std::max(0, reg.x0 - apron), std::max(0, reg.y0 - apron), std::min(plan.out_w, reg.x1 + apron),
+                      std::min(plan.out_h, reg.y1 + apron)};
+    res.refined = Image(reg.width(), reg.height(), out_ch, ColorSpace::linear);
     const bool want_height = plan.eval_height;
+    Image heights;  // over hreg
     if (want_height)
-        res.height = Image(plan.out_w, plan.out_h, 1, ColorSpace::data);
+        heights = Image(hreg.width(), hreg.height(), 1, ColorSpace::data);
     std::vector<Counters> per_thread(threads);
     for (auto& c : per_thread)
         c.material.assign(nm, 0);
     const int n = plan.sample_grid;
     const double sx = static_cast<double>(plan.tex_w) / plan.out_w, sy = static_cast<double>(plan.tex_h) / plan.out_h;
     const double inv = 1.0 / (n * n);
-    bool finished = parallel_rows(plan.out_h, threads, opt.progress, per_thread, [&](int y0, int y1, Counters& cnt) {
+    bool finished = parallel_rows(hreg.height(), threads, opt.progress, per_thread, [&](int r0, int r1, Counters& cnt) {
         SampleOut s;
-        for (int y = y0; y < y1; ++y)
-            for (int x = 0; x < plan.out_w; ++x) {
+        for (int y = hreg.y0 + r0; y < hreg.y0 + r1; ++y)
+            for (int x = hreg.x0; x < hreg.x1; ++x) {
+                const bool inside = x >= reg.x0 && x < reg.x1 && y >= reg.y0 && y < reg.y1;
+                if (!inside && !want_height)
+                    continue;
                 double acc[5] = {0, 0, 0, 0, 0};
                 for (int b = 0; b < n; ++b)
                     for (int a = 0; a < n; ++a) {
@@ -443,11 +462,13 @@ Result<BakeResult> bake(const Job& job, const BakeInputs& in, const BakeOptions&
                             acc[c] += s.rgba[c];
                         acc[4] += want_height ? s.height : 0.0;
                     }
-                float* o = res.refined.at(x, y);
-                for (int c = 0; c < out_ch; ++c)
-                    o[c] = static_cast<float>(n == 1 ? acc[c] : acc[c] * inv);
+                if (inside) {
+                    float* o = res.refined.at(x - reg.x0, y - reg.y0);
+                    for (int c = 0; c < out_ch; ++c)
+                        o[c] = static_cast<float>(n == 1 ? acc[c] : acc[c] * inv);
+                }
                 if (want_height)
-                    res.height.at(x, y)[0] = static_cast<float>(n == 1 ? acc[4] : acc[4] * inv);
+                    heights.at(x - hreg.x0, y - hreg.y0)[0] = static_cast<float>(n == 1 ? acc[4] : acc[4] * inv);
             }
     });
     if (!finished)
@@ -467,23 +488,31 @@ Result<BakeResult> bake(const Job& job, const BakeInputs& in, const BakeOptions&
         // Tangent-space normals by central differences of the height map, OpenGL
         // convention (+Y up: image rows grow downwards, so the y slope flips sign).
         t0 = Clock::now();
-        res.normal = Image(plan.out_w, plan.out_h, 3, ColorSpace::data);
+        res.normal = Image(reg.width(), reg.height(), 3, ColorSpace::data);
         const double kx = job.height_scale * job.normal_strength / sx;  // height units → texels per pixel
         const double ky = job.height_scale * job.normal_strength / sy;
-        for (int y = 0; y < plan.out_h; ++y)
-            for (int x = 0; x < plan.out_w; ++x) {
+        auto h = [&](int x, int y) { return static_cast<double>(heights.at(x - hreg.x0, y - hreg.y0)[0]); };
+        for (int y = reg.y0; y < reg.y1; ++y)
+            for (int x = reg.x0; x < reg.x1; ++x) {
                 int xl = std::max(0, x - 1), xr = std::min(plan.out_w - 1, x + 1);
                 int yu = std::max(0, y - 1), yd = std::min(plan.out_h - 1, y + 1);
-                double dx = xr > xl ? (res.height.at(xr, y)[0] - res.height.at(xl, y)[0]) / (xr - xl) : 0.0;
-                double dy = yd > yu ? (res.height.at(x, yd)[0] - res.height.at(x, yu)[0]) / (yd - yu) : 0.0;
+                double dx = xr > xl ? (h(xr, y) - h(xl, y)) / (xr - xl) : 0.0;
+                double dy = yd > yu ? (h(x, yd) - h(x, yu)) / (yd - yu) : 0.0;
                 double nx = -dx * kx, ny = dy * ky, nz = 1.0;
                 double len = std::sqrt(nx * nx + ny * ny + nz * nz);
-                float* o = res.normal.at(x, y);
+                float* o = res.normal.at(x - reg.x0, y - reg.y0);
                 o[0] = static_cast<float>(0.5 + 0.5 * nx / len);
                 o[1] = static_cast<float>(0.5 + 0.5 * ny / len);
                 o[2] = static_cast<float>(0.5 + 0.5 * nz / len);
             }
         res.stages.push_back({"normal", seconds_since(t0)});
+    }
+    if (want_height) {
+        // The height map covers the region; the apron was only for the normals.
+        res.height = Image(reg.width(), reg.height(), 1, ColorSpace::data);
+        for (int y = 0; y < reg.height(); ++y)
+            for (int x = 0; x < reg.width(); ++x)
+                res.height.at(x, y)[0] = heights.at(x + reg.x0 - hreg.x0, y + reg.y0 - hreg.y0)[0];
     }
 
     if (tiles && opt.measure_lut_error) {

@@ -264,3 +264,39 @@ TEST_CASE("samples per pixel 1, 4, 16 evaluate that many points on a stratified 
     for (int x = 2; x < 14; ++x)
         CHECK(a.refined.at(x, 0)[0] == Approx(b.refined.at(x, 0)[0]).margin(1e-6));
 }
+
+TEST_CASE("a bake split into regions is bit-identical to the whole bake", "[refine][determinism]")
+{
+    Image tex = checker(10, 7);
+    Job j = two_material_job();
+    j.output.scale = 3;
+    j.outputs.height = j.outputs.normal = true;
+    BakeInputs in{&tex, nullptr, nullptr};
+    auto whole = bake(j, in, BakeOptions{});
+    REQUIRE(whole.ok());
+    const int W = whole->refined.width, H = whole->refined.height;
+    // Uneven tiles, including 1-pixel ones at the borders, baked in reverse order.
+    const int xs[] = {0, 1, 13, W - 1, W}, ys[] = {0, 8, H - 1, H};
+    for (int b = 2; b >= 0; --b)
+        for (int a = 3; a >= 0; --a) {
+            BakeOptions o;
+            o.threads = 1 + (a + b) % 3;
+            o.region = Region{xs[a], ys[b], xs[a + 1], ys[b + 1]};
+            auto t = bake(j, in, o);
+            REQUIRE(t.ok());
+            for (int y = ys[b]; y < ys[b + 1]; ++y)
+                for (int x = xs[a]; x < xs[a + 1]; ++x) {
+                    const int tx = x - xs[a], ty = y - ys[b];
+                    for (int c = 0; c < whole->refined.channels; ++c)
+                        REQUIRE(t->refined.at(tx, ty)[c] == whole->refined.at(x, y)[c]);
+                    REQUIRE(t->height.at(tx, ty)[0] == whole->height.at(x, y)[0]);
+                    for (int c = 0; c < 3; ++c)
+                        REQUIRE(t->normal.at(tx, ty)[c] == whole->normal.at(x, y)[c]);
+                }
+        }
+    BakeOptions bad;
+    bad.region = Region{0, 0, W + 1, 2};
+    auto e = bake(j, in, bad);
+    REQUIRE_FALSE(e.ok());
+    CHECK(e.error().message.find("region") != std::string::npos);
+}

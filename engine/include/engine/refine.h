@@ -39,8 +39,19 @@ inline double blend_nonuniform(double tex, double f, double c, double f2)
 /// Jobs without `lut` are always evaluated directly, non-periodic.
 enum class LutEvaluation { tiles, direct };
 
+/// A rectangle of output pixels, [x0, x1) × [y0, y1).
+struct Region {
+    int x0 = 0, y0 = 0, x1 = 0, y1 = 0;
+    int width() const { return x1 - x0; }
+    int height() const { return y1 - y0; }
+};
+
 struct BakeOptions {
     int threads = 1;
+    /// Bake only these output pixels (tiles of a split bake). Each pixel is bit-identical
+    /// to the same pixel of a whole bake, normals included (their height neighbours are
+    /// computed too). Unset: the whole output.
+    std::optional<Region> region;
     /// Called with progress in [0, 1] from worker threads (serialised); return false
     /// to cancel: the bake stops at the next row block and returns ErrorKind::canceled.
     std::function<bool(double)> progress;
@@ -75,7 +86,8 @@ struct ErrorStats {
 
 struct BakeResult {
     Plan plan;
-    Image refined;  ///< out_w × out_h, RGBA (or RGB when the texture has no alpha), linear
+    Region region;  ///< the output pixels baked (the whole output unless BakeOptions::region)
+    Image refined;  ///< region-sized (out_w × out_h by default), RGBA (RGB without alpha), linear
     Image height;   ///< 1 channel data, when asked
     Image normal;   ///< 3 channels data, tangent space, OpenGL (+Y up), when asked
     Image offsets;  ///< fractal: tex_w × tex_h, 2 channels, the o(U) integers k (o = k/256)
