@@ -242,9 +242,9 @@ namespace {
 
 nlohmann::json diff_json(const ImageDiff& d)
 {
-    nlohmann::json j = {{"max_lsb16", d.max_lsb16},
-                        {"rmse_lsb16", d.rmse_lsb16},
-                        {"values_over_1_lsb16", d.values_over_1},
+    nlohmann::json j = {{"max_lsb16", d.max_lsb},
+                        {"rmse_lsb16", d.rmse_lsb},
+                        {"values_over_1_lsb16", d.over},
                         {"values", d.values}};
     // JSON has no infinity: identical images have no PSNR.
     j["psnr_db"] = std::isfinite(d.psnr_db) ? nlohmann::json(d.psnr_db) : nlohmann::json(nullptr);
@@ -272,12 +272,12 @@ Status write_pov(const Job& job, const BakeInputs& in, const BakeResult& r, cons
             return b.error();
         aux = std::move(*b);
         rebuild = &*aux;
-        auto d = diff_images16(r.refined, aux->refined, 3);
+        auto d = compare_images(r.refined, aux->refined, 1, 3);
         if (!d)
             return d.error();
         // The render rebuilds the LUT bake (≤ 1 LSB16), which differs from the direct bake
         // by this much: the tiles hold periodic realisations of the functions (SPEC §5).
-        tolerance = d->max_lsb16 + 1;
+        tolerance = d->max_lsb + 1;
         tol = {{"basis", "measured: direct bake vs the same job baked with LUTs (size 256, period 4), all pixels, + 1"},
                {"lut_vs_direct", diff_json(*d)}};
     } else {
@@ -342,16 +342,16 @@ Status write_pov(const Job& job, const BakeInputs& in, const BakeResult& r, cons
             v["message"] = d.error().message;
         } else {
             v["diff"] = diff_json(*d);
-            v["max_lsb16"] = d->max_lsb16;
-            v["rmse_lsb16"] = d->rmse_lsb16;
+            v["max_lsb16"] = d->max_lsb;
+            v["rmse_lsb16"] = d->rmse_lsb;
             v["psnr_db"] = v["diff"]["psnr_db"];
-            bool pass = d->max_lsb16 <= tolerance;
+            bool pass = d->max_lsb <= tolerance;
             if (aux) {
                 auto dl = compare_png16((w.dir / "pov/verify.png").string(), (w.dir / "pov/reference_lut.png").string());
                 if (dl) {
                     v["rebuild"] = diff_json(*dl);
                     v["rebuild"]["tolerance_max_lsb16"] = 1;
-                    pass = pass && dl->max_lsb16 <= 1;
+                    pass = pass && dl->max_lsb <= 1;
                 } else {
                     pass = false;
                 }

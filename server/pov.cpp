@@ -287,30 +287,6 @@ Image quantize_texture16(const Image& texture, bool* exact)
     return q;
 }
 
-Result<ImageDiff> diff_images16(const Image& a, const Image& b, int channels)
-{
-    if (a.width != b.width || a.height != b.height)
-        return invalid("image", "images differ in size: " + std::to_string(a.width) + "x" + std::to_string(a.height) +
-                                    " and " + std::to_string(b.width) + "x" + std::to_string(b.height));
-    if (a.channels < channels || b.channels < channels)
-        return invalid("image", "images need " + std::to_string(channels) + " channels");
-    ImageDiff d;
-    double sum2 = 0;
-    for (int y = 0; y < a.height; ++y)
-        for (int x = 0; x < a.width; ++x)
-            for (int c = 0; c < channels; ++c) {
-                int64_t e = std::llabs(static_cast<int64_t>(quantize16(a.at(x, y)[c])) -
-                                       static_cast<int64_t>(quantize16(b.at(x, y)[c])));
-                d.max_lsb16 = std::max(d.max_lsb16, e);
-                d.values_over_1 += e > 1;
-                sum2 += static_cast<double>(e * e);
-                ++d.values;
-            }
-    d.rmse_lsb16 = d.values ? std::sqrt(sum2 / d.values) : 0.0;
-    d.psnr_db = d.rmse_lsb16 > 0 ? 20.0 * std::log10(65535.0 / d.rmse_lsb16) : std::numeric_limits<double>::infinity();
-    return d;
-}
-
 Result<ImageDiff> compare_png16(const std::string& render_path, const std::string& reference_path)
 {
     auto a = read_image(render_path, "render", Decode::data);
@@ -319,7 +295,7 @@ Result<ImageDiff> compare_png16(const std::string& render_path, const std::strin
     auto b = read_image(reference_path, "reference", Decode::data);
     if (!b)
         return b.error();
-    return diff_images16(*a, *b, 3);
+    return compare_images(*a, *b, 1, 3);
 }
 
 Result<std::vector<PovFile>> emit_pov(const PovInputs& in)

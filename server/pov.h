@@ -15,6 +15,7 @@
 #include <string_view>
 #include <vector>
 
+#include "engine/compare.h"
 #include "engine/image.h"
 #include "engine/job.h"
 #include "engine/refine.h"
@@ -92,19 +93,8 @@ std::vector<std::string> povray_verify_args(int width, int height);
 /// The same as one shell line, "LC_ALL=C povray …", for report.json.
 std::string povray_verify_command(int width, int height);
 
-/// Difference of two images in 16-bit codes, over the first `channels` channels:
-/// each value quantised as floor(clamp(v)·65535 + 0.5) before subtracting.
-struct ImageDiff {
-    int64_t max_lsb16 = 0;
-    double rmse_lsb16 = 0;
-    double psnr_db = 0;        ///< 20·log10(65535 / rmse); infinite when identical
-    int64_t values_over_1 = 0; ///< channel values that differ by more than 1 LSB16
-    int64_t values = 0;
-};
-/// Errors (invalid_input): sizes differ, fewer than `channels` channels.
-Result<ImageDiff> diff_images16(const Image& a, const Image& b, int channels = 3);
-
-/// Reads two 16-bit PNGs as data and diffs their RGB (the verify render and reference.png).
+/// Reads two 16-bit PNGs as data and diffs their RGB (the verify render and reference.png)
+/// with engine/compare.h (values over 1 LSB16 counted in ImageDiff::over).
 Result<ImageDiff> compare_png16(const std::string& render_path, const std::string& reference_path);
 
 /// A working texture quantised to the 16-bit codes the scene's texture.png holds

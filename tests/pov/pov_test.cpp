@@ -255,10 +255,10 @@ TEST_CASE("verify renders match LUT bakes within 1 LSB16 in every mode", "[matri
                 ImageDiff d = render_and_diff(out);
                 std::printf("pov %-8s %-10s %-6s %-6s max %lld LSB16  rmse %.4f LSB16  >1: %lld of %lld\n", interp,
                             blend, wrap, c.blend == "none" ? "-" : c.by_label ? "label" : "colour",
-                            static_cast<long long>(d.max_lsb16), d.rmse_lsb16, static_cast<long long>(d.values_over_1),
+                            static_cast<long long>(d.max_lsb), d.rmse_lsb, static_cast<long long>(d.over),
                             static_cast<long long>(d.values));
                 INFO(interp << "/" << blend << "/" << wrap << (c.by_label ? " label map" : " colour table"));
-                CHECK(d.max_lsb16 <= 1);
+                CHECK(d.max_lsb <= 1);
             }
 }
 
@@ -293,9 +293,9 @@ TEST_CASE("supersampling, odd sizes and other LUT layouts render within 1 LSB16"
         REQUIRE(r.ok());
         ImageDiff d = render_and_diff(out);
         std::printf("pov fractal nonuniform repeat (%s): max %lld LSB16  rmse %.4f LSB16\n", v.name,
-                    static_cast<long long>(d.max_lsb16), d.rmse_lsb16);
+                    static_cast<long long>(d.max_lsb), d.rmse_lsb);
         INFO(v.name);
-        CHECK(d.max_lsb16 <= 1);
+        CHECK(d.max_lsb <= 1);
     }
 }
 
@@ -334,9 +334,9 @@ TEST_CASE("a direct-evaluation bake verifies within its measured LUT-versus-dire
     REQUIRE(rl.ok());
     auto d = compare_png16((dir / "out/pov/verify.png").string(), (dir / "lut/pov/reference.png").string());
     REQUIRE(d.ok());
-    std::printf("pov direct: render vs LUT bake max %lld LSB16 rmse %.4f LSB16\n", static_cast<long long>(d->max_lsb16),
-                d->rmse_lsb16);
-    CHECK(d->max_lsb16 <= 1);
+    std::printf("pov direct: render vs LUT bake max %lld LSB16 rmse %.4f LSB16\n", static_cast<long long>(d->max_lsb),
+                d->rmse_lsb);
+    CHECK(d->max_lsb <= 1);
 }
 
 TEST_CASE("the sample job's scene matches its bake, standalone and through verify", "[sample]")
@@ -364,21 +364,21 @@ TEST_CASE("the sample job's scene matches its bake, standalone and through verif
     REQUIRE(render_plain(copy));
     auto d = compare_png16((copy / "verify.png").string(), (copy / "reference.png").string());
     REQUIRE(d.ok());
-    CHECK(d->max_lsb16 == v["max_lsb16"].get<int64_t>());
-    CHECK(d->rmse_lsb16 == Approx(v["rmse_lsb16"].get<double>()));
+    CHECK(d->max_lsb == v["max_lsb16"].get<int64_t>());
+    CHECK(d->rmse_lsb == Approx(v["rmse_lsb16"].get<double>()));
     // verify_srgb.ini writes the same render sRGB-encoded: it matches refined.png.
     std::string cmd = "cd '" + copy.string() + "' && LC_ALL=C povray verify_srgb.ini > render_srgb.log 2>&1";
     REQUIRE(std::system(cmd.c_str()) == 0);
     auto ds = compare_png16((copy / "verify_srgb.png").string(), (dir / "out/refined.png").string());
     REQUIRE(ds.ok());
     std::printf("pov sample: verify_srgb.png vs refined.png max %lld LSB16 rmse %.4f LSB16\n",
-                static_cast<long long>(ds->max_lsb16), ds->rmse_lsb16);
-    CHECK(ds->max_lsb16 <= 1);
+                static_cast<long long>(ds->max_lsb), ds->rmse_lsb);
+    CHECK(ds->max_lsb <= 1);
     // reference.png is the bake: refined.exr (half) agrees to half precision.
     auto ref = read_image((dir / "out/pov/reference.png").string(), "ref", Decode::data);
     auto exr = read_image((dir / "out/refined.exr").string(), "exr", Decode::data);
     REQUIRE((ref.ok() && exr.ok()));
-    auto dh = diff_images16(*ref, *exr, 3);
+    auto dh = compare_images(*ref, *exr, 1, 3);
     REQUIRE(dh.ok());
-    CHECK(dh->max_lsb16 <= 40);  // half has 11 significant bits
+    CHECK(dh->max_lsb <= 40);  // half has 11 significant bits
 }
