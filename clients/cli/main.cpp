@@ -20,6 +20,7 @@
 #include <vector>
 
 #include "artifacts.h"
+#include "bake_tile.h"
 #include "bench_noise.h"
 #include "batch.h"
 #include "bench_accuracy.h"
@@ -45,11 +46,13 @@ void usage()
                  "usage:\n"
                  "  procbake bake JOB.json --out DIR [--threads N] [--verify]\n"
                  "  procbake explain JOB.json\n"
+                 "  procbake bake-tile JOB_DIR --tile INDEX [--threads N]   (one tile of a split bake, docs/cluster.md)\n"
                  "  procbake batch MANIFEST.json (--local | --server URL [--token T]) --out DIR [--jobs N] [--force]\n"
                  "  procbake compare A.png B.png [--tolerance LSB16]   (exit 1 when max exceeds it)\n"
                  "  procbake bench noise [--function fbm] [--octaves 6] [--dims 3] [--size 2048] [--threads 1]\n"
                  "  procbake bench accuracy [--quick] [--out DIR] [--threads N] [--size PIXELS] [--sample JOB.json]\n"
                  "  procbake eval FUNCTION X Y [Z] [--param KEY=VALUE ...] [--seed N]\n"
+                 "  procbake eval FUNCTION --stdin [...]     (points as lines \"X Y [Z]\", one value per line)\n"
                  "      KEY: octaves, H, lacunarity, offset, gain, scale, basis (perlin|worley)\n"
                  "      FUNCTION: %s\n"
                  "%s",
@@ -229,8 +232,11 @@ int cmd_eval(const std::vector<std::string>& args)
     FunctionSpec f;
     std::vector<std::pair<std::string, std::string>> params;
     long long seed = 0;
+    bool from_stdin = false;
     for (size_t i = 0; i < args.size(); ++i) {
-        if (args[i] == "--param" && i + 1 < args.size()) {
+        if (args[i] == "--stdin") {
+            from_stdin = true;
+        } else if (args[i] == "--param" && i + 1 < args.size()) {
             std::string kv = args[++i];
             auto eq = kv.find('=');
             if (eq == std::string::npos)
@@ -243,8 +249,9 @@ int cmd_eval(const std::vector<std::string>& args)
             pos.push_back(args[i]);
         }
     }
-    if (pos.size() < 3 || pos.size() > 4)
-        return bad_usage("eval: FUNCTION X Y [Z] is required");
+    if (from_stdin ? pos.size() != 1 : (pos.size() < 3 || pos.size() > 4))
+        return bad_usage(from_stdin ? "eval --stdin: FUNCTION only; points come as lines \"X Y [Z]\""
+                                    : "eval: FUNCTION X Y [Z] is required");
     if (!parse_function_kind(pos[0], &f.kind))
         return bad_usage("eval: function \"" + pos[0] + "\": must be one of " + function_kind_names());
     f.params = default_params(f.kind);
@@ -293,9 +300,29 @@ int cmd_eval(const std::vector<std::string>& args)
         if (!found)
             return bad_usage("--param " + k + ": unknown key; allowed: octaves, H, lacunarity, offset, gain, scale, basis");
     }
-    int dims = pos.size() == 4 ? 3 : 2;
-    double v = eval_function(f, static_cast<uint64_t>(seed), p[0], p[1], p[2], dims);
-    std::printf("%.17g\n", v);
+    if (!from_stdin) {
+        int dims = pos.size() == 4 ? 3 : 2;
+        std::printf("%.17g\n", eval_function(f, static_cast<uint64_t>(seed), p[0], p[1], p[2], dims));
+        return kExitOk;
+    }
+    // One point per line, "X Y" (2-D) or "X Y Z" (3-D); one value per line out.
+    char line[512];
+    for (long n = 1; std::fgets(line, sizeof line, stdin); ++n) {
+        std::istringstream in(line);
+        std::vector<std::string> words;
+        for (std::string w; in >> w;)
+            words.push_back(w);
+        if (words.empty())
+            continue;
+        double q[3] = {0, 0, 0};
+        bool ok = words.size() == 2 || words.size() == 3;
+        for (size_t i = 0; ok && i < words.size(); ++i)
+            ok = parse_number(words[i], &q[i]);
+        if (!ok)
+            return bad_usage("eval --stdin: line " + std::to_string(n) + ": must be 2 or 3 finite numbers \"X Y [Z]\"");
+        std::printf("%.17g\n", eval_function(f, static_cast<uint64_t>(seed), q[0], q[1], q[2],
+                                               static_cast<int>(words.size())));
+    }
     return kExitOk;
 }
 
@@ -339,6 +366,8 @@ int main(int argc, char** argv)
     std::vector<std::string> args(argv + 2, argv + argc);
     if (cmd == "bake")
         return cmd_bake(args);
+    if (cmd == "bake-tile")
+        return bake_tile_main(args);
     if (cmd == "eval")
         return cmd_eval(args);
     if (cmd == "explain")

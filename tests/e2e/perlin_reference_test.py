@@ -23,7 +23,19 @@ def main():
     points += [(rng.uniform(-1000, 1000), rng.uniform(-1000, 1000), rng.uniform(-1000, 1000)) for _ in range(40)]
     points += [(rng.uniform(-2, 2), rng.uniform(-2, 2), 0.0) for _ in range(10)]
     failures = 0
-    for x, y, z in points:
+    # Many points in one process through --stdin, then a few as arguments.
+    lines = "".join(f"{x!r} {y!r} {z!r}\n" for x, y, z in points)
+    out = subprocess.run([exe, "eval", "perlin", "--stdin"], input=lines, capture_output=True, text=True)
+    got_all = out.stdout.split() if out.returncode == 0 else []
+    if len(got_all) != len(points):
+        print(f"FAIL eval --stdin: exit {out.returncode}, {len(got_all)} values for {len(points)} points: {out.stderr}")
+        failures += 1
+    for (x, y, z), got in zip(points, got_all):
+        want = improved_noise.noise(x, y, z)
+        if bits(float(got)) != bits(want):
+            print(f"FAIL --stdin ({x!r}, {y!r}, {z!r}): procbake {got} reference {want!r}")
+            failures += 1
+    for x, y, z in points[:8]:
         out = subprocess.run([exe, "eval", "perlin", repr(x), repr(y), repr(z)], capture_output=True, text=True)
         if out.returncode != 0:
             print(f"FAIL eval perlin {x!r} {y!r} {z!r}: exit {out.returncode}: {out.stderr.strip()}")
@@ -42,7 +54,7 @@ def main():
         if bits(got) != bits(improved_noise.noise(x, y, 0.0)):
             print(f"FAIL 2-D ({x!r}, {y!r}): {got!r}")
             failures += 1
-    total = len(points) + 10
+    total = 2 * len(points) + 10 - (len(points) - 8)
     print(f"{total - failures} passed, {failures} failed")
     return 1 if failures else 0
 
