@@ -28,7 +28,6 @@
 #include "job_spec.h"
 #include "schema_validate.h"
 #include "static_files.h"
-#include "static_files.h"
 
 namespace procbake {
 
@@ -43,6 +42,17 @@ constexpr const char* kImageParts[] = {"texture", "heightfield", "labels"};
 // Bodies up to this size are read before an auth failure is answered, so that the client
 // sees the 401 instead of a connection reset (closing with unread data sends RST).
 constexpr int64_t kDrainBeforeReject = int64_t(1) << 20;
+// A preview's LUT stage reports no progress, so the preview timeout cannot stop it: its
+// cost (≈ lut.size² · octaves · materials) is bounded up front instead (docs/api.md).
+constexpr int kPreviewMaxLutSize = 512;
+constexpr double kPreviewMaxOctaves = 8;
+constexpr int kPreviewMaxMaterials = 16;
+
+// Every JSON answer is written with this: invalid UTF-8 is replaced, never thrown.
+std::string dump_json(const nlohmann::json& j, int indent = -1)
+{
+    return j.dump(indent, ' ', false, nlohmann::json::error_handler_t::replace);
+}
 
 // ---------------------------------------------------------------------------------------
 // Problems (RFC 9457): every error the API returns.
@@ -101,13 +111,13 @@ void send_problem(httplib::Response& res, const Problem& p)
         res.set_header(k, v);
     if (p.close)
         res.set_header("Connection", "close");
-    res.set_content(j.dump() + "\n", "application/problem+json");
+    res.set_content(dump_json(j) + "\n", "application/problem+json");
 }
 
 void send_json(httplib::Response& res, int status, const json& j)
 {
     res.status = status;
-    res.set_content(j.dump(2) + "\n", "application/json");
+    res.set_content(dump_json(j, 2) + "\n", "application/json");
 }
 
 
@@ -470,7 +480,8 @@ struct HttpService::Impl {
                     t_ctx.deferred = auth;
                     return std::nullopt;
                 }
-                auth->close = method_has_body && cl > 0;
+                // The body is left unread: a chunked one (any size) or a large one.
+                auth->close = method_has_body && (cl > 0 || has_te);
                 return auth;
             }
         }
@@ -537,10 +548,10 @@ struct HttpService::Impl {
             for (const char* k : kImageParts)
                 known |= part.name == k;
             if (!known)
-                return problem(422, "invalid-input", "Invalid input", part.name,
+                return problem(422, "invalid-input", "Invalid input", escape_for_message(part.name),
                                "part " + quote(part.name) + ": unknown; must be one of job, texture, heightfield, labels");
             if (by_name.count(part.name))
-                return problem(422, "invalid-input", "Invalid input", part.name,
+                return problem(422, "invalid-input", "Invalid input", escape_for_message(part.name),
                                "part " + quote(part.name) + ": sent twice; send each part once");
             by_name[part.name] = &part;
         }
@@ -566,9 +577,21 @@ struct HttpService::Impl {
         if (!doc->is_object())
             return problem(422, "invalid-input", "Invalid input", "job", "job: must be a JSON object");
         ParseLimits limits = ctx.cfg.parse_limits;
+        if (preview) {
+            limits.max_lut_size = std::min(limits.max_lut_size, kPreviewMaxLutSize);
+            limits.max_octaves = std::min(limits.max_octaves, kPreviewMaxOctaves);
+            limits.max_materials = std::min(limits.max_materials, kPreviewMaxMaterials);
+        }
         auto job = parse_job_value(*doc, "", limits);
-        if (!job)
-            return from_error(job.error());
+        if (!job) {
+            Problem p = from_error(job.error());
+            // A job only a preview refuses: say so, and where it fits.
+            if (preview && parse_job_value(*doc, "", ctx.cfg.parse_limits))
+                p.detail += "; a preview allows at most lut.size " + std::to_string(limits.max_lut_size) + ", " +
+                            std::to_string(limits.max_materials) + " materials and " +
+                            format_number(limits.max_octaves) + " octaves; use POST /v1/jobs for more";
+            return p;
+        }
         sub.job = *job;
         sub.doc = *doc;
 
@@ -609,6 +632,21 @@ struct HttpService::Impl {
                                    std::to_string(info->height) + ": must be at most " +
                                    std::to_string(rl.max_width) + "x" + std::to_string(rl.max_height) + " and " +
                                    std::to_string(rl.max_pixels) + " pixels");
+            if (std::string(key) == "texture") {
+                // The output's size follows from the header: refused before anything is decoded.
+                if (Status st = check_output_size(sub.job, info->width, info->height, limits); !st)
+                    return from_error(st.error());
+                if (preview) {
+                    int w = 0, h = 0;
+                    output_size(sub.job, info->width, info->height, &w, &h);
+                    int side = ctx.cfg.preview_max_side;
+                    if (w > side || h > side)
+                        return problem(413, "too-large", "Preview too large", "output",
+                                       "output " + std::to_string(w) + "x" + std::to_string(h) +
+                                           ": a preview must be at most " + std::to_string(side) + "x" +
+                                           std::to_string(side) + "; use POST /v1/jobs for larger bakes");
+                }
+            }
             Decode decode = Decode::data;
             if (std::string(key) == "texture")
                 parse_decode(sub.job.colorspace, &decode);
@@ -616,8 +654,6 @@ struct HttpService::Impl {
             if (!img)
                 return from_error(img.error());
             if (std::string(key) == "texture") {
-                if (Status st = check_output_size(sub.job, img->width, img->height, limits); !st)
-                    return from_error(st.error());
                 sub.texture = std::move(*img);
             } else if (std::string(key) == "heightfield") {
                 sub.heightfield = std::move(*img);
@@ -631,16 +667,6 @@ struct HttpService::Impl {
         }
         if (!sub.texture)
             return problem(422, "invalid-input", "Invalid input", "texture", "texture: missing; the job must name one");
-        if (preview) {
-            int w = 0, h = 0;
-            output_size(sub.job, sub.texture->width, sub.texture->height, &w, &h);
-            int side = ctx.cfg.preview_max_side;
-            if (w > side || h > side)
-                return problem(413, "too-large", "Preview too large", "output",
-                               "output " + std::to_string(w) + "x" + std::to_string(h) +
-                                   ": a preview must be at most " + std::to_string(side) + "x" +
-                                   std::to_string(side) + "; use POST /v1/jobs for larger bakes");
-        }
         BakeInputs in{&*sub.texture, sub.heightfield ? &*sub.heightfield : nullptr,
                       sub.labels ? &*sub.labels : nullptr};
         auto plan = make_plan(sub.job, in);
@@ -763,8 +789,8 @@ struct HttpService::Impl {
         row.created_at = now_s();
         row.idem_key = key;
         row.body_sha = sub.body_sha;
-        row.job_json = sub.doc.dump();
-        row.plan_json = sub.plan.dump();
+        row.job_json = dump_json(sub.doc);
+        row.plan_json = dump_json(sub.plan);
         // The inputs are on disk (atomically) before the row commits, the row before the 202.
         std::string input_dir = (fs::path(ctx.queue.job_dir(row.id)) / "input").string();
         for (const auto& [name, bytes] : sub.files)
@@ -782,16 +808,28 @@ struct HttpService::Impl {
         send_json(res, 202, {{"id", row.id}, {"state", "queued"}, {"location", "/v1/jobs/" + row.id}});
     }
 
+    // Reads and drops up to kDrainBeforeReject bytes of a body that will be refused, so the
+    // client sees the answer rather than a reset. False: some of it is left unread.
+    bool drain_body(const httplib::ContentReader& reader)
+    {
+        const auto deadline = t_ctx.start + std::chrono::seconds(ctx.cfg.max_request_s);
+        int64_t seen = 0;
+        return reader([&](const char*, size_t n) {
+            seen += int64_t(n);
+            return seen <= kDrainBeforeReject && Clock::now() <= deadline;
+        });
+    }
+
     void preview(const httplib::Request&, httplib::Response& res, const httplib::ContentReader& reader)
     {
         std::string body;
-        if (auto p = read_body(reader, body))
-            return send_problem(res, *p);
-        if (t_ctx.deferred)
+        if (t_ctx.deferred) {
+            if (auto p = read_body(reader, body))
+                return send_problem(res, *p);
             return send_problem(res, *t_ctx.deferred);
-        Submission sub;
-        if (auto p = parse_submission(body, true, sub))
-            return send_problem(res, *p);
+        }
+        // The slot is taken before the body is read or decoded: a busy daemon spends nothing
+        // on a preview it cannot run.
         struct Slot {
             std::atomic<int>& n;
             ~Slot() { n--; }
@@ -802,9 +840,15 @@ struct HttpService::Impl {
                                 "preview: " + std::to_string(ctx.cfg.max_previews) +
                                     " previews are running (max-previews); retry after 1 s");
             p.headers.push_back({"Retry-After", "1"});
+            p.close = !drain_body(reader);
             return send_problem(res, p);
         }
         Slot slot{previews};
+        if (auto p = read_body(reader, body))
+            return send_problem(res, *p);
+        Submission sub;
+        if (auto p = parse_submission(body, true, sub))
+            return send_problem(res, *p);
         Job job = sub.job;
         job.outputs = OutputSet{};  // refined only
         BakeInputs in{&*sub.texture, sub.heightfield ? &*sub.heightfield : nullptr,
@@ -1114,7 +1158,8 @@ struct HttpService::Impl {
 
         svr.Get(R"(/|/(index\.html|app\.js|style\.css|sample/texture\.png))", [](const httplib::Request& req, httplib::Response& res) { if (!serve_static(req.path, res)) res.status = 404; });
         svr.Get("/healthz", [](const httplib::Request&, httplib::Response& res) {
-            res.set_content("{\"status\":\"ok\"}\n", "application/json");
+            // The version is the engine's, as report.json names it (batch manifests record it).
+            res.set_content(dump_json({{"status", "ok"}, {"version", PROCBAKE_VERSION}}) + "\n", "application/json");
         });
         svr.Get("/metrics", guarded(&Impl::metrics));
         // The tuning page (clients/web, docs/clients.md): embedded files, no token; the page

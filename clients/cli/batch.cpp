@@ -15,9 +15,12 @@
 #include <functional>
 #include <map>
 #include <mutex>
+#include <random>
 #include <set>
 #include <sstream>
 #include <thread>
+
+#include <httplib.h>
 
 #include "artifacts.h"
 #include "job_spec.h"
@@ -370,9 +373,35 @@ Status replace_folder(const fs::path& partial, const fs::path& final_dir)
 // ---------------------------------------------------------------------------------------
 // Server mode: submit, poll, fetch, cancel through procbaked (docs/api.md).
 
+// A JSON member as a string/number, or the fallback when it is missing or of another type
+// (json::value() would throw type_error on a wrong type).
+std::string str_member(const json& j, const char* key)
+{
+    if (!j.is_object())
+        return "";
+    auto it = j.find(key);
+    return it != j.end() && it->is_string() ? it->get<std::string>() : std::string();
+}
+
+int64_t int_member(const json& j, const char* key, int64_t fallback)
+{
+    if (!j.is_object())
+        return fallback;
+    auto it = j.find(key);
+    return it != j.end() && it->is_number_integer() ? it->get<int64_t>() : fallback;
+}
+
+std::string random_suffix()
+{
+    std::random_device rd;
+    char buf[40];
+    std::snprintf(buf, sizeof buf, "%d-%08x%08x", int(::getpid()), rd(), rd());
+    return buf;
+}
+
 class BatchServer {
 public:
-    BatchServer(std::string url, std::string token)
+    BatchServer(std::string url, std::string token, bool force) : m_force(force)
     {
         while (!url.empty() && url.back() == '/')
             url.pop_back();
@@ -380,13 +409,22 @@ public:
     }
 
     /// The key's engine version: the daemon bakes with its own engine, so a version it
-    /// reports at /healthz wins; otherwise this client's (same build in the embedded default).
+    /// reports at /healthz ("version") wins; otherwise this client's (the same build when
+    /// the daemon is too old to report one).
     Result<std::string> engine_version()
     {
         // Any authenticated call proves the URL and token before the first asset.
         auto probe = remote_job(m_ep, "batch-probe");
         if (!probe && probe.error().message.find("HTTP 404") == std::string::npos)
             return probe.error();
+        httplib::Client c(m_ep.server);
+        c.set_connection_timeout(5, 0);
+        c.set_read_timeout(10, 0);
+        if (auto res = c.Get("/healthz"); res && res->status == 200) {
+            std::string v = str_member(json::parse(res->body, nullptr, false), "version");
+            if (!v.empty() && v.size() <= 64)
+                return v;
+        }
         return std::string(PROCBAKE_VERSION);
     }
 
@@ -408,8 +446,12 @@ public:
             images.emplace_back(k, std::move(bytes));
         }
         // The same key for the same content: a re-run after a crash finds the job it
-        // submitted. A key whose job ended badly gets a fresh one.
+        // submitted. A key whose job ended badly (failed or canceled: a replay would only
+        // return that job again) gets a fresh one; --force always uses a fresh one.
         std::string idem = "batch-" + key.substr(0, 40);
+        bool fresh = m_force;
+        if (fresh)
+            idem += "-" + random_suffix();
         for (int round = 0; round < 2; ++round) {
             auto id = remote_submit(m_ep, sent.dump(), images, idem);
             if (!id)
@@ -423,8 +465,11 @@ public:
                 return remote_fetch(m_ep, *id, dir);
             if (stop.load())
                 return Error{ErrorKind::canceled, "", "canceled on the server (job " + *id + ")"};
-            if (*outcome == "canceled" && round == 0) {
-                idem += "-" + std::to_string(::getpid());
+            // A failure of a job submitted under a fresh key is the job's own: reported, not
+            // baked again. One under the content key may be an old run's, replayed.
+            if (round == 0 && (*outcome == "canceled" || (*outcome == "failed" && !fresh))) {
+                idem = "batch-" + key.substr(0, 40) + "-" + random_suffix();
+                fresh = true;
                 continue;
             }
             return Error{ErrorKind::invalid_input, "", "job " + *id + " " + *outcome + (last_error.empty() ? "" : ": " + last_error)};
@@ -455,11 +500,11 @@ private:
                 continue;
             }
             failures = 0;
-            std::string state = j->value("state", "");
+            std::string state = str_member(*j, "state");
             if (j->contains("progress") && (*j)["progress"].is_number())
                 progress((*j)["progress"].get<double>());
-            if (state == "failed" && j->contains("error") && (*j)["error"].is_object())
-                last_error = (*j)["error"].value("message", "");
+            if (state == "failed" && j->contains("error"))
+                last_error = str_member((*j)["error"], "message");
             if (state == "succeeded" || state == "failed" || state == "canceled")
                 return state;
             if (cancel_sent && Clock::now() > deadline_after_cancel)
@@ -469,6 +514,7 @@ private:
     }
 
     RemoteEndpoint m_ep;
+    bool m_force = false;
 };
 
 }  // namespace
@@ -611,19 +657,19 @@ std::string outputs_stale_reason(const std::string& dir, const std::string& key)
     std::string report_text;
     if (!read_text((d / "report.json").string(), report_text))
         return "report.json missing";
-    if (sha256_hex(report_text) != stamp.value("report_sha256", ""))
+    if (sha256_hex(report_text) != str_member(stamp, "report_sha256"))
         return "report.json changed";
     json report = json::parse(report_text, nullptr, false);
     if (!report.is_object() || !report.contains("artifacts") || !report["artifacts"].is_array())
         return "report.json unreadable";
     for (const auto& a : report["artifacts"]) {
-        std::string name = a.value("name", "");
+        std::string name = str_member(a, "name");
         fs::path p = d / name;
         if (name.empty() || name.find("..") != std::string::npos || !fs::is_regular_file(p, ec))
             return name + " missing";
-        if (int64_t(fs::file_size(p, ec)) != a.value("bytes", int64_t(-1)))
+        if (int64_t(fs::file_size(p, ec)) != int_member(a, "bytes", -1))
             return name + " has the wrong size";
-        if (sha256_file(p.string()) != a.value("sha256", ""))
+        if (sha256_file(p.string()) != str_member(a, "sha256"))
             return name + " sha256 mismatch";
     }
     return "";
@@ -686,7 +732,7 @@ int cmd_batch(const std::vector<std::string>& args)
             return int(r->artifacts.size()) + 1;
         };
     } else {
-        server = std::make_unique<BatchServer>(opt.server, opt.token);
+        server = std::make_unique<BatchServer>(opt.server, opt.token, opt.force);
         auto v = server->engine_version();
         if (!v) {
             std::fprintf(stderr, "procbake: --server %s: %s\n", opt.server.c_str(), v.error().message.c_str());

@@ -127,6 +127,43 @@ int report_http_error(const char* what, const httplib::Result& res)
                : kExitFailed;
 }
 
+// Reading the server's JSON: a missing key, a wrong type or a body that is no JSON at all
+// (a proxy's HTML page) gives the fallback; json::value() would throw type_error.
+std::string str_of(const json& j, const char* key)
+{
+    if (!j.is_object())
+        return "";
+    auto it = j.find(key);
+    return it != j.end() && it->is_string() ? it->get<std::string>() : std::string();
+}
+
+double num_of(const json& j, const char* key, double fallback)
+{
+    if (!j.is_object())
+        return fallback;
+    auto it = j.find(key);
+    return it != j.end() && it->is_number() ? it->get<double>() : fallback;
+}
+
+// The artifact listing, checked: every entry an object with string name and sha256.
+bool artifact_list(const std::string& body, json& list)
+{
+    list = json::parse(body, nullptr, false);
+    if (!list.is_object() || !list.contains("artifacts") || !list["artifacts"].is_array())
+        return false;
+    for (const auto& a : list["artifacts"])
+        if (!a.is_object() || !a.contains("name") || !a["name"].is_string() || !a.contains("sha256") ||
+            !a["sha256"].is_string())
+            return false;
+    return true;
+}
+
+// A job view (GET /v1/jobs/ID): an object whose state is a string.
+bool job_object(const json& j)
+{
+    return j.is_object() && j.contains("state") && j["state"].is_string();
+}
+
 std::string random_key()
 {
     std::random_device rd;
@@ -163,15 +200,15 @@ int fetch_all(const Remote& r, const std::string& id, const std::string& out)
     auto res = c->Get(("/v1/jobs/" + id + "/artifacts").c_str(), auth_headers(r));
     if (!res || res->status != 200)
         return report_http_error("fetch", res);
-    json list = json::parse(res->body, nullptr, false);
-    if (!list.is_object() || !list.contains("artifacts") || !list["artifacts"].is_array()) {
+    json list;
+    if (!artifact_list(res->body, list)) {
         std::fprintf(stderr, "procbake: fetch: the server sent an unexpected artifact list\n");
         return kExitFailed;
     }
     int n = 0;
     for (const auto& a : list["artifacts"]) {
-        std::string name = a.value("name", "");
-        std::string sha = a.value("sha256", "");
+        std::string name = str_of(a, "name");
+        std::string sha = str_of(a, "sha256");
         if (!is_safe_relative(name)) {
             std::fprintf(stderr, "procbake: fetch: refusing artifact name \"%s\"\n", name.c_str());
             return kExitFailed;
@@ -216,8 +253,14 @@ int wait_for(const Remote& r, const std::string& id)
         if (res->status != 200)
             return report_http_error("wait", res);
         json j = json::parse(res->body, nullptr, false);
-        std::string state = j.value("state", "");
-        double p = j.value("progress", 0.0);
+        if (!job_object(j)) {
+            if (tty)
+                std::fprintf(stderr, "\n");
+            std::fprintf(stderr, "procbake: wait: the server sent no job (no JSON object with a state)\n");
+            return kExitFailed;
+        }
+        std::string state = str_of(j, "state");
+        double p = std::clamp(num_of(j, "progress", 0.0), 0.0, 1.0);
         double el = std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
         if (tty) {
             int pct = int(p * 100), bars = pct / 4;
@@ -232,7 +275,7 @@ int wait_for(const Remote& r, const std::string& id)
             if (tty)
                 std::fprintf(stderr, "\n");
             if (state == "failed") {
-                std::string msg = j.contains("error") && j["error"].is_object() ? j["error"].value("message", "") : "";
+                std::string msg = j.contains("error") ? str_of(j["error"], "message") : "";
                 std::fprintf(stderr, "procbake: job %s failed: %s\n", id.c_str(), msg.c_str());
                 return kExitFailed;
             }
@@ -312,7 +355,7 @@ int cmd_submit(const std::vector<std::string>& args)
     if (!res || res->status != 202)
         return report_http_error("submit", res);
     json j = json::parse(res->body, nullptr, false);
-    std::string id = j.is_object() ? j.value("id", "") : "";
+    std::string id = str_of(j, "id");
     if (id.empty()) {
         std::fprintf(stderr, "procbake: submit: the server answered without a job id\n");
         return kExitFailed;
@@ -343,11 +386,15 @@ int cmd_status(const std::vector<std::string>& args)
     if (!res || res->status != 200)
         return report_http_error("status", res);
     json j = json::parse(res->body, nullptr, false);
-    std::printf("%s %s %.0f%%\n", j.value("id", "").c_str(), j.value("state", "").c_str(),
-                100 * j.value("progress", 0.0));
+    if (!job_object(j)) {
+        std::fprintf(stderr, "procbake: status: the server sent no job (no JSON object with a state)\n");
+        return kExitFailed;
+    }
+    std::string state = str_of(j, "state");
+    std::printf("%s %s %.0f%%\n", str_of(j, "id").c_str(), state.c_str(), 100 * num_of(j, "progress", 0.0));
     if (j.contains("error") && j["error"].is_object())
-        std::printf("error: %s\n", j["error"].value("message", "").c_str());
-    return j.value("state", "") == "failed" || j.value("state", "") == "canceled" ? kExitFailed : kExitOk;
+        std::printf("error: %s\n", str_of(j["error"], "message").c_str());
+    return state == "failed" || state == "canceled" ? kExitFailed : kExitOk;
 }
 
 int cmd_fetch(const std::vector<std::string>& args)
@@ -374,7 +421,11 @@ int cmd_cancel(const std::vector<std::string>& args)
     if (!res || (res->status != 200 && res->status != 202))
         return report_http_error("cancel", res);
     json j = json::parse(res->body, nullptr, false);
-    std::printf("%s %s%s\n", r.positional[0].c_str(), j.value("state", "").c_str(),
+    if (!job_object(j)) {
+        std::fprintf(stderr, "procbake: cancel: the server sent no job (no JSON object with a state)\n");
+        return kExitFailed;
+    }
+    std::printf("%s %s%s\n", r.positional[0].c_str(), str_of(j, "state").c_str(),
                 res->status == 202 ? " (cancel requested; the bake stops at its next row block)" : "");
     return kExitOk;
 }
@@ -433,7 +484,7 @@ Result<std::string> remote_submit(const RemoteEndpoint& ep, const std::string& j
     if (!res || res->status != 202)
         return http_error("submit", res);
     json j = json::parse(res->body, nullptr, false);
-    std::string id = j.is_object() ? j.value("id", "") : "";
+    std::string id = str_of(j, "id");
     if (id.empty())
         return Error{ErrorKind::io, "server", "submit: the server answered without a job id"};
     return id;
@@ -446,8 +497,8 @@ Result<json> remote_job(const RemoteEndpoint& ep, const std::string& id)
     if (!res || res->status != 200)
         return http_error("status", res);
     json j = json::parse(res->body, nullptr, false);
-    if (!j.is_object())
-        return Error{ErrorKind::io, "server", "status: the server sent no JSON object"};
+    if (!job_object(j))
+        return Error{ErrorKind::io, "server", "status: the server sent no job (no JSON object with a state)"};
     return j;
 }
 
@@ -467,18 +518,18 @@ Result<int> remote_fetch(const RemoteEndpoint& ep, const std::string& id, const 
     auto res = c->Get(("/v1/jobs/" + id + "/artifacts").c_str(), auth_headers(r));
     if (!res || res->status != 200)
         return http_error("fetch", res);
-    json list = json::parse(res->body, nullptr, false);
-    if (!list.is_object() || !list.contains("artifacts") || !list["artifacts"].is_array())
+    json list;
+    if (!artifact_list(res->body, list))
         return Error{ErrorKind::io, "server", "fetch: the server sent an unexpected artifact list"};
     int n = 0;
     for (const auto& a : list["artifacts"]) {
-        std::string name = a.value("name", "");
+        std::string name = str_of(a, "name");
         if (!is_safe_relative(name))
             return Error{ErrorKind::io, "server", "fetch: refusing artifact name \"" + name + "\""};
         auto got = c->Get(("/v1/jobs/" + id + "/artifacts/" + name).c_str(), auth_headers(r));
         if (!got || got->status != 200)
             return http_error(("fetch " + name).c_str(), got);
-        if (sha256_hex(got->body) != a.value("sha256", ""))
+        if (sha256_hex(got->body) != str_of(a, "sha256"))
             return Error{ErrorKind::io, "server", "fetch " + name + ": sha256 does not match the listing"};
         if (Status st = write_file_atomic(out_dir, name, got->body); !st)
             return st.error();

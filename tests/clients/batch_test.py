@@ -229,6 +229,11 @@ def server_tests(exe, procbaked, tmp, manifest_path):
         s = summary_of(out)
         check(s["counts"]["baked"] == 20, "server batch counts %s" % s["counts"])
         check(all(a.get("job_id") for a in s["assets"]), "server batch records job ids")
+        st, _, hz = common.request(d, "GET", "/healthz")
+        version = json.loads(hz).get("version")
+        with open(os.path.join(out, s["assets"][0]["name"], "batch_stamp.json")) as f:
+            stamped = json.load(f).get("engine_version")
+        check(version and stamped == version, "stamp engine_version %r, /healthz version %r" % (stamped, version))
         # Same bytes as the local bake of the same manifest.
         same = True
         for a in s["assets"]:
@@ -276,12 +281,92 @@ def server_tests(exe, procbaked, tmp, manifest_path):
         d.stop()
 
 
+def fake_server_tests(exe, tmp):
+    """Server mode against a scripted fake daemon: a job that failed under the content key
+    is not replayed forever (a fresh key, one more try), --force always uses a fresh key,
+    and the engine version the daemon reports at /healthz goes into the stamp."""
+    import http.server
+    import threading
+    report = json.dumps({"artifacts": []}).encode()
+    keys = []
+    jobs = {}  # Idempotency-Key -> job id
+
+    class H(http.server.BaseHTTPRequestHandler):
+        def answer(self, status, obj, ctype="application/json"):
+            body = obj if isinstance(obj, bytes) else json.dumps(obj).encode()
+            self.send_response(status)
+            self.send_header("Content-Type", ctype)
+            self.send_header("Content-Length", str(len(body)))
+            self.end_headers()
+            self.wfile.write(body)
+
+        def do_POST(self):
+            self.rfile.read(int(self.headers.get("Content-Length", "0")))
+            key = self.headers.get("Idempotency-Key", "")
+            keys.append(key)
+            # A key of the content alone ("batch-" + 40 hex) names an old job that failed.
+            jid = jobs.setdefault(key, ("jfail%d" if key.count("-") == 1 else "jok%d") % len(jobs))
+            self.answer(202, {"id": jid, "state": "queued"})
+
+        def do_GET(self):
+            if self.path == "/healthz":
+                return self.answer(200, {"status": "ok", "version": "9.9.9-fake"})
+            parts = self.path.split("/")  # "", v1, jobs, ID[, artifacts[, NAME]]
+            if len(parts) < 4 or not parts[3].startswith("j"):
+                return self.answer(404, {"status": 404, "detail": "job not found", "field": "id"})
+            jid = parts[3]
+            if len(parts) == 4:
+                if jid.startswith("jfail"):
+                    return self.answer(200, {"id": jid, "state": "failed", "progress": 0,
+                                             "error": {"kind": "io", "field": "", "message": "old failure"}})
+                return self.answer(200, {"id": jid, "state": "succeeded", "progress": 1})
+            if len(parts) == 5:
+                return self.answer(200, {"id": jid, "artifacts": [
+                    {"name": "report.json", "bytes": len(report), "sha256": hashlib.sha256(report).hexdigest()}]})
+            return self.answer(200, report)
+
+        def log_message(self, *a):
+            pass
+
+    httpd = http.server.ThreadingHTTPServer(("127.0.0.1", 0), H)
+    url = "http://127.0.0.1:%d" % httpd.server_address[1]
+    threading.Thread(target=httpd.serve_forever, daemon=True).start()
+    try:
+        m = {"version": 1, "template": TEMPLATE, "assets": [{"name": "one", "overrides": {"seed": 1}}]}
+        path = os.path.join(tmp, "fake_manifest.json")
+        with open(path, "w") as f:
+            json.dump(m, f)
+        out = os.path.join(tmp, "fake_out")
+        r, _ = run([exe, "batch", path, "--server", url, "--out", out], cwd=tmp, timeout=60)
+        check(r.returncode == 0, "fake server batch exit %d: %s" % (r.returncode, r.stderr[-800:]))
+        check(len(keys) == 2 and keys[1].startswith(keys[0] + "-"),
+              "a failed job's key is replaced by a fresh one, once: %s" % keys)
+        stamp = {}
+        try:
+            with open(os.path.join(out, "one", "batch_stamp.json")) as f:
+                stamp = json.load(f)
+        except (OSError, ValueError):
+            pass
+        check(stamp.get("engine_version") == "9.9.9-fake",
+              "the daemon's /healthz version is the stamp's: %s" % stamp.get("engine_version"))
+        first = list(keys)
+        del keys[:]
+        r, _ = run([exe, "batch", path, "--server", url, "--out", out, "--force"], cwd=tmp, timeout=60)
+        check(r.returncode == 0, "fake server --force exit %d: %s" % (r.returncode, r.stderr[-800:]))
+        check(len(keys) == 1 and keys[0] not in first and keys[0].startswith(first[0] + "-"),
+              "--force submits under a fresh key: %s (before: %s)" % (keys, first))
+    finally:
+        httpd.shutdown()
+        httpd.server_close()
+
+
 def main():
     exe = os.path.abspath(sys.argv[1])
     procbaked = os.path.abspath(sys.argv[2]) if len(sys.argv) > 2 else None
     tmp = tempfile.mkdtemp(prefix="procbake-batch-")
     try:
         manifest_path = local_tests(exe, tmp)
+        fake_server_tests(exe, tmp)
         if procbaked:
             server_tests(exe, procbaked, tmp, manifest_path)
     finally:

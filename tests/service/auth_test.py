@@ -4,6 +4,7 @@ job id → 404 exactly like an id that does not exist; a tenant lists only its o
 import json
 import os
 import signal
+import socket
 import time
 
 from common import (Checker, Daemon, TOKENS, cleanup, multipart, parse_args, png, request, small_job, submit,
@@ -65,6 +66,44 @@ try:
         c.check(st == 200, path + " needs no token")
     st, _, data = request(d, "GET", "/metrics")
     c.check(b"alice" not in data and jid.encode() not in data, "metrics name no tenant or job")
+
+    # A chunked upload without a token is answered 401 and its connection closed: the
+    # unread body must never be parsed as a request of its own (request smuggling).
+    for path in ("/v1/jobs", "/v1/preview"):
+        s = socket.create_connection(("127.0.0.1", d.port), timeout=10)
+        try:
+            s.sendall(("POST %s HTTP/1.1\r\nHost: x\r\nContent-Type: multipart/form-data; boundary=x\r\n"
+                       "Transfer-Encoding: chunked\r\n\r\n" % path).encode())
+            got = b""
+            t0 = time.time()
+            while b"\r\n\r\n" not in got and time.time() - t0 < 5:
+                chunk = s.recv(65536)
+                if not chunk:
+                    break
+                got += chunk
+            smuggled = ("GET /v1/jobs HTTP/1.1\r\nHost: x\r\nAuthorization: Bearer %s\r\n\r\n" % alice).encode()
+            try:
+                s.sendall(smuggled)
+            except OSError:
+                pass
+            closed = False
+            while time.time() - t0 < 8:
+                try:
+                    chunk = s.recv(65536)
+                except (socket.timeout, ConnectionResetError):
+                    closed = True
+                    break
+                if not chunk:
+                    closed = True
+                    break
+                got += chunk
+            c.check(got.startswith(b"HTTP/1.1 401"), "chunked %s without a token → 401: %r" % (path, got[:200]))
+            c.check(got.count(b"HTTP/1.1 ") == 1 and b"HTTP/1.1 200" not in got,
+                    "chunked %s: the bytes after the refused request got no answer: %r" % (path, got[:600]))
+            c.check(closed and time.time() - t0 < 1.5,
+                    "chunked %s: the connection is closed after the 401 (%.2f s)" % (path, time.time() - t0))
+        finally:
+            s.close()
 
     # SIGHUP: a new token file replaces the old one.
     carol = "tok-carol-0123456789abcdef"

@@ -1,9 +1,15 @@
 """Bad-input matrix: every case answers its status with application/problem+json whose
 `field` names the culprit and whose `detail` names it too; nothing leaks a server path.
 The daemon runs with a 1 MiB upload cap so the oversized cases stay small."""
+import http.server
 import json
 import os
+import socket
+import struct
+import subprocess
+import threading
 import time
+import zlib
 
 from common import (Checker, Daemon, TOKENS, cleanup, multipart, parse_args, png, png_header_only, raw, request,
                     small_job, status_of, submit, tmpdir, wait_state)
@@ -30,6 +36,68 @@ def expect(what, st, body, status, field, hd=None):
     ok = ok and key.lower() in detail.lower()
     ok = ok and root not in detail and "/tmp" not in detail
     c.check(ok, "%s: want %d field %r, got %d %s" % (what, status, field, st, body[:300]))
+
+
+def png_chunk(tag, data):
+    c = struct.pack(">I", len(data)) + tag + data
+    return c + struct.pack(">I", zlib.crc32(tag + data) & 0xFFFFFFFF)
+
+
+class FakeServer:
+    """A server that is not procbaked: answers every GET 200 with `routes[path]` (bytes,
+    content type), HTML for any other path. For the CLI's handling of bad answers."""
+    def __init__(self, routes):
+        outer = self
+        self.routes = routes
+
+        class H(http.server.BaseHTTPRequestHandler):
+            def do_GET(self):
+                body, ctype = outer.routes.get(self.path, (b"<html><body>It works!</body></html>", "text/html"))
+                self.send_response(200)
+                self.send_header("Content-Type", ctype)
+                self.send_header("Content-Length", str(len(body)))
+                self.end_headers()
+                self.wfile.write(body)
+
+            def log_message(self, *a):
+                pass
+        self.httpd = http.server.ThreadingHTTPServer(("127.0.0.1", 0), H)
+        self.url = "http://127.0.0.1:%d" % self.httpd.server_address[1]
+        threading.Thread(target=self.httpd.serve_forever, daemon=True).start()
+
+    def close(self):
+        self.httpd.shutdown()
+        self.httpd.server_close()
+
+
+def cli_against_fake_servers():
+    """procbake status/fetch/cancel against servers that send HTML or JSON of the wrong
+    shape: exit 1 with a message, never an uncaught exception (abort, exit 134)."""
+    out = os.path.join(root, "fetched")
+    cases = [
+        ("HTML everywhere", {}),
+        ("listing name is a number",
+         {"/v1/jobs/j1": (json.dumps({"id": "j1", "state": 5, "progress": "x"}).encode(), "application/json"),
+          "/v1/jobs/j1/artifacts": (json.dumps({"id": "j1", "artifacts": [{"name": 7, "sha256": 1}]}).encode(),
+                                    "application/json")}),
+        ("artifacts entries are not objects",
+         {"/v1/jobs/j1": (json.dumps({"id": 1, "state": "failed", "error": {"message": 3}}).encode(),
+                          "application/json"),
+          "/v1/jobs/j1/artifacts": (json.dumps({"artifacts": ["refined.png", None]}).encode(), "application/json")}),
+        ("JSON array", {"/v1/jobs/j1": (b"[1, 2]", "application/json"),
+                        "/v1/jobs/j1/artifacts": (b'{"artifacts": 5}', "application/json")}),
+    ]
+    for label, routes in cases:
+        fake = FakeServer(routes)
+        try:
+            for cmd in (["status", "j1"], ["fetch", "j1", "--out", out]):
+                r = subprocess.run([procbake] + cmd + ["--server", fake.url], capture_output=True, text=True,
+                                   timeout=60)
+                c.check(r.returncode == 1 and (r.stdout + r.stderr).strip() and "terminate" not in r.stderr,
+                        "%s: procbake %s: want exit 1 with a message, got %d %r" %
+                        (label, cmd[0], r.returncode, r.stderr[-300:]))
+        finally:
+            fake.close()
 
 
 def job_case(what, job_bytes, status, field, images=None):
@@ -70,6 +138,79 @@ try:
     body, ctype = multipart([("texture", "t.png", png(8, 8), "image/png")])
     st, hd, data = request(d, "POST", "/v1/jobs", body, {"Content-Type": ctype}, tok)
     expect("missing job part", st, data, 422, "job", hd)
+
+    # A part name that is not UTF-8: a problem naming it (escaped), never a 500.
+    B = "pbnonutf8"
+    body = (b"--" + B.encode() + b'\r\nContent-Disposition: form-data; name="\xff\xfe"\r\n\r\nx\r\n' +
+            b"--" + B.encode() + b'\r\nContent-Disposition: form-data; name="job"\r\n\r\n' +
+            json.dumps(small_job()).encode() + b"\r\n--" + B.encode() + b"--\r\n")
+    st, hd, data = request(d, "POST", "/v1/jobs", body, {"Content-Type": "multipart/form-data; boundary=" + B}, tok)
+    try:
+        p = json.loads(data.decode("utf-8"))
+    except ValueError:
+        p = {}
+    c.check(400 <= st < 500 and hd.get("content-type") == "application/problem+json" and
+            isinstance(p.get("field"), str) and p.get("field") and p.get("status") == st,
+            "part named \\xff\\xfe: want a 4xx problem with a field, got %d %r" % (st, data[:300]))
+
+    # Output limits are applied from the image header, before anything is decoded: a
+    # header-only PNG (its data would not decode) must be refused for its output size.
+    job_case("job output over max-output-pixels, refused before decoding",
+             json.dumps(small_job(output={"scale": 2})).encode(), 413, "output",
+             {"texture": png_header_only(8000, 8000)})
+
+    def preview(job, images):
+        parts = [("job", "job.json", json.dumps(job).encode(), "application/json")]
+        parts += [(k, k + ".png", v, "image/png") for k, v in images.items()]
+        body, ctype = multipart(parts)
+        return request(d, "POST", "/v1/preview", body, {"Content-Type": ctype}, tok)
+
+    st, hd, data = preview(small_job(output={"scale": 1}), {"texture": png_header_only(4096, 4096)})
+    expect("preview output over preview-max-side, refused before decoding", st, data, 413, "output", hd)
+    # A real (solid colour, so tiny) 4096² PNG at scale 1: refused quickly, not decoded.
+    row = b"\x00" + bytes((90, 120, 200)) * 4096
+    ihdr = struct.pack(">IIBBBBB", 4096, 4096, 8, 2, 0, 0, 0)
+    big = (b"\x89PNG\r\n\x1a\n" + png_chunk(b"IHDR", ihdr) + png_chunk(b"IDAT", zlib.compress(row * 4096, 9)) +
+           png_chunk(b"IEND", b""))
+    c.check(len(big) < CAP, "the solid 4096x4096 PNG is small (%d bytes)" % len(big))
+    t0 = time.time()
+    st, hd, data = preview(small_job(output={"scale": 1}), {"texture": big})
+    dt = time.time() - t0
+    expect("preview of a 4096x4096 texture at scale 1", st, data, 413, "output", hd)
+    c.check(dt < 5, "the 4096x4096 preview was refused in %.2f s (want < 5 s)" % dt)
+    print("preview 4096x4096 refused in %.3f s" % dt)
+
+    # Previews bound the LUT stage (it has no progress callback, so no timeout stops it).
+    st, hd, data = preview(small_job(lut={"size": 4096, "period": 4}), {"texture": png(8, 8)})
+    expect("preview lut.size 4096", st, data, 413, "lut.size", hd)
+    c.check(b"4096" in data and b"512" in data, "the preview lut.size message names 4096 and 512: %r" % data[:300])
+    st, hd, data = preview(small_job(lut={"size": 1024, "period": 4}), {"texture": png(8, 8)})
+    expect("preview lut.size 1024 (a job may)", st, data, 413, "lut.size", hd)
+    c.check(b"preview" in data and b"512" in data, "the message says previews allow 512: %r" % data[:300])
+    st, _, p = submit(d, small_job(lut={"size": 1024, "period": 4}), token=tok)
+    c.check(st == 202, "a job may use lut.size 1024: %d %s" % (st, p))
+
+    # The preview slot is taken before the body is read: two uploads that stall hold both
+    # slots (max-previews 2), a third preview is answered 503 + Retry-After at once.
+    stalled = []
+    for _ in range(2):
+        s = socket.create_connection(("127.0.0.1", d.port), timeout=10)
+        s.sendall(("POST /v1/preview HTTP/1.1\r\nHost: x\r\nAuthorization: Bearer %s\r\n"
+                   "Content-Type: multipart/form-data; boundary=x\r\nContent-Length: 5000\r\n\r\n" % tok).encode())
+        stalled.append(s)
+    time.sleep(0.5)
+    st, hd, data = preview(small_job(), {"texture": png(8, 8)})
+    expect("third preview while two uploads hold the slots", st, data, 503, "preview", hd)
+    c.check(hd.get("retry-after") == "1", "busy preview has Retry-After: %s" % hd)
+    for s in stalled:
+        s.close()
+    deadline = time.time() + 10
+    while True:
+        st, hd, data = preview(small_job(), {"texture": png(8, 8)})
+        if st != 503 or time.time() > deadline:
+            break
+        time.sleep(0.1)
+    c.check(st == 200 and hd.get("content-type") == "image/png", "preview works once the slots are free: %d" % st)
 
     # The request itself.
     st, hd, data = request(d, "POST", "/v1/jobs", json.dumps(small_job()), {"Content-Type": "application/json"}, tok)
@@ -131,6 +272,7 @@ try:
     c.check(st == 404, "job id with ../ → 404, got %d" % st)
     st, hd, data = request(d, "GET", "/v1/nothing", token=tok)
     c.check(st == 404 and hd.get("content-type") == "application/problem+json", "unknown route → 404 problem")
+    cli_against_fake_servers()
 finally:
     d.stop()
     if c.failed:
