@@ -23,6 +23,8 @@ find_package(Threads REQUIRED)
 find_package(OpenSSL REQUIRED)
 pkg_check_modules(HTTPLIB REQUIRED IMPORTED_TARGET cpp-httplib)
 pkg_check_modules(SQLITE3 REQUIRED IMPORTED_TARGET sqlite3)
+# Google Highway (Debian libhwy-dev 1.0.3): SIMD noise with runtime dispatch.
+pkg_check_modules(HWY REQUIRED IMPORTED_TARGET libhwy)
 
 add_subdirectory(engine)
 add_subdirectory(server)

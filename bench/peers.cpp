@@ -1,6 +1,8 @@
 // Peer benchmarks, measured one after the other in the same run (issue 6):
 //  - libnoise (Debian libnoise-dev): 3-D Perlin fBm, 6 octaves, lacunarity 2,
-//    persistence 0.5, over a size² grid, one thread — against our fbm with H = 1.
+//    persistence 0.5, over a size² grid, one thread — against our fbm with H = 1, the
+//    scalar reference per point and the batch API (noise_batch.h) row by row on every
+//    instruction set this CPU runs (best first).
 //  - the floor: a plain streaming write of a size² RGBA float buffer.
 // Prints medians of several runs with the spread, and ratios ours/theirs.
 //   procbake_peers [--quick] [--size N] [--runs N]
@@ -13,6 +15,7 @@
 #include <vector>
 
 #include "engine/fractal.h"
+#include "engine/noise_batch.h"
 #include "timing.h"
 
 using namespace procbake;
@@ -61,6 +64,26 @@ int main(int argc, char** argv)
                 sink += fbm(t, x / 64.0 + 0.3, y / 64.0 + 0.7, 0.5, 3);
     });
 
+    std::vector<std::pair<std::string, bench::Stats>> simd;
+    for (const std::string& target : simd_targets()) {
+        if (target == "SSSE3" || target == "SCALAR" || target == "EMU128")
+            continue;  // superseded emulations; the test suite still checks them
+        set_simd_target(target);
+        std::vector<double> bx(static_cast<size_t>(size)), by(bx.size()), bz(bx.size(), 0.5), out(bx.size());
+        simd.push_back({target, bench::time_runs(static_cast<int>(runs), [&] {
+                            for (long y = 0; y < size; ++y) {
+                                for (long x = 0; x < size; ++x) {
+                                    bx[static_cast<size_t>(x)] = x / 64.0 + 0.3;
+                                    by[static_cast<size_t>(x)] = y / 64.0 + 0.7;
+                                }
+                                fbm_batch(t, bx.data(), by.data(), bz.data(), bx.size(), 3, out.data());
+                                for (double v : out)
+                                    sink += v;
+                            }
+                        })});
+    }
+    set_simd_target("best");
+
     std::vector<float> buf(static_cast<size_t>(n) * 4);
     auto floor = bench::time_runs(static_cast<int>(runs), [&] {
         float v = static_cast<float>(sink != 0 ? 0.5 : 0.25);
@@ -77,9 +100,17 @@ int main(int argc, char** argv)
     std::printf("|%s|%s|%s|%s|\n", std::string(36, '-').c_str(), std::string(11, '-').c_str(),
                 std::string(11, '-').c_str(), std::string(11, '-').c_str());
     row("libnoise Perlin fBm, 6 octaves, 3-D", theirs);
-    row("procbake fbm, 6 octaves, 3-D", ours);
+    row("procbake fbm, 6 octaves, 3-D, scalar", ours);
+    for (const auto& [name, st] : simd)
+        row(("procbake fbm, 6 octaves, 3-D, " + name).c_str(), st);
     row("floor: streaming RGBA float write", floor);
-    std::printf("\nthroughput ratio procbake/libnoise: %.2fx (target 25x)\n", theirs.median / ours.median);
+    std::printf("\nthroughput ratio procbake/libnoise: scalar %.2fx", theirs.median / ours.median);
+    for (const auto& [name, st] : simd)
+        std::printf(", %s %.2fx", name.c_str(), theirs.median / st.median);
+    std::printf(" (target 25x)\n");
+    if (!simd.empty())
+        std::printf("best SIMD ratio procbake/libnoise: %.2fx (%s)\n", theirs.median / simd.front().second.median,
+                    simd.front().first.c_str());
     std::printf("procbake fbm per sample as a multiple of the write floor: %.1fx\n", ours.median / floor.median);
     std::printf("(checksum %.6g)\n", sink);
     return 0;

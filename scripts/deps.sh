@@ -5,12 +5,14 @@ set -euo pipefail
 what=${1:-all}
 pkgs=(cmake g++ make pkg-config python3
       libopenimageio-dev openimageio-tools libcpp-httplib-dev libssl-dev zlib1g-dev libbrotli-dev
-      nlohmann-json3-dev libspdlog-dev catch2 libsqlite3-dev sqlite3)
+      nlohmann-json3-dev libspdlog-dev catch2 libsqlite3-dev sqlite3 libhwy-dev)
 if [ "$what" != build ]; then
   pkgs+=(povray bubblewrap curl libnoise-dev)
   # Client tests (issue 7): the add-on in Blender (numpy for its image checks), the page in
   # Chromium (playwright-core from npm: scripts/clients_node.sh), nginx in front of procbaked.
   pkgs+=(blender python3-numpy chromium nginx)
+  # Cluster tests (issue 8): a single-node Slurm on this machine (scripts/slurm/start-local.sh).
+  pkgs+=(slurm-wlm munge)
   # Node.js may come from elsewhere (NodeSource bundles npm, and Debian's npm conflicts with it).
   command -v node >/dev/null || pkgs+=(nodejs)
   command -v npm >/dev/null || pkgs+=(npm)

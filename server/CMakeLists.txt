@@ -51,3 +51,9 @@ add_custom_command(
           ${PROJECT_SOURCE_DIR}/scripts/sample/texture.png ${PROCBAKE_WEB_DIR}/embed.cmake
   COMMENT "Embedding clients/web/")
 target_sources(procbake_service PRIVATE static_files.cpp ${PROCBAKE_WEB_CPP})
+
+# Split bakes (issue 8, docs/cluster.md): the tile protocol and the streamed assembly
+# (tiles.cpp, linked by the CLI's bake-tile), and the daemon's execution backends.
+target_sources(procbake_jobspec PRIVATE tiles.cpp)
+target_link_libraries(procbake_jobspec PRIVATE PkgConfig::OIIO)
+target_sources(procbake_service PRIVATE backend.cpp slurm_backend.cpp)

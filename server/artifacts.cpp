@@ -8,6 +8,7 @@
 #include <atomic>
 #include <cmath>
 #include <optional>
+#include <set>
 #include <chrono>
 #include <cstdio>
 #include <filesystem>
@@ -83,9 +84,12 @@ Status commit_temp(const std::string& tmp, const fs::path& final_path)
 struct Writer {
     fs::path dir;
     std::vector<ArtifactInfo> artifacts;
+    const std::set<std::string>* prewritten = nullptr;  ///< already in `dir` (a streamed assembly)
 
     Status image(const std::string& name, const Image& img, FileFormat format, ColorSpace cs)
     {
+        if (prewritten && prewritten->count(name))
+            return record(name, to_string(cs));
         fs::path final_path = dir / name;
         std::error_code ec;
         fs::create_directories(final_path.parent_path(), ec);
@@ -357,6 +361,12 @@ Status write_pov(const Job& job, const BakeInputs& in, const BakeResult& r, cons
                 }
             }
             v["status"] = pass ? "passed" : "failed";
+            // POV-Ray wrote the file in place; it becomes an artifact only once it is
+            // durable (fsync of the file and its folder) — the job row commits after this.
+            if (Status st = fsync_path(pov_dir + "/verify.png", false); !st)
+                return st;
+            if (Status st = fsync_path(pov_dir, true); !st)
+                return st;
             if (Status st = w.record("pov/verify.png", "linear"); !st)
                 return st;
         }
@@ -367,11 +377,9 @@ Status write_pov(const Job& job, const BakeInputs& in, const BakeResult& r, cons
 
 }  // namespace
 
-Result<RunResult> run_job(const Job& job_in, const std::string& out_dir, const RunOptions& opt)
+Result<JobInputs> read_job_inputs(const Job& job, const RunOptions& opt)
 {
-    // Accuracy (issue 5): an error budget resolves lut.size and octaves in bake_measured();
-    // everything after the bake reads the job as baked.
-    Job job = job_in;
+    JobInputs ji;
     auto t_read = Clock::now();
     Decode decode = Decode::automatic;
     if (!parse_decode(job.colorspace, &decode))
@@ -381,43 +389,61 @@ Result<RunResult> run_job(const Job& job_in, const std::string& out_dir, const R
         return tex.error();
     if (Status s = check_output_size(job, tex->width, tex->height, opt.parse_limits); !s)
         return s.error();
-    std::optional<Image> height, labels;
+    ji.texture = std::move(*tex);
     if (!job.heightfield.empty()) {
         auto h = read_image(job.heightfield, "heightfield", Decode::data, opt.read_limits);
         if (!h)
             return h.error();
-        height = std::move(*h);
+        ji.height = std::move(*h);
     }
     if (!job.labels.empty()) {
         auto l = read_image(job.labels, "labels", Decode::data, opt.read_limits);
         if (!l)
             return l.error();
-        labels = std::move(*l);
+        ji.labels = std::move(*l);
     }
     // The scene reads the texture as a 16-bit PNG: bake from exactly those numbers, so
     // the render can match the bake within 1 LSB16 (SPEC §8).
-    bool tex_exact16 = true;
     if (job.outputs.pov)
-        *tex = quantize_texture16(*tex, &tex_exact16);
-    double read_s = std::chrono::duration<double>(Clock::now() - t_read).count();
+        ji.texture = quantize_texture16(ji.texture, &ji.tex_exact16);
+    ji.read_s = std::chrono::duration<double>(Clock::now() - t_read).count();
+    return ji;
+}
 
-    BakeInputs in{&*tex, height ? &*height : nullptr, labels ? &*labels : nullptr};
+Result<RunResult> run_job(const Job& job_in, const std::string& out_dir, const RunOptions& opt)
+{
+    auto ji = read_job_inputs(job_in, opt);
+    if (!ji)
+        return ji.error();
+    BakeInputs in = ji->view();
     BakeOptions bo;
     bo.threads = opt.threads;
     bo.progress = opt.progress;
     // Accuracy (issue 5): the bake plus its error against the reference on sparse pixels.
-    auto measured = bake_measured(job, in, bo, opt.parse_limits.max_lut_size);
+    auto measured = bake_measured(job_in, in, bo, opt.parse_limits.max_lut_size);
     if (!measured)
         return measured.error();
-    job = measured->job;
-    BakeResult& r = measured->result;
+    return write_run_artifacts(*measured, *ji, out_dir, opt);
+}
+
+Result<RunResult> write_run_artifacts(const MeasuredBake& m, const JobInputs& ji, const std::string& out_dir,
+                                      const RunOptions& opt, const std::set<std::string>& prewritten)
+{
+    // Accuracy (issue 5): an error budget resolved lut.size and octaves in bake_measured();
+    // everything after the bake reads the job as baked.
+    const Job& job = m.job;
+    const BakeResult& r = m.result;
+    const MeasuredBake* measured = &m;
+    const BakeInputs in = ji.view();
+    const bool tex_exact16 = ji.tex_exact16;
+    const double read_s = ji.read_s;
 
     auto t_write = Clock::now();
     std::error_code ec;
     fs::create_directories(out_dir, ec);
     if (ec)
         return Error{ErrorKind::io, "out", "cannot create the output folder"};
-    Writer w{fs::path(out_dir), {}};
+    Writer w{fs::path(out_dir), {}, &prewritten};
     auto check = [](const Status& s) { return s.ok(); };
     Status st;
     if (job.outputs.refined) {
@@ -505,6 +531,8 @@ Result<RunResult> run_job(const Job& job_in, const std::string& out_dir, const R
     }
     if (!measured->quality.is_null())
         out.report["quality"] = measured->quality;  // issue 5: the error budget's choice
+    for (const auto& [key, value] : opt.report_extra.items())
+        out.report[key] = value;  // e.g. "cluster" from the Slurm backend
     if (!check(st = write_file_atomic(out_dir, "report.json", out.report.dump(2) + "\n")))
         return st.error();
     out.artifacts = w.artifacts;

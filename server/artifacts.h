@@ -5,6 +5,8 @@
 /// and a served one produce the same bytes.
 #include <cstdint>
 #include <functional>
+#include <optional>
+#include <set>
 #include <string>
 #include <vector>
 
@@ -14,6 +16,7 @@
 #include "engine/job.h"
 #include "engine/refine.h"
 #include "engine/status.h"
+#include "accuracy.h"
 #include "job_spec.h"
 
 namespace procbake {
@@ -37,7 +40,21 @@ struct RunOptions {
     /// verification never fails the job: the bake is kept.
     bool verify = false;
     double verify_seconds = 300;  ///< wall-time limit of the render
+    /// Extra top-level keys of report.json (the Slurm backend's "cluster" section).
+    nlohmann::json report_extra = nlohmann::json::object();
 };
+
+/// A job's images as run_job bakes them (the texture quantised to 16 bits for `pov` jobs).
+struct JobInputs {
+    Image texture;
+    std::optional<Image> height, labels;
+    bool tex_exact16 = true;
+    double read_s = 0;
+    BakeInputs view() const { return {&texture, height ? &*height : nullptr, labels ? &*labels : nullptr}; }
+};
+
+/// Reads and checks the job's images (limits from `opt`), as run_job does.
+Result<JobInputs> read_job_inputs(const Job& job, const RunOptions& opt);
 
 struct RunResult {
     nlohmann::json report;
@@ -47,6 +64,14 @@ struct RunResult {
 /// Reads the job's images, bakes, writes the artifacts and report.json into `out_dir`
 /// (created if missing). On error nothing half-written is left under a final name.
 Result<RunResult> run_job(const Job& job, const std::string& out_dir, const RunOptions& opt);
+
+/// The writing half of run_job: every artifact of `m` (the job as baked and its result)
+/// and report.json into `out_dir`. Images named in `prewritten` are already in `out_dir`
+/// (a streamed assembly wrote them, byte for byte as this would): they are listed, in
+/// run_job's order, not written. The result's images may then be empty, except the
+/// refined image of a `pov` job, which the scene's reference needs.
+Result<RunResult> write_run_artifacts(const MeasuredBake& m, const JobInputs& in, const std::string& out_dir,
+                                      const RunOptions& opt, const std::set<std::string>& prewritten = {});
 
 /// Writes bytes to dir/name atomically: a temporary file in the same folder, fsync,
 /// rename, fsync of the folder. Creates intermediate folders of `name`.

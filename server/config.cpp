@@ -1,10 +1,12 @@
 #include "config.h"
 
+#include <cctype>
 #include <cerrno>
 #include <cmath>
 #include <cstdlib>
 #include <fstream>
 #include <functional>
+#include <tuple>
 #include <vector>
 
 namespace procbake {
@@ -59,6 +61,21 @@ std::vector<Option> options(ServerConfig& c)
     num("max-output-pixels", "pixels of a bake (413)", i64(c.parse_limits.max_output_pixels), 1, int64_t(1) << 32);
     num("max-lut-size", "lut.size (power of two)", i32(c.parse_limits.max_lut_size), 16, 8192);
     num("max-materials", "materials per job", i32(c.parse_limits.max_materials), 1, 64);
+    text("backend", "where bakes run: local (worker threads) or slurm (array jobs, docs/cluster.md)", c.backend);
+    text("shared", "slurm: folder on storage every node sees, for job inputs and tiles", c.shared_dir);
+    text("slurm-partition", "slurm: partition (default: the cluster's)", c.slurm_partition);
+    text("slurm-account", "slurm: account to charge", c.slurm_account);
+    num("slurm-time-limit", "slurm: minutes per tile task (0: the partition's limit)", i32(c.slurm_time_limit_min), 0,
+        525600);
+    num("slurm-mem", "slurm: memory per task in MB", i32(c.slurm_mem_mb), 16, 1 << 24);
+    num("slurm-cpus-per-task", "slurm: CPUs (bake threads) per tile task", i32(c.slurm_cpus_per_task), 1, 256);
+    num("slurm-max-tasks", "slurm: tile tasks of one job running at once (--array=…%K)", i32(c.slurm_max_tasks), 1,
+        100000);
+    num("slurm-tile-attempts", "slurm: submissions of one tile before the job fails", i32(c.slurm_tile_attempts), 1,
+        100);
+    num("slurm-poll-ms", "slurm: milliseconds between squeue polls", i32(c.slurm_poll_ms), 50, 60000);
+    text("slurm-procbake", "slurm: path of procbake on the nodes (default: next to procbaked)", c.slurm_procbake);
+    num("tile-size", "slurm: tile side in pixels", i32(c.tile_size), 16, 65536);
     num("preview-max-side", "preview output side", i32(c.preview_max_side), 16, 512);
     num("max-previews", "previews at once (503)", i32(c.max_previews), 1, 64);
     num("preview-timeout", "seconds a preview may bake", i32(c.preview_timeout_s), 1, 600);
@@ -271,6 +288,31 @@ ParseOutcome parse_command_line(int argc, char** argv, ServerConfig& cfg, std::s
         message = "log-level \"" + cfg.log_level + "\": must be one of trace, debug, info, warn, error";
         return ParseOutcome::error;
     }
+    if (cfg.backend != "local" && cfg.backend != "slurm") {
+        message = "backend \"" + cfg.backend + "\": must be one of local, slurm";
+        return ParseOutcome::error;
+    }
+    if (cfg.backend == "slurm" && cfg.shared_dir.empty()) {
+        message = "--shared DIR is required with --backend slurm";
+        return ParseOutcome::error;
+    }
+    // These reach sbatch's argv and the batch script: plain names and paths only.
+    auto plain = [](const std::string& v, bool path) {
+        for (char ch : v)
+            if (!(std::isalnum(static_cast<unsigned char>(ch)) || ch == '_' || ch == '-' || ch == '.' ||
+                  (path && (ch == '/' || ch == '+' || ch == ',' || ch == '='))))
+                return false;
+        return true;
+    };
+    for (auto [key, value, path] : {std::tuple{"slurm-partition", &cfg.slurm_partition, false},
+                                    std::tuple{"slurm-account", &cfg.slurm_account, false},
+                                    std::tuple{"shared", &cfg.shared_dir, true},
+                                    std::tuple{"slurm-procbake", &cfg.slurm_procbake, true}})
+        if (!plain(*value, path)) {
+            message = std::string(key) + " \"" + *value + "\": may hold only letters, digits and _ - ." +
+                      (path ? " / + , =" : "");
+            return ParseOutcome::error;
+        }
     if (cfg.parse_limits.max_lut_size & (cfg.parse_limits.max_lut_size - 1)) {
         message = "max-lut-size " + std::to_string(cfg.parse_limits.max_lut_size) + ": must be a power of two";
         return ParseOutcome::error;

@@ -42,6 +42,20 @@ struct ServerConfig {
     ReadLimits read_limits{16384, 16384, int64_t(1) << 26};
     ParseLimits parse_limits{int64_t(1) << 26, 4096, 12, 64};
 
+    // Execution backend (backend.h, docs/cluster.md).
+    std::string backend = "local";  ///< local | slurm
+    std::string shared_dir;         ///< slurm: job folders every node sees (required)
+    std::string slurm_partition;    ///< empty: the cluster's default
+    std::string slurm_account;      ///< empty: none
+    int slurm_time_limit_min = 60;  ///< per task; 0: the partition's limit
+    int slurm_mem_mb = 4096;        ///< memory per task
+    int slurm_cpus_per_task = 1;    ///< also the task's bake threads
+    int slurm_max_tasks = 16;       ///< K of --array=…%K: tasks of one job at once
+    int slurm_tile_attempts = 3;    ///< submissions of a tile before the job fails
+    int slurm_poll_ms = 1000;       ///< squeue and tile checks
+    std::string slurm_procbake;     ///< procbake on the nodes; empty: next to procbaked
+    int tile_size = 1024;           ///< tile side in pixels
+
     // Preview: synchronous, small.
     int preview_max_side = 512;
     int max_previews = 2;       ///< at once → 503

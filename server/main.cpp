@@ -14,6 +14,7 @@
 #include <spdlog/spdlog.h>
 
 #include "auth.h"
+#include "backend.h"
 #include "config.h"
 #include "queue.h"
 #include "routes.h"
@@ -103,7 +104,12 @@ int main(int argc, char** argv)
                      rec.failed);
     clean_data_dir(cfg.data_dir, store);
 
-    JobQueue queue(store, cfg);
+    std::unique_ptr<Backend> backend = make_backend(cfg);
+    if (Status st = backend->check(); !st) {
+        std::fprintf(stderr, "procbaked: backend %s: %s\n", backend->name(), st.error().message.c_str());
+        return 1;
+    }
+    JobQueue queue(store, cfg, *backend);
     HttpService http(ServiceContext{cfg, store, queue, tokens});
     if (!http.bind(msg)) {
         std::fprintf(stderr, "procbaked: %s\n", msg.c_str());
@@ -131,8 +137,8 @@ int main(int argc, char** argv)
             return;
         }
     });
-    spdlog::info("procbaked listening on http://{}:{} data {} workers {} http-threads {}", cfg.host, http.port(),
-                 cfg.data_dir, cfg.workers, cfg.http_threads);
+    spdlog::info("procbaked listening on http://{}:{} data {} workers {} http-threads {} backend {}", cfg.host,
+                 http.port(), cfg.data_dir, cfg.workers, cfg.http_threads, backend->name());
     http.run();
     if (!stopped.exchange(true))
         pthread_kill(signals.native_handle(), SIGTERM);  // wakes the sigwait thread

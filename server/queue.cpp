@@ -42,7 +42,10 @@ std::string scrub(std::string msg, const std::string& data_dir)
 
 }  // namespace
 
-JobQueue::JobQueue(Store& store, const ServerConfig& cfg) : m_store(store), m_cfg(cfg) {}
+JobQueue::JobQueue(Store& store, const ServerConfig& cfg, Backend& backend)
+    : m_store(store), m_cfg(cfg), m_backend(backend)
+{
+}
 
 JobQueue::~JobQueue() { stop(); }
 
@@ -171,13 +174,16 @@ void JobQueue::run_one(const std::string& id)
     opt.verify = !m_cfg.no_verify;  // only acts on jobs whose outputs include "pov"
     opt.read_limits = m_cfg.read_limits;
     opt.parse_limits = m_cfg.parse_limits;
-    opt.progress = [this, &id](double p) {
-        std::lock_guard lock(m_mutex);
-        m_progress[id] = p;
-        return !m_stopping && !m_cancel[id];
-    };
-    std::string out_dir = (fs::path(dir) / "out").string();
-    auto r = run_job(*job, out_dir, opt);
+    BackendJob bj{id, row->job_json, &*job, (fs::path(dir) / "input").string(), (fs::path(dir) / "out").string(),
+                  opt, [this, &id](double p) {
+                      std::lock_guard lock(m_mutex);
+                      m_progress[id] = p;
+                      return m_cancel[id] ? BackendSignal::cancel
+                             : m_stopping ? BackendSignal::stop
+                                          : BackendSignal::go;
+                  }};
+    const std::string& out_dir = bj.out_dir;
+    auto r = m_backend.run(bj);
     double secs = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
     bool stopping, cancel_asked;
     {

@@ -13,6 +13,7 @@
 #include <thread>
 #include <vector>
 
+#include "backend.h"
 #include "config.h"
 #include "store.h"
 
@@ -31,7 +32,8 @@ enum class CancelOutcome { canceled, canceling, already_finished, not_found };
 
 class JobQueue {
 public:
-    JobQueue(Store& store, const ServerConfig& cfg);
+    /// Jobs run on `backend` (backend.h): the local worker pool or Slurm.
+    JobQueue(Store& store, const ServerConfig& cfg, Backend& backend);
     ~JobQueue();
     /// Loads the queued jobs and starts the workers.
     void start();
@@ -57,6 +59,7 @@ private:
 
     Store& m_store;
     const ServerConfig& m_cfg;
+    Backend& m_backend;
     mutable std::mutex m_mutex;
     std::condition_variable m_cv;
     std::deque<std::string> m_queued;

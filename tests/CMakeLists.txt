@@ -73,3 +73,25 @@ foreach(t blender page nginx)
   set_tests_properties(clients_${t} PROPERTIES SKIP_RETURN_CODE 77)
 endforeach()
 set_tests_properties(clients_batch clients_blender clients_page clients_nginx PROPERTIES TIMEOUT 300 LABELS clients)
+
+# Cluster (issue 8, docs/cluster.md): tiles are exact and the streamed assembly equals
+# run_job byte for byte (C++, no Slurm needed); then procbaked with --backend slurm on a
+# single-node Slurm started by scripts/slurm/start-local.sh (exit 77 = skipped when Slurm
+# cannot start here: not root, packages missing).
+procbake_test_exe(tiles_tests ${CMAKE_CURRENT_SOURCE_DIR}/slurm/*_test.cpp)
+target_link_libraries(tiles_tests PRIVATE procbake_jobspec)
+add_test(NAME cluster_tiles COMMAND tiles_tests --reporter compact)
+add_test(NAME cluster_tiles_memory COMMAND tiles_tests "[.memory]" --reporter compact)
+add_test(NAME cluster_slurm
+         COMMAND ${Python3_EXECUTABLE} ${CMAKE_CURRENT_SOURCE_DIR}/slurm/slurm_test.py
+                 $<TARGET_FILE:procbaked> $<TARGET_FILE:procbake> ${PROJECT_SOURCE_DIR})
+set_tests_properties(cluster_tiles cluster_tiles_memory PROPERTIES TIMEOUT 300 LABELS cluster)
+set_tests_properties(cluster_slurm PROPERTIES TIMEOUT 300 LABELS cluster SKIP_RETURN_CODE 77 RUN_SERIAL TRUE)
+
+# Speed (issue 6): the peer benchmarks in quick mode (tiny sizes, one run each) check that
+# every benchmark still runs and writes its tables — never their timings. Peers that are
+# not installed (blender, povray, oiiotool) are reported as skipped.
+add_test(NAME bench_peers_quick
+         COMMAND ${Python3_EXECUTABLE} ${PROJECT_SOURCE_DIR}/bench/peers.py --quick
+                 --build ${PROJECT_BINARY_DIR} --out ${CMAKE_CURRENT_BINARY_DIR}/performance_quick.md)
+set_tests_properties(bench_peers_quick PROPERTIES TIMEOUT 120 LABELS bench)

@@ -9,3 +9,5 @@ target_sources(procbake PRIVATE remote.cpp)
 target_link_libraries(procbake PRIVATE PkgConfig::HTTPLIB)
 # Pipeline batches (procbake batch): local or through procbaked.
 target_sources(procbake PRIVATE batch.cpp)
+# One tile of a split bake (issue 8): what a Slurm array task runs.
+target_sources(procbake PRIVATE bake_tile.cpp)

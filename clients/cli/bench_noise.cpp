@@ -1,6 +1,8 @@
 // `procbake bench noise`: the cost of one function per sample, so anyone can put our
 // noise beside another library's. Points form a size×size grid with spacing 1/64 (and
-// z = 0.5 in 3-D), evaluated on `threads` threads with rows split evenly.
+// z = 0.5 in 3-D), evaluated on `threads` threads with rows split evenly. `--simd on`
+// (default) evaluates each row through the batch API (noise_batch.h, best instruction set
+// or `--target NAME`); `--simd off` calls the scalar reference once per sample.
 #include "bench_noise.h"
 
 #include <cmath>
@@ -13,6 +15,7 @@
 #include "../../bench/timing.h"
 #include "engine/fractal.h"
 #include "engine/material.h"
+#include "engine/noise_batch.h"
 
 namespace procbake {
 
@@ -33,7 +36,7 @@ int usage_error(const std::string& msg)
     std::fprintf(stderr, "procbake: %s\n", msg.c_str());
     std::fprintf(stderr,
                  "usage: procbake bench noise [--function NAME] [--octaves N] [--dims 2|3] [--size N] "
-                 "[--threads N] [--runs N]\n");
+                 "[--threads N] [--runs N] [--simd on|off] [--target NAME]\n");
     return 2;
 }
 
@@ -44,6 +47,8 @@ int bench_noise_command(const std::vector<std::string>& args)
     FunctionSpec f{FunctionKind::fbm, default_params(FunctionKind::fbm)};
     long dims = 3, size = 2048, threads = 1, runs = 5;
     double octaves = 6;
+    bool simd = true;
+    std::string target = "best";
     for (size_t i = 0; i < args.size(); ++i) {
         const std::string& a = args[i];
         if (i + 1 >= args.size())
@@ -70,23 +75,52 @@ int bench_noise_command(const std::vector<std::string>& args)
         } else if (a == "--runs") {
             if (!parse_long(v, 1, 100, &runs))
                 return usage_error("--runs \"" + v + "\": must be an integer in [1, 100]");
+        } else if (a == "--simd") {
+            if (v != "on" && v != "off")
+                return usage_error("--simd \"" + v + "\": must be on or off");
+            simd = v == "on";
+        } else if (a == "--target") {
+            target = v;
         } else {
             return usage_error("bench noise: unknown option \"" + a + "\"");
         }
     }
     f.params.octaves = octaves;
+    if (!set_simd_target(target)) {
+        std::string names;
+        for (const auto& t : simd_targets())
+            names += (names.empty() ? "" : ", ") + t;
+        return usage_error("--target \"" + target + "\": must be best or one of " + names);
+    }
+    set_simd_enabled(simd);
     // H = 1, lacunarity 2: persistence 0.5, the usual peer setting.
     Pattern p = make_pattern(f, 0, 0, 0.0, 0.0);
     const bool material = is_material(f.kind);
     std::vector<double> sums(static_cast<size_t>(threads), 0.0);
     auto rows = [&](int t) {
         double s = 0;
-        for (long y = t; y < size; y += threads)
+        std::vector<double> bx(static_cast<size_t>(size)), by(bx.size()), bz(bx.size(), 0.5), out(bx.size());
+        for (long y = t; y < size; y += threads) {
+            if (simd) {
+                for (long x = 0; x < size; ++x) {
+                    bx[static_cast<size_t>(x)] = x / 64.0 + 0.3;
+                    by[static_cast<size_t>(x)] = y / 64.0 + 0.7;
+                }
+                if (material)
+                    pattern_batch(p, bx.data(), by.data(), bz.data(), bx.size(), static_cast<int>(dims), out.data());
+                else
+                    fractal_batch(f.kind, p.main, bx.data(), by.data(), bz.data(), bx.size(), static_cast<int>(dims),
+                                  out.data());
+                for (double v : out)
+                    s += v;
+                continue;
+            }
             for (long x = 0; x < size; ++x) {
                 double px = x / 64.0 + 0.3, py = y / 64.0 + 0.7;
                 s += material ? pattern_value(p, px, py, 0.5, static_cast<int>(dims))
                               : eval_fractal(f.kind, p.main, px, py, 0.5, static_cast<int>(dims));
             }
+        }
         sums[static_cast<size_t>(t)] += s;
     };
     bench::Stats st = bench::time_runs(static_cast<int>(runs), [&] {
@@ -101,8 +135,8 @@ int bench_noise_command(const std::vector<std::string>& args)
     double checksum = 0;
     for (double s : sums)
         checksum += s;
-    std::printf("function %s, octaves %g, %ldD, %ldx%ld samples, %ld thread(s), %ld run(s)\n", to_string(f.kind),
-                octaves, dims, size, size, threads, runs);
+    std::printf("function %s, octaves %g, %ldD, %ldx%ld samples, %ld thread(s), %ld run(s), simd %s\n",
+                to_string(f.kind), octaves, dims, size, size, threads, runs, simd_target().c_str());
     std::printf("ns/sample  %.2f (min %.2f, max %.2f)\n", st.median / n * 1e9, st.min / n * 1e9, st.max / n * 1e9);
     std::printf("Msamples/s %.2f\n", n / st.median / 1e6);
     std::printf("checksum   %.17g\n", checksum / runs);

@@ -1,5 +1,7 @@
 #include "engine/fractal.h"
 
+#include "noise_impl.h"
+
 #include <algorithm>
 #include <cmath>
 
@@ -87,75 +89,110 @@ inline double octave(const Octaves& t, int i, double x, double y, double z, int 
     return basis_value(t, i, x * f + o[0], y * f + o[1], z * f + o[2], dims);
 }
 
+// Calls body(n) with n(i) = octave i's value at (x, y, z). The common case (Perlin basis,
+// not periodic) gets a lambda that inlines the noise, so the octave loop carries no
+// per-octave branch or call; every other case goes through basis_value. Both compute the
+// same operations in the same order, so results are bit-identical.
+template <typename Body>
+inline double with_octaves(const Octaves& t, double x, double y, double z, int dims, Body&& body)
+{
+    if (t.basis == Basis::perlin && t.period[0] == 0) {
+        if (dims == 3)
+            return body([&](int i) {
+                const auto& o = t.offset[i];
+                double f = t.freq[i];
+                return detail::perlin3(t.perm, x * f + o[0], y * f + o[1], z * f + o[2]);
+            });
+        return body([&](int i) {
+            const auto& o = t.offset[i];
+            double f = t.freq[i];
+            return detail::perlin2(t.perm, x * f + o[0], y * f + o[1]);
+        });
+    }
+    return body([&](int i) { return octave(t, i, x, y, z, dims); });
+}
+
 }  // namespace
 
 double fbm(const Octaves& t, double x, double y, double z, int dims)
 {
     if (t.count == 0 || !(t.norm > 0))
         return 0.0;
-    double sum = 0;
-    for (int i = 0; i < t.count; ++i)
-        sum += t.weight[i] * octave(t, i, x, y, z, dims);
-    return sum / t.norm;
+    return with_octaves(t, x, y, z, dims, [&](auto&& n) {
+        double sum = 0;
+        for (int i = 0; i < t.count; ++i)
+            sum += t.weight[i] * n(i);
+        return sum / t.norm;
+    });
 }
 
 double turbulence(const Octaves& t, double x, double y, double z, int dims)
 {
     if (t.count == 0 || !(t.norm > 0))
         return 0.0;
-    double sum = 0;
-    for (int i = 0; i < t.count; ++i)
-        sum += t.weight[i] * std::fabs(octave(t, i, x, y, z, dims));
-    return sum / t.norm;
+    return with_octaves(t, x, y, z, dims, [&](auto&& n) {
+        double sum = 0;
+        for (int i = 0; i < t.count; ++i)
+            sum += t.weight[i] * std::fabs(n(i));
+        return sum / t.norm;
+    });
 }
 
 double multifractal(const Octaves& t, double x, double y, double z, int dims)
 {
-    double v = 1.0;
-    for (int i = 0; i < t.count; ++i)
-        v *= t.offset_param + t.weight[i] * octave(t, i, x, y, z, dims);
-    return v;
+    return with_octaves(t, x, y, z, dims, [&](auto&& n) {
+        double v = 1.0;
+        for (int i = 0; i < t.count; ++i)
+            v *= t.offset_param + t.weight[i] * n(i);
+        return v;
+    });
 }
 
 double hetero_terrain(const Octaves& t, double x, double y, double z, int dims)
 {
     if (t.count == 0)
         return 0.0;
-    double v = (t.offset_param + octave(t, 0, x, y, z, dims)) * t.fade[0];
-    for (int i = 1; i < t.count; ++i)
-        v += (octave(t, i, x, y, z, dims) + t.offset_param) * t.weight[i] * v;
-    return v;
+    return with_octaves(t, x, y, z, dims, [&](auto&& n) {
+        double v = (t.offset_param + n(0)) * t.fade[0];
+        for (int i = 1; i < t.count; ++i)
+            v += (n(i) + t.offset_param) * t.weight[i] * v;
+        return v;
+    });
 }
 
 double hybrid_multifractal(const Octaves& t, double x, double y, double z, int dims)
 {
     if (t.count == 0)
         return 0.0;
-    double r = (octave(t, 0, x, y, z, dims) + t.offset_param) * t.weight[0];
-    double weight = r;
-    for (int i = 1; i < t.count; ++i) {
-        weight = std::min(weight, 1.0);
-        double s = (octave(t, i, x, y, z, dims) + t.offset_param) * t.weight[i];
-        r += weight * s;
-        weight *= s;
-    }
-    return r;
+    return with_octaves(t, x, y, z, dims, [&](auto&& n) {
+        double r = (n(0) + t.offset_param) * t.weight[0];
+        double weight = r;
+        for (int i = 1; i < t.count; ++i) {
+            weight = std::min(weight, 1.0);
+            double s = (n(i) + t.offset_param) * t.weight[i];
+            r += weight * s;
+            weight *= s;
+        }
+        return r;
+    });
 }
 
 double ridged_multifractal(const Octaves& t, double x, double y, double z, int dims)
 {
     if (t.count == 0)
         return 0.0;
-    double s = t.offset_param - std::fabs(octave(t, 0, x, y, z, dims));
-    s *= s;
-    double r = s * t.weight[0];
-    for (int i = 1; i < t.count; ++i) {
-        double weight = std::clamp(s * t.gain, 0.0, 1.0);
-        s = t.offset_param - std::fabs(octave(t, i, x, y, z, dims));
-        s = s * s * weight;
-        r += s * t.weight[i];
-    }
-    return r;
+    return with_octaves(t, x, y, z, dims, [&](auto&& n) {
+        double s = t.offset_param - std::fabs(n(0));
+        s *= s;
+        double r = s * t.weight[0];
+        for (int i = 1; i < t.count; ++i) {
+            double weight = std::clamp(s * t.gain, 0.0, 1.0);
+            s = t.offset_param - std::fabs(n(i));
+            s = s * s * weight;
+            r += s * t.weight[i];
+        }
+        return r;
+    });
 }
 
 std::array<double, 2> fractal_range(FunctionKind kind, const Octaves& t)

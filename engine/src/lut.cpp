@@ -1,10 +1,12 @@
 #include "engine/lut.h"
 
+#include <algorithm>
 #include <cmath>
 #include <thread>
 
 #include "engine/image_io.h"
 #include "engine/noise.h"
+#include "engine/noise_batch.h"
 
 namespace procbake {
 
@@ -18,15 +20,21 @@ LutTile bake_lut(const std::string& name, const Pattern& periodic, int size, dou
     t.codes.resize(n);
     t.values.resize(n);
     double step = period / size;
+    // One row at a time through the batch API (bit-identical to pattern_value).
     auto rows = [&](int first, int stride) {
-        for (int b = first; b < size; b += stride)
+        std::vector<double> x(static_cast<size_t>(size)), y(x.size()), v(x.size());
+        for (int a = 0; a < size; ++a)
+            x[static_cast<size_t>(a)] = (a + 0.5) * step;
+        for (int b = first; b < size; b += stride) {
+            std::fill(y.begin(), y.end(), (b + 0.5) * step);
+            pattern_batch(periodic, x.data(), y.data(), nullptr, x.size(), 2, v.data());
             for (int a = 0; a < size; ++a) {
-                double v = pattern_value(periodic, (a + 0.5) * step, (b + 0.5) * step, 0.0, 2);
-                uint16_t code = quantize16(v);
+                uint16_t code = quantize16(v[static_cast<size_t>(a)]);
                 size_t i = static_cast<size_t>(b) * size + a;
                 t.codes[i] = code;
                 t.values[i] = code / 65535.0;
             }
+        }
     };
     threads = std::max(1, std::min(threads, size));
     std::vector<std::thread> pool;
@@ -42,13 +50,22 @@ double sample_lut(const LutTile& t, double x, double y)
 {
     const int64_t n = t.size;
     double sx = x * (n / t.period) - 0.5, sy = y * (n / t.period) - 0.5;
-    double fx = std::floor(sx), fy = std::floor(sy);
+    // fast_floor is std::floor bit for bit without the libm call; N is a power of two
+    // (SPEC §5), so the wrap is a mask (same value as the positive remainder).
+    double fx = fast_floor(sx), fy = fast_floor(sy);
     double tx = sx - fx, ty = sy - fy;
-    int64_t i0 = lattice_floor(sx) % n, j0 = lattice_floor(sy) % n;
-    if (i0 < 0)
-        i0 += n;
-    if (j0 < 0)
-        j0 += n;
+    int64_t i0, j0;
+    if ((n & (n - 1)) == 0) {
+        i0 = lattice_floor(sx) & (n - 1);
+        j0 = lattice_floor(sy) & (n - 1);
+    } else {
+        i0 = lattice_floor(sx) % n;
+        j0 = lattice_floor(sy) % n;
+        if (i0 < 0)
+            i0 += n;
+        if (j0 < 0)
+            j0 += n;
+    }
     int64_t i1 = i0 + 1 == n ? 0 : i0 + 1, j1 = j0 + 1 == n ? 0 : j0 + 1;
     const double* v = t.values.data();
     double a = v[j0 * n + i0], b = v[j0 * n + i1], c = v[j1 * n + i0], d = v[j1 * n + i1];

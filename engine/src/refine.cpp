@@ -4,11 +4,13 @@
 #include <atomic>
 #include <chrono>
 #include <cmath>
+#include <list>
 #include <mutex>
 #include <thread>
 
 #include "engine/material.h"
 #include "engine/noise.h"
+#include "engine/noise_batch.h"
 #include "engine/sample.h"
 
 namespace procbake {
@@ -182,6 +184,181 @@ void refine_sample(const Context& cx, const Sources& src, Counters& cnt, double 
     }
 }
 
+// The direct (non-LUT) refinement of one output row, vectorised across its samples:
+// the same decisions and arithmetic as refine_sample, reordered into passes so that
+// each function is evaluated for all the samples of the row that need it in one batch
+// call (noise_batch.h, bit-identical to the scalar path). Each material is still
+// evaluated at most once per sample, f2 only where refine_sample would, so the
+// evaluation counts are unchanged.
+struct RowScratch {
+    struct Sample {
+        int nc;
+        std::array<int64_t, 4> kx, ky;
+        std::array<double, 4> w;
+        double u, v, z;
+    };
+    std::vector<Sample> s;
+    std::vector<double> qx, qy, qz, val;  // batch inputs and outputs
+    std::vector<double> R;                 // 4 per sample (fractal)
+    std::vector<double> f2;                // per sample (1 where not needed)
+    std::vector<std::vector<double>> mat;  // per material, per sample
+    std::vector<std::vector<uint32_t>> who;  // per material: samples that need it
+    std::vector<uint32_t> f2_who;
+};
+
+void refine_row_direct(const Context& cx, const Sources& src, Counters& cnt, const double* us, const double* vs,
+                       size_t count, bool want_height, RowScratch& rs, SampleOut* out)
+{
+    const Plan& plan = *cx.plan;
+    const Job& job = *cx.job;
+    const Image& tex = *cx.tex;
+    const size_t nm = job.materials.size();
+    rs.s.resize(count);
+    cnt.samples += count;
+
+    // Corners, bilinear weights and the height coordinate.
+    for (size_t i = 0; i < count; ++i) {
+        auto& S = rs.s[i];
+        S.u = us[i];
+        S.v = vs[i];
+        if (plan.interp == InterpMode::nearest) {
+            auto t = nearest_texel(S.u, S.v, plan.tex_w, plan.tex_h, plan.wrap);
+            S.nc = 1;
+            S.kx[0] = t[0];
+            S.ky[0] = t[1];
+            S.w = {1.0, 0, 0, 0};
+        } else {
+            Corners c = bilinear_corners(S.u, S.v, plan.tex_w, plan.tex_h, plan.wrap);
+            S.nc = 4;
+            S.kx = c.x;
+            S.ky = c.y;
+            S.w = c.w;
+        }
+        S.z = 0;
+        if (plan.dims == 3 && cx.height)
+            S.z = sample_height(*cx.height, S.u, S.v, plan.tex_w, plan.tex_h, plan.wrap) * job.height_scale;
+    }
+
+    // R at the 4 corners of every sample (eq. 2), one batch.
+    if (plan.interp != InterpMode::nearest && plan.eval_r) {
+        const InterpSpec& is = job.interpolation;
+        rs.qx.resize(4 * count);
+        rs.qy.resize(4 * count);
+        rs.R.resize(4 * count);
+        for (size_t i = 0; i < count; ++i) {
+            const auto& S = rs.s[i];
+            for (int k = 0; k < 4; ++k) {
+                const auto& o = cx.texel_offset[static_cast<size_t>(S.ky[k]) * plan.tex_w + S.kx[k]];
+                rs.qx[4 * i + k] = S.u * is.scale + o[0] / 256.0;
+                rs.qy[4 * i + k] = S.v * is.scale + o[1] / 256.0;
+            }
+        }
+        pattern_batch(src.r, rs.qx.data(), rs.qy.data(), nullptr, 4 * count, 2, rs.R.data());
+        cnt.r += 4 * count;
+        for (size_t i = 0; i < count; ++i) {
+            auto& S = rs.s[i];
+            std::array<double, 4> R{rs.R[4 * i], rs.R[4 * i + 1], rs.R[4 * i + 2], rs.R[4 * i + 3]};
+            S.w = fractal_weights(S.w, R, is.r_min, is.amplitude);
+        }
+    }
+
+    // Which functions each sample needs: exactly refine_sample's conditions.
+    rs.who.resize(nm);
+    rs.mat.resize(nm);
+    for (auto& w : rs.who)
+        w.clear();
+    rs.f2_who.clear();
+    const bool uniform = plan.blend == BlendMode::uniform;
+    for (size_t i = 0; i < count; ++i) {
+        const auto& S = rs.s[i];
+        bool f2_needed = false;
+        int seen[4];
+        int nseen = 0;
+        for (int k = 0; k < S.nc; ++k) {
+            if (S.w[k] == 0.0)
+                continue;
+            const size_t ti = static_cast<size_t>(S.ky[k]) * plan.tex_w + S.kx[k];
+            const int m = plan.texel_material[ti];
+            if (m < 0 || !(plan.texel_coef[ti] > 0))
+                continue;
+            f2_needed = true;
+            bool dup = false;
+            for (int j = 0; j < nseen; ++j)
+                dup = dup || seen[j] == m;
+            if (!dup) {
+                seen[nseen++] = m;
+                rs.who[static_cast<size_t>(m)].push_back(static_cast<uint32_t>(i));
+            }
+        }
+        if (f2_needed && !uniform)
+            rs.f2_who.push_back(static_cast<uint32_t>(i));
+    }
+
+    // Evaluates pattern p at (u, v) + off for the listed samples into dst (by sample).
+    auto eval = [&](const Pattern& p, std::array<double, 2> off, const std::vector<uint32_t>& who,
+                    std::vector<double>& dst) {
+        const size_t k = who.size();
+        if (k == 0)
+            return;
+        rs.qx.resize(k);
+        rs.qy.resize(k);
+        rs.qz.resize(k);
+        rs.val.resize(k);
+        for (size_t j = 0; j < k; ++j) {
+            const auto& S = rs.s[who[j]];
+            rs.qx[j] = S.u + off[0];
+            rs.qy[j] = S.v + off[1];
+            rs.qz[j] = S.z;
+        }
+        pattern_batch(p, rs.qx.data(), rs.qy.data(), rs.qz.data(), k, plan.dims, rs.val.data());
+        dst.resize(count);
+        for (size_t j = 0; j < k; ++j)
+            dst[who[j]] = rs.val[j];
+    };
+    for (size_t m = 0; m < nm; ++m) {
+        eval(src.material[m], src.material_offset[m], rs.who[m], rs.mat[m]);
+        cnt.material[m] += rs.who[m].size();
+    }
+    rs.f2.assign(count, 1.0);
+    eval(src.f2, src.f2_offset, rs.f2_who, rs.f2);
+    cnt.f2 += rs.f2_who.size();
+
+    // Compose eq. 5 as refine_sample does.
+    for (size_t i = 0; i < count; ++i) {
+        const auto& S = rs.s[i];
+        const double f2 = rs.f2[i];
+        double acc[4] = {0, 0, 0, 0};
+        double bump = 0;
+        for (int k = 0; k < S.nc; ++k) {
+            if (S.w[k] == 0.0)
+                continue;
+            const size_t ti = static_cast<size_t>(S.ky[k]) * plan.tex_w + S.kx[k];
+            const float* t = tex.at(static_cast<int>(S.kx[k]), static_cast<int>(S.ky[k]));
+            const int m = plan.texel_material[ti];
+            const double c = plan.texel_coef[ti];
+            double T[3] = {t[0], t[1], t[2]};
+            if (m >= 0 && c > 0) {
+                double p = rs.mat[static_cast<size_t>(m)][i];
+                Rgb F = ramp_color(job.materials[m].ramp, p, t);
+                for (int ch = 0; ch < 3; ++ch)
+                    T[ch] = uniform ? blend_uniform(t[ch], F[ch], c) : blend_nonuniform(t[ch], F[ch], c, f2);
+                if (want_height)
+                    bump += S.w[k] * c * f2 * (p - 0.5);
+            }
+            for (int ch = 0; ch < 3; ++ch)
+                acc[ch] += S.w[k] * T[ch];
+            acc[3] += S.w[k] * t[3];
+        }
+        for (int ch = 0; ch < 4; ++ch)
+            out[i].rgba[ch] = acc[ch];
+        if (want_height) {
+            double base =
+                cx.height ? sample_height(*cx.height, S.u, S.v, plan.tex_w, plan.tex_h, plan.wrap) : 0.5;
+            out[i].height = base + 0.05 * bump;
+        }
+    }
+}
+
 // Runs `rows(y0, y1, counters)` over row blocks on `threads` threads; blocks map to
 // fixed rows, so the result does not depend on the thread count.
 template <typename F>
@@ -268,6 +445,66 @@ Sources make_sources(const Job& job, const Plan& plan, double period)
     return s;
 }
 
+// Process-wide cache of built tiles: a tile is a pure function of its pattern's spec,
+// seed, salt, band-limit footprint, N and L, so bakes that share a function (the
+// interactive preview re-bakes while one parameter changes) reuse it instead of
+// re-evaluating N² points. The key holds the raw bits of every input; hits are
+// bit-identical to a fresh build. Bounded to kCacheBytes, least recently used first out.
+class TileCache {
+public:
+    static std::string key(const FunctionSpec& f, uint64_t seed, uint64_t salt, double footprint, int N, double L,
+                           const std::string& name)
+    {
+        std::string k = name;
+        auto put = [&k](const void* p, size_t n) { k.append(static_cast<const char*>(p), n); };
+        const FractalParams& q = f.params;
+        const double d[] = {q.octaves, q.H, q.lacunarity, q.offset, q.gain, q.scale, footprint, L};
+        const int64_t i[] = {static_cast<int64_t>(f.kind), static_cast<int64_t>(q.basis), N,
+                             static_cast<int64_t>(seed), static_cast<int64_t>(salt)};
+        put(d, sizeof d);
+        put(i, sizeof i);
+        return k;
+    }
+
+    template <typename Build>
+    LutTile get(const std::string& k, Build&& build)
+    {
+        {
+            std::lock_guard<std::mutex> lock(mutex_);
+            for (auto it = entries_.begin(); it != entries_.end(); ++it)
+                if (it->first == k) {
+                    entries_.splice(entries_.begin(), entries_, it);
+                    return entries_.front().second;
+                }
+        }
+        LutTile t = build();
+        const size_t bytes = t.values.size() * (sizeof(double) + sizeof(uint16_t));
+        std::lock_guard<std::mutex> lock(mutex_);
+        if (bytes <= kCacheBytes / 4) {
+            entries_.emplace_front(k, t);
+            bytes_ += bytes;
+            while (bytes_ > kCacheBytes && !entries_.empty()) {
+                const auto& last = entries_.back().second;
+                bytes_ -= last.values.size() * (sizeof(double) + sizeof(uint16_t));
+                entries_.pop_back();
+            }
+        }
+        return t;
+    }
+
+private:
+    static constexpr size_t kCacheBytes = size_t{256} << 20;
+    std::mutex mutex_;
+    std::list<std::pair<std::string, LutTile>> entries_;
+    size_t bytes_ = 0;
+};
+
+TileCache& tile_cache()
+{
+    static TileCache cache;
+    return cache;
+}
+
 // Tabulates the periodic patterns into `luts` and points `lut` at them (`lut` may be
 // `periodic` itself). `luts` must not be resized afterwards.
 void build_tiles(const Job& job, const Plan& plan, const Sources& periodic, int threads, std::vector<LutTile>& luts,
@@ -278,13 +515,19 @@ void build_tiles(const Job& job, const Plan& plan, const Sources& periodic, int 
     const double L = job.lut->period;
     luts.clear();
     luts.reserve(plan.materials_used.size() + 2);
+    // The footprints and salts below are make_sources' own.
+    const double footprint = plan.band_limit ? plan.footprint : 0.0;
+    auto cached = [&](const std::string& name, const FunctionSpec& f, uint64_t salt, double fp, const Pattern& p) {
+        return tile_cache().get(TileCache::key(f, job.seed, salt, fp, N, L, name),
+                                [&] { return bake_lut(name, p, N, L, threads); });
+    };
     for (int m : plan.materials_used)
-        luts.push_back(bake_lut("lut_f_" + std::to_string(m) + "_" + to_string(job.materials[m].function.kind),
-                                periodic.material[m], N, L, threads));
+        luts.push_back(cached("lut_f_" + std::to_string(m) + "_" + to_string(job.materials[m].function.kind),
+                              job.materials[m].function, material_salt(m), footprint, periodic.material[m]));
     if (plan.eval_f2)
-        luts.push_back(bake_lut("lut_f2", periodic.f2, N, L, threads));
+        luts.push_back(cached("lut_f2", job.blend.f2, kSaltF2, footprint, periodic.f2));
     if (plan.eval_r)
-        luts.push_back(bake_lut("lut_r", periodic.r, N, L, threads));
+        luts.push_back(cached("lut_r", r_spec_of(job), kSaltR, footprint * job.interpolation.scale, periodic.r));
     lut.lut = true;
     lut.material_lut.assign(nm, nullptr);
     size_t i = 0;
@@ -445,9 +688,47 @@ Result<BakeResult> bake(const Job& job, const BakeInputs& in, const BakeOptions&
     const int n = plan.sample_grid;
     const double sx = static_cast<double>(plan.tex_w) / plan.out_w, sy = static_cast<double>(plan.tex_h) / plan.out_h;
     const double inv = 1.0 / (n * n);
+    // Direct evaluation goes row by row through the batch path (bit-identical); LUT
+    // look-ups are cheap and stay per sample.
+    const bool batched = !src.lut;
     bool finished = parallel_rows(hreg.height(), threads, opt.progress, per_thread, [&](int r0, int r1, Counters& cnt) {
         SampleOut s;
-        for (int y = hreg.y0 + r0; y < hreg.y0 + r1; ++y)
+        RowScratch rs;
+        std::vector<double> us, vs;
+        std::vector<SampleOut> outs;
+        for (int y = hreg.y0 + r0; y < hreg.y0 + r1; ++y) {
+            if (batched) {
+                // Samples in (x, b, a) order: each pixel's sub-samples stay consecutive and
+                // are accumulated in the order of the per-sample loop below.
+                us.clear();
+                vs.clear();
+                for (int x = hreg.x0; x < hreg.x1; ++x)
+                    for (int b = 0; b < n; ++b)
+                        for (int a = 0; a < n; ++a) {
+                            us.push_back((x + (a + 0.5) / n) * sx);
+                            vs.push_back((y + (b + 0.5) / n) * sy);
+                        }
+                outs.resize(us.size());
+                refine_row_direct(cx, src, cnt, us.data(), vs.data(), us.size(), want_height, rs, outs.data());
+                size_t i = 0;
+                for (int x = hreg.x0; x < hreg.x1; ++x) {
+                    const bool inside = x >= reg.x0 && x < reg.x1 && y >= reg.y0 && y < reg.y1;
+                    double acc[5] = {0, 0, 0, 0, 0};
+                    for (int k = 0; k < n * n; ++k, ++i) {
+                        for (int c = 0; c < 4; ++c)
+                            acc[c] += outs[i].rgba[c];
+                        acc[4] += want_height ? outs[i].height : 0.0;
+                    }
+                    if (inside) {
+                        float* o = res.refined.at(x - reg.x0, y - reg.y0);
+                        for (int c = 0; c < out_ch; ++c)
+                            o[c] = static_cast<float>(n == 1 ? acc[c] : acc[c] * inv);
+                    }
+                    if (want_height)
+                        heights.at(x - hreg.x0, y - hreg.y0)[0] = static_cast<float>(n == 1 ? acc[4] : acc[4] * inv);
+                }
+                continue;
+            }
             for (int x = hreg.x0; x < hreg.x1; ++x) {
                 const bool inside = x >= reg.x0 && x < reg.x1 && y >= reg.y0 && y < reg.y1;
                 if (!inside && !want_height)
@@ -470,6 +751,7 @@ Result<BakeResult> bake(const Job& job, const BakeInputs& in, const BakeOptions&
                 if (want_height)
                     heights.at(x - hreg.x0, y - hreg.y0)[0] = static_cast<float>(n == 1 ? acc[4] : acc[4] * inv);
             }
+        }
     });
     if (!finished)
         return Error{ErrorKind::canceled, "", "bake canceled"};

@@ -188,7 +188,9 @@ def local_tests(exe, tmp):
     check(r.returncode == 2 and "--local" in r.stderr, "missing mode: usage error")
 
     # Ctrl-C: running bakes stop, exit 130, no half-written asset folder.
-    big = {"template": dict(TEMPLATE, output={"width": 1024, "height": 1024}, lut={"size": 256, "period": 4}),
+    # Each bake must outlast the 0.5 s before Ctrl-C by far, however fast the engine gets:
+    # 2048² at 16 samples per pixel.
+    big = {"template": dict(TEMPLATE, output={"width": 2048, "height": 2048, "samples": 16}),
            "assets": [{"name": "big_%d" % i, "overrides": {"seed": i}} for i in range(6)]}
     big_path = os.path.join(tmp, "big.json")
     with open(big_path, "w") as f:
@@ -253,8 +255,7 @@ def server_tests(exe, procbaked, tmp, manifest_path):
         # Ctrl-C cancels the running jobs on the server.
         with open(manifest_path) as f:
             m = json.load(f)
-        m["template"]["output"] = {"width": 1024, "height": 1024}
-        m["template"]["lut"] = {"size": 256, "period": 4}
+        m["template"]["output"] = {"width": 2048, "height": 2048, "samples": 16}
         m["assets"] = [{"name": a["name"], "overrides": {"seed": a["overrides"]["seed"]}} for a in m["assets"][:4]]
         slow = os.path.join(tmp, "slow.json")
         with open(slow, "w") as f:

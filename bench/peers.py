@@ -1,0 +1,459 @@
+#!/usr/bin/env python3
+"""Peer benchmarks of issue 6, one after the other in the same run, into docs/performance.md.
+
+  bench/peers.py --build BUILD [--quick] [--out docs/performance.md] [--work DIR] [--big]
+
+Each peer and our engine do the same work; every number is a median of several runs with
+its spread (min–max), and every comparison is a ratio measured in this run, because the
+2-core machine is shared and absolute timings drift. --quick shrinks every size and runs
+each case once: CI uses it to check that the benchmarks still run (never their timings).
+Peers that are not installed are reported as skipped.
+"""
+import argparse
+import copy
+import datetime
+import http.client
+import json
+import os
+import platform
+import shutil
+import socket
+import statistics
+import subprocess
+import sys
+import tempfile
+import threading
+import time
+import uuid
+
+ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+SAMPLE = os.path.join(ROOT, "scripts", "sample")
+
+
+def run(cmd, cwd=None, env=None, timeout=1800):
+    """Runs cmd; returns (wall seconds, peak RSS bytes, stdout text). Raises on failure."""
+    t0 = time.perf_counter()
+    p = subprocess.Popen(cmd, cwd=cwd, env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT)
+    out = []
+    reader = threading.Thread(target=lambda: out.append(p.stdout.read()))
+    reader.start()
+    _, status, ru = os.wait4(p.pid, 0)
+    wall = time.perf_counter() - t0
+    reader.join()
+    p.returncode = os.waitstatus_to_exitcode(status)
+    text = out[0].decode(errors="replace") if out else ""
+    if p.returncode != 0:
+        raise RuntimeError("%s exited %d:\n%s" % (" ".join(cmd), p.returncode, text[-3000:]))
+    return wall, ru.ru_maxrss * 1024, text
+
+
+def stats(values):
+    v = sorted(values)
+    return {"median": statistics.median(v), "min": v[0], "max": v[-1], "runs": len(v)}
+
+
+def fmt_s(st):
+    if st["runs"] == 1:
+        return "%.3f s" % st["median"]
+    return "%.3f s (%.3f–%.3f)" % (st["median"], st["min"], st["max"])
+
+
+class Bench:
+    def __init__(self, args):
+        self.a = args
+        self.build = os.path.abspath(args.build)
+        self.cli = os.path.join(self.build, "clients", "cli", "procbake")
+        self.daemon = os.path.join(self.build, "server", "procbaked")
+        self.peers_exe = os.path.join(self.build, "bench", "procbake_peers")
+        self.work = args.work or tempfile.mkdtemp(prefix="procbake-perf-")
+        os.makedirs(self.work, exist_ok=True)
+        self.q = args.quick
+        self.runs = 1 if self.q else args.runs
+        self.md = []
+        self.targets = []  # (target, result text)
+        for f in ("texture.png", "height.png", "labels.png"):
+            shutil.copy(os.path.join(SAMPLE, f), os.path.join(self.work, f))
+        with open(os.path.join(SAMPLE, "job.json")) as f:
+            self.sample = json.load(f)
+
+    # --- helpers ------------------------------------------------------------------
+    def job_file(self, name, job):
+        path = os.path.join(self.work, name + ".json")
+        with open(path, "w") as f:
+            json.dump(job, f, indent=1)
+        return path
+
+    def sample_job(self, side, lut=True, outputs=("refined",)):
+        j = copy.deepcopy(self.sample)
+        j["output"] = {"width": side, "height": side}
+        j["outputs"] = list(outputs)
+        if not lut:
+            j.pop("lut", None)
+        return j
+
+    def bake(self, name, job, threads=2, runs=None):
+        """Bakes `job` with the CLI `runs` times. Returns dict of stats: wall, rss, stages."""
+        path = self.job_file(name, job)
+        walls, rss, stages = [], [], {}
+        for _ in range(runs or self.runs):
+            out = os.path.join(self.work, "out_" + name)
+            shutil.rmtree(out, ignore_errors=True)
+            w, r, _ = run([self.cli, "bake", path, "--out", out, "--threads", str(threads)])
+            walls.append(w)
+            rss.append(r)
+            with open(os.path.join(out, "report.json")) as f:
+                rep = json.load(f)
+            for s in rep["stages"]:
+                stages.setdefault(s["name"], []).append(s["seconds"])
+        st = {k: stats(v) for k, v in stages.items()}
+        compute = [sum(stages[k][i] for k in stages if k not in ("read", "write", "plan"))
+                   for i in range(len(walls))]
+        return {"wall": stats(walls), "rss": max(rss), "stages": st, "compute": stats(compute),
+                "out": os.path.join(self.work, "out_" + name)}
+
+    def target(self, name, ok, text):
+        self.targets.append((name, "**met**" if ok else "**missed**", text))
+
+    # --- 1. noise: libnoise, ours scalar and SIMD, the write floor -------------------
+    def noise(self):
+        size = 128 if self.q else 2048
+        _, _, text = run([self.peers_exe, "--size", str(size), "--runs", str(self.runs)])
+        self.md += ["## Noise: 3-D Perlin fBm, 6 octaves, lacunarity 2, persistence 0.5, one thread", "",
+                    "`build/bench/procbake_peers --size %d --runs %d` (grid %d², spacing 1/64):" % (size, self.runs, size),
+                    ""]
+        rows, ratio_best, best_name, floor_ns, lib_ns, best_ns = [], None, "", None, None, None
+        for line in text.splitlines():
+            if line.startswith("|"):
+                rows.append(line)
+                cells = [c.strip() for c in line.strip("|").split("|")]
+                if cells[0].startswith("libnoise"):
+                    lib_ns = float(cells[1])
+                elif cells[0].startswith("floor"):
+                    floor_ns = float(cells[1])
+                elif cells[0].startswith("procbake") and "scalar" not in cells[0] and best_ns is None:
+                    best_ns = float(cells[1])
+                    best_name = cells[0].split(",")[-1].strip()
+            elif line.startswith("throughput ratio") or line.startswith("best SIMD"):
+                rows.append("")
+                rows.append(line)
+        self.md += rows + [""]
+        ratio_best = lib_ns / best_ns if best_ns else 0
+        self.noise_floor_ns = floor_ns
+        self.target("fBm 6 octaves 3-D one thread ≥ 25× libnoise", ratio_best >= 25,
+                    "%.1f× with %s (%.1f ns vs libnoise %.1f ns per sample)" % (ratio_best, best_name, best_ns or 0, lib_ns or 0))
+        _, _, t2 = run([self.cli, "bench", "noise", "--function", "fbm", "--octaves", "6", "--dims", "3",
+                        "--size", str(size), "--threads", "1", "--runs", str(self.runs)])
+        _, _, t3 = run([self.cli, "bench", "noise", "--function", "fbm", "--octaves", "6", "--dims", "3",
+                        "--size", str(size), "--threads", "1", "--runs", str(self.runs), "--simd", "off"])
+        self.md += ["`procbake bench noise --function fbm --octaves 6 --dims 3 --size %d --threads 1` "
+                    "(with `--simd off` for the scalar reference):" % size, "", "```", t2.strip(), t3.strip(), "```", ""]
+
+    # --- 2. Blender: equivalent material, Cycles EMIT bake --------------------------
+    def peer_job(self, side):
+        return {"texture": "texture.png", "colorspace": "srgb", "output": {"width": side, "height": side},
+                "interpolation": {"mode": "bilinear", "wrap": "clamp"},
+                "materials": [{"function": "fbm", "octaves": 6, "H": 1.0, "lacunarity": 2.0, "scale": 0.25,
+                               "coef": 0.5}],
+                "blend": {"mode": "nonuniform", "f2": {"function": "fbm", "octaves": 3, "H": 1.0, "scale": 0.0625}},
+                "outputs": ["refined"], "seed": 7}
+
+    def blender(self):
+        self.md += ["## Blender 3.4.1 (headless Cycles, CPU): texture × Musgrave fBm × Noise", ""]
+        exe = shutil.which("blender")
+        side = 64 if self.q else 2048
+        big = 128 if self.q else 8192
+        if not exe:
+            self.md += ["skipped: `blender` is not installed (scripts/deps.sh test installs it)", ""]
+            self.target("sample job at 8192² ≥ 30× Blender (direct), ≥ 200× (LUT)", False, "not measured: no blender")
+            return
+        script = os.path.join(ROOT, "bench", "blender_bake.py")
+        bake_s, total_s = [], []
+        for _ in range(self.runs):
+            w, rss, text = run([exe, "-b", "--factory-startup", "-P", script, "--",
+                                os.path.join(self.work, "texture.png"), str(side), os.path.join(self.work, "blender.png"), "2"])
+            for line in text.splitlines():
+                if line.startswith("blender_bake_seconds"):
+                    bake_s.append(float(line.split()[1]))
+            total_s.append(w)
+        b = stats(bake_s)
+        bt = stats(total_s)
+        ours = self.bake("peer_blender", self.peer_job(side))
+        px = side * side
+        bl_pps = px / b["median"]
+        ours_pps = px / ours["compute"]["median"]
+        sd = self.bake("sample_direct_%d" % big, self.sample_job(big, lut=False), runs=1 if big > 4096 else None)
+        sl = self.bake("sample_lut_%d" % big, self.sample_job(big, lut=True), runs=1 if big > 4096 else None)
+        self.sample_direct = sd
+        self.sample_direct_side = big
+        bpx = big * big
+        d_pps, l_pps = bpx / sd["compute"]["median"], bpx / sl["compute"]["median"]
+        self.md += [
+            "Blender: `bench/blender_bake.py` (plane, UV image texture, Musgrave fBm detail 5, Noise texture, "
+            "Emission, EMIT bake, 1 sample, 2 threads) to %d². procbake: the same recipe as a job "
+            "(bilinear texture, fbm material 6 octaves coef 0.5, non-uniform blend with an fbm f2), "
+            "`procbake bake --threads 2`." % side, "",
+            "| work | time | pixels/s | ours/theirs |", "|---|---|---|---|",
+            "| Blender EMIT bake call, %d² | %s | %.3g | |" % (side, fmt_s(b), bl_pps),
+            "| Blender process end to end (start, bake, save PNG) | %s | %.3g | |" % (fmt_s(bt), px / bt["median"]),
+            "| procbake, equivalent job, %d², bake stages | %s | %.3g | **%.1f×** |" % (side, fmt_s(ours["compute"]), ours_pps, ours_pps / bl_pps),
+            "| procbake, equivalent job, %d², end to end (read, bake, write EXR+PNG16) | %s | %.3g | %.1f× |" % (
+                side, fmt_s(ours["wall"]), px / ours["wall"]["median"], (px / ours["wall"]["median"]) / (px / bt["median"])),
+            "| procbake sample job (4 materials, fractal interpolation, heightfield), %d², direct | %s | %.3g | **%.1f×** |" % (
+                big, fmt_s(sd["compute"]), d_pps, d_pps / bl_pps),
+            "| procbake sample job, %d², LUT tiles (512², L = 8) | %s | %.3g | **%.1f×** |" % (
+                big, fmt_s(sl["compute"]), l_pps, l_pps / bl_pps),
+            ""]
+        self.target("sample job at %d² direct ≥ 30× Blender's bake throughput" % big, d_pps / bl_pps >= 30,
+                    "%.1f× (%.3g vs %.3g pixels/s)" % (d_pps / bl_pps, d_pps, bl_pps))
+        self.target("sample job at %d² with LUTs ≥ 200× Blender" % big, l_pps / bl_pps >= 200,
+                    "%.1f× (%.3g pixels/s)" % (l_pps / bl_pps, l_pps))
+
+    # --- 3. POV-Ray: our verify.pov at 2048² against our bake of the same job ---------
+    def povray(self):
+        self.md += ["## POV-Ray 3.7: the job's own verify.pov", ""]
+        exe = shutil.which("povray")
+        side = 128 if self.q else 2048
+        if not exe:
+            self.md += ["skipped: `povray` is not installed", ""]
+            return
+        job = self.sample_job(side, lut=True, outputs=("refined", "pov"))
+        ours = self.bake("pov_job", job)
+        pov_dir = os.path.join(ours["out"], "pov")
+        env = dict(os.environ, LC_ALL="C")
+        walls = []
+        for _ in range(1 if side > 1024 else self.runs):
+            w, _, _ = run([exe, "verify.ini"], cwd=pov_dir, env=env)
+            walls.append(w)
+        p = stats(walls)
+        ours_only = self.bake("pov_job_refined", self.sample_job(side, lut=True))
+        self.md += [
+            "Sample job at %d² with its LUTs; POV-Ray renders `pov/verify.pov` with the emitted `verify.ini` "
+            "(`+WT2`, no antialiasing, SPEC §8); procbake bakes the same job (refined output only), 2 threads." % side, "",
+            "| work | time | ours/theirs (throughput) |", "|---|---|---|",
+            "| povray verify.ini, %d² | %s | |" % (side, fmt_s(p)),
+            "| procbake bake, end to end | %s | **%.1f×** |" % (fmt_s(ours_only["wall"]), p["median"] / ours_only["wall"]["median"]),
+            "| procbake bake stages (LUT build + refine) | %s | %.1f× |" % (fmt_s(ours_only["compute"]), p["median"] / ours_only["compute"]["median"]),
+            ""]
+
+    # --- 4. oiiotool --resize (bilinear) at 8x --------------------------------------
+    def oiiotool(self):
+        self.md += ["## oiiotool --resize (bilinear) at 8×", ""]
+        exe = shutil.which("oiiotool")
+        src = 32 if self.q else 512
+        if not exe:
+            self.md += ["skipped: `oiiotool` is not installed", ""]
+            return
+        tex = os.path.join(self.work, "tex%d.png" % src)
+        run([exe, "--pattern", "noise:type=uniform:min=0:max=1", "%dx%d" % (src, src), "3", "-d", "uint8", "-o", tex])
+        big = src * 8
+        walls = []
+        for _ in range(self.runs):
+            w, _, _ = run([exe, tex, "--resize:filter=triangle", "%dx%d" % (big, big), "-d", "half",
+                           "-o", os.path.join(self.work, "oiio_resized.exr")])
+            walls.append(w)
+        o = stats(walls)
+        job = {"texture": os.path.basename(tex), "colorspace": "srgb", "output": {"scale": 8},
+               "interpolation": {"mode": "bilinear", "wrap": "clamp"}, "outputs": ["refined"], "seed": 1}
+        ours = self.bake("bilinear8", job)
+        self.md += [
+            "A %d² 8-bit noise texture to %d²: `oiiotool tex.png --resize:filter=triangle %dx%d -d half -o out.exr` "
+            "against a procbake job with bilinear interpolation only (writes half EXR and 16-bit PNG)." % (src, big, big, big), "",
+            "| work | time | ours/theirs (throughput) |", "|---|---|---|",
+            "| oiiotool, end to end | %s | |" % fmt_s(o),
+            "| procbake, end to end | %s | **%.1f×** |" % (fmt_s(ours["wall"]), o["median"] / ours["wall"]["median"]),
+            "| procbake refine stage | %s | |" % fmt_s(ours["stages"]["refine"]),
+            "| procbake write stage (EXR half + PNG16) | %s | |" % fmt_s(ours["stages"]["write"]),
+            ""]
+
+    # --- 5. scaling: time and peak RSS ------------------------------------------------
+    def scaling(self):
+        sides = [64, 128] if self.q else [1024, 2048, 4096, 8192] + ([16384] if self.a.big else [])
+        self.md += ["## Scaling: the sample job (LUT tiles), 2 threads", "",
+                    "Output RGBA float in memory; written as half EXR and 16-bit PNG (the writer always writes both).",
+                    "", "| output | pixels | end to end | LUTs | refine | write | ns/pixel (refine) | peak RSS | RGBA float buffer |",
+                    "|---|---|---|---|---|---|---|---|---|"]
+        rows = []
+        for side in sides:
+            r = self.bake("scale_%d" % side, self.sample_job(side, lut=True), runs=1 if side >= 4096 else None)
+            st = r["stages"]
+            buf = side * side * 16
+            rows.append((side, r))
+            self.md.append("| %d² | %.3g | %.2f s | %.2f s | %.2f s | %.2f s | %.1f | %.0f MiB | %.0f MiB |" % (
+                side, side * side, r["wall"]["median"], st.get("luts", {"median": 0})["median"],
+                st["refine"]["median"], st["write"]["median"], st["refine"]["median"] / (side * side) * 1e9,
+                r["rss"] / 2**20, buf / 2**20))
+        self.md += [""]
+        if not self.q:
+            s8 = [r for s, r in rows if s == 8192]
+            if s8:
+                r = s8[0]
+                limit = 8192 * 8192 * 16 * 1.25 + 200 * 2**20
+                self.target("8192² peaks below its output buffer + 25% + 200 MB", r["rss"] < limit,
+                            "peak %.0f MiB, limit %.0f MiB" % (r["rss"] / 2**20, limit / 2**20))
+            self.target("32768² half-float EXR streams and peaks below 2 GiB", False,
+                        "not attempted: the bake holds the whole RGBA float image (16 GiB at 32768²) and run_job "
+                        "writes it at the end; tile streaming is not implemented")
+        if hasattr(self, "noise_floor_ns") and rows:
+            side, r = rows[-1]
+            ns = r["stages"]["refine"]["median"] / (side * side) * 1e9
+            self.md += ["Refine stage at %d²: %.1f ns/pixel on 2 threads = %.0f× the write floor (%.2f ns per RGBA float pixel, "
+                        "one thread)." % (side, ns, ns / self.noise_floor_ns, self.noise_floor_ns), ""]
+
+    # --- 6. threads ---------------------------------------------------------------------
+    def threads(self):
+        side = 128 if self.q else 2048
+        self.md += ["## Threads: the bake stage, 1 against 2 threads", ""]
+        rows = []
+        jobs = [("sample, direct", self.sample_job(side, lut=False))]
+        if not self.q:
+            jobs.append(("sample, LUT tiles", self.sample_job(side, lut=True)))
+        for name, job in jobs:
+            r1 = self.bake("thr1", job, threads=1)
+            r2 = self.bake("thr2", job, threads=2)
+            sp = r1["compute"]["median"] / r2["compute"]["median"]
+            rows.append((name, r1, r2, sp))
+        self.md += ["| job (%d²) | 1 thread | 2 threads | speed-up |" % side, "|---|---|---|---|"]
+        for name, r1, r2, sp in rows:
+            self.md.append("| %s | %s | %s | **%.2f×** |" % (name, fmt_s(r1["compute"]), fmt_s(r2["compute"]), sp))
+        self.md += [""]
+        self.target("2 threads ≥ 1.8× one thread on the bake stage", rows[0][3] >= 1.8,
+                    ", ".join("%s %.2f×" % (r[0], r[3]) for r in rows) + " (shared 2-core machine)")
+
+    # --- 7. preview latency -------------------------------------------------------------
+    def preview(self):
+        self.md += ["## POST /v1/preview, 512², 4 clients", ""]
+        side = 128 if self.q else 512
+        per_client = 3 if self.q else 25
+        data = os.path.join(self.work, "daemon")
+        shutil.rmtree(data, ignore_errors=True)
+        os.makedirs(data)
+        with socket.socket() as s:
+            s.bind(("127.0.0.1", 0))
+            port = s.getsockname()[1]
+        log = open(os.path.join(self.work, "procbaked.log"), "wb")
+        proc = subprocess.Popen([self.daemon, "--listen", "127.0.0.1:%d" % port, "--data", data,
+                                 "--insecure-no-auth", "--max-previews", "4"], stdout=log, stderr=log)
+        try:
+            deadline = time.time() + 20
+            while True:
+                try:
+                    c = http.client.HTTPConnection("127.0.0.1", port, timeout=1)
+                    c.request("GET", "/healthz")
+                    if c.getresponse().status == 200:
+                        break
+                except OSError:
+                    pass
+                if time.time() > deadline or proc.poll() is not None:
+                    raise RuntimeError("procbaked did not start")
+                time.sleep(0.1)
+            job = self.sample_job(side, lut=True)
+            job["texture"], job["heightfield"] = "texture.png", "height.png"
+            boundary = "pb" + uuid.uuid4().hex
+            body = b""
+            for name, fn, blob, ct in (("job", "job.json", json.dumps(job).encode(), "application/json"),
+                                       ("texture", "texture.png", open(os.path.join(self.work, "texture.png"), "rb").read(), "image/png"),
+                                       ("heightfield", "height.png", open(os.path.join(self.work, "height.png"), "rb").read(), "image/png")):
+                body += b"--" + boundary.encode() + b"\r\n"
+                body += ('Content-Disposition: form-data; name="%s"; filename="%s"\r\n' % (name, fn)).encode()
+                body += ("Content-Type: %s\r\n\r\n" % ct).encode() + blob + b"\r\n"
+            body += b"--" + boundary.encode() + b"--\r\n"
+            headers = {"Content-Type": "multipart/form-data; boundary=" + boundary}
+            lat, errors = [], []
+            lock = threading.Lock()
+
+            def client():
+                for _ in range(per_client):
+                    t0 = time.perf_counter()
+                    c = http.client.HTTPConnection("127.0.0.1", port, timeout=30)
+                    c.request("POST", "/v1/preview", body=body, headers=headers)
+                    r = c.getresponse()
+                    payload = r.read()
+                    dt = time.perf_counter() - t0
+                    c.close()
+                    with lock:
+                        if r.status == 200 and payload[:4] == b"\x89PNG":
+                            lat.append(dt)
+                        else:
+                            errors.append(r.status)
+
+            # One warm-up request, then 4 clients at once.
+            c = http.client.HTTPConnection("127.0.0.1", port, timeout=30)
+            c.request("POST", "/v1/preview", body=body, headers=headers)
+            c.getresponse().read()
+            ts = [threading.Thread(target=client) for _ in range(4)]
+            t0 = time.perf_counter()
+            for t in ts:
+                t.start()
+            for t in ts:
+                t.join()
+            span = time.perf_counter() - t0
+        finally:
+            proc.terminate()
+            proc.wait(timeout=10)
+        if errors or not lat:
+            raise RuntimeError("preview errors: %s" % errors)
+        lat.sort()
+        p50 = lat[len(lat) // 2]
+        p99 = lat[min(len(lat) - 1, int(round(0.99 * (len(lat) - 1))))]
+        self.md += ["The sample job (LUT tiles, fractal interpolation, heightfield) at %d², refined PNG returned; "
+                    "procbaked on 127.0.0.1 (`--insecure-no-auth --max-previews 4`), 4 client threads × %d requests, "
+                    "a fresh connection each." % (side, per_client), "",
+                    "| requests | p50 | p99 | max | throughput |", "|---|---|---|---|---|",
+                    "| %d | %.1f ms | %.1f ms | %.1f ms | %.1f previews/s |" % (len(lat), p50 * 1e3, p99 * 1e3, lat[-1] * 1e3, len(lat) / span), ""]
+        if not self.q:
+            self.target("preview 512² p50 < 50 ms and p99 < 150 ms with 4 clients", p50 < 0.05 and p99 < 0.15,
+                        "p50 %.1f ms, p99 %.1f ms" % (p50 * 1e3, p99 * 1e3))
+
+    def write(self):
+        head = ["# Performance", "",
+                "Produced by `scripts/performance.sh` (bench/peers.py) on %s, %s, %d CPUs (%s); %s. "
+                "The machine is shared, so every comparison is a ratio of runs made one after the other in the "
+                "same invocation; medians of %d run(s), spread in parentheses." % (
+                    datetime.date.today().isoformat(), platform.processor() or platform.machine(), os.cpu_count(),
+                    cpu_model(), "quick mode (sizes shrunk: structure only, numbers meaningless)" if self.q else "full mode",
+                    self.runs), ""]
+        tgt = ["## Targets (issue 6)", "", "| target | result | measured |", "|---|---|---|"]
+        tgt += ["| %s | %s | %s |" % t for t in self.targets]
+        tgt += [""]
+        notes_path = os.path.join(ROOT, "bench", "performance_notes.md")
+        notes = open(notes_path).read().splitlines() if os.path.exists(notes_path) else []
+        text = "\n".join(head + tgt + self.md + notes) + "\n"
+        os.makedirs(os.path.dirname(os.path.abspath(self.a.out)), exist_ok=True)
+        with open(self.a.out, "w") as f:
+            f.write(text)
+        print(text)
+
+
+def cpu_model():
+    try:
+        for line in open("/proc/cpuinfo"):
+            if line.startswith("model name"):
+                return line.split(":", 1)[1].strip()
+    except OSError:
+        pass
+    return "unknown CPU"
+
+
+def main():
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--build", default=os.path.join(ROOT, "build"))
+    ap.add_argument("--out", default=os.path.join(ROOT, "docs", "performance.md"))
+    ap.add_argument("--work", default=None)
+    ap.add_argument("--quick", action="store_true")
+    ap.add_argument("--big", action="store_true", help="add 16384² to the scaling table")
+    ap.add_argument("--runs", type=int, default=3)
+    ap.add_argument("--only", default="noise,blender,povray,oiiotool,scaling,threads,preview")
+    a = ap.parse_args()
+    b = Bench(a)
+    for part in a.only.split(","):
+        t0 = time.time()
+        getattr(b, part)()
+        print("bench %s: %.1f s" % (part, time.time() - t0), file=sys.stderr)
+    b.write()
+    if a.work is None:
+        shutil.rmtree(b.work, ignore_errors=True)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,61 @@
+#pragma once
+/// Batch evaluation of improved noise, the fractal sums and the patterns over N points,
+/// vectorised across points in double lanes (Google Highway, runtime dispatch between
+/// AVX-512, AVX2, SSE4 and a portable scalar emulation).
+///
+/// Rules shared by every function here:
+///  - Same operations as the scalar reference (noise.h, fractal.h, material.h), in the
+///    same order, separate multiplies and adds (no FMA): every target gives the scalar
+///    result bit for bit (tests/engine/noise_batch_test.cpp checks each target over 10⁶
+///    points, lattice-aligned and huge coordinates included). SPEC §7 allows 1e-6
+///    relative between instruction sets; these paths use none of that allowance.
+///  - Arrays hold n points (x[i], y[i], z[i]); z may be null (z = 0). `out` receives n
+///    values and may not alias the inputs. Thread-safe; nothing is allocated per point.
+///  - Cases without a vector kernel (Worley basis, coordinates ≥ 2^51 in periodic noise)
+///    run the scalar reference for those points, so every input is accepted.
+#include <cstddef>
+#include <string>
+#include <vector>
+
+#include "engine/fractal.h"
+#include "engine/material.h"
+#include "engine/noise.h"
+
+namespace procbake {
+
+/// perlin3(perm, x[i], y[i], z[i]) for i < n.
+void perlin3_batch(const NoisePerm& perm, const double* x, const double* y, const double* z, size_t n,
+                   double* out);
+/// perlin2(perm, x[i], y[i]) for i < n.
+void perlin2_batch(const NoisePerm& perm, const double* x, const double* y, size_t n, double* out);
+
+/// eval_fractal(kind, t, x[i], y[i], z[i], dims) for i < n, any FunctionKind that
+/// eval_fractal accepts.
+void fractal_batch(FunctionKind kind, const Octaves& t, const double* x, const double* y, const double* z,
+                   size_t n, int dims, double* out);
+/// fbm(t, …) for i < n.
+inline void fbm_batch(const Octaves& t, const double* x, const double* y, const double* z, size_t n, int dims,
+                      double* out)
+{
+    fractal_batch(FunctionKind::fbm, t, x, y, z, n, dims, out);
+}
+
+/// pattern_value(p, x[i], y[i], z[i], dims) for i < n. Range [0, 1].
+void pattern_batch(const Pattern& p, const double* x, const double* y, const double* z, size_t n, int dims,
+                   double* out);
+
+/// Instruction sets the batch functions can dispatch to on this CPU, best first
+/// (Highway's names: "AVX3_ZEN4", "AVX3_DL", "AVX3", "AVX2", "SSE4", "EMU128", …).
+std::vector<std::string> simd_targets();
+/// The instruction set the next batch call uses, or "off" (see set_simd_enabled).
+std::string simd_target();
+/// Restricts dispatch to one of simd_targets() ("best" lifts the restriction).
+/// Returns false (and changes nothing) for an unknown or unsupported name. Process-wide;
+/// call it before starting threads (tests and benchmarks).
+bool set_simd_target(const std::string& name);
+/// false: every batch function loops over the scalar reference instead (bench
+/// `--simd off`). Default true. Process-wide, like set_simd_target.
+void set_simd_enabled(bool on);
+bool simd_enabled();
+
+}  // namespace procbake

@@ -1,0 +1,10 @@
+#!/usr/bin/env bash
+# Speed and scale (issue 6): builds procbake, then runs every peer benchmark one after the
+# other in the same run and writes docs/performance.md (peer, scaling, thread and preview
+# tables, and each target met or missed). Takes ~10 minutes on the 2-core machine.
+#   scripts/performance.sh [--quick] [--big] [--runs N]   (extra arguments go to bench/peers.py)
+set -euo pipefail
+root=$(cd "$(dirname "$0")/.." && pwd)
+build=${PROCBAKE_BUILD:-$root/build}
+"$root/scripts/build.sh" all
+exec python3 "$root/bench/peers.py" --build "$build" --out "$root/docs/performance.md" "$@"

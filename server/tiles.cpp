@@ -1,0 +1,710 @@
+#include "tiles.h"
+
+#include <fcntl.h>
+#include <unistd.h>
+
+#include <algorithm>
+#include <bit>
+#include <chrono>
+#include <cstring>
+#include <filesystem>
+#include <fstream>
+#include <memory>
+#include <set>
+#include <sstream>
+
+#include <OpenImageIO/imageio.h>
+
+#include "accuracy.h"
+#include "engine/color.h"
+#include "engine/image_io.h"
+#include "job_spec.h"
+
+namespace procbake {
+
+namespace fs = std::filesystem;
+using OIIO::ImageOutput;
+using OIIO::ImageSpec;
+using OIIO::TypeDesc;
+
+// Tiles hold floats as the machine does; every platform Slurm runs procbake on
+// is little-endian, and a mixed cluster would fail verification rather than mix
+// bytes.
+static_assert(std::endian::native == std::endian::little,
+              "tile files are little-endian");
+
+namespace {
+
+using Clock = std::chrono::steady_clock;
+constexpr char kMagic[8] = {'P', 'B', 'T', 'I', 'L', 'E', '1', '\0'};
+constexpr int64_t kHeaderBytes = 64;
+constexpr int kHeaderInts =
+    10; // index, x0, y0, x1, y1, out_w, out_h, refined, height, normal
+
+double seconds_since(Clock::time_point t0) {
+  return std::chrono::duration<double>(Clock::now() - t0).count();
+}
+
+Error io(const std::string &msg) { return Error{ErrorKind::io, "tile", msg}; }
+
+std::string tile_name(int index) { return std::to_string(index) + ".tile"; }
+std::string sidecar_name(int index) { return std::to_string(index) + ".json"; }
+fs::path tiles_dir(const std::string &job_dir) {
+  return fs::path(job_dir) / "tiles";
+}
+
+std::string read_text(const fs::path &p, bool *ok) {
+  std::ifstream f(p, std::ios::binary);
+  *ok = bool(f);
+  std::stringstream ss;
+  ss << f.rdbuf();
+  return ss.str();
+}
+
+nlohmann::json counts_json(const EvalCounts &c) {
+  return {{"samples", c.samples},
+          {"f2", c.f2},
+          {"r", c.r},
+          {"lut_samples", c.lut_samples},
+          {"material", c.material}};
+}
+
+bool counts_from_json(const nlohmann::json &j, EvalCounts *c) {
+  if (!j.is_object())
+    return false;
+  auto u64 = [&](const char *k, uint64_t *v) {
+    if (!j.contains(k) || !j[k].is_number_unsigned())
+      return false;
+    *v = j[k].get<uint64_t>();
+    return true;
+  };
+  if (!u64("samples", &c->samples) || !u64("f2", &c->f2) || !u64("r", &c->r) ||
+      !u64("lut_samples", &c->lut_samples) || !j.contains("material") ||
+      !j["material"].is_array())
+    return false;
+  c->material.clear();
+  for (const auto &m : j["material"]) {
+    if (!m.is_number_unsigned())
+      return false;
+    c->material.push_back(m.get<uint64_t>());
+  }
+  return true;
+}
+
+void add_counts(EvalCounts &into, const EvalCounts &c) {
+  if (into.material.size() < c.material.size())
+    into.material.resize(c.material.size(), 0);
+  for (size_t m = 0; m < c.material.size(); ++m)
+    into.material[m] += c.material[m];
+  into.f2 += c.f2;
+  into.r += c.r;
+  into.lut_samples += c.lut_samples;
+  into.samples += c.samples;
+}
+
+// fsync(file) → rename → fsync(dir), for the streamed images.
+Status commit(const std::string &tmp, const fs::path &final_path) {
+  int fd = ::open(tmp.c_str(), O_RDONLY);
+  bool ok = fd >= 0 && ::fsync(fd) == 0;
+  if (fd >= 0)
+    ::close(fd);
+  std::error_code ec;
+  if (ok)
+    fs::rename(tmp, final_path, ec);
+  if (!ok || ec) {
+    fs::remove(tmp, ec);
+    return io("cannot move " + final_path.filename().string() + " into place");
+  }
+  int dfd = ::open(final_path.parent_path().c_str(), O_RDONLY | O_DIRECTORY);
+  ok = dfd >= 0 && ::fsync(dfd) == 0;
+  if (dfd >= 0)
+    ::close(dfd);
+  return ok ? Status() : Status(io("fsync of the output folder failed"));
+}
+
+const char *oiio_colorspace(ColorSpace cs) {
+  switch (cs) {
+  case ColorSpace::srgb:
+    return "sRGB";
+  case ColorSpace::linear:
+    return "Linear";
+  case ColorSpace::data:
+    return "raw";
+  }
+  return "raw";
+}
+
+// One image written scanline by scanline, with the spec and quantisation of
+// write_image (engine/image_io.cpp), so the file is byte for byte the same; the
+// tests compare the two.
+class ScanlineOut {
+public:
+  Status open(const fs::path &final_path, int w, int h, int channels,
+              FileFormat format, ColorSpace cs) {
+    m_final = final_path;
+    m_tmp = (final_path.parent_path() /
+             ("." + final_path.filename().string() + ".tmp-" +
+              std::to_string(::getpid()) + "-assembly"))
+                .string();
+    m_w = w;
+    m_channels = channels;
+    m_cs = cs;
+    m_png = format == FileFormat::png16 || format == FileFormat::png8;
+    if (format == FileFormat::png8)
+      return io("streamed 8-bit PNG is not an artifact");
+    TypeDesc type = format == FileFormat::exr_half    ? TypeDesc::HALF
+                    : format == FileFormat::exr_float ? TypeDesc::FLOAT
+                                                      : TypeDesc::UINT16;
+    ImageSpec spec(w, h, channels, type);
+    switch (channels) {
+    case 1:
+      spec.channelnames = {"Y"};
+      spec.alpha_channel = -1;
+      break;
+    case 2:
+      spec.channelnames = {"Y", "A"};
+      spec.alpha_channel = 1;
+      break;
+    case 3:
+      spec.channelnames = {"R", "G", "B"};
+      spec.alpha_channel = -1;
+      break;
+    default:
+      spec.channelnames = {"R", "G", "B", "A"};
+      spec.alpha_channel = 3;
+      break;
+    }
+    spec.attribute("procbake:colorspace", to_string(cs));
+    spec.attribute("oiio:ColorSpace", oiio_colorspace(cs));
+    if (m_png)
+      spec.attribute("oiio:UnassociatedAlpha", 1);
+    else
+      spec.attribute("compression", "zip");
+    spec.attribute("DateTime", "1970:01:01 00:00:00");
+    m_out = ImageOutput::create(m_png ? "png" : "openexr");
+    if (!m_out || !m_out->open(m_tmp, spec)) {
+      std::string msg = m_out ? m_out->geterror() : OIIO::geterror();
+      m_out.reset();
+      std::error_code ec;
+      fs::remove(m_tmp, ec);
+      return io("cannot open " + m_final.filename().string() +
+                " for writing: " + msg);
+    }
+    if (m_png)
+      m_codes.resize(size_t(w) * size_t(channels));
+    return {};
+  }
+
+  /// `line`: m_w × m_channels floats, the next scanline `y`.
+  Status write(int y, const float *line) {
+    bool ok;
+    if (m_png) {
+      const size_t nc = size_t(m_channels);
+      const size_t colour = nc == 2 ? 1 : std::min<size_t>(nc, 3);
+      for (size_t i = 0; i < m_codes.size(); ++i) {
+        double v = line[i];
+        if (m_cs == ColorSpace::srgb && i % nc < colour)
+          v = linear_to_srgb(v);
+        m_codes[i] = quantize16(v);
+      }
+      ok = m_out->write_scanline(y, 0, TypeDesc::UINT16, m_codes.data());
+    } else {
+      ok = m_out->write_scanline(y, 0, TypeDesc::FLOAT, line);
+    }
+    return ok ? Status()
+              : Status(io("cannot write " + m_final.filename().string() + ": " +
+                          m_out->geterror()));
+  }
+
+  Status close() {
+    bool ok = m_out->close();
+    std::string msg = ok ? std::string() : m_out->geterror();
+    m_out.reset();
+    if (!ok) {
+      std::error_code ec;
+      fs::remove(m_tmp, ec);
+      return io("cannot finish " + m_final.filename().string() + ": " + msg);
+    }
+    return commit(m_tmp, m_final);
+  }
+
+  void abandon() {
+    if (m_out) {
+      m_out->close();
+      m_out.reset();
+    }
+    std::error_code ec;
+    fs::remove(m_tmp, ec);
+  }
+
+  size_t buffer_bytes() const { return m_codes.size() * sizeof(uint16_t); }
+
+private:
+  std::unique_ptr<ImageOutput> m_out;
+  fs::path m_final;
+  std::string m_tmp;
+  int m_w = 0, m_channels = 0;
+  ColorSpace m_cs = ColorSpace::linear;
+  bool m_png = false;
+  std::vector<uint16_t> m_codes;
+};
+
+std::string encode_header(int index, const Region &r, const TileGrid &g,
+                          const TilePlanes &p) {
+  std::string h(kHeaderBytes, '\0');
+  std::memcpy(h.data(), kMagic, sizeof kMagic);
+  const int32_t v[kHeaderInts] = {index,    r.x0,    r.y0,    r.x1,
+                                  r.y1,     g.out_w, g.out_h, p.refined,
+                                  p.height, p.normal};
+  std::memcpy(h.data() + 8, v, sizeof v);
+  return h;
+}
+
+} // namespace
+
+Region TileGrid::region(int index) const {
+  const int c = index % cols(), r = index / cols();
+  return {c * tile, r * tile, std::min(out_w, (c + 1) * tile),
+          std::min(out_h, (r + 1) * tile)};
+}
+
+std::string TileGrid::to_string() const {
+  return std::to_string(out_w) + "x" + std::to_string(out_h) + " in " +
+         std::to_string(cols()) + "x" + std::to_string(rows()) + " tiles of " +
+         std::to_string(tile);
+}
+
+int64_t tile_file_bytes(const TileGrid &grid, int index,
+                        const TilePlanes &planes) {
+  Region r = grid.region(index);
+  return kHeaderBytes + int64_t(r.width()) * r.height() * planes.per_pixel() *
+                            int64_t(sizeof(float));
+}
+
+TilePlanes tile_planes_of(const BakeResult &r) {
+  TilePlanes p;
+  p.refined = r.refined.channels;
+  p.height = r.height.empty() ? 0 : r.height.channels;
+  p.normal = r.normal.empty() ? 0 : r.normal.channels;
+  return p;
+}
+
+Status write_manifest(const std::string &job_dir, const TileManifest &m) {
+  nlohmann::json j = {{"version", 1},
+                      {"job_id", m.job_id},
+                      {"grid",
+                       {{"width", m.grid.out_w},
+                        {"height", m.grid.out_h},
+                        {"tile", m.grid.tile}}},
+                      {"read_limits",
+                       {{"max_width", m.read_limits.max_width},
+                        {"max_height", m.read_limits.max_height},
+                        {"max_pixels", m.read_limits.max_pixels}}},
+                      {"parse_limits",
+                       {{"max_output_pixels", m.parse_limits.max_output_pixels},
+                        {"max_lut_size", m.parse_limits.max_lut_size},
+                        {"max_octaves", m.parse_limits.max_octaves},
+                        {"max_materials", m.parse_limits.max_materials}}}};
+  return write_file_atomic(job_dir, "tiles.json", j.dump(2) + "\n");
+}
+
+Result<TileManifest> read_manifest(const std::string &job_dir) {
+  bool ok;
+  std::string text = read_text(fs::path(job_dir) / "tiles.json", &ok);
+  if (!ok)
+    return io("tiles.json: cannot be read in the job folder");
+  auto j = nlohmann::json::parse(text, nullptr, false);
+  TileManifest m;
+  try {
+    if (j.is_discarded() || j.at("version").get<int>() != 1)
+      return io("tiles.json: not a version 1 manifest");
+    m.job_id = j.at("job_id").get<std::string>();
+    m.grid.out_w = j.at("grid").at("width").get<int>();
+    m.grid.out_h = j.at("grid").at("height").get<int>();
+    m.grid.tile = j.at("grid").at("tile").get<int>();
+    m.read_limits.max_width =
+        j.at("read_limits").at("max_width").get<int64_t>();
+    m.read_limits.max_height =
+        j.at("read_limits").at("max_height").get<int64_t>();
+    m.read_limits.max_pixels =
+        j.at("read_limits").at("max_pixels").get<int64_t>();
+    m.parse_limits.max_output_pixels =
+        j.at("parse_limits").at("max_output_pixels").get<int64_t>();
+    m.parse_limits.max_lut_size =
+        j.at("parse_limits").at("max_lut_size").get<int>();
+    m.parse_limits.max_octaves =
+        j.at("parse_limits").at("max_octaves").get<double>();
+    m.parse_limits.max_materials =
+        j.at("parse_limits").at("max_materials").get<int>();
+  } catch (const nlohmann::json::exception &) {
+    return io("tiles.json: a key is missing or has the wrong type");
+  }
+  if (m.grid.out_w < 1 || m.grid.out_h < 1 || m.grid.tile < 1)
+    return io("tiles.json: grid " + m.grid.to_string() +
+              ": sides must be positive");
+  return m;
+}
+
+Result<Job> read_tile_job(const std::string &job_dir, const TileManifest &m) {
+  bool ok;
+  std::string text = read_text(fs::path(job_dir) / "job.json", &ok);
+  if (!ok)
+    return io("job.json: cannot be read in the job folder");
+  return parse_job(text, (fs::path(job_dir) / "input").string(),
+                   m.parse_limits);
+}
+
+bool tile_present(const std::string &job_dir, int index) {
+  std::error_code ec;
+  return fs::exists(tiles_dir(job_dir) / sidecar_name(index), ec);
+}
+
+void remove_tile(const std::string &job_dir, int index) {
+  std::error_code ec;
+  fs::remove(tiles_dir(job_dir) / sidecar_name(index), ec);
+  fs::remove(tiles_dir(job_dir) / tile_name(index), ec);
+}
+
+Result<TileInfo> verify_tile(const std::string &job_dir, const TileManifest &m,
+                             int index, const TilePlanes &planes) {
+  const std::string what = "tile " + std::to_string(index);
+  if (index < 0 || index >= m.grid.count())
+    return io(what + ": outside the grid " + m.grid.to_string());
+  bool ok;
+  std::string text = read_text(tiles_dir(job_dir) / sidecar_name(index), &ok);
+  if (!ok)
+    return io(what + ": missing");
+  auto j = nlohmann::json::parse(text, nullptr, false);
+  TileInfo t;
+  t.index = index;
+  t.region = m.grid.region(index);
+  if (j.is_discarded() || !j.is_object() || !j.contains("sha256") ||
+      !j["sha256"].is_string() || !j.contains("bytes") ||
+      !j["bytes"].is_number_integer() || !j.contains("index") ||
+      j["index"] != index || !j.contains("counts") ||
+      !counts_from_json(j["counts"], &t.counts))
+    return io(what + ": its sidecar is malformed");
+  t.sha256 = j["sha256"].get<std::string>();
+  t.bytes = j["bytes"].get<int64_t>();
+  t.seconds = j.value("seconds", 0.0);
+  const int64_t expected = tile_file_bytes(m.grid, index, planes);
+  const fs::path file = tiles_dir(job_dir) / tile_name(index);
+  std::error_code ec;
+  const int64_t size = int64_t(fs::file_size(file, ec));
+  if (ec)
+    return io(what + ": its file is missing");
+  if (t.bytes != expected || size != expected)
+    return io(what + ": " + std::to_string(size) + " bytes, sidecar says " +
+              std::to_string(t.bytes) + ", the grid needs " +
+              std::to_string(expected));
+  std::ifstream f(file, std::ios::binary);
+  std::string head(kHeaderBytes, '\0');
+  if (!f.read(head.data(), kHeaderBytes))
+    return io(what + ": header unreadable");
+  const Region &r = t.region;
+  if (head != encode_header(index, r, m.grid, planes))
+    return io(what + ": header does not match region [" + std::to_string(r.x0) +
+              ", " + std::to_string(r.x1) + ") x [" + std::to_string(r.y0) +
+              ", " + std::to_string(r.y1) + ") and the job's planes");
+  if (sha256_file(file.string()) != t.sha256)
+    return io(what + ": sha256 differs from its sidecar");
+  return t;
+}
+
+Result<TileInfo> bake_tile(const std::string &job_dir, int index, int threads) {
+  auto t0 = Clock::now();
+  auto m = read_manifest(job_dir);
+  if (!m)
+    return m.error();
+  if (index < 0 || index >= m->grid.count())
+    return Error{ErrorKind::invalid_input, "tile",
+                 "--tile " + std::to_string(index) + ": must be in [0, " +
+                     std::to_string(m->grid.count() - 1) + "] (grid " +
+                     m->grid.to_string() + ")"};
+  if (tile_present(job_dir, index)) {
+    // A requeued task whose tile was written: keep it when it verifies with the
+    // planes its header names (the daemon verifies again with the job's).
+    std::ifstream f(tiles_dir(job_dir) / tile_name(index), std::ios::binary);
+    std::string head(kHeaderBytes, '\0');
+    if (f.read(head.data(), kHeaderBytes)) {
+      int32_t v[kHeaderInts];
+      std::memcpy(v, head.data() + 8, sizeof v);
+      if (auto done =
+              verify_tile(job_dir, *m, index, TilePlanes{v[7], v[8], v[9]}))
+        return done;
+    }
+  }
+  auto job = read_tile_job(job_dir, *m);
+  if (!job)
+    return job.error();
+  RunOptions ro;
+  ro.read_limits = m->read_limits;
+  ro.parse_limits = m->parse_limits;
+  auto ji = read_job_inputs(*job, ro);
+  if (!ji)
+    return ji.error();
+  BakeOptions bo;
+  bo.threads = std::max(1, threads);
+  bo.region = m->grid.region(index);
+  // The same call as run_job (an error budget resolves the same lut.size and
+  // octaves), over this tile's pixels only.
+  auto measured =
+      bake_measured(*job, ji->view(), bo, m->parse_limits.max_lut_size);
+  if (!measured)
+    return measured.error();
+  const BakeResult &r = measured->result;
+  if (r.plan.out_w != m->grid.out_w || r.plan.out_h != m->grid.out_h)
+    return io("tile " + std::to_string(index) + ": the job bakes " +
+              std::to_string(r.plan.out_w) + "x" +
+              std::to_string(r.plan.out_h) + ", the grid is " +
+              m->grid.to_string());
+  const TilePlanes planes = tile_planes_of(r);
+
+  std::string bytes = encode_header(index, r.region, m->grid, planes);
+  auto append = [&](const Image &img) {
+    bytes.append(reinterpret_cast<const char *>(img.pixels.data()),
+                 img.pixels.size() * sizeof(float));
+  };
+  append(r.refined);
+  if (planes.height)
+    append(r.height);
+  if (planes.normal)
+    append(r.normal);
+  TileInfo t;
+  t.index = index;
+  t.region = r.region;
+  t.bytes = int64_t(bytes.size());
+  t.sha256 = sha256_hex(bytes);
+  t.counts = r.counts;
+  t.seconds = seconds_since(t0);
+  const std::string dir = tiles_dir(job_dir).string();
+  if (Status s = write_file_atomic(dir, tile_name(index), bytes); !s)
+    return s.error();
+  char host[256] = {};
+  ::gethostname(host, sizeof host - 1);
+  nlohmann::json side = {
+      {"index", index},
+      {"region", {r.region.x0, r.region.y0, r.region.x1, r.region.y1}},
+      {"bytes", t.bytes},
+      {"sha256", t.sha256},
+      {"counts", counts_json(t.counts)},
+      {"seconds", t.seconds},
+      {"threads", bo.threads},
+      {"host", std::string(host)}};
+  if (Status s =
+          write_file_atomic(dir, sidecar_name(index), side.dump() + "\n");
+      !s)
+    return s.error();
+  return t;
+}
+
+Result<RunResult> assemble_tiles(const std::string &job_dir,
+                                 const std::string &out_dir,
+                                 const RunOptions &opt_in,
+                                 AssemblyStats *stats) {
+  AssemblyStats st;
+  auto t0 = Clock::now();
+  auto m = read_manifest(job_dir);
+  if (!m)
+    return m.error();
+  auto job = read_tile_job(job_dir, *m);
+  if (!job)
+    return job.error();
+  RunOptions opt = opt_in;
+  opt.read_limits = m->read_limits;
+  opt.parse_limits = m->parse_limits;
+  auto ji = read_job_inputs(*job, opt);
+  if (!ji)
+    return ji.error();
+
+  // Everything that does not depend on the pixels baked (plan, LUTs, offsets,
+  // LUT errors, accuracy, an error budget's choice) from a one-pixel bake of
+  // the job.
+  BakeOptions bo;
+  bo.threads = std::max(1, opt.threads);
+  bo.region = Region{0, 0, 1, 1};
+  auto measured =
+      bake_measured(*job, ji->view(), bo, m->parse_limits.max_lut_size);
+  if (!measured)
+    return measured.error();
+  BakeResult &r = measured->result;
+  const Job &baked = measured->job;
+  const TilePlanes planes = tile_planes_of(r);
+  const TileGrid &g = m->grid;
+  if (r.plan.out_w != g.out_w || r.plan.out_h != g.out_h)
+    return io("the job bakes " + std::to_string(r.plan.out_w) + "x" +
+              std::to_string(r.plan.out_h) + ", the tiles cover " +
+              g.to_string());
+  for (int i = 0; i < g.count(); ++i) {
+    std::error_code ec;
+    if (!tile_present(job_dir, i) ||
+        int64_t(fs::file_size(tiles_dir(job_dir) / tile_name(i), ec)) !=
+            tile_file_bytes(g, i, planes) ||
+        ec)
+      return io("tile " + std::to_string(i) + ": missing or of the wrong size");
+  }
+  st.prepare_s = seconds_since(t0);
+
+  // The streamed images, in run_job's order and formats.
+  t0 = Clock::now();
+  std::error_code ec;
+  fs::create_directories(out_dir, ec);
+  if (ec)
+    return Error{ErrorKind::io, "out", "cannot create the output folder"};
+  struct Stream {
+    std::string name;
+    int plane; // 0 refined, 1 height, 2 normal
+    FileFormat format;
+    ColorSpace cs;
+    ScanlineOut out;
+  };
+  std::vector<Stream> streams;
+  if (baked.outputs.refined) {
+    streams.push_back(
+        {"refined.exr", 0, FileFormat::exr_half, ColorSpace::linear, {}});
+    streams.push_back(
+        {"refined.png", 0, FileFormat::png16, ColorSpace::srgb, {}});
+  }
+  if (baked.outputs.height) {
+    streams.push_back(
+        {"height.exr", 1, FileFormat::exr_float, ColorSpace::data, {}});
+    streams.push_back(
+        {"height.png", 1, FileFormat::png16, ColorSpace::data, {}});
+  }
+  if (baked.outputs.normal) {
+    streams.push_back(
+        {"normal.png", 2, FileFormat::png16, ColorSpace::data, {}});
+    streams.push_back(
+        {"normal.exr", 2, FileFormat::exr_half, ColorSpace::data, {}});
+  }
+  const int plane_ch[3] = {planes.refined, planes.height, planes.normal};
+  for (auto &s : streams)
+    if (plane_ch[s.plane] == 0)
+      return io(s.name + ": the tiles hold no such plane");
+  auto abandon_all = [&] {
+    for (auto &s : streams)
+      s.out.abandon();
+  };
+  for (auto &s : streams)
+    if (Status o = s.out.open(fs::path(out_dir) / s.name, g.out_w, g.out_h,
+                              plane_ch[s.plane], s.format, s.cs);
+        !o) {
+      abandon_all();
+      return o.error();
+    }
+  // A `pov` job's scene reference needs the refined image whole.
+  const bool keep_refined = baked.outputs.pov;
+  Image full_refined;
+  if (keep_refined)
+    full_refined = Image(g.out_w, g.out_h, planes.refined, ColorSpace::linear);
+
+  std::vector<float> line[3];
+  for (int p = 0; p < 3; ++p)
+    line[p].resize(size_t(g.out_w) * size_t(plane_ch[p]));
+  int64_t buffers = 0;
+  for (int p = 0; p < 3; ++p)
+    buffers += int64_t(line[p].size() * sizeof(float));
+  for (auto &s : streams)
+    buffers += int64_t(s.out.buffer_bytes());
+  st.peak_buffer_bytes = buffers;
+
+  EvalCounts counts;
+  for (int ty = 0; ty < g.rows(); ++ty) {
+    // Verify the row's tiles (size, header, sha256) just before reading them.
+    std::vector<int> fds;
+    auto close_fds = [&] {
+      for (int fd : fds)
+        ::close(fd);
+    };
+    for (int tx = 0; tx < g.cols(); ++tx) {
+      const int index = ty * g.cols() + tx;
+      auto t = verify_tile(job_dir, *m, index, planes);
+      if (!t) {
+        close_fds();
+        abandon_all();
+        return t.error();
+      }
+      add_counts(counts, t->counts);
+      st.tile_bytes += t->bytes;
+      int fd =
+          ::open((tiles_dir(job_dir) / tile_name(index)).c_str(), O_RDONLY);
+      if (fd < 0) {
+        close_fds();
+        abandon_all();
+        return io("tile " + std::to_string(index) + ": cannot be opened");
+      }
+      fds.push_back(fd);
+    }
+    const Region row = g.region(ty * g.cols());
+    for (int y = row.y0; y < row.y1; ++y) {
+      for (int tx = 0; tx < g.cols(); ++tx) {
+        const Region r = g.region(ty * g.cols() + tx);
+        const int64_t px = int64_t(r.width()) * r.height();
+        int64_t plane_off = kHeaderBytes;
+        for (int p = 0; p < 3; ++p) {
+          if (plane_ch[p] == 0)
+            continue;
+          const size_t n =
+              size_t(r.width()) * size_t(plane_ch[p]) * sizeof(float);
+          const int64_t off = plane_off + int64_t(y - r.y0) * int64_t(n);
+          char *dst = reinterpret_cast<char *>(
+              line[p].data() + size_t(r.x0) * size_t(plane_ch[p]));
+          if (::pread(fds[size_t(tx)], dst, n, off) != ssize_t(n)) {
+            close_fds();
+            abandon_all();
+            return io("tile " + std::to_string(ty * g.cols() + tx) +
+                      ": short read");
+          }
+          plane_off += px * plane_ch[p] * int64_t(sizeof(float));
+        }
+      }
+      for (auto &s : streams)
+        if (Status w = s.out.write(y, line[s.plane].data()); !w) {
+          close_fds();
+          abandon_all();
+          return w.error();
+        }
+      if (keep_refined)
+        std::copy(line[0].begin(), line[0].end(), full_refined.at(0, y));
+    }
+    close_fds();
+  }
+  std::set<std::string> prewritten;
+  for (auto &s : streams) {
+    if (Status c = s.out.close(); !c) {
+      abandon_all();
+      return c.error();
+    }
+    prewritten.insert(s.name);
+  }
+  st.stream_s = seconds_since(t0);
+
+  // The rest as run_job writes it: LUTs, offsets, pov/, report.json.
+  t0 = Clock::now();
+  r.region = {0, 0, g.out_w, g.out_h};
+  r.counts = counts;
+  r.refined = std::move(full_refined);
+  r.height = Image();
+  r.normal = Image();
+  std::vector<StageTime> stages;
+  for (const auto &s : r.stages)
+    if (s.name != "refine" && s.name != "normal") // those ran in the tiles
+      stages.push_back(s);
+  stages.push_back({"assemble", st.prepare_s + st.stream_s});
+  r.stages = stages;
+  if (opt.report_extra.contains("cluster"))
+    opt.report_extra["cluster"]["assembly"] = {
+        {"tiles", g.count()},
+        {"tile_bytes", st.tile_bytes},
+        {"prepare_seconds", st.prepare_s},
+        {"stream_seconds", st.stream_s},
+        {"scanline_buffer_bytes", st.peak_buffer_bytes},
+        {"refined_in_memory", keep_refined}};
+  auto out = write_run_artifacts(*measured, *ji, out_dir, opt, prewritten);
+  st.write_s = seconds_since(t0);
+  if (stats)
+    *stats = st;
+  return out;
+}
+
+} // namespace procbake

@@ -1,0 +1,155 @@
+// SIMD batch paths against the scalar reference: every instruction set this CPU can run
+// must give the scalar result bit for bit (SPEC §7 would allow 1e-6 relative; we use
+// none of it), over 10⁶ points including lattice-aligned, negative and huge coordinates.
+#include <catch2/catch.hpp>
+
+#include <cmath>
+#include <cstring>
+#include <random>
+#include <vector>
+
+#include "engine/material.h"
+#include "engine/noise_batch.h"
+
+using namespace procbake;
+
+namespace {
+
+struct Points {
+    std::vector<double> x, y, z;
+};
+
+// Mixed cases: ordinary points, exact lattice points and half-lattice points, tiny
+// negatives (floor to −1, fraction rounding to 1), ±0, and huge magnitudes up to 1e12.
+Points make_points(size_t n, uint64_t seed)
+{
+    std::mt19937_64 rng(seed);
+    std::uniform_real_distribution<double> u(-300.0, 300.0);
+    std::uniform_int_distribution<int> pick(0, 9);
+    Points p;
+    p.x.resize(n);
+    p.y.resize(n);
+    p.z.resize(n);
+    auto one = [&]() {
+        switch (pick(rng)) {
+        case 0: return std::round(u(rng));               // lattice-aligned
+        case 1: return std::round(u(rng)) + 0.5;
+        case 2: return -1e-17 * (1 + pick(rng));         // fraction rounds to 1
+        case 3: return pick(rng) < 5 ? 0.0 : -0.0;
+        case 4: return u(rng) * 1e9;                     // huge
+        case 5: return std::ldexp(u(rng), 40);           // near 2^48
+        default: return u(rng);
+        }
+    };
+    for (size_t i = 0; i < n; ++i) {
+        p.x[i] = one();
+        p.y[i] = one();
+        p.z[i] = one();
+    }
+    return p;
+}
+
+size_t count_mismatches(const std::vector<double>& a, const std::vector<double>& b)
+{
+    size_t bad = 0;
+    for (size_t i = 0; i < a.size(); ++i)
+        bad += std::memcmp(&a[i], &b[i], sizeof(double)) != 0;
+    return bad;
+}
+
+struct TargetGuard {
+    ~TargetGuard() { set_simd_target("best"); }
+};
+
+}  // namespace
+
+TEST_CASE("every SIMD target reproduces perlin3 and perlin2 bit for bit", "[noise_batch]")
+{
+    const size_t n = 1000003;  // not a multiple of any lane count: the tail is exercised
+    Points p = make_points(n, 1);
+    std::vector<double> ref3(n), ref2(n), got(n);
+    NoisePerm perms[2] = {perlin_reference_perm(), make_perm(12345)};
+    TargetGuard guard;
+    REQUIRE(!simd_targets().empty());
+    for (const NoisePerm& perm : perms) {
+        for (size_t i = 0; i < n; ++i) {
+            ref3[i] = perlin3(perm, p.x[i], p.y[i], p.z[i]);
+            ref2[i] = perlin2(perm, p.x[i], p.y[i]);
+        }
+        for (const std::string& target : simd_targets()) {
+            INFO("target " << target);
+            REQUIRE(set_simd_target(target));
+            CHECK(simd_target() == target);
+            perlin3_batch(perm, p.x.data(), p.y.data(), p.z.data(), n, got.data());
+            CHECK(count_mismatches(got, ref3) == 0);
+            perlin2_batch(perm, p.x.data(), p.y.data(), n, got.data());
+            CHECK(count_mismatches(got, ref2) == 0);
+        }
+    }
+    CHECK(!set_simd_target("no-such-target"));
+}
+
+TEST_CASE("every SIMD target reproduces the fractal sums and patterns", "[noise_batch]")
+{
+    const size_t n = 20011;
+    Points p = make_points(n, 2);
+    // Bake-like coordinates too (texels, small), where periodic tables apply.
+    Points q;
+    std::mt19937_64 rng(3);
+    std::uniform_real_distribution<double> u(-20.0, 300.0);
+    for (size_t i = 0; i < n; ++i) {
+        q.x.push_back(u(rng));
+        q.y.push_back(u(rng));
+        q.z.push_back(u(rng) * 0.01);
+    }
+    const FunctionKind kinds[] = {FunctionKind::fbm,           FunctionKind::turbulence,
+                                  FunctionKind::multifractal,  FunctionKind::hetero_terrain,
+                                  FunctionKind::hybrid_multifractal, FunctionKind::ridged_multifractal,
+                                  FunctionKind::water,         FunctionKind::sand,
+                                  FunctionKind::grass,         FunctionKind::rock,
+                                  FunctionKind::snow,          FunctionKind::marble};
+    std::vector<double> ref(n), got(n);
+    TargetGuard guard;
+    for (FunctionKind kind : kinds)
+        for (double period : {0.0, 8.0})
+            for (int dims : {2, 3})
+                for (const Points* pts : {&p, &q}) {
+                    FunctionSpec f{kind, default_params(kind)};
+                    f.params.octaves = 5.5;  // a fractional octave too
+                    f.params.lacunarity = period > 0 ? 2.1 : 1.97;
+                    Pattern pat = make_pattern(f, period > 0 ? 7 : 0, 3, 0.01, period);
+                    for (size_t i = 0; i < n; ++i)
+                        ref[i] = pattern_value(pat, pts->x[i], pts->y[i], pts->z[i], dims);
+                    std::vector<double> raw(n);
+                    const bool fractal = !is_material(kind);
+                    if (fractal)
+                        for (size_t i = 0; i < n; ++i)
+                            raw[i] = eval_fractal(kind, pat.main, pts->x[i], pts->y[i], pts->z[i], dims);
+                    for (const std::string& target : simd_targets()) {
+                        INFO("target " << target << ", " << to_string(kind) << ", period " << period << ", dims "
+                                       << dims);
+                        REQUIRE(set_simd_target(target));
+                        pattern_batch(pat, pts->x.data(), pts->y.data(), pts->z.data(), n, dims, got.data());
+                        CHECK(count_mismatches(got, ref) == 0);
+                        if (fractal) {
+                            fractal_batch(kind, pat.main, pts->x.data(), pts->y.data(), pts->z.data(), n, dims,
+                                          got.data());
+                            CHECK(count_mismatches(got, raw) == 0);
+                        }
+                    }
+                }
+}
+
+TEST_CASE("the scalar switch gives the same numbers", "[noise_batch]")
+{
+    Points p = make_points(1000, 4);
+    FunctionSpec f{FunctionKind::fbm, default_params(FunctionKind::fbm)};
+    Pattern pat = make_pattern(f, 0, 0, 0.0, 0.0);
+    std::vector<double> a(1000), b(1000);
+    pattern_batch(pat, p.x.data(), p.y.data(), p.z.data(), 1000, 3, a.data());
+    set_simd_enabled(false);
+    CHECK(simd_target() == "off");
+    pattern_batch(pat, p.x.data(), p.y.data(), p.z.data(), 1000, 3, b.data());
+    set_simd_enabled(true);
+    CHECK(count_mismatches(a, b) == 0);
+}
