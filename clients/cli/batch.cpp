@@ -1,4 +1,5 @@
 #include "batch.h"
+#include "cli_util.h"
 
 #include <signal.h>
 #include <unistd.h>
@@ -54,17 +55,6 @@ extern "C" void on_interrupt(int)
         _exit(kExitInterrupted);
 }
 
-bool read_text(const std::string& path, std::string& out)
-{
-    std::ifstream f(path, std::ios::binary);
-    if (!f)
-        return false;
-    std::stringstream ss;
-    ss << f.rdbuf();
-    out = ss.str();
-    return bool(f) || f.eof();
-}
-
 bool valid_asset_name(const std::string& n)
 {
     if (n.empty() || n.size() > 64 || n.front() == '.')
@@ -105,7 +95,7 @@ Result<json> load_job_doc(const json& v, const fs::path& base, const std::string
     if (p.is_relative())
         p = base / p;
     std::string text;
-    if (!read_text(p.string(), text))
+    if (!cli::read_file(p.string(), text))
         return Error{ErrorKind::io, field, field + " \"" + v.get<std::string>() + "\": cannot read the job file"};
     auto doc = parse_json_strict(text, field);
     if (!doc)
@@ -373,24 +363,6 @@ Status replace_folder(const fs::path& partial, const fs::path& final_dir)
 // ---------------------------------------------------------------------------------------
 // Server mode: submit, poll, fetch, cancel through procbaked (docs/api.md).
 
-// A JSON member as a string/number, or the fallback when it is missing or of another type
-// (json::value() would throw type_error on a wrong type).
-std::string str_member(const json& j, const char* key)
-{
-    if (!j.is_object())
-        return "";
-    auto it = j.find(key);
-    return it != j.end() && it->is_string() ? it->get<std::string>() : std::string();
-}
-
-int64_t int_member(const json& j, const char* key, int64_t fallback)
-{
-    if (!j.is_object())
-        return fallback;
-    auto it = j.find(key);
-    return it != j.end() && it->is_number_integer() ? it->get<int64_t>() : fallback;
-}
-
 std::string random_suffix()
 {
     std::random_device rd;
@@ -421,7 +393,7 @@ public:
         c.set_connection_timeout(5, 0);
         c.set_read_timeout(10, 0);
         if (auto res = c.Get("/healthz"); res && res->status == 200) {
-            std::string v = str_member(json::parse(res->body, nullptr, false), "version");
+            std::string v = cli::json_string(json::parse(res->body, nullptr, false), "version");
             if (!v.empty() && v.size() <= 64)
                 return v;
         }
@@ -438,7 +410,7 @@ public:
             if (!sent.contains(k) || !sent[k].is_string())
                 continue;
             std::string bytes;
-            if (!read_text(sent[k].get<std::string>(), bytes))
+            if (!cli::read_file(sent[k].get<std::string>(), bytes))
                 return Error{ErrorKind::io, k, std::string(k) + " \"" +
                                                    fs::path(sent[k].get<std::string>()).filename().string() +
                                                    "\": cannot read"};
@@ -500,11 +472,11 @@ private:
                 continue;
             }
             failures = 0;
-            std::string state = str_member(*j, "state");
+            std::string state = cli::json_string(*j, "state");
             if (j->contains("progress") && (*j)["progress"].is_number())
                 progress((*j)["progress"].get<double>());
             if (state == "failed" && j->contains("error"))
-                last_error = str_member((*j)["error"], "message");
+                last_error = cli::json_string((*j)["error"], "message");
             if (state == "succeeded" || state == "failed" || state == "canceled")
                 return state;
             if (cancel_sent && Clock::now() > deadline_after_cancel)
@@ -524,7 +496,7 @@ private:
 Result<Manifest> load_manifest(const std::string& path)
 {
     std::string text;
-    if (!read_text(path, text))
+    if (!cli::read_file(path, text))
         return Error{ErrorKind::io, "manifest", "manifest: cannot read " + path};
     auto doc = parse_json_strict(text, "manifest");
     if (!doc)
@@ -647,7 +619,7 @@ std::string outputs_stale_reason(const std::string& dir, const std::string& key)
     if (!fs::is_directory(d, ec))
         return "no outputs yet";
     std::string text;
-    if (!read_text((d / kStampName).string(), text))
+    if (!cli::read_file((d / kStampName).string(), text))
         return std::string(kStampName) + " missing";
     json stamp = json::parse(text, nullptr, false);
     if (!stamp.is_object() || !stamp.contains("key") || !stamp["key"].is_string())
@@ -655,21 +627,21 @@ std::string outputs_stale_reason(const std::string& dir, const std::string& key)
     if (stamp["key"].get<std::string>() != key)
         return "inputs, parameters or engine version changed";
     std::string report_text;
-    if (!read_text((d / "report.json").string(), report_text))
+    if (!cli::read_file((d / "report.json").string(), report_text))
         return "report.json missing";
-    if (sha256_hex(report_text) != str_member(stamp, "report_sha256"))
+    if (sha256_hex(report_text) != cli::json_string(stamp, "report_sha256"))
         return "report.json changed";
     json report = json::parse(report_text, nullptr, false);
     if (!report.is_object() || !report.contains("artifacts") || !report["artifacts"].is_array())
         return "report.json unreadable";
     for (const auto& a : report["artifacts"]) {
-        std::string name = str_member(a, "name");
+        std::string name = cli::json_string(a, "name");
         fs::path p = d / name;
         if (name.empty() || name.find("..") != std::string::npos || !fs::is_regular_file(p, ec))
             return name + " missing";
-        if (int64_t(fs::file_size(p, ec)) != int_member(a, "bytes", -1))
+        if (int64_t(fs::file_size(p, ec)) != cli::json_integer(a, "bytes", -1))
             return name + " has the wrong size";
-        if (sha256_file(p.string()) != str_member(a, "sha256"))
+        if (sha256_file(p.string()) != cli::json_string(a, "sha256"))
             return name + " sha256 mismatch";
     }
     return "";

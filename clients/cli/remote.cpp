@@ -1,4 +1,5 @@
 #include "remote.h"
+#include "cli_util.h"
 
 #include <unistd.h>
 
@@ -127,24 +128,6 @@ int report_http_error(const char* what, const httplib::Result& res)
                : kExitFailed;
 }
 
-// Reading the server's JSON: a missing key, a wrong type or a body that is no JSON at all
-// (a proxy's HTML page) gives the fallback; json::value() would throw type_error.
-std::string str_of(const json& j, const char* key)
-{
-    if (!j.is_object())
-        return "";
-    auto it = j.find(key);
-    return it != j.end() && it->is_string() ? it->get<std::string>() : std::string();
-}
-
-double num_of(const json& j, const char* key, double fallback)
-{
-    if (!j.is_object())
-        return fallback;
-    auto it = j.find(key);
-    return it != j.end() && it->is_number() ? it->get<double>() : fallback;
-}
-
 // The artifact listing, checked: every entry an object with string name and sha256.
 bool artifact_list(const std::string& body, json& list)
 {
@@ -172,17 +155,6 @@ std::string random_key()
     return buf;
 }
 
-bool read_file(const std::string& path, std::string& out)
-{
-    std::ifstream f(path, std::ios::binary);
-    if (!f)
-        return false;
-    std::stringstream ss;
-    ss << f.rdbuf();
-    out = ss.str();
-    return true;
-}
-
 // Artifact names come from the server; never let one escape the output folder.
 bool is_safe_relative(const std::string& name)
 {
@@ -207,8 +179,8 @@ int fetch_all(const Remote& r, const std::string& id, const std::string& out)
     }
     int n = 0;
     for (const auto& a : list["artifacts"]) {
-        std::string name = str_of(a, "name");
-        std::string sha = str_of(a, "sha256");
+        std::string name = cli::json_string(a, "name");
+        std::string sha = cli::json_string(a, "sha256");
         if (!is_safe_relative(name)) {
             std::fprintf(stderr, "procbake: fetch: refusing artifact name \"%s\"\n", name.c_str());
             return kExitFailed;
@@ -259,8 +231,8 @@ int wait_for(const Remote& r, const std::string& id)
             std::fprintf(stderr, "procbake: wait: the server sent no job (no JSON object with a state)\n");
             return kExitFailed;
         }
-        std::string state = str_of(j, "state");
-        double p = std::clamp(num_of(j, "progress", 0.0), 0.0, 1.0);
+        std::string state = cli::json_string(j, "state");
+        double p = std::clamp(cli::json_number(j, "progress", 0.0), 0.0, 1.0);
         double el = std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
         if (tty) {
             int pct = int(p * 100), bars = pct / 4;
@@ -275,7 +247,7 @@ int wait_for(const Remote& r, const std::string& id)
             if (tty)
                 std::fprintf(stderr, "\n");
             if (state == "failed") {
-                std::string msg = j.contains("error") ? str_of(j["error"], "message") : "";
+                std::string msg = j.contains("error") ? cli::json_string(j["error"], "message") : "";
                 std::fprintf(stderr, "procbake: job %s failed: %s\n", id.c_str(), msg.c_str());
                 return kExitFailed;
             }
@@ -312,7 +284,7 @@ int cmd_submit(const std::vector<std::string>& args)
         return usage_error("submit: --out needs --wait");
     const std::string& job_path = r.positional[0];
     std::string text;
-    if (!read_file(job_path, text)) {
+    if (!cli::read_file(job_path, text)) {
         std::fprintf(stderr, "procbake: job: cannot read %s\n", job_path.c_str());
         return kExitBadInput;
     }
@@ -328,7 +300,7 @@ int cmd_submit(const std::vector<std::string>& args)
             if (p.is_relative())
                 p = fs::path(job_path).parent_path() / p;
             std::string bytes;
-            if (!read_file(p.string(), bytes)) {
+            if (!cli::read_file(p.string(), bytes)) {
                 std::fprintf(stderr, "procbake: %s: cannot read %s\n", key, p.string().c_str());
                 return kExitBadInput;
             }
@@ -355,7 +327,7 @@ int cmd_submit(const std::vector<std::string>& args)
     if (!res || res->status != 202)
         return report_http_error("submit", res);
     json j = json::parse(res->body, nullptr, false);
-    std::string id = str_of(j, "id");
+    std::string id = cli::json_string(j, "id");
     if (id.empty()) {
         std::fprintf(stderr, "procbake: submit: the server answered without a job id\n");
         return kExitFailed;
@@ -390,10 +362,10 @@ int cmd_status(const std::vector<std::string>& args)
         std::fprintf(stderr, "procbake: status: the server sent no job (no JSON object with a state)\n");
         return kExitFailed;
     }
-    std::string state = str_of(j, "state");
-    std::printf("%s %s %.0f%%\n", str_of(j, "id").c_str(), state.c_str(), 100 * num_of(j, "progress", 0.0));
+    std::string state = cli::json_string(j, "state");
+    std::printf("%s %s %.0f%%\n", cli::json_string(j, "id").c_str(), state.c_str(), 100 * cli::json_number(j, "progress", 0.0));
     if (j.contains("error") && j["error"].is_object())
-        std::printf("error: %s\n", str_of(j["error"], "message").c_str());
+        std::printf("error: %s\n", cli::json_string(j["error"], "message").c_str());
     return state == "failed" || state == "canceled" ? kExitFailed : kExitOk;
 }
 
@@ -425,7 +397,7 @@ int cmd_cancel(const std::vector<std::string>& args)
         std::fprintf(stderr, "procbake: cancel: the server sent no job (no JSON object with a state)\n");
         return kExitFailed;
     }
-    std::printf("%s %s%s\n", r.positional[0].c_str(), str_of(j, "state").c_str(),
+    std::printf("%s %s%s\n", r.positional[0].c_str(), cli::json_string(j, "state").c_str(),
                 res->status == 202 ? " (cancel requested; the bake stops at its next row block)" : "");
     return kExitOk;
 }
@@ -484,7 +456,7 @@ Result<std::string> remote_submit(const RemoteEndpoint& ep, const std::string& j
     if (!res || res->status != 202)
         return http_error("submit", res);
     json j = json::parse(res->body, nullptr, false);
-    std::string id = str_of(j, "id");
+    std::string id = cli::json_string(j, "id");
     if (id.empty())
         return Error{ErrorKind::io, "server", "submit: the server answered without a job id"};
     return id;
@@ -523,13 +495,13 @@ Result<int> remote_fetch(const RemoteEndpoint& ep, const std::string& id, const 
         return Error{ErrorKind::io, "server", "fetch: the server sent an unexpected artifact list"};
     int n = 0;
     for (const auto& a : list["artifacts"]) {
-        std::string name = str_of(a, "name");
+        std::string name = cli::json_string(a, "name");
         if (!is_safe_relative(name))
             return Error{ErrorKind::io, "server", "fetch: refusing artifact name \"" + name + "\""};
         auto got = c->Get(("/v1/jobs/" + id + "/artifacts/" + name).c_str(), auth_headers(r));
         if (!got || got->status != 200)
             return http_error(("fetch " + name).c_str(), got);
-        if (sha256_hex(got->body) != str_of(a, "sha256"))
+        if (sha256_hex(got->body) != cli::json_string(a, "sha256"))
             return Error{ErrorKind::io, "server", "fetch " + name + ": sha256 does not match the listing"};
         if (Status st = write_file_atomic(out_dir, name, got->body); !st)
             return st.error();
