@@ -49,6 +49,7 @@ std::vector<Option> options(ServerConfig& c)
     num("max-header-count", "headers per request (431)", i32(c.max_header_count), 8, 1000);
     num("max-header-bytes", "header bytes per request (431)", i64(c.max_header_bytes), 1024, 1 << 20);
     num("read-timeout", "seconds per read on a connection", i32(c.read_timeout_s), 1, 300);
+    num("header-timeout", "seconds for a whole request head (slow clients are cut off)", i32(c.header_timeout_s), 1, 300);
     num("write-timeout", "seconds per write on a connection", i32(c.write_timeout_s), 1, 300);
     num("max-request-seconds", "a whole upload (408)", i32(c.max_request_s), 1, 3600);
     num("keep-alive-max", "requests per connection", i32(c.keep_alive_max), 1, 10000);

@@ -30,6 +30,7 @@ struct ServerConfig {
     int max_header_count = 64;                      ///< → 431
     int64_t max_header_bytes = 16384;               ///< sum of names and values → 431
     int read_timeout_s = 5;                         ///< per read on a connection
+    int header_timeout_s = 10;                      ///< a whole request head; then the connection is shut
     int write_timeout_s = 5;
     int max_request_s = 60;                          ///< a whole upload, start to end → 408
     int keep_alive_max = 32;                        ///< requests per connection

@@ -14,7 +14,10 @@
 #include <ctime>
 #include <filesystem>
 #include <fstream>
+#include <map>
+#include <mutex>
 #include <optional>
+#include <thread>
 #include <random>
 #include <sstream>
 
@@ -221,6 +224,117 @@ void shutdown_connection(const std::string& peer_addr, int peer_port, int local_
     closedir(dir);
 }
 
+// cpp-httplib 0.11.4 bounds each read of a request head (read timeout) but not the whole
+// head, so a client trickling one header line every few seconds holds an HTTP thread for
+// ever, and enough of them starve every other client. The watchdog gives each connection
+// `deadline_s` to deliver a complete request head (from when it is first seen, or since
+// its previous request finished) and shuts down the ones that do not. Connections are
+// found as in shutdown_connection(), by their sockets in /proc/self/fd.
+class HeadWatchdog {
+public:
+    void start(int local_port, double deadline_s)
+    {
+        m_port = local_port;
+        m_deadline = deadline_s;
+        m_thread = std::thread([this] { run(); });
+    }
+    ~HeadWatchdog()
+    {
+        m_stop = true;
+        if (m_thread.joinable())
+            m_thread.join();
+    }
+    /// The head of a request on this connection has been read (pre-routing handler).
+    void request_started(const std::string& addr, int port)
+    {
+        std::lock_guard lock(m_mutex);
+        auto& c = m_conns[key(addr, port)];
+        c.in_request = true;
+        c.seen = true;
+    }
+    /// The answer has been written; the next head's clock starts now (logger).
+    void request_finished(const std::string& addr, int port)
+    {
+        std::lock_guard lock(m_mutex);
+        auto& c = m_conns[key(addr, port)];
+        c.in_request = false;
+        c.since = Clock::now();
+    }
+    uint64_t closed() const { return m_closed.load(); }
+
+private:
+    struct Conn {
+        Clock::time_point since = Clock::now();
+        bool in_request = false;
+        bool seen = false;
+    };
+    static std::string key(const std::string& addr, int port) { return addr + "|" + std::to_string(port); }
+
+    void run()
+    {
+        while (!m_stop) {
+            std::this_thread::sleep_for(std::chrono::milliseconds(250));
+            scan();
+        }
+    }
+
+    void scan()
+    {
+        DIR* dir = opendir("/proc/self/fd");
+        if (!dir)
+            return;
+        const auto now = Clock::now();
+        std::lock_guard lock(m_mutex);
+        for (auto& [k, c] : m_conns)
+            c.seen = false;
+        while (dirent* e = readdir(dir)) {
+            int fd = std::atoi(e->d_name);
+            struct stat st;
+            if (fd <= 2 || fstat(fd, &st) != 0 || !S_ISSOCK(st.st_mode))
+                continue;
+            sockaddr_storage peer{}, local{};
+            socklen_t pl = sizeof peer, ll = sizeof local;
+            if (getsockname(fd, reinterpret_cast<sockaddr*>(&local), &ll) != 0 ||
+                getpeername(fd, reinterpret_cast<sockaddr*>(&peer), &pl) != 0)
+                continue;  // the listening socket has no peer
+            auto port_of = [](const sockaddr_storage& a) {
+                return a.ss_family == AF_INET ? ntohs(reinterpret_cast<const sockaddr_in&>(a).sin_port)
+                                              : ntohs(reinterpret_cast<const sockaddr_in6&>(a).sin6_port);
+            };
+            if (port_of(local) != m_port)
+                continue;
+            char host[INET6_ADDRSTRLEN] = {};
+            if (peer.ss_family == AF_INET)
+                inet_ntop(AF_INET, &reinterpret_cast<sockaddr_in&>(peer).sin_addr, host, sizeof host);
+            else
+                inet_ntop(AF_INET6, &reinterpret_cast<sockaddr_in6&>(peer).sin6_addr, host, sizeof host);
+            auto [it, fresh] = m_conns.try_emplace(key(host, port_of(peer)));
+            Conn& c = it->second;
+            c.seen = true;
+            if (fresh)
+                c.since = now;
+            double waited = std::chrono::duration<double>(now - c.since).count();
+            if (!c.in_request && waited > m_deadline) {
+                ::shutdown(fd, SHUT_RDWR);
+                ++m_closed;
+                spdlog::warn("connection from {} closed: no complete request head within {} s", host, m_deadline);
+                c.since = now;  // httplib closes it shortly; do not count it twice
+            }
+        }
+        closedir(dir);
+        for (auto it = m_conns.begin(); it != m_conns.end();)
+            it = it->second.seen ? std::next(it) : m_conns.erase(it);
+    }
+
+    int m_port = 0;
+    double m_deadline = 10;
+    std::atomic<bool> m_stop{false};
+    std::atomic<uint64_t> m_closed{0};
+    std::mutex m_mutex;
+    std::map<std::string, Conn> m_conns;
+    std::thread m_thread;
+};
+
 // ---------------------------------------------------------------------------------------
 // multipart/form-data, parsed from a body already read under the byte cap (httplib's own
 // streaming parser buffers part headers without bound).
@@ -350,6 +464,7 @@ const char* extension_of(const std::string& format)
 struct HttpService::Impl {
     ServiceContext ctx;
     httplib::Server svr;
+    HeadWatchdog head_watchdog;
     int bound_port = 0;
     int listen_fd = -1;
     std::atomic<int> previews{0};
@@ -1117,6 +1232,7 @@ struct HttpService::Impl {
         svr.set_payload_max_length(size_t(cfg.max_upload_bytes));
 
         svr.set_pre_routing_handler([this](const httplib::Request& req, httplib::Response& res) {
+            head_watchdog.request_started(req.remote_addr, req.remote_port);
             auto p = gate(req);
             if (!p)
                 return httplib::Server::HandlerResponse::Unhandled;
@@ -1153,6 +1269,7 @@ struct HttpService::Impl {
                                    res.status == 414 || res.status == 431 || res.status == 501;
             if (t_ctx.close || library_refusal)
                 shutdown_connection(req.remote_addr, req.remote_port, bound_port);
+            head_watchdog.request_finished(req.remote_addr, req.remote_port);
             t_ctx = RequestContext{};
         });
 
@@ -1213,6 +1330,7 @@ void HttpService::run()
     // reset. listen() again on the bound socket raises it.
     if (m->listen_fd >= 0)
         ::listen(m->listen_fd, 1024);
+    m->head_watchdog.start(m->bound_port, m->ctx.cfg.header_timeout_s);
     m->svr.listen_after_bind();
 }
 

@@ -78,6 +78,56 @@ finally:
     if c.failed:
         print(d.tail())
 
+# Slow headers: clients trickling one header line per second (each read within the read
+# timeout) outnumber the HTTP threads; the head deadline cuts them off so /healthz answers.
+d = Daemon(procbaked, os.path.join(root, "data3"), args=["--http-threads", "4", "--read-timeout", "5",
+                                                        "--header-timeout", "2"]).start()
+try:
+    stop_trickle = threading.Event()
+    slow_socks = [socket.create_connection(("127.0.0.1", d.port)) for _ in range(8)]
+    cut_off = []
+
+    def trickle(s):
+        try:
+            s.sendall(b"GET /healthz HTTP/1.1\r\n")
+            while not stop_trickle.is_set():
+                s.sendall(b"X-Slow: 1\r\n")
+                time.sleep(1.0)
+                s.settimeout(0.01)
+                try:
+                    if s.recv(1) == b"":
+                        cut_off.append(s)
+                        return
+                except socket.timeout:
+                    pass
+                finally:
+                    s.settimeout(None)
+        except OSError:
+            cut_off.append(s)
+
+    threads = [threading.Thread(target=trickle, args=(s,), daemon=True) for s in slow_socks]
+    for t in threads:
+        t.start()
+    time.sleep(0.5)
+    t0 = time.time()
+    st, _, _ = request(d, "GET", "/healthz", timeout=10)
+    waited = time.time() - t0
+    c.check(st == 200 and waited < 5, "healthz past 8 slow-header clients on 4 threads: %s after %.1f s" % (st, waited))
+    deadline = time.time() + 6
+    while len(cut_off) < len(slow_socks) and time.time() < deadline:
+        time.sleep(0.2)
+    c.check(len(cut_off) == len(slow_socks), "slow-header connections cut off: %d of %d" % (len(cut_off), len(slow_socks)))
+    stop_trickle.set()
+    for s in slow_socks:
+        s.close()
+    # A normal client with keep-alive is not cut off between its requests inside the deadline.
+    st, _, _ = request(d, "GET", "/healthz")
+    c.check(st == 200, "normal request after the slow clients")
+finally:
+    d.stop()
+    if c.failed:
+        print(d.tail())
+
 # Per-tenant limit, through a config file (the command line would override it).
 conf = os.path.join(root, "procbaked.conf")
 with open(conf, "w") as f:
