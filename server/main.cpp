@@ -3,8 +3,10 @@
 // One process: HTTP threads (routes.*), a worker pool (queue.*), SQLite (store.*).
 // SIGTERM/SIGINT: stop accepting, requeue running bakes, exit 0. SIGHUP: reload tokens.
 #include <signal.h>
+#include <sys/stat.h>
 
 #include <atomic>
+#include <chrono>
 #include <cstdio>
 #include <filesystem>
 #include <set>
@@ -78,6 +80,8 @@ int main(int argc, char** argv)
     pthread_sigmask(SIG_BLOCK, &sigs, nullptr);
     signal(SIGPIPE, SIG_IGN);
 
+    // Uploads and artifacts are tenants' data: readable by this user only.
+    umask(077);
     std::error_code ec;
     fs::create_directories(cfg.data_dir, ec);
     cfg.data_dir = fs::absolute(cfg.data_dir).lexically_normal().string();
@@ -118,6 +122,7 @@ int main(int argc, char** argv)
     queue.start();
 
     std::atomic<bool> stopped{false};
+    std::atomic<bool> run_returned{false};
     std::thread signals([&] {
         for (;;) {
             int sig = 0;
@@ -133,13 +138,19 @@ int main(int argc, char** argv)
             }
             if (!stopped.exchange(true))
                 spdlog::info("signal {}: stopping", sig);
-            http.stop();
+            // httplib's stop() does nothing until the server runs: a signal that came
+            // during start-up recovery would be lost, so keep asking until run() returns.
+            while (!run_returned.load()) {
+                http.stop();
+                std::this_thread::sleep_for(std::chrono::milliseconds(50));
+            }
             return;
         }
     });
     spdlog::info("procbaked listening on http://{}:{} data {} workers {} http-threads {} backend {}", cfg.host,
                  http.port(), cfg.data_dir, cfg.workers, cfg.http_threads, backend->name());
     http.run();
+    run_returned = true;
     if (!stopped.exchange(true))
         pthread_kill(signals.native_handle(), SIGTERM);  // wakes the sigwait thread
     // Running bakes stop at their next row block and go back to queued.
