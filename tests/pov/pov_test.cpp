@@ -23,6 +23,7 @@
 #include "engine/image_io.h"
 #include "job_spec.h"
 #include "pov.h"
+#include "pov_test_util.h"
 #include "sandbox.h"
 
 using namespace procbake;
@@ -33,19 +34,10 @@ namespace {
 
 fs::path scratch(const std::string& name)
 {
-    fs::path d = fs::temp_directory_path() / ("procbake_pov_" + std::to_string(::getpid())) / name;
-    fs::remove_all(d);
-    fs::create_directories(d);
-    return d;
+    return test::scratch("procbake_pov_", name);
 }
 
-std::string read_text(const fs::path& p)
-{
-    std::ifstream f(p, std::ios::binary);
-    std::stringstream s;
-    s << f.rdbuf();
-    return s.str();
-}
+using test::read_text;
 
 bool have_povray()
 {

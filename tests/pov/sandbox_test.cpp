@@ -16,6 +16,7 @@
 #include "engine/image_io.h"
 #include "job_spec.h"
 #include "pov.h"
+#include "pov_test_util.h"
 #include "sandbox.h"
 
 using namespace procbake;
@@ -26,19 +27,10 @@ namespace {
 
 fs::path scratch(const std::string& name)
 {
-    fs::path d = fs::temp_directory_path() / ("procbake_sandbox_" + std::to_string(::getpid())) / name;
-    fs::remove_all(d);
-    fs::create_directories(d);
-    return d;
+    return test::scratch("procbake_sandbox_", name);
 }
 
-std::string read_text(const fs::path& p)
-{
-    std::ifstream f(p, std::ios::binary);
-    std::stringstream s;
-    s << f.rdbuf();
-    return s.str();
-}
+using test::read_text;
 
 void write_text(const fs::path& p, const std::string& s)
 {

@@ -2,6 +2,7 @@
 real SQLite file, talk HTTP with the standard library, write tiny PNGs.
 
 Every helper has a timeout; every daemon is stopped by the test that started it."""
+import hashlib
 import http.client
 import json
 import os
@@ -235,6 +236,21 @@ class Checker:
     def done(self):
         print("%s: %d checks passed, %d failed, %.1f s" % (self.name, self.passed, self.failed, time.time() - self.t0))
         sys.exit(1 if self.failed else 0)
+
+
+def sha(path):
+    with open(path, "rb") as f:
+        return hashlib.sha256(f.read()).hexdigest()
+
+
+def files(d):
+    """Every file below d (relative name) → its sha256."""
+    out = {}
+    for base, _, names in os.walk(d):
+        for n in names:
+            p = os.path.join(base, n)
+            out[os.path.relpath(p, d)] = sha(p)
+    return out
 
 
 def tmpdir(prefix):

@@ -8,27 +8,13 @@ import os
 import subprocess
 import time
 
-from common import (Checker, Daemon, cleanup, parse_args, png, request, small_job, submit, tmpdir, wait_state,
+from common import (Checker, Daemon, cleanup, files, parse_args, png, request, small_job, submit, tmpdir, wait_state,
                     multipart)
 
 procbaked, procbake, src = parse_args()
 c = Checker("roundtrip")
 root = tmpdir("pb-roundtrip-")
 sample = os.path.join(src, "scripts", "sample", "job.json")
-
-
-def sha(path):
-    with open(path, "rb") as f:
-        return hashlib.sha256(f.read()).hexdigest()
-
-
-def files(d):
-    out = {}
-    for base, _, names in os.walk(d):
-        for n in names:
-            p = os.path.join(base, n)
-            out[os.path.relpath(p, d)] = sha(p)
-    return out
 
 
 d = Daemon(procbaked, os.path.join(root, "data"), auth=False, args=["--bake-threads", "2"]).start()

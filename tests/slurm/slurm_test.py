@@ -18,7 +18,7 @@ import sys
 import time
 
 sys.path.insert(0, os.path.join(os.path.dirname(os.path.abspath(__file__)), "..", "service"))
-from common import Checker, Daemon, cleanup, parse_args, request, submit, tmpdir, wait_state  # noqa: E402
+from common import Checker, Daemon, cleanup, files, parse_args, request, submit, tmpdir, wait_state  # noqa: E402
 
 procbaked, procbake, src = parse_args()
 
@@ -45,20 +45,6 @@ for part in ("texture", "heightfield"):
     name = json.loads(sample_job)[part]
     with open(os.path.join(sample_dir, name), "rb") as f:
         images[part] = f.read()
-
-
-def sha(path):
-    with open(path, "rb") as f:
-        return hashlib.sha256(f.read()).hexdigest()
-
-
-def files(d):
-    out = {}
-    for base, _, names in os.walk(d):
-        for n in names:
-            p = os.path.join(base, n)
-            out[os.path.relpath(p, d)] = sha(p)
-    return out
 
 
 def squeue(job_id):
