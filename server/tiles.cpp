@@ -13,8 +13,6 @@
 #include <set>
 #include <sstream>
 
-#include <OpenImageIO/imageio.h>
-
 #include "accuracy.h"
 #include "engine/color.h"
 #include "engine/image_io.h"
@@ -23,9 +21,6 @@
 namespace procbake {
 
 namespace fs = std::filesystem;
-using OIIO::ImageOutput;
-using OIIO::ImageSpec;
-using OIIO::TypeDesc;
 
 // Tiles hold floats as the machine does; every platform Slurm runs procbake on
 // is little-endian, and a mixed cluster would fail verification rather than mix
@@ -122,21 +117,9 @@ Status commit(const std::string &tmp, const fs::path &final_path) {
   return ok ? Status() : Status(io("fsync of the output folder failed"));
 }
 
-const char *oiio_colorspace(ColorSpace cs) {
-  switch (cs) {
-  case ColorSpace::srgb:
-    return "sRGB";
-  case ColorSpace::linear:
-    return "Linear";
-  case ColorSpace::data:
-    return "raw";
-  }
-  return "raw";
-}
-
-// One image written scanline by scanline, with the spec and quantisation of
-// write_image (engine/image_io.cpp), so the file is byte for byte the same; the
-// tests compare the two.
+// One image written scanline by scanline (engine/image_io.h's ImageStreamWriter: byte
+// for byte what write_image writes; the tests compare the two) into a temporary name,
+// committed on close.
 class ScanlineOut {
 public:
   Status open(const fs::path &final_path, int w, int h, int channels,
@@ -146,107 +129,37 @@ public:
              ("." + final_path.filename().string() + ".tmp-" +
               std::to_string(::getpid()) + "-assembly"))
                 .string();
-    m_w = w;
-    m_channels = channels;
-    m_cs = cs;
-    m_png = format == FileFormat::png16 || format == FileFormat::png8;
     if (format == FileFormat::png8)
       return io("streamed 8-bit PNG is not an artifact");
-    TypeDesc type = format == FileFormat::exr_half    ? TypeDesc::HALF
-                    : format == FileFormat::exr_float ? TypeDesc::FLOAT
-                                                      : TypeDesc::UINT16;
-    ImageSpec spec(w, h, channels, type);
-    switch (channels) {
-    case 1:
-      spec.channelnames = {"Y"};
-      spec.alpha_channel = -1;
-      break;
-    case 2:
-      spec.channelnames = {"Y", "A"};
-      spec.alpha_channel = 1;
-      break;
-    case 3:
-      spec.channelnames = {"R", "G", "B"};
-      spec.alpha_channel = -1;
-      break;
-    default:
-      spec.channelnames = {"R", "G", "B", "A"};
-      spec.alpha_channel = 3;
-      break;
-    }
-    spec.attribute("procbake:colorspace", to_string(cs));
-    spec.attribute("oiio:ColorSpace", oiio_colorspace(cs));
-    if (m_png)
-      spec.attribute("oiio:UnassociatedAlpha", 1);
-    else
-      spec.attribute("compression", "zip");
-    spec.attribute("DateTime", "1970:01:01 00:00:00");
-    m_out = ImageOutput::create(m_png ? "png" : "openexr");
-    if (!m_out || !m_out->open(m_tmp, spec)) {
-      std::string msg = m_out ? m_out->geterror() : OIIO::geterror();
-      m_out.reset();
-      std::error_code ec;
-      fs::remove(m_tmp, ec);
+    if (Status s = m_out.open(m_tmp, w, h, channels, format, cs); !s)
       return io("cannot open " + m_final.filename().string() +
-                " for writing: " + msg);
-    }
-    if (m_png)
-      m_codes.resize(size_t(w) * size_t(channels));
+                " for writing: " + s.error().message);
     return {};
   }
 
-  /// `line`: m_w × m_channels floats, the next scanline `y`.
+  /// `line`: width × channels floats, the next scanline `y`.
   Status write(int y, const float *line) {
-    bool ok;
-    if (m_png) {
-      const size_t nc = size_t(m_channels);
-      const size_t colour = nc == 2 ? 1 : std::min<size_t>(nc, 3);
-      for (size_t i = 0; i < m_codes.size(); ++i) {
-        double v = line[i];
-        if (m_cs == ColorSpace::srgb && i % nc < colour)
-          v = linear_to_srgb(v);
-        m_codes[i] = quantize16(v);
-      }
-      ok = m_out->write_scanline(y, 0, TypeDesc::UINT16, m_codes.data());
-    } else {
-      ok = m_out->write_scanline(y, 0, TypeDesc::FLOAT, line);
-    }
-    return ok ? Status()
-              : Status(io("cannot write " + m_final.filename().string() + ": " +
-                          m_out->geterror()));
+    if (Status s = m_out.write_rows(y, y + 1, line); !s)
+      return io("cannot write " + m_final.filename().string() + ": " +
+                s.error().message);
+    return {};
   }
 
   Status close() {
-    bool ok = m_out->close();
-    std::string msg = ok ? std::string() : m_out->geterror();
-    m_out.reset();
-    if (!ok) {
-      std::error_code ec;
-      fs::remove(m_tmp, ec);
-      return io("cannot finish " + m_final.filename().string() + ": " + msg);
-    }
+    if (Status s = m_out.close(); !s)
+      return io("cannot finish " + m_final.filename().string() + ": " +
+                s.error().message);
     return commit(m_tmp, m_final);
   }
 
-  void abandon() {
-    if (m_out) {
-      m_out->close();
-      m_out.reset();
-    }
-    std::error_code ec;
-    fs::remove(m_tmp, ec);
-  }
+  void abandon() { m_out.abandon(); }
 
-  size_t buffer_bytes() const { return m_codes.size() * sizeof(uint16_t); }
+  size_t buffer_bytes() const { return m_out.buffer_bytes(); }
 
 private:
-  std::unique_ptr<ImageOutput> m_out;
+  ImageStreamWriter m_out;
   fs::path m_final;
   std::string m_tmp;
-  int m_w = 0, m_channels = 0;
-  ColorSpace m_cs = ColorSpace::linear;
-  bool m_png = false;
-  std::vector<uint16_t> m_codes;
 };
 
 std::string encode_header(int index, const Region &r, const TileGrid &g,

@@ -405,21 +405,45 @@ uint16_t quantize16(double v)
     return static_cast<uint16_t>(quantize(v, 65535.0));
 }
 
-Status write_image(const std::string& path, const Image& img, FileFormat format,
-                   ColorSpace colorspace)
+struct ImageStreamWriter::Impl {
+    std::unique_ptr<ImageOutput> out;
+    std::string path;
+    int w = 0, h = 0, channels = 0, next_row = 0;
+    FileFormat format = FileFormat::exr_half;
+    ColorSpace cs = ColorSpace::linear;
+    bool png = false;
+    std::vector<uint8_t> buf8;
+    std::vector<uint16_t> buf16;
+};
+
+ImageStreamWriter::ImageStreamWriter() = default;
+ImageStreamWriter::~ImageStreamWriter() { abandon(); }
+ImageStreamWriter::ImageStreamWriter(ImageStreamWriter&&) noexcept = default;
+ImageStreamWriter& ImageStreamWriter::operator=(ImageStreamWriter&&) noexcept = default;
+
+namespace {
+constexpr const char* kField = "output";
+
+Error write_error(const std::string& plugin, const std::string& msg, const std::string& path)
 {
-    const std::string field = "output";
-    if (img.empty() || img.channels > 4 ||
-        img.pixels.size() != static_cast<size_t>(img.width) * static_cast<size_t>(img.height) *
-                                 static_cast<size_t>(img.channels))
-        return Error{ErrorKind::internal, field,
-                     "write_image: invalid image " + to_string(img) + " with " +
-                         std::to_string(img.pixels.size()) + " values (1-4 channels allowed)"};
+    OIIO::geterror();  // clear this thread's pending message
+    return Error{ErrorKind::io, kField,
+                 std::string(kField) + ": cannot write the " + plugin + " image: " + scrub(msg, path, kField)};
+}
+}  // namespace
+
+Status ImageStreamWriter::open(const std::string& path, int width, int height, int channels, FileFormat format,
+                               ColorSpace colorspace)
+{
+    abandon();
+    if (width < 1 || height < 1 || channels < 1 || channels > 4)
+        return Error{ErrorKind::internal, kField,
+                     "write_image: invalid image " + std::to_string(width) + "x" + std::to_string(height) + "x" +
+                         std::to_string(channels) + " (at least 1x1, 1-4 channels allowed)"};
     const bool png = format == FileFormat::png8 || format == FileFormat::png16;
     if (colorspace == ColorSpace::srgb && !png)
-        return Error{ErrorKind::internal, field,
+        return Error{ErrorKind::internal, kField,
                      "write_image: sRGB encoding is for PNG only; EXR holds linear or data values"};
-
     TypeDesc type = TypeDesc::FLOAT;
     switch (format) {
     case FileFormat::exr_half: type = TypeDesc::HALF; break;
@@ -427,9 +451,9 @@ Status write_image(const std::string& path, const Image& img, FileFormat format,
     case FileFormat::png8: type = TypeDesc::UINT8; break;
     case FileFormat::png16: type = TypeDesc::UINT16; break;
     }
-    ImageSpec spec(img.width, img.height, img.channels, type);
+    ImageSpec spec(width, height, channels, type);
     // Grey for 1 channel, grey + alpha for 2 (what PNG stores and what read_image expects).
-    switch (img.channels) {
+    switch (channels) {
     case 1: spec.channelnames = {"Y"}; spec.alpha_channel = -1; break;
     case 2: spec.channelnames = {"Y", "A"}; spec.alpha_channel = 1; break;
     case 3: spec.channelnames = {"R", "G", "B"}; spec.alpha_channel = -1; break;
@@ -437,70 +461,144 @@ Status write_image(const std::string& path, const Image& img, FileFormat format,
     }
     spec.attribute("procbake:colorspace", to_string(colorspace));
     spec.attribute("oiio:ColorSpace", oiio_colorspace_name(colorspace));
-    if (png)
+    if (png) {
         spec.attribute("oiio:UnassociatedAlpha", 1);  // values are straight alpha: no division
-    else
+        spec.attribute("png:compressionLevel", kPngCompressionLevel);
+        spec.attribute("png:filter", kPngFilterUp);
+    } else {
         spec.attribute("compression", "zip");
+    }
     // OIIO's EXR writer stamps the current time unless DateTime is set; a fixed value
     // keeps artifacts bit-identical between runs (SPEC §7).
     spec.attribute("DateTime", "1970:01:01 00:00:00");
 
-    // Quantise here, not in OIIO, so the rounding is exactly SPEC §8's.
-    const size_t n = img.pixels.size();
-    const size_t nc = static_cast<size_t>(img.channels);
-    const size_t colour_channels = nc == 2 ? 1 : std::min<size_t>(nc, 3);
-    std::vector<uint8_t> buf8;
-    std::vector<uint16_t> buf16;
-    const void* data = img.pixels.data();
-    TypeDesc data_type = TypeDesc::FLOAT;
-    if (png) {
-        const double max_code = format == FileFormat::png8 ? 255.0 : 65535.0;
-        auto code_of = [&](size_t i) {
-            double v = img.pixels[i];
-            if (colorspace == ColorSpace::srgb && i % nc < colour_channels)
-                v = linear_to_srgb(v);
-            return quantize(v, max_code);
-        };
-        if (format == FileFormat::png8) {
-            buf8.resize(n);
-            for (size_t i = 0; i < n; ++i)
-                buf8[i] = static_cast<uint8_t>(code_of(i));
-            data = buf8.data();
-            data_type = TypeDesc::UINT8;
-        } else {
-            buf16.resize(n);
-            for (size_t i = 0; i < n; ++i)
-                buf16[i] = static_cast<uint16_t>(code_of(i));
-            data = buf16.data();
-            data_type = TypeDesc::UINT16;
-        }
-    }
-
     const char* plugin = png ? "png" : "openexr";
-    auto fail = [&](std::string msg) {
-        OIIO::geterror();  // clear this thread's pending message
-        return Error{ErrorKind::io, field,
-                     field + ": cannot write the " + plugin + " image: " + scrub(msg, path, field)};
-    };
     // Created by format name: the path may be a temporary name with any extension.
     auto out = ImageOutput::create(plugin);
     if (!out)
-        return fail(OIIO::geterror());
-    if (!out->open(path, spec))
-        return fail(out->geterror());
-    bool ok = out->write_image(data_type, data);
-    std::string msg = ok ? std::string() : out->geterror();
-    if (!out->close() && ok) {
-        ok = false;
-        msg = out->geterror();
-    }
-    if (!ok) {
-        // The file is ours and incomplete: do not leave it behind.
+        return write_error(plugin, OIIO::geterror(), path);
+    if (!out->open(path, spec)) {
+        Error e = write_error(plugin, out->geterror(), path);
         std::error_code ec;
         std::filesystem::remove(path, ec);
-        return fail(msg);
+        return e;
     }
+    m = std::make_unique<Impl>();
+    m->out = std::move(out);
+    m->path = path;
+    m->w = width;
+    m->h = height;
+    m->channels = channels;
+    m->format = format;
+    m->cs = colorspace;
+    m->png = png;
     return Status();
+}
+
+Status ImageStreamWriter::write_rows(int y0, int y1, const float* rows)
+{
+    if (!m)
+        return Error{ErrorKind::internal, kField, "write_image: write_rows on a closed writer"};
+    if (y0 != m->next_row || y1 <= y0 || y1 > m->h)
+        return Error{ErrorKind::internal, kField,
+                     "write_image: rows [" + std::to_string(y0) + ", " + std::to_string(y1) + ") out of order; next is " +
+                         std::to_string(m->next_row) + " of " + std::to_string(m->h)};
+    const size_t row_values = static_cast<size_t>(m->w) * static_cast<size_t>(m->channels);
+    const char* plugin = m->png ? "png" : "openexr";
+    // Quantise here, not in OIIO, so the rounding is exactly SPEC §8's. Converted in
+    // chunks of at most kChunkValues, so the buffers stay small for any image.
+    constexpr size_t kChunkValues = size_t(1) << 22;
+    const int chunk_rows = static_cast<int>(std::max<size_t>(1, kChunkValues / row_values));
+    for (int a = y0; a < y1; a += chunk_rows) {
+        const int b = std::min(y1, a + chunk_rows);
+        const float* src = rows + static_cast<size_t>(a - y0) * row_values;
+        const size_t n = static_cast<size_t>(b - a) * row_values;
+        bool ok;
+        if (m->png) {
+            const size_t nc = static_cast<size_t>(m->channels);
+            const size_t colour_channels = nc == 2 ? 1 : std::min<size_t>(nc, 3);
+            const bool srgb = m->cs == ColorSpace::srgb;
+            const double max_code = m->format == FileFormat::png8 ? 255.0 : 65535.0;
+            auto code_of = [&](size_t i) {
+                double v = src[i];
+                if (srgb && i % nc < colour_channels)
+                    v = linear_to_srgb(v);
+                return quantize(v, max_code);
+            };
+            if (m->format == FileFormat::png8) {
+                m->buf8.resize(n);
+                for (size_t i = 0; i < n; ++i)
+                    m->buf8[i] = static_cast<uint8_t>(code_of(i));
+                ok = m->out->write_scanlines(a, b, 0, TypeDesc::UINT8, m->buf8.data());
+            } else {
+                m->buf16.resize(n);
+                for (size_t i = 0; i < n; ++i)
+                    m->buf16[i] = static_cast<uint16_t>(code_of(i));
+                ok = m->out->write_scanlines(a, b, 0, TypeDesc::UINT16, m->buf16.data());
+            }
+        } else {
+            // Several EXR line blocks per call: OpenEXR compresses them on its thread pool.
+            ok = m->out->write_scanlines(a, b, 0, TypeDesc::FLOAT, src);
+        }
+        if (!ok) {
+            Error e = write_error(plugin, m->out->geterror(), m->path);
+            abandon();
+            return e;
+        }
+    }
+    m->next_row = y1;
+    return Status();
+}
+
+Status ImageStreamWriter::close()
+{
+    if (!m)
+        return Error{ErrorKind::internal, kField, "write_image: close of a closed writer"};
+    const char* plugin = m->png ? "png" : "openexr";
+    if (m->next_row != m->h) {
+        abandon();
+        return Error{ErrorKind::internal, kField, "write_image: closed before every row was written"};
+    }
+    bool ok = m->out->close();
+    if (!ok) {
+        Error e = write_error(plugin, m->out->geterror(), m->path);
+        abandon();
+        return e;
+    }
+    m.reset();
+    return Status();
+}
+
+void ImageStreamWriter::abandon()
+{
+    if (!m)
+        return;
+    m->out->close();
+    OIIO::geterror();
+    std::error_code ec;
+    std::filesystem::remove(m->path, ec);  // the file is ours and incomplete
+    m.reset();
+}
+
+size_t ImageStreamWriter::buffer_bytes() const
+{
+    return m ? m->buf8.capacity() + m->buf16.capacity() * sizeof(uint16_t) : 0;
+}
+
+Status write_image(const std::string& path, const Image& img, FileFormat format, ColorSpace colorspace)
+{
+    if (img.empty() || img.channels > 4 ||
+        img.pixels.size() != static_cast<size_t>(img.width) * static_cast<size_t>(img.height) *
+                                 static_cast<size_t>(img.channels))
+        return Error{ErrorKind::internal, kField,
+                     "write_image: invalid image " + to_string(img) + " with " + std::to_string(img.pixels.size()) +
+                         " values (1-4 channels allowed)"};
+    ImageStreamWriter w;
+    if (Status s = w.open(path, img.width, img.height, img.channels, format, colorspace); !s)
+        return s;
+    if (Status s = w.write_rows(0, img.height, img.pixels.data()); !s)
+        return s;
+    return w.close();
 }
 
 }  // namespace procbake

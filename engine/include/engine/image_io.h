@@ -6,6 +6,7 @@
 /// Threads: every function is reentrant. Errors name the file's role (`field`),
 /// never a server path unless the caller passes one.
 #include <cstdint>
+#include <memory>
 #include <string>
 #include <string_view>
 
@@ -50,13 +51,46 @@ Result<Image> read_image_memory(std::string_view bytes, const std::string& field
 
 enum class FileFormat { exr_half, exr_float, png8, png16 };
 
+/// PNG settings of every PNG we write: zlib level 3 with the "up" filter writes 16-bit
+/// noise about 3.6x faster than libpng's defaults (level 6, adaptive filters) for
+/// files about 11% larger (measured on a 2048² refined bake; docs/performance.md).
+inline constexpr int kPngCompressionLevel = 3;
+inline constexpr int kPngFilterUp = 32;  ///< PNG_FILTER_UP
+
 /// Writes `img` (1–4 channels). `colorspace` is what the file's numbers mean and is
 /// recorded in its metadata ("procbake:colorspace" and "oiio:ColorSpace"):
 ///  - ColorSpace::srgb: img holds linear values, they are sRGB-encoded on write (PNG only);
 ///  - ColorSpace::linear / data: values are written as they are.
 /// PNG values are clamped to [0, 1] and quantised as floor(v·(2^bits − 1) + 0.5) (SPEC §8).
-/// EXR is ZIP-compressed. The format is given explicitly so that temporary names work.
+/// EXR is ZIP-compressed (on OpenEXR's thread pool). The format is given explicitly so
+/// that temporary names work. On error the file at `path` is removed.
 Status write_image(const std::string& path, const Image& img, FileFormat format, ColorSpace colorspace);
+
+/// The same file written strip by strip, rows in order: open, write_rows for
+/// consecutive [y0, y1) ranges until every row is written, close. The bytes equal
+/// write_image's for the same pixels whatever the strips. Memory: the strip the caller
+/// holds plus at most 4 Mi converted values. An error, or destruction before close(),
+/// removes the file. Not thread-safe; one writer per file.
+class ImageStreamWriter {
+public:
+    ImageStreamWriter();
+    ~ImageStreamWriter();
+    ImageStreamWriter(ImageStreamWriter&&) noexcept;
+    ImageStreamWriter& operator=(ImageStreamWriter&&) noexcept;
+
+    Status open(const std::string& path, int width, int height, int channels, FileFormat format,
+                ColorSpace colorspace);
+    /// `rows`: (y1 − y0)·width·channels floats; y0 must be the first row not yet written.
+    Status write_rows(int y0, int y1, const float* rows);
+    Status close();
+    void abandon();                ///< closes and removes the file (no-op when closed)
+    bool is_open() const { return m != nullptr; }
+    size_t buffer_bytes() const;   ///< conversion buffers held now
+
+private:
+    struct Impl;
+    std::unique_ptr<Impl> m;
+};
 
 /// The 16-bit quantisation of SPEC §8, for comparisons: floor(clamp(v, 0, 1)·65535 + 0.5).
 uint16_t quantize16(double v);
