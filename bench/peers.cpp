@@ -2,7 +2,9 @@
 //  - libnoise (Debian libnoise-dev): 3-D Perlin fBm, 6 octaves, lacunarity 2,
 //    persistence 0.5, over a size² grid, one thread — against our fbm with H = 1, the
 //    scalar reference per point and the batch API (noise_batch.h) row by row on every
-//    instruction set this CPU runs (best first).
+//    instruction set this CPU runs (best first), and the batch API's float32 kernel
+//    (NoisePrecision::fast, AVX-512 VBMI; where this CPU lacks it the row is the exact
+//    fallback and says so).
 //  - the floor: a plain streaming write of a size² RGBA float buffer.
 // Prints medians of several runs with the spread, and ratios ours/theirs.
 //   procbake_peers [--quick] [--size N] [--runs N]
@@ -77,12 +79,35 @@ int main(int argc, char** argv)
                                     by[static_cast<size_t>(x)] = y / 64.0 + 0.7;
                                 }
                                 fbm_batch(t, bx.data(), by.data(), bz.data(), bx.size(), 3, out.data());
+                                double row_sum = 0;  // local: `sink` may alias out[] (a store per add)
                                 for (double v : out)
-                                    sink += v;
+                                    row_sum += v;
+                                sink += row_sum;
                             }
                         })});
     }
     set_simd_target("best");
+
+    // The fast float32 path (|fast − exact| ≤ 1e-6, noise_batch.h), same grid and loop.
+    const bool fast_on = fast_noise_target().rfind("none", 0) != 0;
+    const std::string fast_name = fast_on ? "fast float32 (AVX-512 VBMI)" : "fast float32 (exact fallback)";
+    bench::Stats fast;
+    {
+        std::vector<double> bx(static_cast<size_t>(size)), by(bx.size()), bz(bx.size(), 0.5), out(bx.size());
+        fast = bench::time_runs(static_cast<int>(runs), [&] {
+            for (long y = 0; y < size; ++y) {
+                for (long x = 0; x < size; ++x) {
+                    bx[static_cast<size_t>(x)] = x / 64.0 + 0.3;
+                    by[static_cast<size_t>(x)] = y / 64.0 + 0.7;
+                }
+                fbm_batch(t, bx.data(), by.data(), bz.data(), bx.size(), 3, out.data(), NoisePrecision::fast);
+                double row_sum = 0;
+                for (double v : out)
+                    row_sum += v;
+                sink += row_sum;
+            }
+        });
+    }
 
     std::vector<float> buf(static_cast<size_t>(n) * 4);
     auto floor = bench::time_runs(static_cast<int>(runs), [&] {
@@ -103,14 +128,19 @@ int main(int argc, char** argv)
     row("procbake fbm, 6 octaves, 3-D, scalar", ours);
     for (const auto& [name, st] : simd)
         row(("procbake fbm, 6 octaves, 3-D, " + name).c_str(), st);
+    row(("procbake fbm, 6 octaves, 3-D, " + fast_name).c_str(), fast);
     row("floor: streaming RGBA float write", floor);
     std::printf("\nthroughput ratio procbake/libnoise: scalar %.2fx", theirs.median / ours.median);
     for (const auto& [name, st] : simd)
         std::printf(", %s %.2fx", name.c_str(), theirs.median / st.median);
+    std::printf(", %s %.2fx", fast_name.c_str(), theirs.median / fast.median);
     std::printf(" (target 25x)\n");
     if (!simd.empty())
         std::printf("best SIMD ratio procbake/libnoise: %.2fx (%s)\n", theirs.median / simd.front().second.median,
                     simd.front().first.c_str());
+    std::printf("fast float32 ratio procbake/libnoise: %.2fx (%s, exact AVX-512 path %.2fx)\n",
+                theirs.median / fast.median, fast_name.c_str(),
+                simd.empty() ? 0.0 : theirs.median / simd.front().second.median);
     std::printf("procbake fbm per sample as a multiple of the write floor: %.1fx\n", ours.median / floor.median);
     std::printf("(checksum %.6g)\n", sink);
     return 0;

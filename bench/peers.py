@@ -133,7 +133,7 @@ class Bench:
                 elif cells[0].startswith("procbake") and "scalar" not in cells[0] and best_ns is None:
                     best_ns = float(cells[1])
                     best_name = cells[0].split(",")[-1].strip()
-            elif line.startswith("throughput ratio") or line.startswith("best SIMD"):
+            elif line.startswith(("throughput ratio", "best SIMD", "fast float32 ratio")):
                 rows.append("")
                 rows.append(line)
         self.md += rows + [""]

@@ -3,6 +3,8 @@
 // z = 0.5 in 3-D), evaluated on `threads` threads with rows split evenly. `--simd on`
 // (default) evaluates each row through the batch API (noise_batch.h, best instruction set
 // or `--target NAME`); `--simd off` calls the scalar reference once per sample.
+// `--precision fast` asks the batch API for its float32 kernel (NoisePrecision::fast;
+// where it does not apply, the exact path runs, and the header line says so).
 #include "bench_noise.h"
 
 #include <cmath>
@@ -36,7 +38,7 @@ int usage_error(const std::string& msg)
     std::fprintf(stderr, "procbake: %s\n", msg.c_str());
     std::fprintf(stderr,
                  "usage: procbake bench noise [--function NAME] [--octaves N] [--dims 2|3] [--size N] "
-                 "[--threads N] [--runs N] [--simd on|off] [--target NAME]\n");
+                 "[--threads N] [--runs N] [--simd on|off] [--target NAME] [--precision exact|fast]\n");
     return 2;
 }
 
@@ -49,6 +51,7 @@ int bench_noise_command(const std::vector<std::string>& args)
     double octaves = 6;
     bool simd = true;
     std::string target = "best";
+    NoisePrecision precision = NoisePrecision::exact;
     for (size_t i = 0; i < args.size(); ++i) {
         const std::string& a = args[i];
         if (i + 1 >= args.size())
@@ -81,6 +84,10 @@ int bench_noise_command(const std::vector<std::string>& args)
             simd = v == "on";
         } else if (a == "--target") {
             target = v;
+        } else if (a == "--precision") {
+            if (v != "exact" && v != "fast")
+                return usage_error("--precision \"" + v + "\": must be exact or fast");
+            precision = v == "fast" ? NoisePrecision::fast : NoisePrecision::exact;
         } else {
             return usage_error("bench noise: unknown option \"" + a + "\"");
         }
@@ -107,10 +114,11 @@ int bench_noise_command(const std::vector<std::string>& args)
                     by[static_cast<size_t>(x)] = y / 64.0 + 0.7;
                 }
                 if (material)
-                    pattern_batch(p, bx.data(), by.data(), bz.data(), bx.size(), static_cast<int>(dims), out.data());
+                    pattern_batch(p, bx.data(), by.data(), bz.data(), bx.size(), static_cast<int>(dims), out.data(),
+                                  precision);
                 else
                     fractal_batch(f.kind, p.main, bx.data(), by.data(), bz.data(), bx.size(), static_cast<int>(dims),
-                                  out.data());
+                                  out.data(), precision);
                 for (double v : out)
                     s += v;
                 continue;
@@ -135,8 +143,20 @@ int bench_noise_command(const std::vector<std::string>& args)
     double checksum = 0;
     for (double s : sums)
         checksum += s;
-    std::printf("function %s, octaves %g, %ldD, %ldx%ld samples, %ld thread(s), %ld run(s), simd %s\n",
-                to_string(f.kind), octaves, dims, size, size, threads, runs, simd_target().c_str());
+    // The kernel that ran: fast only where the batch API has one for this function.
+    std::string prec = "exact";
+    const FunctionKind k = f.kind;
+    const bool has_fast = k == FunctionKind::perlin || k == FunctionKind::fbm || k == FunctionKind::turbulence ||
+                          k == FunctionKind::water || k == FunctionKind::snow || k == FunctionKind::sand ||
+                          k == FunctionKind::grass;
+    if (precision == NoisePrecision::fast && simd && !has_fast)
+        prec = "fast (no fast kernel for this function: exact)";
+    else if (precision == NoisePrecision::fast && simd)
+        prec = "fast (" + fast_noise_target() + ")";
+    else if (precision == NoisePrecision::fast)
+        prec = "fast (none: --simd off runs the scalar reference)";
+    std::printf("function %s, octaves %g, %ldD, %ldx%ld samples, %ld thread(s), %ld run(s), simd %s, precision %s\n",
+                to_string(f.kind), octaves, dims, size, size, threads, runs, simd_target().c_str(), prec.c_str());
     std::printf("ns/sample  %.2f (min %.2f, max %.2f)\n", st.median / n * 1e9, st.min / n * 1e9, st.max / n * 1e9);
     std::printf("Msamples/s %.2f\n", n / st.median / 1e6);
     std::printf("checksum   %.17g\n", checksum / runs);

@@ -31,6 +31,7 @@
 #include <vector>
 
 #include "engine/noise_batch.h"
+#include "noise_fast.h"
 #include "noise_impl.h"
 
 #ifndef PROCBAKE_NOISE_BATCH_ONCE
@@ -585,13 +586,109 @@ bool vector_kind(FunctionKind k)
 }
 
 inline double unit(double v) { return std::clamp(v, 0.0, 1.0); }
+
+// NoisePrecision::fast applies now: the CPU has the kernel, SIMD is on and dispatch is
+// not restricted below AVX-512 (set_simd_target).
+// The dispatch half is cached: hwy::SupportedTargets() runs CPUID, which costs
+// microseconds under a hypervisor; set_simd_target resets the cache.
+std::atomic<int> g_fast_dispatch{-1};  // -1 unknown, 0 no, 1 yes
+
+bool fast_usable()
+{
+    if (!g_simd || !fastnoise::cpu_supported())
+        return false;
+    int state = g_fast_dispatch.load(std::memory_order_relaxed);
+    if (state < 0) {
+        const int64_t supported = hwy::SupportedTargets() & HWY_TARGETS;
+        const int64_t best = supported & ~(supported - 1);  // lowest bit = best target
+        state = best != 0 && best <= HWY_AVX3 ? 1 : 0;
+        g_fast_dispatch.store(state, std::memory_order_relaxed);
+    }
+    return state == 1;
+}
+
+void fast_perm(const NoisePerm& perm, fastnoise::Kernel* k)
+{
+    for (int i = 0; i < 256; ++i)
+        k->perm[i] = static_cast<uint8_t>(perm.p[i]);
+}
+
+struct FractalCtx {
+    FunctionKind kind;
+    const Octaves* t;
+    int dims;
+};
+
+double exact_fractal(const void* c, double x, double y, double z)
+{
+    const auto* f = static_cast<const FractalCtx*>(c);
+    return eval_fractal(f->kind, *f->t, x, y, z, f->dims);
+}
+double exact_perlin3(const void* c, double x, double y, double z)
+{
+    return perlin3(*static_cast<const NoisePerm*>(c), x, y, z);
+}
+double exact_perlin2(const void* c, double x, double y, double)
+{
+    return perlin2(*static_cast<const NoisePerm*>(c), x, y);
+}
+
+// The fast kernel for `kind` over table t: plain noise (weight fade_0, no offset), fBm and
+// turbulence (weights w_i / norm). false: no fast kernel for this case.
+bool fast_kernel(FunctionKind kind, const Octaves& t, int dims, fastnoise::Kernel* k)
+{
+    if (t.basis != Basis::perlin || t.period[0] != 0 || (dims != 2 && dims != 3))
+        return false;
+    k->dims = dims;
+    k->count = 0;
+    switch (kind) {
+    case FunctionKind::perlin:
+        if (t.count > 0) {
+            k->count = 1;
+            k->freq[0] = t.freq[0];
+            k->weight[0] = static_cast<float>(t.fade[0]);
+        }
+        break;
+    case FunctionKind::fbm:
+    case FunctionKind::turbulence:
+        k->absolute = kind == FunctionKind::turbulence;
+        if (t.count > 0 && t.norm > 0) {
+            k->count = t.count;
+            for (int i = 0; i < t.count; ++i) {
+                k->freq[i] = t.freq[i];
+                for (int c = 0; c < 3; ++c)
+                    k->offset[i][c] = t.offset[i][c];
+                k->weight[i] = static_cast<float>(t.weight[i] / t.norm);
+            }
+        }
+        break;
+    default: return false;
+    }
+    k->top_freq = 1.0;
+    for (int i = 0; i < k->count; ++i)
+        k->top_freq = std::max(k->top_freq, std::fabs(k->freq[i]));
+    fast_perm(t.perm, k);
+    return true;
+}
 inline double signed_to_unit(double v) { return unit(0.5 + v); }
 
 }  // namespace
 
 void perlin3_batch(const NoisePerm& perm, const double* x, const double* y, const double* z, size_t n,
-                   double* out)
+                   double* out, NoisePrecision precision)
 {
+    if (precision == NoisePrecision::fast && fast_usable()) {
+        fastnoise::Kernel k;
+        k.dims = 3;
+        k.count = 1;
+        k.freq[0] = 1.0;
+        k.weight[0] = 1.0f;
+        fast_perm(perm, &k);
+        k.exact = exact_perlin3;
+        k.ctx = &perm;
+        fastnoise::run(k, x, y, z, n, out);
+        return;
+    }
     if (!g_simd) {
         for (size_t i = 0; i < n; ++i)
             out[i] = perlin3(perm, x[i], y[i], z[i]);
@@ -600,8 +697,21 @@ void perlin3_batch(const NoisePerm& perm, const double* x, const double* y, cons
     HWY_DYNAMIC_DISPATCH(Perlin3Batch)(*batch::tables_for(perm), x, y, z, n, out);
 }
 
-void perlin2_batch(const NoisePerm& perm, const double* x, const double* y, size_t n, double* out)
+void perlin2_batch(const NoisePerm& perm, const double* x, const double* y, size_t n, double* out,
+                   NoisePrecision precision)
 {
+    if (precision == NoisePrecision::fast && fast_usable()) {
+        fastnoise::Kernel k;
+        k.dims = 2;
+        k.count = 1;
+        k.freq[0] = 1.0;
+        k.weight[0] = 1.0f;
+        fast_perm(perm, &k);
+        k.exact = exact_perlin2;
+        k.ctx = &perm;
+        fastnoise::run(k, x, y, nullptr, n, out);
+        return;
+    }
     if (!g_simd) {
         for (size_t i = 0; i < n; ++i)
             out[i] = perlin2(perm, x[i], y[i]);
@@ -611,8 +721,18 @@ void perlin2_batch(const NoisePerm& perm, const double* x, const double* y, size
 }
 
 void fractal_batch(FunctionKind kind, const Octaves& t, const double* x, const double* y, const double* z,
-                   size_t n, int dims, double* out)
+                   size_t n, int dims, double* out, NoisePrecision precision)
 {
+    if (precision == NoisePrecision::fast && fast_usable()) {
+        fastnoise::Kernel k;
+        if (fast_kernel(kind, t, dims, &k)) {
+            const FractalCtx ctx{kind, &t, dims};
+            k.exact = exact_fractal;
+            k.ctx = &ctx;
+            fastnoise::run(k, x, y, dims == 3 ? z : nullptr, n, out);
+            return;
+        }
+    }
     if (!g_simd || t.basis != Basis::perlin || !vector_kind(kind)) {
         for (size_t i = 0; i < n; ++i)
             out[i] = eval_fractal(kind, t, x[i], y[i], z ? z[i] : 0.0, dims);
@@ -627,24 +747,24 @@ void fractal_batch(FunctionKind kind, const Octaves& t, const double* x, const d
 }
 
 void pattern_batch(const Pattern& p, const double* x, const double* y, const double* z, size_t n, int dims,
-                   double* out)
+                   double* out, NoisePrecision precision)
 {
     const Octaves& t = p.main;
     // The post-processing below repeats pattern_value's expressions exactly.
     switch (p.kind) {
     case FunctionKind::fbm:
     case FunctionKind::water:
-        fractal_batch(FunctionKind::fbm, t, x, y, z, n, dims, out);
+        fractal_batch(FunctionKind::fbm, t, x, y, z, n, dims, out, precision);
         for (size_t i = 0; i < n; ++i)
             out[i] = signed_to_unit(out[i]);
         return;
     case FunctionKind::snow:
-        fractal_batch(FunctionKind::fbm, t, x, y, z, n, dims, out);
+        fractal_batch(FunctionKind::fbm, t, x, y, z, n, dims, out, precision);
         for (size_t i = 0; i < n; ++i)
             out[i] = 0.4 + 0.6 * signed_to_unit(out[i]);
         return;
     case FunctionKind::turbulence:
-        fractal_batch(FunctionKind::turbulence, t, x, y, z, n, dims, out);
+        fractal_batch(FunctionKind::turbulence, t, x, y, z, n, dims, out, precision);
         for (size_t i = 0; i < n; ++i)
             out[i] = unit(out[i]);
         return;
@@ -652,14 +772,14 @@ void pattern_batch(const Pattern& p, const double* x, const double* y, const dou
     case FunctionKind::hetero_terrain:
     case FunctionKind::hybrid_multifractal:
     case FunctionKind::ridged_multifractal: {
-        fractal_batch(p.kind, t, x, y, z, n, dims, out);
+        fractal_batch(p.kind, t, x, y, z, n, dims, out, precision);
         const double span = p.range[1] - p.range[0];
         for (size_t i = 0; i < n; ++i)
             out[i] = span > 0 ? unit((out[i] - p.range[0]) / span) : 0.0;
         return;
     }
     case FunctionKind::rock: {
-        fractal_batch(FunctionKind::ridged_multifractal, t, x, y, z, n, dims, out);
+        fractal_batch(FunctionKind::ridged_multifractal, t, x, y, z, n, dims, out, precision);
         const double hi = fractal_range(FunctionKind::ridged_multifractal, t)[1];
         for (size_t i = 0; i < n; ++i)
             out[i] = hi > 0 ? unit(out[i] / hi) : 0.0;
@@ -668,8 +788,8 @@ void pattern_batch(const Pattern& p, const double* x, const double* y, const dou
     case FunctionKind::sand:
     case FunctionKind::grass: {
         std::vector<double> aux(n);
-        fractal_batch(FunctionKind::fbm, t, x, y, z, n, dims, out);
-        fractal_batch(FunctionKind::fbm, p.aux, x, y, z, n, dims, aux.data());
+        fractal_batch(FunctionKind::fbm, t, x, y, z, n, dims, out, precision);
+        fractal_batch(FunctionKind::fbm, p.aux, x, y, z, n, dims, aux.data(), precision);
         for (size_t i = 0; i < n; ++i)
             out[i] = p.kind == FunctionKind::sand
                          ? 0.75 * signed_to_unit(out[i]) + 0.25 * signed_to_unit(aux[i])
@@ -701,6 +821,7 @@ std::string simd_target()
 
 bool set_simd_target(const std::string& name)
 {
+    g_fast_dispatch.store(-1);
     if (name == "best") {
         hwy::SetSupportedTargetsForTest(0);
         return true;
@@ -712,6 +833,11 @@ bool set_simd_target(const std::string& name)
             return true;
         }
     return false;
+}
+
+std::string fast_noise_target()
+{
+    return fast_usable() ? "AVX512-VBMI float32x16" : "none (exact fallback)";
 }
 
 void set_simd_enabled(bool on) { g_simd = on; }

@@ -13,6 +13,8 @@
 ///    values and may not alias the inputs. Thread-safe; nothing is allocated per point.
 ///  - Cases without a vector kernel (Worley basis, coordinates ≥ 2^51 in periodic noise)
 ///    run the scalar reference for those points, so every input is accepted.
+///  - Precision: NoisePrecision::exact (the default) is everything above. ::fast is an
+///    opt-in float32 path (see NoisePrecision); where it does not apply the exact path runs.
 #include <cstddef>
 #include <string>
 #include <vector>
@@ -23,26 +25,51 @@
 
 namespace procbake {
 
+/// Which arithmetic the batch functions use.
+///  - exact (default): the reference, bit for bit (the rules above).
+///  - fast: Perlin noise in float32, 16 lanes of AVX-512 (F/BW/DQ/VL/VBMI, chosen at run
+///    time; see fast_noise_target()). The octave's point P·freq + offset is the exact
+///    path's double; its lattice cell and fraction come from it in int64 fixed point
+///    (cell exact, fraction to 2^−25); fade, gradients, lerps and the octave sum are
+///    float32 with FMA. Accuracy: |fast − exact|
+///    ≤ 1e-6 · A, A = Σ|weight_i|/norm (the sum of the octave amplitudes, 1 without band
+///    limit; 1 for plain noise), measured max ≈ 1.8e-7 over 10⁶ points (tests/engine/noise_fast_test.cpp)
+///    — within SPEC §7's 1e-6 between instruction sets. Same range as the exact
+///    function. Deterministic per point (the same bits on every run, thread, tile split
+///    and batch size), but not equal to exact. Applies to plain Perlin noise, fBm and
+///    turbulence with the Perlin basis, not periodic, dims 2 or 3; points where
+///    |P|·freq_max + 512 ≥ 2^38 (≈ 2.7e11, or not finite) take the exact path per point.
+///    Everything else (Worley basis, periodic tables, multifractals, a CPU without
+///    AVX-512 VBMI, set_simd_enabled(false), a set_simd_target other than best/AVX3*)
+///    runs the exact path.
+enum class NoisePrecision { exact, fast };
+
 /// perlin3(perm, x[i], y[i], z[i]) for i < n.
 void perlin3_batch(const NoisePerm& perm, const double* x, const double* y, const double* z, size_t n,
-                   double* out);
+                   double* out, NoisePrecision precision = NoisePrecision::exact);
 /// perlin2(perm, x[i], y[i]) for i < n.
-void perlin2_batch(const NoisePerm& perm, const double* x, const double* y, size_t n, double* out);
+void perlin2_batch(const NoisePerm& perm, const double* x, const double* y, size_t n, double* out,
+                   NoisePrecision precision = NoisePrecision::exact);
 
 /// eval_fractal(kind, t, x[i], y[i], z[i], dims) for i < n, any FunctionKind that
 /// eval_fractal accepts.
 void fractal_batch(FunctionKind kind, const Octaves& t, const double* x, const double* y, const double* z,
-                   size_t n, int dims, double* out);
+                   size_t n, int dims, double* out, NoisePrecision precision = NoisePrecision::exact);
 /// fbm(t, …) for i < n.
 inline void fbm_batch(const Octaves& t, const double* x, const double* y, const double* z, size_t n, int dims,
-                      double* out)
+                      double* out, NoisePrecision precision = NoisePrecision::exact)
 {
-    fractal_batch(FunctionKind::fbm, t, x, y, z, n, dims, out);
+    fractal_batch(FunctionKind::fbm, t, x, y, z, n, dims, out, precision);
 }
 
-/// pattern_value(p, x[i], y[i], z[i], dims) for i < n. Range [0, 1].
+/// pattern_value(p, x[i], y[i], z[i], dims) for i < n. Range [0, 1]. `precision` is
+/// passed to the fractal sums it evaluates (kinds without a fast kernel use exact).
 void pattern_batch(const Pattern& p, const double* x, const double* y, const double* z, size_t n, int dims,
-                   double* out);
+                   double* out, NoisePrecision precision = NoisePrecision::exact);
+
+/// The kernel NoisePrecision::fast runs now: "AVX512-VBMI float32x16", or
+/// "none (exact fallback)" (CPU without it, SIMD off or restricted below AVX3).
+std::string fast_noise_target();
 
 /// Instruction sets the batch functions can dispatch to on this CPU, best first
 /// (Highway's names: "AVX3_ZEN4", "AVX3_DL", "AVX3", "AVX2", "SSE4", "EMU128", …).

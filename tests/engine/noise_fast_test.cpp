@@ -1,0 +1,297 @@
+// NoisePrecision::fast (float32 AVX-512 kernel, engine/src/noise_fast.cpp) against the
+// exact path: |fast − exact| ≤ 1e-6 · A with A = Σ|w_i|/norm (the octave amplitudes'
+// sum, the bound of the fBm's range), over 10⁶ points with lattice-aligned, signed-zero,
+// tiny, negative, just-below-integer and huge coordinates. Also: determinism, batch
+// sizes that are not a multiple of 16, out-of-range points equal to exact, and the
+// fallback (no VBMI, SIMD off, target restricted) equal to exact bit for bit.
+#include <catch2/catch.hpp>
+
+#include <algorithm>
+#include <cmath>
+#include <cstdio>
+#include <cstring>
+#include <random>
+#include <vector>
+
+#include "engine/material.h"
+#include "engine/noise_batch.h"
+
+using namespace procbake;
+
+namespace {
+
+struct Points {
+    std::vector<double> x, y, z;
+};
+
+Points make_points(size_t n, uint64_t seed)
+{
+    std::mt19937_64 rng(seed);
+    std::uniform_real_distribution<double> u(-300.0, 300.0);
+    std::uniform_int_distribution<int> pick(0, 15);
+    Points p;
+    auto one = [&]() {
+        switch (pick(rng)) {
+        case 0: return std::round(u(rng));                            // lattice-aligned
+        case 1: return std::round(u(rng)) + 0.5;
+        case 2: return -1e-17 * (1 + pick(rng));                      // fraction rounds to 1
+        case 3: return pick(rng) < 8 ? 0.0 : -0.0;
+        case 4: return std::nextafter(std::round(u(rng)), -1e300);    // just below an integer
+        case 5: return u(rng) * 1e-30;                                // tiny
+        case 6: return u(rng) * (1e9 / 300);                          // up to 1e9
+        case 7: {
+            const double huge[] = {1e9, -1e9, 1e15, -1e15, 4503599627370496.0, -4503599627370496.0, 1e300};
+            return huge[pick(rng) % 7];
+        }
+        case 8: return std::ldexp(u(rng), 25);                        // ~1e10
+        default: return u(rng);
+        }
+    };
+    for (size_t i = 0; i < n; ++i) {
+        p.x.push_back(one());
+        p.y.push_back(one());
+        p.z.push_back(one());
+    }
+    return p;
+}
+
+bool fast_available() { return fast_noise_target().rfind("none", 0) != 0; }
+
+size_t count_mismatches(const std::vector<double>& a, const std::vector<double>& b)
+{
+    size_t bad = 0;
+    for (size_t i = 0; i < a.size(); ++i)
+        bad += std::memcmp(&a[i], &b[i], sizeof(double)) != 0;
+    return bad;
+}
+
+double amplitude(const Octaves& t)
+{
+    double a = 0;
+    for (int i = 0; i < t.count; ++i)
+        a += std::fabs(t.weight[i]);
+    return t.norm > 0 ? a / t.norm : 0.0;
+}
+
+struct Guard {
+    ~Guard()
+    {
+        set_simd_enabled(true);
+        set_simd_target("best");
+    }
+};
+
+// Max |fast − exact| over the points; fails on any point beyond bound (reporting the first).
+double max_error(const std::vector<double>& fast, const std::vector<double>& exact, const Points& p,
+                 double bound, size_t* beyond)
+{
+    double worst = 0;
+    *beyond = 0;
+    for (size_t i = 0; i < fast.size(); ++i) {
+        const double e = std::fabs(fast[i] - exact[i]);
+        if (!(e <= bound)) {
+            if (*beyond == 0)
+                UNSCOPED_INFO("first point beyond the bound: (" << p.x[i] << ", " << p.y[i] << ", " << p.z[i]
+                                                                << ") fast " << fast[i] << " exact " << exact[i]);
+            ++*beyond;
+        }
+        if (e > worst || e != e)
+            worst = e;
+    }
+    return worst;
+}
+
+}  // namespace
+
+TEST_CASE("fast fBm, turbulence and noise stay within 1e-6 of exact", "[noise_fast]")
+{
+    Guard guard;
+    if (!fast_available()) {
+        WARN("this CPU has no AVX-512 VBMI: NoisePrecision::fast falls back to exact (checked below)");
+        return;
+    }
+    const size_t n = 1000003;
+    Points p = make_points(n, 11);
+    std::vector<double> exact(n), fast(n);
+    struct Case {
+        const char* name;
+        FunctionKind kind;
+        double octaves, lacunarity, H, scale;
+        uint64_t seed;
+        double footprint;
+    };
+    const Case cases[] = {
+        {"fbm 6 octaves, λ 2, H 1", FunctionKind::fbm, 6, 2.0, 1.0, 1.0, 0, 0.0},
+        {"fbm 5.5 octaves, λ 1.97, seed 7, band-limited", FunctionKind::fbm, 5.5, 1.97, 0.8, 0.37, 7, 0.05},
+        {"turbulence 4 octaves", FunctionKind::turbulence, 4, 2.0, 1.0, 1.0, 3, 0.0},
+        {"perlin", FunctionKind::perlin, 1, 2.0, 1.0, 1.0, 0, 0.0},
+    };
+    for (const Case& c : cases)
+        for (int dims : {2, 3}) {
+            FractalParams fp = default_params(c.kind);
+            fp.octaves = c.octaves;
+            fp.lacunarity = c.lacunarity;
+            fp.H = c.H;
+            fp.scale = c.scale;
+            Octaves t = make_octaves(fp, c.seed, 1, c.footprint, 0.0);
+            fractal_batch(c.kind, t, p.x.data(), p.y.data(), p.z.data(), n, dims, exact.data());
+            fractal_batch(c.kind, t, p.x.data(), p.y.data(), p.z.data(), n, dims, fast.data(), NoisePrecision::fast);
+            const double A = c.kind == FunctionKind::perlin ? t.fade[0] : amplitude(t);
+            size_t beyond = 0;
+            const double err = max_error(fast, exact, p, 1e-6 * A, &beyond);
+            std::printf("noise_fast: %s, %dD: max |fast - exact| = %.3g (bound %.3g)\n", c.name, dims, err, 1e-6 * A);
+            INFO(c.name << ", dims " << dims << ": max error " << err << ", bound " << 1e-6 * A);
+            CHECK(beyond == 0);
+            CHECK(A > 0);
+        }
+}
+
+TEST_CASE("fast plain noise batches (perlin3_batch / perlin2_batch) stay within 1e-6", "[noise_fast]")
+{
+    if (!fast_available())
+        return;
+    const size_t n = 200003;
+    Points p = make_points(n, 12);
+    std::vector<double> exact(n), fast(n);
+    for (const NoisePerm& perm : {perlin_reference_perm(), make_perm(99)}) {
+        size_t beyond = 0;
+        perlin3_batch(perm, p.x.data(), p.y.data(), p.z.data(), n, exact.data());
+        perlin3_batch(perm, p.x.data(), p.y.data(), p.z.data(), n, fast.data(), NoisePrecision::fast);
+        const double e3 = max_error(fast, exact, p, 1e-6, &beyond);
+        CHECK(beyond == 0);
+        perlin2_batch(perm, p.x.data(), p.y.data(), n, exact.data());
+        perlin2_batch(perm, p.x.data(), p.y.data(), n, fast.data(), NoisePrecision::fast);
+        const double e2 = max_error(fast, exact, p, 1e-6, &beyond);
+        CHECK(beyond == 0);
+        std::printf("noise_fast: perlin3_batch max error %.3g, perlin2_batch %.3g (bound 1e-6)\n", e3, e2);
+    }
+}
+
+TEST_CASE("fast fBm is deterministic and independent of the batch split", "[noise_fast]")
+{
+    Guard guard;
+    FractalParams fp = default_params(FunctionKind::fbm);
+    fp.octaves = 6;
+    Octaves t = make_octaves(fp, 0, 0, 0.0, 0.0);
+    const size_t n = 4099;
+    Points p = make_points(n, 13);
+    for (int dims : {2, 3}) {
+        std::vector<double> a(n), b(n), c(n, 7.0), exact(n);
+        fbm_batch(t, p.x.data(), p.y.data(), p.z.data(), n, dims, a.data(), NoisePrecision::fast);
+        fbm_batch(t, p.x.data(), p.y.data(), p.z.data(), n, dims, b.data(), NoisePrecision::fast);
+        CHECK(count_mismatches(a, b) == 0);
+        // Odd splits (1, 15, 17, …): every point gives the same bits in any batch.
+        const size_t sizes[] = {1, 15, 17, 16, 31, 33, 1000};
+        size_t i = 0, k = 0;
+        while (i < n) {
+            const size_t m = std::min(sizes[k++ % 7], n - i);
+            fbm_batch(t, p.x.data() + i, p.y.data() + i, p.z.data() + i, m, dims, c.data() + i, NoisePrecision::fast);
+            i += m;
+        }
+        CHECK(count_mismatches(a, c) == 0);
+        // n = 1, 15, 17 alone, against exact within the bound, and nothing written past n.
+        fbm_batch(t, p.x.data(), p.y.data(), p.z.data(), n, dims, exact.data());
+        for (size_t m : {size_t{1}, size_t{15}, size_t{17}}) {
+            std::vector<double> o(m + 1, 42.0);
+            fbm_batch(t, p.x.data() + 3, p.y.data() + 3, p.z.data() + 3, m, dims, o.data(), NoisePrecision::fast);
+            CHECK(o[m] == 42.0);
+            for (size_t j = 0; j < m; ++j)
+                CHECK(std::fabs(o[j] - exact[3 + j]) <= 1e-6);
+        }
+    }
+}
+
+TEST_CASE("fast fBm: out-of-range points equal the exact result", "[noise_fast]")
+{
+    FractalParams fp = default_params(FunctionKind::fbm);
+    fp.octaves = 6;
+    Octaves t = make_octaves(fp, 0, 0, 0.0, 0.0);
+    // Beyond the fixed-point range (|P·freq| ≥ 2^38) and beyond int64 (≥ 2^62): the exact
+    // path, per point, whatever the other points of the batch are.
+    std::vector<double> x = {1e12, -3e13, 1e15, 4503599627370496.0, 9.3e18, -1e300, 0.25, 1e300, 3.5};
+    std::vector<double> y = {0.5, 2.0, -1e15, 0.75, 1.5, 2.5, 1e20, 0.5, 0.5};
+    std::vector<double> z = {1.25, 1e16, 0.5, 3.0, 0.0, -0.0, 0.5, 7.0, 1e14};
+    const size_t n = x.size();
+    std::vector<double> fast(n), exact(n);
+    for (int dims : {2, 3}) {
+        fbm_batch(t, x.data(), y.data(), z.data(), n, dims, exact.data());
+        fbm_batch(t, x.data(), y.data(), z.data(), n, dims, fast.data(), NoisePrecision::fast);
+        for (size_t i = 0; i < n; ++i) {
+            INFO("point " << i << ", dims " << dims);
+            const bool in_range = std::fabs(x[i]) * 32 < 1e11 && std::fabs(y[i]) * 32 < 1e11 &&
+                                  (dims == 2 || std::fabs(z[i]) * 32 < 1e11);
+            if (in_range)
+                CHECK(std::fabs(fast[i] - exact[i]) <= 1e-6);
+            else
+                CHECK(std::memcmp(&fast[i], &exact[i], sizeof(double)) == 0);
+        }
+    }
+}
+
+TEST_CASE("the fast path falls back to exact bit for bit", "[noise_fast]")
+{
+    Guard guard;
+    const size_t n = 10007;
+    Points p = make_points(n, 14);
+    FunctionSpec f{FunctionKind::fbm, default_params(FunctionKind::fbm)};
+    f.params.octaves = 6;
+    Pattern pat = make_pattern(f, 0, 0, 0.0, 0.0);
+    std::vector<double> exact(n), got(n);
+    auto same = [&](const char* why) {
+        INFO(why);
+        fbm_batch(pat.main, p.x.data(), p.y.data(), p.z.data(), n, 3, exact.data());
+        fbm_batch(pat.main, p.x.data(), p.y.data(), p.z.data(), n, 3, got.data(), NoisePrecision::fast);
+        CHECK(count_mismatches(got, exact) == 0);
+        pattern_batch(pat, p.x.data(), p.y.data(), p.z.data(), n, 3, exact.data());
+        pattern_batch(pat, p.x.data(), p.y.data(), p.z.data(), n, 3, got.data(), NoisePrecision::fast);
+        CHECK(count_mismatches(got, exact) == 0);
+    };
+    if (!fast_available()) {
+        CHECK(fast_noise_target() == "none (exact fallback)");
+        same("no AVX-512 VBMI on this CPU");
+    }
+    set_simd_enabled(false);
+    CHECK(fast_noise_target() == "none (exact fallback)");
+    same("SIMD off");
+    set_simd_enabled(true);
+    for (const std::string& target : simd_targets())
+        if (target.rfind("AVX3", 0) != 0) {
+            REQUIRE(set_simd_target(target));
+            CHECK(fast_noise_target() == "none (exact fallback)");
+            same(target.c_str());
+        }
+    set_simd_target("best");
+    // Kinds and tables without a fast kernel: exact, bit for bit.
+    const FunctionKind kinds[] = {FunctionKind::ridged_multifractal, FunctionKind::hybrid_multifractal,
+                                  FunctionKind::worley_f1};
+    for (FunctionKind kind : kinds) {
+        Octaves t = make_octaves(default_params(kind), 5, 0, 0.0, 0.0);
+        fractal_batch(kind, t, p.x.data(), p.y.data(), p.z.data(), n, 3, exact.data());
+        fractal_batch(kind, t, p.x.data(), p.y.data(), p.z.data(), n, 3, got.data(), NoisePrecision::fast);
+        CHECK(count_mismatches(got, exact) == 0);
+    }
+    Octaves periodic = make_octaves(default_params(FunctionKind::fbm), 5, 0, 0.0, 8.0);
+    fbm_batch(periodic, p.x.data(), p.y.data(), p.z.data(), n, 2, exact.data());
+    fbm_batch(periodic, p.x.data(), p.y.data(), p.z.data(), n, 2, got.data(), NoisePrecision::fast);
+    CHECK(count_mismatches(got, exact) == 0);
+}
+
+TEST_CASE("fast patterns stay within 1e-6 of exact", "[noise_fast]")
+{
+    if (!fast_available())
+        return;
+    const size_t n = 100003;
+    Points p = make_points(n, 15);
+    std::vector<double> exact(n), fast(n);
+    for (FunctionKind kind : {FunctionKind::fbm, FunctionKind::water, FunctionKind::snow, FunctionKind::turbulence,
+                              FunctionKind::sand, FunctionKind::grass}) {
+        FunctionSpec f{kind, default_params(kind)};
+        Pattern pat = make_pattern(f, 0, 3, 0.0, 0.0);
+        pattern_batch(pat, p.x.data(), p.y.data(), p.z.data(), n, 3, exact.data());
+        pattern_batch(pat, p.x.data(), p.y.data(), p.z.data(), n, 3, fast.data(), NoisePrecision::fast);
+        size_t beyond = 0;
+        INFO(to_string(kind));
+        max_error(fast, exact, p, 1e-6, &beyond);
+        CHECK(beyond == 0);
+    }
+}
