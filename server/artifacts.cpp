@@ -6,6 +6,7 @@
 #include <unistd.h>
 
 #include <atomic>
+#include <thread>
 #include <cmath>
 #include <optional>
 #include <set>
@@ -410,6 +411,34 @@ Result<JobInputs> read_job_inputs(const Job& job, const RunOptions& opt)
     return ji;
 }
 
+namespace {
+
+// One image artifact of a streamed bake: written strip by strip into a temporary name,
+// committed when every row is in.
+struct StreamedImage {
+    std::string name;
+    int plane;  // 0 refined, 1 height, 2 normal
+    FileFormat format;
+    ColorSpace cs;
+    std::string tmp;
+    ImageStreamWriter out;
+};
+
+const Image& plane_of(const BakeResult& r, int plane)
+{
+    return plane == 0 ? r.refined : plane == 1 ? r.height : r.normal;
+}
+
+}  // namespace
+
+int stream_strip_rows(int out_w, int64_t strip_pixels)
+{
+    // Whole ZIP line blocks of 16 rows, about strip_pixels pixels.
+    int64_t rows = std::max<int64_t>(1, strip_pixels / std::max(1, out_w));
+    rows = std::max<int64_t>(16, rows / 16 * 16);
+    return static_cast<int>(std::min<int64_t>(rows, 65536));
+}
+
 Result<RunResult> run_job(const Job& job_in, const std::string& out_dir, const RunOptions& opt)
 {
     auto ji = read_job_inputs(job_in, opt);
@@ -419,15 +448,175 @@ Result<RunResult> run_job(const Job& job_in, const std::string& out_dir, const R
     BakeOptions bo;
     bo.threads = opt.threads;
     bo.progress = opt.progress;
-    // Accuracy (issue 5): the bake plus its error against the reference on sparse pixels.
+    // What does not depend on the pixels (plan, LUTs, offsets, LUT errors, accuracy,
+    // an error budget's choice) from a one-pixel bake; every pixel of the output is a
+    // function of the job alone (refine.h), so the strips below give the bytes one
+    // whole bake would.
+    bo.region = Region{0, 0, 1, 1};
     auto measured = bake_measured(job_in, in, bo, opt.parse_limits.max_lut_size);
     if (!measured)
         return measured.error();
-    return write_run_artifacts(*measured, *ji, out_dir, opt);
+    const Job& job = measured->job;
+    BakeResult& r = measured->result;
+    const int out_w = r.plan.out_w, out_h = r.plan.out_h;
+
+    // The images, streamed: strip k+1 bakes while a writer thread writes strip k.
+    const unsigned formats = resolved_formats(job.output, out_w, out_h);
+    std::vector<StreamedImage> images;
+    auto add = [&](bool want, const char* name, int plane, FileFormat f, ColorSpace cs) {
+        const bool png = f == FileFormat::png16;
+        if (want && (formats & (png ? kFormatPng : kFormatExr)))
+            images.push_back({name, plane, f, cs, {}, {}});
+    };
+    // run_job's order (write_run_artifacts lists them in the same order).
+    add(job.outputs.refined, "refined.exr", 0, FileFormat::exr_half, ColorSpace::linear);
+    add(job.outputs.refined, "refined.png", 0, FileFormat::png16, ColorSpace::srgb);
+    add(job.outputs.height, "height.exr", 1, FileFormat::exr_float, ColorSpace::data);
+    add(job.outputs.height, "height.png", 1, FileFormat::png16, ColorSpace::data);
+    add(job.outputs.normal, "normal.png", 2, FileFormat::png16, ColorSpace::data);
+    add(job.outputs.normal, "normal.exr", 2, FileFormat::exr_half, ColorSpace::data);
+    std::error_code ec;
+    fs::create_directories(out_dir, ec);
+    if (ec)
+        return Error{ErrorKind::io, "out", "cannot create the output folder"};
+    auto abandon_all = [&] {
+        for (auto& im : images)
+            im.out.abandon();
+    };
+    const int channels[3] = {r.plan.has_alpha ? 4 : 3, 1, 3};
+    for (auto& im : images) {
+        im.tmp = temp_name(fs::path(out_dir) / im.name);
+        if (Status s = im.out.open(im.tmp, out_w, out_h, channels[im.plane], im.format, im.cs); !s) {
+            abandon_all();
+            return s.error();
+        }
+    }
+    // A `pov` job's scene reference needs the refined image whole.
+    const bool keep_refined = job.outputs.pov;
+    Image full_refined;
+    if (keep_refined)
+        full_refined = Image(out_w, out_h, channels[0], ColorSpace::linear);
+
+    // Normals re-evaluate one row of heights on each side of a strip boundary: at least
+    // 64 rows a strip keeps that under 3% of the work (unless a test asks for less).
+    int rows = stream_strip_rows(out_w, opt.stream_strip_pixels);
+    if (r.plan.eval_normal && opt.stream_strip_pixels >= (int64_t(1) << 20))
+        rows = std::max(rows, 64);
+    const int strips = (out_h + rows - 1) / rows;
+    EvalCounts counts;
+    counts.material.assign(job.materials.size(), 0);
+    double refine_s = 0, normal_s = 0, wait_s = 0;
+    std::atomic<double> writer_busy_s{0};
+    BakeResult writing;  // the strip the writer thread holds
+    Status write_status;
+    std::thread writer;
+    auto join_writer = [&] {
+        if (!writer.joinable())
+            return;
+        auto t = Clock::now();
+        writer.join();
+        wait_s += std::chrono::duration<double>(Clock::now() - t).count();
+    };
+    for (int k = 0; k < strips; ++k) {
+        const int y0 = k * rows, y1 = std::min(out_h, y0 + rows);
+        BakeOptions so;
+        so.threads = opt.threads;
+        so.region = Region{0, y0, out_w, y1};
+        so.measure_lut_error = false;
+        if (opt.progress)
+            so.progress = [&, y0, y1](double p) { return opt.progress((y0 + p * (y1 - y0)) / out_h); };
+        auto strip = bake(job, in, so);
+        join_writer();
+        if (!strip || !write_status) {
+            abandon_all();
+            return strip ? write_status.error() : strip.error();
+        }
+        for (size_t m = 0; m < counts.material.size() && m < strip->counts.material.size(); ++m)
+            counts.material[m] += strip->counts.material[m];
+        counts.f2 += strip->counts.f2;
+        counts.r += strip->counts.r;
+        counts.lut_samples += strip->counts.lut_samples;
+        counts.samples += strip->counts.samples;
+        for (const auto& st : strip->stages) {
+            if (st.name == "refine")
+                refine_s += st.seconds;
+            else if (st.name == "normal")
+                normal_s += st.seconds;
+        }
+        if (keep_refined)
+            std::copy(strip->refined.pixels.begin(), strip->refined.pixels.end(), full_refined.at(0, y0));
+        writing = std::move(*strip);
+        writer = std::thread([&, y0, y1] {
+            // Each file on its own thread: PNG compression is single-threaded.
+            auto t = Clock::now();
+            std::vector<Status> st(images.size());
+            auto write_one = [&](size_t i) {
+                st[i] = images[i].out.write_rows(y0, y1, plane_of(writing, images[i].plane).pixels.data());
+            };
+            std::vector<std::thread> pool;
+            for (size_t i = 1; i < images.size(); ++i)
+                pool.emplace_back(write_one, i);
+            if (!images.empty())
+                write_one(0);
+            for (auto& th : pool)
+                th.join();
+            for (auto& s : st)
+                if (!s) {
+                    write_status = s;
+                    break;
+                }
+            writer_busy_s = writer_busy_s + std::chrono::duration<double>(Clock::now() - t).count();
+        });
+    }
+    join_writer();
+    writing = BakeResult();
+    if (!write_status) {
+        abandon_all();
+        return write_status.error();
+    }
+    std::set<std::string> prewritten;
+    for (auto& im : images) {
+        auto t = Clock::now();
+        Status s = im.out.close();
+        if (s)
+            s = commit_temp(im.tmp, fs::path(out_dir) / im.name);
+        wait_s += std::chrono::duration<double>(Clock::now() - t).count();
+        if (!s) {
+            abandon_all();
+            return s.error();
+        }
+        prewritten.insert(im.name);
+    }
+
+    // The report as a whole bake would give it: the strips' counts and stage times.
+    r.region = {0, 0, out_w, out_h};
+    r.counts = counts;
+    r.refined = std::move(full_refined);
+    r.height = Image();
+    r.normal = Image();
+    for (auto& st : r.stages) {
+        if (st.name == "refine")
+            st.seconds = refine_s;
+        else if (st.name == "normal")
+            st.seconds = normal_s;
+    }
+    RunOptions wo = opt;
+    wo.report_extra["streaming"] = {{"strips", strips},
+                                    {"strip_rows", rows},
+                                    {"formats", nlohmann::json::array()},
+                                    {"writer_busy_seconds", writer_busy_s.load()},
+                                    {"write_wait_seconds", wait_s}};
+    if (formats & kFormatExr)
+        wo.report_extra["streaming"]["formats"].push_back("exr");
+    if (formats & kFormatPng)
+        wo.report_extra["streaming"]["formats"].push_back("png");
+    auto out = write_run_artifacts(*measured, *ji, out_dir, wo, prewritten, wait_s);
+    return out;
 }
 
 Result<RunResult> write_run_artifacts(const MeasuredBake& m, const JobInputs& ji, const std::string& out_dir,
-                                      const RunOptions& opt, const std::set<std::string>& prewritten)
+                                      const RunOptions& opt, const std::set<std::string>& prewritten,
+                                      double streamed_write_s)
 {
     // Accuracy (issue 5): an error budget resolved lut.size and octaves in bake_measured();
     // everything after the bake reads the job as baked.
@@ -446,10 +635,12 @@ Result<RunResult> write_run_artifacts(const MeasuredBake& m, const JobInputs& ji
     Writer w{fs::path(out_dir), {}, &prewritten};
     auto check = [](const Status& s) { return s.ok(); };
     Status st;
+    const unsigned formats = resolved_formats(job.output, r.plan.out_w, r.plan.out_h);
+    const bool exr = formats & kFormatExr, png = formats & kFormatPng;
     if (job.outputs.refined) {
-        if (!check(st = w.image("refined.exr", r.refined, FileFormat::exr_half, ColorSpace::linear)))
+        if (exr && !check(st = w.image("refined.exr", r.refined, FileFormat::exr_half, ColorSpace::linear)))
             return st.error();
-        if (!check(st = w.image("refined.png", r.refined, FileFormat::png16, ColorSpace::srgb)))
+        if (png && !check(st = w.image("refined.png", r.refined, FileFormat::png16, ColorSpace::srgb)))
             return st.error();
     }
     if (job.outputs.luts) {
@@ -465,15 +656,15 @@ Result<RunResult> write_run_artifacts(const MeasuredBake& m, const JobInputs& ji
             return st.error();
     }
     if (job.outputs.height) {
-        if (!check(st = w.image("height.exr", r.height, FileFormat::exr_float, ColorSpace::data)))
+        if (exr && !check(st = w.image("height.exr", r.height, FileFormat::exr_float, ColorSpace::data)))
             return st.error();
-        if (!check(st = w.image("height.png", r.height, FileFormat::png16, ColorSpace::data)))
+        if (png && !check(st = w.image("height.png", r.height, FileFormat::png16, ColorSpace::data)))
             return st.error();
     }
     if (job.outputs.normal) {
-        if (!check(st = w.image("normal.png", r.normal, FileFormat::png16, ColorSpace::data)))
+        if (png && !check(st = w.image("normal.png", r.normal, FileFormat::png16, ColorSpace::data)))
             return st.error();
-        if (!check(st = w.image("normal.exr", r.normal, FileFormat::exr_half, ColorSpace::data)))
+        if (exr && !check(st = w.image("normal.exr", r.normal, FileFormat::exr_half, ColorSpace::data)))
             return st.error();
     }
     nlohmann::json pov_report, verify_report;
@@ -487,7 +678,7 @@ Result<RunResult> write_run_artifacts(const MeasuredBake& m, const JobInputs& ji
             {"exact", tex_exact16},
             {"note", tex_exact16 ? "the texture was baked as the 16-bit codes pov/texture.png holds"
                                  : "texture values outside [0, 1]: pov/texture.png clamps them, the render cannot match there"}};
-    double write_s = std::chrono::duration<double>(Clock::now() - t_write).count();
+    double write_s = streamed_write_s + std::chrono::duration<double>(Clock::now() - t_write).count();
 
     nlohmann::json stages = nlohmann::json::array();
     stages.push_back({{"name", "read"}, {"seconds", read_s}});

@@ -40,6 +40,10 @@ struct RunOptions {
     /// verification never fails the job: the bake is kept.
     bool verify = false;
     double verify_seconds = 300;  ///< wall-time limit of the render
+    /// run_job bakes the output in strips of about this many pixels (whole rows,
+    /// multiples of 16) and streams each strip into the image files while the next one
+    /// bakes: memory stays flat with output size (docs/performance.md).
+    int64_t stream_strip_pixels = int64_t(1) << 20;
     /// Extra top-level keys of report.json (the Slurm backend's "cluster" section).
     nlohmann::json report_extra = nlohmann::json::object();
 };
@@ -63,15 +67,25 @@ struct RunResult {
 
 /// Reads the job's images, bakes, writes the artifacts and report.json into `out_dir`
 /// (created if missing). On error nothing half-written is left under a final name.
+/// The images are baked in strips of stream_strip_rows() rows and streamed into their
+/// files (refined, height, normal; a `pov` job also keeps the refined image whole for
+/// its scene's reference): the bytes are those of one whole bake, for any strip size.
+/// report.json "streaming" says how (strips, rows, formats, writer time).
 Result<RunResult> run_job(const Job& job, const std::string& out_dir, const RunOptions& opt);
+
+/// Rows per strip of a streamed bake of an out_w-wide output: about strip_pixels pixels,
+/// a multiple of 16 rows (EXR ZIP line blocks), at least 16.
+int stream_strip_rows(int out_w, int64_t strip_pixels);
 
 /// The writing half of run_job: every artifact of `m` (the job as baked and its result)
 /// and report.json into `out_dir`. Images named in `prewritten` are already in `out_dir`
 /// (a streamed assembly wrote them, byte for byte as this would): they are listed, in
 /// run_job's order, not written. The result's images may then be empty, except the
-/// refined image of a `pov` job, which the scene's reference needs.
+/// refined image of a `pov` job, which the scene's reference needs. `streamed_write_s`:
+/// time already spent writing those (added to the "write" stage).
 Result<RunResult> write_run_artifacts(const MeasuredBake& m, const JobInputs& in, const std::string& out_dir,
-                                      const RunOptions& opt, const std::set<std::string>& prewritten = {});
+                                      const RunOptions& opt, const std::set<std::string>& prewritten = {},
+                                      double streamed_write_s = 0);
 
 /// Writes bytes to dir/name atomically: a temporary file in the same folder, fsync,
 /// rename, fsync of the folder. Creates intermediate folders of `name`.

@@ -319,6 +319,9 @@ Result<Job> build_job(const json& doc, const std::string& base_dir)
         }
         if (const json* s = member(*o, "samples")) job.output.samples = static_cast<int>(integer_of(*s));
         if (const json* b = member(*o, "band_limit")) job.output.band_limit = b->get<bool>();
+        if (const json* f = member(*o, "formats"))
+            for (const auto& name : *f)
+                job.output.formats |= name.get<std::string>() == "png" ? kFormatPng : kFormatExr;
     }
 
     if (const json* in = member(doc, "interpolation")) {
@@ -521,6 +524,12 @@ json job_to_json(const Job& job)
     }
     out["samples"] = job.output.samples;
     out["band_limit"] = job.output.band_limit;
+    if (job.output.formats != 0) {
+        json f = json::array();
+        if (job.output.formats & kFormatExr) f.push_back("exr");
+        if (job.output.formats & kFormatPng) f.push_back("png");
+        out["formats"] = f;
+    }
     j["output"] = out;
 
     const InterpSpec& in = job.interpolation;

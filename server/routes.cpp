@@ -982,22 +982,13 @@ struct HttpService::Impl {
                                                      " s (preview-timeout); make the output smaller"));
             return send_problem(res, from_error(baked.error()));
         }
-        // OIIO writes files: a temporary one (cleaned at startup after a crash), read back.
-        fs::path tmp = fs::path(ctx.cfg.data_dir) / "tmp" / (".preview.tmp-" + new_job_id());
-        std::error_code ec;
-        fs::create_directories(tmp.parent_path(), ec);
-        Status st = write_image(tmp.string(), baked->refined, FileFormat::png8, ColorSpace::srgb);
-        std::string png;
-        if (st) {
-            std::ifstream f(tmp, std::ios::binary);
-            png.assign(std::istreambuf_iterator<char>(f), std::istreambuf_iterator<char>());
-        }
-        fs::remove(tmp, ec);
-        if (!st || png.empty())
+        // Encoded in memory: no temporary file, nothing to clean up.
+        auto png = encode_image(baked->refined, FileFormat::png8, ColorSpace::srgb);
+        if (!png || png->empty())
             return send_problem(res, problem(500, "internal", "Internal error", "", "cannot encode the preview"));
         res.status = 200;
         res.set_header("Cache-Control", "no-store");
-        res.set_content(png, "image/png");
+        res.set_content(std::move(*png), "image/png");
     }
 
     void get_job(const httplib::Request& req, httplib::Response& res)

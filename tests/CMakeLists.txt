@@ -82,10 +82,11 @@ procbake_test_exe(tiles_tests ${CMAKE_CURRENT_SOURCE_DIR}/slurm/*_test.cpp)
 target_link_libraries(tiles_tests PRIVATE procbake_jobspec)
 add_test(NAME cluster_tiles COMMAND tiles_tests --reporter compact)
 add_test(NAME cluster_tiles_memory COMMAND tiles_tests "[.memory]" --reporter compact)
+add_test(NAME stream_memory COMMAND tiles_tests "[.stream_memory]" --reporter compact)
 add_test(NAME cluster_slurm
          COMMAND ${Python3_EXECUTABLE} ${CMAKE_CURRENT_SOURCE_DIR}/slurm/slurm_test.py
                  $<TARGET_FILE:procbaked> $<TARGET_FILE:procbake> ${PROJECT_SOURCE_DIR})
-set_tests_properties(cluster_tiles cluster_tiles_memory PROPERTIES TIMEOUT 300 LABELS cluster)
+set_tests_properties(cluster_tiles cluster_tiles_memory stream_memory PROPERTIES TIMEOUT 300 LABELS cluster)
 set_tests_properties(cluster_slurm PROPERTIES TIMEOUT 300 LABELS cluster SKIP_RETURN_CODE 77 RUN_SERIAL TRUE)
 
 # Speed (issue 6): the peer benchmarks in quick mode (tiny sizes, one run each) check that

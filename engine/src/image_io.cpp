@@ -412,6 +412,7 @@ struct ImageStreamWriter::Impl {
     FileFormat format = FileFormat::exr_half;
     ColorSpace cs = ColorSpace::linear;
     bool png = false;
+    bool in_memory = false;
     std::vector<uint8_t> buf8;
     std::vector<uint16_t> buf16;
 };
@@ -434,6 +435,12 @@ Error write_error(const std::string& plugin, const std::string& msg, const std::
 
 Status ImageStreamWriter::open(const std::string& path, int width, int height, int channels, FileFormat format,
                                ColorSpace colorspace)
+{
+    return open_impl(path, nullptr, width, height, channels, format, colorspace);
+}
+
+Status ImageStreamWriter::open_impl(const std::string& path, void* proxy, int width, int height, int channels,
+                                    FileFormat format, ColorSpace colorspace)
 {
     abandon();
     if (width < 1 || height < 1 || channels < 1 || channels > 4)
@@ -477,6 +484,8 @@ Status ImageStreamWriter::open(const std::string& path, int width, int height, i
     auto out = ImageOutput::create(plugin);
     if (!out)
         return write_error(plugin, OIIO::geterror(), path);
+    if (proxy && !out->set_ioproxy(static_cast<OIIO::Filesystem::IOProxy*>(proxy)))
+        return write_error(plugin, "no in-memory output", path);
     if (!out->open(path, spec)) {
         Error e = write_error(plugin, out->geterror(), path);
         std::error_code ec;
@@ -492,6 +501,7 @@ Status ImageStreamWriter::open(const std::string& path, int width, int height, i
     m->format = format;
     m->cs = colorspace;
     m->png = png;
+    m->in_memory = proxy != nullptr;
     return Status();
 }
 
@@ -575,8 +585,10 @@ void ImageStreamWriter::abandon()
         return;
     m->out->close();
     OIIO::geterror();
-    std::error_code ec;
-    std::filesystem::remove(m->path, ec);  // the file is ours and incomplete
+    if (!m->in_memory) {
+        std::error_code ec;
+        std::filesystem::remove(m->path, ec);  // the file is ours and incomplete
+    }
     m.reset();
 }
 
@@ -585,7 +597,7 @@ size_t ImageStreamWriter::buffer_bytes() const
     return m ? m->buf8.capacity() + m->buf16.capacity() * sizeof(uint16_t) : 0;
 }
 
-Status write_image(const std::string& path, const Image& img, FileFormat format, ColorSpace colorspace)
+static Status check_image(const Image& img)
 {
     if (img.empty() || img.channels > 4 ||
         img.pixels.size() != static_cast<size_t>(img.width) * static_cast<size_t>(img.height) *
@@ -593,12 +605,35 @@ Status write_image(const std::string& path, const Image& img, FileFormat format,
         return Error{ErrorKind::internal, kField,
                      "write_image: invalid image " + to_string(img) + " with " + std::to_string(img.pixels.size()) +
                          " values (1-4 channels allowed)"};
+    return Status();
+}
+
+Status write_image(const std::string& path, const Image& img, FileFormat format, ColorSpace colorspace)
+{
+    if (Status s = check_image(img); !s)
+        return s;
     ImageStreamWriter w;
     if (Status s = w.open(path, img.width, img.height, img.channels, format, colorspace); !s)
         return s;
     if (Status s = w.write_rows(0, img.height, img.pixels.data()); !s)
         return s;
     return w.close();
+}
+
+Result<std::string> encode_image(const Image& img, FileFormat format, ColorSpace colorspace)
+{
+    if (Status s = check_image(img); !s)
+        return s.error();
+    std::vector<unsigned char> bytes;
+    OIIO::Filesystem::IOVecOutput proxy(bytes);
+    ImageStreamWriter w;
+    if (Status s = w.open_impl("memory", &proxy, img.width, img.height, img.channels, format, colorspace); !s)
+        return s.error();
+    if (Status s = w.write_rows(0, img.height, img.pixels.data()); !s)
+        return s.error();
+    if (Status s = w.close(); !s)
+        return s.error();
+    return std::string(bytes.begin(), bytes.end());
 }
 
 }  // namespace procbake

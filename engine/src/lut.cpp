@@ -46,32 +46,6 @@ LutTile bake_lut(const std::string& name, const Pattern& periodic, int size, dou
     return t;
 }
 
-double sample_lut(const LutTile& t, double x, double y)
-{
-    const int64_t n = t.size;
-    double sx = x * (n / t.period) - 0.5, sy = y * (n / t.period) - 0.5;
-    // fast_floor is std::floor bit for bit without the libm call; N is a power of two
-    // (SPEC §5), so the wrap is a mask (same value as the positive remainder).
-    double fx = fast_floor(sx), fy = fast_floor(sy);
-    double tx = sx - fx, ty = sy - fy;
-    int64_t i0, j0;
-    if ((n & (n - 1)) == 0) {
-        i0 = lattice_floor(sx) & (n - 1);
-        j0 = lattice_floor(sy) & (n - 1);
-    } else {
-        i0 = lattice_floor(sx) % n;
-        j0 = lattice_floor(sy) % n;
-        if (i0 < 0)
-            i0 += n;
-        if (j0 < 0)
-            j0 += n;
-    }
-    int64_t i1 = i0 + 1 == n ? 0 : i0 + 1, j1 = j0 + 1 == n ? 0 : j0 + 1;
-    const double* v = t.values.data();
-    double a = v[j0 * n + i0], b = v[j0 * n + i1], c = v[j1 * n + i0], d = v[j1 * n + i1];
-    return (1 - tx) * (1 - ty) * a + tx * (1 - ty) * b + (1 - tx) * ty * c + tx * ty * d;
-}
-
 Image lut_image(const LutTile& t)
 {
     Image img(t.size, t.size, 1, ColorSpace::data);

@@ -47,13 +47,10 @@ inline int64_t positive_mod(int64_t a, int64_t m)
 
 }  // namespace
 
-int64_t lattice_floor(double x)
+int64_t lattice_floor_huge(double f)
 {
-    double f = fast_floor(x);
-    // Avoid undefined behaviour of a double → int64 cast beyond 2^63; every hash uses
-    // only the low bits, and 2^32 divides 2^64, so reducing mod 2^32 is consistent.
-    if (std::fabs(f) < 4611686018427387904.0)  // 2^62
-        return static_cast<int64_t>(f);
+    // Every hash uses only the low bits, and 2^32 divides 2^64, so reducing mod 2^32
+    // is consistent.
     return static_cast<int64_t>(std::fmod(f, 4294967296.0));
 }
 

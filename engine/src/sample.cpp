@@ -6,42 +6,6 @@
 
 namespace procbake {
 
-int64_t wrap_index(int64_t i, int64_t n, WrapMode mode)
-{
-    if (n <= 1)
-        return 0;
-    switch (mode) {
-    case WrapMode::repeat: {
-        int64_t r = i % n;
-        return r < 0 ? r + n : r;
-    }
-    case WrapMode::clamp: return i < 0 ? 0 : (i >= n ? n - 1 : i);
-    case WrapMode::mirror: {
-        int64_t period = 2 * n;
-        int64_t r = i % period;
-        if (r < 0)
-            r += period;
-        return r < n ? r : period - 1 - r;
-    }
-    }
-    return 0;
-}
-
-Corners bilinear_corners(double u, double v, int64_t width, int64_t height, WrapMode mode)
-{
-    Corners c;
-    double sx = u - 0.5, sy = v - 0.5;
-    double fx = std::floor(sx), fy = std::floor(sy);
-    int64_t i0 = lattice_floor(sx), j0 = lattice_floor(sy);
-    double tx = sx - fx, ty = sy - fy;
-    int64_t x0 = wrap_index(i0, width, mode), x1 = wrap_index(i0 + 1, width, mode);
-    int64_t y0 = wrap_index(j0, height, mode), y1 = wrap_index(j0 + 1, height, mode);
-    c.x = {x0, x1, x0, x1};
-    c.y = {y0, y0, y1, y1};
-    c.w = {(1 - tx) * (1 - ty), tx * (1 - ty), (1 - tx) * ty, tx * ty};
-    return c;
-}
-
 std::array<int64_t, 2> nearest_texel(double u, double v, int64_t width, int64_t height, WrapMode mode)
 {
     return {wrap_index(lattice_floor(u), width, mode), wrap_index(lattice_floor(v), height, mode)};

@@ -281,7 +281,7 @@ TEST_CASE("duplicate keys and deep nesting are refused while reading", "[job_spe
 TEST_CASE("unknown keys name the allowed keys", "[job_spec][errors]")
 {
     CHECK(error_of(with(R"("output": {"scale": 2, "foo": 1})")) ==
-          "output.foo: unknown key; allowed keys: scale, width, height, samples, band_limit");
+          "output.foo: unknown key; allowed keys: scale, width, height, samples, band_limit, formats");
     CHECK_THAT(error_of(with(R"("colour": "srgb")")),
                Catch::StartsWith("colour: unknown key; allowed keys: texture, heightfield, labels, colorspace, "
                                  "output, interpolation, materials, blend, lut, outputs, seed, height_scale, "
@@ -730,4 +730,40 @@ TEST_CASE("the validator refuses schemas it cannot honour", "[job_spec][schema]"
     CHECK(small->validate(json("x")).empty());
     CHECK(small->validate(json(nullptr)).size() == 1);  // right type, wrong const
     CHECK(small->validate(json(3)).at(0).message == "job 3: must be a string or null");
+}
+
+TEST_CASE("output.formats: explicit sets, the auto rule at 4096², bad values named", "[job_spec]")
+{
+    auto f = [](const std::string& formats) {
+        auto job = parse_job(with(R"("output": {"width": 64, "height": 64, "formats": )" + formats + "}"), "");
+        REQUIRE(job);
+        return job->output.formats;
+    };
+    CHECK(f(R"(["exr"])") == kFormatExr);
+    CHECK(f(R"(["png"])") == kFormatPng);
+    CHECK(f(R"(["png", "exr"])") == (kFormatExr | kFormatPng));
+    auto plain = parse_job(with(""), "");
+    REQUIRE(plain);
+    CHECK(plain->output.formats == 0u);
+    // Auto: both up to 4096 x 4096 pixels, EXR alone beyond; explicit sets always win.
+    OutputSpec o;
+    CHECK(resolved_formats(o, 4096, 4096) == (kFormatExr | kFormatPng));
+    CHECK(resolved_formats(o, 4097, 4096) == kFormatExr);
+    CHECK(resolved_formats(o, 1, 16777216) == (kFormatExr | kFormatPng));
+    CHECK(resolved_formats(o, 32768, 32768) == kFormatExr);
+    o.formats = kFormatExr | kFormatPng;
+    CHECK(resolved_formats(o, 32768, 32768) == (kFormatExr | kFormatPng));
+    // Round trip: given formats come back, auto stays absent.
+    auto job = parse_job(with(R"("output": {"width": 8, "height": 8, "formats": ["png"]})"), "");
+    REQUIRE(job);
+    CHECK(job_to_json(*job)["output"]["formats"] == json::array({"png"}));
+    CHECK_FALSE(job_to_json(*plain)["output"].contains("formats"));
+    // Errors name the field, the value and what is allowed.
+    std::string e = error_of(with(R"("output": {"scale": 2, "formats": ["tiff"]})"));
+    CHECK(e.find("output.formats[0]") != std::string::npos);
+    CHECK(e.find("tiff") != std::string::npos);
+    CHECK(e.find("exr") != std::string::npos);
+    CHECK(error_of(with(R"("output": {"scale": 2, "formats": []})")).find("output.formats") != std::string::npos);
+    CHECK(error_of(with(R"("output": {"scale": 2, "formats": ["exr", "exr"]})")).find("output.formats") !=
+          std::string::npos);
 }

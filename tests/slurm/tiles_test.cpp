@@ -19,6 +19,8 @@
 #include <catch2/catch.hpp>
 
 #include "artifacts.h"
+#include "engine/image_io.h"
+#include "engine/refine.h"
 #include "engine/plan.h"
 #include "job_spec.h"
 #include "tiles.h"
@@ -222,9 +224,8 @@ TEST_CASE("the streamed assembly does not hold the image in memory",
   // Run alone in a fresh process (ctest cluster_tiles_memory): the tiles are
   // baked by `procbake bake-tile` processes, so this process's memory is the
   // assembly's only. 1024² with refined RGB + height + normal: 7 floats a
-  // pixel, 28 MiB as whole planes (run_job holds them all, plus 16-bit copies
-  // for each PNG). The assembly holds one scanline of each plane and the
-  // encoders' own line buffers.
+  // pixel, 28 MiB as whole planes. The assembly holds one scanline of each
+  // plane and the encoders' own line buffers.
   const std::string text = R"({ "texture": "texture.png", "colorspace": "srgb",
       "output": { "width": 1024, "height": 1024 },
       "interpolation": { "mode": "bilinear", "wrap": "clamp" },
@@ -262,5 +263,128 @@ TEST_CASE("the streamed assembly does not hold the image in memory",
   stage(root / "whole", text, 1024, &whole_job);
   REQUIRE(run_job(whole_job, (root / "whole" / "out").string(), ro));
   check_identical(root / "out", root / "whole" / "out");
+  fs::remove_all(root);
+}
+
+TEST_CASE("run_job streams strips: the same bytes for any strip size, and "
+          "those of one whole bake written by write_image",
+          "[stream]") {
+  fs::path root = temp_dir("pb-stream-");
+  Job job;
+  stage(root, job_text(false), 1024, &job);
+  RunOptions ro;
+  ro.threads = 2;
+  ro.stream_strip_pixels = 1; // 16-row strips: 97 rows in 7 strips
+  auto a = run_job(job, (root / "a").string(), ro);
+  REQUIRE(a);
+  CHECK(a->report["streaming"]["strips"] == 7);
+  CHECK(a->report["streaming"]["strip_rows"] == 16);
+  ro.threads = 1;
+  ro.stream_strip_pixels = int64_t(1) << 30; // one strip
+  auto b = run_job(job, (root / "b").string(), ro);
+  REQUIRE(b);
+  CHECK(b->report["streaming"]["strips"] == 1);
+  check_identical(root / "a", root / "b");
+
+  // The reference: one bake() of the whole output, each image written whole.
+  auto ji = read_job_inputs(job, ro);
+  REQUIRE(ji);
+  auto whole = bake(job, ji->view(), BakeOptions{});
+  REQUIRE(whole);
+  struct Want {
+    const char *name;
+    const Image *img;
+    FileFormat f;
+    ColorSpace cs;
+  };
+  const Want wants[] = {
+      {"refined.exr", &whole->refined, FileFormat::exr_half, ColorSpace::linear},
+      {"refined.png", &whole->refined, FileFormat::png16, ColorSpace::srgb},
+      {"height.exr", &whole->height, FileFormat::exr_float, ColorSpace::data},
+      {"height.png", &whole->height, FileFormat::png16, ColorSpace::data},
+      {"normal.png", &whole->normal, FileFormat::png16, ColorSpace::data},
+      {"normal.exr", &whole->normal, FileFormat::exr_half, ColorSpace::data}};
+  for (const Want &w : wants) {
+    INFO(w.name);
+    const fs::path ref = root / (std::string("whole-") + w.name);
+    REQUIRE(write_image(ref.string(), *w.img, w.f, w.cs));
+    CHECK(slurp(ref) == slurp(root / "a" / w.name));
+  }
+  // One strip does the whole bake's work; 7 strips also re-evaluate the
+  // one-row height apron above and below each inner strip boundary (normals).
+  CHECK(b->report["evaluations"]["samples"] == whole->counts.samples);
+  CHECK(b->report["evaluations"]["r"] == whole->counts.r);
+  CHECK(b->report["evaluations"]["f2"] == whole->counts.f2);
+  const uint64_t apron = 2 * 6 * 150;
+  CHECK(a->report["evaluations"]["samples"] == whole->counts.samples + apron);
+  CHECK(a->report["evaluations"]["r"] == whole->counts.r + 4 * apron);
+
+  // output.formats: only what is asked for (LUT tiles keep both).
+  for (unsigned formats : {unsigned(kFormatExr), unsigned(kFormatPng)}) {
+    Job j = job;
+    j.output.formats = formats;
+    const fs::path out = root / (formats == kFormatExr ? "exr" : "png");
+    auto r = run_job(j, out.string(), ro);
+    REQUIRE(r);
+    for (const char *name : {"refined", "height", "normal"}) {
+      INFO(name);
+      CHECK(fs::exists(out / (std::string(name) + ".exr")) ==
+            (formats == kFormatExr));
+      CHECK(fs::exists(out / (std::string(name) + ".png")) ==
+            (formats == kFormatPng));
+    }
+    CHECK(fs::exists(out / "luts" / "lut_r.png"));
+    CHECK(fs::exists(out / "luts" / "lut_r.exr"));
+    const auto names = listed(out / "report.json");
+    CHECK(std::none_of(names.begin(), names.end(), [&](const std::string &n) {
+      return n.rfind(formats == kFormatExr ? "refined.png" : "refined.exr",
+                     0) == 0;
+    }));
+  }
+  fs::remove_all(root);
+}
+
+TEST_CASE("a streamed run_job does not hold the output in memory",
+          "[.stream_memory]") {
+  // Run alone in a fresh process (ctest stream_memory). Refined RGB + height +
+  // normal: 7 floats a pixel, 28 MiB at 2048x512 and 112 MiB at 2048x2048 as
+  // whole planes. With 64 Ki-pixel strips the bake and the writer hold two
+  // strips (a few MiB) whatever the size: memory is flat in the output size.
+  const std::string text = R"({ "texture": "texture.png", "colorspace": "srgb",
+      "output": { "width": 2048, "height": 512 },
+      "interpolation": { "mode": "bilinear", "wrap": "clamp" },
+      "materials": [ { "match": "#3050a0", "function": "water", "coef": 0.4 } ],
+      "outputs": [ "refined", "height", "normal" ], "seed": 3 })";
+  fs::path root = temp_dir("pb-stream-mem-");
+  Job job;
+  stage(root, text, 1024, &job);
+  RunOptions ro;
+  ro.threads = 2;
+  ro.stream_strip_pixels = int64_t(1) << 16;
+  // Warm up OIIO's plugins, thread pools and malloc arenas on a small job.
+  Job small = job;
+  small.output.height = 64;
+  REQUIRE(run_job(small, (root / "warm").string(), ro));
+  long growth_kb[2] = {0, 0};
+  const int heights[2] = {512, 2048};
+  for (int i = 0; i < 2; ++i) {
+    Job j = job;
+    j.output.height = heights[i];
+    std::ofstream("/proc/self/clear_refs") << "5"; // VmHWM := current RSS
+    const long rss0 = status_kb("VmRSS:");
+    auto r = run_job(j, (root / ("out" + std::to_string(i))).string(), ro);
+    REQUIRE(r);
+    growth_kb[i] = status_kb("VmHWM:") - rss0;
+    const int64_t planes_bytes = int64_t(2048) * heights[i] * 7 * 4;
+    std::printf("streamed run_job of 2048x%d (7 float planes, %lld MiB "
+                "whole), %d strips: peak RSS growth %.1f MiB\n",
+                heights[i], static_cast<long long>(planes_bytes >> 20),
+                r->report["streaming"]["strips"].get<int>(),
+                growth_kb[i] / 1024.0);
+    CHECK(r->report["streaming"]["strips"] == heights[i] / 32);
+  }
+  // 4x the pixels: at most 8 MiB more, and far below the 112 MiB of planes.
+  CHECK(growth_kb[1] < growth_kb[0] + 8 * 1024);
+  CHECK(int64_t(growth_kb[1]) * 1024 < int64_t(2048) * 2048 * 7 * 4 / 4);
   fs::remove_all(root);
 }

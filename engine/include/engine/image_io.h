@@ -66,6 +66,9 @@ inline constexpr int kPngFilterUp = 32;  ///< PNG_FILTER_UP
 /// that temporary names work. On error the file at `path` is removed.
 Status write_image(const std::string& path, const Image& img, FileFormat format, ColorSpace colorspace);
 
+/// The bytes write_image would write, in memory (no file at all): previews.
+Result<std::string> encode_image(const Image& img, FileFormat format, ColorSpace colorspace);
+
 /// The same file written strip by strip, rows in order: open, write_rows for
 /// consecutive [y0, y1) ranges until every row is written, close. The bytes equal
 /// write_image's for the same pixels whatever the strips. Memory: the strip the caller
@@ -88,6 +91,9 @@ public:
     size_t buffer_bytes() const;   ///< conversion buffers held now
 
 private:
+    friend Result<std::string> encode_image(const Image&, FileFormat, ColorSpace);
+    Status open_impl(const std::string& path, void* proxy, int width, int height, int channels, FileFormat format,
+                     ColorSpace colorspace);
     struct Impl;
     std::unique_ptr<Impl> m;
 };

@@ -124,13 +124,30 @@ struct LutSpec {
     double period = 4.0;  ///< L, domain units covered by one tile, [1, 1024]
 };
 
+/// File formats of the image outputs (refined, height, normal): `output.formats`.
+enum : unsigned { kFormatExr = 1u, kFormatPng = 2u };
+/// With formats absent ("auto"): EXR and PNG up to this many output pixels (4096²),
+/// EXR alone above, where a 16-bit PNG costs more than the bake itself
+/// (docs/performance.md); a job that wants the PNG anyway says ["exr", "png"].
+inline constexpr int64_t kPngAutoMaxPixels = int64_t(4096) * 4096;
+
 struct OutputSpec {
     double scale = 0.0;   ///< magnification; used when width/height are 0
     int width = 0;
     int height = 0;
     int samples = 1;      ///< samples per pixel: 1, 4 or 16 (n×n stratified grid)
     bool band_limit = true;  ///< fade octaves finer than the output pixel (SPEC §3)
+    unsigned formats = 0;    ///< kFormat* bits; 0 = auto (see kPngAutoMaxPixels)
 };
+
+/// The formats an output of out_w × out_h pixels is written in: `formats` if given,
+/// else EXR, plus PNG up to kPngAutoMaxPixels.
+inline unsigned resolved_formats(const OutputSpec& o, int out_w, int out_h)
+{
+    if (o.formats != 0)
+        return o.formats;
+    return int64_t(out_w) * out_h <= kPngAutoMaxPixels ? (kFormatExr | kFormatPng) : kFormatExr;
+}
 
 struct OutputSet {
     bool refined = true;

@@ -73,8 +73,19 @@ inline double fast_floor(double x)
     return t == 0.0 ? std::copysign(0.0, x) : t;  // floor(−0.0) is −0.0
 }
 
+/// lattice_floor for |floor(x)| ≥ 2^62 (out of line: never on a hot path).
+int64_t lattice_floor_huge(double f);
+
 /// floor(x) as an exact integer for |x| < 2^62; beyond that floor(x) mod 2^32, which
 /// keeps every lattice hash (they only use the low bits) consistent. x must be finite.
-int64_t lattice_floor(double x);
+/// Inline: it is on every sample's path (texture corners, LUT look-ups).
+inline int64_t lattice_floor(double x)
+{
+    double f = fast_floor(x);
+    // No double → int64 cast beyond 2^63 (undefined behaviour).
+    if (std::fabs(f) < 4611686018427387904.0)  // 2^62
+        return static_cast<int64_t>(f);
+    return lattice_floor_huge(f);
+}
 
 }  // namespace procbake

@@ -6,12 +6,34 @@
 #include <cstdint>
 
 #include "engine/job.h"
+#include "engine/noise.h"
 
 namespace procbake {
 
 /// Maps any integer texel index into [0, n) (n ≥ 1). repeat: modulo; clamp: edge;
 /// mirror: reflect with the edge texel repeated (…2 1 0 0 1 2… at the left border).
-int64_t wrap_index(int64_t i, int64_t n, WrapMode mode);
+/// Inline: on every sample's path.
+inline int64_t wrap_index(int64_t i, int64_t n, WrapMode mode)
+{
+    if (n <= 1)
+        return 0;
+    switch (mode) {
+    case WrapMode::repeat: {
+        int64_t r = i % n;
+        return r < 0 ? r + n : r;
+    }
+    case WrapMode::clamp: return i < 0 ? 0 : (i >= n ? n - 1 : i);
+    case WrapMode::mirror: {
+        int64_t period = 2 * n;
+        int64_t r = i % period;
+        if (r < 0)
+            r += period;
+        return r < n ? r : period - 1 - r;
+    }
+    }
+    return 0;
+}
+
 
 /// The k = 4 corners U1..U4 = (i0, j0), (i0+1, j0), (i0, j0+1), (i0+1, j0+1) of the
 /// cell around (u, v), their wrapped texel coordinates, and the bilinear weights
@@ -23,7 +45,21 @@ struct Corners {
     std::array<int64_t, 4> y{};
     std::array<double, 4> w{};
 };
-Corners bilinear_corners(double u, double v, int64_t width, int64_t height, WrapMode mode);
+inline Corners bilinear_corners(double u, double v, int64_t width, int64_t height, WrapMode mode)
+{
+    Corners c;
+    double sx = u - 0.5, sy = v - 0.5;
+    double fx = fast_floor(sx), fy = fast_floor(sy);  // std::floor bit for bit
+    int64_t i0 = lattice_floor(sx), j0 = lattice_floor(sy);
+    double tx = sx - fx, ty = sy - fy;
+    int64_t x0 = wrap_index(i0, width, mode), x1 = wrap_index(i0 + 1, width, mode);
+    int64_t y0 = wrap_index(j0, height, mode), y1 = wrap_index(j0 + 1, height, mode);
+    c.x = {x0, x1, x0, x1};
+    c.y = {y0, y0, y1, y1};
+    c.w = {(1 - tx) * (1 - ty), tx * (1 - ty), (1 - tx) * ty, tx * ty};
+    return c;
+}
+
 
 /// The texel containing (u, v) — nearest interpolation, the jaggy baseline.
 std::array<int64_t, 2> nearest_texel(double u, double v, int64_t width, int64_t height, WrapMode mode);
