@@ -10,6 +10,7 @@
 //   procbake_peers [--quick] [--size N] [--runs N]
 #include <libnoise/noise.h>
 
+#include <algorithm>
 #include <cstdio>
 #include <cstdlib>
 #include <cstring>
@@ -21,6 +22,24 @@
 #include "timing.h"
 
 using namespace procbake;
+
+namespace {
+
+// Σ v[i] in 8 independent accumulators (a serial chain of adds would cost ~1 ns per
+// sample beside the fast kernel).
+double row_sum(const std::vector<double>& v)
+{
+    double a[8] = {};
+    size_t i = 0;
+    for (; i + 8 <= v.size(); i += 8)
+        for (int k = 0; k < 8; ++k)
+            a[k] += v[i + k];
+    for (; i < v.size(); ++i)
+        a[0] += v[i];
+    return ((a[0] + a[1]) + (a[2] + a[3])) + ((a[4] + a[5]) + (a[6] + a[7]));
+}
+
+}  // namespace
 
 int main(int argc, char** argv)
 {
@@ -66,48 +85,35 @@ int main(int argc, char** argv)
                 sink += fbm(t, x / 64.0 + 0.3, y / 64.0 + 0.7, 0.5, 3);
     });
 
+    // The batch API row by row, the same harness for every batch row (exact and fast): the
+    // x coordinates are the same in every row, so they are computed once per run; each row
+    // fills y, evaluates and adds its outputs to the checksum (row_sum: independent
+    // accumulators, so the harness is not a serial chain of adds beside the kernel).
+    auto batch_rows = [&](NoisePrecision precision) {
+        std::vector<double> bx(static_cast<size_t>(size)), by(bx.size()), bz(bx.size(), 0.5), out(bx.size());
+        return bench::time_runs(static_cast<int>(runs), [&] {
+            for (long x = 0; x < size; ++x)
+                bx[static_cast<size_t>(x)] = x / 64.0 + 0.3;
+            for (long y = 0; y < size; ++y) {
+                std::fill(by.begin(), by.end(), y / 64.0 + 0.7);
+                fbm_batch(t, bx.data(), by.data(), bz.data(), bx.size(), 3, out.data(), precision);
+                sink += row_sum(out);
+            }
+        });
+    };
     std::vector<std::pair<std::string, bench::Stats>> simd;
     for (const std::string& target : simd_targets()) {
         if (target == "SSSE3" || target == "SCALAR" || target == "EMU128")
             continue;  // superseded emulations; the test suite still checks them
         set_simd_target(target);
-        std::vector<double> bx(static_cast<size_t>(size)), by(bx.size()), bz(bx.size(), 0.5), out(bx.size());
-        simd.push_back({target, bench::time_runs(static_cast<int>(runs), [&] {
-                            for (long y = 0; y < size; ++y) {
-                                for (long x = 0; x < size; ++x) {
-                                    bx[static_cast<size_t>(x)] = x / 64.0 + 0.3;
-                                    by[static_cast<size_t>(x)] = y / 64.0 + 0.7;
-                                }
-                                fbm_batch(t, bx.data(), by.data(), bz.data(), bx.size(), 3, out.data());
-                                double row_sum = 0;  // local: `sink` may alias out[] (a store per add)
-                                for (double v : out)
-                                    row_sum += v;
-                                sink += row_sum;
-                            }
-                        })});
+        simd.push_back({target, batch_rows(NoisePrecision::exact)});
     }
     set_simd_target("best");
 
     // The fast float32 path (|fast − exact| ≤ 1e-6, noise_batch.h), same grid and loop.
     const bool fast_on = fast_noise_target().rfind("none", 0) != 0;
     const std::string fast_name = fast_on ? "fast float32 (AVX-512 VBMI)" : "fast float32 (exact fallback)";
-    bench::Stats fast;
-    {
-        std::vector<double> bx(static_cast<size_t>(size)), by(bx.size()), bz(bx.size(), 0.5), out(bx.size());
-        fast = bench::time_runs(static_cast<int>(runs), [&] {
-            for (long y = 0; y < size; ++y) {
-                for (long x = 0; x < size; ++x) {
-                    bx[static_cast<size_t>(x)] = x / 64.0 + 0.3;
-                    by[static_cast<size_t>(x)] = y / 64.0 + 0.7;
-                }
-                fbm_batch(t, bx.data(), by.data(), bz.data(), bx.size(), 3, out.data(), NoisePrecision::fast);
-                double row_sum = 0;
-                for (double v : out)
-                    row_sum += v;
-                sink += row_sum;
-            }
-        });
-    }
+    const bench::Stats fast = batch_rows(NoisePrecision::fast);
 
     std::vector<float> buf(static_cast<size_t>(n) * 4);
     auto floor = bench::time_runs(static_cast<int>(runs), [&] {

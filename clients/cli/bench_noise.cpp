@@ -7,6 +7,7 @@
 // where it does not apply, the exact path runs, and the header line says so).
 #include "bench_noise.h"
 
+#include <algorithm>
 #include <cmath>
 #include <cstdio>
 #include <cstdlib>
@@ -40,6 +41,20 @@ int usage_error(const std::string& msg)
                  "usage: procbake bench noise [--function NAME] [--octaves N] [--dims 2|3] [--size N] "
                  "[--threads N] [--runs N] [--simd on|off] [--target NAME] [--precision exact|fast]\n");
     return 2;
+}
+
+// Σ v[i] in 8 independent accumulators: a serial chain of adds would cost ~1 ns per
+// sample beside the fast kernel, harness time that is not the noise's.
+double row_sum(const std::vector<double>& v)
+{
+    double a[8] = {};
+    size_t i = 0;
+    for (; i + 8 <= v.size(); i += 8)
+        for (int k = 0; k < 8; ++k)
+            a[k] += v[i + k];
+    for (; i < v.size(); ++i)
+        a[0] += v[i];
+    return ((a[0] + a[1]) + (a[2] + a[3])) + ((a[4] + a[5]) + (a[6] + a[7]));
 }
 
 }  // namespace
@@ -107,20 +122,19 @@ int bench_noise_command(const std::vector<std::string>& args)
     auto rows = [&](int t) {
         double s = 0;
         std::vector<double> bx(static_cast<size_t>(size)), by(bx.size()), bz(bx.size(), 0.5), out(bx.size());
+        // x is the same in every row: computed once per run and thread.
+        for (long x = 0; x < size; ++x)
+            bx[static_cast<size_t>(x)] = x / 64.0 + 0.3;
         for (long y = t; y < size; y += threads) {
             if (simd) {
-                for (long x = 0; x < size; ++x) {
-                    bx[static_cast<size_t>(x)] = x / 64.0 + 0.3;
-                    by[static_cast<size_t>(x)] = y / 64.0 + 0.7;
-                }
+                std::fill(by.begin(), by.end(), y / 64.0 + 0.7);
                 if (material)
                     pattern_batch(p, bx.data(), by.data(), bz.data(), bx.size(), static_cast<int>(dims), out.data(),
                                   precision);
                 else
                     fractal_batch(f.kind, p.main, bx.data(), by.data(), bz.data(), bx.size(), static_cast<int>(dims),
                                   out.data(), precision);
-                for (double v : out)
-                    s += v;
+                s += row_sum(out);
                 continue;
             }
             for (long x = 0; x < size; ++x) {
