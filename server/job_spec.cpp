@@ -412,6 +412,8 @@ Result<Job> build_job(const json& doc, const std::string& base_dir)
     }
 
     if (const json* s = member(doc, "seed")) job.seed = static_cast<uint64_t>(integer_of(*s));
+    if (const json* p = member(doc, "precision"))
+        job.precision = p->get<std::string>() == "fast" ? NoisePrecision::fast : NoisePrecision::exact;
     job.height_scale = number_or(doc, "height_scale", job.height_scale);
     job.normal_strength = number_or(doc, "normal_strength", job.normal_strength);
     return job;
@@ -574,6 +576,7 @@ json job_to_json(const Job& job)
     j["outputs"] = outs;
 
     j["seed"] = job.seed;
+    j["precision"] = job.precision == NoisePrecision::fast ? "fast" : "exact";
     j["height_scale"] = job.height_scale;
     j["normal_strength"] = job.normal_strength;
     return j;

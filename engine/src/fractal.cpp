@@ -68,9 +68,9 @@ Octaves make_octaves(const FractalParams& p, uint64_t seed, uint64_t salt, doubl
 double basis_value(const Octaves& t, int i, double x, double y, double z, int dims)
 {
     if (t.basis == Basis::worley) {
-        Worley w = dims == 3 ? worley3(t.worley_seed + i, x, y, z, t.period[i])
-                             : worley2(t.worley_seed + i, x, y, t.period[i]);
-        return 1.0 - 2.0 * std::min(w.f1, 1.0);
+        double f1 = dims == 3 ? worley3_f1(t.worley_seed + i, x, y, z, t.period[i])
+                              : worley2_f1(t.worley_seed + i, x, y, t.period[i]);
+        return 1.0 - 2.0 * std::min(f1, 1.0);
     }
     if (t.period[i] > 0) {
         int64_t n = t.period[i];

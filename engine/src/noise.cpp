@@ -1,5 +1,7 @@
 #include "engine/noise.h"
 
+#include <algorithm>
+
 #include "noise_impl.h"
 
 #include <cmath>
@@ -169,63 +171,112 @@ std::array<double, 2> worley_point2(uint64_t seed, int64_t cx, int64_t cy)
     return {static_cast<double>(cx) + hash_to_unit(h), static_cast<double>(cy) + hash_to_unit(hash64(h))};
 }
 
-Worley worley2(uint64_t seed, double x, double y, int64_t period)
-{
-    int64_t cx = lattice_floor(x), cy = lattice_floor(y);
-    double fx = x - fast_floor(x), fy = y - fast_floor(y);
-    double f1 = std::numeric_limits<double>::infinity(), f2 = f1;
-    // The second-nearest point can lie two cells away; cells whose nearest possible
-    // distance already exceeds F2 are skipped.
-    for (int dy = -2; dy <= 2; ++dy) {
-        double gy = dy < 0 ? fy + (-dy - 1) : (dy > 0 ? (dy - 1) + (1 - fy) : 0);
-        for (int dx = -2; dx <= 2; ++dx) {
-            double gx = dx < 0 ? fx + (-dx - 1) : (dx > 0 ? (dx - 1) + (1 - fx) : 0);
-            if (gx * gx + gy * gy >= f2)
-                continue;
-            int64_t hx = cx + dx, hy = cy + dy;
-            if (period > 0) {
-                hx = positive_mod(hx, period);
-                hy = positive_mod(hy, period);
+namespace {
+
+// Cells of the 5×5(×5) neighbourhood in the order a search should visit them: by the
+// least distance any point of the cell can have (its gap), known only per point, so by
+// its lower bound Σ max(|d| − 1, 0)² and then by the number of non-zero offsets
+// (centre, faces, edges, corners, then the outer ring). Near cells first make the
+// current best small early, so the gap test skips most far cells.
+template <int D>
+struct CellOrder {
+    std::array<std::array<int, 3>, D == 3 ? 125 : 25> d{};
+    CellOrder()
+    {
+        size_t n = 0;
+        for (int z = (D == 3 ? -2 : 0); z <= (D == 3 ? 2 : 0); ++z)
+            for (int y = -2; y <= 2; ++y)
+                for (int x = -2; x <= 2; ++x)
+                    d[n++] = {x, y, z};
+        auto key = [](const std::array<int, 3>& c) {
+            int far = 0, nonzero = 0;
+            for (int v : c) {
+                int a = v < 0 ? -v : v;
+                far += a > 1 ? (a - 1) * (a - 1) : 0;
+                nonzero += a != 0;
             }
+            return far * 8 + nonzero;
+        };
+        std::stable_sort(d.begin(), d.end(), [&](const auto& a, const auto& b) { return key(a) < key(b); });
+    }
+};
+
+inline double gap(int d, double f) { return d < 0 ? f + (-d - 1) : (d > 0 ? (d - 1) + (1 - f) : 0.0); }
+
+// The exact F1 (and F2 when kF2) of a point: every cell that can hold a nearer point is
+// visited. A cell is skipped only when its gap² exceeds the bound by a relative 1e-12,
+// far more than the rounding of either, so the result is the minimum over all 25 (125)
+// cells whatever the visiting order: the same bits as a full search.
+template <int D, bool kF2>
+Worley worley_search(uint64_t seed, double x, double y, double z, int64_t period)
+{
+    static const CellOrder<D> order;
+    int64_t cx = lattice_floor(x), cy = lattice_floor(y), cz = D == 3 ? lattice_floor(z) : 0;
+    double fx = x - fast_floor(x), fy = y - fast_floor(y), fz = D == 3 ? z - fast_floor(z) : 0.0;
+    double f1 = std::numeric_limits<double>::infinity(), f2 = f1;
+    for (const auto& c : order.d) {
+        const int dx = c[0], dy = c[1], dz = c[2];
+        double gx = gap(dx, fx), gy = gap(dy, fy), gz = D == 3 ? gap(dz, fz) : 0.0;
+        const double bound = kF2 ? f2 : f1;
+        if (gx * gx + gy * gy + gz * gz > bound * (1 + 1e-12))
+            continue;
+        int64_t hx = cx + dx, hy = cy + dy, hz = cz + dz;
+        if (period > 0) {
+            hx = positive_mod(hx, period);
+            hy = positive_mod(hy, period);
+            if (D == 3)
+                hz = positive_mod(hz, period);
+        }
+        double d2;
+        if (D == 3) {
+            uint64_t h = cell_hash(seed, hx, hy, hz);
+            uint64_t h2 = hash64(h);
+            double px = dx + hash_to_unit(h) - fx;
+            double py = dy + hash_to_unit(h2) - fy;
+            double pz = dz + hash_to_unit(hash64(h2)) - fz;
+            d2 = px * px + py * py + pz * pz;
+        } else {
             uint64_t h = cell_hash(seed, hx, hy, 0);
             double px = dx + hash_to_unit(h) - fx;  // same placement as worley_point2
             double py = dy + hash_to_unit(hash64(h)) - fy;
-            keep_two(px * px + py * py, &f1, &f2);
+            d2 = px * px + py * py;
         }
+        if (kF2)
+            keep_two(d2, &f1, &f2);
+        else
+            f1 = d2 < f1 ? d2 : f1;
     }
-    return {std::sqrt(f1), std::sqrt(f2)};
+    return {std::sqrt(f1), kF2 ? std::sqrt(f2) : std::numeric_limits<double>::infinity()};
+}
+
+}  // namespace
+
+std::array<double, 3> worley_point3(uint64_t seed, int64_t cx, int64_t cy, int64_t cz)
+{
+    uint64_t h = cell_hash(seed, cx, cy, cz);
+    uint64_t h2 = hash64(h);
+    return {static_cast<double>(cx) + hash_to_unit(h), static_cast<double>(cy) + hash_to_unit(h2),
+            static_cast<double>(cz) + hash_to_unit(hash64(h2))};
+}
+
+Worley worley2(uint64_t seed, double x, double y, int64_t period)
+{
+    return worley_search<2, true>(seed, x, y, 0.0, period);
 }
 
 Worley worley3(uint64_t seed, double x, double y, double z, int64_t period)
 {
-    int64_t cx = lattice_floor(x), cy = lattice_floor(y), cz = lattice_floor(z);
-    double fx = x - fast_floor(x), fy = y - fast_floor(y), fz = z - fast_floor(z);
-    double f1 = std::numeric_limits<double>::infinity(), f2 = f1;
-    auto gap = [](int d, double f) { return d < 0 ? f + (-d - 1) : (d > 0 ? (d - 1) + (1 - f) : 0.0); };
-    for (int dz = -2; dz <= 2; ++dz) {
-        double gz = gap(dz, fz);
-        for (int dy = -2; dy <= 2; ++dy) {
-            double gy = gap(dy, fy);
-            for (int dx = -2; dx <= 2; ++dx) {
-                double gx = gap(dx, fx);
-                if (gx * gx + gy * gy + gz * gz >= f2)
-                    continue;
-                int64_t hx = cx + dx, hy = cy + dy, hz = cz + dz;
-                if (period > 0) {
-                    hx = positive_mod(hx, period);
-                    hy = positive_mod(hy, period);
-                    hz = positive_mod(hz, period);
-                }
-                uint64_t h = cell_hash(seed, hx, hy, hz);
-                uint64_t h2 = hash64(h);
-                double px = dx + hash_to_unit(h) - fx;
-                double py = dy + hash_to_unit(h2) - fy;
-                double pz = dz + hash_to_unit(hash64(h2)) - fz;
-                keep_two(px * px + py * py + pz * pz, &f1, &f2);
-            }
-        }
-    }
-    return {std::sqrt(f1), std::sqrt(f2)};
+    return worley_search<3, true>(seed, x, y, z, period);
+}
+
+double worley2_f1(uint64_t seed, double x, double y, int64_t period)
+{
+    return worley_search<2, false>(seed, x, y, 0.0, period).f1;
+}
+
+double worley3_f1(uint64_t seed, double x, double y, double z, int64_t period)
+{
+    return worley_search<3, false>(seed, x, y, z, period).f1;
 }
 
 }  // namespace procbake

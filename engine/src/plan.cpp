@@ -5,6 +5,7 @@
 #include <cstdio>
 
 #include "engine/color.h"
+#include "engine/noise_batch.h"
 
 namespace procbake {
 
@@ -55,6 +56,11 @@ Result<Plan> make_plan(const Job& job, const BakeInputs& in)
         p.notes.push_back("domain: LUT tiles are 2-D, so P = (x, y); the heightfield still gives the height map");
     else if (in.heightfield)
         p.notes.push_back("domain: P = (x, y, height·height_scale) on the heightfield");
+    if (job.precision == NoisePrecision::fast)
+        p.notes.push_back(p.use_lut ? std::string("precision fast: LUT tiles hold periodic noise, which has no fast "
+                                                  "kernel; the bake is exact")
+                                    : "precision fast: Perlin noise, fBm and turbulence on " + fast_noise_target() +
+                                          ", within 1e-6 x the octave amplitudes of exact; the rest exact");
 
     const size_t n = static_cast<size_t>(tex.width) * tex.height;
     // read_image refuses NaN/Inf already; images built in code are checked here too,

@@ -80,6 +80,7 @@ Job reference_job(const Job& job, bool converged)
     r.output.samples = 16;
     r.output.band_limit = true;
     r.quality.reset();
+    r.precision = NoisePrecision::exact;  // the reference is the double reference
     return r;
 }
 

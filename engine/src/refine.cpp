@@ -253,7 +253,7 @@ void refine_row_direct(const Context& cx, const Sources& src, Counters& cnt, con
                 rs.qy[4 * i + k] = S.v * is.scale + o[1] / 256.0;
             }
         }
-        pattern_batch(src.r, rs.qx.data(), rs.qy.data(), nullptr, 4 * count, 2, rs.R.data());
+        pattern_batch(src.r, rs.qx.data(), rs.qy.data(), nullptr, 4 * count, 2, rs.R.data(), job.precision);
         cnt.r += 4 * count;
         for (size_t i = 0; i < count; ++i) {
             auto& S = rs.s[i];
@@ -310,7 +310,7 @@ void refine_row_direct(const Context& cx, const Sources& src, Counters& cnt, con
             rs.qy[j] = S.v + off[1];
             rs.qz[j] = S.z;
         }
-        pattern_batch(p, rs.qx.data(), rs.qy.data(), rs.qz.data(), k, plan.dims, rs.val.data());
+        pattern_batch(p, rs.qx.data(), rs.qy.data(), rs.qz.data(), k, plan.dims, rs.val.data(), job.precision);
         dst.resize(count);
         for (size_t j = 0; j < k; ++j)
             dst[who[j]] = rs.val[j];

@@ -206,6 +206,50 @@ TEST_CASE("worley F1 and F2 equal a brute-force search", "[noise][worley]")
     }
 }
 
+TEST_CASE("3-D worley equals a brute-force search; the F1-only search gives F1 bit for bit",
+          "[noise][worley]")
+{
+    // The search visits near cells first and skips cells that cannot beat its bound;
+    // the minimum must not depend on that: brute force over 7×7×7 cells from the
+    // documented placement (worley_point3), and F1 alone (a tighter bound, so other
+    // cells skipped) equal to worley3's F1 bit for bit.
+    std::mt19937_64 rng(9);
+    std::uniform_real_distribution<double> d(-50, 50);
+    for (int i = 0; i < 4000; ++i) {
+        double x = d(rng), y = d(rng), z = d(rng);
+        double b1 = 1e9, b2 = 1e9;
+        int64_t cx = static_cast<int64_t>(std::floor(x)), cy = static_cast<int64_t>(std::floor(y)),
+                cz = static_cast<int64_t>(std::floor(z));
+        for (int64_t l = cz - 3; l <= cz + 3; ++l)
+            for (int64_t j = cy - 3; j <= cy + 3; ++j)
+                for (int64_t k = cx - 3; k <= cx + 3; ++k) {
+                    auto pt = worley_point3(5, k, j, l);
+                    double dd = std::sqrt((pt[0] - x) * (pt[0] - x) + (pt[1] - y) * (pt[1] - y) +
+                                          (pt[2] - z) * (pt[2] - z));
+                    if (dd < b1) {
+                        b2 = b1;
+                        b1 = dd;
+                    } else if (dd < b2) {
+                        b2 = dd;
+                    }
+                }
+        Worley w = worley3(5, x, y, z);
+        REQUIRE(w.f1 == Approx(b1).margin(1e-12));
+        REQUIRE(w.f2 == Approx(b2).margin(1e-12));
+    }
+    for (int i = 0; i < 200000; ++i) {
+        // Lattice-aligned and near-lattice points too, where gaps are 0 or 1 exactly.
+        double x = d(rng), y = d(rng), z = d(rng);
+        if (i % 4 == 1)
+            x = std::floor(x);
+        if (i % 4 == 2)
+            y = std::nextafter(std::floor(y), -1e9);
+        const int64_t period = i % 3 == 0 ? 7 : 0;
+        REQUIRE(worley3_f1(5, x, y, z, period) == worley3(5, x, y, z, period).f1);
+        REQUIRE(worley2_f1(5, x, y, period) == worley2(5, x, y, period).f1);
+    }
+}
+
 TEST_CASE("periodic worley tiles", "[noise][worley][lut]")
 {
     std::mt19937_64 rng(2);

@@ -5,6 +5,7 @@
 #include <cmath>
 #include <cstring>
 
+#include "engine/noise_batch.h"
 #include "engine/refine.h"
 #include "engine/sample.h"
 
@@ -299,4 +300,31 @@ TEST_CASE("a bake split into regions is bit-identical to the whole bake", "[refi
     auto e = bake(j, in, bad);
     REQUIRE_FALSE(e.ok());
     CHECK(e.error().message.find("region") != std::string::npos);
+}
+
+TEST_CASE("precision fast: within 1e-6 of exact, the same evaluations, thread-independent",
+          "[refine][precision]")
+{
+    // water (fBm) and sand (turbulence) have fast kernels, so does R's fBm; the blend
+    // is linear in the pattern values with coefficients ≤ 1, so the bake moves by at
+    // most the patterns' bound (1e-6 × amplitude sum ≤ 2e-6, then halved by the
+    // [-1, 1] → [0, 1] map) plus float rounding of the stored pixels.
+    Image tex = checker(16, 12);
+    Job j = two_material_job();
+    BakeResult exact = run(j, tex, 1);
+    j.precision = NoisePrecision::fast;
+    BakeResult fast = run(j, tex, 1), fast8 = run(j, tex, 8);
+    CHECK(same_image(fast.refined, fast8.refined));
+    CHECK(fast.counts.material == exact.counts.material);
+    CHECK(fast.counts.r == exact.counts.r);
+    double worst = 0;
+    for (size_t i = 0; i < exact.refined.pixels.size(); ++i)
+        worst = std::max(worst, std::fabs(static_cast<double>(fast.refined.pixels[i]) - exact.refined.pixels[i]));
+    std::printf("precision fast vs exact: max |difference| %.3g over %zu values (fast kernel: %s)\n", worst,
+                exact.refined.pixels.size(), fast_noise_target().c_str());
+    CHECK(worst <= 2e-6);
+    if (fast_noise_target().rfind("none", 0) != 0)
+        CHECK(worst > 0);  // the fast path really ran
+    else
+        CHECK(same_image(fast.refined, exact.refined));
 }

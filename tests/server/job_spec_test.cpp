@@ -284,7 +284,7 @@ TEST_CASE("unknown keys name the allowed keys", "[job_spec][errors]")
           "output.foo: unknown key; allowed keys: scale, width, height, samples, band_limit, formats");
     CHECK_THAT(error_of(with(R"("colour": "srgb")")),
                Catch::StartsWith("colour: unknown key; allowed keys: texture, heightfield, labels, colorspace, "
-                                 "output, interpolation, materials, blend, lut, outputs, seed, height_scale, "
+                                 "output, interpolation, materials, blend, lut, outputs, precision, seed, height_scale, "
                                  "normal_strength"));
     CHECK_THAT(error_of(with(R"("materials": [{"function": "sand", "colour": 1}])")),
                Catch::StartsWith("materials[0].colour: unknown key; allowed keys: function, coef, match, label"));
@@ -766,4 +766,20 @@ TEST_CASE("output.formats: explicit sets, the auto rule at 4096², bad values na
     CHECK(error_of(with(R"("output": {"scale": 2, "formats": []})")).find("output.formats") != std::string::npos);
     CHECK(error_of(with(R"("output": {"scale": 2, "formats": ["exr", "exr"]})")).find("output.formats") !=
           std::string::npos);
+}
+
+TEST_CASE("precision: exact by default, fast when asked, anything else named", "[job_spec]")
+{
+    auto plain = parse_job(with(""), "");
+    REQUIRE(plain);
+    CHECK(plain->precision == NoisePrecision::exact);
+    auto fast = parse_job(with(R"("precision": "fast")"), "");
+    REQUIRE(fast);
+    CHECK(fast->precision == NoisePrecision::fast);
+    CHECK(job_to_json(*fast)["precision"] == "fast");
+    CHECK(job_to_json(*plain)["precision"] == "exact");
+    std::string e = error_of(with(R"("precision": "float")"));
+    CHECK(e.find("precision") != std::string::npos);
+    CHECK(e.find("float") != std::string::npos);
+    CHECK(e.find("exact") != std::string::npos);
 }

@@ -164,6 +164,12 @@ struct QualitySpec {
     double max_rmse = 0.01;  ///< (0, 1]
 };
 
+/// How noise is evaluated (job "precision"): `exact` is the double reference, Perlin's
+/// bit for bit; `fast` evaluates Perlin noise, fBm and turbulence in float32 lanes
+/// (engine/noise_batch.h) within 1e-6 × the sum of octave amplitudes of exact, where
+/// the CPU has AVX-512 VBMI; everything else, and every other CPU, stays exact.
+enum class NoisePrecision { exact, fast };
+
 struct Job {
     std::string texture;       ///< paths, already resolved against the job file's folder
     std::string heightfield;   ///< empty: none
@@ -179,6 +185,7 @@ struct Job {
     uint64_t seed = 0;
     double height_scale = 8.0;  ///< domain z per unit of heightfield value (texel units)
     double normal_strength = 1.0;
+    NoisePrecision precision = NoisePrecision::exact;
 };
 
 /// Which selection the materials imply: none of match/label → single (at most one

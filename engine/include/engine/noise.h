@@ -51,6 +51,11 @@ Worley worley2(uint64_t seed, double x, double y, int64_t period = 0);
 /// The feature point of 2-D cell (cx, cy), in [cx, cx+1)×[cy, cy+1) (cells already wrapped).
 std::array<double, 2> worley_point2(uint64_t seed, int64_t cx, int64_t cy);
 Worley worley3(uint64_t seed, double x, double y, double z, int64_t period = 0);
+/// The feature point of 3-D cell (cx, cy, cz), in [cx, cx+1)×[cy, cy+1)×[cz, cz+1).
+std::array<double, 3> worley_point3(uint64_t seed, int64_t cx, int64_t cy, int64_t cz);
+/// worley2(…).f1 and worley3(…).f1, bit for bit, searching fewer cells (F2 not needed).
+double worley2_f1(uint64_t seed, double x, double y, int64_t period = 0);
+double worley3_f1(uint64_t seed, double x, double y, double z, int64_t period = 0);
 
 /// 64-bit mixing hash (splitmix64 finaliser, S. Vigna). Bijective on uint64.
 uint64_t hash64(uint64_t x);

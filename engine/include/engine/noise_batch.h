@@ -42,7 +42,7 @@ namespace procbake {
 ///    Everything else (Worley basis, periodic tables, multifractals, a CPU without
 ///    AVX-512 VBMI, set_simd_enabled(false), a set_simd_target other than best/AVX3*)
 ///    runs the exact path.
-enum class NoisePrecision { exact, fast };
+// NoisePrecision { exact, fast } is declared in engine/job.h (a job chooses it).
 
 /// perlin3(perm, x[i], y[i], z[i]) for i < n.
 void perlin3_batch(const NoisePerm& perm, const double* x, const double* y, const double* z, size_t n,
