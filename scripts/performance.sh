@@ -1,7 +1,7 @@
 #!/usr/bin/env bash
 # Speed and scale (issue 6): builds procbake, then runs every peer benchmark one after the
 # other in the same run and writes docs/performance.md (peer, scaling, thread and preview
-# tables, and each target met or missed). Takes ~10 minutes on the 2-core machine.
+# tables, and each target met or missed). Takes ~15 minutes on the 2-core machine (--big adds 16384² and 32768² to the scaling table: ~10 minutes more, ~5 GiB of disk).
 #   scripts/performance.sh [--quick] [--big] [--runs N]   (extra arguments go to bench/peers.py)
 set -euo pipefail
 root=$(cd "$(dirname "$0")/.." && pwd)
