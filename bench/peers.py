@@ -91,14 +91,14 @@ class Bench:
             j.pop("lut", None)
         return j
 
-    def bake(self, name, job, threads=2, runs=None):
+    def bake(self, name, job, threads=2, runs=None, extra=()):
         """Bakes `job` with the CLI `runs` times. Returns dict of stats: wall, rss, stages."""
         path = self.job_file(name, job)
         walls, rss, stages = [], [], {}
         for _ in range(runs or self.runs):
             out = os.path.join(self.work, "out_" + name)
             shutil.rmtree(out, ignore_errors=True)
-            w, r, _ = run([self.cli, "bake", path, "--out", out, "--threads", str(threads)])
+            w, r, _ = run([self.cli, "bake", path, "--out", out, "--threads", str(threads)] + list(extra))
             walls.append(w)
             rss.append(r)
             with open(os.path.join(out, "report.json")) as f:
@@ -341,14 +341,17 @@ class Bench:
     # --- 6. threads ---------------------------------------------------------------------
     def threads(self):
         side = 128 if self.q else 2048
-        self.md += ["## Threads: the bake stage, 1 against 2 threads", ""]
+        self.md += ["## Threads: the bake stage, 1 against 2 threads", "",
+                    "`procbake bake --strip-pixels 0`: the whole output in one strip, so the bake stages run "
+                    "with no writer thread beside them.", ""]
         rows = []
         jobs = [("sample, direct", self.sample_job(side, lut=False))]
         if not self.q:
             jobs.append(("sample, LUT tiles", self.sample_job(side, lut=True)))
         for name, job in jobs:
-            r1 = self.bake("thr1", job, threads=1)
-            r2 = self.bake("thr2", job, threads=2)
+            # One strip (--strip-pixels 0): the bake stage alone, no writer thread beside it.
+            r1 = self.bake("thr1", job, threads=1, extra=("--strip-pixels", "0"))
+            r2 = self.bake("thr2", job, threads=2, extra=("--strip-pixels", "0"))
             sp = r1["compute"]["median"] / r2["compute"]["median"]
             rows.append((name, r1, r2, sp))
         self.md += ["| job (%d²) | 1 thread | 2 threads | speed-up |" % side, "|---|---|---|---|"]

@@ -644,7 +644,8 @@ Result<RunResult> write_run_artifacts(const MeasuredBake& m, const JobInputs& ji
             return st.error();
     }
     if (job.outputs.luts) {
-        for (const auto& t : r.luts) {
+        for (const auto& tp : r.luts) {
+            const LutTile& t = *tp;
             Image img = lut_image(t);
             if (!check(st = w.image("luts/" + t.name + ".png", img, FileFormat::png16, ColorSpace::data)))
                 return st.error();

@@ -324,19 +324,19 @@ Result<std::vector<PovFile>> emit_pov(const PovInputs& in)
     const LutTile* tile_f2 = nullptr;
     std::vector<const LutTile*> tile_m(nm, nullptr);
     for (int m : plan.materials_used)
-        tile_m[m] = li < rb.luts.size() ? &rb.luts[li++] : nullptr;
+        tile_m[m] = li < rb.luts.size() ? rb.luts[li++].get() : nullptr;
     if (f2)
-        tile_f2 = li < rb.luts.size() ? &rb.luts[li++] : nullptr;
+        tile_f2 = li < rb.luts.size() ? rb.luts[li++].get() : nullptr;
     if (fractal)
-        tile_r = li < rb.luts.size() ? &rb.luts[li++] : nullptr;
+        tile_r = li < rb.luts.size() ? rb.luts[li++].get() : nullptr;
     for (int m : plan.materials_used)
         if (!tile_m[m] || tile_m[m]->name.rfind("lut_f_" + std::to_string(m) + "_", 0) != 0)
             return Error{ErrorKind::internal, "pov", "emit_pov: LUT tiles out of order"};
     if ((f2 && (!tile_f2 || tile_f2->name != "lut_f2")) || (fractal && (!tile_r || tile_r->name != "lut_r")))
         return Error{ErrorKind::internal, "pov", "emit_pov: LUT tiles out of order"};
     // Every tile of a bake shares the job's N and L.
-    const double L = rb.luts.empty() ? 4.0 : rb.luts[0].period;
-    const int N = rb.luts.empty() ? 0 : rb.luts[0].size;
+    const double L = rb.luts.empty() ? 4.0 : rb.luts[0]->period;
+    const int N = rb.luts.empty() ? 0 : rb.luts[0]->size;
 
     // The scene's slots.
     PovScope root;

@@ -1,5 +1,5 @@
 // procbake: the command-line client.
-//   procbake bake JOB.json --out DIR [--threads N] [--verify]
+//   procbake bake JOB.json --out DIR [--threads N] [--verify] [--strip-pixels N]
 //   procbake eval FUNCTION X Y [Z] [--param KEY=VALUE ...] [--seed N]
 //   procbake explain JOB.json
 //   procbake submit|status|fetch|cancel …  (remote mode, clients/cli/remote.h)
@@ -44,7 +44,9 @@ void usage()
 {
     std::fprintf(stderr,
                  "usage:\n"
-                 "  procbake bake JOB.json --out DIR [--threads N] [--verify]\n"
+                 "  procbake bake JOB.json --out DIR [--threads N] [--verify] [--strip-pixels N]\n"
+                 "      (--strip-pixels: pixels per streamed strip, default 1048576; 0 = one strip, the\n"
+                 "       whole output baked before any writing: the bake stage measured alone)\n"
                  "  procbake explain JOB.json\n"
                  "  procbake bake-tile JOB_DIR --tile INDEX [--threads N]   (one tile of a split bake, docs/cluster.md)\n"
                  "  procbake batch MANIFEST.json (--local | --server URL [--token T]) --out DIR [--jobs N] [--force]\n"
@@ -142,6 +144,7 @@ int cmd_bake(const std::vector<std::string>& args)
     std::string job_path, out;
     bool verify = false;
     long long threads = std::max(1u, std::thread::hardware_concurrency());
+    long long strip_pixels = RunOptions{}.stream_strip_pixels;
     for (size_t i = 0; i < args.size(); ++i) {
         if (args[i] == "--out" && i + 1 < args.size())
             out = args[++i];
@@ -150,6 +153,9 @@ int cmd_bake(const std::vector<std::string>& args)
         else if (args[i] == "--threads" && i + 1 < args.size()) {
             if (!parse_int(args[++i], 1, 256, &threads))
                 return bad_usage("--threads \"" + args[i] + "\": must be an integer in [1, 256]");
+        } else if (args[i] == "--strip-pixels" && i + 1 < args.size()) {
+            if (!parse_int(args[++i], 0, int64_t(1) << 32, &strip_pixels))
+                return bad_usage("--strip-pixels \"" + args[i] + "\": must be an integer in [0, 4294967296]");
         } else if (job_path.empty() && args[i].rfind("--", 0) != 0)
             job_path = args[i];
         else
@@ -163,6 +169,7 @@ int cmd_bake(const std::vector<std::string>& args)
     RunOptions opt;
     opt.threads = static_cast<int>(threads);
     opt.verify = verify;
+    opt.stream_strip_pixels = strip_pixels == 0 ? (int64_t(1) << 40) : strip_pixels;
     ProgressBar bar;
     opt.progress = [&bar](double p) { return bar(p); };
     auto r = run_job(*job, out, opt);

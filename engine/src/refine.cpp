@@ -5,6 +5,7 @@
 #include <chrono>
 #include <cmath>
 #include <list>
+#include <memory>
 #include <mutex>
 #include <thread>
 
@@ -467,7 +468,7 @@ public:
     }
 
     template <typename Build>
-    LutTile get(const std::string& k, Build&& build)
+    std::shared_ptr<const LutTile> get(const std::string& k, Build&& build)
     {
         {
             std::lock_guard<std::mutex> lock(mutex_);
@@ -477,15 +478,15 @@ public:
                     return entries_.front().second;
                 }
         }
-        LutTile t = build();
-        const size_t bytes = t.values.size() * (sizeof(double) + sizeof(uint16_t));
+        auto t = std::make_shared<const LutTile>(build());
+        const size_t bytes = t->values.size() * (sizeof(double) + sizeof(uint16_t));
         std::lock_guard<std::mutex> lock(mutex_);
         if (bytes <= kCacheBytes / 4) {
             entries_.emplace_front(k, t);
             bytes_ += bytes;
             while (bytes_ > kCacheBytes && !entries_.empty()) {
                 const auto& last = entries_.back().second;
-                bytes_ -= last.values.size() * (sizeof(double) + sizeof(uint16_t));
+                bytes_ -= last->values.size() * (sizeof(double) + sizeof(uint16_t));
                 entries_.pop_back();
             }
         }
@@ -495,7 +496,7 @@ public:
 private:
     static constexpr size_t kCacheBytes = size_t{256} << 20;
     std::mutex mutex_;
-    std::list<std::pair<std::string, LutTile>> entries_;
+    std::list<std::pair<std::string, std::shared_ptr<const LutTile>>> entries_;
     size_t bytes_ = 0;
 };
 
@@ -507,8 +508,8 @@ TileCache& tile_cache()
 
 // Tabulates the periodic patterns into `luts` and points `lut` at them (`lut` may be
 // `periodic` itself). `luts` must not be resized afterwards.
-void build_tiles(const Job& job, const Plan& plan, const Sources& periodic, int threads, std::vector<LutTile>& luts,
-                 Sources& lut)
+void build_tiles(const Job& job, const Plan& plan, const Sources& periodic, int threads,
+                 std::vector<std::shared_ptr<const LutTile>>& luts, Sources& lut)
 {
     const int nm = static_cast<int>(job.materials.size());
     const int N = job.lut->size;
@@ -532,11 +533,11 @@ void build_tiles(const Job& job, const Plan& plan, const Sources& periodic, int 
     lut.material_lut.assign(nm, nullptr);
     size_t i = 0;
     for (int m : plan.materials_used)
-        lut.material_lut[m] = &luts[i++];
+        lut.material_lut[m] = luts[i++].get();
     if (plan.eval_f2)
-        lut.f2_lut = &luts[i++];
+        lut.f2_lut = luts[i++].get();
     if (plan.eval_r)
-        lut.r_lut = &luts[i++];
+        lut.r_lut = luts[i++].get();
 }
 
 // The per-texel corner offsets o(U) of eq. 2 (fractal only); `offsets` (may be null)
@@ -865,7 +866,7 @@ Result<ErrorStats> estimate_error(const Job& job, const BakeInputs& in, const Jo
         return plan.error();
     const bool tiles = plan->use_lut && job_evaluation == LutEvaluation::tiles;
     Sources src = make_sources(job, *plan, plan->use_lut ? job.lut->period : 0.0);
-    std::vector<LutTile> luts;
+    std::vector<std::shared_ptr<const LutTile>> luts;
     if (tiles)
         build_tiles(job, *plan, src, std::max(1, threads), luts, src);
     Context cx = make_context(job, *plan, in, nullptr);

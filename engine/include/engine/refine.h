@@ -12,6 +12,7 @@
 #include <array>
 #include <cstdint>
 #include <functional>
+#include <memory>
 #include <optional>
 #include <string>
 #include <vector>
@@ -91,7 +92,9 @@ struct BakeResult {
     Image height;   ///< 1 channel data, when asked
     Image normal;   ///< 3 channels data, tangent space, OpenGL (+Y up), when asked
     Image offsets;  ///< fractal: tex_w × tex_h, 2 channels, the o(U) integers k (o = k/256)
-    std::vector<LutTile> luts;
+    /// The tiles, shared with the process-wide tile cache (a strip or a preview that
+    /// reuses a tile copies nothing); immutable.
+    std::vector<std::shared_ptr<const LutTile>> luts;
     EvalCounts counts;
     std::vector<StageTime> stages;
     std::vector<ErrorStats> lut_errors;  ///< per tile vs direct, and "bake" for whole pixels
