@@ -8,6 +8,7 @@
 #include <atomic>
 #include <thread>
 #include <cmath>
+#include <map>
 #include <optional>
 #include <set>
 #include <chrono>
@@ -447,7 +448,10 @@ Result<RunResult> run_job(const Job& job_in, const std::string& out_dir, const R
     BakeInputs in = ji->view();
     BakeOptions bo;
     bo.threads = opt.threads;
-    bo.progress = opt.progress;
+    // Cancel still works during the one-pixel bake(s), but they report no progress: the
+    // strips below do (0 → 1 once).
+    if (opt.progress)
+        bo.progress = [&](double) { return opt.progress(0.0); };
     // What does not depend on the pixels (plan, LUTs, offsets, LUT errors, accuracy,
     // an error budget's choice) from a one-pixel bake; every pixel of the output is a
     // function of the job alone (refine.h), so the strips below give the bytes one
@@ -502,10 +506,13 @@ Result<RunResult> run_job(const Job& job_in, const std::string& out_dir, const R
     int rows = stream_strip_rows(out_w, opt.stream_strip_pixels);
     if (r.plan.eval_normal && opt.stream_strip_pixels >= (int64_t(1) << 20))
         rows = std::max(rows, 64);
-    const int strips = (out_h + rows - 1) / rows;
-    EvalCounts counts;
-    counts.material.assign(job.materials.size(), 0);
-    double refine_s = 0, normal_s = 0, wait_s = 0;
+    // A job with no image to write (e.g. only `luts`) bakes no strip at all: the LUTs,
+    // offsets and accuracy came from the one-pixel bake.
+    const int strips = images.empty() && !keep_refined ? 0 : (out_h + rows - 1) / rows;
+    EvalCounts counts = strips == 0 ? r.counts : EvalCounts{};
+    counts.material.resize(job.materials.size(), 0);
+    std::map<std::string, double> strip_stage_s;  // every stage of every strip, summed
+    double wait_s = 0;
     std::atomic<double> writer_busy_s{0};
     BakeResult writing;  // the strip the writer thread holds
     Status write_status;
@@ -517,12 +524,23 @@ Result<RunResult> run_job(const Job& job_in, const std::string& out_dir, const R
         writer.join();
         wait_s += std::chrono::duration<double>(Clock::now() - t).count();
     };
+    // Whatever leaves this function (an error return or an exception), the writer is
+    // joined first: a joinable std::thread must never be destroyed.
+    struct JoinGuard {
+        std::thread& t;
+        ~JoinGuard()
+        {
+            if (t.joinable())
+                t.join();
+        }
+    } join_guard{writer};
     for (int k = 0; k < strips; ++k) {
         const int y0 = k * rows, y1 = std::min(out_h, y0 + rows);
         BakeOptions so;
         so.threads = opt.threads;
         so.region = Region{0, y0, out_w, y1};
         so.measure_lut_error = false;
+        so.prebuilt_luts = &r.luts;  // the one-pixel bake's tiles, never rebuilt per strip
         if (opt.progress)
             so.progress = [&, y0, y1](double p) { return opt.progress((y0 + p * (y1 - y0)) / out_h); };
         auto strip = bake(job, in, so);
@@ -537,27 +555,35 @@ Result<RunResult> run_job(const Job& job_in, const std::string& out_dir, const R
         counts.r += strip->counts.r;
         counts.lut_samples += strip->counts.lut_samples;
         counts.samples += strip->counts.samples;
-        for (const auto& st : strip->stages) {
-            if (st.name == "refine")
-                refine_s += st.seconds;
-            else if (st.name == "normal")
-                normal_s += st.seconds;
-        }
+        for (const auto& st : strip->stages)
+            strip_stage_s[st.name] += st.seconds;
         if (keep_refined)
             std::copy(strip->refined.pixels.begin(), strip->refined.pixels.end(), full_refined.at(0, y0));
         writing = std::move(*strip);
         writer = std::thread([&, y0, y1] {
-            // Each file on its own thread: PNG compression is single-threaded.
+            // Each file on its own thread: PNG compression is single-threaded. Nothing
+            // escapes this thread: an exception becomes write_status, and a thread that
+            // cannot be started leaves its file to this one.
             auto t = Clock::now();
             std::vector<Status> st(images.size());
             auto write_one = [&](size_t i) {
-                st[i] = images[i].out.write_rows(y0, y1, plane_of(writing, images[i].plane).pixels.data());
+                try {
+                    st[i] = images[i].out.write_rows(y0, y1, plane_of(writing, images[i].plane).pixels.data());
+                } catch (const std::exception& e) {
+                    st[i] = Error{ErrorKind::internal, images[i].name, images[i].name + ": " + e.what()};
+                }
             };
             std::vector<std::thread> pool;
-            for (size_t i = 1; i < images.size(); ++i)
-                pool.emplace_back(write_one, i);
+            size_t started = 1;
+            try {
+                for (; started < images.size(); ++started)
+                    pool.emplace_back(write_one, started);
+            } catch (const std::exception&) {
+            }
             if (!images.empty())
                 write_one(0);
+            for (size_t i = started; i < images.size(); ++i)
+                write_one(i);
             for (auto& th : pool)
                 th.join();
             for (auto& s : st)
@@ -588,18 +614,23 @@ Result<RunResult> run_job(const Job& job_in, const std::string& out_dir, const R
         prewritten.insert(im.name);
     }
 
-    // The report as a whole bake would give it: the strips' counts and stage times.
+    // The report: the work done. Counts are the strips' (with normals they include the
+    // one-row height apron each strip boundary re-evaluates); stage times add the
+    // strips' to the one-pixel bake's (whose tiles the strips reused).
     r.region = {0, 0, out_w, out_h};
     r.counts = counts;
     r.refined = std::move(full_refined);
     r.height = Image();
     r.normal = Image();
     for (auto& st : r.stages) {
-        if (st.name == "refine")
-            st.seconds = refine_s;
-        else if (st.name == "normal")
-            st.seconds = normal_s;
+        auto it = strip_stage_s.find(st.name);
+        if (it != strip_stage_s.end()) {
+            st.seconds += it->second;
+            strip_stage_s.erase(it);
+        }
     }
+    for (const auto& [name, seconds] : strip_stage_s)
+        r.stages.push_back({name, seconds});
     RunOptions wo = opt;
     wo.report_extra["streaming"] = {{"strips", strips},
                                     {"strip_rows", rows},

@@ -132,23 +132,20 @@ public:
     if (format == FileFormat::png8)
       return io("streamed 8-bit PNG is not an artifact");
     if (Status s = m_out.open(m_tmp, w, h, channels, format, cs); !s)
-      return io("cannot open " + m_final.filename().string() +
-                " for writing: " + s.error().message);
+      return io(named(s));
     return {};
   }
 
   /// `line`: width × channels floats, the next scanline `y`.
   Status write(int y, const float *line) {
     if (Status s = m_out.write_rows(y, y + 1, line); !s)
-      return io("cannot write " + m_final.filename().string() + ": " +
-                s.error().message);
+      return io(named(s));
     return {};
   }
 
   Status close() {
     if (Status s = m_out.close(); !s)
-      return io("cannot finish " + m_final.filename().string() + ": " +
-                s.error().message);
+      return io(named(s));
     return commit(m_tmp, m_final);
   }
 
@@ -157,6 +154,16 @@ public:
   size_t buffer_bytes() const { return m_out.buffer_bytes(); }
 
 private:
+  // The writer's message names its field ("output: cannot write the openexr
+  // image: …"); say which file instead.
+  std::string named(const Status &s) const {
+    std::string msg = s.error().message;
+    const std::string field = s.error().field + ": ";
+    if (msg.rfind(field, 0) == 0)
+      msg.erase(0, field.size());
+    return m_final.filename().string() + ": " + msg;
+  }
+
   ImageStreamWriter m_out;
   fs::path m_final;
   std::string m_tmp;

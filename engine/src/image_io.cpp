@@ -420,7 +420,14 @@ struct ImageStreamWriter::Impl {
 ImageStreamWriter::ImageStreamWriter() = default;
 ImageStreamWriter::~ImageStreamWriter() { abandon(); }
 ImageStreamWriter::ImageStreamWriter(ImageStreamWriter&&) noexcept = default;
-ImageStreamWriter& ImageStreamWriter::operator=(ImageStreamWriter&&) noexcept = default;
+ImageStreamWriter& ImageStreamWriter::operator=(ImageStreamWriter&& o) noexcept
+{
+    if (this != &o) {
+        abandon();  // an open target's partial file must not stay behind
+        m = std::move(o.m);
+    }
+    return *this;
+}
 
 namespace {
 constexpr const char* kField = "output";
@@ -488,8 +495,10 @@ Status ImageStreamWriter::open_impl(const std::string& path, void* proxy, int wi
         return write_error(plugin, "no in-memory output", path);
     if (!out->open(path, spec)) {
         Error e = write_error(plugin, out->geterror(), path);
-        std::error_code ec;
-        std::filesystem::remove(path, ec);
+        if (!proxy) {  // in memory, `path` is only a label: there is no file to remove
+            std::error_code ec;
+            std::filesystem::remove(path, ec);
+        }
         return e;
     }
     m = std::make_unique<Impl>();

@@ -60,7 +60,8 @@ Result<Plan> make_plan(const Job& job, const BakeInputs& in)
         p.notes.push_back(p.use_lut ? std::string("precision fast: LUT tiles hold periodic noise, which has no fast "
                                                   "kernel; the bake is exact")
                                     : "precision fast: Perlin noise, fBm and turbulence on " + fast_noise_target() +
-                                          ", within 1e-6 x the octave amplitudes of exact; the rest exact");
+                                          ", within 1e-6 x the octave amplitudes of exact; the rest exact, and so are the "
+                                          "sparse pixels report.json accuracy measures (they differ by at most that)");
 
     const size_t n = static_cast<size_t>(tex.width) * tex.height;
     // read_image refuses NaN/Inf already; images built in code are checked here too,

@@ -509,7 +509,8 @@ TileCache& tile_cache()
 // Tabulates the periodic patterns into `luts` and points `lut` at them (`lut` may be
 // `periodic` itself). `luts` must not be resized afterwards.
 void build_tiles(const Job& job, const Plan& plan, const Sources& periodic, int threads,
-                 std::vector<std::shared_ptr<const LutTile>>& luts, Sources& lut)
+                 std::vector<std::shared_ptr<const LutTile>>& luts, Sources& lut,
+                 const std::vector<std::shared_ptr<const LutTile>>* prebuilt = nullptr)
 {
     const int nm = static_cast<int>(job.materials.size());
     const int N = job.lut->size;
@@ -518,7 +519,17 @@ void build_tiles(const Job& job, const Plan& plan, const Sources& periodic, int 
     luts.reserve(plan.materials_used.size() + 2);
     // The footprints and salts below are make_sources' own.
     const double footprint = plan.band_limit ? plan.footprint : 0.0;
-    auto cached = [&](const std::string& name, const FunctionSpec& f, uint64_t salt, double fp, const Pattern& p) {
+    // Tiles handed in by the caller, taken in order when they are the ones this plan needs.
+    size_t next = 0;
+    const size_t want = plan.materials_used.size() + (plan.eval_f2 ? 1 : 0) + (plan.eval_r ? 1 : 0);
+    const bool reuse = prebuilt && prebuilt->size() == want &&
+                       std::all_of(prebuilt->begin(), prebuilt->end(), [&](const auto& t) {
+                           return t && t->size == N && t->period == L;
+                       });
+    auto cached = [&](const std::string& name, const FunctionSpec& f, uint64_t salt, double fp,
+                      const Pattern& p) -> std::shared_ptr<const LutTile> {
+        if (reuse && (*prebuilt)[next]->name == name)
+            return (*prebuilt)[next++];
         return tile_cache().get(TileCache::key(f, job.seed, salt, fp, N, L, name),
                                 [&] { return bake_lut(name, p, N, L, threads); });
     };
@@ -664,7 +675,7 @@ Result<BakeResult> bake(const Job& job, const BakeInputs& in, const BakeOptions&
     // evaluated directly (the reference for the tiles' error).
     Sources periodic = plan.use_lut ? make_sources(job, plan, job.lut->period) : direct;
     if (tiles)
-        build_tiles(job, plan, periodic, threads, res.luts, lut);
+        build_tiles(job, plan, periodic, threads, res.luts, lut, opt.prebuilt_luts);
     res.stages.push_back({tiles ? "luts" : "functions", seconds_since(t0)});
 
     Context cx = make_context(job, plan, in, &res.offsets);

@@ -328,3 +328,38 @@ TEST_CASE("precision fast: within 1e-6 of exact, the same evaluations, thread-in
     else
         CHECK(same_image(fast.refined, exact.refined));
 }
+
+TEST_CASE("prebuilt LUT tiles are used as they are; a list that does not fit is ignored",
+          "[refine][lut]")
+{
+    Image tex = checker(16, 12);
+    Job j = two_material_job();
+    j.lut = LutSpec{64, 4};
+    BakeResult whole = run(j, tex, 1);
+    REQUIRE(!whole.luts.empty());
+    BakeInputs in{&tex, nullptr, nullptr};
+    BakeOptions o;
+    o.region = Region{0, 8, whole.plan.out_w, 24};
+    o.prebuilt_luts = &whole.luts;
+    auto strip = bake(j, in, o);
+    REQUIRE(strip);
+    REQUIRE(strip->luts.size() == whole.luts.size());
+    for (size_t i = 0; i < whole.luts.size(); ++i)
+        CHECK(strip->luts[i].get() == whole.luts[i].get());  // the same tiles, not copies
+    for (int y = 8; y < 24; ++y)
+        CHECK(std::memcmp(strip->refined.at(0, y - 8), whole.refined.at(0, y),
+                          sizeof(float) * whole.refined.channels * whole.plan.out_w) == 0);
+    // Tiles of another size: not taken, the bake builds (or looks up) its own.
+    Job other = j;
+    other.lut = LutSpec{32, 4};
+    BakeResult small = run(other, tex, 1);
+    o.prebuilt_luts = &small.luts;
+    auto again = bake(j, in, o);
+    REQUIRE(again);
+    for (size_t i = 0; i < whole.luts.size(); ++i) {
+        CHECK(again->luts[i]->size == 64);
+        CHECK(again->luts[i]->codes == whole.luts[i]->codes);
+    }
+    CHECK(std::memcmp(again->refined.pixels.data(), strip->refined.pixels.data(),
+                      strip->refined.pixels.size() * sizeof(float)) == 0);
+}

@@ -319,6 +319,37 @@ TEST_CASE("run_job streams strips: the same bytes for any strip size, and "
   CHECK(a->report["evaluations"]["samples"] == whole->counts.samples + apron);
   CHECK(a->report["evaluations"]["r"] == whole->counts.r + 4 * apron);
 
+  // Progress goes from 0 to 1 once, never backwards (the one-pixel bake that
+  // comes first reports none), and 0.5 is passed on the way.
+  {
+    std::vector<double> seen;
+    RunOptions po = ro;
+    po.stream_strip_pixels = 1;
+    po.progress = [&](double p) {
+      seen.push_back(p);
+      return true;
+    };
+    REQUIRE(run_job(job, (root / "progress").string(), po));
+    REQUIRE(!seen.empty());
+    CHECK(std::is_sorted(seen.begin(), seen.end()));
+    CHECK(seen.back() == Approx(1.0));
+    CHECK(std::any_of(seen.begin(), seen.end(),
+                      [](double p) { return p > 0.3 && p < 0.7; }));
+  }
+  // Nothing to write but the LUTs: no strip is baked at all.
+  {
+    Job luts_only = job;
+    luts_only.outputs = OutputSet{};
+    luts_only.outputs.refined = false;
+    luts_only.outputs.luts = true;
+    auto l = run_job(luts_only, (root / "luts_only").string(), ro);
+    REQUIRE(l);
+    CHECK(l->report["streaming"]["strips"] == 0);
+    CHECK(l->report["evaluations"]["samples"] == 1);
+    CHECK(fs::exists(root / "luts_only" / "luts" / "lut_r.png"));
+    CHECK_FALSE(fs::exists(root / "luts_only" / "refined.exr"));
+  }
+
   // output.formats: only what is asked for (LUT tiles keep both).
   for (unsigned formats : {unsigned(kFormatExr), unsigned(kFormatPng)}) {
     Job j = job;

@@ -63,6 +63,11 @@ struct BakeOptions {
     /// functions and tiles. The result lands in BakeResult::accuracy.
     const Job* accuracy_reference = nullptr;
     int accuracy_pixels = 1024;
+    /// LUT bakes: the tiles of an earlier bake of the same job and inputs (its
+    /// BakeResult::luts), used instead of building or looking them up again — the strips
+    /// of one streamed bake share one set, whatever the tile cache holds. A list that
+    /// does not match the plan's tiles (count, names, N, L) is ignored.
+    const std::vector<std::shared_ptr<const LutTile>>* prebuilt_luts = nullptr;
 };
 
 struct EvalCounts {
