@@ -373,13 +373,22 @@ bool parallel_rows(int height, int threads, const std::function<bool(double)>& p
     std::atomic<bool> cancel{false};
     std::mutex progress_mutex;
     auto work = [&](int id) {
+        // Counted in a thread-local copy, merged once: the LUT path counts every sample,
+        // and counters of two threads side by side in memory share cache lines (false
+        // sharing cost the whole second core).
+        Counters local = per_thread[id];
+        struct Merge {
+            Counters& from;
+            Counters& into;
+            ~Merge() { into = std::move(from); }
+        } merge{local, per_thread[id]};
         for (;;) {
             if (cancel.load(std::memory_order_relaxed))
                 return;
             int b = next.fetch_add(1);
             if (b >= blocks)
                 return;
-            rows(b * kBlock, std::min(height, (b + 1) * kBlock), per_thread[id]);
+            rows(b * kBlock, std::min(height, (b + 1) * kBlock), local);
             int d = done.fetch_add(1) + 1;
             if (progress) {
                 std::lock_guard<std::mutex> lock(progress_mutex);
