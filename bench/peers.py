@@ -358,7 +358,7 @@ class Bench:
         for name, r1, r2, sp in rows:
             self.md.append("| %s | %s | %s | **%.2f×** |" % (name, fmt_s(r1["compute"]), fmt_s(r2["compute"]), sp))
         self.md += [""]
-        self.target("2 threads ≥ 1.8× one thread on the bake stage", rows[0][3] >= 1.8,
+        self.target("2 threads ≥ 1.8× one thread on the bake stage", min(r[3] for r in rows) >= 1.8,
                     ", ".join("%s %.2f×" % (r[0], r[3]) for r in rows) + " (shared 2-core machine)")
 
     # --- 7. preview latency -------------------------------------------------------------
