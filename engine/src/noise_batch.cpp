@@ -30,6 +30,7 @@
 #include <utility>
 #include <vector>
 
+#include "engine/lut.h"
 #include "engine/noise_batch.h"
 #include "noise_fast.h"
 #include "noise_impl.h"
@@ -556,6 +557,49 @@ void Perlin2Batch(const batch::Tables& tb, const double* x, const double* y, siz
     }
 }
 
+// sample_lut over n points, for a power-of-two tile side (`shift` = log2 N): the same
+// operations in the same order (floor, fraction, masked wrap, the four products summed
+// left to right, no FMA), so every lane equals sample_lut bit for bit. Vectors holding a
+// coordinate with |s| ≥ 2^51 (where sample_lut's lattice_floor may reduce) go scalar.
+void SampleLutBatch(const LutTile& t, int shift, const double* x, const double* y, size_t n, double* out)
+{
+    const DF df;
+    const DI di;
+    const size_t N = hn::Lanes(df);
+    const double scale = t.size / t.period;
+    const double* vals = t.values.data();
+    const VF vscale = hn::Set(df, scale), half = hn::Set(df, 0.5), one = hn::Set(df, 1.0),
+             big = hn::Set(df, 2251799813685248.0);  // 2^51
+    const VI mask = hn::Set(di, static_cast<int64_t>(t.size) - 1), ione = hn::Set(di, 1);
+    size_t i = 0;
+    for (; i + N <= n; i += N) {
+        const VF sx = hn::Sub(hn::Mul(hn::LoadU(df, x + i), vscale), half);
+        const VF sy = hn::Sub(hn::Mul(hn::LoadU(df, y + i), vscale), half);
+        if (!hn::AllTrue(df, hn::And(hn::Lt(hn::Abs(sx), big), hn::Lt(hn::Abs(sy), big)))) {
+            for (size_t j = 0; j < N; ++j)
+                out[i + j] = sample_lut(t, x[i + j], y[i + j]);
+            continue;
+        }
+        const VF fx = hn::Floor(sx), fy = hn::Floor(sy);
+        const VF tx = hn::Sub(sx, fx), ty = hn::Sub(sy, fy);
+        const VI i0 = hn::And(hn::ConvertTo(di, fx), mask), j0 = hn::And(hn::ConvertTo(di, fy), mask);
+        const VI i1 = hn::And(hn::Add(i0, ione), mask), j1 = hn::And(hn::Add(j0, ione), mask);
+        const VI r0 = hn::ShiftLeftSame(j0, shift), r1 = hn::ShiftLeftSame(j1, shift);
+        const VF a = hn::GatherIndex(df, vals, hn::Add(r0, i0));
+        const VF b = hn::GatherIndex(df, vals, hn::Add(r0, i1));
+        const VF c = hn::GatherIndex(df, vals, hn::Add(r1, i0));
+        const VF d = hn::GatherIndex(df, vals, hn::Add(r1, i1));
+        const VF ux = hn::Sub(one, tx), uy = hn::Sub(one, ty);
+        VF r = hn::Mul(hn::Mul(ux, uy), a);
+        r = hn::Add(r, hn::Mul(hn::Mul(tx, uy), b));
+        r = hn::Add(r, hn::Mul(hn::Mul(ux, ty), c));
+        r = hn::Add(r, hn::Mul(hn::Mul(tx, ty), d));
+        hn::StoreU(r, df, out + i);
+    }
+    for (; i < n; ++i)
+        out[i] = sample_lut(t, x[i], y[i]);
+}
+
 }  // namespace procbake::HWY_NAMESPACE
 HWY_AFTER_NAMESPACE();
 
@@ -567,6 +611,7 @@ namespace procbake {
 HWY_EXPORT(FractalBatch);
 HWY_EXPORT(Perlin3Batch);
 HWY_EXPORT(Perlin2Batch);
+HWY_EXPORT(SampleLutBatch);
 
 namespace {
 
@@ -838,6 +883,20 @@ bool set_simd_target(const std::string& name)
 std::string fast_noise_target()
 {
     return fast_usable() ? "AVX512-VBMI float32x16" : "none (exact fallback)";
+}
+
+void sample_lut_batch(const LutTile& t, const double* x, const double* y, size_t n, double* out)
+{
+    const bool pow2 = t.size > 0 && (t.size & (t.size - 1)) == 0;
+    if (!g_simd || !pow2 || n == 0) {
+        for (size_t i = 0; i < n; ++i)
+            out[i] = sample_lut(t, x[i], y[i]);
+        return;
+    }
+    int shift = 0;
+    while ((1 << shift) < t.size)
+        ++shift;
+    HWY_DYNAMIC_DISPATCH(SampleLutBatch)(t, shift, x, y, n, out);
 }
 
 void set_simd_enabled(bool on) { g_simd = on; }

@@ -9,6 +9,7 @@
 #include <mutex>
 #include <thread>
 
+#include "engine/lut.h"
 #include "engine/material.h"
 #include "engine/noise.h"
 #include "engine/noise_batch.h"
@@ -254,7 +255,12 @@ void refine_row_direct(const Context& cx, const Sources& src, Counters& cnt, con
                 rs.qy[4 * i + k] = S.v * is.scale + o[1] / 256.0;
             }
         }
-        pattern_batch(src.r, rs.qx.data(), rs.qy.data(), nullptr, 4 * count, 2, rs.R.data(), job.precision);
+        if (src.lut) {
+            sample_lut_batch(*src.r_lut, rs.qx.data(), rs.qy.data(), 4 * count, rs.R.data());
+            cnt.lut += 4 * count;
+        } else {
+            pattern_batch(src.r, rs.qx.data(), rs.qy.data(), nullptr, 4 * count, 2, rs.R.data(), job.precision);
+        }
         cnt.r += 4 * count;
         for (size_t i = 0; i < count; ++i) {
             auto& S = rs.s[i];
@@ -295,9 +301,10 @@ void refine_row_direct(const Context& cx, const Sources& src, Counters& cnt, con
             rs.f2_who.push_back(static_cast<uint32_t>(i));
     }
 
-    // Evaluates pattern p at (u, v) + off for the listed samples into dst (by sample).
-    auto eval = [&](const Pattern& p, std::array<double, 2> off, const std::vector<uint32_t>& who,
-                    std::vector<double>& dst) {
+    // Evaluates pattern p (or samples its LUT tile) at (u, v) + off for the listed
+    // samples into dst (by sample).
+    auto eval = [&](const Pattern& p, const LutTile* tile, std::array<double, 2> off,
+                    const std::vector<uint32_t>& who, std::vector<double>& dst) {
         const size_t k = who.size();
         if (k == 0)
             return;
@@ -311,17 +318,22 @@ void refine_row_direct(const Context& cx, const Sources& src, Counters& cnt, con
             rs.qy[j] = S.v + off[1];
             rs.qz[j] = S.z;
         }
-        pattern_batch(p, rs.qx.data(), rs.qy.data(), rs.qz.data(), k, plan.dims, rs.val.data(), job.precision);
+        if (tile) {
+            sample_lut_batch(*tile, rs.qx.data(), rs.qy.data(), k, rs.val.data());
+            cnt.lut += k;
+        } else {
+            pattern_batch(p, rs.qx.data(), rs.qy.data(), rs.qz.data(), k, plan.dims, rs.val.data(), job.precision);
+        }
         dst.resize(count);
         for (size_t j = 0; j < k; ++j)
             dst[who[j]] = rs.val[j];
     };
     for (size_t m = 0; m < nm; ++m) {
-        eval(src.material[m], src.material_offset[m], rs.who[m], rs.mat[m]);
+        eval(src.material[m], src.lut ? src.material_lut[m] : nullptr, src.material_offset[m], rs.who[m], rs.mat[m]);
         cnt.material[m] += rs.who[m].size();
     }
     rs.f2.assign(count, 1.0);
-    eval(src.f2, src.f2_offset, rs.f2_who, rs.f2);
+    eval(src.f2, src.lut ? src.f2_lut : nullptr, src.f2_offset, rs.f2_who, rs.f2);
     cnt.f2 += rs.f2_who.size();
 
     // Compose eq. 5 as refine_sample does.
@@ -709,14 +721,16 @@ Result<BakeResult> bake(const Job& job, const BakeInputs& in, const BakeOptions&
     const int n = plan.sample_grid;
     const double sx = static_cast<double>(plan.tex_w) / plan.out_w, sy = static_cast<double>(plan.tex_h) / plan.out_h;
     const double inv = 1.0 / (n * n);
-    // Direct evaluation goes row by row through the batch path (bit-identical); LUT
-    // look-ups are cheap and stay per sample.
-    const bool batched = !src.lut;
+    // Every bake goes row by row through the batch path (noise_batch.h and
+    // sample_lut_batch, bit-identical to refine_sample's per-sample path).
+    const bool batched = true;
     bool finished = parallel_rows(hreg.height(), threads, opt.progress, per_thread, [&](int r0, int r1, Counters& cnt) {
         SampleOut s;
-        RowScratch rs;
-        std::vector<double> us, vs;
-        std::vector<SampleOut> outs;
+        // Per thread, kept across row blocks: fresh vectors per 8-row block cost a
+        // page-faulting allocation each (a 2048-pixel row's samples are ~650 KB).
+        thread_local RowScratch rs;
+        thread_local std::vector<double> us, vs;
+        thread_local std::vector<SampleOut> outs;
         for (int y = hreg.y0 + r0; y < hreg.y0 + r1; ++y) {
             if (batched) {
                 // Samples in (x, b, a) order: each pixel's sub-samples stay consecutive and

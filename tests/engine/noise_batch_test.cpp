@@ -9,6 +9,7 @@
 #include <vector>
 
 #include "engine/material.h"
+#include "engine/lut.h"
 #include "engine/noise_batch.h"
 
 using namespace procbake;
@@ -152,4 +153,51 @@ TEST_CASE("the scalar switch gives the same numbers", "[noise_batch]")
     pattern_batch(pat, p.x.data(), p.y.data(), p.z.data(), 1000, 3, b.data());
     set_simd_enabled(true);
     CHECK(count_mismatches(a, b) == 0);
+}
+
+TEST_CASE("sample_lut_batch equals sample_lut bit for bit", "[noise_batch][lut]")
+{
+    // A tile of codes k/65535 with structure, sampled at random, lattice-aligned (texel
+    // centres and edges), negative, huge (≥ 2^51 after scaling: the scalar fallback) and
+    // non-finite-free points; sizes N = 1, 8, 64 (power of two: vector path) and 48
+    // (scalar path); counts that are not multiples of the lane count.
+    std::mt19937_64 rng(11);
+    std::uniform_real_distribution<double> d(-500, 500);
+    for (int size : {1, 8, 64, 48}) {
+        LutTile t;
+        t.name = "t";
+        t.size = size;
+        t.period = size == 48 ? 3.0 : 4.0;
+        t.codes.resize(static_cast<size_t>(size) * size);
+        t.values.resize(t.codes.size());
+        for (size_t i = 0; i < t.codes.size(); ++i) {
+            t.codes[i] = static_cast<uint16_t>(rng() & 65535);
+            t.values[i] = t.codes[i] / 65535.0;
+        }
+        for (size_t n : {size_t(1), size_t(7), size_t(17), size_t(100003)}) {
+            std::vector<double> x(n), y(n), got(n);
+            for (size_t i = 0; i < n; ++i) {
+                x[i] = d(rng);
+                y[i] = d(rng);
+                if (i % 5 == 1)
+                    x[i] = std::floor(x[i]) * t.period / size + 0.5 * t.period / size;  // a texel centre
+                if (i % 5 == 2)
+                    y[i] = std::floor(y[i]);
+                if (i % 97 == 3)
+                    x[i] = 1e17 + i;  // beyond 2^51 once scaled
+                if (i % 89 == 4)
+                    y[i] = -0.0;
+            }
+            std::vector<double> want(n);
+            for (size_t i = 0; i < n; ++i)
+                want[i] = sample_lut(t, x[i], y[i]);
+            TargetGuard guard;
+            for (const std::string& target : simd_targets()) {
+                INFO("N " << size << ", n " << n << ", target " << target);
+                REQUIRE(set_simd_target(target));
+                sample_lut_batch(t, x.data(), y.data(), n, got.data());
+                CHECK(count_mismatches(got, want) == 0);
+            }
+        }
+    }
 }

@@ -6,6 +6,7 @@
 /// centres at +0.5 and wraps. Values are patterns in [0, 1], stored quantised to
 /// 16 bits (k/65535) — exactly what the 16-bit PNG artifact holds, so a bake from the
 /// tile and a render from the PNG read the same numbers.
+#include <cstddef>
 #include <cstdint>
 #include <string>
 #include <vector>
@@ -56,6 +57,11 @@ inline double sample_lut(const LutTile& t, double x, double y)
     return (1 - tx) * (1 - ty) * a + tx * (1 - ty) * b + (1 - tx) * ty * c + tx * ty * d;
 }
 
+
+/// sample_lut(t, x[i], y[i]) for i < n, bit for bit, vectorised across points (Highway
+/// gathers, runtime dispatch; engine/src/noise_batch.cpp) for power-of-two N; the scalar
+/// loop otherwise or with set_simd_enabled(false). Range [0, 1].
+void sample_lut_batch(const LutTile& t, const double* x, const double* y, size_t n, double* out);
 
 /// The tile as a 1-channel `data` image of its values (for EXR/PNG artifacts).
 Image lut_image(const LutTile& t);
