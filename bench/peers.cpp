@@ -23,24 +23,6 @@
 
 using namespace procbake;
 
-namespace {
-
-// Σ v[i] in 8 independent accumulators (a serial chain of adds would cost ~1 ns per
-// sample beside the fast kernel).
-double row_sum(const std::vector<double>& v)
-{
-    double a[8] = {};
-    size_t i = 0;
-    for (; i + 8 <= v.size(); i += 8)
-        for (int k = 0; k < 8; ++k)
-            a[k] += v[i + k];
-    for (; i < v.size(); ++i)
-        a[0] += v[i];
-    return ((a[0] + a[1]) + (a[2] + a[3])) + ((a[4] + a[5]) + (a[6] + a[7]));
-}
-
-}  // namespace
-
 int main(int argc, char** argv)
 {
     long size = 2048, runs = 5;
@@ -97,7 +79,7 @@ int main(int argc, char** argv)
             for (long y = 0; y < size; ++y) {
                 std::fill(by.begin(), by.end(), y / 64.0 + 0.7);
                 fbm_batch(t, bx.data(), by.data(), bz.data(), bx.size(), 3, out.data(), precision);
-                sink += row_sum(out);
+                sink += bench::row_sum(out);
             }
         });
     };

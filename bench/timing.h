@@ -24,4 +24,18 @@ Stats time_runs(int runs, F&& f)
     return {t[t.size() / 2], t.front(), t.back()};
 }
 
+// Σ v[i] in 8 independent accumulators: a serial chain of adds would cost ~1 ns per
+// sample beside the fast kernel, harness time that is not the noise's.
+inline double row_sum(const std::vector<double>& v)
+{
+    double a[8] = {};
+    size_t i = 0;
+    for (; i + 8 <= v.size(); i += 8)
+        for (int k = 0; k < 8; ++k)
+            a[k] += v[i + k];
+    for (; i < v.size(); ++i)
+        a[0] += v[i];
+    return ((a[0] + a[1]) + (a[2] + a[3])) + ((a[4] + a[5]) + (a[6] + a[7]));
+}
+
 }  // namespace procbake::bench

@@ -43,20 +43,6 @@ int usage_error(const std::string& msg)
     return 2;
 }
 
-// Σ v[i] in 8 independent accumulators: a serial chain of adds would cost ~1 ns per
-// sample beside the fast kernel, harness time that is not the noise's.
-double row_sum(const std::vector<double>& v)
-{
-    double a[8] = {};
-    size_t i = 0;
-    for (; i + 8 <= v.size(); i += 8)
-        for (int k = 0; k < 8; ++k)
-            a[k] += v[i + k];
-    for (; i < v.size(); ++i)
-        a[0] += v[i];
-    return ((a[0] + a[1]) + (a[2] + a[3])) + ((a[4] + a[5]) + (a[6] + a[7]));
-}
-
 }  // namespace
 
 int bench_noise_command(const std::vector<std::string>& args)
@@ -134,7 +120,7 @@ int bench_noise_command(const std::vector<std::string>& args)
                 else
                     fractal_batch(f.kind, p.main, bx.data(), by.data(), bz.data(), bx.size(), static_cast<int>(dims),
                                   out.data(), precision);
-                s += row_sum(out);
+                s += bench::row_sum(out);
                 continue;
             }
             for (long x = 0; x < size; ++x) {
