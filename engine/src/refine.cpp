@@ -809,7 +809,10 @@ Result<BakeResult> bake(const Job& job, const BakeInputs& in, const BakeOptions&
         const double kx = job.height_scale * job.normal_strength / sx;  // height units → texels per pixel
         const double ky = job.height_scale * job.normal_strength / sy;
         auto h = [&](int x, int y) { return static_cast<double>(heights.at(x - hreg.x0, y - hreg.y0)[0]); };
-        for (int y = reg.y0; y < reg.y1; ++y)
+        // Rows split across the bake's threads (each pixel depends on the heights only,
+        // so the result is the same for any split).
+        auto normal_rows = [&](int first, int stride) {
+            for (int y = reg.y0 + first; y < reg.y1; y += stride)
             for (int x = reg.x0; x < reg.x1; ++x) {
                 int xl = std::max(0, x - 1), xr = std::min(plan.out_w - 1, x + 1);
                 int yu = std::max(0, y - 1), yd = std::min(plan.out_h - 1, y + 1);
@@ -822,6 +825,14 @@ Result<BakeResult> bake(const Job& job, const BakeInputs& in, const BakeOptions&
                 o[1] = static_cast<float>(0.5 + 0.5 * ny / len);
                 o[2] = static_cast<float>(0.5 + 0.5 * nz / len);
             }
+        };
+        const int nt = std::max(1, std::min(threads, reg.height() / 16));
+        std::vector<std::thread> pool;
+        for (int k = 1; k < nt; ++k)
+            pool.emplace_back(normal_rows, k, nt);
+        normal_rows(0, nt);
+        for (auto& t : pool)
+            t.join();
         res.stages.push_back({"normal", seconds_since(t0)});
     }
     if (want_height) {
