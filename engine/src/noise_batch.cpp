@@ -719,21 +719,26 @@ inline double signed_to_unit(double v) { return unit(0.5 + v); }
 
 }  // namespace
 
+// Plain noise (one octave, frequency 1, weight 1) on the fast kernel.
+static void fast_plain(const NoisePerm& perm, int dims, const double* x, const double* y, const double* z, size_t n,
+                double* out)
+{
+    fastnoise::Kernel k;
+    k.dims = dims;
+    k.count = 1;
+    k.freq[0] = 1.0;
+    k.weight[0] = 1.0f;
+    fast_perm(perm, &k);
+    k.exact = dims == 3 ? exact_perlin3 : exact_perlin2;
+    k.ctx = &perm;
+    fastnoise::run(k, x, y, z, n, out);
+}
+
 void perlin3_batch(const NoisePerm& perm, const double* x, const double* y, const double* z, size_t n,
                    double* out, NoisePrecision precision)
 {
-    if (precision == NoisePrecision::fast && fast_usable()) {
-        fastnoise::Kernel k;
-        k.dims = 3;
-        k.count = 1;
-        k.freq[0] = 1.0;
-        k.weight[0] = 1.0f;
-        fast_perm(perm, &k);
-        k.exact = exact_perlin3;
-        k.ctx = &perm;
-        fastnoise::run(k, x, y, z, n, out);
-        return;
-    }
+    if (precision == NoisePrecision::fast && fast_usable())
+        return fast_plain(perm, 3, x, y, z, n, out);
     if (!g_simd) {
         for (size_t i = 0; i < n; ++i)
             out[i] = perlin3(perm, x[i], y[i], z[i]);
@@ -745,18 +750,8 @@ void perlin3_batch(const NoisePerm& perm, const double* x, const double* y, cons
 void perlin2_batch(const NoisePerm& perm, const double* x, const double* y, size_t n, double* out,
                    NoisePrecision precision)
 {
-    if (precision == NoisePrecision::fast && fast_usable()) {
-        fastnoise::Kernel k;
-        k.dims = 2;
-        k.count = 1;
-        k.freq[0] = 1.0;
-        k.weight[0] = 1.0f;
-        fast_perm(perm, &k);
-        k.exact = exact_perlin2;
-        k.ctx = &perm;
-        fastnoise::run(k, x, y, nullptr, n, out);
-        return;
-    }
+    if (precision == NoisePrecision::fast && fast_usable())
+        return fast_plain(perm, 2, x, y, nullptr, n, out);
     if (!g_simd) {
         for (size_t i = 0; i < n; ++i)
             out[i] = perlin2(perm, x[i], y[i]);

@@ -186,7 +186,7 @@ void refine_sample(const Context& cx, const Sources& src, Counters& cnt, double 
     }
 }
 
-// The direct (non-LUT) refinement of one output row, vectorised across its samples:
+// The refinement of one output row (direct or through LUT tiles), vectorised across its samples:
 // the same decisions and arithmetic as refine_sample, reordered into passes so that
 // each function is evaluated for all the samples of the row that need it in one batch
 // call (noise_batch.h, bit-identical to the scalar path). Each material is still
@@ -722,62 +722,36 @@ Result<BakeResult> bake(const Job& job, const BakeInputs& in, const BakeOptions&
     const double sx = static_cast<double>(plan.tex_w) / plan.out_w, sy = static_cast<double>(plan.tex_h) / plan.out_h;
     const double inv = 1.0 / (n * n);
     // Every bake goes row by row through the batch path (noise_batch.h and
-    // sample_lut_batch, bit-identical to refine_sample's per-sample path).
-    const bool batched = true;
+    // sample_lut_batch, bit-identical to refine_sample's per-sample path, which the
+    // sparse error estimates use).
     bool finished = parallel_rows(hreg.height(), threads, opt.progress, per_thread, [&](int r0, int r1, Counters& cnt) {
-        SampleOut s;
         // Per thread, kept across row blocks: fresh vectors per 8-row block cost a
         // page-faulting allocation each (a 2048-pixel row's samples are ~650 KB).
         thread_local RowScratch rs;
         thread_local std::vector<double> us, vs;
         thread_local std::vector<SampleOut> outs;
         for (int y = hreg.y0 + r0; y < hreg.y0 + r1; ++y) {
-            if (batched) {
-                // Samples in (x, b, a) order: each pixel's sub-samples stay consecutive and
-                // are accumulated in the order of the per-sample loop below.
-                us.clear();
-                vs.clear();
-                for (int x = hreg.x0; x < hreg.x1; ++x)
-                    for (int b = 0; b < n; ++b)
-                        for (int a = 0; a < n; ++a) {
-                            us.push_back((x + (a + 0.5) / n) * sx);
-                            vs.push_back((y + (b + 0.5) / n) * sy);
-                        }
-                outs.resize(us.size());
-                refine_row_direct(cx, src, cnt, us.data(), vs.data(), us.size(), want_height, rs, outs.data());
-                size_t i = 0;
-                for (int x = hreg.x0; x < hreg.x1; ++x) {
-                    const bool inside = x >= reg.x0 && x < reg.x1 && y >= reg.y0 && y < reg.y1;
-                    double acc[5] = {0, 0, 0, 0, 0};
-                    for (int k = 0; k < n * n; ++k, ++i) {
-                        for (int c = 0; c < 4; ++c)
-                            acc[c] += outs[i].rgba[c];
-                        acc[4] += want_height ? outs[i].height : 0.0;
-                    }
-                    if (inside) {
-                        float* o = res.refined.at(x - reg.x0, y - reg.y0);
-                        for (int c = 0; c < out_ch; ++c)
-                            o[c] = static_cast<float>(n == 1 ? acc[c] : acc[c] * inv);
-                    }
-                    if (want_height)
-                        heights.at(x - hreg.x0, y - hreg.y0)[0] = static_cast<float>(n == 1 ? acc[4] : acc[4] * inv);
-                }
-                continue;
-            }
-            for (int x = hreg.x0; x < hreg.x1; ++x) {
-                const bool inside = x >= reg.x0 && x < reg.x1 && y >= reg.y0 && y < reg.y1;
-                if (!inside && !want_height)
-                    continue;
-                double acc[5] = {0, 0, 0, 0, 0};
+            // Samples in (x, b, a) order: each pixel's sub-samples stay consecutive and
+            // are accumulated in pixel_rgb's order.
+            us.clear();
+            vs.clear();
+            for (int x = hreg.x0; x < hreg.x1; ++x)
                 for (int b = 0; b < n; ++b)
                     for (int a = 0; a < n; ++a) {
-                        // Pixel centres (SPEC §1); n×n stratified sub-pixel centres.
-                        double u = (x + (a + 0.5) / n) * sx, v = (y + (b + 0.5) / n) * sy;
-                        refine_sample(cx, src, cnt, u, v, want_height, &s);
-                        for (int c = 0; c < 4; ++c)
-                            acc[c] += s.rgba[c];
-                        acc[4] += want_height ? s.height : 0.0;
+                        us.push_back((x + (a + 0.5) / n) * sx);
+                        vs.push_back((y + (b + 0.5) / n) * sy);
                     }
+            outs.resize(us.size());
+            refine_row_direct(cx, src, cnt, us.data(), vs.data(), us.size(), want_height, rs, outs.data());
+            size_t i = 0;
+            for (int x = hreg.x0; x < hreg.x1; ++x) {
+                const bool inside = x >= reg.x0 && x < reg.x1 && y >= reg.y0 && y < reg.y1;
+                double acc[5] = {0, 0, 0, 0, 0};
+                for (int k = 0; k < n * n; ++k, ++i) {
+                    for (int c = 0; c < 4; ++c)
+                        acc[c] += outs[i].rgba[c];
+                    acc[4] += want_height ? outs[i].height : 0.0;
+                }
                 if (inside) {
                     float* o = res.refined.at(x - reg.x0, y - reg.y0);
                     for (int c = 0; c < out_ch; ++c)
