@@ -432,6 +432,24 @@ const Image& plane_of(const BakeResult& r, int plane)
 
 }  // namespace
 
+std::vector<ImageArtifact> image_artifacts(const Job& job, int out_w, int out_h)
+{
+    static const ImageArtifact kAll[] = {
+        {"refined.exr", 0, FileFormat::exr_half, ColorSpace::linear},
+        {"refined.png", 0, FileFormat::png16, ColorSpace::srgb},
+        {"height.exr", 1, FileFormat::exr_float, ColorSpace::data},
+        {"height.png", 1, FileFormat::png16, ColorSpace::data},
+        {"normal.png", 2, FileFormat::png16, ColorSpace::data},
+        {"normal.exr", 2, FileFormat::exr_half, ColorSpace::data}};
+    const unsigned formats = resolved_formats(job.output, out_w, out_h);
+    const bool wanted[3] = {job.outputs.refined, job.outputs.height, job.outputs.normal};
+    std::vector<ImageArtifact> out;
+    for (const auto& a : kAll)
+        if (wanted[a.plane] && (formats & (a.format == FileFormat::png16 ? kFormatPng : kFormatExr)))
+            out.push_back(a);
+    return out;
+}
+
 int stream_strip_rows(int out_w, int64_t strip_pixels)
 {
     // Whole ZIP line blocks of 16 rows, about strip_pixels pixels.
@@ -467,18 +485,8 @@ Result<RunResult> run_job(const Job& job_in, const std::string& out_dir, const R
     // The images, streamed: strip k+1 bakes while a writer thread writes strip k.
     const unsigned formats = resolved_formats(job.output, out_w, out_h);
     std::vector<StreamedImage> images;
-    auto add = [&](bool want, const char* name, int plane, FileFormat f, ColorSpace cs) {
-        const bool png = f == FileFormat::png16;
-        if (want && (formats & (png ? kFormatPng : kFormatExr)))
-            images.push_back({name, plane, f, cs, {}, {}});
-    };
-    // run_job's order (write_run_artifacts lists them in the same order).
-    add(job.outputs.refined, "refined.exr", 0, FileFormat::exr_half, ColorSpace::linear);
-    add(job.outputs.refined, "refined.png", 0, FileFormat::png16, ColorSpace::srgb);
-    add(job.outputs.height, "height.exr", 1, FileFormat::exr_float, ColorSpace::data);
-    add(job.outputs.height, "height.png", 1, FileFormat::png16, ColorSpace::data);
-    add(job.outputs.normal, "normal.png", 2, FileFormat::png16, ColorSpace::data);
-    add(job.outputs.normal, "normal.exr", 2, FileFormat::exr_half, ColorSpace::data);
+    for (const auto& a : image_artifacts(job, out_w, out_h))
+        images.push_back({a.name, a.plane, a.format, a.colorspace, {}, {}});
     std::error_code ec;
     fs::create_directories(out_dir, ec);
     if (ec)
@@ -666,14 +674,15 @@ Result<RunResult> write_run_artifacts(const MeasuredBake& m, const JobInputs& ji
     Writer w{fs::path(out_dir), {}, &prewritten};
     auto check = [](const Status& s) { return s.ok(); };
     Status st;
-    const unsigned formats = resolved_formats(job.output, r.plan.out_w, r.plan.out_h);
-    const bool exr = formats & kFormatExr, png = formats & kFormatPng;
-    if (job.outputs.refined) {
-        if (exr && !check(st = w.image("refined.exr", r.refined, FileFormat::exr_half, ColorSpace::linear)))
-            return st.error();
-        if (png && !check(st = w.image("refined.png", r.refined, FileFormat::png16, ColorSpace::srgb)))
-            return st.error();
-    }
+    const std::vector<ImageArtifact> images = image_artifacts(job, r.plan.out_w, r.plan.out_h);
+    auto write_plane = [&](int plane) {
+        for (const auto& a : images)
+            if (a.plane == plane && !check(st = w.image(a.name, plane_of(r, plane), a.format, a.colorspace)))
+                return false;
+        return true;
+    };
+    if (!write_plane(0))
+        return st.error();
     if (job.outputs.luts) {
         for (const auto& tp : r.luts) {
             const LutTile& t = *tp;
@@ -687,18 +696,8 @@ Result<RunResult> write_run_artifacts(const MeasuredBake& m, const JobInputs& ji
             !check(st = w.image("luts/offsets.png", offsets_image(r.offsets), FileFormat::png16, ColorSpace::data)))
             return st.error();
     }
-    if (job.outputs.height) {
-        if (exr && !check(st = w.image("height.exr", r.height, FileFormat::exr_float, ColorSpace::data)))
-            return st.error();
-        if (png && !check(st = w.image("height.png", r.height, FileFormat::png16, ColorSpace::data)))
-            return st.error();
-    }
-    if (job.outputs.normal) {
-        if (png && !check(st = w.image("normal.png", r.normal, FileFormat::png16, ColorSpace::data)))
-            return st.error();
-        if (exr && !check(st = w.image("normal.exr", r.normal, FileFormat::exr_half, ColorSpace::data)))
-            return st.error();
-    }
+    if (!write_plane(1) || !write_plane(2))
+        return st.error();
     nlohmann::json pov_report, verify_report;
     if (job.outputs.pov) {
         auto p = write_pov(job, in, r, opt, w, &pov_report, &verify_report);

@@ -73,6 +73,19 @@ struct RunResult {
 /// report.json "streaming" says how (strips, rows, formats, writer time).
 Result<RunResult> run_job(const Job& job, const std::string& out_dir, const RunOptions& opt);
 
+/// One image artifact: refined, height or normal (`plane` 0, 1, 2) in one file format.
+struct ImageArtifact {
+    const char* name;
+    int plane;
+    FileFormat format;
+    ColorSpace colorspace;
+};
+/// The image artifacts `job` asks for at out_w × out_h, in the formats resolved_formats
+/// gives, in the order report.json lists them (refined, then height, then normal; the
+/// LUT images come between refined and height). Shared by run_job, write_run_artifacts
+/// and the tile assembly, so all three write and list the same files.
+std::vector<ImageArtifact> image_artifacts(const Job& job, int out_w, int out_h);
+
 /// Rows per strip of a streamed bake of an out_w-wide output: about strip_pixels pixels,
 /// a multiple of 16 rows (EXR ZIP line blocks), at least 16.
 int stream_strip_rows(int out_w, int64_t strip_pixels);

@@ -479,25 +479,8 @@ Result<RunResult> assemble_tiles(const std::string &job_dir,
     ScanlineOut out;
   };
   std::vector<Stream> streams;
-  const unsigned formats = resolved_formats(baked.output, g.out_w, g.out_h);
-  auto add = [&](bool want, const char *name, int plane, FileFormat f,
-                 ColorSpace cs) {
-    const bool png = f == FileFormat::png16;
-    if (want && (formats & (png ? kFormatPng : kFormatExr)))
-      streams.push_back({name, plane, f, cs, {}});
-  };
-  add(baked.outputs.refined, "refined.exr", 0, FileFormat::exr_half,
-      ColorSpace::linear);
-  add(baked.outputs.refined, "refined.png", 0, FileFormat::png16,
-      ColorSpace::srgb);
-  add(baked.outputs.height, "height.exr", 1, FileFormat::exr_float,
-      ColorSpace::data);
-  add(baked.outputs.height, "height.png", 1, FileFormat::png16,
-      ColorSpace::data);
-  add(baked.outputs.normal, "normal.png", 2, FileFormat::png16,
-      ColorSpace::data);
-  add(baked.outputs.normal, "normal.exr", 2, FileFormat::exr_half,
-      ColorSpace::data);
+  for (const auto &a : image_artifacts(baked, g.out_w, g.out_h))
+    streams.push_back({a.name, a.plane, a.format, a.colorspace, {}});
   const int plane_ch[3] = {planes.refined, planes.height, planes.normal};
   for (auto &s : streams)
     if (plane_ch[s.plane] == 0)
