@@ -96,3 +96,9 @@ add_test(NAME bench_peers_quick
          COMMAND ${Python3_EXECUTABLE} ${PROJECT_SOURCE_DIR}/bench/peers.py --quick
                  --build ${PROJECT_BINARY_DIR} --out ${CMAKE_CURRENT_BINARY_DIR}/performance_quick.md)
 set_tests_properties(bench_peers_quick PROPERTIES TIMEOUT 120 LABELS bench)
+
+# Byte identity (issue 12): every artifact of the sample and tests/e2e/hash_jobs/ has the
+# sha256 recorded in tests/e2e/artifact_hashes.json (regenerate only deliberately: --update).
+add_test(NAME artifact_hashes
+         COMMAND ${Python3_EXECUTABLE} ${CMAKE_CURRENT_SOURCE_DIR}/e2e/artifact_hashes_test.py
+                 $<TARGET_FILE:procbake> ${PROJECT_SOURCE_DIR})
