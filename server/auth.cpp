@@ -3,7 +3,7 @@
 #include <fstream>
 #include <sstream>
 
-#include "artifacts.h"
+#include "job/artifacts.h"
 
 namespace procbake {
 

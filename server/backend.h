@@ -11,7 +11,7 @@
 #include <memory>
 #include <string>
 
-#include "artifacts.h"
+#include "job/artifacts.h"
 #include "config.h"
 
 namespace procbake {

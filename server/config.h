@@ -6,7 +6,7 @@
 #include <string>
 
 #include "engine/image_io.h"
-#include "job_spec.h"
+#include "job/job_spec.h"
 
 namespace procbake {
 

@@ -7,8 +7,8 @@
 
 #include <spdlog/spdlog.h>
 
-#include "artifacts.h"
-#include "job_spec.h"
+#include "job/artifacts.h"
+#include "job/job_spec.h"
 
 namespace procbake {
 

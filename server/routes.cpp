@@ -24,12 +24,12 @@
 #include <nlohmann/json.hpp>
 #include <spdlog/spdlog.h>
 
-#include "artifacts.h"
+#include "job/artifacts.h"
 #include "engine/image_io.h"
 #include "engine/plan.h"
 #include "engine/refine.h"
-#include "job_spec.h"
-#include "schema_validate.h"
+#include "job/job_spec.h"
+#include "job/schema_validate.h"
 #include "static_files.h"
 
 namespace procbake {

@@ -18,7 +18,7 @@
 
 #include <spdlog/spdlog.h>
 
-#include "tiles.h"
+#include "job/tiles.h"
 
 namespace procbake {
 

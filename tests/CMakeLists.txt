@@ -19,9 +19,10 @@ endfunction()
 procbake_test_exe(engine_tests ${CMAKE_CURRENT_SOURCE_DIR}/engine/*_test.cpp)
 add_test(NAME engine COMMAND engine_tests --reporter compact)
 
-procbake_test_exe(jobspec_tests ${CMAKE_CURRENT_SOURCE_DIR}/server/*_test.cpp)
-target_link_libraries(jobspec_tests PRIVATE procbake_jobspec)
-add_test(NAME jobspec COMMAND jobspec_tests --reporter compact)
+# The job library (server/job/): job file, runner, report, accuracy.
+procbake_test_exe(job_tests ${CMAKE_CURRENT_SOURCE_DIR}/job/job_spec_test.cpp ${CMAKE_CURRENT_SOURCE_DIR}/job/accuracy_test.cpp)
+target_link_libraries(job_tests PRIVATE procbake_job)
+add_test(NAME job COMMAND job_tests --reporter compact)
 
 find_package(Python3 REQUIRED COMPONENTS Interpreter)
 add_test(NAME perlin_reference
@@ -30,14 +31,14 @@ add_test(NAME cli_e2e
          COMMAND ${Python3_EXECUTABLE} ${CMAKE_CURRENT_SOURCE_DIR}/e2e/cli_test.py $<TARGET_FILE:procbake> ${PROJECT_SOURCE_DIR})
 
 procbake_test_exe(stability_tests ${CMAKE_CURRENT_SOURCE_DIR}/stability/*_test.cpp)
-target_link_libraries(stability_tests PRIVATE procbake_jobspec)
+target_link_libraries(stability_tests PRIVATE procbake_job)
 add_test(NAME stability COMMAND stability_tests --reporter compact)
 
 # POV-Ray verification (SPEC §8): scenes rendered with a plain povray and diffed against
 # the bakes; the hostile-job and sandbox-escape tests. Renders are small (128², the sample
 # 512²); without povray/bwrap the render cases warn and pass.
 procbake_test_exe(pov_tests ${CMAKE_CURRENT_SOURCE_DIR}/pov/*_test.cpp)
-target_link_libraries(pov_tests PRIVATE procbake_jobspec)
+target_link_libraries(pov_tests PRIVATE procbake_job)
 add_test(NAME pov_template COMMAND pov_tests "[template]" --reporter compact)
 add_test(NAME pov_matrix COMMAND pov_tests "[matrix]" --reporter compact)
 add_test(NAME pov_direct COMMAND pov_tests "[direct]" --reporter compact)
@@ -78,8 +79,8 @@ set_tests_properties(clients_batch clients_blender clients_page clients_nginx PR
 # run_job byte for byte (C++, no Slurm needed); then procbaked with --backend slurm on a
 # single-node Slurm started by scripts/slurm/start-local.sh (exit 77 = skipped when Slurm
 # cannot start here: not root, packages missing).
-procbake_test_exe(tiles_tests ${CMAKE_CURRENT_SOURCE_DIR}/slurm/*_test.cpp)
-target_link_libraries(tiles_tests PRIVATE procbake_jobspec)
+procbake_test_exe(tiles_tests ${CMAKE_CURRENT_SOURCE_DIR}/job/tiles_test.cpp)
+target_link_libraries(tiles_tests PRIVATE procbake_job)
 add_test(NAME cluster_tiles COMMAND tiles_tests --reporter compact)
 add_test(NAME cluster_tiles_memory COMMAND tiles_tests "[.memory]" --reporter compact)
 add_test(NAME stream_memory COMMAND tiles_tests "[.stream_memory]" --reporter compact)

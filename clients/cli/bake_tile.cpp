@@ -4,7 +4,7 @@
 #include <cstdio>
 #include <cstdlib>
 
-#include "tiles.h"
+#include "job/tiles.h"
 
 namespace procbake {
 

@@ -1,6 +1,6 @@
 #pragma once
 /// procbake bake-tile JOB_DIR --tile INDEX [--threads N]: one tile of a split
-/// bake (server/tiles.h, docs/cluster.md), as a Slurm array task runs it.
+/// bake (server/job/tiles.h, docs/cluster.md), as a Slurm array task runs it.
 #include <string>
 #include <vector>
 

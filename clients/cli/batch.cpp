@@ -23,10 +23,10 @@
 
 #include <httplib.h>
 
-#include "artifacts.h"
-#include "job_spec.h"
+#include "job/artifacts.h"
+#include "job/job_spec.h"
 #include "remote.h"
-#include "schema_validate.h"
+#include "job/schema_validate.h"
 
 namespace procbake {
 

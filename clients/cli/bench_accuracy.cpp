@@ -28,7 +28,7 @@
 #include "engine/noise.h"
 #include "engine/quality.h"
 #include "engine/refine.h"
-#include "job_spec.h"
+#include "job/job_spec.h"
 
 namespace procbake {
 

@@ -19,7 +19,7 @@
 #include <thread>
 #include <vector>
 
-#include "artifacts.h"
+#include "job/artifacts.h"
 #include "bake_tile.h"
 #include "bench_noise.h"
 #include "batch.h"
@@ -28,7 +28,7 @@
 #include "engine/image_io.h"
 #include "engine/material.h"
 #include "engine/plan.h"
-#include "job_spec.h"
+#include "job/job_spec.h"
 #include "remote.h"
 
 namespace fs = std::filesystem;

@@ -15,7 +15,7 @@
 #include <httplib.h>
 #include <nlohmann/json.hpp>
 
-#include "artifacts.h"
+#include "job/artifacts.h"
 
 namespace procbake {
 

@@ -12,12 +12,12 @@
 
 #include <nlohmann/json.hpp>
 
-#include "artifacts.h"
+#include "job/artifacts.h"
 #include "engine/image_io.h"
-#include "job_spec.h"
-#include "pov.h"
+#include "job/job_spec.h"
+#include "job/pov.h"
 #include "pov_test_util.h"
-#include "sandbox.h"
+#include "job/sandbox.h"
 
 using namespace procbake;
 namespace fs = std::filesystem;

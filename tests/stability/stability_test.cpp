@@ -22,7 +22,7 @@
 #include "engine/noise.h"
 #include "engine/refine.h"
 #include "engine/sample.h"
-#include "job_spec.h"
+#include "job/job_spec.h"
 
 using namespace procbake;
 

@@ -1,9 +1,9 @@
 #pragma once
 /// Job: everything a bake needs, as plain values. The engine never sees JSON;
-/// server/job_spec.* turns a validated job file into this struct.
+/// server/job/job_spec.* turns a validated job file into this struct.
 ///
 /// Rules shared by every field below: values are finite; ranges are the ones the
-/// job schema (server/job.schema.json) enforces; defaults are the SPEC's.
+/// job schema (server/job/job.schema.json) enforces; defaults are the SPEC's.
 #include <array>
 #include <cstdint>
 #include <optional>

@@ -1,4 +1,4 @@
-#include "job_spec.h"
+#include "job/job_spec.h"
 
 #include <algorithm>
 #include <cctype>
@@ -8,7 +8,7 @@
 #include <utility>
 
 #include "engine/color.h"
-#include "schema_validate.h"
+#include "job/schema_validate.h"
 
 namespace procbake {
 

@@ -1,4 +1,4 @@
-#include "accuracy.h"
+#include "job/accuracy.h"
 
 #include <algorithm>
 #include <cmath>

@@ -1,4 +1,4 @@
-#include "pov.h"
+#include "job/pov.h"
 
 #include <algorithm>
 #include <charconv>

@@ -1,4 +1,4 @@
-#include "sandbox.h"
+#include "job/sandbox.h"
 
 #include <fcntl.h>
 #include <poll.h>

@@ -1,4 +1,4 @@
-// The job file: schema, validator messages, JSON ⇄ Job mapping (server/job_spec.*).
+// The job file: schema, validator messages, JSON ⇄ Job mapping (server/job/job_spec.*).
 #include <catch2/catch.hpp>
 
 #include <cmath>
@@ -10,8 +10,8 @@
 
 #include "engine/color.h"
 #include "engine/job.h"
-#include "job_spec.h"
-#include "schema_validate.h"
+#include "job/job_spec.h"
+#include "job/schema_validate.h"
 
 using namespace procbake;
 using nlohmann::json;

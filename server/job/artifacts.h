@@ -16,8 +16,8 @@
 #include "engine/job.h"
 #include "engine/refine.h"
 #include "engine/status.h"
-#include "accuracy.h"
-#include "job_spec.h"
+#include "job/accuracy.h"
+#include "job/job_spec.h"
 
 namespace procbake {
 

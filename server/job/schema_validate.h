@@ -1,5 +1,5 @@
 #pragma once
-/// A validator for the subset of JSON Schema (draft 2020-12) that server/job.schema.json
+/// A validator for the subset of JSON Schema (draft 2020-12) that server/job/job.schema.json
 /// uses, plus a strict JSON reader, both with messages fit for HTTP clients.
 ///
 /// Rules shared by every function below:

@@ -1,4 +1,4 @@
-#include "schema_validate.h"
+#include "job/schema_validate.h"
 
 #include <charconv>
 #include <cmath>

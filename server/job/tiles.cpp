@@ -1,4 +1,4 @@
-#include "tiles.h"
+#include "job/tiles.h"
 
 #include <fcntl.h>
 #include <unistd.h>
@@ -13,10 +13,10 @@
 #include <set>
 #include <sstream>
 
-#include "accuracy.h"
+#include "job/accuracy.h"
 #include "engine/color.h"
 #include "engine/image_io.h"
-#include "job_spec.h"
+#include "job/job_spec.h"
 
 namespace procbake {
 

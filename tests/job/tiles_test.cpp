@@ -1,4 +1,4 @@
-// Split bakes (issue 8, server/tiles.h): tiles baked in any order, by any
+// Split bakes (issue 8, server/job/tiles.h): tiles baked in any order, by any
 // number of "tasks" (here: calls with different thread counts), assemble into
 // artifacts byte for byte equal to run_job's; corrupt or missing tiles are
 // refused; the streamed assembly grows memory by far less than the images it
@@ -18,12 +18,12 @@
 
 #include <catch2/catch.hpp>
 
-#include "artifacts.h"
+#include "job/artifacts.h"
 #include "engine/image_io.h"
 #include "engine/refine.h"
 #include "engine/plan.h"
-#include "job_spec.h"
-#include "tiles.h"
+#include "job/job_spec.h"
+#include "job/tiles.h"
 
 namespace fs = std::filesystem;
 using namespace procbake;

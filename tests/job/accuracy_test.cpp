@@ -10,9 +10,9 @@
 
 #include <nlohmann/json.hpp>
 
-#include "artifacts.h"
+#include "job/artifacts.h"
 #include "engine/image_io.h"
-#include "job_spec.h"
+#include "job/job_spec.h"
 
 using namespace procbake;
 namespace fs = std::filesystem;

@@ -25,7 +25,7 @@
 
 #include <nlohmann/json.hpp>
 
-#include "artifacts.h"
+#include "job/artifacts.h"
 #include "engine/refine.h"
 
 namespace procbake {

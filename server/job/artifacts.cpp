@@ -1,4 +1,4 @@
-#include "artifacts.h"
+#include "job/artifacts.h"
 
 #include <fcntl.h>
 #include <openssl/evp.h>
@@ -17,9 +17,9 @@
 #include <fstream>
 #include <sstream>
 
-#include "accuracy.h"
-#include "pov.h"
-#include "sandbox.h"
+#include "job/accuracy.h"
+#include "job/pov.h"
+#include "job/sandbox.h"
 
 namespace procbake {
 

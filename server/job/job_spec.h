@@ -3,7 +3,7 @@
 ///
 /// Rules shared by every function below:
 /// - A job is checked in three steps: strict JSON reading (no duplicate keys, finite
-///   numbers), the embedded schema server/job.schema.json, then the rules a schema cannot
+///   numbers), the embedded schema server/job/job.schema.json, then the rules a schema cannot
 ///   state (cross-field rules and the service's ParseLimits). docs/job.md lists them all.
 /// - Errors name the dotted field, the value and what is allowed (see schema_validate.h);
 ///   ErrorKind::invalid_input for a wrong job, ErrorKind::too_large for a job over a limit.
@@ -59,7 +59,7 @@ Status check_output_size(const Job& job, int tex_w, int tex_h, const ParseLimits
 /// 8-bit sRGB hex (exact for colours that came from a job file).
 nlohmann::json job_to_json(const Job& job);
 
-/// The JSON Schema the service publishes at GET /v1/schema (server/job.schema.json).
+/// The JSON Schema the service publishes at GET /v1/schema (server/job/job.schema.json).
 std::string job_schema_text();
 
 }  // namespace procbake
