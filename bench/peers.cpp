@@ -60,7 +60,7 @@ int main(int argc, char** argv)
     });
 
     FractalParams p{6, 1.0, 2.0, 1.0, 2.0, 1.0, Basis::perlin};
-    Octaves t = make_octaves(p, 0, 0, 0.0, 0.0);
+    Octaves t = make_octaves(p, 0, 0, 0.0, {0.0, 0.0});
     auto ours = bench::time_runs(static_cast<int>(runs), [&] {
         for (long y = 0; y < size; ++y)
             for (long x = 0; x < size; ++x)

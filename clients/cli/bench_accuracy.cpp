@@ -151,7 +151,8 @@ BenchJob smooth_job()
     m.function.params.scale = 0.25;
     m.coef = 0.5;
     j.materials.push_back(m);
-    j.lut = LutSpec{256, 8};
+    j.lut = LutSpec::with_size(256, 256);
+    j.period = {PeriodMode::given, 8, 8};
     j.seed = 11;
     return b;
 }
@@ -210,7 +211,8 @@ BenchJob labels_job()
         m.label = r;
         j.materials.push_back(m);
     }
-    j.lut = LutSpec{256, 8};
+    j.lut = LutSpec::with_size(256, 256);
+    j.period = {PeriodMode::given, 8, 8};
     j.seed = 5;
     return b;
 }
@@ -233,7 +235,7 @@ std::vector<Config> knob_configs(const Job& base, bool quick)
     std::vector<int> sizes = quick ? std::vector<int>{16, 64, 256} : std::vector<int>{16, 32, 64, 128, 256, 512, 1024, 2048, 4096};
     for (int n : sizes) {
         Job j = base;
-        j.lut->size = n;
+        j.lut->size_x = j.lut->size_y = n;
         add("lut", std::to_string(n), j);
     }
     std::vector<int> octs = quick ? std::vector<int>{1, 2, 4, 8, 12} : std::vector<int>{1, 2, 3, 4, 5, 6, 7, 8, 9, 10, 11, 12};
@@ -258,7 +260,7 @@ bool same_setting(const Config& c, const Job& base)
     if (c.knob == "interpolation")
         return j.interpolation.mode == base.interpolation.mode;
     if (c.knob == "lut")
-        return c.eval == LutEvaluation::tiles && j.lut->size == base.lut->size;
+        return c.eval == LutEvaluation::tiles && j.lut->size_x == base.lut->size_x;
     if (c.knob == "band_limit")
         return j.output.band_limit == base.output.band_limit;
     if (c.knob == "samples")
@@ -306,7 +308,7 @@ Fit fit_model(const std::vector<JobData>& data)
     struct P { double x, y; size_t job; };
     std::vector<P> pts;
     for (size_t i = 0; i < data.size(); ++i) {
-        const double L = data[i].bj->job.lut->period;
+        const double L = data[i].bj->job.period.x;
         for (const Row& r : data[i].rows)
             if (r.knob == "lut" && r.lut_rmse > 3e-5)  // above the 16-bit tile quantisation
                 pts.push_back({std::log(std::stoi(r.value) / L), std::log(r.lut_rmse), i});

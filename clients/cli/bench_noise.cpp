@@ -102,7 +102,7 @@ int bench_noise_command(const std::vector<std::string>& args)
     }
     set_simd_enabled(simd);
     // H = 1, lacunarity 2: persistence 0.5, the usual peer setting.
-    Pattern p = make_pattern(f, 0, 0, 0.0, 0.0);
+    Pattern p = make_pattern(f, 0, 0, 0.0, {0.0, 0.0});
     const bool material = is_material(f.kind);
     std::vector<double> sums(static_cast<size_t>(threads), 0.0);
     auto rows = [&](int t) {

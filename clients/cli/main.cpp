@@ -183,8 +183,15 @@ int cmd_bake(const std::vector<std::string>& args)
     for (const auto& s : r->report["stages"])
         std::printf("  stage %-10s %.3f s\n", s["name"].get<std::string>().c_str(), s["seconds"].get<double>());
     for (const auto& e : r->report["lut_errors"])
-        std::printf("  lut error %-22s rmse %.3g max %.3g\n", e["name"].get<std::string>().c_str(),
+        std::printf("  lut error %-22s rmse %.3g max %.3g (against the direct bake)\n", e["name"].get<std::string>().c_str(),
                     e["rmse"].get<double>(), e["max"].get<double>());
+    const auto& period = r->report["plan"]["period"];
+    if (period.contains("output_pixels"))
+        std::printf("  period %g x %g output pixels, %.4g x %.4g repeat(s) inside the texture\n",
+                    period["output_pixels"][0].get<double>(), period["output_pixels"][1].get<double>(),
+                    period["repeats"][0].get<double>(), period["repeats"][1].get<double>());
+    if (period.contains("warning"))
+        std::fprintf(stderr, "warning: %s\n", period["warning"].get<std::string>().c_str());
     if (r->report.contains("verify")) {
         const auto& v = r->report["verify"];
         std::printf("  verify %s", v["status"].get<std::string>().c_str());

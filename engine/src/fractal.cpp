@@ -19,9 +19,11 @@ double band_fade(double cells_per_pixel)
 }  // namespace
 
 Octaves make_octaves(const FractalParams& p, uint64_t seed, uint64_t salt, double footprint,
-                     double period)
+                     std::array<double, 2> period)
 {
     Octaves t;
+    for (int a = 0; a < 2; ++a)
+        t.tile[a] = period[a] > 0 ? period[a] : 0.0;
     t.offset_param = p.offset;
     t.gain = p.gain;
     t.basis = p.basis;
@@ -43,14 +45,16 @@ Octaves make_octaves(const FractalParams& p, uint64_t seed, uint64_t salt, doubl
         int k = t.count++;
         t.weight[k] = spectral * fraction * fade;
         t.fade[k] = fade;
-        if (period > 0) {
-            // Whole cells per tile, so the octave tiles exactly (λ = 2.1 cannot).
-            double cells = std::max(1.0, std::round(freq * period));
-            t.freq[k] = cells / period;
-            t.period[k] = static_cast<int64_t>(cells);
-        } else {
-            t.freq[k] = freq;
-            t.period[k] = 0;
+        for (int a = 0; a < 3; ++a) {
+            if (a < 2 && t.tile[a] > 0) {
+                // Whole cells per period, so the octave tiles exactly (λ = 2.1 cannot).
+                double cells = std::max(1.0, std::round(freq * t.tile[a]));
+                t.freq[k][a] = cells / t.tile[a];
+                t.period[k][a] = static_cast<int64_t>(cells);
+            } else {
+                t.freq[k][a] = freq;
+                t.period[k][a] = 0;
+            }
         }
         if (i == 0) {
             t.offset[k] = {0, 0, 0};
@@ -67,15 +71,14 @@ Octaves make_octaves(const FractalParams& p, uint64_t seed, uint64_t salt, doubl
 
 double basis_value(const Octaves& t, int i, double x, double y, double z, int dims)
 {
+    const auto& n = t.period[i];
     if (t.basis == Basis::worley) {
-        double f1 = dims == 3 ? worley3_f1(t.worley_seed + i, x, y, z, t.period[i])
-                              : worley2_f1(t.worley_seed + i, x, y, t.period[i]);
+        double f1 = dims == 3 ? worley3_f1(t.worley_seed + i, x, y, z, n[0], n[1], n[2])
+                              : worley2_f1(t.worley_seed + i, x, y, n[0], n[1]);
         return 1.0 - 2.0 * std::min(f1, 1.0);
     }
-    if (t.period[i] > 0) {
-        int64_t n = t.period[i];
-        return dims == 3 ? perlin3_periodic(t.perm, x, y, z, n, n, n) : perlin2_periodic(t.perm, x, y, n, n);
-    }
+    if (is_periodic(t))
+        return dims == 3 ? perlin3_periodic(t.perm, x, y, z, n[0], n[1], n[2]) : perlin2_periodic(t.perm, x, y, n[0], n[1]);
     return dims == 3 ? perlin3(t.perm, x, y, z) : perlin2(t.perm, x, y);
 }
 
@@ -85,8 +88,8 @@ namespace {
 inline double octave(const Octaves& t, int i, double x, double y, double z, int dims)
 {
     const auto& o = t.offset[i];
-    double f = t.freq[i];
-    return basis_value(t, i, x * f + o[0], y * f + o[1], z * f + o[2], dims);
+    const auto& f = t.freq[i];
+    return basis_value(t, i, x * f[0] + o[0], y * f[1] + o[1], z * f[2] + o[2], dims);
 }
 
 // Calls body(n) with n(i) = octave i's value at (x, y, z). The common case (Perlin basis,
@@ -96,17 +99,17 @@ inline double octave(const Octaves& t, int i, double x, double y, double z, int 
 template <typename Body>
 inline double with_octaves(const Octaves& t, double x, double y, double z, int dims, Body&& body)
 {
-    if (t.basis == Basis::perlin && t.period[0] == 0) {
+    if (t.basis == Basis::perlin && !is_periodic(t)) {
         if (dims == 3)
             return body([&](int i) {
                 const auto& o = t.offset[i];
-                double f = t.freq[i];
-                return detail::perlin3(t.perm, x * f + o[0], y * f + o[1], z * f + o[2]);
+                const auto& f = t.freq[i];
+                return detail::perlin3(t.perm, x * f[0] + o[0], y * f[1] + o[1], z * f[2] + o[2]);
             });
         return body([&](int i) {
             const auto& o = t.offset[i];
-            double f = t.freq[i];
-            return detail::perlin2(t.perm, x * f + o[0], y * f + o[1]);
+            const auto& f = t.freq[i];
+            return detail::perlin2(t.perm, x * f[0] + o[0], y * f[1] + o[1]);
         });
     }
     return body([&](int i) { return octave(t, i, x, y, z, dims); });
@@ -247,12 +250,12 @@ double eval_fractal(FunctionKind kind, const Octaves& t, double x, double y, dou
     case FunctionKind::perlin: {
         if (t.count == 0)
             return 0.0;
-        double f = t.freq[0];
-        double n = t.period[0] > 0
-                       ? (dims == 3 ? perlin3_periodic(t.perm, x * f, y * f, z * f, t.period[0],
-                                                       t.period[0], t.period[0])
-                                    : perlin2_periodic(t.perm, x * f, y * f, t.period[0], t.period[0]))
-                       : (dims == 3 ? perlin3(t.perm, x * f, y * f, z * f) : perlin2(t.perm, x * f, y * f));
+        const auto& f = t.freq[0];
+        const auto& c = t.period[0];
+        double n = is_periodic(t)
+                       ? (dims == 3 ? perlin3_periodic(t.perm, x * f[0], y * f[1], z * f[2], c[0], c[1], c[2])
+                                    : perlin2_periodic(t.perm, x * f[0], y * f[1], c[0], c[1]))
+                       : (dims == 3 ? perlin3(t.perm, x * f[0], y * f[1], z * f[2]) : perlin2(t.perm, x * f[0], y * f[1]));
         return t.fade[0] * n;
     }
     case FunctionKind::fbm: return fbm(t, x, y, z, dims);
@@ -266,9 +269,10 @@ double eval_fractal(FunctionKind kind, const Octaves& t, double x, double y, dou
     case FunctionKind::worley_f2_f1: {
         if (t.count == 0)
             return 0.0;
-        double f = t.freq[0];
-        Worley w = dims == 3 ? worley3(t.worley_seed, x * f, y * f, z * f, t.period[0])
-                             : worley2(t.worley_seed, x * f, y * f, t.period[0]);
+        const auto& f = t.freq[0];
+        const auto& c = t.period[0];
+        Worley w = dims == 3 ? worley3(t.worley_seed, x * f[0], y * f[1], z * f[2], c[0], c[1], c[2])
+                             : worley2(t.worley_seed, x * f[0], y * f[1], c[0], c[1]);
         double v = kind == FunctionKind::worley_f1 ? w.f1 : kind == FunctionKind::worley_f2 ? w.f2 : w.f2 - w.f1;
         return t.fade[0] * v;
     }

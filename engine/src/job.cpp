@@ -1,5 +1,6 @@
 #include "engine/job.h"
 
+#include <algorithm>
 #include <cstdio>
 
 namespace procbake {
@@ -119,6 +120,28 @@ std::string to_string(const FractalParams& p)
                   "{octaves %g, H %g, lacunarity %g, offset %g, gain %g, scale %g, basis %s}",
                   p.octaves, p.H, p.lacunarity, p.offset, p.gain, p.scale, to_string(p.basis));
     return buf;
+}
+
+const char* to_string(PeriodMode m)
+{
+    switch (m) {
+    case PeriodMode::automatic: return "automatic";
+    case PeriodMode::given: return "given";
+    case PeriodMode::none: return "none";
+    }
+    return "?";
+}
+
+std::array<double, 2> resolved_period(const Job& job, int tex_w, int tex_h)
+{
+    switch (job.period.mode) {
+    case PeriodMode::given: return {job.period.x, job.period.y};
+    case PeriodMode::none: return {0.0, 0.0};
+    case PeriodMode::automatic: break;
+    }
+    if (job.interpolation.wrap == WrapMode::repeat)
+        return {static_cast<double>(tex_w), static_cast<double>(tex_h)};
+    return {static_cast<double>(std::max(tex_w, 64)), static_cast<double>(std::max(tex_h, 64))};
 }
 
 Selection selection_of(const Job& job)

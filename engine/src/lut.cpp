@@ -10,33 +10,36 @@
 
 namespace procbake {
 
-LutTile bake_lut(const std::string& name, const Pattern& periodic, int size, double period, int threads)
+LutTile bake_lut(const std::string& name, const Pattern& periodic, int nx, int ny, std::array<double, 2> period,
+                 int threads)
 {
     LutTile t;
     t.name = name;
-    t.size = size;
-    t.period = period;
-    size_t n = static_cast<size_t>(size) * static_cast<size_t>(size);
+    t.size_x = std::max(1, nx);
+    t.size_y = std::max(1, ny);
+    t.period_x = period[0];
+    t.period_y = period[1];
+    size_t n = static_cast<size_t>(t.size_x) * static_cast<size_t>(t.size_y);
     t.codes.resize(n);
     t.values.resize(n);
-    double step = period / size;
+    const double step_x = t.period_x / t.size_x, step_y = t.period_y / t.size_y;
     // One row at a time through the batch API (bit-identical to pattern_value).
     auto rows = [&](int first, int stride) {
-        std::vector<double> x(static_cast<size_t>(size)), y(x.size()), v(x.size());
-        for (int a = 0; a < size; ++a)
-            x[static_cast<size_t>(a)] = (a + 0.5) * step;
-        for (int b = first; b < size; b += stride) {
-            std::fill(y.begin(), y.end(), (b + 0.5) * step);
+        std::vector<double> x(static_cast<size_t>(t.size_x)), y(x.size()), v(x.size());
+        for (int a = 0; a < t.size_x; ++a)
+            x[static_cast<size_t>(a)] = (a + 0.5) * step_x;
+        for (int b = first; b < t.size_y; b += stride) {
+            std::fill(y.begin(), y.end(), (b + 0.5) * step_y);
             pattern_batch(periodic, x.data(), y.data(), nullptr, x.size(), 2, v.data());
-            for (int a = 0; a < size; ++a) {
+            for (int a = 0; a < t.size_x; ++a) {
                 uint16_t code = quantize16(v[static_cast<size_t>(a)]);
-                size_t i = static_cast<size_t>(b) * size + a;
+                size_t i = static_cast<size_t>(b) * t.size_x + a;
                 t.codes[i] = code;
                 t.values[i] = code / 65535.0;
             }
         }
     };
-    threads = std::max(1, std::min(threads, size));
+    threads = std::max(1, std::min(threads, t.size_y));
     std::vector<std::thread> pool;
     for (int k = 1; k < threads; ++k)
         pool.emplace_back(rows, k, threads);
@@ -48,7 +51,7 @@ LutTile bake_lut(const std::string& name, const Pattern& periodic, int size, dou
 
 Image lut_image(const LutTile& t)
 {
-    Image img(t.size, t.size, 1, ColorSpace::data);
+    Image img(t.size_x, t.size_y, 1, ColorSpace::data);
     for (size_t i = 0; i < t.values.size(); ++i)
         img.pixels[i] = static_cast<float>(t.values[i]);
     return img;

@@ -25,7 +25,8 @@ FractalParams with(FractalParams p, double octaves, double scale_mul, Basis basi
 
 }  // namespace
 
-Pattern make_pattern(const FunctionSpec& f, uint64_t seed, uint64_t salt, double footprint, double period)
+Pattern make_pattern(const FunctionSpec& f, uint64_t seed, uint64_t salt, double footprint,
+                     std::array<double, 2> period)
 {
     Pattern p;
     p.kind = f.kind;
@@ -92,12 +93,12 @@ double pattern_value(const Pattern& p, double x, double y, double z, int dims)
     }
     case FunctionKind::marble: {
         // sin(x + turbulence): veins along x, distorted (Perlin 1985).
-        double phase = kTwoPi * x * (t.count > 0 ? t.freq[0] : 0.0) + 5.0 * turbulence(t, x, y, z, dims);
+        double phase = kTwoPi * x * (t.count > 0 ? t.freq[0][0] : 0.0) + 5.0 * turbulence(t, x, y, z, dims);
         return 0.5 + 0.5 * std::sin(phase);
     }
     case FunctionKind::wood: {
         // Growth rings seen along a plank: bands across y, warped by fBm.
-        double phase = kTwoPi * 4.0 * y * (t.count > 0 ? t.freq[0] : 0.0) + 3.0 * fbm(t, x, y, z, dims);
+        double phase = kTwoPi * 4.0 * y * (t.count > 0 ? t.freq[0][1] : 0.0) + 3.0 * fbm(t, x, y, z, dims);
         double ring = 0.5 + 0.5 * std::sin(phase);
         return ring * ring;
     }
@@ -108,7 +109,7 @@ double pattern_value(const Pattern& p, double x, double y, double z, int dims)
 
 double eval_function(const FunctionSpec& f, uint64_t seed, double x, double y, double z, int dims)
 {
-    Pattern p = make_pattern(f, seed, 0, 0.0, 0.0);
+    Pattern p = make_pattern(f, seed, 0, 0.0, {0.0, 0.0});
     if (is_material(f.kind))
         return pattern_value(p, x, y, z, dims);
     return eval_fractal(f.kind, p.main, x, y, z, dims);

@@ -101,18 +101,34 @@ double perlin3(const NoisePerm& perm, double x, double y, double z) { return det
 
 double perlin2(const NoisePerm& perm, double x, double y) { return detail::perlin2(perm, x, y); }
 
+namespace {
+
+// Lattice index pair of one axis of periodic noise: (c mod P) & 255 and
+// ((c mod P) + 1 mod P) & 255; P ≤ 0 leaves the axis aperiodic (c & 255, (c + 1) & 255,
+// which is what Perlin's reference does with its doubled table).
+inline void periodic_cells(double x, int64_t period, int* c0, int* c1)
+{
+    int64_t c = lattice_floor(x);
+    if (period <= 0) {
+        *c0 = static_cast<int>(c & 255);
+        *c1 = static_cast<int>((c + 1) & 255);
+        return;
+    }
+    int64_t r = positive_mod(c, period);
+    *c0 = static_cast<int>(r & 255);
+    *c1 = static_cast<int>((r + 1 == period ? 0 : r + 1) & 255);
+}
+
+}  // namespace
+
 double perlin3_periodic(const NoisePerm& perm, double x, double y, double z, int64_t px, int64_t py,
                         int64_t pz)
 {
     const uint16_t* p = perm.p;
-    px = px < 1 ? 1 : px;
-    py = py < 1 ? 1 : py;
-    pz = pz < 1 ? 1 : pz;
-    int64_t cx = positive_mod(lattice_floor(x), px), cy = positive_mod(lattice_floor(y), py),
-            cz = positive_mod(lattice_floor(z), pz);
-    int X0 = static_cast<int>(cx & 255), X1 = static_cast<int>(((cx + 1) % px) & 255);
-    int Y0 = static_cast<int>(cy & 255), Y1 = static_cast<int>(((cy + 1) % py) & 255);
-    int Z0 = static_cast<int>(cz & 255), Z1 = static_cast<int>(((cz + 1) % pz) & 255);
+    int X0, X1, Y0, Y1, Z0, Z1;
+    periodic_cells(x, px, &X0, &X1);
+    periodic_cells(y, py, &Y0, &Y1);
+    periodic_cells(z, pz, &Z0, &Z1);
     x -= fast_floor(x);
     y -= fast_floor(y);
     z -= fast_floor(z);
@@ -130,11 +146,9 @@ double perlin3_periodic(const NoisePerm& perm, double x, double y, double z, int
 double perlin2_periodic(const NoisePerm& perm, double x, double y, int64_t px, int64_t py)
 {
     const uint16_t* p = perm.p;
-    px = px < 1 ? 1 : px;
-    py = py < 1 ? 1 : py;
-    int64_t cx = positive_mod(lattice_floor(x), px), cy = positive_mod(lattice_floor(y), py);
-    int X0 = static_cast<int>(cx & 255), X1 = static_cast<int>(((cx + 1) % px) & 255);
-    int Y0 = static_cast<int>(cy & 255), Y1 = static_cast<int>(((cy + 1) % py) & 255);
+    int X0, X1, Y0, Y1;
+    periodic_cells(x, px, &X0, &X1);
+    periodic_cells(y, py, &Y0, &Y1);
     x -= fast_floor(x);
     y -= fast_floor(y);
     double u = fade(x), v = fade(y);
@@ -208,7 +222,7 @@ inline double gap(int d, double f) { return d < 0 ? f + (-d - 1) : (d > 0 ? (d -
 // far more than the rounding of either, so the result is the minimum over all 25 (125)
 // cells whatever the visiting order: the same bits as a full search.
 template <int D, bool kF2>
-Worley worley_search(uint64_t seed, double x, double y, double z, int64_t period)
+Worley worley_search(uint64_t seed, double x, double y, double z, int64_t px, int64_t py, int64_t pz)
 {
     static const CellOrder<D> order;
     int64_t cx = lattice_floor(x), cy = lattice_floor(y), cz = D == 3 ? lattice_floor(z) : 0;
@@ -221,12 +235,12 @@ Worley worley_search(uint64_t seed, double x, double y, double z, int64_t period
         if (gx * gx + gy * gy + gz * gz > bound * (1 + 1e-12))
             continue;
         int64_t hx = cx + dx, hy = cy + dy, hz = cz + dz;
-        if (period > 0) {
-            hx = positive_mod(hx, period);
-            hy = positive_mod(hy, period);
-            if (D == 3)
-                hz = positive_mod(hz, period);
-        }
+        if (px > 0)
+            hx = positive_mod(hx, px);
+        if (py > 0)
+            hy = positive_mod(hy, py);
+        if (D == 3 && pz > 0)
+            hz = positive_mod(hz, pz);
         double d2;
         if (D == 3) {
             uint64_t h = cell_hash(seed, hx, hy, hz);
@@ -259,24 +273,24 @@ std::array<double, 3> worley_point3(uint64_t seed, int64_t cx, int64_t cy, int64
             static_cast<double>(cz) + hash_to_unit(hash64(h2))};
 }
 
-Worley worley2(uint64_t seed, double x, double y, int64_t period)
+Worley worley2(uint64_t seed, double x, double y, int64_t px, int64_t py)
 {
-    return worley_search<2, true>(seed, x, y, 0.0, period);
+    return worley_search<2, true>(seed, x, y, 0.0, px, py, 0);
 }
 
-Worley worley3(uint64_t seed, double x, double y, double z, int64_t period)
+Worley worley3(uint64_t seed, double x, double y, double z, int64_t px, int64_t py, int64_t pz)
 {
-    return worley_search<3, true>(seed, x, y, z, period);
+    return worley_search<3, true>(seed, x, y, z, px, py, pz);
 }
 
-double worley2_f1(uint64_t seed, double x, double y, int64_t period)
+double worley2_f1(uint64_t seed, double x, double y, int64_t px, int64_t py)
 {
-    return worley_search<2, false>(seed, x, y, 0.0, period).f1;
+    return worley_search<2, false>(seed, x, y, 0.0, px, py, 0).f1;
 }
 
-double worley3_f1(uint64_t seed, double x, double y, double z, int64_t period)
+double worley3_f1(uint64_t seed, double x, double y, double z, int64_t px, int64_t py, int64_t pz)
 {
-    return worley_search<3, false>(seed, x, y, z, period).f1;
+    return worley_search<3, false>(seed, x, y, z, px, py, pz).f1;
 }
 
 }  // namespace procbake

@@ -286,23 +286,38 @@ HWY_INLINE VF perlin2v(const batch::Tables& tb, VF x, VF y)
                 lerp(u, PROCBAKE_GRAD(2, h, x, y1, zero), PROCBAKE_GRAD(3, h, x1, y1, zero)));
 }
 
-// positive_mod(c, period) for integral c with |c| < 2^51, exact: the quotient's rounding
-// can put the remainder one period off, which the two corrections undo.
-HWY_INLINE VF wrap(VF c, VF period)
+// positive_mod(c, period) for integral c with |c| < 2^51, exact: the quotient c·(1/P)
+// is within 0.5 of c/P (two roundings of 2^−53 relative on a value below 2^51), so its
+// floor is at most one off, and the two corrections put the remainder in [0, P).
+// A multiply by the reciprocal instead of a divide (several times faster, same result).
+HWY_INLINE VF wrap(VF c, VF period, VF inv_period)
 {
-    VF r = hn::Sub(c, hn::Mul(period, floor_exact(hn::Div(c, period))));
+    VF r = hn::Sub(c, hn::Mul(period, floor_exact(hn::Mul(c, inv_period))));
     r = hn::IfThenElse(hn::Lt(r, hn::Zero(DF())), hn::Add(r, period), r);
     return hn::IfThenElse(hn::Ge(r, period), hn::Sub(r, period), r);
 }
 
 // Lattice index pair (c mod P) & 255 and ((c mod P + 1) mod P) & 255, as perlin*_periodic.
-HWY_INLINE void split_periodic(VF x, VF period, VI* c0, VI* c1, VF* frac)
+// An aperiodic axis comes as P = 2^52: a multiple of 256 beyond every |c| < 2^51, so the
+// pair is c & 255, (c + 1) & 255, as perlin*_periodic computes for period 0.
+struct AxisPeriod {
+    VF p, inv;
+};
+HWY_INLINE AxisPeriod axis_period(int64_t cells)
+{
+    const DF df;
+    const double p = cells > 0 ? static_cast<double>(cells) : 4503599627370496.0;
+    return {hn::Set(df, p), hn::Set(df, 1.0 / p)};
+}
+
+HWY_INLINE void split_periodic(VF x, const AxisPeriod& ap, VI* c0, VI* c1, VF* frac)
 {
     const DF df;
     const DI di;
+    const VF period = ap.p;
     const VF f = floor_exact(x);
     *frac = hn::Sub(x, f);
-    const VF r0 = wrap(f, period);
+    const VF r0 = wrap(f, period, ap.inv);
     VF r1 = hn::Add(r0, hn::Set(df, 1.0));
     r1 = hn::IfThenElse(hn::Eq(r1, period), hn::Zero(df), r1);
     const VF big = hn::Set(df, 4503599627370496.0);
@@ -316,13 +331,14 @@ HWY_INLINE void split_periodic(VF x, VF period, VI* c0, VI* c1, VF* frac)
 HWY_INLINE VI gp(const batch::Tables& tb, VI i) { return hn::GatherIndex(DI(), tb.p, i); }
 HWY_INLINE VI gqq(const batch::Tables& tb, VI a, VI b) { return hn::GatherIndex(DI(), tb.qq, hn::Add(a, b)); }
 
-HWY_INLINE VF perlin3v_periodic(const batch::Tables& tb, VF x, VF y, VF z, VF period)
+HWY_INLINE VF perlin3v_periodic(const batch::Tables& tb, VF x, VF y, VF z, const AxisPeriod& px,
+                                 const AxisPeriod& py, const AxisPeriod& pz)
 {
     const DF df;
     VI X0, X1, Y0, Y1, Z0, Z1;
-    split_periodic(x, period, &X0, &X1, &x);
-    split_periodic(y, period, &Y0, &Y1, &y);
-    split_periodic(z, period, &Z0, &Z1, &z);
+    split_periodic(x, px, &X0, &X1, &x);
+    split_periodic(y, py, &Y0, &Y1, &y);
+    split_periodic(z, pz, &Z0, &Z1, &z);
     const VF u = fade(x), v = fade(y), w = fade(z);
     const VI a0 = gp(tb, X0), a1 = gp(tb, X1);
     const VI b00 = gp(tb, hn::Add(a0, Y0)), b10 = gp(tb, hn::Add(a1, Y0));
@@ -336,12 +352,12 @@ HWY_INLINE VF perlin3v_periodic(const batch::Tables& tb, VF x, VF y, VF z, VF pe
     return lerp(w, near, far);
 }
 
-HWY_INLINE VF perlin2v_periodic(const batch::Tables& tb, VF x, VF y, VF period)
+HWY_INLINE VF perlin2v_periodic(const batch::Tables& tb, VF x, VF y, const AxisPeriod& px, const AxisPeriod& py)
 {
     const DF df;
     VI X0, X1, Y0, Y1;
-    split_periodic(x, period, &X0, &X1, &x);
-    split_periodic(y, period, &Y0, &Y1, &y);
+    split_periodic(x, px, &X0, &X1, &x);
+    split_periodic(y, py, &Y0, &Y1, &y);
     const VF u = fade(x), v = fade(y);
     const VI a0 = gp(tb, X0), a1 = gp(tb, X1);
     // p[p[p[X] + Y]] = qq's low half at p[X] + Y.
@@ -360,17 +376,18 @@ HWY_INLINE VF octave(const batch::FractalArgs& a, int i, VF x, VF y, VF z)
     const DF df;
     const Octaves& t = *a.t;
     const auto& o = t.offset[i];
-    const VF f = hn::Set(df, t.freq[i]);
-    const VF px = hn::Add(hn::Mul(x, f), hn::Set(df, o[0]));
-    const VF py = hn::Add(hn::Mul(y, f), hn::Set(df, o[1]));
+    const auto& f = t.freq[i];
+    const VF px = hn::Add(hn::Mul(x, hn::Set(df, f[0])), hn::Set(df, o[0]));
+    const VF py = hn::Add(hn::Mul(y, hn::Set(df, f[1])), hn::Set(df, o[1]));
     if (kPeriodic) {
-        const VF P = hn::Set(df, static_cast<double>(t.period[i]));
+        const auto& c = t.period[i];
         if (kThree)
-            return perlin3v_periodic(*a.tables, px, py, hn::Add(hn::Mul(z, f), hn::Set(df, o[2])), P);
-        return perlin2v_periodic(*a.tables, px, py, P);
+            return perlin3v_periodic(*a.tables, px, py, hn::Add(hn::Mul(z, hn::Set(df, f[2])), hn::Set(df, o[2])),
+                                     axis_period(c[0]), axis_period(c[1]), axis_period(c[2]));
+        return perlin2v_periodic(*a.tables, px, py, axis_period(c[0]), axis_period(c[1]));
     }
     if (kThree)
-        return perlin3v<kSmall>(*a.tables, px, py, hn::Add(hn::Mul(z, f), hn::Set(df, o[2])));
+        return perlin3v<kSmall>(*a.tables, px, py, hn::Add(hn::Mul(z, hn::Set(df, f[2])), hn::Set(df, o[2])));
     return perlin2v<kSmall>(*a.tables, px, py);
 }
 
@@ -510,7 +527,7 @@ HWY_INLINE void fractal_loop(const batch::FractalArgs& a)
 
 void FractalBatch(const batch::FractalArgs& a)
 {
-    const bool periodic = a.t->period[0] > 0, three = a.dims == 3;
+    const bool periodic = is_periodic(*a.t), three = a.dims == 3;
     if (periodic)
         three ? fractal_loop<true, true>(a) : fractal_loop<true, false>(a);
     else
@@ -557,24 +574,25 @@ void Perlin2Batch(const batch::Tables& tb, const double* x, const double* y, siz
     }
 }
 
-// sample_lut over n points, for a power-of-two tile side (`shift` = log2 N): the same
-// operations in the same order (floor, fraction, masked wrap, the four products summed
-// left to right, no FMA), so every lane equals sample_lut bit for bit. Vectors holding a
-// coordinate with |s| ≥ 2^51 (where sample_lut's lattice_floor may reduce) go scalar.
-void SampleLutBatch(const LutTile& t, int shift, const double* x, const double* y, size_t n, double* out)
+// sample_lut over n points, any N_x × N_y: the same operations in the same order (floor,
+// fraction, the wrap as an exact remainder, the four products summed left to right, no
+// FMA), so every lane equals sample_lut bit for bit. Vectors holding a coordinate with
+// |s| ≥ 2^51 (where sample_lut's lattice_floor may reduce) go scalar.
+void SampleLutBatch(const LutTile& t, const double* x, const double* y, size_t n, double* out)
 {
     const DF df;
     const DI di;
     const size_t N = hn::Lanes(df);
-    const double scale = t.size / t.period;
+    const double scale_x = t.size_x / t.period_x, scale_y = t.size_y / t.period_y;
     const double* vals = t.values.data();
-    const VF vscale = hn::Set(df, scale), half = hn::Set(df, 0.5), one = hn::Set(df, 1.0),
-             big = hn::Set(df, 2251799813685248.0);  // 2^51
-    const VI mask = hn::Set(di, static_cast<int64_t>(t.size) - 1), ione = hn::Set(di, 1);
+    const VF vsx = hn::Set(df, scale_x), vsy = hn::Set(df, scale_y), half = hn::Set(df, 0.5),
+             one = hn::Set(df, 1.0), zero = hn::Zero(df), big = hn::Set(df, 2251799813685248.0);  // 2^51
+    const VF nxv = hn::Set(df, static_cast<double>(t.size_x)), nyv = hn::Set(df, static_cast<double>(t.size_y));
+    const VF inx = hn::Set(df, 1.0 / t.size_x), iny = hn::Set(df, 1.0 / t.size_y);
     size_t i = 0;
     for (; i + N <= n; i += N) {
-        const VF sx = hn::Sub(hn::Mul(hn::LoadU(df, x + i), vscale), half);
-        const VF sy = hn::Sub(hn::Mul(hn::LoadU(df, y + i), vscale), half);
+        const VF sx = hn::Sub(hn::Mul(hn::LoadU(df, x + i), vsx), half);
+        const VF sy = hn::Sub(hn::Mul(hn::LoadU(df, y + i), vsy), half);
         if (!hn::AllTrue(df, hn::And(hn::Lt(hn::Abs(sx), big), hn::Lt(hn::Abs(sy), big)))) {
             for (size_t j = 0; j < N; ++j)
                 out[i + j] = sample_lut(t, x[i + j], y[i + j]);
@@ -582,13 +600,16 @@ void SampleLutBatch(const LutTile& t, int shift, const double* x, const double* 
         }
         const VF fx = hn::Floor(sx), fy = hn::Floor(sy);
         const VF tx = hn::Sub(sx, fx), ty = hn::Sub(sy, fy);
-        const VI i0 = hn::And(hn::ConvertTo(di, fx), mask), j0 = hn::And(hn::ConvertTo(di, fy), mask);
-        const VI i1 = hn::And(hn::Add(i0, ione), mask), j1 = hn::And(hn::Add(j0, ione), mask);
-        const VI r0 = hn::ShiftLeftSame(j0, shift), r1 = hn::ShiftLeftSame(j1, shift);
-        const VF a = hn::GatherIndex(df, vals, hn::Add(r0, i0));
-        const VF b = hn::GatherIndex(df, vals, hn::Add(r0, i1));
-        const VF c = hn::GatherIndex(df, vals, hn::Add(r1, i0));
-        const VF d = hn::GatherIndex(df, vals, hn::Add(r1, i1));
+        // Indices as exact integers in double lanes (< 2^51, products < 2^53).
+        const VF i0 = wrap(fx, nxv, inx), j0 = wrap(fy, nyv, iny);
+        VF i1 = hn::Add(i0, one), j1 = hn::Add(j0, one);
+        i1 = hn::IfThenElse(hn::Eq(i1, nxv), zero, i1);
+        j1 = hn::IfThenElse(hn::Eq(j1, nyv), zero, j1);
+        const VF r0 = hn::Mul(j0, nxv), r1 = hn::Mul(j1, nxv);
+        const VF a = hn::GatherIndex(df, vals, hn::ConvertTo(di, hn::Add(r0, i0)));
+        const VF b = hn::GatherIndex(df, vals, hn::ConvertTo(di, hn::Add(r0, i1)));
+        const VF c = hn::GatherIndex(df, vals, hn::ConvertTo(di, hn::Add(r1, i0)));
+        const VF d = hn::GatherIndex(df, vals, hn::ConvertTo(di, hn::Add(r1, i1)));
         const VF ux = hn::Sub(one, tx), uy = hn::Sub(one, ty);
         VF r = hn::Mul(hn::Mul(ux, uy), a);
         r = hn::Add(r, hn::Mul(hn::Mul(tx, uy), b));
@@ -682,7 +703,9 @@ double exact_perlin2(const void* c, double x, double y, double)
 // turbulence (weights w_i / norm). false: no fast kernel for this case.
 bool fast_kernel(FunctionKind kind, const Octaves& t, int dims, fastnoise::Kernel* k)
 {
-    if (t.basis != Basis::perlin || t.period[0] != 0 || (dims != 2 && dims != 3))
+    // The float32 kernel has no periodic lattice (an aperiodic table has one frequency
+    // on every axis).
+    if (t.basis != Basis::perlin || is_periodic(t) || (dims != 2 && dims != 3))
         return false;
     k->dims = dims;
     k->count = 0;
@@ -690,7 +713,7 @@ bool fast_kernel(FunctionKind kind, const Octaves& t, int dims, fastnoise::Kerne
     case FunctionKind::perlin:
         if (t.count > 0) {
             k->count = 1;
-            k->freq[0] = t.freq[0];
+            k->freq[0] = t.freq[0][0];
             k->weight[0] = static_cast<float>(t.fade[0]);
         }
         break;
@@ -700,7 +723,7 @@ bool fast_kernel(FunctionKind kind, const Octaves& t, int dims, fastnoise::Kerne
         if (t.count > 0 && t.norm > 0) {
             k->count = t.count;
             for (int i = 0; i < t.count; ++i) {
-                k->freq[i] = t.freq[i];
+                k->freq[i] = t.freq[i][0];
                 for (int c = 0; c < 3; ++c)
                     k->offset[i][c] = t.offset[i][c];
                 k->weight[i] = static_cast<float>(t.weight[i] / t.norm);
@@ -781,7 +804,8 @@ void fractal_batch(FunctionKind kind, const Octaves& t, const double* x, const d
     const auto tb = batch::tables_for(t.perm);
     double top = 1.0;
     for (int i = 0; i < t.count; ++i)
-        top = std::max(top, t.freq[i]);
+        for (int c = 0; c < 3; ++c)
+            top = std::max(top, t.freq[i][c]);
     batch::FractalArgs a{kind, &t, tb.get(), x, y, dims == 3 ? z : nullptr, n, top, dims, out};
     HWY_DYNAMIC_DISPATCH(FractalBatch)(a);
 }
@@ -882,16 +906,12 @@ std::string fast_noise_target()
 
 void sample_lut_batch(const LutTile& t, const double* x, const double* y, size_t n, double* out)
 {
-    const bool pow2 = t.size > 0 && (t.size & (t.size - 1)) == 0;
-    if (!g_simd || !pow2 || n == 0) {
+    if (!g_simd || n == 0 || t.size_x < 1 || t.size_y < 1) {
         for (size_t i = 0; i < n; ++i)
             out[i] = sample_lut(t, x[i], y[i]);
         return;
     }
-    int shift = 0;
-    while ((1 << shift) < t.size)
-        ++shift;
-    HWY_DYNAMIC_DISPATCH(SampleLutBatch)(t, shift, x, y, n, out);
+    HWY_DYNAMIC_DISPATCH(SampleLutBatch)(t, x, y, n, out);
 }
 
 void set_simd_enabled(bool on) { g_simd = on; }

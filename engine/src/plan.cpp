@@ -51,14 +51,19 @@ Result<Plan> make_plan(const Job& job, const BakeInputs& in)
     p.sample_grid = p.samples >= 16 ? 4 : (p.samples >= 4 ? 2 : 1);
     p.samples = p.sample_grid * p.sample_grid;
     p.band_limit = job.output.band_limit;
-    p.dims = (in.heightfield && !p.use_lut) ? 3 : 2;
     if (in.heightfield && p.use_lut)
-        p.notes.push_back("domain: LUT tiles are 2-D, so P = (x, y); the heightfield still gives the height map");
-    else if (in.heightfield)
-        p.notes.push_back("domain: P = (x, y, height·height_scale) on the heightfield");
+        return invalid("lut", "lut: not possible with heightfield: the heightfield makes the domain 3-D, P = (x, y, height), and "
+                              "LUT tiles are 2-D; drop lut (direct evaluation) or heightfield");
+    if (p.use_lut && job.period.mode == PeriodMode::none)
+        return invalid("lut", "lut with period \"none\": a tile tabulates one period of the functions; give a period "
+                              "or leave it out (the default)");
+    p.dims = in.heightfield ? 3 : 2;
+    if (in.heightfield)
+        p.notes.push_back("domain: P = (x, y, height·height_scale) on the heightfield (z aperiodic)");
     if (job.precision == NoisePrecision::fast)
-        p.notes.push_back(p.use_lut ? std::string("precision fast: LUT tiles hold periodic noise, which has no fast "
-                                                  "kernel; the bake is exact")
+        p.notes.push_back(job.period.mode != PeriodMode::none
+                              ? std::string("precision fast: the functions are periodic (period), and periodic noise has "
+                                            "no fast kernel; the bake is exact (period \"none\" enables fast)")
                                     : "precision fast: Perlin noise, fBm and turbulence on " + fast_noise_target() +
                                           ", within 1e-6 x the octave amplitudes of exact; the rest exact, and so are the "
                                           "sparse pixels report.json accuracy measures (they differ by at most that)");
@@ -171,6 +176,62 @@ Result<Plan> make_plan(const Job& job, const BakeInputs& in)
     if (p.interp == InterpMode::fractal && !p.eval_r)
         p.notes.push_back("R: amplitude 0 or r_min 1 makes fractal weights bilinear; R never evaluated");
     p.eval_height = job.outputs.height || job.outputs.normal;
+
+    // The period (SPEC §5) and how often it repeats inside the texture's extent.
+    p.period = resolved_period(job, tex.width, tex.height);
+    const int ext[2] = {tex.width, tex.height}, out_ext[2] = {p.out_w, p.out_h};
+    for (int a = 0; a < 2; ++a) {
+        if (!(p.period[a] > 0))
+            continue;
+        p.period_pixels[a] = p.period[a] * out_ext[a] / ext[a];
+        p.repeats[a] = ext[a] / p.period[a];
+        p.repeats_inside = p.repeats_inside || p.repeats[a] > 1.0 + 1e-9;
+    }
+    if (p.repeats_inside)
+        p.notes.push_back(fmt("period: the pattern repeats %.4g x %.4g times inside the texture", p.repeats[0],
+                              p.repeats[1]));
+    if (p.use_lut) {
+        p.lut_tiles = static_cast<int>(p.materials_used.size()) + (p.eval_f2 ? 1 : 0) + (p.eval_r ? 1 : 0);
+        const LutSpec& l = *job.lut;
+        auto texels = [&](double d, int a) {
+            return static_cast<int64_t>(std::max(1.0, std::round(p.period[a] * d)));
+        };
+        int64_t nx, ny;
+        if (l.size_x > 0 && l.size_y > 0) {
+            nx = l.size_x;
+            ny = l.size_y;
+        } else {
+            double d = l.density;
+            nx = texels(d, 0);
+            ny = texels(d, 1);
+            const int64_t tiles = std::max(1, p.lut_tiles);
+            if (l.density_is_default &&
+                (nx > kMaxLutSize || ny > kMaxLutSize || nx * ny * tiles > kMaxLutTexels)) {
+                // Lower the default density until every axis and the total fit.
+                double k = std::min({static_cast<double>(kMaxLutSize) / nx, static_cast<double>(kMaxLutSize) / ny,
+                                     std::sqrt(static_cast<double>(kMaxLutTexels) / (static_cast<double>(nx) * ny * tiles))});
+                while (k > 0 && (texels(d * k, 0) > kMaxLutSize || texels(d * k, 1) > kMaxLutSize ||
+                                 texels(d * k, 0) * texels(d * k, 1) * tiles > kMaxLutTexels))
+                    k *= 0.99;
+                p.notes.push_back(fmt("lut: default density %.6g lowered to %.6g texels/unit to fit the tile memory cap",
+                                      d, d * k));
+                d *= k;
+                nx = texels(d, 0);
+                ny = texels(d, 1);
+            }
+            p.lut_density = d;
+        }
+        if (nx > kMaxLutSize || ny > kMaxLutSize)
+            return invalid("lut", "lut tiles " + std::to_string(nx) + "x" + std::to_string(ny) + " over period " +
+                                      fmt("%.17g x %.17g", p.period[0], p.period[1]) + ": at most " +
+                                      std::to_string(kMaxLutSize) + " texels per axis; lower lut.density or lut.size");
+        if (nx * ny * std::max(1, p.lut_tiles) > kMaxLutTexels)
+            return invalid("lut", "lut: " + std::to_string(p.lut_tiles) + " tile(s) of " + std::to_string(nx) + "x" +
+                                      std::to_string(ny) + " texels exceed the memory cap of " +
+                                      std::to_string(kMaxLutTexels) + " texels (10 bytes each); lower lut.density or lut.size");
+        p.lut_nx = static_cast<int>(nx);
+        p.lut_ny = static_cast<int>(ny);
+    }
     p.eval_normal = job.outputs.normal;
     return p;
 }
@@ -188,6 +249,16 @@ std::string to_string(const Plan& p, const Job& job)
     std::snprintf(buf, sizeof buf, "evaluation   %s, domain %dD, band limit %s\n",
                   p.use_lut ? "LUT tiles" : "direct", p.dims, p.band_limit ? "on" : "off");
     s += buf;
+    if (p.period[0] > 0 || p.period[1] > 0)
+        std::snprintf(buf, sizeof buf, "period       %.6g x %.6g texels (%.6g x %.6g output pixels, %.4g x %.4g repeat(s) in the texture)\n",
+                      p.period[0], p.period[1], p.period_pixels[0], p.period_pixels[1], p.repeats[0], p.repeats[1]);
+    else
+        std::snprintf(buf, sizeof buf, "period       none (aperiodic)\n");
+    s += buf;
+    if (p.use_lut) {
+        std::snprintf(buf, sizeof buf, "lut          %d tile(s) of %dx%d texels\n", p.lut_tiles, p.lut_nx, p.lut_ny);
+        s += buf;
+    }
     std::snprintf(buf, sizeof buf, "selection    %s; blend %s%s\n", to_string(p.selection), to_string(p.blend),
                   p.eval_f2 ? " (f2 evaluated)" : "");
     s += buf;

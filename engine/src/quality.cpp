@@ -107,20 +107,29 @@ QualityModel fitted_quality_model()
     return QualityModel{0.01164, 1.756, 0.04132};
 }
 
-double predicted_rmse(const QualityModel& m, const Job& job, const Plan& plan, int lut_size, double octaves,
+double predicted_rmse(const QualityModel& m, const Job& job, const Plan& plan, double density, double octaves,
                       double floor)
 {
-    const double period = job.lut ? job.lut->period : LutSpec{}.period;
-    const double e_lut = m.lut_a * std::pow(lut_size / period, -m.lut_b);
+    const double e_lut = m.lut_a * std::pow(density, -m.lut_b);
     const double e_oct = m.oct_c * octave_tail(job, plan, octaves);
     return std::sqrt(floor * floor + e_lut * e_lut + e_oct * e_oct);
 }
 
-double predicted_cost(const Job& job, const Plan& plan, int lut_size, double octaves)
+namespace {
+
+double tile_texels(const Plan& plan, double density, int axis)
+{
+    return std::max(1.0, std::round(plan.period[axis] * density));
+}
+
+}  // namespace
+
+double predicted_cost(const Job& job, const Plan& plan, double density, double octaves)
 {
     const double evaluated = std::min(std::ceil(octaves), static_cast<double>(visible_octaves(job, plan)));
     const double samples = static_cast<double>(plan.out_w) * plan.out_h * plan.samples * plan.samples;
-    return static_cast<double>(lut_size) * lut_size * tile_count(plan) * std::max(1.0, evaluated) + samples;
+    return tile_texels(plan, density, 0) * tile_texels(plan, density, 1) * tile_count(plan) * std::max(1.0, evaluated) +
+           samples;
 }
 
 Result<QualityChoice> choose_quality(const QualityModel& m, const Job& job, const Plan& plan, double target,
@@ -129,9 +138,12 @@ Result<QualityChoice> choose_quality(const QualityModel& m, const Job& job, cons
     QualityChoice best, most_accurate;
     bool found = false, any = false;
     const int top = std::min(max_lut_size, kMaxLutSize);
-    for (int n = kMinLutSize; n <= top; n *= 2)
+    for (double d = 0.25; d <= 1024; d *= 2) {
+        const double nx = tile_texels(plan, d, 0), ny = tile_texels(plan, d, 1);
+        if (nx > top || ny > top || nx * ny * std::max(1, tile_count(plan)) > static_cast<double>(kMaxLutTexels))
+            break;
         for (int k = 1; k <= kMaxOctaves; ++k) {
-            QualityChoice c{n, k, predicted_rmse(m, job, plan, n, k, floor), predicted_cost(job, plan, n, k)};
+            QualityChoice c{d, k, predicted_rmse(m, job, plan, d, k, floor), predicted_cost(job, plan, d, k)};
             if (better_than && !(c.predicted_rmse < better_than->predicted_rmse))
                 continue;
             if (!any || c.predicted_rmse < most_accurate.predicted_rmse ||
@@ -143,17 +155,19 @@ Result<QualityChoice> choose_quality(const QualityModel& m, const Job& job, cons
                 found = true;
             }
         }
+    }
     if (!any)
-        return invalid("quality.max_rmse", "quality.max_rmse: no LUT size up to " + std::to_string(top) +
+        return invalid("quality.max_rmse", "quality.max_rmse: no LUT density with tiles up to " + std::to_string(top) +
+                                               " texels per axis"
                                                " and no octave count is more accurate than " +
-                                               to_string(*better_than));
+                                               (better_than ? to_string(*better_than) : std::string("any")));
     return found ? best : most_accurate;
 }
 
 std::string to_string(const QualityChoice& c)
 {
     char buf[160];
-    std::snprintf(buf, sizeof buf, "lut.size %d, octaves %d (predicted rmse %.3g)", c.lut_size, c.octaves,
+    std::snprintf(buf, sizeof buf, "lut.density %g, octaves %d (predicted rmse %.3g)", c.density, c.octaves,
                   c.predicted_rmse);
     return buf;
 }

@@ -445,10 +445,18 @@ FunctionSpec r_spec_of(const Job& job)
     return {FunctionKind::fbm, FractalParams{is.octaves, is.H, is.lacunarity, 1.0, 2.0, 1.0, Basis::perlin}};
 }
 
-// The patterns the plan needs, periodic with `period` (> 0: what LUT tiles tabulate)
-// or not (0); nothing the plan skips is built.
-Sources make_sources(const Job& job, const Plan& plan, double period)
+// R's period in its own domain q = P·s_r + o: the job's period scaled by s_r, so
+// R(P·s_r + o) repeats with the job's period in P.
+std::array<double, 2> r_period_of(const Job& job, const Plan& plan)
 {
+    return {plan.period[0] * job.interpolation.scale, plan.period[1] * job.interpolation.scale};
+}
+
+// The patterns the plan needs, periodic with the job's period (SPEC §5: direct and LUT
+// bakes evaluate the same functions); nothing the plan skips is built.
+Sources make_sources(const Job& job, const Plan& plan)
+{
+    const std::array<double, 2> period = plan.period;
     const int nm = static_cast<int>(job.materials.size());
     const double footprint = plan.band_limit ? plan.footprint : 0.0;
     Sources s;
@@ -463,7 +471,7 @@ Sources make_sources(const Job& job, const Plan& plan, double period)
         s.f2 = make_pattern(job.blend.f2, job.seed, kSaltF2, footprint, period);
     // R's domain is q = P·s_r + o, so its footprint is scaled by s_r.
     if (plan.eval_r)
-        s.r = make_pattern(r_spec_of(job), job.seed, kSaltR, footprint * job.interpolation.scale, period);
+        s.r = make_pattern(r_spec_of(job), job.seed, kSaltR, footprint * job.interpolation.scale, r_period_of(job, plan));
     return s;
 }
 
@@ -474,14 +482,14 @@ Sources make_sources(const Job& job, const Plan& plan, double period)
 // bit-identical to a fresh build. Bounded to kCacheBytes, least recently used first out.
 class TileCache {
 public:
-    static std::string key(const FunctionSpec& f, uint64_t seed, uint64_t salt, double footprint, int N, double L,
-                           const std::string& name)
+    static std::string key(const FunctionSpec& f, uint64_t seed, uint64_t salt, double footprint, int nx, int ny,
+                           std::array<double, 2> L, const std::string& name)
     {
         std::string k = name;
         auto put = [&k](const void* p, size_t n) { k.append(static_cast<const char*>(p), n); };
         const FractalParams& q = f.params;
-        const double d[] = {q.octaves, q.H, q.lacunarity, q.offset, q.gain, q.scale, footprint, L};
-        const int64_t i[] = {static_cast<int64_t>(f.kind), static_cast<int64_t>(q.basis), N,
+        const double d[] = {q.octaves, q.H, q.lacunarity, q.offset, q.gain, q.scale, footprint, L[0], L[1]};
+        const int64_t i[] = {static_cast<int64_t>(f.kind), static_cast<int64_t>(q.basis), nx, ny,
                              static_cast<int64_t>(seed), static_cast<int64_t>(salt)};
         put(d, sizeof d);
         put(i, sizeof i);
@@ -534,8 +542,8 @@ void build_tiles(const Job& job, const Plan& plan, const Sources& periodic, int 
                  const std::vector<std::shared_ptr<const LutTile>>* prebuilt = nullptr)
 {
     const int nm = static_cast<int>(job.materials.size());
-    const int N = job.lut->size;
-    const double L = job.lut->period;
+    const int NX = plan.lut_nx, NY = plan.lut_ny;
+    const std::array<double, 2> L = plan.period, LR = r_period_of(job, plan);
     luts.clear();
     luts.reserve(plan.materials_used.size() + 2);
     // The footprints and salts below are make_sources' own.
@@ -545,22 +553,24 @@ void build_tiles(const Job& job, const Plan& plan, const Sources& periodic, int 
     const size_t want = plan.materials_used.size() + (plan.eval_f2 ? 1 : 0) + (plan.eval_r ? 1 : 0);
     const bool reuse = prebuilt && prebuilt->size() == want &&
                        std::all_of(prebuilt->begin(), prebuilt->end(), [&](const auto& t) {
-                           return t && t->size == N && t->period == L;
+                           return t && t->size_x == NX && t->size_y == NY &&
+                                  ((t->period_x == L[0] && t->period_y == L[1]) ||
+                                   (t->name == "lut_r" && t->period_x == LR[0] && t->period_y == LR[1]));
                        });
     auto cached = [&](const std::string& name, const FunctionSpec& f, uint64_t salt, double fp,
-                      const Pattern& p) -> std::shared_ptr<const LutTile> {
+                      const Pattern& p, std::array<double, 2> period) -> std::shared_ptr<const LutTile> {
         if (reuse && (*prebuilt)[next]->name == name)
             return (*prebuilt)[next++];
-        return tile_cache().get(TileCache::key(f, job.seed, salt, fp, N, L, name),
-                                [&] { return bake_lut(name, p, N, L, threads); });
+        return tile_cache().get(TileCache::key(f, job.seed, salt, fp, NX, NY, period, name),
+                                [&] { return bake_lut(name, p, NX, NY, period, threads); });
     };
     for (int m : plan.materials_used)
         luts.push_back(cached("lut_f_" + std::to_string(m) + "_" + to_string(job.materials[m].function.kind),
-                              job.materials[m].function, material_salt(m), footprint, periodic.material[m]));
+                              job.materials[m].function, material_salt(m), footprint, periodic.material[m], L));
     if (plan.eval_f2)
-        luts.push_back(cached("lut_f2", job.blend.f2, kSaltF2, footprint, periodic.f2));
+        luts.push_back(cached("lut_f2", job.blend.f2, kSaltF2, footprint, periodic.f2, L));
     if (plan.eval_r)
-        luts.push_back(cached("lut_r", r_spec_of(job), kSaltR, footprint * job.interpolation.scale, periodic.r));
+        luts.push_back(cached("lut_r", r_spec_of(job), kSaltR, footprint * job.interpolation.scale, periodic.r, LR));
     lut.lut = true;
     lut.material_lut.assign(nm, nullptr);
     size_t i = 0;
@@ -632,7 +642,7 @@ Result<ErrorStats> estimate_against(const Context& cx, const Sources& src, const
         return invalid("reference", "reference output " + std::to_string(rplan->out_w) + "x" +
                                         std::to_string(rplan->out_h) + ": must equal the job's " +
                                         std::to_string(plan.out_w) + "x" + std::to_string(plan.out_h));
-    Sources rsrc = make_sources(reference, *rplan, rplan->use_lut ? reference.lut->period : 0.0);
+    Sources rsrc = make_sources(reference, *rplan);
     Context rcx = make_context(reference, *rplan, in, nullptr);
     Counters scratch, rscratch;
     scratch.material.assign(cx.job->materials.size(), 0);
@@ -687,14 +697,13 @@ Result<BakeResult> bake(const Job& job, const BakeInputs& in, const BakeOptions&
     const int threads = std::max(1, opt.threads);
     const bool tiles = plan.use_lut && opt.lut_evaluation == LutEvaluation::tiles;
 
-    // Build the functions the plan needs, and nothing else.
+    // Build the functions the plan needs, and nothing else. They are periodic with the
+    // job's period, so `direct` is both the direct bake and what the tiles tabulate.
     t0 = Clock::now();
-    Sources direct = make_sources(job, plan, 0.0);
+    Sources direct = make_sources(job, plan);
     Sources lut = direct;
     lut.lut = tiles;
-    // `periodic` holds the tiled functions themselves: what the tiles tabulate,
-    // evaluated directly (the reference for the tiles' error).
-    Sources periodic = plan.use_lut ? make_sources(job, plan, job.lut->period) : direct;
+    const Sources& periodic = direct;
     if (tiles)
         build_tiles(job, plan, periodic, threads, res.luts, lut, opt.prebuilt_luts);
     res.stages.push_back({tiles ? "luts" : "functions", seconds_since(t0)});
@@ -704,7 +713,7 @@ Result<BakeResult> bake(const Job& job, const BakeInputs& in, const BakeOptions&
     // The refinement itself, over the region plus (for normals) a one-pixel apron of
     // heights, clipped to the image: normals need their neighbours' heights.
     t0 = Clock::now();
-    const Sources& src = tiles ? lut : plan.use_lut ? periodic : direct;
+    const Sources& src = tiles ? lut : direct;
     const int out_ch = plan.has_alpha ? 4 : 3;
     const Region reg = res.region;
     const int apron = plan.eval_normal ? 1 : 0;
@@ -819,8 +828,8 @@ Result<BakeResult> bake(const Job& job, const BakeInputs& in, const BakeOptions&
 
     if (tiles && opt.measure_lut_error) {
         // What the LUTs cost in accuracy: each tile against direct evaluation of the
-        // function it tabulates (the periodic one: a tile cannot hold any other), and
-        // whole pixels against a direct bake of those functions.
+        // function it tabulates, and whole pixels against the direct bake of the same job
+        // (the same periodic functions: SPEC §5).
         t0 = Clock::now();
         constexpr int kSamples = 4096;
         size_t li = 0;
@@ -846,20 +855,74 @@ Result<BakeResult> bake(const Job& job, const BakeInputs& in, const BakeOptions&
             res.lut_errors.push_back(tile_error(*lut.f2_lut, periodic.f2, direct.f2_offset, false));
         if (plan.eval_r)
             res.lut_errors.push_back(tile_error(*lut.r_lut, periodic.r, {0.5, 0.5}, true));
+        // Whole pixels: against the direct bake of the same job, on every pixel of the
+        // whole output (whatever the region: a streamed bake measures once) up to
+        // kExhaustivePixels, so `procbake compare` of the two bakes stays within the
+        // stated max; above, on kSamples sparse pixels. Both sides come from the bake's
+        // own row path, so they are the two bakes' pixels bit for bit.
+        constexpr int64_t kExhaustivePixels = int64_t(4) << 20;
         ErrorStats e;
         e.name = "bake";
-        Counters scratch;
-        scratch.material.assign(nm, 0);
-        Context dcx = cx;
-        for (int i = 0; i < kSamples; ++i) {
-            auto q = sample_point(job.seed, i, plan.out_w, plan.out_h);
-            int x = std::min(plan.out_w - 1, static_cast<int>(q[0])), y = std::min(plan.out_h - 1, static_cast<int>(q[1]));
-            double u = (x + 0.5) * sx, v = (y + 0.5) * sy;
-            SampleOut a, b;
-            refine_sample(cx, lut, scratch, u, v, false, &a);
-            refine_sample(dcx, periodic, scratch, u, v, false, &b);
-            for (int c = 0; c < 3; ++c)
-                accumulate(e, a.rgba[c] - b.rgba[c]);
+        if (static_cast<int64_t>(plan.out_w) * plan.out_h <= kExhaustivePixels) {
+            // One partial sum per row, added in row order: the figure is the same for
+            // every thread count.
+            const Region all{0, 0, plan.out_w, plan.out_h};
+            std::vector<ErrorStats> part(static_cast<size_t>(all.height()));
+            std::vector<Counters> cnts(threads);
+            for (auto& c : cnts)
+                c.material.assign(nm, 0);
+            parallel_rows(all.height(), threads, nullptr, cnts, [&](int r0, int r1, Counters& cnt) {
+                thread_local RowScratch rs2;
+                thread_local std::vector<double> us2, vs2;
+                thread_local std::vector<SampleOut> outs2, outl2;
+                for (int y = r0; y < r1; ++y) {
+                    ErrorStats& pe = part[static_cast<size_t>(y)];
+                    us2.clear();
+                    vs2.clear();
+                    for (int x = 0; x < all.x1; ++x)
+                        for (int b = 0; b < n; ++b)
+                            for (int a = 0; a < n; ++a) {
+                                us2.push_back((x + (a + 0.5) / n) * sx);
+                                vs2.push_back((y + (b + 0.5) / n) * sy);
+                            }
+                    outs2.resize(us2.size());
+                    outl2.resize(us2.size());
+                    refine_row_direct(cx, direct, cnt, us2.data(), vs2.data(), us2.size(), false, rs2, outs2.data());
+                    refine_row_direct(cx, lut, cnt, us2.data(), vs2.data(), us2.size(), false, rs2, outl2.data());
+                    size_t i = 0;
+                    for (int x = 0; x < all.x1; ++x) {
+                        double acc[3] = {0, 0, 0}, acl[3] = {0, 0, 0};
+                        for (int k = 0; k < n * n; ++k, ++i)
+                            for (int c = 0; c < 3; ++c) {
+                                acc[c] += outs2[i].rgba[c];
+                                acl[c] += outl2[i].rgba[c];
+                            }
+                        for (int c = 0; c < 3; ++c)
+                            accumulate(pe, static_cast<double>(static_cast<float>(n == 1 ? acl[c] : acl[c] * inv)) -
+                                               static_cast<float>(n == 1 ? acc[c] : acc[c] * inv));
+                    }
+                }
+            });
+            double sum = 0;
+            for (const auto& pe : part) {
+                sum += pe.rmse;  // the squares, before finish()
+                e.max = std::max(e.max, pe.max);
+                e.samples += pe.samples;
+            }
+            e.rmse = sum;
+        } else {
+            Counters scratch;
+            scratch.material.assign(nm, 0);
+            Context dcx = cx;
+            for (int i = 0; i < kSamples; ++i) {
+                auto q = sample_point(job.seed, i, plan.out_w, plan.out_h);
+                int x = std::min(plan.out_w - 1, static_cast<int>(q[0])), y = std::min(plan.out_h - 1, static_cast<int>(q[1]));
+                float a[3], b[3];
+                pixel_rgb(cx, lut, scratch, x, y, a);
+                pixel_rgb(dcx, direct, scratch, x, y, b);
+                for (int c = 0; c < 3; ++c)
+                    accumulate(e, static_cast<double>(a[c]) - b[c]);
+            }
         }
         finish(e);
         res.lut_errors.push_back(e);
@@ -884,7 +947,7 @@ Result<ErrorStats> estimate_error(const Job& job, const BakeInputs& in, const Jo
     if (!plan)
         return plan.error();
     const bool tiles = plan->use_lut && job_evaluation == LutEvaluation::tiles;
-    Sources src = make_sources(job, *plan, plan->use_lut ? job.lut->period : 0.0);
+    Sources src = make_sources(job, *plan);
     std::vector<std::shared_ptr<const LutTile>> luts;
     if (tiles)
         build_tiles(job, *plan, src, std::max(1, threads), luts, src);

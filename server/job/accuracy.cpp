@@ -20,13 +20,11 @@ nlohmann::json psnr_json(double rmse)
 
 std::string reference_text(const Job& ref, bool converged)
 {
-    std::string s = "direct evaluation in double, band-limited, 16 samples per pixel";
-    if (ref.lut)
-    {
-        char period[32];
-        std::snprintf(period, sizeof period, "%g", ref.lut->period);
-        s += std::string(", of the periodic functions the LUT tiles tabulate (period ") + period + ")";
-    }
+    std::string s = "direct evaluation in double, band-limited, 16 samples per pixel, of the same job's functions";
+    if (ref.period.mode == PeriodMode::none)
+        s += " (aperiodic)";
+    else
+        s += " (periodic with the job's period, as its direct bake)";
     if (converged)
         s += ", " + std::to_string(kReferenceOctaves) + " octaves (converged)";
     else
@@ -101,19 +99,21 @@ Result<MeasuredBake> bake_measured(const Job& job, const BakeInputs& in, const B
         if (!c)
             break;
         Job cand = with_octaves(job, c->octaves);
-        cand.lut->size = c->lut_size;
+        cand.lut->density = c->density;
+        cand.lut->size_x = cand.lut->size_y = 0;
+        cand.lut->density_is_default = false;
         o.accuracy_reference = &ref;
         auto r = bake(cand, in, o);
         if (!r)
             return r.error();
         const double measured = r->accuracy->rmse;
-        attempts.push_back({{"lut_size", c->lut_size},
+        attempts.push_back({{"lut_density", c->density},
                             {"octaves", c->octaves},
                             {"predicted_rmse", c->predicted_rmse},
                             {"measured_rmse", measured}});
         if (measured < best_measured) {
             best_measured = measured;
-            best_text = "lut.size " + std::to_string(c->lut_size) + ", octaves " + std::to_string(c->octaves);
+            best_text = "lut.density " + num(c->density) + ", octaves " + std::to_string(c->octaves);
         }
         if (measured <= budget) {
             out.job = cand;
@@ -121,7 +121,7 @@ Result<MeasuredBake> bake_measured(const Job& job, const BakeInputs& in, const B
             out.accuracy = accuracy_json(*out.result.accuracy, ref, true, pixels);
             out.quality = {{"max_rmse", budget},
                            {"met", true},
-                           {"chosen", {{"lut_size", c->lut_size}, {"octaves", c->octaves}}},
+                           {"chosen", {{"lut_density", c->density}, {"octaves", c->octaves}}},
                            {"predicted_rmse", c->predicted_rmse},
                            {"measured_rmse", measured},
                            {"floor_rmse", floor->rmse},
@@ -144,13 +144,13 @@ Result<MeasuredBake> bake_measured(const Job& job, const BakeInputs& in, const B
         const double m_oct = std::sqrt(std::max(dir->rmse * dir->rmse - f2, 0.0));
         const double m_lut = std::sqrt(std::max(measured * measured - dir->rmse * dir->rmse, 0.0));
         const double p_oct = model.oct_c * octave_tail(job, *plan, c->octaves);
-        const double p_lut = model.lut_a * std::pow(c->lut_size / job.lut->period, -model.lut_b);
+        const double p_lut = model.lut_a * std::pow(c->density, -model.lut_b);
         if (p_oct > 0 && m_oct > p_oct)
             model.oct_c *= m_oct / p_oct;
         if (p_lut > 0 && m_lut > p_lut)
             model.lut_a *= m_lut / p_lut;
         prev = *c;
-        prev->predicted_rmse = predicted_rmse(model, job, *plan, c->lut_size, c->octaves, floor->rmse);
+        prev->predicted_rmse = predicted_rmse(model, job, *plan, c->density, c->octaves, floor->rmse);
     }
     return invalid("quality.max_rmse", "quality.max_rmse " + num(budget) + ": not met; the best measured is rmse " +
                                            num(best_measured) + " (" + best_text + ", " + spp +

@@ -215,6 +215,32 @@ Status write_file_atomic(const std::string& dir, const std::string& name, const 
     return commit_temp(tmp, final_path);
 }
 
+nlohmann::json period_to_json(const Plan& p, const Job& job)
+{
+    // SPEC §5: the functions' period, where it falls in the output, and how often it
+    // repeats inside the texture (more than once: a visible repetition, warned about).
+    nlohmann::json j = {{"mode", to_string(job.period.mode)}};
+    if (p.period[0] > 0 || p.period[1] > 0) {
+        j["texels"] = {p.period[0], p.period[1]};
+        j["output_pixels"] = {p.period_pixels[0], p.period_pixels[1]};
+        j["repeats"] = {p.repeats[0], p.repeats[1]};
+    } else {
+        j["texels"] = "none";
+    }
+    if (p.repeats_inside) {
+        char buf[320];
+        std::snprintf(buf, sizeof buf,
+                      "period %g x %g texels (%g x %g output pixels) repeats %.4g x %.4g times inside the texture: "
+                      "the pattern shows as wallpaper; leave period out for the default (no repetition)",
+                      p.period[0], p.period[1], p.period_pixels[0], p.period_pixels[1], p.repeats[0], p.repeats[1]);
+        j["warning"] = buf;
+    }
+    if (p.use_lut)
+        j["lut"] = {{"texels", {p.lut_nx, p.lut_ny}}, {"tiles", p.lut_tiles},
+                    {"density", p.lut_density > 0 ? nlohmann::json(p.lut_density) : nlohmann::json(nullptr)}};
+    return j;
+}
+
 nlohmann::json plan_to_json(const Plan& p, const Job& job)
 {
     nlohmann::json mats = nlohmann::json::array();
@@ -241,6 +267,7 @@ nlohmann::json plan_to_json(const Plan& p, const Job& job)
             {"r", p.eval_r},
             {"height", p.eval_height},
             {"normal", p.eval_normal},
+            {"period", period_to_json(p, job)},
             {"notes", p.notes}};
 }
 

@@ -45,11 +45,6 @@ int64_t integer_of(const json& v)
     return static_cast<int64_t>(v.get<double>());
 }
 
-bool is_power_of_two(int64_t n)
-{
-    return n > 0 && (n & (n - 1)) == 0;
-}
-
 std::string lower(std::string s)
 {
     for (char& c : s) c = static_cast<char>(std::tolower(static_cast<unsigned char>(c)));
@@ -187,21 +182,28 @@ void check_materials(const json& doc, const ParseLimits& limits, RuleErrors& out
 void check_lut_and_outputs(const json& doc, const ParseLimits& limits, RuleErrors& out)
 {
     const json* lut = member(doc, "lut");
+    const json* period = member(doc, "period");
+    if (period && period->is_string() && lut)
+        out.invalid_value("lut", *lut,
+                          "needs a period: with \"period\": \"none\" the functions are aperiodic and no tile can "
+                          "hold them; drop lut or give a period");
+    if (lut && member(doc, "heightfield"))
+        out.invalid_field("lut", "not possible with heightfield: the heightfield makes the domain 3-D, P = (x, y, height), "
+                                 "and LUT tiles are 2-D; drop lut (direct evaluation) or heightfield");
     if (lut) {
+        if (const json* old = member(*lut, "period"))
+            out.invalid_value("lut.period", *old,
+                              "removed: the period belongs to the functions now (SPEC §5); give the top-level "
+                              "\"period\" ([Px, Py] in domain units, one number, or \"none\"), or leave it out for "
+                              "the default (the texture's size with wrap repeat, else max(W, 64) x max(H, 64))");
         if (const json* size = member(*lut, "size")) {
-            const int64_t n = integer_of(*size);
-            if (!is_power_of_two(n))
-                out.invalid_value("lut.size", *size,
-                                  "must be a power of two in [" + std::to_string(kMinLutSize) + ", " +
-                                      std::to_string(kMaxLutSize) + "]");
-            else if (n > limits.max_lut_size)
-                out.add(ErrorKind::too_large, "lut.size",
-                        "lut.size " + std::to_string(n) + ": exceeds this service's limit of " +
-                            std::to_string(limits.max_lut_size));
-        } else if (LutSpec{}.size > limits.max_lut_size) {
-            out.add(ErrorKind::too_large, "lut.size",
-                    "lut.size: the default " + std::to_string(LutSpec{}.size) +
-                        " exceeds this service's limit of " + std::to_string(limits.max_lut_size));
+            for (std::size_t i = 0; i < (size->is_array() ? size->size() : 1); ++i) {
+                const int64_t n = integer_of(size->is_array() ? (*size)[i] : *size);
+                if (n > limits.max_lut_size)
+                    out.add(ErrorKind::too_large, "lut.size",
+                            "lut.size " + std::to_string(n) + ": exceeds this service's limit of " +
+                                std::to_string(limits.max_lut_size) + " texels per axis");
+            }
         }
     }
     if (const json* outs = member(doc, "outputs")) {
@@ -218,8 +220,10 @@ void check_quality(const json& doc, RuleErrors& out)
     const json* q = member(doc, "quality");
     const json* lut = member(doc, "lut");
     if (!q || !lut) return;
-    if (const json* size = member(*lut, "size"))
-        out.invalid_value("lut.size", *size, "chosen by quality.max_rmse; give lut.period only, or drop quality");
+    for (const char* k : {"size", "density"})
+        if (const json* v = member(*lut, k))
+            out.invalid_value(std::string("lut.") + k, *v,
+                              "chosen by quality.max_rmse; give \"lut\": {} only, or drop quality");
 }
 
 void check_rules(const json& doc, const ParseLimits& limits, RuleErrors& out)
@@ -386,10 +390,26 @@ Result<Job> build_job(const json& doc, const std::string& base_dir)
         }
     }
 
+    if (const json* p = member(doc, "period")) {
+        if (p->is_string()) {
+            job.period.mode = PeriodMode::none;
+        } else if (p->is_array()) {
+            job.period = {PeriodMode::given, (*p)[0].get<double>(), (*p)[1].get<double>()};
+        } else {
+            job.period = {PeriodMode::given, p->get<double>(), p->get<double>()};
+        }
+    }
+
     if (const json* l = member(doc, "lut")) {
         LutSpec lut;
-        if (const json* n = member(*l, "size")) lut.size = static_cast<int>(integer_of(*n));
-        lut.period = number_or(*l, "period", lut.period);
+        if (const json* n = member(*l, "size")) {
+            lut.size_x = static_cast<int>(integer_of(n->is_array() ? (*n)[0] : *n));
+            lut.size_y = static_cast<int>(integer_of(n->is_array() ? (*n)[1] : *n));
+        }
+        if (const json* d = member(*l, "density")) {
+            lut.density = d->get<double>();
+            lut.density_is_default = false;
+        }
         job.lut = lut;
     }
 
@@ -562,10 +582,19 @@ json job_to_json(const Job& job)
     if (job.quality) {
         // The size is the engine's choice (report.json "quality"), so it is not part of the job.
         j["quality"] = json{{"max_rmse", job.quality->max_rmse}};
-        if (job.lut) j["lut"] = json{{"period", job.lut->period}};
+        if (job.lut) j["lut"] = json::object();
     } else if (job.lut) {
-        j["lut"] = json{{"size", job.lut->size}, {"period", job.lut->period}};
+        json l = json::object();
+        if (job.lut->size_x > 0 && job.lut->size_y > 0)
+            l["size"] = json::array({job.lut->size_x, job.lut->size_y});
+        else if (!job.lut->density_is_default)
+            l["density"] = job.lut->density;
+        j["lut"] = l;
     }
+    if (job.period.mode == PeriodMode::given)
+        j["period"] = json::array({job.period.x, job.period.y});
+    else if (job.period.mode == PeriodMode::none)
+        j["period"] = "none";
 
     json outs = json::array();
     if (job.outputs.refined) outs.push_back("refined");

@@ -334,9 +334,10 @@ Result<std::vector<PovFile>> emit_pov(const PovInputs& in)
             return Error{ErrorKind::internal, "pov", "emit_pov: LUT tiles out of order"};
     if ((f2 && (!tile_f2 || tile_f2->name != "lut_f2")) || (fractal && (!tile_r || tile_r->name != "lut_r")))
         return Error{ErrorKind::internal, "pov", "emit_pov: LUT tiles out of order"};
-    // Every tile of a bake shares the job's N and L.
-    const double L = rb.luts.empty() ? 4.0 : rb.luts[0]->period;
-    const int N = rb.luts.empty() ? 0 : rb.luts[0]->size;
+    // Every tile of a bake has the same N_x × N_y over one period of its function: the
+    // job's (P_x, P_y), R's scaled by s_r (its domain is q = P·s_r + o).
+    const std::array<double, 2> L = plan.period;
+    const std::array<double, 2> LR = {plan.period[0] * job.interpolation.scale, plan.period[1] * job.interpolation.scale};
 
     // The scene's slots.
     PovScope root;
@@ -359,8 +360,12 @@ Result<std::vector<PovFile>> emit_pov(const PovInputs& in)
     root.flags["any_material"] = any_material;
     root.flags["nearest"] = plan.interp == InterpMode::nearest;
     root.flags["uniform"] = plan.blend == BlendMode::uniform;
-    root.slots["lut_period"] = num(L);
-    root.slots["lut_size"] = integer(N);
+    root.slots["lut_period_x"] = num(L[0] > 0 ? L[0] : 1.0);
+    root.slots["lut_period_y"] = num(L[1] > 0 ? L[1] : 1.0);
+    root.slots["lut_r_period_x"] = num(LR[0] > 0 ? LR[0] : 1.0);
+    root.slots["lut_r_period_y"] = num(LR[1] > 0 ? LR[1] : 1.0);
+    root.slots["lut_size_x"] = integer(plan.lut_nx);
+    root.slots["lut_size_y"] = integer(plan.lut_ny);
     auto f2o = pattern_offset(job.seed, -1);
     root.slots["f2_offset_x"] = num(f2o[0]);
     root.slots["f2_offset_y"] = num(f2o[1]);

@@ -27,16 +27,17 @@ FractalParams params(double octaves, double H, double lac, double scale = 1.0)
 
 TEST_CASE("spectral weights are lacunarity^(-i*H), decreasing from 1", "[fractal]")
 {
-    Octaves t = make_octaves(params(6, 0.8, 2.0), 0, 0, 0, 0);
+    Octaves t = make_octaves(params(6, 0.8, 2.0), 0, 0, 0, {0.0, 0.0});
     REQUIRE(t.count == 6);
     CHECK(t.weight[0] == 1.0);
     for (int i = 1; i < 6; ++i) {
         CHECK(t.weight[i] == Approx(std::pow(2.0, -0.8 * i)).epsilon(1e-15));
         CHECK(t.weight[i] < t.weight[i - 1]);
-        CHECK(t.freq[i] == Approx(std::pow(2.0, i)));
+        for (int a = 0; a < 3; ++a)
+            CHECK(t.freq[i][a] == Approx(std::pow(2.0, i)));
     }
     // H = 0: every octave weighs 1 (white spectrum), still finite and normalised.
-    Octaves flat = make_octaves(params(5, 0.0, 2.0), 0, 0, 0, 0);
+    Octaves flat = make_octaves(params(5, 0.0, 2.0), 0, 0, 0, {0.0, 0.0});
     for (int i = 0; i < 5; ++i)
         CHECK(flat.weight[i] == 1.0);
     CHECK(flat.norm == 5.0);
@@ -44,7 +45,7 @@ TEST_CASE("spectral weights are lacunarity^(-i*H), decreasing from 1", "[fractal
 
 TEST_CASE("fbm with one octave is Perlin's noise; octaves never share lattice zeros", "[fractal]")
 {
-    Octaves one = make_octaves(params(1, 1, 2), 0, 0, 0, 0);
+    Octaves one = make_octaves(params(1, 1, 2), 0, 0, 0, {0.0, 0.0});
     const NoisePerm& ref = perlin_reference_perm();
     std::mt19937_64 rng(4);
     std::uniform_real_distribution<double> d(-20, 20);
@@ -54,7 +55,7 @@ TEST_CASE("fbm with one octave is Perlin's noise; octaves never share lattice ze
         REQUIRE(std::memcmp(&a, &b, sizeof a) == 0);
     }
     // With lacunarity 2 and no offsets, fBm would be 0 at every integer point.
-    Octaves many = make_octaves(params(5, 1, 2), 0, 0, 0, 0);
+    Octaves many = make_octaves(params(5, 1, 2), 0, 0, 0, {0.0, 0.0});
     int zeros = 0;
     for (int x = -10; x < 10; ++x)
         for (int y = -10; y < 10; ++y)
@@ -65,13 +66,13 @@ TEST_CASE("fbm with one octave is Perlin's noise; octaves never share lattice ze
 TEST_CASE("fractional octaves blend the last octave continuously", "[fractal][stability]")
 {
     const double x = 3.3, y = -1.7;
-    double prev = fbm(make_octaves(params(3.0, 1, 2), 0, 0, 0, 0), x, y, 0, 2);
+    double prev = fbm(make_octaves(params(3.0, 1, 2), 0, 0, 0, {0.0, 0.0}), x, y, 0, 2);
     for (double o = 3.0; o <= 4.0; o += 1.0 / 64) {
-        double v = fbm(make_octaves(params(o, 1, 2), 0, 0, 0, 0), x, y, 0, 2);
+        double v = fbm(make_octaves(params(o, 1, 2), 0, 0, 0, {0.0, 0.0}), x, y, 0, 2);
         CHECK(std::fabs(v - prev) < 0.05);
         prev = v;
     }
-    Octaves t = make_octaves(params(3.5, 1, 2), 0, 0, 0, 0);
+    Octaves t = make_octaves(params(3.5, 1, 2), 0, 0, 0, {0.0, 0.0});
     CHECK(t.count == 4);
     CHECK(t.weight[3] == Approx(0.5 * std::pow(2.0, -3.0)));
 }
@@ -80,19 +81,19 @@ TEST_CASE("band limit drops octaves finer than the output pixel", "[fractal][ban
 {
     // Footprint 1 domain unit per pixel: cells/pixel = freq. Octave freqs 1,2,4,...
     // fade = clamp((0.5 − c)/0.25, 0, 1): freq 0.25 → 1, 0.375 → 0.5, ≥ 0.5 → dropped.
-    Octaves t = make_octaves(params(8, 1, 2, 0.25), 0, 0, 1.0, 0);
+    Octaves t = make_octaves(params(8, 1, 2, 0.25), 0, 0, 1.0, {0.0, 0.0});
     REQUIRE(t.count == 1);
     CHECK(t.fade[0] == 1.0);
-    Octaves u = make_octaves(params(8, 1, 2, 0.375 / 2), 0, 0, 1.0, 0);
+    Octaves u = make_octaves(params(8, 1, 2, 0.375 / 2), 0, 0, 1.0, {0.0, 0.0});
     REQUIRE(u.count == 2);
     CHECK(u.fade[1] == Approx(0.5));
     // Normalisation keeps the unfaded weights, so the low octaves keep their amplitude.
-    Octaves full = make_octaves(params(8, 1, 2, 0.25), 0, 0, 0, 0);
+    Octaves full = make_octaves(params(8, 1, 2, 0.25), 0, 0, 0, {0.0, 0.0});
     CHECK(t.norm == full.norm);
     // A tiny footprint (extreme magnification) keeps every octave.
-    CHECK(make_octaves(params(8, 1, 2, 1), 0, 0, 1.0 / 4096, 0).count == 8);
+    CHECK(make_octaves(params(8, 1, 2, 1), 0, 0, 1.0 / 4096, {0.0, 0.0}).count == 8);
     // Octaves at the hard maximum with no band limit: all 16, finite.
-    Octaves maxed = make_octaves(params(kMaxOctaves, 0.5, 2), 0, 0, 0, 0);
+    Octaves maxed = make_octaves(params(kMaxOctaves, 0.5, 2), 0, 0, 0, {0.0, 0.0});
     CHECK(maxed.count == kMaxOctaves);
     CHECK(std::isfinite(fbm(maxed, 0.3, 0.4, 0, 2)));
 }
@@ -107,7 +108,7 @@ TEST_CASE("every fractal function stays in fractal_range over 10^6 points", "[fr
     for (FunctionKind k : kinds) {
         FractalParams p = default_params(k);
         p.octaves = 6;
-        Octaves t = make_octaves(p, 3, 1, 0, 0);
+        Octaves t = make_octaves(p, 3, 1, 0, {0.0, 0.0});
         auto r = fractal_range(k, t);
         double lo = 1e300, hi = -1e300;
         const int n = 1000000 / 6;
@@ -130,7 +131,7 @@ TEST_CASE("every pattern is in [0, 1] and continuous", "[material][range]")
     std::uniform_real_distribution<double> d(-200, 200);
     for (int k = 0; k < kFunctionKindCount; ++k) {
         FunctionSpec f{static_cast<FunctionKind>(k), default_params(static_cast<FunctionKind>(k))};
-        Pattern p = make_pattern(f, 7, 3, 0, 0);
+        Pattern p = make_pattern(f, 7, 3, 0, {0.0, 0.0});
         INFO(to_string(f.kind));
         for (int i = 0; i < 20000; ++i) {
             double x = d(rng), y = d(rng);
@@ -147,11 +148,14 @@ TEST_CASE("periodic tables round frequencies and tile exactly", "[fractal][lut]"
 {
     // λ = 2.1 cannot tile; each octave's cells per period are rounded to an integer.
     const double L = 4;
-    Octaves t = make_octaves(params(4, 1, 2.1, 1), 5, 0, 0, L);
+    Octaves t = make_octaves(params(4, 1, 2.1, 1), 5, 0, 0, {L, L});
     for (int i = 0; i < t.count; ++i) {
-        double cells = t.freq[i] * L;
-        CHECK(cells == std::round(cells));
-        CHECK(t.period[i] == static_cast<int64_t>(cells));
+        for (int a = 0; a < 2; ++a) {
+            double cells = t.freq[i][a] * L;
+            CHECK(cells == std::round(cells));
+            CHECK(t.period[i][a] == static_cast<int64_t>(cells));
+        }
+        CHECK(t.period[i][2] == 0);  // z stays aperiodic
     }
     std::mt19937_64 rng(6);
     std::uniform_real_distribution<double> d(0, L);

@@ -69,7 +69,8 @@ Job golden_job(InterpMode mode, BlendMode blend, bool lut)
     }
     j.blend.mode = blend;
     if (lut)
-        j.lut = LutSpec{128, 4};
+        j.lut = LutSpec::with_size(128, 128);
+        j.period = {PeriodMode::given, 4, 4};
     j.seed = 3;
     return j;
 }

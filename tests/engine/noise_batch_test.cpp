@@ -1,3 +1,4 @@
+#include <array>
 // SIMD batch paths against the scalar reference: every instruction set this CPU can run
 // must give the scalar result bit for bit (SPEC §7 would allow 1e-6 relative; we use
 // none of it), over 10⁶ points including lattice-aligned, negative and huge coordinates.
@@ -112,13 +113,15 @@ TEST_CASE("every SIMD target reproduces the fractal sums and patterns", "[noise_
     std::vector<double> ref(n), got(n);
     TargetGuard guard;
     for (FunctionKind kind : kinds)
-        for (double period : {0.0, 8.0})
+        // Aperiodic, square periodic, and a non-square period with a non-integer axis
+        // (x and y then have different frequencies and lattice periods; z stays aperiodic).
+        for (std::array<double, 2> period : {std::array<double, 2>{0.0, 0.0}, {8.0, 8.0}, {64.0, 37.5}})
             for (int dims : {2, 3})
                 for (const Points* pts : {&p, &q}) {
                     FunctionSpec f{kind, default_params(kind)};
                     f.params.octaves = 5.5;  // a fractional octave too
-                    f.params.lacunarity = period > 0 ? 2.1 : 1.97;
-                    Pattern pat = make_pattern(f, period > 0 ? 7 : 0, 3, 0.01, period);
+                    f.params.lacunarity = period[0] > 0 ? 2.1 : 1.97;
+                    Pattern pat = make_pattern(f, period[0] > 0 ? 7 : 0, 3, 0.01, period);
                     for (size_t i = 0; i < n; ++i)
                         ref[i] = pattern_value(pat, pts->x[i], pts->y[i], pts->z[i], dims);
                     std::vector<double> raw(n);
@@ -127,8 +130,8 @@ TEST_CASE("every SIMD target reproduces the fractal sums and patterns", "[noise_
                         for (size_t i = 0; i < n; ++i)
                             raw[i] = eval_fractal(kind, pat.main, pts->x[i], pts->y[i], pts->z[i], dims);
                     for (const std::string& target : simd_targets()) {
-                        INFO("target " << target << ", " << to_string(kind) << ", period " << period << ", dims "
-                                       << dims);
+                        INFO("target " << target << ", " << to_string(kind) << ", period " << period[0] << " x "
+                                       << period[1] << ", dims " << dims);
                         REQUIRE(set_simd_target(target));
                         pattern_batch(pat, pts->x.data(), pts->y.data(), pts->z.data(), n, dims, got.data());
                         CHECK(count_mismatches(got, ref) == 0);
@@ -145,7 +148,7 @@ TEST_CASE("the scalar switch gives the same numbers", "[noise_batch]")
 {
     Points p = make_points(1000, 4);
     FunctionSpec f{FunctionKind::fbm, default_params(FunctionKind::fbm)};
-    Pattern pat = make_pattern(f, 0, 0, 0.0, 0.0);
+    Pattern pat = make_pattern(f, 0, 0, 0.0, {0.0, 0.0});
     std::vector<double> a(1000), b(1000);
     pattern_batch(pat, p.x.data(), p.y.data(), p.z.data(), 1000, 3, a.data());
     set_simd_enabled(false);
@@ -159,16 +162,21 @@ TEST_CASE("sample_lut_batch equals sample_lut bit for bit", "[noise_batch][lut]"
 {
     // A tile of codes k/65535 with structure, sampled at random, lattice-aligned (texel
     // centres and edges), negative, huge (≥ 2^51 after scaling: the scalar fallback) and
-    // non-finite-free points; sizes N = 1, 8, 64 (power of two: vector path) and 48
-    // (scalar path); counts that are not multiples of the lane count.
+    // non-finite-free points; square, non-square and non-power-of-two tiles (N_x × N_y over
+    // P_x × P_y); counts that are not multiples of the lane count.
     std::mt19937_64 rng(11);
     std::uniform_real_distribution<double> d(-500, 500);
-    for (int size : {1, 8, 64, 48}) {
+    const struct { int nx, ny; double px, py; } shapes[] = {{1, 1, 4, 4}, {8, 8, 4, 4}, {64, 64, 4, 4}, {48, 48, 3, 3},
+                                                           {48, 7, 3, 64}, {5, 64, 37.5, 4}};
+    for (const auto& sh : shapes) {
+        const int size = sh.nx;
         LutTile t;
         t.name = "t";
-        t.size = size;
-        t.period = size == 48 ? 3.0 : 4.0;
-        t.codes.resize(static_cast<size_t>(size) * size);
+        t.size_x = sh.nx;
+        t.size_y = sh.ny;
+        t.period_x = sh.px;
+        t.period_y = sh.py;
+        t.codes.resize(static_cast<size_t>(sh.nx) * sh.ny);
         t.values.resize(t.codes.size());
         for (size_t i = 0; i < t.codes.size(); ++i) {
             t.codes[i] = static_cast<uint16_t>(rng() & 65535);
@@ -180,7 +188,7 @@ TEST_CASE("sample_lut_batch equals sample_lut bit for bit", "[noise_batch][lut]"
                 x[i] = d(rng);
                 y[i] = d(rng);
                 if (i % 5 == 1)
-                    x[i] = std::floor(x[i]) * t.period / size + 0.5 * t.period / size;  // a texel centre
+                    x[i] = std::floor(x[i]) * t.period_x / size + 0.5 * t.period_x / size;  // a texel centre
                 if (i % 5 == 2)
                     y[i] = std::floor(y[i]);
                 if (i % 97 == 3)
@@ -193,7 +201,7 @@ TEST_CASE("sample_lut_batch equals sample_lut bit for bit", "[noise_batch][lut]"
                 want[i] = sample_lut(t, x[i], y[i]);
             TargetGuard guard;
             for (const std::string& target : simd_targets()) {
-                INFO("N " << size << ", n " << n << ", target " << target);
+                INFO("N " << sh.nx << "x" << sh.ny << ", n " << n << ", target " << target);
                 REQUIRE(set_simd_target(target));
                 sample_lut_batch(t, x.data(), y.data(), n, got.data());
                 CHECK(count_mismatches(got, want) == 0);

@@ -133,7 +133,7 @@ TEST_CASE("fast fBm, turbulence and noise stay within 1e-6 of exact", "[noise_fa
             fp.lacunarity = c.lacunarity;
             fp.H = c.H;
             fp.scale = c.scale;
-            Octaves t = make_octaves(fp, c.seed, 1, c.footprint, 0.0);
+            Octaves t = make_octaves(fp, c.seed, 1, c.footprint, {0.0, 0.0});
             fractal_batch(c.kind, t, p.x.data(), p.y.data(), p.z.data(), n, dims, exact.data());
             fractal_batch(c.kind, t, p.x.data(), p.y.data(), p.z.data(), n, dims, fast.data(), NoisePrecision::fast);
             const double A = c.kind == FunctionKind::perlin ? t.fade[0] : amplitude(t);
@@ -172,7 +172,7 @@ TEST_CASE("fast fBm is deterministic and independent of the batch split", "[nois
     Guard guard;
     FractalParams fp = default_params(FunctionKind::fbm);
     fp.octaves = 6;
-    Octaves t = make_octaves(fp, 0, 0, 0.0, 0.0);
+    Octaves t = make_octaves(fp, 0, 0, 0.0, {0.0, 0.0});
     const size_t n = 4099;
     Points p = make_points(n, 13);
     for (int dims : {2, 3}) {
@@ -205,7 +205,7 @@ TEST_CASE("fast fBm: out-of-range points equal the exact result", "[noise_fast]"
 {
     FractalParams fp = default_params(FunctionKind::fbm);
     fp.octaves = 6;
-    Octaves t = make_octaves(fp, 0, 0, 0.0, 0.0);
+    Octaves t = make_octaves(fp, 0, 0, 0.0, {0.0, 0.0});
     // Beyond the fixed-point range (|P·freq| ≥ 2^38) and beyond int64 (≥ 2^62): the exact
     // path, per point, whatever the other points of the batch are.
     std::vector<double> x = {1e12, -3e13, 1e15, 4503599627370496.0, 9.3e18, -1e300, 0.25, 1e300, 3.5};
@@ -235,7 +235,7 @@ TEST_CASE("the fast path falls back to exact bit for bit", "[noise_fast]")
     Points p = make_points(n, 14);
     FunctionSpec f{FunctionKind::fbm, default_params(FunctionKind::fbm)};
     f.params.octaves = 6;
-    Pattern pat = make_pattern(f, 0, 0, 0.0, 0.0);
+    Pattern pat = make_pattern(f, 0, 0, 0.0, {0.0, 0.0});
     std::vector<double> exact(n), got(n);
     auto same = [&](const char* why) {
         INFO(why);
@@ -265,12 +265,12 @@ TEST_CASE("the fast path falls back to exact bit for bit", "[noise_fast]")
     const FunctionKind kinds[] = {FunctionKind::ridged_multifractal, FunctionKind::hybrid_multifractal,
                                   FunctionKind::worley_f1};
     for (FunctionKind kind : kinds) {
-        Octaves t = make_octaves(default_params(kind), 5, 0, 0.0, 0.0);
+        Octaves t = make_octaves(default_params(kind), 5, 0, 0.0, {0.0, 0.0});
         fractal_batch(kind, t, p.x.data(), p.y.data(), p.z.data(), n, 3, exact.data());
         fractal_batch(kind, t, p.x.data(), p.y.data(), p.z.data(), n, 3, got.data(), NoisePrecision::fast);
         CHECK(count_mismatches(got, exact) == 0);
     }
-    Octaves periodic = make_octaves(default_params(FunctionKind::fbm), 5, 0, 0.0, 8.0);
+    Octaves periodic = make_octaves(default_params(FunctionKind::fbm), 5, 0, 0.0, {8.0, 8.0});
     fbm_batch(periodic, p.x.data(), p.y.data(), p.z.data(), n, 2, exact.data());
     fbm_batch(periodic, p.x.data(), p.y.data(), p.z.data(), n, 2, got.data(), NoisePrecision::fast);
     CHECK(count_mismatches(got, exact) == 0);
@@ -286,7 +286,7 @@ TEST_CASE("fast patterns stay within 1e-6 of exact", "[noise_fast]")
     for (FunctionKind kind : {FunctionKind::fbm, FunctionKind::water, FunctionKind::snow, FunctionKind::turbulence,
                               FunctionKind::sand, FunctionKind::grass}) {
         FunctionSpec f{kind, default_params(kind)};
-        Pattern pat = make_pattern(f, 0, 3, 0.0, 0.0);
+        Pattern pat = make_pattern(f, 0, 3, 0.0, {0.0, 0.0});
         pattern_batch(pat, p.x.data(), p.y.data(), p.z.data(), n, 3, exact.data());
         pattern_batch(pat, p.x.data(), p.y.data(), p.z.data(), n, 3, fast.data(), NoisePrecision::fast);
         size_t beyond = 0;

@@ -245,8 +245,8 @@ TEST_CASE("3-D worley equals a brute-force search; the F1-only search gives F1 b
         if (i % 4 == 2)
             y = std::nextafter(std::floor(y), -1e9);
         const int64_t period = i % 3 == 0 ? 7 : 0;
-        REQUIRE(worley3_f1(5, x, y, z, period) == worley3(5, x, y, z, period).f1);
-        REQUIRE(worley2_f1(5, x, y, period) == worley2(5, x, y, period).f1);
+        REQUIRE(worley3_f1(5, x, y, z, period, period + 2, period) == worley3(5, x, y, z, period, period + 2, period).f1);
+        REQUIRE(worley2_f1(5, x, y, period, period) == worley2(5, x, y, period, period).f1);
     }
 }
 
@@ -256,10 +256,46 @@ TEST_CASE("periodic worley tiles", "[noise][worley][lut]")
     std::uniform_real_distribution<double> d(0, 8);
     for (int i = 0; i < 5000; ++i) {
         double x = d(rng), y = d(rng);
-        Worley a = worley2(4, x, y, 4), b = worley2(4, x + 4, y - 8, 4);
+        Worley a = worley2(4, x, y, 4, 4), b = worley2(4, x + 4, y - 8, 4, 4);
         REQUIRE(std::fabs(a.f1 - b.f1) < 1e-9);
         REQUIRE(std::fabs(a.f2 - b.f2) < 1e-9);
+        // Per axis: 5 × 3 cells, and 3-D with z aperiodic.
+        Worley c = worley2(4, x, y, 5, 3), e = worley2(4, x - 5, y + 6, 5, 3);
+        REQUIRE(std::fabs(c.f1 - e.f1) < 1e-9);
+        REQUIRE(std::fabs(c.f2 - e.f2) < 1e-9);
+        Worley g = worley3(4, x, y, 0.3 * x, 5, 3, 0), h = worley3(4, x + 10, y - 3, 0.3 * x, 5, 3, 0);
+        REQUIRE(std::fabs(g.f1 - h.f1) < 1e-9);
+        REQUIRE(std::fabs(g.f2 - h.f2) < 1e-9);
     }
+    // An axis with period 0 is the aperiodic search, bit for bit.
+    for (int i = 0; i < 2000; ++i) {
+        double x = d(rng) * 100 - 400, y = d(rng) * 100 - 400;
+        REQUIRE(worley2(4, x, y, 0, 0).f1 == worley2(4, x, y).f1);
+        REQUIRE(worley2(4, x, y, 0, 0).f2 == worley2(4, x, y).f2);
+    }
+}
+
+TEST_CASE("periodic noise has a period per axis; period 0 leaves an axis aperiodic", "[noise][lut]")
+{
+    NoisePerm p = make_perm(9);
+    std::mt19937_64 rng(8);
+    std::uniform_real_distribution<double> d(-600, 600);
+    for (int i = 0; i < 20000; ++i) {
+        double x = d(rng), y = d(rng), z = d(rng);
+        if (i % 7 == 1)
+            x = std::floor(x);  // lattice-aligned
+        // Non-square, non-power-of-two periods: 5 cells along x, 37 along y.
+        REQUIRE(std::fabs(perlin2_periodic(p, x, y, 5, 37) - perlin2_periodic(p, x + 5, y - 74, 5, 37)) < 1e-9);
+        REQUIRE(std::fabs(perlin3_periodic(p, x, y, z, 5, 37, 0) - perlin3_periodic(p, x - 10, y + 37, z, 5, 37, 0)) <
+                1e-9);
+        // Every axis aperiodic: Perlin's noise bit for bit (the reference path).
+        REQUIRE(same_bits(perlin3_periodic(p, x, y, z, 0, 0, 0), perlin3(p, x, y, z)));
+        REQUIRE(same_bits(perlin2_periodic(p, x, y, 0, 0), perlin2(p, x, y)));
+        // An aperiodic z alone hashes as the plain noise does along z.
+        REQUIRE(same_bits(perlin3_periodic(p, x, y, z, 256, 256, 0), perlin3(p, x, y, z)));
+    }
+    // A period of one cell per axis is allowed: the lattice repeats every cell.
+    CHECK(std::fabs(perlin2_periodic(p, 0.3, 0.7, 1, 1) - perlin2_periodic(p, 7.3, -2.3, 1, 1)) < 1e-12);
 }
 
 namespace {

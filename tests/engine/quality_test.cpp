@@ -78,7 +78,8 @@ TEST_CASE("the sparse estimate reads the pixels a full bake writes", "[quality]"
     Image tex = two_regions();
     BakeInputs in{&tex, nullptr, nullptr};
     Job j = job_of();
-    j.lut = LutSpec{32, 4};
+    j.lut = LutSpec::with_size(32, 32);
+    j.period = {PeriodMode::given, 4, 4};
     const Job ref = reference_job(j, false);
     BakeOptions o;
     o.accuracy_reference = &ref;
@@ -106,7 +107,8 @@ TEST_CASE("direct evaluation of a LUT job is the periodic functions, which tiles
     Image tex = two_regions();
     BakeInputs in{&tex, nullptr, nullptr};
     Job j = job_of();
-    j.lut = LutSpec{16, 4};
+    j.lut = LutSpec::with_size(16, 16);
+    j.period = {PeriodMode::given, 4, 4};
     BakeOptions direct;
     direct.lut_evaluation = LutEvaluation::direct;
     auto d = bake(j, in, direct);
@@ -115,7 +117,7 @@ TEST_CASE("direct evaluation of a LUT job is the periodic functions, which tiles
     CHECK(d->counts.lut_samples == 0);
     double prev = 1e9;
     for (int n : {16, 64, 256}) {
-        j.lut->size = n;
+        j.lut->size_x = j.lut->size_y = n;
         auto t = bake(j, in, BakeOptions{});
         REQUIRE(t);
         const double e = full_rmse(t->refined, d->refined);
@@ -169,9 +171,11 @@ TEST_CASE("choose_quality: a looser target never costs more, and respects max_lu
         REQUIRE(c);
         INFO("target " << target << ": " << to_string(*c));
         CHECK(c->cost <= prev_cost);
-        CHECK(c->lut_size <= 1024);
-        if (c->predicted_rmse > target)  // unreachable target: the most accurate candidate
-            CHECK(c->lut_size == 1024);
+        const double nx = std::round(plan->period[0] * c->density), ny = std::round(plan->period[1] * c->density);
+        CHECK(nx <= 1024);
+        CHECK(ny <= 1024);
+        if (c->predicted_rmse > target)  // unreachable target: the most accurate candidate, the densest that fits
+            CHECK(std::max(std::round(plan->period[0] * 2 * c->density), std::round(plan->period[1] * 2 * c->density)) > 1024);
         prev_cost = c->cost;
     }
 }

@@ -160,7 +160,8 @@ TEST_CASE("bakes are bit-identical for 1, 2 and 8 threads", "[refine][determinis
     CHECK(same_image(a.refined, b.refined));
     CHECK(same_image(a.refined, c.refined));
     CHECK(a.counts.material == c.counts.material);
-    j.lut = LutSpec{64, 4};
+    j.lut = LutSpec::with_size(64, 64);
+    j.period = {PeriodMode::given, 4, 4};
     BakeResult d = run(j, tex, 1), e = run(j, tex, 8);
     CHECK(same_image(d.refined, e.refined));
 }
@@ -222,7 +223,8 @@ TEST_CASE("LUT error against direct evaluation falls as the tile grows", "[refin
     Job j = two_material_job();
     double prev = 1e9;
     for (int n : {16, 64, 256}) {
-        j.lut = LutSpec{n, 4};
+        j.lut = LutSpec::with_size(n, n);
+        j.period = {PeriodMode::given, 4, 4};
         BakeResult r = run(j, tex);
         const ErrorStats* bake_err = nullptr;
         for (const auto& e : r.lut_errors)
@@ -309,8 +311,18 @@ TEST_CASE("precision fast: within 1e-6 of exact, the same evaluations, thread-in
     // is linear in the pattern values with coefficients ≤ 1, so the bake moves by at
     // most the patterns' bound (1e-6 × amplitude sum ≤ 2e-6, then halved by the
     // [-1, 1] → [0, 1] map) plus float rounding of the stored pixels.
+    // The float32 kernels have no periodic lattice, so this runs aperiodic (period
+    // "none"); a periodic job (every default job, SPEC §5) with precision fast bakes exact.
     Image tex = checker(16, 12);
     Job j = two_material_job();
+    {
+        BakeResult periodic_exact = run(j, tex, 1);
+        Job f = j;
+        f.precision = NoisePrecision::fast;
+        BakeResult periodic_fast = run(f, tex, 1);
+        CHECK(same_image(periodic_fast.refined, periodic_exact.refined));
+    }
+    j.period.mode = PeriodMode::none;
     BakeResult exact = run(j, tex, 1);
     j.precision = NoisePrecision::fast;
     BakeResult fast = run(j, tex, 1), fast8 = run(j, tex, 8);
@@ -334,7 +346,8 @@ TEST_CASE("prebuilt LUT tiles are used as they are; a list that does not fit is 
 {
     Image tex = checker(16, 12);
     Job j = two_material_job();
-    j.lut = LutSpec{64, 4};
+    j.lut = LutSpec::with_size(64, 64);
+    j.period = {PeriodMode::given, 4, 4};
     BakeResult whole = run(j, tex, 1);
     REQUIRE(!whole.luts.empty());
     BakeInputs in{&tex, nullptr, nullptr};
@@ -351,13 +364,15 @@ TEST_CASE("prebuilt LUT tiles are used as they are; a list that does not fit is 
                           sizeof(float) * whole.refined.channels * whole.plan.out_w) == 0);
     // Tiles of another size: not taken, the bake builds (or looks up) its own.
     Job other = j;
-    other.lut = LutSpec{32, 4};
+    other.lut = LutSpec::with_size(32, 32);
+    other.period = {PeriodMode::given, 4, 4};
     BakeResult small = run(other, tex, 1);
     o.prebuilt_luts = &small.luts;
     auto again = bake(j, in, o);
     REQUIRE(again);
     for (size_t i = 0; i < whole.luts.size(); ++i) {
-        CHECK(again->luts[i]->size == 64);
+        CHECK(again->luts[i]->size_x == 64);
+        CHECK(again->luts[i]->size_y == 64);
         CHECK(again->luts[i]->codes == whole.luts[i]->codes);
     }
     CHECK(std::memcmp(again->refined.pixels.data(), strip->refined.pixels.data(),

@@ -74,11 +74,13 @@ TEST_CASE("quality.max_rmse parses, needs a range, and excludes lut.size", "[job
     REQUIRE(j->quality);
     CHECK(j->quality->max_rmse == 0.01);
     REQUIRE(j->lut);  // a budget bakes through tiles whose size the engine picks
-    CHECK(j->lut->period == LutSpec{}.period);
+    CHECK(j->lut->density_is_default);
+    CHECK(j->period.mode == PeriodMode::automatic);
 
-    auto p = parse_job(R"({"texture": "t.png", "quality": {"max_rmse": 0.01}, "lut": {"period": 8}})", "");
+    auto p = parse_job(R"({"texture": "t.png", "quality": {"max_rmse": 0.01}, "period": 8, "lut": {}})", "");
     REQUIRE(p);
-    CHECK(p->lut->period == 8);
+    CHECK(p->period.x == 8);
+    CHECK(p->period.y == 8);
 
     auto both = parse_job(R"({"texture": "t.png", "quality": {"max_rmse": 0.01}, "lut": {"size": 64}})", "");
     REQUIRE_FALSE(both);
@@ -105,7 +107,7 @@ TEST_CASE("every bake reports its accuracy against the reference", "[quality][re
 {
     fs::path dir = make_folder("report");
     auto job = parse_job(R"({"texture": "t.png", "colorspace": "linear", "output": {"width": 64, "height": 64},
-      "materials": [{"function": "water", "coef": 0.5}], "lut": {"size": 16, "period": 4}})",
+      "materials": [{"function": "water", "coef": 0.5}], "period": 4, "lut": {"size": 16}})",
                          dir.string());
     REQUIRE(job);
     auto r = run_job(*job, (dir / "out").string(), RunOptions{});
@@ -142,8 +144,8 @@ TEST_CASE("a loose budget picks a cheap setting, a tight one a more accurate one
     INFO(tq.dump());
     CHECK(tq["met"] == true);
     CHECK(tq["measured_rmse"].get<double>() <= tight);
-    const int ln = lq["chosen"]["lut_size"], lk = lq["chosen"]["octaves"];
-    const int tn = tq["chosen"]["lut_size"], tk = tq["chosen"]["octaves"];
+    const double ln = lq["chosen"]["lut_density"], tn = tq["chosen"]["lut_density"];
+    const int lk = lq["chosen"]["octaves"], tk = tq["chosen"]["octaves"];
     CHECK(tn >= ln);
     CHECK(tk >= lk);
     CHECK((tn > ln || tk > lk));

@@ -18,17 +18,18 @@ using nlohmann::json;
 
 namespace {
 
-// The example job of the engine issue, verbatim.
+// The example job of the engine issue, with its LUT period moved to the top-level key
+// (issue 13) and without its heightfield (a LUT cannot tabulate a 3-D domain).
 const char* const kIssueExample = R"({
   "texture": "sample/texture.png",
-  "heightfield": "sample/height.png",
   "colorspace": "srgb",
   "output": { "scale": 8 },
   "interpolation": { "mode": "fractal", "r_min": 0.1, "octaves": 3, "H": 0.9, "lacunarity": 2.1, "scale": 1.0 },
   "materials": [ { "match": "#3050a0", "function": "water", "coef": 0.4 },
                  { "match": "#c0a870", "function": "sand",  "coef": 0.5 } ],
   "blend": { "mode": "nonuniform", "f2": { "function": "fbm", "octaves": 2, "H": 1.0, "scale": 0.25 } },
-  "lut": { "size": 256, "period": 4 },
+  "period": [4, 6],
+  "lut": { "size": 256 },
   "outputs": [ "refined", "luts", "normal", "height" ],
   "seed": 7
 })";
@@ -71,7 +72,7 @@ TEST_CASE("the issue's example job lands in every field of Job", "[job_spec]")
     const Job& job = *parsed;
 
     CHECK(job.texture == "sample/texture.png");
-    CHECK(job.heightfield == "sample/height.png");
+    CHECK(job.heightfield.empty());
     CHECK(job.labels.empty());
     CHECK(job.colorspace == "srgb");
 
@@ -123,8 +124,11 @@ TEST_CASE("the issue's example job lands in every field of Job", "[job_spec]")
     CHECK(job.blend.f2.params.lacunarity == 2.0);
 
     REQUIRE(job.lut.has_value());
-    CHECK(job.lut->size == 256);
-    CHECK(job.lut->period == 4.0);
+    CHECK(job.lut->size_x == 256);
+    CHECK(job.lut->size_y == 256);
+    CHECK(job.period.mode == PeriodMode::given);
+    CHECK(job.period.x == 4.0);
+    CHECK(job.period.y == 6.0);
 
     CHECK(job.outputs.refined);
     CHECK(job.outputs.luts);
@@ -248,7 +252,7 @@ TEST_CASE("integer fields accept 2.0 and refuse 1.5", "[job_spec]")
     REQUIRE(parsed.ok());
     CHECK(parsed->output.width == 64);
     CHECK(parsed->seed == 2);
-    CHECK(parsed->lut->size == 512);
+    CHECK(parsed->lut->size_x == 512);
 
     CHECK(error_of(with(R"("output": {"width": 1.5, "height": 32})")) == "output.width 1.5: must be an integer");
     CHECK(error_of(with(R"("seed": 1.5)")) == "seed 1.5: must be an integer");
@@ -284,7 +288,7 @@ TEST_CASE("unknown keys name the allowed keys", "[job_spec][errors]")
           "output.foo: unknown key; allowed keys: scale, width, height, samples, band_limit, formats");
     CHECK_THAT(error_of(with(R"("colour": "srgb")")),
                Catch::StartsWith("colour: unknown key; allowed keys: texture, heightfield, labels, colorspace, "
-                                 "output, interpolation, materials, blend, lut, outputs, precision, seed, height_scale, "
+                                 "output, interpolation, materials, blend, period, lut, outputs, precision, seed, height_scale, "
                                  "normal_strength"));
     CHECK_THAT(error_of(with(R"("materials": [{"function": "sand", "colour": 1}])")),
                Catch::StartsWith("materials[0].colour: unknown key; allowed keys: function, coef, match, label"));
@@ -297,7 +301,7 @@ TEST_CASE("missing and wrongly typed values", "[job_spec][errors]")
     CHECK(error_of("{}") == "texture: required key is missing");
     CHECK(error_of("[]") == "job []: must be an object");
     CHECK(error_of(with(R"("materials": [{"coef": 0.3}])")) == "materials[0].function: required key is missing");
-    CHECK(error_of(with(R"("lut": {"size": "big"})")) == R"(lut.size "big": must be an integer)");
+    CHECK(error_of(with(R"("lut": {"size": "big"})")) == R"(lut.size "big": must be an integer or an array)");
     CHECK(error_of(R"({"texture": 5})") == "texture 5: must be a string");
     CHECK(error_of(R"({"texture": null})") == "texture null: must be a string");
     CHECK(error_of(with(R"("interpolation": {"r_min": "0.1"})")) == R"(interpolation.r_min "0.1": must be a number)");
@@ -310,7 +314,7 @@ TEST_CASE("missing and wrongly typed values", "[job_spec][errors]")
 
 TEST_CASE("non-finite numbers are refused, written as the user wrote them", "[job_spec][errors]")
 {
-    CHECK(error_of(with(R"("lut": {"period": 1e999})")) == "lut.period 1e999: must be a finite number");
+    CHECK(error_of(with(R"("period": 1e999)")) == "period 1e999: must be a finite number");
     CHECK(error_of(with(R"("materials": [{"function": "sand"}, {"function": "rock", "coef": -1E400}])")) ==
           "materials[1].coef -1E400: must be a finite number");
     CHECK(error_of(with(R"("outputs": ["refined", 1e999])")) == "outputs[1] 1e999: must be a finite number");
@@ -339,8 +343,12 @@ TEST_CASE("out-of-range values name the range", "[job_spec][errors]")
     CHECK(error_of(with(R"("seed": 9007199254740992)")) == "seed 9007199254740992: must be in [0, 9007199254740991]");
     CHECK(error_of(with(R"("height_scale": 0)")) == "height_scale 0: must be in (0, 1000000]");
     CHECK(error_of(with(R"("output": {"width": 0, "height": 10})")) == "output.width 0: must be in [1, 65536]");
-    CHECK(error_of(with(R"("lut": {"size": 8})")) == "lut.size 8: must be in [16, 8192]");
-    CHECK(error_of(with(R"("lut": {"period": 2000})")) == "lut.period 2000: must be in [1, 1024]");
+    CHECK(error_of(with(R"("lut": {"size": 0})")) == "lut.size 0: must be in [1, 8192]");
+    CHECK(error_of(with(R"("lut": {"size": [64, 9000]})")) == "lut.size[1] 9000: must be in [1, 8192]");
+    CHECK(error_of(with(R"("lut": {"density": 0})")) == "lut.density 0: must be in (0, 1024]");
+    CHECK(error_of(with(R"("period": 0.5)")) == "period 0.5: must be in [1, 1048576]");
+    CHECK(error_of(with(R"("period": [64, 0])")) == "period[1] 0: must be in [1, 1048576]");
+    CHECK(error_of(with(R"("period": [64])")).find("period") == 0);
     CHECK(error_of(with(R"("materials": [{"function": "rock", "offset": -11}])")) ==
           "materials[0].offset -11: must be in [-10, 10]");
 }
@@ -381,10 +389,10 @@ TEST_CASE("bad hex colours are refused", "[job_spec][errors]")
 
 TEST_CASE("cross-field rules", "[job_spec][errors]")
 {
-    SECTION("lut.size must be a power of two")
+    SECTION("lut.size may be any size, square or not")
     {
-        CHECK(error_of(with(R"("lut": {"size": 100})")) == "lut.size 100: must be a power of two in [16, 8192]");
-        CHECK(error_of(with(R"("lut": {"size": 4096})")).empty());
+        CHECK(error_of(with(R"("lut": {"size": 100})")).empty());
+        CHECK(error_of(with(R"("lut": {"size": [96, 7]})")).empty());
     }
     SECTION("output takes scale or width and height")
     {
@@ -462,7 +470,7 @@ TEST_CASE("limits give too_large or a tighter range", "[job_spec][errors]")
     auto lut = parse_job(with(R"("lut": {"size": 2048})"), "", tight);
     REQUIRE_FALSE(lut.ok());
     CHECK(lut.error().kind == ErrorKind::too_large);
-    CHECK(lut.error().message == "lut.size 2048: exceeds this service's limit of 1024");
+    CHECK(lut.error().message == "lut.size 2048: exceeds this service's limit of 1024 texels per axis");
     CHECK(error_of(with(R"("interpolation": {"octaves": 9})"), tight) ==
           "interpolation.octaves 9: must be in [0, 8] (this service's limit)");
     CHECK(error_of(with(R"("blend": {"f2": {"octaves": 8.5}})"), tight) ==
@@ -632,7 +640,8 @@ TEST_CASE("job_to_json is the job as understood and round-trips", "[job_spec]")
     CHECK(j["materials"][0]["octaves"] == default_params(FunctionKind::water).octaves);
     CHECK(j["output"] == json{{"scale", 8.0}, {"samples", 1}, {"band_limit", true}});
     CHECK(j["outputs"] == json{"refined", "luts", "normal", "height"});
-    CHECK(j["lut"] == json{{"size", 256}, {"period", 4.0}});
+    CHECK(j["lut"] == json{{"size", {256, 256}}});
+    CHECK(j["period"] == json{4.0, 6.0});
     CHECK(j["interpolation"]["wrap"] == "clamp");
     CHECK(j["blend"]["f2"]["lacunarity"] == 2.0);
     CHECK(j["seed"] == 7);
@@ -652,7 +661,7 @@ TEST_CASE("the schema is valid JSON and documents every property", "[job_spec][s
     int properties = 0;
     std::function<void(const json&, const std::string&)> walk = [&](const json& node, const std::string& where) {
         REQUIRE(node.is_object());
-        if (node.value("type", "") == "object") {
+        if (node.contains("type") && node["type"] == "object") {
             INFO(where);
             CHECK(node.value("additionalProperties", true) == false);
         }
@@ -782,4 +791,46 @@ TEST_CASE("precision: exact by default, fast when asked, anything else named", "
     CHECK(e.find("precision") != std::string::npos);
     CHECK(e.find("float") != std::string::npos);
     CHECK(e.find("exact") != std::string::npos);
+}
+
+TEST_CASE("period: a number, [Px, Py] or \"none\"; lut.period is refused naming its replacement", "[job_spec][period]")
+{
+    auto def = parse_job(with(""), "");
+    REQUIRE(def);
+    CHECK(def->period.mode == PeriodMode::automatic);
+    auto one = parse_job(with(R"("period": 48)"), "");
+    REQUIRE(one);
+    CHECK(one->period.mode == PeriodMode::given);
+    CHECK(one->period.x == 48);
+    CHECK(one->period.y == 48);
+    auto two = parse_job(with(R"("period": [96, 40.5])"), "");
+    REQUIRE(two);
+    CHECK(two->period.x == 96);
+    CHECK(two->period.y == 40.5);
+    auto none = parse_job(with(R"("period": "none")"), "");
+    REQUIRE(none);
+    CHECK(none->period.mode == PeriodMode::none);
+    CHECK(error_of(with(R"("period": "never")")).find("period \"never\"") == 0);
+
+    // No silent reinterpretation of an old job's LUT period.
+    const std::string old = error_of(with(R"("lut": {"size": 256, "period": 4})"));
+    CHECK(old.find("lut.period 4: removed") == 0);
+    CHECK(old.find("top-level \"period\"") != std::string::npos);
+    // A LUT needs a period, and a 2-D domain.
+    const std::string aperiodic = error_of(with(R"("period": "none", "lut": {})"));
+    CHECK(aperiodic.find("lut") == 0);
+    CHECK(aperiodic.find("aperiodic") != std::string::npos);
+    const std::string height = error_of(with(R"("heightfield": "h.png", "lut": {})"));
+    CHECK(height.find("lut: not possible with heightfield") == 0);
+    CHECK(height.find("drop lut (direct evaluation) or heightfield") != std::string::npos);
+    // The period survives a round trip through job_to_json.
+    for (const char* m : {R"("period": [96, 40.5])", R"("period": "none")", ""}) {
+        auto j = parse_job(with(m), "");
+        REQUIRE(j);
+        auto back = parse_job_value(job_to_json(*j), "");
+        REQUIRE(back);
+        CHECK(back->period.mode == j->period.mode);
+        CHECK(back->period.x == j->period.x);
+        CHECK(back->period.y == j->period.y);
+    }
 }

@@ -108,7 +108,8 @@ json case_job(const Case& c)
               {"colorspace", "srgb"},
               {"output", {{"scale", 8}}},
               {"interpolation", {{"mode", c.interp}, {"wrap", c.wrap}, {"r_min", 0.1}, {"octaves", 3}, {"scale", 1.0}}},
-              {"lut", {{"size", 128}, {"period", 4}}},
+              {"period", 4},
+              {"lut", {{"size", 128}}},
               {"outputs", {"refined", "pov"}},
               {"seed", 11}};
     if (c.blend != "none") {
@@ -266,18 +267,26 @@ TEST_CASE("supersampling, odd sizes and other LUT layouts render within 1 LSB16"
         const char* name;
         json output;
         json lut;
+        json period;
         json interp_extra;
     };
     const Variant variants[] = {
-        {"samples 4, 100x72", {{"width", 100}, {"height", 72}, {"samples", 4}}, {{"size", 64}, {"period", 4}}, json::object()},
-        {"scale 5.5, L 8 N 256, r_min 0", {{"scale", 5.5}}, {{"size", 256}, {"period", 8}},
+        {"samples 4, 100x72", {{"width", 100}, {"height", 72}, {"samples", 4}}, {{"size", 64}}, 4, json::object()},
+        {"scale 5.5, L 8 N 256, r_min 0", {{"scale", 5.5}}, {{"size", 256}}, 8,
          {{"r_min", 0.0}, {"amplitude", 0.7}, {"scale", 0.6}}},
-        {"scale 3, no band limit", {{"scale", 3}, {"band_limit", false}}, {{"size", 128}, {"period", 2}}, json::object()},
+        {"scale 3, no band limit", {{"scale", 3}, {"band_limit", false}}, {{"size", 128}}, 2, json::object()},
+        // Non-square, non-power-of-two tiles over a non-square period (issue 13).
+        {"period 8 x 5, tiles 96 x 50", {{"scale", 4}}, {{"size", {96, 50}}}, {8, 5}, json::object()},
+        {"default period, density 3", {{"scale", 4}}, {{"density", 3}}, nullptr, json::object()},
     };
     for (const auto& v : variants) {
         json j = case_job({"fractal", "nonuniform", "repeat", false});
         j["output"] = v.output;
         j["lut"] = v.lut;
+        if (v.period.is_null())
+            j.erase("period");
+        else
+            j["period"] = v.period;
         for (auto it = v.interp_extra.begin(); it != v.interp_extra.end(); ++it)
             j["interpolation"][it.key()] = it.value();
         fs::path out = dir / std::to_string(&v - variants);
@@ -297,6 +306,7 @@ TEST_CASE("a direct-evaluation bake verifies within its measured LUT-versus-dire
     write_inputs(dir);
     json j = case_job({"fractal", "nonuniform", "clamp", false});
     j.erase("lut");
+    j.erase("period");
     auto r = bake_json(j, dir, dir / "out", true);
     REQUIRE(r.ok());
     const json& tol = r->report["pov"]["tolerance"];
@@ -321,7 +331,7 @@ TEST_CASE("a direct-evaluation bake verifies within its measured LUT-versus-dire
 
     // The render rebuilds exactly the LUT bake of the same job (the scene's own LUTs).
     json jl = j;
-    jl["lut"] = {{"size", 256}, {"period", 4}};
+    jl["lut"] = json::object();  // the default tiles, which the direct bake's scene rebuilds
     auto rl = bake_json(jl, dir, dir / "lut");
     REQUIRE(rl.ok());
     auto d = compare_png16((dir / "out/pov/verify.png").string(), (dir / "lut/pov/reference.png").string());

@@ -66,7 +66,8 @@ json base_job(const std::string& texture)
             {"interpolation", {{"mode", "fractal"}}},
             {"materials", {{{"function", "water"}, {"coef", 0.5}}}},
             {"blend", {{"mode", "nonuniform"}}},
-            {"lut", {{"size", 16}, {"period", 4}}},
+            {"period", 4},
+            {"lut", {{"size", 16}}},
             {"outputs", {"pov"}}};
 }
 
@@ -92,7 +93,7 @@ TEST_CASE("hostile enums and numbers are refused by the job parser", "[safety]")
         R"({"texture":"t.png","materials":[{"function":"water","coef":nan}]})",
         R"({"texture":"t.png","materials":[{"function":"water","coef":NaN}]})",
         R"({"texture":"t.png","interpolation":{"r_min":"0.1\n#fopen"}})",
-        R"({"texture":"t.png","lut":{"size":-1e999,"period":4}})",
+        R"({"texture":"t.png","lut":{"size":-1e999},"period":4})",
         R"({"texture":"t.png","seed":1e999})",
         R"({"texture":"t.png","interpolation":{"scale":Infinity}})",
     };

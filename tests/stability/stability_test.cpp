@@ -132,7 +132,7 @@ TEST_CASE("S01 lattice points and cell borders", "[stability]")
         for (int y = -3; y <= 3; ++y)
             REQUIRE(perlin3(p, x, y, 1.0) == 0.0);
     for (FunctionKind k : kAllKinds) {
-        Pattern pt = make_pattern({k, default_params(k)}, 1, 0, 0, 0);
+        Pattern pt = make_pattern({k, default_params(k)}, 1, 0, 0, {0.0, 0.0});
         for (int x = -3; x <= 3; ++x) {
             double v = pattern_value(pt, x, 2.0, 0, 2);
             REQUIRE(std::isfinite(v));
@@ -156,7 +156,7 @@ TEST_CASE("S02 huge and negative coordinates, 1e3 to 1e12", "[stability]")
     // finite, range, continuous: patterns at |P| up to 1e12 (both signs) stay in [0, 1]
     // and change by < 0.05 over 1/64 of a texel (the double fraction still resolves it).
     for (FunctionKind k : kAllKinds) {
-        Pattern pt = make_pattern({k, default_params(k)}, 2, 0, 0, 0);
+        Pattern pt = make_pattern({k, default_params(k)}, 2, 0, 0, {0.0, 0.0});
         INFO(to_string(k));
         for (double base : {1e3, -1e3, 1e6, -1e6, 1e9, -1e9, 1e12, -1e12}) {
             for (int i = 0; i < 32; ++i) {
@@ -171,7 +171,7 @@ TEST_CASE("S02 huge and negative coordinates, 1e3 to 1e12", "[stability]")
         }
     }
     // The refinement at an offset domain: a bake is finite wherever the texture sits.
-    Octaves t = make_octaves(default_params(FunctionKind::fbm), 0, 0, 0, 0);
+    Octaves t = make_octaves(default_params(FunctionKind::fbm), 0, 0, 0, {0.0, 0.0});
     REQUIRE(std::isfinite(fbm(t, 1e12 + 0.5, -1e12 + 0.25, 1e12, 3)));
 }
 
@@ -180,7 +180,7 @@ TEST_CASE("S03 denormal, tiny and signed-zero coordinates", "[stability]")
     // finite, continuous: values at 5e-324, 1e-310, −0.0 equal the value at 0 within 1e-12.
     const double tiny[] = {5e-324, -5e-324, 1e-310, -1e-310, 1e-300, -0.0};
     for (FunctionKind k : kAllKinds) {
-        Pattern pt = make_pattern({k, default_params(k)}, 3, 0, 0, 0);
+        Pattern pt = make_pattern({k, default_params(k)}, 3, 0, 0, {0.0, 0.0});
         double at0 = pattern_value(pt, 0.0, 0.0, 0.0, 3);
         for (double d : tiny) {
             double v = pattern_value(pt, d, d, d, 3);
@@ -197,7 +197,7 @@ TEST_CASE("S04 H = 0 and H = 2", "[stability]")
         FractalParams p = default_params(FunctionKind::fbm);
         p.H = H;
         p.octaves = 12;
-        Octaves t = make_octaves(p, 0, 0, 0, 0);
+        Octaves t = make_octaves(p, 0, 0, 0, {0.0, 0.0});
         std::mt19937_64 rng(1);
         std::uniform_real_distribution<double> d(-100, 100);
         for (int i = 0; i < 20000; ++i) {
@@ -232,8 +232,8 @@ TEST_CASE("S06 lacunarity = 1 and lacunarity < 1 are rejected", "[stability][val
     // The engine itself, given λ ≤ 1 in code, falls back to 2 rather than dividing by log 1.
     FractalParams p = default_params(FunctionKind::fbm);
     p.lacunarity = 1.0;
-    Octaves t = make_octaves(p, 0, 0, 0, 0);
-    CHECK(t.freq[1] == 2 * t.freq[0]);
+    Octaves t = make_octaves(p, 0, 0, 0, {0.0, 0.0});
+    CHECK(t.freq[1][0] == 2 * t.freq[0][0]);
 }
 
 TEST_CASE("S07 fractional octaves", "[stability]")
@@ -241,9 +241,9 @@ TEST_CASE("S07 fractional octaves", "[stability]")
     // continuous in the octave count: fbm at 2.0 … 3.0 in steps of 1/128 changes smoothly,
     // and octaves 3.0 equals the integer table exactly.
     for (double x : {0.3, 7.7, -12.1}) {
-        double prev = fbm(make_octaves({2.0, 1, 2, 1, 2, 1, Basis::perlin}, 0, 0, 0, 0), x, 1.3, 0, 2);
+        double prev = fbm(make_octaves({2.0, 1, 2, 1, 2, 1, Basis::perlin}, 0, 0, 0, {0.0, 0.0}), x, 1.3, 0, 2);
         for (double o = 2.0; o <= 3.0; o += 1.0 / 128) {
-            double v = fbm(make_octaves({o, 1, 2, 1, 2, 1, Basis::perlin}, 0, 0, 0, 0), x, 1.3, 0, 2);
+            double v = fbm(make_octaves({o, 1, 2, 1, 2, 1, Basis::perlin}, 0, 0, 0, {0.0, 0.0}), x, 1.3, 0, 2);
             REQUIRE(std::fabs(v - prev) < 0.02);
             prev = v;
         }
@@ -256,11 +256,11 @@ TEST_CASE("S08 octaves above the band limit and at the hard maximum", "[stabilit
     // than the pixel are dropped; 16 octaves (the maximum) stay finite; 17 are rejected.
     FractalParams p = default_params(FunctionKind::fbm);
     p.octaves = kMaxOctaves;
-    Octaves banded = make_octaves(p, 0, 0, 2.0, 0);
+    Octaves banded = make_octaves(p, 0, 0, 2.0, {0.0, 0.0});
     CHECK(banded.count == 0);  // scale 1 cell/texel at 2 texels/pixel: nothing resolvable
-    Octaves at4 = make_octaves(p, 0, 0, 0.25, 0);
+    Octaves at4 = make_octaves(p, 0, 0, 0.25, {0.0, 0.0});
     CHECK(at4.count == 1);
-    CHECK(make_octaves(p, 0, 0, 0, 0).count == kMaxOctaves);
+    CHECK(make_octaves(p, 0, 0, 0, {0.0, 0.0}).count == kMaxOctaves);
     Job j = fractal_job(0.5);
     j.interpolation.octaves = kMaxOctaves;
     for (auto& m : j.materials)
@@ -306,7 +306,7 @@ TEST_CASE("S10 coef 0 and coef 1", "[stability]")
     j.materials[0].coef = 1;
     j.materials[1].coef = 1;
     BakeResult r1 = must_bake(j, tex);
-    Pattern water = make_pattern(j.materials[0].function, j.seed, 0x1000, r1.plan.footprint, 0);
+    Pattern water = make_pattern(j.materials[0].function, j.seed, 0x1000, r1.plan.footprint, r1.plan.period);
     auto off = pattern_offset(j.seed, 0);
     const float* t = tex.at(0, 0);  // a water texel
     double u = 0.25, v = 0.25;      // pixel (0, 0) at 2×

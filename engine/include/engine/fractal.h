@@ -12,8 +12,11 @@
 ///    octave whose lattice cells per pixel c = freq·footprint exceeds 0.25 is faded by
 ///    clamp((0.5 − c)/0.25, 0, 1): full at ≥ 4 pixels per cell, gone at ≤ 2.
 ///    Normalisation uses the unfaded weights, so removing detail keeps the amplitude.
-///  - Periodic tables (for LUT tiles) round each octave's frequency to n/L with n a
-///    whole number of lattice cells per period L, and use periodic noise.
+///  - Periodic tables (SPEC §5: every function of a job is periodic with the job's
+///    period P_x × P_y, direct and LUT alike) round each octave's frequency per axis to
+///    n/P with n ≥ 1 a whole number of lattice cells per period, and use periodic noise
+///    with period n on that axis. z (heightfields) stays aperiodic at the unrounded
+///    frequency.
 ///  - Dimension: `dims` 2 evaluates (x, y); 3 evaluates (x, y, z).
 #include <array>
 #include <cstdint>
@@ -24,13 +27,20 @@
 
 namespace procbake {
 
+/// One function's octave table. Plain data, so other renderers (POV-Ray scenes) can
+/// print it: octave i < count is evaluated as basis(P·freq[i] + offset[i]) per axis
+/// (x, y, z), periodic with period[i] cells on each axis where that is > 0.
 struct Octaves {
     int count = 0;  ///< octaves evaluated (faded-out octaves are dropped)
     std::array<double, kMaxOctaves + 1> weight{};  ///< λ^(−iH) · fraction · fade
     std::array<double, kMaxOctaves + 1> fade{};    ///< band-limit factor alone, [0, 1]
-    std::array<double, kMaxOctaves + 1> freq{};    ///< lattice cells per domain unit
-    std::array<int64_t, kMaxOctaves + 1> period{}; ///< cells per tile (periodic), else 0
-    std::array<std::array<double, 3>, kMaxOctaves + 1> offset{};
+    /// Lattice cells per domain unit, per axis (x, y, z): equal on every axis unless
+    /// periodic, where x and y are rounded to period[i][a] / tile[a].
+    std::array<std::array<double, 3>, kMaxOctaves + 1> freq{};
+    /// Lattice cells per period per axis (x, y, z), ≥ 1; 0 = aperiodic on that axis.
+    std::array<std::array<int64_t, 3>, kMaxOctaves + 1> period{};
+    std::array<std::array<double, 3>, kMaxOctaves + 1> offset{};  ///< added after scaling, in cells
+    std::array<double, 2> tile{};  ///< the function's period (P_x, P_y) in domain units; 0: none
     double norm = 0;    ///< Σ λ^(−iH)·fraction over the requested octaves (unfaded)
     double offset_param = 1.0;  ///< Musgrave's offset
     double gain = 2.0;          ///< Musgrave's gain
@@ -39,12 +49,15 @@ struct Octaves {
     NoisePerm perm{};
 };
 
+/// Whether any axis of the table is periodic.
+inline bool is_periodic(const Octaves& t) { return t.tile[0] > 0 || t.tile[1] > 0; }
+
 /// Builds the table. `footprint`: domain units per output pixel (≤ 0: no band limit).
-/// `period`: tile period L in domain units (≤ 0: not periodic). `seed` picks the
+/// `period`: (P_x, P_y) in domain units; an axis ≤ 0 is aperiodic. `seed` picks the
 /// permutation (0: Perlin's) and the octave offsets; `salt` decorrelates functions
 /// that share a seed.
 Octaves make_octaves(const FractalParams& p, uint64_t seed, uint64_t salt, double footprint,
-                     double period);
+                     std::array<double, 2> period);
 
 /// One octave's basis value at a point already scaled to that octave. Perlin range
 /// [−1.04, 1.04]; Worley basis is mapped to 1 − 2·clamp(F1, 0, 1) ∈ [−1, 1].

@@ -56,8 +56,12 @@ bool is_material(FunctionKind k);
 
 /// Hard limits of the engine (the schema and the service may be stricter).
 constexpr int kMaxOctaves = 16;
-constexpr int kMaxLutSize = 8192;
-constexpr int kMinLutSize = 16;
+constexpr int kMaxLutSize = 8192;   ///< texels per tile axis
+constexpr int kMinLutSize = 1;
+/// Texels of all of a bake's tiles together (each costs 10 bytes: a 16-bit code and a
+/// double): 2^25 texels ≈ 320 MiB.
+constexpr int64_t kMaxLutTexels = int64_t(1) << 25;
+constexpr double kMaxPeriod = 1048576.0;  ///< domain units per axis
 constexpr int kMaxDimension = 65536;
 
 /// Parameters of a fractal sum (SPEC §3). Ranges: octaves [0, 16] (fractional
@@ -119,9 +123,42 @@ struct BlendSpec {
     FunctionSpec f2{FunctionKind::fbm, FractalParams{2.0, 1.0, 2.0, 1.0, 2.0, 0.25, Basis::perlin}};
 };
 
+/// The period of every function a job evaluates (SPEC §5: periods belong to the
+/// functions, in the direct and the LUT path alike). Job key `period`: absent → automatic;
+/// [Px, Py] or one number → given; "none" → aperiodic (no LUT possible).
+enum class PeriodMode { automatic, given, none };
+struct PeriodSpec {
+    PeriodMode mode = PeriodMode::automatic;
+    double x = 0, y = 0;  ///< given: domain units per axis, [1, kMaxPeriod]
+};
+const char* to_string(PeriodMode m);
+
+/// LUT tiles (SPEC §5): N_x × N_y texels covering one period P_x × P_y. The size is a
+/// density (texels per domain unit, the same on both axes: N = max(1, round(P·density)))
+/// or explicit texels (size_x, size_y > 0, which win). Every tile has the same N_x × N_y.
 struct LutSpec {
-    int size = 256;       ///< N, power of two in [16, 8192]
-    double period = 4.0;  ///< L, domain units covered by one tile, [1, 1024]
+    double density = 16.0;  ///< texels per domain unit, (0, 1024]
+    int size_x = 0, size_y = 0;  ///< explicit texels per axis, [1, kMaxLutSize]; 0: from density
+    /// Set by the parser when the density is the default one: a bake whose tiles would
+    /// pass kMaxLutTexels lowers the density to fit (and says so in the plan) instead of
+    /// refusing. An explicit density or size over the cap is refused.
+    bool density_is_default = true;
+
+    static LutSpec with_density(double d)
+    {
+        LutSpec l;
+        l.density = d;
+        l.density_is_default = false;
+        return l;
+    }
+    static LutSpec with_size(int nx, int ny)
+    {
+        LutSpec l;
+        l.size_x = nx;
+        l.size_y = ny;
+        l.density_is_default = false;
+        return l;
+    }
 };
 
 /// File formats of the image outputs (refined, height, normal): `output.formats`.
@@ -179,6 +216,7 @@ struct Job {
     InterpSpec interpolation;
     std::vector<MaterialSpec> materials;
     BlendSpec blend;
+    PeriodSpec period;
     std::optional<LutSpec> lut;
     std::optional<QualitySpec> quality;  ///< set: lut.size and octaves are chosen
     OutputSet outputs;
@@ -191,6 +229,12 @@ struct Job {
 /// Which selection the materials imply: none of match/label → single (at most one
 /// material), match → colour table, label → label map.
 Selection selection_of(const Job& job);
+
+/// The period (P_x, P_y) in domain units (texels) for a tex_w × tex_h texture: given →
+/// as given; automatic → (tex_w, tex_h) with wrap repeat (the output then tiles like the
+/// texture), else (max(tex_w, 64), max(tex_h, 64)), so nothing repeats inside the
+/// texture's extent; none → {0, 0} (aperiodic).
+std::array<double, 2> resolved_period(const Job& job, int tex_w, int tex_h);
 
 /// Defaults of a named material or function (used by the job parser).
 FractalParams default_params(FunctionKind k);

@@ -1,11 +1,13 @@
 #pragma once
 /// Pre-evaluated look-up tiles of f, f2 and R (paper §4 "Optimization", SPEC §5).
-/// Layout, pinned so another renderer rebuilds it exactly: an N×N tile covers L
-/// domain units; texel (a, b), row b from the top, holds the value at
-/// ((a + 0.5)·L/N, (b + 0.5)·L/N); rows grow with +v; sampling is bilinear with texel
-/// centres at +0.5 and wraps. Values are patterns in [0, 1], stored quantised to
-/// 16 bits (k/65535) — exactly what the 16-bit PNG artifact holds, so a bake from the
-/// tile and a render from the PNG read the same numbers.
+/// Layout, pinned so another renderer rebuilds it exactly: an N_x × N_y tile covers one
+/// period P_x × P_y of its function (any sizes: non-square, non-power-of-two); texel
+/// (a, b), row b from the top, holds the value at ((a + 0.5)·P_x/N_x, (b + 0.5)·P_y/N_y);
+/// rows grow with +v; sampling is bilinear with texel centres at +0.5 and wraps on both
+/// axes. Values are patterns in [0, 1], stored quantised to 16 bits (k/65535) — exactly
+/// what the 16-bit PNG artifact holds, so a bake from the tile and a render from the PNG
+/// read the same numbers.
+#include <array>
 #include <cstddef>
 #include <cstdint>
 #include <string>
@@ -19,48 +21,45 @@ namespace procbake {
 
 struct LutTile {
     std::string name;       ///< artifact stem: "lut_f_0_water", "lut_f2", "lut_r"
-    int size = 0;           ///< N
-    double period = 0;      ///< L
-    std::vector<uint16_t> codes;  ///< N·N, row-major, the 16-bit codes
+    int size_x = 0;         ///< N_x, texels per row
+    int size_y = 0;         ///< N_y, rows
+    double period_x = 0;    ///< P_x, domain units the tile covers along x (> 0)
+    double period_y = 0;    ///< P_y
+    std::vector<uint16_t> codes;  ///< N_x·N_y, row-major, the 16-bit codes
     std::vector<double> values;   ///< codes[i] / 65535
 };
 
-/// Evaluates a periodic pattern (built with period = L) at the N×N texel centres.
-/// `threads` ≥ 1; the result does not depend on it.
-LutTile bake_lut(const std::string& name, const Pattern& periodic, int size, double period, int threads);
+/// Evaluates a pattern that is periodic with `period` (built with it) at the N_x × N_y
+/// texel centres. `threads` ≥ 1; the result does not depend on it. nx, ny ≥ 1.
+LutTile bake_lut(const std::string& name, const Pattern& periodic, int nx, int ny, std::array<double, 2> period,
+                 int threads);
+
+/// (c mod n) for an integral lattice index c and n ≥ 1, in [0, n).
+inline int64_t lut_wrap(int64_t c, int64_t n)
+{
+    int64_t r = c % n;
+    return r < 0 ? r + n : r;
+}
 
 /// Bilinear, wrapping sample of the tile at domain point (x, y). Range [0, 1].
 /// Inline: a LUT bake calls it several times per sample.
 inline double sample_lut(const LutTile& t, double x, double y)
 {
-    const int64_t n = t.size;
-    double sx = x * (n / t.period) - 0.5, sy = y * (n / t.period) - 0.5;
-    // fast_floor is std::floor bit for bit without the libm call; N is a power of two
-    // (SPEC §5), so the wrap is a mask (same value as the positive remainder).
+    const int64_t nx = t.size_x, ny = t.size_y;
+    double sx = x * (nx / t.period_x) - 0.5, sy = y * (ny / t.period_y) - 0.5;
+    // fast_floor is std::floor bit for bit without the libm call.
     double fx = fast_floor(sx), fy = fast_floor(sy);
     double tx = sx - fx, ty = sy - fy;
-    int64_t i0, j0;
-    if ((n & (n - 1)) == 0) {
-        i0 = lattice_floor(sx) & (n - 1);
-        j0 = lattice_floor(sy) & (n - 1);
-    } else {
-        i0 = lattice_floor(sx) % n;
-        j0 = lattice_floor(sy) % n;
-        if (i0 < 0)
-            i0 += n;
-        if (j0 < 0)
-            j0 += n;
-    }
-    int64_t i1 = i0 + 1 == n ? 0 : i0 + 1, j1 = j0 + 1 == n ? 0 : j0 + 1;
+    int64_t i0 = lut_wrap(lattice_floor(sx), nx), j0 = lut_wrap(lattice_floor(sy), ny);
+    int64_t i1 = i0 + 1 == nx ? 0 : i0 + 1, j1 = j0 + 1 == ny ? 0 : j0 + 1;
     const double* v = t.values.data();
-    double a = v[j0 * n + i0], b = v[j0 * n + i1], c = v[j1 * n + i0], d = v[j1 * n + i1];
+    double a = v[j0 * nx + i0], b = v[j0 * nx + i1], c = v[j1 * nx + i0], d = v[j1 * nx + i1];
     return (1 - tx) * (1 - ty) * a + tx * (1 - ty) * b + (1 - tx) * ty * c + tx * ty * d;
 }
 
-
 /// sample_lut(t, x[i], y[i]) for i < n, bit for bit, vectorised across points (Highway
-/// gathers, runtime dispatch; engine/src/noise_batch.cpp) for power-of-two N; the scalar
-/// loop otherwise or with set_simd_enabled(false). Range [0, 1].
+/// gathers, runtime dispatch; engine/src/noise_batch.cpp) for any N_x, N_y; the scalar
+/// loop with set_simd_enabled(false). Range [0, 1].
 void sample_lut_batch(const LutTile& t, const double* x, const double* y, size_t n, double* out);
 
 /// The tile as a 1-channel `data` image of its values (for EXR/PNG artifacts).

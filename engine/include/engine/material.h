@@ -2,7 +2,7 @@
 /// Patterns and materials (paper §4, SPEC §4).
 ///
 /// A Pattern is a FunctionSpec compiled for one bake: its octave tables are built
-/// once (with the bake's band limit, seed and, for LUT tiles, period), then
+/// once (with the bake's band limit, seed and the job's period), then
 /// `pattern_value` maps a domain point to [0, 1]. Every FunctionKind has a pattern:
 ///  - perlin, fbm: 0.5 + v, clamped (noise's σ ≈ 0.2: ±2.5σ fills [0, 1]);  turbulence: v, clamped;
 ///  - multifractals: (v − lo)/(hi − lo) with fractal_range's bounds, clamped;
@@ -26,9 +26,11 @@ struct Pattern {
     std::array<double, 2> range{0, 1};
 };
 
-/// `footprint`: domain units per output pixel (≤ 0: no band limit); `period`: LUT
-/// tile period (≤ 0: not periodic). `salt` decorrelates patterns that share a seed.
-Pattern make_pattern(const FunctionSpec& f, uint64_t seed, uint64_t salt, double footprint, double period);
+/// `footprint`: domain units per output pixel (≤ 0: no band limit); `period`: the job's
+/// period (P_x, P_y) in domain units (an axis ≤ 0: aperiodic). `salt` decorrelates
+/// patterns that share a seed.
+Pattern make_pattern(const FunctionSpec& f, uint64_t seed, uint64_t salt, double footprint,
+                     std::array<double, 2> period);
 
 /// Pattern value in [0, 1]. Deterministic, thread-safe; continuous in P for every
 /// kind (worley distances are continuous too).

@@ -32,7 +32,9 @@ double perlin3(const NoisePerm& perm, double x, double y, double z);
 double perlin2(const NoisePerm& perm, double x, double y);
 
 /// Periodic (tileable) improved noise: lattice coordinates are reduced modulo the
-/// integer periods (≥ 1) before hashing, so n(x + px, y) = n(x, y) for every x.
+/// integer period of their axis before hashing, so n(x + px, y) = n(x, y) for every x.
+/// A period ≤ 0 leaves its axis aperiodic: that axis then hashes exactly as perlin3
+/// does (perlin3_periodic(…, 0, 0, 0) equals perlin3 bit for bit). Range as perlin3/2.
 double perlin3_periodic(const NoisePerm& perm, double x, double y, double z, int64_t px, int64_t py,
                         int64_t pz);
 double perlin2_periodic(const NoisePerm& perm, double x, double y, int64_t px, int64_t py);
@@ -42,20 +44,21 @@ double perlin2_periodic(const NoisePerm& perm, double x, double y, int64_t px, i
 /// F1/F2 are the Euclidean distances to the nearest and second-nearest points (exact:
 /// the search covers every cell that can hold them). Ranges: 2-D F1 ∈ [0, 1.415],
 /// F2 ∈ [0, 2.0]; 3-D F1 ∈ [0, 1.74], F2 ∈ [0, 2.2]; F2 − F1 ≥ 0. Continuous.
-/// `period` ≤ 0: not periodic; otherwise cells are taken modulo period.
+/// Periods per axis, in cells: ≤ 0 leaves the axis aperiodic; otherwise cells on that
+/// axis are taken modulo the period before hashing (F(x + px, y) = F(x, y)).
 struct Worley {
     double f1;
     double f2;
 };
-Worley worley2(uint64_t seed, double x, double y, int64_t period = 0);
+Worley worley2(uint64_t seed, double x, double y, int64_t px = 0, int64_t py = 0);
 /// The feature point of 2-D cell (cx, cy), in [cx, cx+1)×[cy, cy+1) (cells already wrapped).
 std::array<double, 2> worley_point2(uint64_t seed, int64_t cx, int64_t cy);
-Worley worley3(uint64_t seed, double x, double y, double z, int64_t period = 0);
+Worley worley3(uint64_t seed, double x, double y, double z, int64_t px = 0, int64_t py = 0, int64_t pz = 0);
 /// The feature point of 3-D cell (cx, cy, cz), in [cx, cx+1)×[cy, cy+1)×[cz, cz+1).
 std::array<double, 3> worley_point3(uint64_t seed, int64_t cx, int64_t cy, int64_t cz);
 /// worley2(…).f1 and worley3(…).f1, bit for bit, searching fewer cells (F2 not needed).
-double worley2_f1(uint64_t seed, double x, double y, int64_t period = 0);
-double worley3_f1(uint64_t seed, double x, double y, double z, int64_t period = 0);
+double worley2_f1(uint64_t seed, double x, double y, int64_t px = 0, int64_t py = 0);
+double worley3_f1(uint64_t seed, double x, double y, double z, int64_t px = 0, int64_t py = 0, int64_t pz = 0);
 
 /// 64-bit mixing hash (splitmix64 finaliser, S. Vigna). Bijective on uint64.
 uint64_t hash64(uint64_t x);

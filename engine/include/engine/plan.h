@@ -2,6 +2,7 @@
 /// The plan (SPEC §4, "simulate only what the job calls for"): resolved from the job
 /// and its images before any pixel is computed. It says which functions a bake will
 /// evaluate and which it skips, and why; `refine` evaluates nothing outside it.
+#include <array>
 #include <cstdint>
 #include <string>
 #include <vector>
@@ -39,11 +40,24 @@ struct Plan {
     bool eval_f2 = false;                  ///< non-uniform blend with some material in use
     bool eval_r = false;                   ///< fractal interpolation with amplitude > 0
     bool eval_height = false, eval_normal = false;
+    /// SPEC §5: the period (P_x, P_y) of every function, in domain units (texels);
+    /// {0, 0}: aperiodic (period "none").
+    std::array<double, 2> period{};
+    std::array<double, 2> period_pixels{};  ///< the period in output pixels per axis (0: none)
+    std::array<double, 2> repeats{};        ///< texture extent / period per axis (0: none)
+    bool repeats_inside = false;            ///< some axis repeats more than once inside the texture
+    /// LUT bakes: every tile is lut_nx × lut_ny texels over its function's period;
+    /// lut_density = the texels per domain unit it came from (0 with explicit sizes).
+    int lut_nx = 0, lut_ny = 0;
+    double lut_density = 0;
+    int lut_tiles = 0;                      ///< tiles the plan builds
     std::vector<std::string> notes;        ///< what was skipped and why, ties, fallbacks
 };
 
 /// Resolves the plan. Errors: missing texture, label selection without a label map,
-/// a label map whose size differs from the texture's.
+/// a label map whose size differs from the texture's, `lut` with period none or with a
+/// heightfield (a 3-D domain cannot be tabulated), LUT tiles over kMaxLutSize per axis or
+/// kMaxLutTexels in all (a default density is lowered to fit instead, with a note).
 Result<Plan> make_plan(const Job& job, const BakeInputs& in);
 
 /// Human-readable plan, one effect per line (`procbake explain`).

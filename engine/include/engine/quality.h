@@ -5,8 +5,9 @@
 ///
 /// Rules shared by every function below: errors are RMSE over the RGB values of the
 /// refined bake in linear units; the reference is direct evaluation in double,
-/// band-limited, 16 samples per pixel (periodic functions when the job has a `lut`,
-/// because those are what its tiles tabulate). Everything is deterministic.
+/// band-limited, 16 samples per pixel, of the same functions (periodic with the job's
+/// period, SPEC §5), so a LUT bake is measured against the direct bake of the same job.
+/// Everything is deterministic.
 #include <string>
 
 #include "engine/job.h"
@@ -43,7 +44,7 @@ double octave_tail(const Job& job, const Plan& plan, double octaves);
 int visible_octaves(const Job& job, const Plan& plan);
 
 /// Error model: rmse² ≈ floor² + e_lut² + e_oct², with
-///   e_lut = lut_a · (N / L)^(−lut_b)   (tile texels per domain unit; bilinear tiles)
+///   e_lut = lut_a · density^(−lut_b)   (tile texels per domain unit, N/P; bilinear tiles)
 ///   e_oct = oct_c · octave_tail(octaves)
 /// floor: the error that no LUT size or octave count removes (the job's samples per
 /// pixel against the reference's 16). Constants: docs/accuracy.md, "Fitted model".
@@ -57,22 +58,23 @@ struct QualityModel {
 /// the three bench jobs, so the prediction errs on the safe side).
 QualityModel fitted_quality_model();
 
-double predicted_rmse(const QualityModel& m, const Job& job, const Plan& plan, int lut_size, double octaves,
+double predicted_rmse(const QualityModel& m, const Job& job, const Plan& plan, double density, double octaves,
                       double floor);
 
-/// Relative cost of a LUT bake: tile texels · evaluated octaves (tile building dominates
-/// for N ≥ 512, docs/accuracy.md) plus one unit per output sample.
-double predicted_cost(const Job& job, const Plan& plan, int lut_size, double octaves);
+/// Relative cost of a LUT bake: tile texels (P_x·P_y·density² per tile) · evaluated
+/// octaves plus one unit per output sample.
+double predicted_cost(const Job& job, const Plan& plan, double density, double octaves);
 
 struct QualityChoice {
-    int lut_size = 0;
+    double density = 0;  ///< lut.density, texels per domain unit
     int octaves = 0;
     double predicted_rmse = 0;
     double cost = 0;
 };
 
-/// The cheapest (lut_size, octaves) with lut_size a power of two in [16, max_lut_size]
-/// and octaves in [1, kMaxOctaves] whose prediction is at most `target`; when none is,
+/// The cheapest (density, octaves) with density a power of two in [1/4, 1024] whose
+/// tiles fit (≤ max_lut_size texels per axis, ≤ kMaxLutTexels in all) and octaves in
+/// [1, kMaxOctaves] whose prediction is at most `target`; when none is,
 /// the most accurate candidate. `better_than`: only candidates predicted strictly more
 /// accurate than that one (for a retry after a measured miss); none left: invalid_input.
 Result<QualityChoice> choose_quality(const QualityModel& m, const Job& job, const Plan& plan, double target,

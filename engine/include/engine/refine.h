@@ -33,11 +33,11 @@ inline double blend_nonuniform(double tex, double f, double c, double f2)
     return tex * (1 - c * f2) + f * c * f2;
 }
 
-/// How a job with a `lut` is evaluated. `tiles`: through its N×N tiles (a LUT bake).
-/// `direct`: the periodic functions the tiles would tabulate, evaluated in double at
-/// every sample without building tiles — the reference a LUT bake is measured against
-/// (a non-periodic direct bake is another realisation of the noise, not a reference).
-/// Jobs without `lut` are always evaluated directly, non-periodic.
+/// How a job with a `lut` is evaluated. `tiles`: through its N_x × N_y tiles (a LUT
+/// bake). `direct`: the job's functions evaluated in double at every sample without
+/// tiles — exactly the direct bake of the same job without `lut` (SPEC §5: the functions
+/// are periodic with the job's period on both paths), the reference a LUT bake is
+/// measured against. Jobs without `lut` are always evaluated directly.
 enum class LutEvaluation { tiles, direct };
 
 /// A rectangle of output pixels, [x0, x1) × [y0, y1).
@@ -66,7 +66,7 @@ struct BakeOptions {
     /// LUT bakes: the tiles of an earlier bake of the same job and inputs (its
     /// BakeResult::luts), used instead of building or looking them up again — the strips
     /// of one streamed bake share one set, whatever the tile cache holds. A list that
-    /// does not match the plan's tiles (count, names, N, L) is ignored.
+    /// does not match the plan's tiles (count, names, N_x, N_y, periods) is ignored.
     const std::vector<std::shared_ptr<const LutTile>>* prebuilt_luts = nullptr;
 };
 
