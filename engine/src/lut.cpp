@@ -2,11 +2,11 @@
 
 #include <algorithm>
 #include <cmath>
-#include <thread>
 
 #include "engine/image_io.h"
 #include "engine/noise.h"
 #include "engine/noise_batch.h"
+#include "parallel.h"
 
 namespace procbake {
 
@@ -20,12 +20,14 @@ LutTile bake_lut(const std::string& name, const Pattern& periodic, int size, dou
     t.codes.resize(n);
     t.values.resize(n);
     double step = period / size;
-    // One row at a time through the batch API (bit-identical to pattern_value).
-    auto rows = [&](int first, int stride) {
+    // One row at a time through the batch API (bit-identical to pattern_value), rows
+    // split by stride across the threads.
+    const int nt = std::max(1, std::min(threads, size));
+    fan_out(nt, [&](int first) {
         std::vector<double> x(static_cast<size_t>(size)), y(x.size()), v(x.size());
         for (int a = 0; a < size; ++a)
             x[static_cast<size_t>(a)] = (a + 0.5) * step;
-        for (int b = first; b < size; b += stride) {
+        for (int b = first; b < size; b += nt) {
             std::fill(y.begin(), y.end(), (b + 0.5) * step);
             pattern_batch(periodic, x.data(), y.data(), nullptr, x.size(), 2, v.data());
             for (int a = 0; a < size; ++a) {
@@ -35,14 +37,7 @@ LutTile bake_lut(const std::string& name, const Pattern& periodic, int size, dou
                 t.values[i] = code / 65535.0;
             }
         }
-    };
-    threads = std::max(1, std::min(threads, size));
-    std::vector<std::thread> pool;
-    for (int k = 1; k < threads; ++k)
-        pool.emplace_back(rows, k, threads);
-    rows(0, threads);
-    for (auto& th : pool)
-        th.join();
+    });
     return t;
 }
 

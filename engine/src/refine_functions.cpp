@@ -1,0 +1,174 @@
+// The functions a plan needs: its patterns (direct or periodic), their LUT tiles (built
+// once and shared through a process-wide cache) and the per-texel corner offsets of eq. 2.
+#include <algorithm>
+#include <list>
+#include <mutex>
+#include <string>
+
+#include "engine/lut.h"
+#include "engine/material.h"
+#include "engine/sample.h"
+#include "refine_internal.h"
+
+namespace procbake {
+
+namespace {
+
+// Salts that decorrelate the functions of one bake.
+constexpr uint64_t kSaltR = 0x52;
+constexpr uint64_t kSaltF2 = 0xf2;
+inline uint64_t material_salt(int m) { return 0x1000 + static_cast<uint64_t>(m); }
+
+FunctionSpec r_spec_of(const Job& job)
+{
+    const InterpSpec& is = job.interpolation;
+    return {FunctionKind::fbm, FractalParams{is.octaves, is.H, is.lacunarity, 1.0, 2.0, 1.0, Basis::perlin}};
+}
+
+// Process-wide cache of built tiles: a tile is a pure function of its pattern's spec,
+// seed, salt, band-limit footprint, N and L, so bakes that share a function (the
+// interactive preview re-bakes while one parameter changes) reuse it instead of
+// re-evaluating N² points. The key holds the raw bits of every input; hits are
+// bit-identical to a fresh build. Bounded to kCacheBytes, least recently used first out.
+class TileCache {
+public:
+    static std::string key(const FunctionSpec& f, uint64_t seed, uint64_t salt, double footprint, int N, double L,
+                           const std::string& name)
+    {
+        std::string k = name;
+        auto put = [&k](const void* p, size_t n) { k.append(static_cast<const char*>(p), n); };
+        const FractalParams& q = f.params;
+        const double d[] = {q.octaves, q.H, q.lacunarity, q.offset, q.gain, q.scale, footprint, L};
+        const int64_t i[] = {static_cast<int64_t>(f.kind), static_cast<int64_t>(q.basis), N,
+                             static_cast<int64_t>(seed), static_cast<int64_t>(salt)};
+        put(d, sizeof d);
+        put(i, sizeof i);
+        return k;
+    }
+
+    template <typename Build>
+    std::shared_ptr<const LutTile> get(const std::string& k, Build&& build)
+    {
+        {
+            std::lock_guard<std::mutex> lock(mutex_);
+            for (auto it = entries_.begin(); it != entries_.end(); ++it)
+                if (it->first == k) {
+                    entries_.splice(entries_.begin(), entries_, it);
+                    return entries_.front().second;
+                }
+        }
+        auto t = std::make_shared<const LutTile>(build());
+        const size_t bytes = t->values.size() * (sizeof(double) + sizeof(uint16_t));
+        std::lock_guard<std::mutex> lock(mutex_);
+        if (bytes <= kCacheBytes / 4) {
+            entries_.emplace_front(k, t);
+            bytes_ += bytes;
+            while (bytes_ > kCacheBytes && !entries_.empty()) {
+                const auto& last = entries_.back().second;
+                bytes_ -= last->values.size() * (sizeof(double) + sizeof(uint16_t));
+                entries_.pop_back();
+            }
+        }
+        return t;
+    }
+
+private:
+    static constexpr size_t kCacheBytes = size_t{256} << 20;
+    std::mutex mutex_;
+    std::list<std::pair<std::string, std::shared_ptr<const LutTile>>> entries_;
+    size_t bytes_ = 0;
+};
+
+TileCache& tile_cache()
+{
+    static TileCache cache;
+    return cache;
+}
+
+}  // namespace
+
+Sources make_sources(const Job& job, const Plan& plan, double period)
+{
+    const int nm = static_cast<int>(job.materials.size());
+    const double footprint = plan.band_limit ? plan.footprint : 0.0;
+    Sources s;
+    s.material.resize(nm);
+    s.material_offset.resize(nm);
+    for (int m = 0; m < nm; ++m)
+        s.material_offset[m] = pattern_offset(job.seed, m);
+    s.f2_offset = pattern_offset(job.seed, -1);
+    for (int m : plan.materials_used)
+        s.material[m] = make_pattern(job.materials[m].function, job.seed, material_salt(m), footprint, period);
+    if (plan.eval_f2)
+        s.f2 = make_pattern(job.blend.f2, job.seed, kSaltF2, footprint, period);
+    // R's domain is q = P·s_r + o, so its footprint is scaled by s_r.
+    if (plan.eval_r)
+        s.r = make_pattern(r_spec_of(job), job.seed, kSaltR, footprint * job.interpolation.scale, period);
+    return s;
+}
+
+void build_tiles(const Job& job, const Plan& plan, const Sources& periodic, int threads,
+                 std::vector<std::shared_ptr<const LutTile>>& luts, Sources& lut,
+                 const std::vector<std::shared_ptr<const LutTile>>* prebuilt)
+{
+    const int nm = static_cast<int>(job.materials.size());
+    const int N = job.lut->size;
+    const double L = job.lut->period;
+    luts.clear();
+    luts.reserve(plan.materials_used.size() + 2);
+    // The footprints and salts below are make_sources' own.
+    const double footprint = plan.band_limit ? plan.footprint : 0.0;
+    // Tiles handed in by the caller, taken in order when they are the ones this plan needs.
+    size_t next = 0;
+    const size_t want = plan.materials_used.size() + (plan.eval_f2 ? 1 : 0) + (plan.eval_r ? 1 : 0);
+    const bool reuse = prebuilt && prebuilt->size() == want &&
+                       std::all_of(prebuilt->begin(), prebuilt->end(), [&](const auto& t) {
+                           return t && t->size == N && t->period == L;
+                       });
+    auto cached = [&](const std::string& name, const FunctionSpec& f, uint64_t salt, double fp,
+                      const Pattern& p) -> std::shared_ptr<const LutTile> {
+        if (reuse && (*prebuilt)[next]->name == name)
+            return (*prebuilt)[next++];
+        return tile_cache().get(TileCache::key(f, job.seed, salt, fp, N, L, name),
+                                [&] { return bake_lut(name, p, N, L, threads); });
+    };
+    for (int m : plan.materials_used)
+        luts.push_back(cached("lut_f_" + std::to_string(m) + "_" + to_string(job.materials[m].function.kind),
+                              job.materials[m].function, material_salt(m), footprint, periodic.material[m]));
+    if (plan.eval_f2)
+        luts.push_back(cached("lut_f2", job.blend.f2, kSaltF2, footprint, periodic.f2));
+    if (plan.eval_r)
+        luts.push_back(cached("lut_r", r_spec_of(job), kSaltR, footprint * job.interpolation.scale, periodic.r));
+    lut.lut = true;
+    lut.material_lut.assign(nm, nullptr);
+    size_t i = 0;
+    for (int m : plan.materials_used)
+        lut.material_lut[m] = luts[i++].get();
+    if (plan.eval_f2)
+        lut.f2_lut = luts[i++].get();
+    if (plan.eval_r)
+        lut.r_lut = luts[i++].get();
+}
+
+Context make_context(const Job& job, const Plan& plan, const BakeInputs& in, Image* offsets)
+{
+    Context cx{&job, &plan, in.texture, in.heightfield, {}};
+    if (plan.interp != InterpMode::fractal)
+        return cx;
+    if (offsets)
+        *offsets = Image(plan.tex_w, plan.tex_h, 2, ColorSpace::data);
+    cx.texel_offset.resize(static_cast<size_t>(plan.tex_w) * plan.tex_h);
+    for (int y = 0; y < plan.tex_h; ++y)
+        for (int x = 0; x < plan.tex_w; ++x) {
+            int kx, ky;
+            corner_offset(job.seed, x, y, &kx, &ky);
+            cx.texel_offset[static_cast<size_t>(y) * plan.tex_w + x] = {kx, ky};
+            if (offsets) {
+                offsets->at(x, y)[0] = static_cast<float>(kx);
+                offsets->at(x, y)[1] = static_cast<float>(ky);
+            }
+        }
+    return cx;
+}
+
+}  // namespace procbake

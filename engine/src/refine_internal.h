@@ -1,0 +1,93 @@
+#pragma once
+// The pieces of bake() shared by refine.cpp (the stages), refine_row.cpp (eq. 5 over a
+// row of samples) and refine_functions.cpp (the patterns and tiles a plan needs).
+// Internal to the engine; the public contract is engine/refine.h.
+
+#include <array>
+#include <cstdint>
+#include <memory>
+#include <vector>
+
+#include "engine/job.h"
+#include "engine/lut.h"
+#include "engine/material.h"
+#include "engine/plan.h"
+#include "engine/refine.h"
+
+namespace procbake {
+
+/// Where the pattern values of a sample come from: direct evaluation or LUT tiles.
+struct Sources {
+    bool lut = false;
+    std::vector<Pattern> material;  // by material index (only used ones are built)
+    Pattern f2, r;
+    std::vector<const LutTile*> material_lut;
+    const LutTile* f2_lut = nullptr;
+    const LutTile* r_lut = nullptr;
+    std::vector<std::array<double, 2>> material_offset;
+    std::array<double, 2> f2_offset{};
+};
+
+/// Evaluation counts of one thread (merged into EvalCounts at the end of a bake).
+struct Counters {
+    std::vector<uint64_t> material;
+    uint64_t f2 = 0, r = 0, lut = 0, samples = 0;
+};
+
+struct Context {
+    const Job* job;
+    const Plan* plan;
+    const Image* tex;
+    const Image* height;                           // may be null
+    std::vector<std::array<int, 2>> texel_offset;  // o(U) integers per texel (fractal)
+};
+
+struct SampleOut {
+    double rgba[4];
+    double height;
+};
+
+/// Per-sample state and batch buffers of refine_row, reused across calls (one per
+/// thread) so that a row does not allocate.
+struct RowScratch {
+    struct Sample {
+        int nc;
+        std::array<int64_t, 4> kx, ky;
+        std::array<double, 4> w;
+        double u, v, z;
+    };
+    std::vector<Sample> s;
+    std::vector<double> qx, qy, qz, val;     // batch inputs and outputs
+    std::vector<double> R;                   // 4 per sample (fractal)
+    std::vector<double> f2;                  // per sample (1 where not needed)
+    std::vector<std::vector<double>> mat;    // per material, per sample
+    std::vector<std::vector<uint32_t>> who;  // per material: samples that need it
+    std::vector<uint32_t> f2_who;
+};
+
+/// Eq. 5 at the `count` texture-space points (us[i], vs[i]) into out[i]: the one
+/// composition every path uses (a bake's rows, the sparse error estimates; a single
+/// sample is a row of one). Each function is evaluated for all the samples that need it
+/// in one batch call (noise_batch.h, sample_lut_batch), each material at most once per
+/// sample and f2 only where a material blends, which is what `cnt` counts. `precision`
+/// applies to direct evaluation (exact: bit-identical to pattern_value). out[i].height
+/// is written only when `want_height`. Deterministic; thread-safe for distinct `cnt`/`rs`.
+void refine_row(const Context& cx, const Sources& src, Counters& cnt, const double* us, const double* vs,
+                size_t count, bool want_height, NoisePrecision precision, RowScratch& rs, SampleOut* out);
+
+/// The patterns the plan needs, periodic with `period` (> 0: what LUT tiles tabulate)
+/// or not (0); nothing the plan skips is built.
+Sources make_sources(const Job& job, const Plan& plan, double period);
+
+/// Tabulates the periodic patterns into `luts` and points `lut` at them (`lut` may be
+/// `periodic` itself). `luts` must not be resized afterwards. `prebuilt`: see
+/// BakeOptions::prebuilt_luts.
+void build_tiles(const Job& job, const Plan& plan, const Sources& periodic, int threads,
+                 std::vector<std::shared_ptr<const LutTile>>& luts, Sources& lut,
+                 const std::vector<std::shared_ptr<const LutTile>>* prebuilt = nullptr);
+
+/// The per-texel corner offsets o(U) of eq. 2 (fractal only); `offsets` (may be null)
+/// receives them as an image for the offset-map artifact.
+Context make_context(const Job& job, const Plan& plan, const BakeInputs& in, Image* offsets);
+
+}  // namespace procbake

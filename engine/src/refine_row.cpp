@@ -1,0 +1,222 @@
+// Eq. 5 over a row of samples, in passes: place every sample (corners, bilinear weights,
+// height coordinate), reweight the corners with R (eq. 2), list which functions each
+// sample needs, evaluate each function once for all the samples that need it, compose.
+#include <array>
+
+#include "engine/lut.h"
+#include "engine/material.h"
+#include "engine/noise_batch.h"
+#include "engine/sample.h"
+#include "refine_internal.h"
+
+namespace procbake {
+
+namespace {
+
+// Bilinear sample of channel 0 of an image at texture-space (u, v) of a W×H texture.
+double sample_height(const Image& h, double u, double v, int tw, int th, WrapMode wrap)
+{
+    double hu = u * h.width / tw, hv = v * h.height / th;
+    Corners c = bilinear_corners(hu, hv, h.width, h.height, wrap);
+    double s = 0;
+    for (int k = 0; k < 4; ++k)
+        s += c.w[k] * h.at(static_cast<int>(c.x[k]), static_cast<int>(c.y[k]))[0];
+    return s;
+}
+
+size_t texel_index(const Plan& plan, int64_t x, int64_t y) { return static_cast<size_t>(y) * plan.tex_w + x; }
+
+// Corners and their bilinear (or nearest) weights ŵ_i, and the height coordinate z.
+void place_samples(const Context& cx, const double* us, const double* vs, size_t count, RowScratch& rs)
+{
+    const Plan& plan = *cx.plan;
+    rs.s.resize(count);
+    for (size_t i = 0; i < count; ++i) {
+        auto& S = rs.s[i];
+        S.u = us[i];
+        S.v = vs[i];
+        if (plan.interp == InterpMode::nearest) {
+            auto t = nearest_texel(S.u, S.v, plan.tex_w, plan.tex_h, plan.wrap);
+            S.nc = 1;
+            S.kx[0] = t[0];
+            S.ky[0] = t[1];
+            S.w = {1.0, 0, 0, 0};
+        } else {
+            Corners c = bilinear_corners(S.u, S.v, plan.tex_w, plan.tex_h, plan.wrap);
+            S.nc = 4;
+            S.kx = c.x;
+            S.ky = c.y;
+            S.w = c.w;
+        }
+        S.z = 0;
+        if (plan.dims == 3 && cx.height)
+            S.z = sample_height(*cx.height, S.u, S.v, plan.tex_w, plan.tex_h, plan.wrap) * cx.job->height_scale;
+    }
+}
+
+// R at the 4 corners of every sample in one batch, and the fractal weights (eq. 2).
+void fractal_reweight(const Context& cx, const Sources& src, Counters& cnt, size_t count,
+                      NoisePrecision precision, RowScratch& rs)
+{
+    const Plan& plan = *cx.plan;
+    const InterpSpec& is = cx.job->interpolation;
+    rs.qx.resize(4 * count);
+    rs.qy.resize(4 * count);
+    rs.R.resize(4 * count);
+    for (size_t i = 0; i < count; ++i) {
+        const auto& S = rs.s[i];
+        for (int k = 0; k < 4; ++k) {
+            const auto& o = cx.texel_offset[texel_index(plan, S.kx[k], S.ky[k])];
+            rs.qx[4 * i + k] = S.u * is.scale + o[0] / 256.0;
+            rs.qy[4 * i + k] = S.v * is.scale + o[1] / 256.0;
+        }
+    }
+    if (src.lut) {
+        sample_lut_batch(*src.r_lut, rs.qx.data(), rs.qy.data(), 4 * count, rs.R.data());
+        cnt.lut += 4 * count;
+    } else {
+        pattern_batch(src.r, rs.qx.data(), rs.qy.data(), nullptr, 4 * count, 2, rs.R.data(), precision);
+    }
+    cnt.r += 4 * count;
+    for (size_t i = 0; i < count; ++i) {
+        auto& S = rs.s[i];
+        std::array<double, 4> R{rs.R[4 * i], rs.R[4 * i + 1], rs.R[4 * i + 2], rs.R[4 * i + 3]};
+        S.w = fractal_weights(S.w, R, is.r_min, is.amplitude);
+    }
+}
+
+// Which functions each sample needs: a material where one of its weighted corners
+// blends it (m ≥ 0, c > 0), once per sample; f2 where any corner blends (non-uniform).
+void list_needs(const Plan& plan, size_t materials, size_t count, RowScratch& rs)
+{
+    rs.who.resize(materials);
+    rs.mat.resize(materials);
+    for (auto& w : rs.who)
+        w.clear();
+    rs.f2_who.clear();
+    const bool uniform = plan.blend == BlendMode::uniform;
+    for (size_t i = 0; i < count; ++i) {
+        const auto& S = rs.s[i];
+        bool f2_needed = false;
+        int seen[4];
+        int nseen = 0;
+        for (int k = 0; k < S.nc; ++k) {
+            if (S.w[k] == 0.0)
+                continue;
+            const size_t ti = texel_index(plan, S.kx[k], S.ky[k]);
+            const int m = plan.texel_material[ti];
+            if (m < 0 || !(plan.texel_coef[ti] > 0))
+                continue;
+            f2_needed = true;
+            bool dup = false;
+            for (int j = 0; j < nseen; ++j)
+                dup = dup || seen[j] == m;
+            if (!dup) {
+                seen[nseen++] = m;
+                rs.who[static_cast<size_t>(m)].push_back(static_cast<uint32_t>(i));
+            }
+        }
+        if (f2_needed && !uniform)
+            rs.f2_who.push_back(static_cast<uint32_t>(i));
+    }
+}
+
+// Pattern p (or its LUT tile, when `tile`) at (u, v) + off of the samples listed in
+// `who`, into dst (indexed by sample; dst is sized to `count`).
+void evaluate_for(const Context& cx, Counters& cnt, const Pattern& p, const LutTile* tile,
+                  std::array<double, 2> off, const std::vector<uint32_t>& who, size_t count,
+                  NoisePrecision precision, RowScratch& rs, std::vector<double>& dst)
+{
+    const size_t k = who.size();
+    if (k == 0)
+        return;
+    rs.qx.resize(k);
+    rs.qy.resize(k);
+    rs.qz.resize(k);
+    rs.val.resize(k);
+    for (size_t j = 0; j < k; ++j) {
+        const auto& S = rs.s[who[j]];
+        rs.qx[j] = S.u + off[0];
+        rs.qy[j] = S.v + off[1];
+        rs.qz[j] = S.z;
+    }
+    if (tile) {
+        sample_lut_batch(*tile, rs.qx.data(), rs.qy.data(), k, rs.val.data());
+        cnt.lut += k;
+    } else {
+        pattern_batch(p, rs.qx.data(), rs.qy.data(), rs.qz.data(), k, cx.plan->dims, rs.val.data(), precision);
+    }
+    dst.resize(count);
+    for (size_t j = 0; j < k; ++j)
+        dst[who[j]] = rs.val[j];
+}
+
+// Eq. 5 from the evaluated functions: each corner's texel blended with its material's
+// ramp colour (uniform or non-uniform, eq. 3/4), weighted by ŵ_i; the bump height
+// (when asked) from the same pattern values.
+void compose(const Context& cx, size_t count, bool want_height, const RowScratch& rs, SampleOut* out)
+{
+    const Plan& plan = *cx.plan;
+    const Job& job = *cx.job;
+    const Image& tex = *cx.tex;
+    const bool uniform = plan.blend == BlendMode::uniform;
+    for (size_t i = 0; i < count; ++i) {
+        const auto& S = rs.s[i];
+        const double f2 = rs.f2[i];
+        double acc[4] = {0, 0, 0, 0};
+        double bump = 0;
+        for (int k = 0; k < S.nc; ++k) {
+            if (S.w[k] == 0.0)
+                continue;
+            const size_t ti = texel_index(plan, S.kx[k], S.ky[k]);
+            const float* t = tex.at(static_cast<int>(S.kx[k]), static_cast<int>(S.ky[k]));
+            const int m = plan.texel_material[ti];
+            const double c = plan.texel_coef[ti];
+            double T[3] = {t[0], t[1], t[2]};
+            if (m >= 0 && c > 0) {
+                double p = rs.mat[static_cast<size_t>(m)][i];
+                Rgb F = ramp_color(job.materials[m].ramp, p, t);
+                for (int ch = 0; ch < 3; ++ch)
+                    T[ch] = uniform ? blend_uniform(t[ch], F[ch], c) : blend_nonuniform(t[ch], F[ch], c, f2);
+                if (want_height)
+                    bump += S.w[k] * c * f2 * (p - 0.5);
+            }
+            for (int ch = 0; ch < 3; ++ch)
+                acc[ch] += S.w[k] * T[ch];
+            acc[3] += S.w[k] * t[3];
+        }
+        for (int ch = 0; ch < 4; ++ch)
+            out[i].rgba[ch] = acc[ch];
+        if (want_height) {
+            double base =
+                cx.height ? sample_height(*cx.height, S.u, S.v, plan.tex_w, plan.tex_h, plan.wrap) : 0.5;
+            out[i].height = base + 0.05 * bump;
+        }
+    }
+}
+
+}  // namespace
+
+void refine_row(const Context& cx, const Sources& src, Counters& cnt, const double* us, const double* vs,
+                size_t count, bool want_height, NoisePrecision precision, RowScratch& rs, SampleOut* out)
+{
+    const Plan& plan = *cx.plan;
+    const size_t nm = cx.job->materials.size();
+    cnt.samples += count;
+    place_samples(cx, us, vs, count, rs);
+    if (plan.interp != InterpMode::nearest && plan.eval_r)
+        fractal_reweight(cx, src, cnt, count, precision, rs);
+    list_needs(plan, nm, count, rs);
+    for (size_t m = 0; m < nm; ++m) {
+        evaluate_for(cx, cnt, src.material[m], src.lut ? src.material_lut[m] : nullptr, src.material_offset[m],
+                     rs.who[m], count, precision, rs, rs.mat[m]);
+        cnt.material[m] += rs.who[m].size();
+    }
+    rs.f2.assign(count, 1.0);
+    evaluate_for(cx, cnt, src.f2, src.lut ? src.f2_lut : nullptr, src.f2_offset, rs.f2_who, count, precision, rs,
+                 rs.f2);
+    cnt.f2 += rs.f2_who.size();
+    compose(cx, count, want_height, rs, out);
+}
+
+}  // namespace procbake
