@@ -1,9 +1,11 @@
 # The job library (server/job/, target procbake_job): shared by the CLI and the daemon.
 add_subdirectory(job)
 
-# procbaked: the daemon (issue 3). routes.cpp is the only file that sees cpp-httplib,
+# procbaked: the daemon (issue 3). routes.cpp and http_guard.cpp are the only files that see
+# cpp-httplib (submission.cpp parses uploads without it),
 # store.cpp the only one that sees SQLite.
-add_library(procbake_service STATIC config.cpp auth.cpp store.cpp queue.cpp routes.cpp)
+add_library(procbake_service STATIC config.cpp auth.cpp store.cpp queue.cpp problem.cpp submission.cpp
+            http_guard.cpp routes.cpp)
 target_include_directories(procbake_service PUBLIC ${CMAKE_CURRENT_SOURCE_DIR})
 target_link_libraries(procbake_service PUBLIC procbake_job spdlog::spdlog PkgConfig::SQLITE3 Threads::Threads
                       PRIVATE PkgConfig::HTTPLIB)

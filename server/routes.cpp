@@ -1,10 +1,6 @@
 #include "routes.h"
 
-#include <dirent.h>
-#include <arpa/inet.h>
-#include <netinet/in.h>
 #include <sys/socket.h>
-#include <sys/stat.h>
 #include <httplib.h>
 
 #include <atomic>
@@ -14,122 +10,27 @@
 #include <ctime>
 #include <filesystem>
 #include <fstream>
-#include <map>
-#include <mutex>
-#include <optional>
-#include <thread>
 #include <random>
 #include <sstream>
 
 #include <nlohmann/json.hpp>
 #include <spdlog/spdlog.h>
 
-#include "job/artifacts.h"
 #include "engine/image_io.h"
-#include "engine/plan.h"
 #include "engine/refine.h"
+#include "http_guard.h"
+#include "job/artifacts.h"
 #include "job/job_spec.h"
 #include "job/schema_validate.h"
 #include "static_files.h"
+#include "submission.h"
 
 namespace procbake {
 
 namespace fs = std::filesystem;
 using json = nlohmann::json;
-using Clock = std::chrono::steady_clock;
 
 namespace {
-
-// Image parts a job may carry, named after the job keys that refer to them.
-constexpr const char* kImageParts[] = {"texture", "heightfield", "labels"};
-// Bodies up to this size are read before an auth failure is answered, so that the client
-// sees the 401 instead of a connection reset (closing with unread data sends RST).
-constexpr int64_t kDrainBeforeReject = int64_t(1) << 20;
-// A preview's LUT stage reports no progress, so the preview timeout cannot stop it: its
-// cost (≈ lut.size² · octaves · materials) is bounded up front instead (docs/api.md).
-constexpr int kPreviewMaxLutSize = 512;
-constexpr double kPreviewMaxOctaves = 8;
-constexpr int kPreviewMaxMaterials = 16;
-
-// Every JSON answer is written with this: invalid UTF-8 is replaced, never thrown.
-std::string dump_json(const nlohmann::json& j, int indent = -1)
-{
-    return j.dump(indent, ' ', false, nlohmann::json::error_handler_t::replace);
-}
-
-// ---------------------------------------------------------------------------------------
-// Problems (RFC 9457): every error the API returns.
-
-struct Problem {
-    int status = 500;
-    std::string slug;    ///< last part of `type`
-    std::string title;
-    std::string detail;  ///< names the field, the value and what is allowed
-    std::string field;
-    std::vector<std::pair<std::string, std::string>> headers;
-    bool close = false;  ///< the connection cannot be reused (unread body)
-};
-
-Problem problem(int status, std::string slug, std::string title, std::string field, std::string detail)
-{
-    return Problem{status, std::move(slug), std::move(title), std::move(detail), std::move(field), {}, false};
-}
-
-// ---------------------------------------------------------------------------------------
-// Per-request context: set by the pre-routing gate, read by handlers and the logger.
-// httplib runs a request's gate, handler and logger on one thread.
-
-struct RequestContext {
-    Clock::time_point start = Clock::now();
-    std::string tenant;
-    std::string job_id;
-    std::string content_type;         ///< the original Content-Type of a streamed upload
-    std::optional<Problem> deferred;  ///< an auth failure answered after the body is read
-    bool close = false;               ///< shut the connection down once the answer is sent
-};
-thread_local RequestContext t_ctx;
-
-Problem from_error(const Error& e)
-{
-    switch (e.kind) {
-    case ErrorKind::too_large: return problem(413, "too-large", "Over a limit", e.field, e.message);
-    case ErrorKind::invalid_input: return problem(422, "invalid-input", "Invalid input", e.field, e.message);
-    case ErrorKind::io: return problem(422, "invalid-input", "Invalid input", e.field, e.message);
-    case ErrorKind::canceled: return problem(503, "canceled", "Canceled", e.field, e.message);
-    default: return problem(500, "internal", "Internal error", e.field, "internal error; see the server log");
-    }
-}
-
-void send_problem(httplib::Response& res, const Problem& p)
-{
-    if (p.close)
-        t_ctx.close = true;
-    json j = {{"type", "urn:procbake:problem:" + p.slug},
-              {"title", p.title},
-              {"status", p.status},
-              {"detail", p.detail},
-              {"field", p.field}};
-    res.status = p.status;
-    for (const auto& [k, v] : p.headers)
-        res.set_header(k, v);
-    if (p.close)
-        res.set_header("Connection", "close");
-    res.set_content(dump_json(j) + "\n", "application/problem+json");
-}
-
-void send_json(httplib::Response& res, int status, const json& j)
-{
-    res.status = status;
-    res.set_content(dump_json(j, 2) + "\n", "application/json");
-}
-
-
-std::string lower(std::string s)
-{
-    for (auto& c : s)
-        c = char(std::tolower(static_cast<unsigned char>(c)));
-    return s;
-}
 
 std::string iso_time(double unix_s)
 {
@@ -164,633 +65,20 @@ std::string new_job_id()
     return id;
 }
 
-// Values echoed in messages: printable ASCII only, at most 60 characters.
-std::string quote(const std::string& s)
-{
-    std::string out = "\"";
-    for (size_t i = 0; i < s.size() && i < 60; ++i) {
-        unsigned char c = static_cast<unsigned char>(s[i]);
-        if (c >= 0x20 && c < 0x7f && c != '"' && c != '\\')
-            out += char(c);
-        else {
-            char buf[8];
-            std::snprintf(buf, sizeof buf, "\\x%02x", c);
-            out += buf;
-        }
-    }
-    if (s.size() > 60)
-        out += "…";
-    return out + "\"";
-}
-
-// cpp-httplib 0.11.4 keeps a connection open after any answer (a "Connection: close" header
-// in the response is not acted on), so bytes left of a refused body would be parsed as the
-// next request (request smuggling behind a proxy). It gives handlers no socket, so the
-// logger (called once the answer is written) finds the connection's descriptor by its peer
-// address and shuts it down; httplib then sees end of stream and closes it.
-void shutdown_connection(const std::string& peer_addr, int peer_port, int local_port)
-{
-    DIR* dir = opendir("/proc/self/fd");
-    if (!dir)
-        return;
-    while (dirent* e = readdir(dir)) {
-        int fd = std::atoi(e->d_name);
-        if (fd <= 2)
-            continue;
-        struct stat st;
-        if (fstat(fd, &st) != 0 || !S_ISSOCK(st.st_mode))
-            continue;
-        sockaddr_storage peer{}, local{};
-        socklen_t pl = sizeof peer, ll = sizeof local;
-        if (getpeername(fd, reinterpret_cast<sockaddr*>(&peer), &pl) != 0 ||
-            getsockname(fd, reinterpret_cast<sockaddr*>(&local), &ll) != 0)
-            continue;
-        auto port_of = [](const sockaddr_storage& a) {
-            return a.ss_family == AF_INET ? ntohs(reinterpret_cast<const sockaddr_in&>(a).sin_port)
-                                          : ntohs(reinterpret_cast<const sockaddr_in6&>(a).sin6_port);
-        };
-        if (port_of(peer) != peer_port || port_of(local) != local_port)
-            continue;
-        char host[INET6_ADDRSTRLEN] = {};
-        if (peer.ss_family == AF_INET)
-            inet_ntop(AF_INET, &reinterpret_cast<sockaddr_in&>(peer).sin_addr, host, sizeof host);
-        else
-            inet_ntop(AF_INET6, &reinterpret_cast<sockaddr_in6&>(peer).sin6_addr, host, sizeof host);
-        if (peer_addr == host) {
-            ::shutdown(fd, SHUT_RDWR);
-            break;
-        }
-    }
-    closedir(dir);
-}
-
-// cpp-httplib 0.11.4 bounds each read of a request head (read timeout) but not the whole
-// head, so a client trickling one header line every few seconds holds an HTTP thread for
-// ever, and enough of them starve every other client. The watchdog gives each connection
-// `deadline_s` to deliver a complete request head (from when it is first seen, or since
-// its previous request finished) and shuts down the ones that do not. Connections are
-// found as in shutdown_connection(), by their sockets in /proc/self/fd.
-class HeadWatchdog {
-public:
-    void start(int local_port, double deadline_s)
-    {
-        m_port = local_port;
-        m_deadline = deadline_s;
-        m_thread = std::thread([this] { run(); });
-    }
-    ~HeadWatchdog()
-    {
-        m_stop = true;
-        if (m_thread.joinable())
-            m_thread.join();
-    }
-    /// The head of a request on this connection has been read (pre-routing handler).
-    void request_started(const std::string& addr, int port)
-    {
-        std::lock_guard lock(m_mutex);
-        auto& c = m_conns[key(addr, port)];
-        c.in_request = true;
-        c.seen = true;
-    }
-    /// The answer has been written; the next head's clock starts now (logger).
-    void request_finished(const std::string& addr, int port)
-    {
-        std::lock_guard lock(m_mutex);
-        auto& c = m_conns[key(addr, port)];
-        c.in_request = false;
-        c.since = Clock::now();
-    }
-    uint64_t closed() const { return m_closed.load(); }
-
-private:
-    struct Conn {
-        Clock::time_point since = Clock::now();
-        bool in_request = false;
-        bool seen = false;
-    };
-    static std::string key(const std::string& addr, int port) { return addr + "|" + std::to_string(port); }
-
-    void run()
-    {
-        while (!m_stop) {
-            std::this_thread::sleep_for(std::chrono::milliseconds(250));
-            scan();
-        }
-    }
-
-    void scan()
-    {
-        DIR* dir = opendir("/proc/self/fd");
-        if (!dir)
-            return;
-        const auto now = Clock::now();
-        std::lock_guard lock(m_mutex);
-        for (auto& [k, c] : m_conns)
-            c.seen = false;
-        while (dirent* e = readdir(dir)) {
-            int fd = std::atoi(e->d_name);
-            struct stat st;
-            if (fd <= 2 || fstat(fd, &st) != 0 || !S_ISSOCK(st.st_mode))
-                continue;
-            sockaddr_storage peer{}, local{};
-            socklen_t pl = sizeof peer, ll = sizeof local;
-            if (getsockname(fd, reinterpret_cast<sockaddr*>(&local), &ll) != 0 ||
-                getpeername(fd, reinterpret_cast<sockaddr*>(&peer), &pl) != 0)
-                continue;  // the listening socket has no peer
-            auto port_of = [](const sockaddr_storage& a) {
-                return a.ss_family == AF_INET ? ntohs(reinterpret_cast<const sockaddr_in&>(a).sin_port)
-                                              : ntohs(reinterpret_cast<const sockaddr_in6&>(a).sin6_port);
-            };
-            if (port_of(local) != m_port)
-                continue;
-            char host[INET6_ADDRSTRLEN] = {};
-            if (peer.ss_family == AF_INET)
-                inet_ntop(AF_INET, &reinterpret_cast<sockaddr_in&>(peer).sin_addr, host, sizeof host);
-            else
-                inet_ntop(AF_INET6, &reinterpret_cast<sockaddr_in6&>(peer).sin6_addr, host, sizeof host);
-            auto [it, fresh] = m_conns.try_emplace(key(host, port_of(peer)));
-            Conn& c = it->second;
-            c.seen = true;
-            if (fresh)
-                c.since = now;
-            double waited = std::chrono::duration<double>(now - c.since).count();
-            if (!c.in_request && waited > m_deadline) {
-                ::shutdown(fd, SHUT_RDWR);
-                ++m_closed;
-                spdlog::warn("connection from {} closed: no complete request head within {} s", host, m_deadline);
-                c.since = now;  // httplib closes it shortly; do not count it twice
-            }
-        }
-        closedir(dir);
-        for (auto it = m_conns.begin(); it != m_conns.end();)
-            it = it->second.seen ? std::next(it) : m_conns.erase(it);
-    }
-
-    int m_port = 0;
-    double m_deadline = 10;
-    std::atomic<bool> m_stop{false};
-    std::atomic<uint64_t> m_closed{0};
-    std::mutex m_mutex;
-    std::map<std::string, Conn> m_conns;
-    std::thread m_thread;
-};
-
-// ---------------------------------------------------------------------------------------
-// multipart/form-data, parsed from a body already read under the byte cap (httplib's own
-// streaming parser buffers part headers without bound).
-
-struct Part {
-    std::string name, filename, content_type, data;
-};
-
-std::optional<Problem> parse_boundary(const std::string& content_type, std::string& boundary)
-{
-    std::string ct = lower(content_type);
-    auto bad = [&](const std::string& why) {
-        return problem(415, "unsupported-media-type", "Unsupported media type", "Content-Type",
-                       "Content-Type " + quote(content_type) + ": " + why);
-    };
-    if (ct.rfind("multipart/form-data", 0) != 0)
-        return bad("must be multipart/form-data with a part `job` and one part per image");
-    auto p = ct.find("boundary=");
-    if (p == std::string::npos)
-        return bad("multipart/form-data needs a boundary parameter");
-    boundary = content_type.substr(p + 9);
-    if (auto semi = boundary.find(';'); semi != std::string::npos)
-        boundary.resize(semi);
-    if (boundary.size() >= 2 && boundary.front() == '"' && boundary.back() == '"')
-        boundary = boundary.substr(1, boundary.size() - 2);
-    if (boundary.empty() || boundary.size() > 70)
-        return bad("boundary must be 1 to 70 characters");
-    return std::nullopt;
-}
-
-std::string header_param(const std::string& header, const std::string& key)
-{
-    // key="value" (or key=value) inside a Content-Disposition header.
-    std::string lh = lower(header);
-    size_t p = 0;
-    while ((p = lh.find(key + "=", p)) != std::string::npos) {
-        if (p > 0 && lh[p - 1] != ' ' && lh[p - 1] != ';') {
-            ++p;
-            continue;
-        }
-        size_t v = p + key.size() + 1;
-        if (v < header.size() && header[v] == '"') {
-            size_t e = header.find('"', v + 1);
-            return e == std::string::npos ? std::string() : header.substr(v + 1, e - v - 1);
-        }
-        size_t e = header.find(';', v);
-        return header.substr(v, e == std::string::npos ? std::string::npos : e - v);
-    }
-    return {};
-}
-
-std::optional<Problem> parse_multipart(const std::string& body, const std::string& boundary, std::vector<Part>& parts)
-{
-    auto bad = [](const std::string& why) {
-        return problem(400, "bad-multipart", "Malformed multipart body", "body", "multipart body: " + why);
-    };
-    const std::string delim = "--" + boundary;
-    size_t pos = body.find(delim);
-    if (pos == std::string::npos)
-        return bad("no boundary " + quote(boundary) + " found");
-    pos += delim.size();
-    for (;;) {
-        if (body.compare(pos, 2, "--") == 0)
-            return std::nullopt;
-        if (body.compare(pos, 2, "\r\n") != 0)
-            return bad("a boundary must be followed by CRLF or --");
-        pos += 2;
-        size_t head_end = body.find("\r\n\r\n", pos);
-        if (head_end == std::string::npos || head_end - pos > 8192)
-            return bad("part headers must end with an empty line within 8192 bytes");
-        Part part;
-        std::istringstream heads(body.substr(pos, head_end - pos));
-        std::string line;
-        while (std::getline(heads, line)) {
-            if (!line.empty() && line.back() == '\r')
-                line.pop_back();
-            auto colon = line.find(':');
-            if (colon == std::string::npos)
-                continue;
-            std::string key = lower(line.substr(0, colon));
-            std::string value = line.substr(colon + 1);
-            value.erase(0, value.find_first_not_of(' '));
-            if (key == "content-disposition") {
-                part.name = header_param(value, "name");
-                part.filename = header_param(value, "filename");
-            } else if (key == "content-type") {
-                part.content_type = value;
-            }
-        }
-        size_t data_start = head_end + 4;
-        size_t data_end = body.find("\r\n" + delim, data_start);
-        if (data_end == std::string::npos)
-            return bad("part " + quote(part.name) + " is not closed by the boundary");
-        part.data = body.substr(data_start, data_end - data_start);
-        if (part.name.empty())
-            return bad("every part needs a Content-Disposition with a name");
-        parts.push_back(std::move(part));
-        if (parts.size() > 8)
-            return bad("at most 8 parts: job, texture, heightfield, labels");
-        pos = data_end + 2 + delim.size();
-    }
-}
-
-// ---------------------------------------------------------------------------------------
-// A submission (POST /v1/jobs and /v1/preview): the job and its images, checked.
-
-struct Submission {
-    Job job;             ///< image paths empty or the client's names (never opened)
-    json doc;            ///< the job as sent, image keys rewritten to server files
-    std::map<std::string, std::string> files;  ///< server file name → bytes
-    std::optional<Image> texture, heightfield, labels;
-    json plan;
-    std::string body_sha;  ///< over part names and contents, not the boundary
-};
-
-const char* extension_of(const std::string& format)
-{
-    if (format == "png") return ".png";
-    if (format == "jpeg") return ".jpg";
-    if (format == "tiff") return ".tif";
-    if (format == "openexr") return ".exr";
-    return nullptr;
-}
-
 }  // namespace
 
 struct HttpService::Impl {
     ServiceContext ctx;
     httplib::Server svr;
     HeadWatchdog head_watchdog;
+    RequestGuard guard;
     int bound_port = 0;
     int listen_fd = -1;
     std::atomic<int> previews{0};
     std::atomic<uint64_t> requests_by_class[6] = {};
     std::atomic<uint64_t> rejected_overload{0};
 
-    explicit Impl(ServiceContext c) : ctx(c) {}
-
-    // -----------------------------------------------------------------------------------
-    // The gate: runs before httplib reads a body.
-
-    std::optional<Problem> authenticate(const httplib::Request& req)
-    {
-        if (ctx.cfg.insecure_no_auth) {
-            t_ctx.tenant = "local";
-            return std::nullopt;
-        }
-        std::string auth = req.get_header_value("Authorization");
-        auto tenant = ctx.tokens.tenant_of_header(auth);
-        if (tenant) {
-            t_ctx.tenant = *tenant;
-            return std::nullopt;
-        }
-        Problem p = problem(401, "unauthorized", "Unauthorized", "Authorization",
-                            auth.empty() ? "Authorization: missing; send `Authorization: Bearer TOKEN`"
-                                         : "Authorization: the token is not valid; send `Authorization: Bearer TOKEN`");
-        p.headers.push_back({"WWW-Authenticate", "Bearer realm=\"procbake\""});
-        return p;
-    }
-
-    static bool is_upload_route(const httplib::Request& req)
-    {
-        return req.method == "POST" && (req.path == "/v1/jobs" || req.path == "/v1/preview");
-    }
-
-    std::optional<Problem> gate(const httplib::Request& req)
-    {
-        t_ctx = RequestContext{};
-        int64_t header_bytes = 0;
-        for (const auto& [k, v] : req.headers)
-            header_bytes += int64_t(k.size() + v.size());
-        if (int(req.headers.size()) > ctx.cfg.max_header_count || header_bytes > ctx.cfg.max_header_bytes) {
-            Problem p = problem(431, "headers-too-large", "Request header fields too large", "headers",
-                                "headers: " + std::to_string(req.headers.size()) + " fields, " +
-                                    std::to_string(header_bytes) + " bytes; at most " +
-                                    std::to_string(ctx.cfg.max_header_count) + " fields and " +
-                                    std::to_string(ctx.cfg.max_header_bytes) + " bytes");
-            p.close = true;
-            return p;
-        }
-        bool has_te = req.has_header("Transfer-Encoding");
-        bool has_cl = req.has_header("Content-Length");
-        int64_t cl = 0;
-        if (has_cl) {
-            std::string v = req.get_header_value("Content-Length");
-            char* end = nullptr;
-            errno = 0;
-            long long x = std::strtoll(v.c_str(), &end, 10);
-            if (v.empty() || *end || errno || x < 0 || req.get_header_value_count("Content-Length") != 1) {
-                Problem p = problem(400, "bad-request", "Bad request", "Content-Length",
-                                    "Content-Length " + quote(v) + ": must be one non-negative integer");
-                p.close = true;
-                return p;
-            }
-            cl = x;
-        }
-        if (has_te && has_cl) {
-            Problem p = problem(400, "bad-request", "Bad request", "Transfer-Encoding",
-                                "Transfer-Encoding and Content-Length: send only one of them");
-            p.close = true;
-            return p;
-        }
-        bool method_has_body = req.method == "POST" || req.method == "PUT" || req.method == "PATCH";
-        if (has_te) {
-            std::string te = lower(req.get_header_value("Transfer-Encoding"));
-            if (te != "chunked") {
-                Problem p = problem(501, "not-implemented", "Not implemented", "Transfer-Encoding",
-                                    "Transfer-Encoding " + quote(te) + ": only chunked is supported");
-                p.close = true;
-                return p;
-            }
-            if (!is_upload_route(req)) {
-                Problem p = problem(411, "length-required", "Length required", "Content-Length",
-                                    "Transfer-Encoding chunked: allowed only for POST /v1/jobs and /v1/preview; "
-                                    "send a Content-Length");
-                p.close = true;
-                return p;
-            }
-        } else if (method_has_body && !has_cl) {
-            Problem p = problem(411, "length-required", "Length required", "Content-Length",
-                                "Content-Length: missing; a " + req.method +
-                                    " body needs a Content-Length (or Transfer-Encoding: chunked for uploads)");
-            p.close = true;
-            return p;
-        }
-        if (cl > ctx.cfg.max_upload_bytes) {
-            Problem p = problem(413, "too-large", "Payload too large", "Content-Length",
-                                "Content-Length " + std::to_string(cl) + ": must be at most " +
-                                    std::to_string(ctx.cfg.max_upload_bytes) + " bytes (max-upload-bytes)");
-            p.close = true;
-            return p;
-        }
-        if (!method_has_body && req.method != "DELETE" && cl > 0) {
-            Problem p = problem(400, "bad-request", "Bad request", "Content-Length",
-                                "Content-Length " + std::to_string(cl) + ": a " + req.method + " has no body");
-            p.close = true;
-            return p;
-        }
-        if (req.has_header("Content-Encoding") && method_has_body) {
-            Problem p = problem(415, "unsupported-media-type", "Unsupported media type", "Content-Encoding",
-                                "Content-Encoding " + quote(req.get_header_value("Content-Encoding")) +
-                                    ": not supported; send the body uncompressed");
-            p.close = true;
-            return p;
-        }
-        if (is_upload_route(req)) {
-            // Our handler reads the raw body; httplib must not start its multipart parser.
-            t_ctx.content_type = req.get_header_value("Content-Type");
-            auto& headers = const_cast<httplib::Request&>(req).headers;
-            for (auto& [k, v] : headers)
-                if (lower(k) == "content-type")
-                    v = "application/octet-stream";
-        }
-        if (req.path == "/v1" || req.path.rfind("/v1/", 0) == 0) {
-            auto auth = authenticate(req);
-            if (auth) {
-                if (is_upload_route(req) && !has_te && cl <= kDrainBeforeReject) {
-                    t_ctx.deferred = auth;
-                    return std::nullopt;
-                }
-                // The body is left unread: a chunked one (any size) or a large one.
-                auth->close = method_has_body && (cl > 0 || has_te);
-                return auth;
-            }
-        }
-        return std::nullopt;
-    }
-
-    // Reads a streamed body under the byte cap and the whole-request deadline. Past the cap
-    // it keeps reading (and dropping) up to a second cap's worth, so that a client that
-    // sends a little too much still gets its 413 rather than a reset.
-    std::optional<Problem> read_body(const httplib::ContentReader& reader, std::string& body)
-    {
-        const int64_t cap = ctx.cfg.max_upload_bytes;
-        const auto deadline = t_ctx.start + std::chrono::seconds(ctx.cfg.max_request_s);
-        int64_t seen = 0;
-        bool late = false;
-        bool ok = reader([&](const char* data, size_t n) {
-            seen += int64_t(n);
-            if (Clock::now() > deadline) {
-                late = true;
-                return false;
-            }
-            if (seen <= cap) {
-                body.append(data, n);
-                return true;
-            }
-            body.clear();
-            return seen <= 2 * cap;
-        });
-        if (late) {
-            Problem p = problem(408, "request-timeout", "Request timeout", "body",
-                                "body: not received within " + std::to_string(ctx.cfg.max_request_s) +
-                                    " s (max-request-seconds)");
-            p.close = true;
-            return p;
-        }
-        if (seen > cap) {
-            Problem p = problem(413, "too-large", "Payload too large", "body",
-                                "body: more than " + std::to_string(cap) + " bytes; must be at most " +
-                                    std::to_string(cap) + " bytes (max-upload-bytes)");
-            p.close = true;
-            return p;
-        }
-        if (!ok) {
-            Problem p = problem(400, "bad-request", "Bad request", "body", "body: could not be read completely");
-            p.close = true;
-            return p;
-        }
-        return std::nullopt;
-    }
-
-    // Parses and checks a submission; nothing is written. `preview` applies the preview's
-    // output limit instead of the job limits.
-    std::optional<Problem> parse_submission(const std::string& body, bool preview, Submission& sub)
-    {
-        std::string boundary;
-        if (auto p = parse_boundary(t_ctx.content_type, boundary))
-            return p;
-        std::vector<Part> parts;
-        if (auto p = parse_multipart(body, boundary, parts))
-            return p;
-        std::map<std::string, const Part*> by_name;
-        for (const auto& part : parts) {
-            bool known = part.name == "job";
-            for (const char* k : kImageParts)
-                known |= part.name == k;
-            if (!known)
-                return problem(422, "invalid-input", "Invalid input", escape_for_message(part.name),
-                               "part " + quote(part.name) + ": unknown; must be one of job, texture, heightfield, labels");
-            if (by_name.count(part.name))
-                return problem(422, "invalid-input", "Invalid input", escape_for_message(part.name),
-                               "part " + quote(part.name) + ": sent twice; send each part once");
-            by_name[part.name] = &part;
-        }
-        auto job_part = by_name.find("job");
-        if (job_part == by_name.end())
-            return problem(422, "invalid-input", "Invalid input", "job",
-                           "part \"job\": missing; send the job JSON as a multipart part named job");
-        if (std::string ct = lower(job_part->second->content_type);
-            !ct.empty() && ct.rfind("application/json", 0) != 0 && ct.rfind("text/plain", 0) != 0 &&
-            ct != "application/octet-stream")
-            return problem(415, "unsupported-media-type", "Unsupported media type", "job",
-                           "part \"job\" Content-Type " + quote(job_part->second->content_type) +
-                               ": must be application/json");
-
-        // The job: strict JSON (syntax errors are 400), then the schema and the rules (422/413).
-        auto doc = parse_json_strict(job_part->second->data);
-        if (!doc) {
-            const Error& e = doc.error();
-            if (e.field.empty() || e.field == "job")
-                return problem(400, "malformed-json", "Malformed JSON", "job", e.message);
-            return from_error(e);
-        }
-        if (!doc->is_object())
-            return problem(422, "invalid-input", "Invalid input", "job", "job: must be a JSON object");
-        ParseLimits limits = ctx.cfg.parse_limits;
-        if (preview) {
-            limits.max_lut_size = std::min(limits.max_lut_size, kPreviewMaxLutSize);
-            limits.max_octaves = std::min(limits.max_octaves, kPreviewMaxOctaves);
-            limits.max_materials = std::min(limits.max_materials, kPreviewMaxMaterials);
-        }
-        auto job = parse_job_value(*doc, "", limits);
-        if (!job) {
-            Problem p = from_error(job.error());
-            // A job only a preview refuses: say so, and where it fits.
-            if (preview && parse_job_value(*doc, "", ctx.cfg.parse_limits))
-                p.detail += "; a preview allows at most lut.size " + std::to_string(limits.max_lut_size) + ", " +
-                            std::to_string(limits.max_materials) + " materials and " +
-                            format_number(limits.max_octaves) + " octaves; use POST /v1/jobs for more";
-            return p;
-        }
-        sub.job = *job;
-        sub.doc = *doc;
-
-        // Images: exactly the parts the job names; the client's file names are never opened.
-        std::string hash_input = "job\n" + sha256_hex(job_part->second->data) + "\n";
-        for (const char* key : kImageParts) {
-            bool named = doc->contains(key) && (*doc)[key].is_string() && !(*doc)[key].get<std::string>().empty();
-            auto it = by_name.find(key);
-            if (named && it == by_name.end())
-                return problem(422, "invalid-input", "Invalid input", key,
-                               std::string(key) + " " + quote((*doc)[key].get<std::string>()) +
-                                   ": the job names it but the part \"" + key +
-                                   "\" is missing; send the image as a multipart part named " + key);
-            if (!named && it != by_name.end())
-                return problem(422, "invalid-input", "Invalid input", key,
-                               std::string("part \"") + key + "\": the job has no key " + key +
-                                   "; name the image in the job or leave the part out");
-            if (!named)
-                continue;
-            const std::string& bytes = it->second->data;
-            auto info = probe_image_memory(bytes, key);
-            if (!info)
-                return problem(422, "invalid-input", "Invalid input", key, info.error().message);
-            const char* ext = extension_of(info->format);
-            if (!ext)
-                return problem(415, "unsupported-media-type", "Unsupported media type", key,
-                               std::string(key) + " format " + quote(info->format) +
-                                   ": must be one of png, jpeg, tiff, openexr");
-            const ReadLimits& rl = ctx.cfg.read_limits;
-            if (info->width <= 0 || info->height <= 0)
-                return problem(422, "invalid-input", "Invalid input", key,
-                               std::string(key) + " " + std::to_string(info->width) + "x" +
-                                   std::to_string(info->height) + ": an image needs at least 1x1 pixels");
-            if (info->width > rl.max_width || info->height > rl.max_height ||
-                int64_t(info->width) * info->height > rl.max_pixels)
-                return problem(413, "too-large", "Image too large", key,
-                               std::string(key) + " " + std::to_string(info->width) + "x" +
-                                   std::to_string(info->height) + ": must be at most " +
-                                   std::to_string(rl.max_width) + "x" + std::to_string(rl.max_height) + " and " +
-                                   std::to_string(rl.max_pixels) + " pixels");
-            if (std::string(key) == "texture") {
-                // The output's size follows from the header: refused before anything is decoded.
-                if (Status st = check_output_size(sub.job, info->width, info->height, limits); !st)
-                    return from_error(st.error());
-                if (preview) {
-                    int w = 0, h = 0;
-                    output_size(sub.job, info->width, info->height, &w, &h);
-                    int side = ctx.cfg.preview_max_side;
-                    if (w > side || h > side)
-                        return problem(413, "too-large", "Preview too large", "output",
-                                       "output " + std::to_string(w) + "x" + std::to_string(h) +
-                                           ": a preview must be at most " + std::to_string(side) + "x" +
-                                           std::to_string(side) + "; use POST /v1/jobs for larger bakes");
-                }
-            }
-            Decode decode = Decode::data;
-            if (std::string(key) == "texture")
-                parse_decode(sub.job.colorspace, &decode);
-            auto img = read_image_memory(bytes, key, decode, rl);
-            if (!img)
-                return from_error(img.error());
-            if (std::string(key) == "texture") {
-                sub.texture = std::move(*img);
-            } else if (std::string(key) == "heightfield") {
-                sub.heightfield = std::move(*img);
-            } else {
-                sub.labels = std::move(*img);
-            }
-            std::string file = std::string(key) + ext;
-            sub.doc[key] = file;
-            sub.files[file] = bytes;
-            hash_input += std::string(key) + "\n" + sha256_hex(bytes) + "\n";
-        }
-        if (!sub.texture)
-            return problem(422, "invalid-input", "Invalid input", "texture", "texture: missing; the job must name one");
-        BakeInputs in{&*sub.texture, sub.heightfield ? &*sub.heightfield : nullptr,
-                      sub.labels ? &*sub.labels : nullptr};
-        auto plan = make_plan(sub.job, in);
-        if (!plan)
-            return from_error(plan.error());
-        sub.plan = plan_to_json(*plan, sub.job);
-        sub.body_sha = sha256_hex(hash_input);
-        return std::nullopt;
-    }
+    explicit Impl(ServiceContext c) : ctx(c), guard(c.cfg, c.tokens) {}
 
     // -----------------------------------------------------------------------------------
     // Handlers.
@@ -809,7 +97,7 @@ struct HttpService::Impl {
 
     static Problem not_found(const std::string& id)
     {
-        return problem(404, "not-found", "Not found", "id", "job " + quote(id) + ": not found");
+        return problem(404, "not-found", "Not found", "id", "job " + quote_for_message(id) + ": not found");
     }
 
     json job_view(const JobRow& r)
@@ -849,7 +137,7 @@ struct HttpService::Impl {
     void submit(const httplib::Request& req, httplib::Response& res, const httplib::ContentReader& reader)
     {
         std::string body;
-        if (auto p = read_body(reader, body))
+        if (auto p = guard.read_body(reader, body))
             return send_problem(res, *p);
         if (t_ctx.deferred)
             return send_problem(res, *t_ctx.deferred);
@@ -860,11 +148,11 @@ struct HttpService::Impl {
                 ok &= c > 0x20 && c < 0x7f;
             if (!ok)
                 return send_problem(res, problem(400, "bad-request", "Bad request", "Idempotency-Key",
-                                                 "Idempotency-Key " + quote(key) +
+                                                 "Idempotency-Key " + quote_for_message(key) +
                                                      ": must be 1 to 128 visible ASCII characters"));
         }
         Submission sub;
-        if (auto p = parse_submission(body, false, sub))
+        if (auto p = parse_submission(body, t_ctx.content_type, false, ctx.cfg, sub))
             return send_problem(res, *p);
 
         std::lock_guard admission(ctx.queue.admission_mutex());
@@ -874,7 +162,7 @@ struct HttpService::Impl {
                 if (prior->body_sha != sub.body_sha)
                     return send_problem(res, problem(422, "idempotency-key-reused", "Idempotency key reused",
                                                      "Idempotency-Key",
-                                                     "Idempotency-Key " + quote(key) + ": already used for job " +
+                                                     "Idempotency-Key " + quote_for_message(key) + ": already used for job " +
                                                          prior->id + " with another body; use a new key"));
                 res.set_header("Location", "/v1/jobs/" + prior->id);
                 res.set_header("Idempotent-Replayed", "true");
@@ -892,7 +180,7 @@ struct HttpService::Impl {
         }
         if (ctx.store.count_active(t_ctx.tenant) >= ctx.cfg.max_jobs_per_tenant) {
             Problem p = problem(429, "too-many-jobs", "Too many jobs", "tenant",
-                                "tenant " + quote(t_ctx.tenant) + ": " + std::to_string(ctx.cfg.max_jobs_per_tenant) +
+                                "tenant " + quote_for_message(t_ctx.tenant) + ": " + std::to_string(ctx.cfg.max_jobs_per_tenant) +
                                     " jobs queued or running (max-jobs-per-tenant); retry after " + retry + " s");
             p.headers.push_back({"Retry-After", retry});
             return send_problem(res, p);
@@ -923,23 +211,11 @@ struct HttpService::Impl {
         send_json(res, 202, {{"id", row.id}, {"state", "queued"}, {"location", "/v1/jobs/" + row.id}});
     }
 
-    // Reads and drops up to kDrainBeforeReject bytes of a body that will be refused, so the
-    // client sees the answer rather than a reset. False: some of it is left unread.
-    bool drain_body(const httplib::ContentReader& reader)
-    {
-        const auto deadline = t_ctx.start + std::chrono::seconds(ctx.cfg.max_request_s);
-        int64_t seen = 0;
-        return reader([&](const char*, size_t n) {
-            seen += int64_t(n);
-            return seen <= kDrainBeforeReject && Clock::now() <= deadline;
-        });
-    }
-
     void preview(const httplib::Request&, httplib::Response& res, const httplib::ContentReader& reader)
     {
         std::string body;
         if (t_ctx.deferred) {
-            if (auto p = read_body(reader, body))
+            if (auto p = guard.read_body(reader, body))
                 return send_problem(res, *p);
             return send_problem(res, *t_ctx.deferred);
         }
@@ -955,14 +231,14 @@ struct HttpService::Impl {
                                 "preview: " + std::to_string(ctx.cfg.max_previews) +
                                     " previews are running (max-previews); retry after 1 s");
             p.headers.push_back({"Retry-After", "1"});
-            p.close = !drain_body(reader);
+            p.close = !guard.drain_body(reader);
             return send_problem(res, p);
         }
         Slot slot{previews};
-        if (auto p = read_body(reader, body))
+        if (auto p = guard.read_body(reader, body))
             return send_problem(res, *p);
         Submission sub;
-        if (auto p = parse_submission(body, true, sub))
+        if (auto p = parse_submission(body, t_ctx.content_type, true, ctx.cfg, sub))
             return send_problem(res, *p);
         Job job = sub.job;
         job.outputs = OutputSet{};  // refined only
@@ -1006,7 +282,7 @@ struct HttpService::Impl {
         if (!state.empty() && state != "queued" && state != "running" && state != "succeeded" && state != "failed" &&
             state != "canceled")
             return send_problem(res, problem(400, "bad-request", "Bad request", "state",
-                                             "state " + quote(state) +
+                                             "state " + quote_for_message(state) +
                                                  ": must be one of queued, running, succeeded, failed, canceled"));
         int limit = 100;
         if (req.has_param("limit")) {
@@ -1015,7 +291,7 @@ struct HttpService::Impl {
             long x = std::strtol(v.c_str(), &end, 10);
             if (v.empty() || *end || x < 1 || x > 1000)
                 return send_problem(res, problem(400, "bad-request", "Bad request", "limit",
-                                                 "limit " + quote(v) + ": must be an integer in [1, 1000]"));
+                                                 "limit " + quote_for_message(v) + ": must be an integer in [1, 1000]"));
             limit = int(x);
         }
         json jobs = json::array();
@@ -1045,7 +321,7 @@ struct HttpService::Impl {
         if (now && now->state == "canceled")
             return send_json(res, 200, {{"id", id}, {"state", "canceled"}});
         send_problem(res, problem(409, "conflict", "Conflict", "state",
-                                  "job " + id + " state " + quote(now ? now->state : "") +
+                                  "job " + id + " state " + quote_for_message(now ? now->state : "") +
                                       ": only queued or running jobs can be canceled"));
     }
 
@@ -1054,7 +330,7 @@ struct HttpService::Impl {
         if (row.state == "succeeded")
             return std::nullopt;
         return problem(409, "conflict", "Conflict", "state",
-                       "job " + row.id + " state " + quote(row.state) +
+                       "job " + row.id + " state " + quote_for_message(row.state) +
                            ": artifacts exist only once the job has succeeded");
     }
 
@@ -1101,7 +377,7 @@ struct HttpService::Impl {
             return send_problem(res, not_found(id));
         if (!is_safe_artifact_name(name))
             return send_problem(res, problem(400, "bad-request", "Bad request", "name",
-                                             "artifact name " + quote(name) +
+                                             "artifact name " + quote_for_message(name) +
                                                  ": must be a relative name like refined.png or luts/f2.png "
                                                  "(no '..', no leading '/' or '.'); see GET /v1/jobs/" +
                                                  id + "/artifacts"));
@@ -1116,7 +392,7 @@ struct HttpService::Impl {
         }
         if (!art)
             return send_problem(res, problem(404, "not-found", "Not found", "name",
-                                             "artifact name " + quote(name) + ": not found; must be one of " + names));
+                                             "artifact name " + quote_for_message(name) + ": not found; must be one of " + names));
         std::string etag = "\"" + art->sha256 + "\"";
         res.set_header("ETag", etag);
         res.set_header("Cache-Control", "private, max-age=31536000, immutable");
@@ -1132,7 +408,7 @@ struct HttpService::Impl {
         if (ec || int64_t(size) != art->bytes) {
             spdlog::error("job {}: artifact {} is missing or has the wrong size", id, name);
             return send_problem(res, problem(500, "internal", "Internal error", "name",
-                                             "artifact " + quote(name) + ": cannot be read"));
+                                             "artifact " + quote_for_message(name) + ": cannot be read"));
         }
         auto file = std::make_shared<std::ifstream>(path, std::ios::binary);
         res.status = 200;
@@ -1224,7 +500,7 @@ struct HttpService::Impl {
 
         svr.set_pre_routing_handler([this](const httplib::Request& req, httplib::Response& res) {
             head_watchdog.request_started(req.remote_addr, req.remote_port);
-            auto p = gate(req);
+            auto p = guard.gate(req);
             if (!p)
                 return httplib::Server::HandlerResponse::Unhandled;
             send_problem(res, *p);
@@ -1233,7 +509,7 @@ struct HttpService::Impl {
         svr.set_error_handler([](const httplib::Request& req, httplib::Response& res) {
             if (!res.body.empty() || res.content_length_ > 0 || res.status == 304)
                 return;
-            std::string detail = req.method + " " + quote(req.path) + ": no such route; see docs/api.md";
+            std::string detail = req.method + " " + quote_for_message(req.path) + ": no such route; see docs/api.md";
             Problem p = problem(res.status, "http-" + std::to_string(res.status), "Error", "path", detail);
             if (res.status == 400)
                 p = problem(400, "bad-request", "Bad request", "request", "request: malformed");
@@ -1254,7 +530,7 @@ struct HttpService::Impl {
                 requests_by_class[c]++;
             double ms = std::chrono::duration<double, std::milli>(Clock::now() - t_ctx.start).count();
             size_t bytes = res.body.empty() ? res.content_length_ : res.body.size();
-            spdlog::info("{} {} {} {}B {:.1f}ms tenant={} job={}", req.method, quote(req.path), res.status, bytes, ms,
+            spdlog::info("{} {} {} {}B {:.1f}ms tenant={} job={}", req.method, quote_for_message(req.path), res.status, bytes, ms,
                          t_ctx.tenant.empty() ? "-" : t_ctx.tenant, t_ctx.job_id.empty() ? "-" : t_ctx.job_id);
             bool library_refusal = res.status == 400 || res.status == 408 || res.status == 413 ||
                                    res.status == 414 || res.status == 431 || res.status == 501;
@@ -1264,7 +540,6 @@ struct HttpService::Impl {
             t_ctx = RequestContext{};
         });
 
-        svr.Get(R"(/|/(index\.html|app\.js|style\.css|sample/texture\.png))", [](const httplib::Request& req, httplib::Response& res) { if (!serve_static(req.path, res)) res.status = 404; });
         svr.Get("/healthz", [](const httplib::Request&, httplib::Response& res) {
             // The version is the engine's, as report.json names it (batch manifests record it).
             res.set_content(dump_json({{"status", "ok"}, {"version", PROCBAKE_VERSION}}) + "\n", "application/json");
@@ -1275,7 +550,7 @@ struct HttpService::Impl {
         svr.Get(R"(/|/[A-Za-z0-9_.-]+|/sample/[A-Za-z0-9_.-]+)", [](const httplib::Request& req, httplib::Response& res) {
             if (!serve_static(req.path, res))
                 send_problem(res, problem(404, "not-found", "Not found", "path",
-                                          "GET " + quote(req.path) + ": no such page or route; see docs/api.md"));
+                                          "GET path " + quote_for_message(req.path) + ": no such page or route; see docs/api.md"));
         });
         svr.Get("/v1/schema", [](const httplib::Request&, httplib::Response& res) {
             res.set_content(job_schema_text(), "application/schema+json");

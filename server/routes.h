@@ -1,8 +1,10 @@
 #pragma once
-/// The HTTP API of procbaked (docs/api.md): the only file that sees cpp-httplib.
-/// Guards against cpp-httplib 0.11.4's weaknesses (SPEC §9) live here: bodies need a
-/// Content-Length or a chunked upload streamed under a byte cap, header count and size
-/// limits, short per-read timeouts, a whole-upload deadline.
+/// The HTTP API of procbaked (docs/api.md): the handlers and the routing table. With
+/// http_guard.* (the gate, body reading, the head watchdog) the only files that see
+/// cpp-httplib; submission.* parses uploads and problem.* holds the error values without it.
+/// Guards against cpp-httplib 0.11.4's weaknesses (SPEC §9) live in http_guard.cpp: bodies
+/// need a Content-Length or a chunked upload streamed under a byte cap, header count and
+/// size limits, short per-read timeouts, a whole-upload deadline.
 #include <memory>
 #include <string>
 

@@ -272,6 +272,15 @@ try:
     c.check(st == 404, "job id with ../ → 404, got %d" % st)
     st, hd, data = request(d, "GET", "/v1/nothing", token=tok)
     c.check(st == 404 and hd.get("content-type") == "application/problem+json", "unknown route → 404 problem")
+    # The tuning page's files are served without a token; an unknown page path is a 404
+    # problem naming the path (issue 12: a second static route once answered these bare).
+    st, hd, data = request(d, "GET", "/")
+    c.check(st == 200 and hd.get("content-type", "").startswith("text/html"), "GET / serves the page: %d" % st)
+    for path in ("/nosuch.html", "/sample/nosuch.png", "/index.htm"):
+        st, hd, data = request(d, "GET", path)
+        expect("unknown static path " + path, st, data, 404, "path", hd)
+        c.check(b"urn:procbake:problem:not-found" in data and path.encode() in data,
+                "unknown static path %s names itself in a not-found problem: %r" % (path, data[:200]))
     cli_against_fake_servers()
 finally:
     d.stop()

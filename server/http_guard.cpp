@@ -1,0 +1,349 @@
+#include "http_guard.h"
+
+#include <dirent.h>
+#include <arpa/inet.h>
+#include <netinet/in.h>
+#include <sys/socket.h>
+#include <sys/stat.h>
+
+#include <cerrno>
+#include <cstdlib>
+#include <functional>
+
+#include <spdlog/spdlog.h>
+
+#include "job/schema_validate.h"
+
+namespace procbake {
+
+using json = nlohmann::json;
+
+thread_local RequestContext t_ctx;
+
+namespace {
+
+// Bodies up to this size are read before an auth failure is answered, so that the client
+// sees the 401 instead of a connection reset (closing with unread data sends RST).
+constexpr int64_t kDrainBeforeReject = int64_t(1) << 20;
+
+// The one socket lookup: httplib gives handlers no socket, so connections are found by
+// their accepted sockets in /proc/self/fd. Calls `f(fd, peer host, peer port)` for every
+// connected socket whose local port is `local_port`; `f` returns false to stop the scan.
+void for_each_connection(int local_port, const std::function<bool(int, const std::string&, int)>& f)
+{
+    DIR* dir = opendir("/proc/self/fd");
+    if (!dir)
+        return;
+    while (dirent* e = readdir(dir)) {
+        int fd = std::atoi(e->d_name);
+        struct stat st;
+        if (fd <= 2 || fstat(fd, &st) != 0 || !S_ISSOCK(st.st_mode))
+            continue;
+        sockaddr_storage peer{}, local{};
+        socklen_t pl = sizeof peer, ll = sizeof local;
+        if (getsockname(fd, reinterpret_cast<sockaddr*>(&local), &ll) != 0 ||
+            getpeername(fd, reinterpret_cast<sockaddr*>(&peer), &pl) != 0)
+            continue;  // the listening socket has no peer
+        auto port_of = [](const sockaddr_storage& a) {
+            return a.ss_family == AF_INET ? ntohs(reinterpret_cast<const sockaddr_in&>(a).sin_port)
+                                          : ntohs(reinterpret_cast<const sockaddr_in6&>(a).sin6_port);
+        };
+        if (port_of(local) != local_port)
+            continue;
+        char host[INET6_ADDRSTRLEN] = {};
+        if (peer.ss_family == AF_INET)
+            inet_ntop(AF_INET, &reinterpret_cast<sockaddr_in&>(peer).sin_addr, host, sizeof host);
+        else
+            inet_ntop(AF_INET6, &reinterpret_cast<sockaddr_in6&>(peer).sin6_addr, host, sizeof host);
+        if (!f(fd, host, port_of(peer)))
+            break;
+    }
+    closedir(dir);
+}
+
+std::string conn_key(const std::string& addr, int port) { return addr + "|" + std::to_string(port); }
+
+}  // namespace
+
+void send_problem(httplib::Response& res, const Problem& p)
+{
+    if (p.close)
+        t_ctx.close = true;
+    json j = {{"type", "urn:procbake:problem:" + p.slug},
+              {"title", p.title},
+              {"status", p.status},
+              {"detail", p.detail},
+              {"field", p.field}};
+    res.status = p.status;
+    for (const auto& [k, v] : p.headers)
+        res.set_header(k, v);
+    if (p.close)
+        res.set_header("Connection", "close");
+    res.set_content(dump_json(j) + "\n", "application/problem+json");
+}
+
+void send_json(httplib::Response& res, int status, const json& j)
+{
+    res.status = status;
+    res.set_content(dump_json(j, 2) + "\n", "application/json");
+}
+
+bool is_upload_route(const httplib::Request& req)
+{
+    return req.method == "POST" && (req.path == "/v1/jobs" || req.path == "/v1/preview");
+}
+
+std::optional<Problem> RequestGuard::authenticate(const httplib::Request& req)
+{
+    if (m_cfg.insecure_no_auth) {
+        t_ctx.tenant = "local";
+        return std::nullopt;
+    }
+    std::string auth = req.get_header_value("Authorization");
+    auto tenant = m_tokens.tenant_of_header(auth);
+    if (tenant) {
+        t_ctx.tenant = *tenant;
+        return std::nullopt;
+    }
+    Problem p = problem(401, "unauthorized", "Unauthorized", "Authorization",
+                        auth.empty() ? "Authorization: missing; send `Authorization: Bearer TOKEN`"
+                                     : "Authorization: the token is not valid; send `Authorization: Bearer TOKEN`");
+    p.headers.push_back({"WWW-Authenticate", "Bearer realm=\"procbake\""});
+    return p;
+}
+
+
+std::optional<Problem> RequestGuard::gate(const httplib::Request& req)
+{
+    t_ctx = RequestContext{};
+    int64_t header_bytes = 0;
+    for (const auto& [k, v] : req.headers)
+        header_bytes += int64_t(k.size() + v.size());
+    if (int(req.headers.size()) > m_cfg.max_header_count || header_bytes > m_cfg.max_header_bytes) {
+        Problem p = problem(431, "headers-too-large", "Request header fields too large", "headers",
+                            "headers: " + std::to_string(req.headers.size()) + " fields, " +
+                                std::to_string(header_bytes) + " bytes; at most " +
+                                std::to_string(m_cfg.max_header_count) + " fields and " +
+                                std::to_string(m_cfg.max_header_bytes) + " bytes");
+        p.close = true;
+        return p;
+    }
+    bool has_te = req.has_header("Transfer-Encoding");
+    bool has_cl = req.has_header("Content-Length");
+    int64_t cl = 0;
+    if (has_cl) {
+        std::string v = req.get_header_value("Content-Length");
+        char* end = nullptr;
+        errno = 0;
+        long long x = std::strtoll(v.c_str(), &end, 10);
+        if (v.empty() || *end || errno || x < 0 || req.get_header_value_count("Content-Length") != 1) {
+            Problem p = problem(400, "bad-request", "Bad request", "Content-Length",
+                                "Content-Length " + quote_for_message(v) + ": must be one non-negative integer");
+            p.close = true;
+            return p;
+        }
+        cl = x;
+    }
+    if (has_te && has_cl) {
+        Problem p = problem(400, "bad-request", "Bad request", "Transfer-Encoding",
+                            "Transfer-Encoding and Content-Length: send only one of them");
+        p.close = true;
+        return p;
+    }
+    bool method_has_body = req.method == "POST" || req.method == "PUT" || req.method == "PATCH";
+    if (has_te) {
+        std::string te = ascii_lower(req.get_header_value("Transfer-Encoding"));
+        if (te != "chunked") {
+            Problem p = problem(501, "not-implemented", "Not implemented", "Transfer-Encoding",
+                                "Transfer-Encoding " + quote_for_message(te) + ": only chunked is supported");
+            p.close = true;
+            return p;
+        }
+        if (!is_upload_route(req)) {
+            Problem p = problem(411, "length-required", "Length required", "Content-Length",
+                                "Transfer-Encoding chunked: allowed only for POST /v1/jobs and /v1/preview; "
+                                "send a Content-Length");
+            p.close = true;
+            return p;
+        }
+    } else if (method_has_body && !has_cl) {
+        Problem p = problem(411, "length-required", "Length required", "Content-Length",
+                            "Content-Length: missing; a " + req.method +
+                                " body needs a Content-Length (or Transfer-Encoding: chunked for uploads)");
+        p.close = true;
+        return p;
+    }
+    if (cl > m_cfg.max_upload_bytes) {
+        Problem p = problem(413, "too-large", "Payload too large", "Content-Length",
+                            "Content-Length " + std::to_string(cl) + ": must be at most " +
+                                std::to_string(m_cfg.max_upload_bytes) + " bytes (max-upload-bytes)");
+        p.close = true;
+        return p;
+    }
+    if (!method_has_body && req.method != "DELETE" && cl > 0) {
+        Problem p = problem(400, "bad-request", "Bad request", "Content-Length",
+                            "Content-Length " + std::to_string(cl) + ": a " + req.method + " has no body");
+        p.close = true;
+        return p;
+    }
+    if (req.has_header("Content-Encoding") && method_has_body) {
+        Problem p = problem(415, "unsupported-media-type", "Unsupported media type", "Content-Encoding",
+                            "Content-Encoding " + quote_for_message(req.get_header_value("Content-Encoding")) +
+                                ": not supported; send the body uncompressed");
+        p.close = true;
+        return p;
+    }
+    if (is_upload_route(req)) {
+        // Our handler reads the raw body; httplib must not start its multipart parser.
+        t_ctx.content_type = req.get_header_value("Content-Type");
+        auto& headers = const_cast<httplib::Request&>(req).headers;
+        for (auto& [k, v] : headers)
+            if (ascii_lower(k) == "content-type")
+                v = "application/octet-stream";
+    }
+    if (req.path == "/v1" || req.path.rfind("/v1/", 0) == 0) {
+        auto auth = authenticate(req);
+        if (auth) {
+            if (is_upload_route(req) && !has_te && cl <= kDrainBeforeReject) {
+                t_ctx.deferred = auth;
+                return std::nullopt;
+            }
+            // The body is left unread: a chunked one (any size) or a large one.
+            auth->close = method_has_body && (cl > 0 || has_te);
+            return auth;
+        }
+    }
+    return std::nullopt;
+}
+
+// Reads a streamed body under the byte cap and the whole-request deadline. Past the cap
+// it keeps reading (and dropping) up to a second cap's worth, so that a client that
+// sends a little too much still gets its 413 rather than a reset.
+std::optional<Problem> RequestGuard::read_body(const httplib::ContentReader& reader, std::string& body)
+{
+    const int64_t cap = m_cfg.max_upload_bytes;
+    const auto deadline = t_ctx.start + std::chrono::seconds(m_cfg.max_request_s);
+    int64_t seen = 0;
+    bool late = false;
+    bool ok = reader([&](const char* data, size_t n) {
+        seen += int64_t(n);
+        if (Clock::now() > deadline) {
+            late = true;
+            return false;
+        }
+        if (seen <= cap) {
+            body.append(data, n);
+            return true;
+        }
+        body.clear();
+        return seen <= 2 * cap;
+    });
+    if (late) {
+        Problem p = problem(408, "request-timeout", "Request timeout", "body",
+                            "body: not received within " + std::to_string(m_cfg.max_request_s) +
+                                " s (max-request-seconds)");
+        p.close = true;
+        return p;
+    }
+    if (seen > cap) {
+        Problem p = problem(413, "too-large", "Payload too large", "body",
+                            "body: more than " + std::to_string(cap) + " bytes; must be at most " +
+                                std::to_string(cap) + " bytes (max-upload-bytes)");
+        p.close = true;
+        return p;
+    }
+    if (!ok) {
+        Problem p = problem(400, "bad-request", "Bad request", "body", "body: could not be read completely");
+        p.close = true;
+        return p;
+    }
+    return std::nullopt;
+}
+
+// Parses and checks a submission; nothing is written. `preview` applies the preview's
+// output limit instead of the job limits.
+bool RequestGuard::drain_body(const httplib::ContentReader& reader)
+{
+    const auto deadline = t_ctx.start + std::chrono::seconds(m_cfg.max_request_s);
+    int64_t seen = 0;
+    return reader([&](const char*, size_t n) {
+        seen += int64_t(n);
+        return seen <= kDrainBeforeReject && Clock::now() <= deadline;
+    });
+}
+
+
+void shutdown_connection(const std::string& peer_addr, int peer_port, int local_port)
+{
+    for_each_connection(local_port, [&](int fd, const std::string& host, int port) {
+        if (port != peer_port || host != peer_addr)
+            return true;
+        ::shutdown(fd, SHUT_RDWR);
+        return false;
+    });
+}
+
+void HeadWatchdog::start(int local_port, double deadline_s)
+{
+    m_port = local_port;
+    m_deadline = deadline_s;
+    m_thread = std::thread([this] { run(); });
+}
+
+HeadWatchdog::~HeadWatchdog()
+{
+    m_stop = true;
+    if (m_thread.joinable())
+        m_thread.join();
+}
+
+void HeadWatchdog::request_started(const std::string& addr, int port)
+{
+    std::lock_guard lock(m_mutex);
+    auto& c = m_conns[conn_key(addr, port)];
+    c.in_request = true;
+    c.seen = true;
+}
+
+void HeadWatchdog::request_finished(const std::string& addr, int port)
+{
+    std::lock_guard lock(m_mutex);
+    auto& c = m_conns[conn_key(addr, port)];
+    c.in_request = false;
+    c.since = Clock::now();
+}
+
+void HeadWatchdog::run()
+{
+    while (!m_stop) {
+        std::this_thread::sleep_for(std::chrono::milliseconds(250));
+        scan();
+    }
+}
+
+void HeadWatchdog::scan()
+{
+    const auto now = Clock::now();
+    std::lock_guard lock(m_mutex);
+    for (auto& [k, c] : m_conns)
+        c.seen = false;
+    for_each_connection(m_port, [&](int fd, const std::string& host, int port) {
+        auto [it, fresh] = m_conns.try_emplace(conn_key(host, port));
+        Conn& c = it->second;
+        c.seen = true;
+        if (fresh)
+            c.since = now;
+        double waited = std::chrono::duration<double>(now - c.since).count();
+        if (!c.in_request && waited > m_deadline) {
+            ::shutdown(fd, SHUT_RDWR);
+            ++m_closed;
+            spdlog::warn("connection from {} closed: no complete request head within {} s", host, m_deadline);
+            c.since = now;  // httplib closes it shortly; do not count it twice
+        }
+        return true;
+    });
+    for (auto it = m_conns.begin(); it != m_conns.end();)
+        it = it->second.seen ? std::next(it) : m_conns.erase(it);
+}
+
+}  // namespace procbake

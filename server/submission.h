@@ -1,0 +1,46 @@
+#pragma once
+/// A submission (POST /v1/jobs and /v1/preview): a multipart/form-data body with a part
+/// `job` and one part per image the job names, parsed and checked without httplib. The
+/// body has already been read under the byte cap (httplib's own streaming multipart
+/// parser buffers part headers without bound).
+#include <map>
+#include <optional>
+#include <string>
+#include <vector>
+
+#include <nlohmann/json.hpp>
+
+#include "config.h"
+#include "engine/image.h"
+#include "job/job_spec.h"
+#include "problem.h"
+
+namespace procbake {
+
+struct Part {
+    std::string name, filename, content_type, data;
+};
+
+/// The boundary parameter of a multipart/form-data Content-Type; 415 otherwise.
+std::optional<Problem> parse_boundary(const std::string& content_type, std::string& boundary);
+
+/// Splits `body` into at most 8 parts, each with a name; 400 bad-multipart otherwise.
+std::optional<Problem> parse_multipart(const std::string& body, const std::string& boundary,
+                                       std::vector<Part>& parts);
+
+struct Submission {
+    Job job;             ///< image paths empty or the client's names (never opened)
+    nlohmann::json doc;  ///< the job as sent, image keys rewritten to server files
+    std::map<std::string, std::string> files;  ///< server file name → bytes
+    std::optional<Image> texture, heightfield, labels;
+    nlohmann::json plan;
+    std::string body_sha;  ///< over part names and contents, not the boundary
+};
+
+/// Parses and checks a submission; nothing is written. `content_type` is the request's
+/// original Content-Type; `preview` applies the preview's output limits instead of the
+/// job limits. Threads: any; reads `cfg` only.
+std::optional<Problem> parse_submission(const std::string& body, const std::string& content_type, bool preview,
+                                        const ServerConfig& cfg, Submission& sub);
+
+}  // namespace procbake
