@@ -158,4 +158,129 @@ std::string to_string(const QualityChoice& c)
     return buf;
 }
 
+namespace {
+
+std::string num(double v)
+{
+    char buf[32];
+    std::snprintf(buf, sizeof buf, "%.3g", v);
+    return buf;
+}
+
+// Splits a measured miss cheaply: the same octaves evaluated directly (no tiles) give
+// floor + octave error, the rest is the tiles'; each term of the model is scaled by how
+// far it was off. Only scales up.
+Status rescale_after_miss(QualityModel& model, const Job& job, const Plan& plan, const Job& cand,
+                          const QualityChoice& c, double measured, double floor, const BakeInputs& in,
+                          const Job& ref, int pixels, int threads)
+{
+    auto dir = estimate_error(cand, in, ref, pixels, LutEvaluation::direct, threads);
+    if (!dir)
+        return dir.error();
+    const double f2 = floor * floor;
+    const double m_oct = std::sqrt(std::max(dir->rmse * dir->rmse - f2, 0.0));
+    const double m_lut = std::sqrt(std::max(measured * measured - dir->rmse * dir->rmse, 0.0));
+    const double p_oct = model.oct_c * octave_tail(job, plan, c.octaves);
+    const double p_lut = model.lut_a * std::pow(c.lut_size / job.lut->period, -model.lut_b);
+    if (p_oct > 0 && m_oct > p_oct)
+        model.oct_c *= m_oct / p_oct;
+    if (p_lut > 0 && m_lut > p_lut)
+        model.lut_a *= m_lut / p_lut;
+    return {};
+}
+
+// bake_measured with an error budget (job.quality set).
+Result<MeasuredBake> bake_to_budget(const Job& job, const BakeInputs& in, BakeOptions o, int max_lut_size,
+                                    int pixels)
+{
+    // The floor first, cheaply (no tiles), so an impossible budget costs no bake.
+    const double budget = job.quality->max_rmse;
+    auto plan = make_plan(job, in);
+    if (!plan)
+        return plan.error();
+    MeasuredBake out;
+    out.reference = reference_job(job, true);
+    out.converged = true;
+    out.pixels = pixels;
+    const Job& ref = out.reference;
+    auto floor = estimate_error(with_octaves(job, kReferenceOctaves), in, ref, pixels, LutEvaluation::direct,
+                                o.threads);
+    if (!floor)
+        return floor.error();
+    const std::string spp = std::to_string(job.output.samples);
+    if (floor->rmse > budget)
+        return invalid("quality.max_rmse",
+                       "quality.max_rmse " + num(budget) + ": below what this job can reach; the best is rmse " +
+                           num(floor->rmse) + " (direct evaluation, " + std::to_string(kReferenceOctaves) +
+                           " octaves, " + spp + " sample(s) per pixel, measured on " + std::to_string(pixels) +
+                           " pixels); raise max_rmse or output.samples");
+
+    QualitySearch q;
+    q.max_rmse = budget;
+    q.floor_rmse = floor->rmse;
+    q.model = fitted_quality_model();
+    std::optional<QualityChoice> prev;
+    double best_measured = 1e300;
+    std::string best_text;
+    constexpr int kMaxBakes = 4;
+    for (int attempt = 0; attempt < kMaxBakes; ++attempt) {
+        // A little headroom: the model is fitted on whole images, the check reads 1024 pixels.
+        auto c = choose_quality(q.model, job, *plan, 0.9 * budget, floor->rmse, max_lut_size, prev ? &*prev : nullptr);
+        if (!c)
+            break;
+        Job cand = with_octaves(job, c->octaves);
+        cand.lut->size = c->lut_size;
+        o.accuracy_reference = &ref;
+        auto r = bake(cand, in, o);
+        if (!r)
+            return r.error();
+        const double measured = r->accuracy->rmse;
+        q.attempts.push_back({c->lut_size, c->octaves, c->predicted_rmse, measured});
+        if (measured < best_measured) {
+            best_measured = measured;
+            best_text = "lut.size " + std::to_string(c->lut_size) + ", octaves " + std::to_string(c->octaves);
+        }
+        if (measured <= budget) {
+            q.chosen = *c;
+            q.measured_rmse = measured;
+            out.job = cand;
+            out.result = std::move(*r);
+            out.quality = std::move(q);
+            return out;
+        }
+        if (Status s = rescale_after_miss(q.model, job, *plan, cand, *c, measured, floor->rmse, in, ref, pixels,
+                                          o.threads);
+            !s)
+            return s.error();
+        // Then only more accurate candidates.
+        prev = *c;
+        prev->predicted_rmse = predicted_rmse(q.model, job, *plan, c->lut_size, c->octaves, floor->rmse);
+    }
+    return invalid("quality.max_rmse", "quality.max_rmse " + num(budget) + ": not met; the best measured is rmse " +
+                                           num(best_measured) + " (" + best_text + ", " + spp +
+                                           " sample(s) per pixel; floor " + num(floor->rmse) +
+                                           "); raise max_rmse or output.samples");
+}
+
+}  // namespace
+
+Result<MeasuredBake> bake_measured(const Job& job, const BakeInputs& in, const BakeOptions& opt, int max_lut_size,
+                                   int pixels)
+{
+    BakeOptions o = opt;
+    o.accuracy_pixels = pixels;
+    if (job.quality)
+        return bake_to_budget(job, in, o, max_lut_size, pixels);
+    MeasuredBake out;
+    out.reference = reference_job(job, false);
+    out.pixels = pixels;
+    o.accuracy_reference = &out.reference;
+    auto r = bake(job, in, o);
+    if (!r)
+        return r.error();
+    out.job = job;
+    out.result = std::move(*r);
+    return out;
+}
+
 }  // namespace procbake

@@ -744,15 +744,15 @@ Result<RunResult> write_run_artifacts(const MeasuredBake& m, const JobInputs& ji
                     {"lut_samples", r.counts.lut_samples}}},
                   {"stages", stages},
                   {"lut_errors", errs},
-                  {"accuracy", measured->accuracy},  // issue 5
+                  {"accuracy", accuracy_json(*measured)},  // issue 5
                   {"artifacts", arts}};
     if (job.outputs.pov) {
         out.report["pov"] = pov_report;
         if (opt.verify)
             out.report["verify"] = verify_report;
     }
-    if (!measured->quality.is_null())
-        out.report["quality"] = measured->quality;  // issue 5: the error budget's choice
+    if (measured->quality)
+        out.report["quality"] = quality_json(*measured);  // issue 5: the error budget's choice
     for (const auto& [key, value] : opt.report_extra.items())
         out.report[key] = value;  // e.g. "cluster" from the Slurm backend
     if (!check(st = write_file_atomic(out_dir, "report.json", out.report.dump(2) + "\n")))

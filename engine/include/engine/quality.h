@@ -7,7 +7,9 @@
 /// refined bake in linear units; the reference is direct evaluation in double,
 /// band-limited, 16 samples per pixel (periodic functions when the job has a `lut`,
 /// because those are what its tiles tabulate). Everything is deterministic.
+#include <optional>
 #include <string>
+#include <vector>
 
 #include "engine/job.h"
 #include "engine/plan.h"
@@ -79,5 +81,45 @@ Result<QualityChoice> choose_quality(const QualityModel& m, const Job& job, cons
                                      double floor, int max_lut_size, const QualityChoice* better_than = nullptr);
 
 std::string to_string(const QualityChoice& c);
+
+/// One bake of an error budget's search: the candidate, what the model predicted for it
+/// and what was measured.
+struct QualityAttempt {
+    int lut_size = 0;
+    int octaves = 0;
+    double predicted_rmse = 0;
+    double measured_rmse = 0;
+};
+
+/// How an error budget (job.quality) was met.
+struct QualitySearch {
+    double max_rmse = 0;      ///< the budget
+    QualityChoice chosen;     ///< the candidate baked last; its predicted_rmse as predicted then
+    double measured_rmse = 0;
+    double floor_rmse = 0;    ///< direct evaluation at kReferenceOctaves against the reference
+    std::vector<QualityAttempt> attempts;  ///< in order, the last one is `chosen`
+    QualityModel model;       ///< the model after any rescaling
+};
+
+/// A bake together with its error against its reference (sparse pixels).
+struct MeasuredBake {
+    Job job;                  ///< the job as baked: with a budget, its chosen lut.size and octaves
+    BakeResult result;        ///< result.accuracy is set
+    Job reference;            ///< reference_job(job, converged)
+    bool converged = false;   ///< the reference has kReferenceOctaves (with a budget)
+    int pixels = 0;           ///< sparse pixels measured
+    std::optional<QualitySearch> quality;  ///< with a budget only
+};
+
+/// Bakes `job` with `opt` and measures its error on `pixels` sparse pixels against
+/// reference_job(job). With job.quality: measures the floor (direct evaluation,
+/// kReferenceOctaves octaves) first and refuses a budget below it (invalid_input, field
+/// "quality.max_rmse", naming the best achievable RMSE); then picks the cheapest
+/// candidate the fitted model predicts within the budget, bakes, measures, and on a miss
+/// rescales the model by measured/predicted and tries a more accurate candidate (at most
+/// 4 bakes); never met: invalid_input with the best measured. `max_lut_size`: the
+/// caller's limit on lut.size. Errors: as bake(). Deterministic.
+Result<MeasuredBake> bake_measured(const Job& job, const BakeInputs& in, const BakeOptions& opt, int max_lut_size,
+                                   int pixels = 1024);
 
 }  // namespace procbake
