@@ -52,6 +52,12 @@ std::vector<Option> options(ServerConfig& c)
     num("header-timeout", "seconds for a whole request head (slow clients are cut off)", i32(c.header_timeout_s), 1, 300);
     num("write-timeout", "seconds per write on a connection", i32(c.write_timeout_s), 1, 300);
     num("max-request-seconds", "a whole upload (408)", i32(c.max_request_s), 1, 3600);
+    num("body-grace-seconds", "seconds a body may lag before min-body-rate applies (408)", i32(c.body_grace_s), 1,
+        3600);
+    num("min-body-rate", "bytes/s an upload body must keep up after the grace (408)", i64(c.min_body_rate), 1,
+        int64_t(1) << 34);
+    num("reserved-http-threads", "HTTP threads uploads never take (/healthz, /metrics, GETs stay answered)",
+        i32(c.reserved_http_threads), 0, 255);
     num("keep-alive-max", "requests per connection", i32(c.keep_alive_max), 1, 10000);
     num("max-queue", "queued jobs (503 + Retry-After)", i32(c.max_queue), 1, 1000000);
     num("max-jobs-per-tenant", "queued + running jobs of one tenant (429)", i32(c.max_jobs_per_tenant), 1, 1000000);

@@ -33,6 +33,9 @@ struct ServerConfig {
     int header_timeout_s = 10;                      ///< a whole request head; then the connection is shut
     int write_timeout_s = 5;
     int max_request_s = 60;                          ///< a whole upload, start to end → 408
+    int body_grace_s = 5;                           ///< a body may start this late…
+    int64_t min_body_rate = 65536;                  ///< …then must arrive at this many bytes/s → 408
+    int reserved_http_threads = 4;                  ///< never taken by uploads: /healthz, /metrics, GETs
     int keep_alive_max = 32;                        ///< requests per connection
 
     // Job limits.

@@ -6,7 +6,9 @@
 #include <sys/socket.h>
 #include <sys/stat.h>
 
+#include <algorithm>
 #include <cerrno>
+#include <cmath>
 #include <cstdlib>
 #include <functional>
 
@@ -112,10 +114,9 @@ std::optional<Problem> RequestGuard::authenticate(const httplib::Request& req)
     return p;
 }
 
-
-std::optional<Problem> RequestGuard::gate(const httplib::Request& req)
+// Header limits, the Content-Length / Transfer-Encoding rules, the upload cap.
+std::optional<Problem> RequestGuard::check_head(const httplib::Request& req, int64_t& cl, bool& has_te)
 {
-    t_ctx = RequestContext{};
     int64_t header_bytes = 0;
     for (const auto& [k, v] : req.headers)
         header_bytes += int64_t(k.size() + v.size());
@@ -128,9 +129,9 @@ std::optional<Problem> RequestGuard::gate(const httplib::Request& req)
         p.close = true;
         return p;
     }
-    bool has_te = req.has_header("Transfer-Encoding");
+    has_te = req.has_header("Transfer-Encoding");
     bool has_cl = req.has_header("Content-Length");
-    int64_t cl = 0;
+    cl = 0;
     if (has_cl) {
         std::string v = req.get_header_value("Content-Length");
         char* end = nullptr;
@@ -193,6 +194,17 @@ std::optional<Problem> RequestGuard::gate(const httplib::Request& req)
         p.close = true;
         return p;
     }
+    return std::nullopt;
+}
+
+std::optional<Problem> RequestGuard::gate(const httplib::Request& req)
+{
+    t_ctx = RequestContext{};
+    int64_t cl = 0;
+    bool has_te = false;
+    if (auto p = check_head(req, cl, has_te))
+        return p;
+    bool method_has_body = req.method == "POST" || req.method == "PUT" || req.method == "PATCH";
     if (is_upload_route(req)) {
         // Our handler reads the raw body; httplib must not start its multipart parser.
         t_ctx.content_type = req.get_header_value("Content-Type");
@@ -206,28 +218,59 @@ std::optional<Problem> RequestGuard::gate(const httplib::Request& req)
         if (auth) {
             if (is_upload_route(req) && !has_te && cl <= kDrainBeforeReject) {
                 t_ctx.deferred = auth;
-                return std::nullopt;
+                return take_upload_slot();
             }
             // The body is left unread: a chunked one (any size) or a large one.
             auth->close = method_has_body && (cl > 0 || has_te);
             return auth;
         }
     }
+    if (is_upload_route(req))
+        return take_upload_slot();
     return std::nullopt;
 }
 
-// Reads a streamed body under the byte cap and the whole-request deadline. Past the cap
+int RequestGuard::upload_slots() const
+{
+    return std::max(1, m_cfg.http_threads - m_cfg.reserved_http_threads);
+}
+
+std::optional<Problem> RequestGuard::take_upload_slot()
+{
+    const int slots = upload_slots();
+    if (m_uploads.fetch_add(1) >= slots) {
+        m_uploads--;
+        m_refused_busy++;
+        Problem p = problem(503, "busy", "Busy", "upload",
+                            "upload: " + std::to_string(slots) +
+                                " uploads are being received (http-threads minus reserved-http-threads); retry after 1 s");
+        p.headers.push_back({"Retry-After", "1"});
+        p.close = true;  // the body is left unread
+        return p;
+    }
+    // Released when t_ctx is reset: after the answer (logger) or at this thread's next gate.
+    t_ctx.upload_slot = std::shared_ptr<void>(nullptr, [this](void*) { m_uploads--; });
+    return std::nullopt;
+}
+
+bool RequestGuard::body_late(int64_t seen) const
+{
+    double elapsed = std::chrono::duration<double>(Clock::now() - t_ctx.start).count();
+    double allowed = double(m_cfg.body_grace_s) + double(seen) / double(std::max<int64_t>(1, m_cfg.min_body_rate));
+    return elapsed > std::min(allowed, double(m_cfg.max_request_s));
+}
+
+// Reads a streamed body under the byte cap and the body deadline. Past the cap
 // it keeps reading (and dropping) up to a second cap's worth, so that a client that
 // sends a little too much still gets its 413 rather than a reset.
 std::optional<Problem> RequestGuard::read_body(const httplib::ContentReader& reader, std::string& body)
 {
     const int64_t cap = m_cfg.max_upload_bytes;
-    const auto deadline = t_ctx.start + std::chrono::seconds(m_cfg.max_request_s);
     int64_t seen = 0;
     bool late = false;
     bool ok = reader([&](const char* data, size_t n) {
         seen += int64_t(n);
-        if (Clock::now() > deadline) {
+        if (body_late(seen)) {
             late = true;
             return false;
         }
@@ -239,9 +282,13 @@ std::optional<Problem> RequestGuard::read_body(const httplib::ContentReader& rea
         return seen <= 2 * cap;
     });
     if (late) {
+        m_refused_slow++;
+        double elapsed = std::chrono::duration<double>(Clock::now() - t_ctx.start).count();
         Problem p = problem(408, "request-timeout", "Request timeout", "body",
-                            "body: not received within " + std::to_string(m_cfg.max_request_s) +
-                                " s (max-request-seconds)");
+                            "body: " + std::to_string(seen) + " bytes in " + format_number(std::round(elapsed * 10) / 10) +
+                                " s; after body-grace-seconds " + std::to_string(m_cfg.body_grace_s) +
+                                " a body must arrive at min-body-rate " + std::to_string(m_cfg.min_body_rate) +
+                                " bytes/s, and within max-request-seconds " + std::to_string(m_cfg.max_request_s));
         p.close = true;
         return p;
     }
@@ -264,11 +311,10 @@ std::optional<Problem> RequestGuard::read_body(const httplib::ContentReader& rea
 // output limit instead of the job limits.
 bool RequestGuard::drain_body(const httplib::ContentReader& reader)
 {
-    const auto deadline = t_ctx.start + std::chrono::seconds(m_cfg.max_request_s);
     int64_t seen = 0;
     return reader([&](const char*, size_t n) {
         seen += int64_t(n);
-        return seen <= kDrainBeforeReject && Clock::now() <= deadline;
+        return seen <= kDrainBeforeReject && !body_late(seen);
     });
 }
 

@@ -9,6 +9,7 @@
 #include <atomic>
 #include <chrono>
 #include <map>
+#include <memory>
 #include <mutex>
 #include <optional>
 #include <string>
@@ -34,6 +35,7 @@ struct RequestContext {
     std::string content_type;         ///< the original Content-Type of a streamed upload
     std::optional<Problem> deferred;  ///< an auth failure answered after the body is read
     bool close = false;               ///< shut the connection down once the answer is sent
+    std::shared_ptr<void> upload_slot;  ///< held by an upload from its gate to its answer
 };
 extern thread_local RequestContext t_ctx;
 
@@ -44,21 +46,39 @@ void send_json(httplib::Response& res, int status, const nlohmann::json& j);
 /// POST /v1/jobs and POST /v1/preview: the routes whose handlers read the raw body.
 bool is_upload_route(const httplib::Request& req);
 
+/// Uploads (the two routes that read a body) may hold at most upload_slots() HTTP threads
+/// at once: reserved-http-threads of the pool stay free for /healthz, /metrics and the GET
+/// routes, whatever slow bodies do. An upload past that is answered 503 + Retry-After
+/// before its body is read.
 class RequestGuard {
 public:
     RequestGuard(const ServerConfig& cfg, TokenStore& tokens) : m_cfg(cfg), m_tokens(tokens) {}
     /// Checks a request head; resets t_ctx first. A problem: answer it, do not route.
     std::optional<Problem> gate(const httplib::Request& req);
-    /// Reads a streamed body under max-upload-bytes and max-request-seconds.
+    /// Reads a streamed body under max-upload-bytes and the body deadline (see body_late()).
     std::optional<Problem> read_body(const httplib::ContentReader& reader, std::string& body);
     /// Reads and drops up to 1 MiB of a body that will be refused, so the client sees the
     /// answer rather than a reset. False: some of it is left unread.
     bool drain_body(const httplib::ContentReader& reader);
+    /// max(1, http-threads − reserved-http-threads).
+    int upload_slots() const;
+    uint64_t refused_busy() const { return m_refused_busy.load(); }
+    uint64_t refused_slow() const { return m_refused_slow.load(); }
 
 private:
     std::optional<Problem> authenticate(const httplib::Request& req);
+    std::optional<Problem> check_head(const httplib::Request& req, int64_t& cl, bool& has_te);
+    std::optional<Problem> take_upload_slot();
+    /// The body deadline: `seen` bytes must have arrived within
+    /// min(max-request-seconds, body-grace-seconds + seen / min-body-rate) of the head, so
+    /// a trickled body is cut off after a few seconds while a large body that keeps the
+    /// rate may take up to max-request-seconds.
+    bool body_late(int64_t seen) const;
     const ServerConfig& m_cfg;
     TokenStore& m_tokens;
+    std::atomic<int> m_uploads{0};
+    std::atomic<uint64_t> m_refused_busy{0};
+    std::atomic<uint64_t> m_refused_slow{0};
 };
 
 /// Shuts down the accepted socket of the connection from peer_addr:peer_port to local_port.

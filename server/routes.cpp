@@ -452,6 +452,12 @@ struct HttpService::Impl {
         m << "# HELP procbake_rejected_queue_full_total Submits answered 503.\n"
           << "# TYPE procbake_rejected_queue_full_total counter\n"
           << "procbake_rejected_queue_full_total " << rejected_overload.load() << "\n";
+        m << "# HELP procbake_rejected_uploads_busy_total Uploads answered 503: every upload slot was taken.\n"
+          << "# TYPE procbake_rejected_uploads_busy_total counter\n"
+          << "procbake_rejected_uploads_busy_total " << guard.refused_busy() << "\n";
+        m << "# HELP procbake_rejected_slow_body_total Uploads answered 408: the body fell behind min-body-rate.\n"
+          << "# TYPE procbake_rejected_slow_body_total counter\n"
+          << "procbake_rejected_slow_body_total " << guard.refused_slow() << "\n";
         res.set_content(m.str(), "text/plain; version=0.0.4");
     }
 
