@@ -1,14 +1,15 @@
 # The job library (server/job/, target procbake_job): shared by the CLI and the daemon.
 add_subdirectory(job)
 
+find_package(ZLIB REQUIRED)  # decode_guard.cpp inflates PNG data to find truncation early
 # procbaked: the daemon (issue 3). routes.cpp and http_guard.cpp are the only files that see
 # cpp-httplib (submission.cpp parses uploads without it),
 # store.cpp the only one that sees SQLite.
 add_library(procbake_service STATIC config.cpp auth.cpp store.cpp queue.cpp problem.cpp submission.cpp
-            http_guard.cpp routes.cpp)
+            decode_guard.cpp http_guard.cpp routes.cpp)
 target_include_directories(procbake_service PUBLIC ${CMAKE_CURRENT_SOURCE_DIR})
 target_link_libraries(procbake_service PUBLIC procbake_job spdlog::spdlog PkgConfig::SQLITE3 Threads::Threads
-                      PRIVATE PkgConfig::HTTPLIB)
+                      PRIVATE PkgConfig::HTTPLIB ZLIB::ZLIB)
 add_executable(procbaked main.cpp)
 target_link_libraries(procbaked PRIVATE procbake_service)
 install(TARGETS procbaked)

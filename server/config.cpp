@@ -65,6 +65,8 @@ std::vector<Option> options(ServerConfig& c)
     num("max-attempts", "restarts a running job may survive", i32(c.max_attempts), 1, 100);
     num("max-image-side", "width or height of an uploaded image (413)", i64(c.read_limits.max_width), 1, 65536);
     num("max-image-pixels", "pixels of an uploaded image (413)", i64(c.read_limits.max_pixels), 1, int64_t(1) << 32);
+    num("max-decode-pixels", "uploaded pixels decoded at once across all requests (wait, then 503)",
+        i64(c.max_decode_pixels), 1, int64_t(1) << 34);
     num("max-output-pixels", "pixels of a bake (413)", i64(c.parse_limits.max_output_pixels), 1, int64_t(1) << 32);
     num("max-lut-size", "lut.size (power of two)", i32(c.parse_limits.max_lut_size), 16, 8192);
     num("max-materials", "materials per job", i32(c.parse_limits.max_materials), 1, 64);

@@ -44,6 +44,7 @@ struct ServerConfig {
     int retry_after_s = 5;
     int max_attempts = 3;           ///< restarts a job may survive while running
     ReadLimits read_limits{16384, 16384, int64_t(1) << 26};
+    int64_t max_decode_pixels = int64_t(1) << 26;  ///< decoded upload pixels in flight, all requests → wait, 503
     ParseLimits parse_limits{int64_t(1) << 26, 4096, 12, 64};
 
     // Execution backend (backend.h, docs/cluster.md).

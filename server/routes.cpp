@@ -72,13 +72,14 @@ struct HttpService::Impl {
     httplib::Server svr;
     HeadWatchdog head_watchdog;
     RequestGuard guard;
+    DecodeBudget decode_budget;
     int bound_port = 0;
     int listen_fd = -1;
     std::atomic<int> previews{0};
     std::atomic<uint64_t> requests_by_class[6] = {};
     std::atomic<uint64_t> rejected_overload{0};
 
-    explicit Impl(ServiceContext c) : ctx(c), guard(c.cfg, c.tokens) {}
+    explicit Impl(ServiceContext c) : ctx(c), guard(c.cfg, c.tokens), decode_budget(c.cfg.max_decode_pixels) {}
 
     // -----------------------------------------------------------------------------------
     // Handlers.
@@ -152,7 +153,7 @@ struct HttpService::Impl {
                                                      ": must be 1 to 128 visible ASCII characters"));
         }
         Submission sub;
-        if (auto p = parse_submission(body, t_ctx.content_type, false, ctx.cfg, sub))
+        if (auto p = parse_submission(body, t_ctx.content_type, false, ctx.cfg, decode_budget, sub))
             return send_problem(res, *p);
 
         std::lock_guard admission(ctx.queue.admission_mutex());
@@ -238,7 +239,7 @@ struct HttpService::Impl {
         if (auto p = guard.read_body(reader, body))
             return send_problem(res, *p);
         Submission sub;
-        if (auto p = parse_submission(body, t_ctx.content_type, true, ctx.cfg, sub))
+        if (auto p = parse_submission(body, t_ctx.content_type, true, ctx.cfg, decode_budget, sub))
             return send_problem(res, *p);
         Job job = sub.job;
         job.outputs = OutputSet{};  // refined only
@@ -458,6 +459,14 @@ struct HttpService::Impl {
         m << "# HELP procbake_rejected_slow_body_total Uploads answered 408: the body fell behind min-body-rate.\n"
           << "# TYPE procbake_rejected_slow_body_total counter\n"
           << "procbake_rejected_slow_body_total " << guard.refused_slow() << "\n";
+        m << "# HELP procbake_decode_pixels Uploaded pixels decoded now, at most at once, and the budget.\n"
+          << "# TYPE procbake_decode_pixels gauge\n"
+          << "procbake_decode_pixels{of=\"in_flight\"} " << decode_budget.in_flight() << "\n"
+          << "procbake_decode_pixels{of=\"high_water\"} " << decode_budget.high_water() << "\n"
+          << "procbake_decode_pixels{of=\"budget\"} " << decode_budget.max_pixels() << "\n";
+        m << "# HELP procbake_rejected_decode_budget_total Decodes refused by max-decode-pixels (413 or 503).\n"
+          << "# TYPE procbake_rejected_decode_budget_total counter\n"
+          << "procbake_rejected_decode_budget_total " << decode_budget.refused() << "\n";
         res.set_content(m.str(), "text/plain; version=0.0.4");
     }
 

@@ -21,6 +21,8 @@ constexpr const char* kImageParts[] = {"texture", "heightfield", "labels"};
 constexpr int kPreviewMaxLutSize = 512;
 constexpr double kPreviewMaxOctaves = 8;
 constexpr int kPreviewMaxMaterials = 16;
+// How long a decode waits for room in the decode budget before it is answered 503.
+constexpr std::chrono::milliseconds kDecodeWait{5000};
 
 std::string header_param(const std::string& header, const std::string& key)
 {
@@ -195,7 +197,8 @@ std::optional<Problem> parse_job_part(const std::string& text, bool preview, con
 // One image part the job names: header checks (size limits, the output size that follows
 // from the texture) before anything is decoded, then the decode.
 std::optional<Problem> read_image_part(const char* key, const std::string& bytes, bool preview,
-                                       const ServerConfig& cfg, const ParseLimits& limits, Submission& sub)
+                                       const ServerConfig& cfg, const ParseLimits& limits, DecodeBudget& budget,
+                                       Submission& sub)
 {
     auto info = probe_image_memory(bytes, key);
     if (!info)
@@ -232,6 +235,15 @@ std::optional<Problem> read_image_part(const char* key, const std::string& bytes
                                    std::to_string(side) + "; use POST /v1/jobs for larger bakes");
         }
     }
+    // A header over a few bytes of data is refused here, before the decoder allocates
+    // width × height; then the decode waits for its pixels in the process-wide budget.
+    if (auto truncated = check_png_data(bytes, key))
+        return problem(422, "invalid-input", "Invalid input", key, *truncated);
+    Problem refused;
+    auto ticket = budget.acquire(int64_t(info->width) * info->height, key, kDecodeWait, refused);
+    if (!ticket)
+        return refused;
+    sub.decoded.push_back(std::move(ticket));
     Decode decode = Decode::data;
     if (std::string(key) == "texture")
         parse_decode(sub.job.colorspace, &decode);
@@ -254,7 +266,7 @@ std::optional<Problem> read_image_part(const char* key, const std::string& bytes
 }  // namespace
 
 std::optional<Problem> parse_submission(const std::string& body, const std::string& content_type, bool preview,
-                                        const ServerConfig& cfg, Submission& sub)
+                                        const ServerConfig& cfg, DecodeBudget& budget, Submission& sub)
 {
     std::string boundary;
     if (auto p = parse_boundary(content_type, boundary))
@@ -288,7 +300,7 @@ std::optional<Problem> parse_submission(const std::string& body, const std::stri
         if (!named)
             continue;
         const std::string& bytes = it->second->data;
-        if (auto p = read_image_part(key, bytes, preview, cfg, limits, sub))
+        if (auto p = read_image_part(key, bytes, preview, cfg, limits, budget, sub))
             return p;
         hash_input += std::string(key) + "\n" + sha256_hex(bytes) + "\n";
     }

@@ -13,6 +13,7 @@
 #include "config.h"
 #include "engine/image.h"
 #include "job/job_spec.h"
+#include "decode_guard.h"
 #include "problem.h"
 
 namespace procbake {
@@ -35,12 +36,15 @@ struct Submission {
     std::optional<Image> texture, heightfield, labels;
     nlohmann::json plan;
     std::string body_sha;  ///< over part names and contents, not the boundary
+    std::vector<DecodeBudget::Ticket> decoded;  ///< the decode budget the images hold
 };
 
 /// Parses and checks a submission; nothing is written. `content_type` is the request's
 /// original Content-Type; `preview` applies the preview's output limits instead of the
-/// job limits. Threads: any; reads `cfg` only.
+/// job limits. Images are checked from their headers (and a PNG's data for truncation)
+/// before each decode takes its pixels from `budget`; `sub` holds them until destroyed.
+/// Threads: any; reads `cfg` only.
 std::optional<Problem> parse_submission(const std::string& body, const std::string& content_type, bool preview,
-                                        const ServerConfig& cfg, Submission& sub);
+                                        const ServerConfig& cfg, DecodeBudget& budget, Submission& sub);
 
 }  // namespace procbake
