@@ -29,6 +29,9 @@ add_test(NAME perlin_reference
          COMMAND ${Python3_EXECUTABLE} ${CMAKE_CURRENT_SOURCE_DIR}/e2e/perlin_reference_test.py $<TARGET_FILE:procbake>)
 add_test(NAME cli_e2e
          COMMAND ${Python3_EXECUTABLE} ${CMAKE_CURRENT_SOURCE_DIR}/e2e/cli_test.py $<TARGET_FILE:procbake> ${PROJECT_SOURCE_DIR})
+# The CLI explains itself (issue 16): --help/--version, short errors, resolved paths, hints.
+add_test(NAME cli_ux
+         COMMAND ${Python3_EXECUTABLE} ${CMAKE_CURRENT_SOURCE_DIR}/e2e/cli_ux_test.py $<TARGET_FILE:procbake> ${PROJECT_SOURCE_DIR})
 
 procbake_test_exe(stability_tests ${CMAKE_CURRENT_SOURCE_DIR}/stability/*_test.cpp)
 target_link_libraries(stability_tests PRIVATE procbake_job)

@@ -7,6 +7,7 @@
 // Exit codes: 0 ok, 2 bad input, 1 internal failure.
 #include <unistd.h>
 
+#include <algorithm>
 #include <chrono>
 #include <cmath>
 #include <cstdio>
@@ -29,6 +30,7 @@
 #include "engine/material.h"
 #include "engine/plan.h"
 #include "job/job_spec.h"
+#include "job/schema_validate.h"
 #include "remote.h"
 
 namespace fs = std::filesystem;
@@ -40,9 +42,10 @@ constexpr int kExitOk = 0;
 constexpr int kExitInternal = 1;
 constexpr int kExitBadInput = 2;
 
-void usage()
+std::string usage_text()
 {
-    std::fprintf(stderr,
+    char buf[8192];
+    std::snprintf(buf, sizeof buf,
                  "usage:\n"
                  "  procbake bake JOB.json --out DIR [--threads N] [--verify] [--strip-pixels N]\n"
                  "      (--strip-pixels: pixels per streamed strip, default 1048576; 0 = one strip, the\n"
@@ -59,7 +62,38 @@ void usage()
                  "      FUNCTION: %s\n"
                  "%s",
                  function_kind_names().c_str(), remote_usage());
+    return std::string(buf) +
+           "  procbake --version | COMMAND --help   (the usage of one command, on stdout)\n"
+           "Exit codes: 0 ok, 2 bad input, 1 failure.\n";
 }
+
+void usage(FILE* out)
+{
+    std::fputs(usage_text().c_str(), out);
+}
+
+const char* const kCommands[] = {"bake", "bake-tile", "eval", "explain", "submit", "status", "fetch",
+                                 "cancel", "batch", "compare", "bench"};
+
+// The usage lines of one command: its "  procbake CMD …" lines with their continuations.
+std::string command_usage(const std::string& cmd)
+{
+    std::istringstream in(usage_text());
+    std::string out, line;
+    bool mine = false;
+    const std::string head = "  procbake " + cmd + " ";
+    while (std::getline(in, line)) {
+        if (line.rfind("  procbake ", 0) == 0)
+            mine = line.rfind(head, 0) == 0;
+        else if (line.rfind("    ", 0) != 0)
+            mine = false;
+        if (mine)
+            out += line + "\n";
+    }
+    return "usage:\n" + out;
+}
+
+std::string g_command;  // the command being run, for the pointer to its --help
 
 int exit_code_of(const Error& e)
 {
@@ -77,11 +111,40 @@ int fail(const Error& e)
     return exit_code_of(e);
 }
 
+// A short error and where the usage is; the usage itself only on --help.
 int bad_usage(const std::string& msg)
 {
-    std::fprintf(stderr, "procbake: %s\n", msg.c_str());
-    usage();
+    std::fprintf(stderr, "procbake: %s\n(see procbake %s--help)\n", msg.c_str(),
+                 g_command.empty() ? "" : (g_command + " ").c_str());
     return kExitBadInput;
+}
+
+// A path as the user can find it: absolute, "." and ".." folded, symlinks kept.
+std::string resolved(const std::string& path)
+{
+    std::error_code ec;
+    fs::path p = fs::absolute(path, ec);
+    return (ec ? fs::path(path) : p).lexically_normal().string();
+}
+
+// The job's image files exist and are readable, else an error naming the resolved path
+// (the engine's own message leaves paths out: the daemon must not echo its folders).
+Status check_job_files(const Job& job)
+{
+    const std::pair<const char*, const std::string*> files[] = {
+        {"texture", &job.texture}, {"heightfield", &job.heightfield}, {"labels", &job.labels}};
+    for (const auto& [field, path] : files) {
+        if (path->empty())
+            continue;
+        std::error_code ec;
+        std::ifstream f(*path, std::ios::binary);
+        if (!f || !fs::is_regular_file(*path, ec))
+            return Error{ErrorKind::io, field,
+                         std::string(field) + ": cannot open " + resolved(*path) +
+                             (fs::exists(*path, ec) ? " (not a readable file)" : " (no such file)") +
+                             "; relative names are resolved from the job file's folder"};
+    }
+    return {};
 }
 
 bool parse_number(const std::string& s, double* out)
@@ -109,7 +172,7 @@ Result<Job> load_job(const std::string& path)
 {
     std::ifstream f(path, std::ios::binary);
     if (!f)
-        return Error{ErrorKind::io, "job", "job: cannot read " + path};
+        return Error{ErrorKind::io, "job", "job: cannot read " + resolved(path)};
     std::stringstream ss;
     ss << f.rdbuf();
     std::string base = fs::path(path).parent_path().string();
@@ -166,6 +229,8 @@ int cmd_bake(const std::vector<std::string>& args)
     auto job = load_job(job_path);
     if (!job)
         return fail(job.error());
+    if (Status s = check_job_files(*job); !s)
+        return fail(s.error());
     RunOptions opt;
     opt.threads = static_cast<int>(threads);
     opt.verify = verify;
@@ -205,6 +270,8 @@ int cmd_explain(const std::vector<std::string>& args)
     auto job = load_job(args[0]);
     if (!job)
         return fail(job.error());
+    if (Status s = check_job_files(*job); !s)
+        return fail(s.error());
     Decode decode = Decode::automatic;
     parse_decode(job->colorspace, &decode);
     auto tex = read_image(job->texture, "texture", decode);
@@ -259,8 +326,15 @@ int cmd_eval(const std::vector<std::string>& args)
     if (from_stdin ? pos.size() != 1 : (pos.size() < 3 || pos.size() > 4))
         return bad_usage(from_stdin ? "eval --stdin: FUNCTION only; points come as lines \"X Y [Z]\""
                                     : "eval: FUNCTION X Y [Z] is required");
-    if (!parse_function_kind(pos[0], &f.kind))
-        return bad_usage("eval: function \"" + pos[0] + "\": must be one of " + function_kind_names());
+    if (!parse_function_kind(pos[0], &f.kind)) {
+        std::vector<std::string> kinds;
+        std::istringstream names(function_kind_names());
+        for (std::string n; std::getline(names, n, ',');)
+            kinds.push_back(n.substr(n.find_first_not_of(' ')));
+        const std::string hint = closest_name(pos[0], kinds);
+        return bad_usage("eval: function \"" + pos[0] + "\": " + (hint.empty() ? "" : "did you mean \"" + hint + "\"? ") +
+                         "must be one of " + function_kind_names());
+    }
     f.params = default_params(f.kind);
     double p[3] = {0, 0, 0};
     const char* names[3] = {"X", "Y", "Z"};
@@ -304,8 +378,12 @@ int cmd_eval(const std::vector<std::string>& args)
                 }
                 *r.dst = x;
             }
-        if (!found)
-            return bad_usage("--param " + k + ": unknown key; allowed: octaves, H, lacunarity, offset, gain, scale, basis");
+        if (!found) {
+            const std::string hint =
+                closest_name(k, {"octaves", "H", "lacunarity", "offset", "gain", "scale", "basis"});
+            return bad_usage("--param " + k + ": unknown key; " + (hint.empty() ? "" : "did you mean \"" + hint + "\"? ") +
+                             "allowed: octaves, H, lacunarity, offset, gain, scale, basis");
+        }
     }
     if (!from_stdin) {
         int dims = pos.size() == 4 ? 3 : 2;
@@ -366,11 +444,33 @@ int cmd_compare(const std::vector<std::string>& args)
 int main(int argc, char** argv)
 {
     if (argc < 2) {
-        usage();
+        usage(stderr);
         return kExitBadInput;
     }
     std::string cmd = argv[1];
     std::vector<std::string> args(argv + 2, argv + argc);
+    if (cmd == "-h" || cmd == "--help" || cmd == "help") {
+        if (!args.empty() && std::find(std::begin(kCommands), std::end(kCommands), args[0]) != std::end(kCommands))
+            std::fputs(command_usage(args[0]).c_str(), stdout);
+        else
+            usage(stdout);
+        return kExitOk;
+    }
+    if (cmd == "--version" || cmd == "-V" || cmd == "version") {
+        std::printf("procbake %s\n", PROCBAKE_VERSION);
+        return kExitOk;
+    }
+    if (std::find(std::begin(kCommands), std::end(kCommands), cmd) == std::end(kCommands)) {
+        const std::string hint = closest_name(cmd, std::vector<std::string>(std::begin(kCommands), std::end(kCommands)));
+        return bad_usage("unknown command \"" + cmd + "\"" + (hint.empty() ? "" : "; did you mean \"" + hint + "\"?"));
+    }
+    g_command = cmd;
+    // COMMAND --help / -h anywhere: that command's usage on stdout, exit 0.
+    for (const auto& a : args)
+        if (a == "--help" || a == "-h") {
+            std::fputs(command_usage(cmd).c_str(), stdout);
+            return kExitOk;
+        }
     if (cmd == "bake")
         return cmd_bake(args);
     if (cmd == "bake-tile")
@@ -395,9 +495,5 @@ int main(int argc, char** argv)
         return bench_noise_command(std::vector<std::string>(args.begin() + 1, args.end()));
     if (cmd == "bench")
         return procbake::cmd_bench(args);
-    if (cmd == "-h" || cmd == "--help" || cmd == "help") {
-        usage();
-        return kExitOk;
-    }
     return bad_usage("unknown command \"" + cmd + "\"");
 }

@@ -37,9 +37,11 @@ struct Remote {
     std::vector<std::string> positional;
 };
 
+std::string s_command = "COMMAND";  // submit, status, fetch or cancel: the one running
+
 int usage_error(const std::string& msg)
 {
-    std::fprintf(stderr, "procbake: %s\n%s", msg.c_str(), remote_usage());
+    std::fprintf(stderr, "procbake: %s\n(see procbake %s --help)\n", msg.c_str(), s_command.c_str());
     return kExitBadInput;
 }
 
@@ -92,8 +94,12 @@ bool parse_remote(const std::vector<std::string>& args, Remote& r, bool allow_wa
     return true;
 }
 
+// The server the calling thread talks to, for error messages (batches run jobs on threads).
+thread_local std::string t_server;
+
 std::unique_ptr<httplib::Client> client_for(const Remote& r)
 {
+    t_server = r.server;
     auto c = std::make_unique<httplib::Client>(r.server);
     c->set_connection_timeout(5, 0);
     c->set_read_timeout(120, 0);
@@ -114,7 +120,7 @@ httplib::Headers auth_headers(const Remote& r)
 int report_http_error(const char* what, const httplib::Result& res)
 {
     if (!res) {
-        std::fprintf(stderr, "procbake: %s: cannot reach the server (%s)\n", what,
+        std::fprintf(stderr, "procbake: %s: cannot reach the server at %s (%s)\n", what, t_server.c_str(),
                      httplib::to_string(res.error()).c_str());
         return kExitFailed;
     }
@@ -122,7 +128,7 @@ int report_http_error(const char* what, const httplib::Result& res)
     json j = json::parse(res->body, nullptr, false);
     if (j.is_object() && j.contains("detail") && j["detail"].is_string())
         detail = j["detail"].get<std::string>();
-    std::fprintf(stderr, "procbake: %s: HTTP %d: %s\n", what, res->status, detail.c_str());
+    std::fprintf(stderr, "procbake: %s: HTTP %d from %s: %s\n", what, res->status, t_server.c_str(), detail.c_str());
     return res->status >= 400 && res->status < 500 && res->status != 401 && res->status != 404 && res->status != 429
                ? kExitBadInput
                : kExitFailed;
@@ -274,6 +280,7 @@ const char* remote_usage()
 
 int cmd_submit(const std::vector<std::string>& args)
 {
+    s_command = "submit";
     Remote r;
     int code = 0;
     if (!parse_remote(args, r, true, &code))
@@ -347,6 +354,7 @@ int cmd_submit(const std::vector<std::string>& args)
 
 int cmd_status(const std::vector<std::string>& args)
 {
+    s_command = "status";
     Remote r;
     int code = 0;
     if (!parse_remote(args, r, false, &code))
@@ -371,6 +379,7 @@ int cmd_status(const std::vector<std::string>& args)
 
 int cmd_fetch(const std::vector<std::string>& args)
 {
+    s_command = "fetch";
     Remote r;
     int code = 0;
     if (!parse_remote(args, r, false, &code))
@@ -382,6 +391,7 @@ int cmd_fetch(const std::vector<std::string>& args)
 
 int cmd_cancel(const std::vector<std::string>& args)
 {
+    s_command = "cancel";
     Remote r;
     int code = 0;
     if (!parse_remote(args, r, false, &code))
@@ -418,14 +428,14 @@ Remote remote_of(const RemoteEndpoint& ep)
 Error http_error(const char* what, const httplib::Result& res)
 {
     if (!res)
-        return Error{ErrorKind::io, "server", std::string(what) + ": cannot reach the server (" +
+        return Error{ErrorKind::io, "server", std::string(what) + ": cannot reach the server at " + t_server + " (" +
                                                   httplib::to_string(res.error()) + ")"};
     std::string detail = res->body;
     json j = json::parse(res->body, nullptr, false);
     if (j.is_object() && j.contains("detail") && j["detail"].is_string())
         detail = j["detail"].get<std::string>();
     ErrorKind kind = res->status >= 400 && res->status < 500 ? ErrorKind::invalid_input : ErrorKind::io;
-    return Error{kind, "server", std::string(what) + ": HTTP " + std::to_string(res->status) + ": " + detail};
+    return Error{kind, "server", std::string(what) + ": HTTP " + std::to_string(res->status) + " from " + t_server + ": " + detail};
 }
 
 }  // namespace

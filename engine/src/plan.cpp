@@ -63,6 +63,11 @@ Result<Plan> make_plan(const Job& job, const BakeInputs& in)
                                           ", within 1e-6 x the octave amplitudes of exact; the rest exact, and so are the "
                                           "sparse pixels report.json accuracy measures (they differ by at most that)");
 
+    // A heightfield is per texel like a label map: the same rule for both, the texture's size.
+    if (in.heightfield && (in.heightfield->width != tex.width || in.heightfield->height != tex.height))
+        return invalid("heightfield", "heightfield: " + std::to_string(in.heightfield->width) + "x" +
+                                          std::to_string(in.heightfield->height) + " must match the texture's size " +
+                                          std::to_string(tex.width) + "x" + std::to_string(tex.height));
     const size_t n = static_cast<size_t>(tex.width) * tex.height;
     // read_image refuses NaN/Inf already; images built in code are checked here too,
     // since one NaN texel would spread through every weight that touches it.

@@ -319,6 +319,7 @@ Result<Job> build_job(const json& doc, const std::string& base_dir)
         }
         if (const json* s = member(*o, "samples")) job.output.samples = static_cast<int>(integer_of(*s));
         if (const json* b = member(*o, "band_limit")) job.output.band_limit = b->get<bool>();
+        if (const json* b = member(*o, "stretch")) job.output.stretch = b->get<bool>();
         if (const json* f = member(*o, "formats"))
             for (const auto& name : *f)
                 job.output.formats |= name.get<std::string>() == "png" ? kFormatPng : kFormatExr;
@@ -506,6 +507,16 @@ Status check_output_size(const Job& job, int tex_w, int tex_h, const ParseLimits
         return Error{ErrorKind::too_large, "output",
                      what + ": " + std::to_string(w * h) + " pixels exceed the limit of " +
                          std::to_string(limits.max_output_pixels)};
+    // width/height keep the texture's aspect within rounding unless output.stretch allows it.
+    if (job.output.width > 0 && job.output.height > 0 && !job.output.stretch && tex_w > 0 && tex_h > 0) {
+        const int64_t w_for_h = (2 * int64_t(tex_w) * h + tex_h) / (2 * int64_t(tex_h));  // round(W·H'/H)
+        const int64_t h_for_w = (2 * int64_t(tex_h) * w + tex_w) / (2 * int64_t(tex_w));
+        if (w != w_for_h && h != h_for_w)
+            return Error{ErrorKind::invalid_input, "output",
+                         what + ": changes the texture's aspect ratio (" + std::to_string(tex_w) + "x" +
+                             std::to_string(tex_h) + "); keep it (e.g. " + std::to_string(w) + "x" +
+                             std::to_string(h_for_w) + ") or set output.stretch: true"};
+    }
     return {};
 }
 
@@ -526,6 +537,7 @@ json job_to_json(const Job& job)
     }
     out["samples"] = job.output.samples;
     out["band_limit"] = job.output.band_limit;
+    if (job.output.stretch) out["stretch"] = true;
     if (job.output.formats != 0) {
         json f = json::array();
         if (job.output.formats & kFormatExr) f.push_back("exr");

@@ -1,5 +1,6 @@
 #include "job/schema_validate.h"
 
+#include <algorithm>
 #include <charconv>
 #include <cmath>
 #include <cstdint>
@@ -198,6 +199,42 @@ std::string index_path(const std::string& parent, std::size_t index)
 std::string display_path(const std::string& path)
 {
     return path.empty() ? std::string("job") : path;
+}
+
+std::string closest_name(std::string_view word, const std::vector<std::string>& names)
+{
+    // Levenshtein distance with one rolling row; words are short keys, so O(n·m) is nothing.
+    const auto lower = [](char ch) { return ch >= 'A' && ch <= 'Z' ? static_cast<char>(ch - 'A' + 'a') : ch; };
+    const auto distance = [&](std::string_view a, std::string_view b) {
+        std::vector<std::size_t> row(b.size() + 1);
+        for (std::size_t k = 0; k <= b.size(); ++k) row[k] = k;
+        for (std::size_t i = 1; i <= a.size(); ++i) {
+            std::size_t diag = row[0];
+            row[0] = i;
+            for (std::size_t k = 1; k <= b.size(); ++k) {
+                const std::size_t up = row[k];
+                row[k] = std::min({row[k] + 1, row[k - 1] + 1, diag + (lower(a[i - 1]) == lower(b[k - 1]) ? 0 : 1)});
+                diag = up;
+            }
+        }
+        return row[b.size()];
+    };
+    if (word.empty() || word.size() > 64) return "";
+    const std::size_t limit = word.size() <= 4 ? 1 : word.size() <= 8 ? 2 : 3;
+    std::string best;
+    std::size_t best_d = limit + 1;
+    bool tie = false;
+    for (const auto& n : names) {
+        const std::size_t d = distance(word, n);
+        if (d < best_d) {
+            best_d = d;
+            best = n;
+            tie = false;
+        } else if (d == best_d) {
+            tie = true;
+        }
+    }
+    return best_d <= limit && !tie ? best : "";
 }
 
 // ---------------------------------------------------------------------------
@@ -556,11 +593,15 @@ struct Walker {
         if (auto e = schema.find("enum"); e != schema.end()) {
             bool found = false;
             std::string names;
+            std::vector<std::string> strings;
             for (const auto& c : *e) {
                 found = found || json_equal(c, v);
                 names += (names.empty() ? "" : ", ") + literal_text(c);
+                if (c.is_string()) strings.push_back(c.get<std::string>());
             }
-            if (!found) report(path, &v, "must be one of " + names);
+            const std::string hint = v.is_string() ? closest_name(v.get<std::string>(), strings) : "";
+            if (!found)
+                report(path, &v, (hint.empty() ? "" : "did you mean \"" + hint + "\"? ") + "must be one of " + names);
         }
         if (auto c = schema.find("const"); c != schema.end() && !json_equal(*c, v))
             report(path, &v, "must be " + literal_text(*c));
@@ -715,12 +756,17 @@ struct Walker {
             for (auto it = v.begin(); it != v.end() && !full(); ++it) {
                 if (props != schema.end() && props->contains(it.key())) continue;
                 std::string allowed;
+                std::vector<std::string> keys;
                 if (props != schema.end())
-                    for (auto p = props->begin(); p != props->end(); ++p)
+                    for (auto p = props->begin(); p != props->end(); ++p) {
                         allowed += (allowed.empty() ? "" : ", ") + p.key();
+                        keys.push_back(p.key());
+                    }
+                const std::string hint = closest_name(it.key(), keys);
                 report(join_path(path, it.key()), nullptr,
                        allowed.empty() ? std::string("unknown key; no keys are allowed here")
-                                       : "unknown key; allowed keys: " + allowed);
+                                       : "unknown key; " + (hint.empty() ? "" : "did you mean \"" + hint + "\"? ") +
+                                             "allowed keys: " + allowed);
             }
         }
         if (props == schema.end()) return;

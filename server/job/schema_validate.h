@@ -82,5 +82,9 @@ std::string join_path(const std::string& parent, std::string_view key);
 std::string index_path(const std::string& parent, std::size_t index);
 /// The path as shown in a message: "job" for the root.
 std::string display_path(const std::string& path);
+/// The one name of `names` closest to a mistyped `word` (edit distance, ASCII case
+/// ignored) for a "did you mean" hint: at most 1 edit for words up to 4 characters, 2 up
+/// to 8, 3 beyond; "" when none is that close or two are equally close.
+std::string closest_name(std::string_view word, const std::vector<std::string>& names);
 
 }  // namespace procbake

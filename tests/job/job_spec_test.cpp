@@ -281,7 +281,7 @@ TEST_CASE("duplicate keys and deep nesting are refused while reading", "[job_spe
 TEST_CASE("unknown keys name the allowed keys", "[job_spec][errors]")
 {
     CHECK(error_of(with(R"("output": {"scale": 2, "foo": 1})")) ==
-          "output.foo: unknown key; allowed keys: scale, width, height, samples, band_limit, formats");
+          "output.foo: unknown key; allowed keys: scale, width, height, samples, band_limit, formats, stretch");
     CHECK_THAT(error_of(with(R"("colour": "srgb")")),
                Catch::StartsWith("colour: unknown key; allowed keys: texture, heightfield, labels, colorspace, "
                                  "output, interpolation, materials, blend, lut, outputs, precision, seed, height_scale, "

@@ -138,6 +138,7 @@ struct OutputSpec {
     int samples = 1;      ///< samples per pixel: 1, 4 or 16 (n×n stratified grid)
     bool band_limit = true;  ///< fade octaves finer than the output pixel (SPEC §3)
     unsigned formats = 0;    ///< kFormat* bits; 0 = auto (see kPngAutoMaxPixels)
+    bool stretch = false;    ///< width/height may change the texture's aspect ratio
 };
 
 /// The formats an output of out_w × out_h pixels is written in: `formats` if given,
