@@ -2,11 +2,11 @@
 
 #include <algorithm>
 #include <cmath>
-#include <thread>
 
 #include "engine/image_io.h"
 #include "engine/noise.h"
 #include "engine/noise_batch.h"
+#include "parallel.h"
 
 namespace procbake {
 
@@ -23,12 +23,14 @@ LutTile bake_lut(const std::string& name, const Pattern& periodic, int nx, int n
     t.codes.resize(n);
     t.values.resize(n);
     const double step_x = t.period_x / t.size_x, step_y = t.period_y / t.size_y;
-    // One row at a time through the batch API (bit-identical to pattern_value).
-    auto rows = [&](int first, int stride) {
+    // One row at a time through the batch API (bit-identical to pattern_value), rows
+    // split by stride across the threads.
+    const int nt = std::max(1, std::min(threads, t.size_y));
+    fan_out(nt, [&](int first) {
         std::vector<double> x(static_cast<size_t>(t.size_x)), y(x.size()), v(x.size());
         for (int a = 0; a < t.size_x; ++a)
             x[static_cast<size_t>(a)] = (a + 0.5) * step_x;
-        for (int b = first; b < t.size_y; b += stride) {
+        for (int b = first; b < t.size_y; b += nt) {
             std::fill(y.begin(), y.end(), (b + 0.5) * step_y);
             pattern_batch(periodic, x.data(), y.data(), nullptr, x.size(), 2, v.data());
             for (int a = 0; a < t.size_x; ++a) {
@@ -38,14 +40,7 @@ LutTile bake_lut(const std::string& name, const Pattern& periodic, int nx, int n
                 t.values[i] = code / 65535.0;
             }
         }
-    };
-    threads = std::max(1, std::min(threads, t.size_y));
-    std::vector<std::thread> pool;
-    for (int k = 1; k < threads; ++k)
-        pool.emplace_back(rows, k, threads);
-    rows(0, threads);
-    for (auto& th : pool)
-        th.join();
+    });
     return t;
 }
 
