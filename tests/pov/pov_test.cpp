@@ -291,6 +291,7 @@ TEST_CASE("supersampling, odd sizes and other LUT layouts render within 1 LSB16"
             j["interpolation"][it.key()] = it.value();
         fs::path out = dir / std::to_string(&v - variants);
         auto r = bake_json(j, dir, out);
+        INFO(v.name << ": " << (r.ok() ? std::string() : r.error().message));
         REQUIRE(r.ok());
         ImageDiff d = render_and_diff(out);
         std::printf("pov fractal nonuniform repeat (%s): max %lld LSB16  rmse %.4f LSB16\n", v.name,
