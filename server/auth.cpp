@@ -3,7 +3,7 @@
 #include <fstream>
 #include <sstream>
 
-#include "job/artifacts.h"
+#include "job/durable_file.h"
 
 namespace procbake {
 

@@ -11,7 +11,7 @@
 #include <memory>
 #include <string>
 
-#include "job/artifacts.h"
+#include "job/run_job.h"
 #include "config.h"
 
 namespace procbake {

@@ -7,7 +7,7 @@
 
 #include <spdlog/spdlog.h>
 
-#include "job/artifacts.h"
+#include "job/run_job.h"
 #include "job/job_spec.h"
 
 namespace procbake {

@@ -24,7 +24,8 @@
 #include <nlohmann/json.hpp>
 #include <spdlog/spdlog.h>
 
-#include "job/artifacts.h"
+#include "job/durable_file.h"
+#include "job/report.h"
 #include "engine/image_io.h"
 #include "engine/plan.h"
 #include "engine/refine.h"

@@ -23,7 +23,7 @@
 
 #include <httplib.h>
 
-#include "job/artifacts.h"
+#include "job/run_job.h"
 #include "job/job_spec.h"
 #include "remote.h"
 #include "job/schema_validate.h"

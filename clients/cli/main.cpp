@@ -19,7 +19,7 @@
 #include <thread>
 #include <vector>
 
-#include "job/artifacts.h"
+#include "job/run_job.h"
 #include "bake_tile.h"
 #include "bench_noise.h"
 #include "batch.h"

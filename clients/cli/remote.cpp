@@ -15,7 +15,7 @@
 #include <httplib.h>
 #include <nlohmann/json.hpp>
 
-#include "job/artifacts.h"
+#include "job/durable_file.h"
 
 namespace procbake {
 

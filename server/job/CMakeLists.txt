@@ -26,7 +26,7 @@ add_custom_command(
 
 add_library(procbake_job STATIC
   job_spec.cpp schema_validate.cpp ${PROCBAKE_SCHEMA_CPP}
-  artifacts.cpp accuracy.cpp
+  durable_file.cpp artifact_stream.cpp report.cpp pov_folder.cpp run_job.cpp
   pov.cpp sandbox.cpp ${PROCBAKE_POV_TEMPLATES_CPP}
   tiles.cpp)
 # Clients and the daemon include this library as "job/…".

@@ -4,6 +4,7 @@
 #include <unistd.h>
 
 #include <algorithm>
+#include <array>
 #include <bit>
 #include <chrono>
 #include <cstring>
@@ -13,10 +14,12 @@
 #include <set>
 #include <sstream>
 
-#include "job/accuracy.h"
 #include "engine/color.h"
 #include "engine/image_io.h"
+#include "job/artifact_stream.h"
+#include "job/durable_file.h"
 #include "job/job_spec.h"
+#include "job/run_job.h"
 
 namespace procbake {
 
@@ -85,89 +88,6 @@ bool counts_from_json(const nlohmann::json &j, EvalCounts *c) {
   }
   return true;
 }
-
-void add_counts(EvalCounts &into, const EvalCounts &c) {
-  if (into.material.size() < c.material.size())
-    into.material.resize(c.material.size(), 0);
-  for (size_t m = 0; m < c.material.size(); ++m)
-    into.material[m] += c.material[m];
-  into.f2 += c.f2;
-  into.r += c.r;
-  into.lut_samples += c.lut_samples;
-  into.samples += c.samples;
-}
-
-// fsync(file) → rename → fsync(dir), for the streamed images.
-Status commit(const std::string &tmp, const fs::path &final_path) {
-  int fd = ::open(tmp.c_str(), O_RDONLY);
-  bool ok = fd >= 0 && ::fsync(fd) == 0;
-  if (fd >= 0)
-    ::close(fd);
-  std::error_code ec;
-  if (ok)
-    fs::rename(tmp, final_path, ec);
-  if (!ok || ec) {
-    fs::remove(tmp, ec);
-    return io("cannot move " + final_path.filename().string() + " into place");
-  }
-  int dfd = ::open(final_path.parent_path().c_str(), O_RDONLY | O_DIRECTORY);
-  ok = dfd >= 0 && ::fsync(dfd) == 0;
-  if (dfd >= 0)
-    ::close(dfd);
-  return ok ? Status() : Status(io("fsync of the output folder failed"));
-}
-
-// One image written scanline by scanline (engine/image_io.h's ImageStreamWriter: byte
-// for byte what write_image writes; the tests compare the two) into a temporary name,
-// committed on close.
-class ScanlineOut {
-public:
-  Status open(const fs::path &final_path, int w, int h, int channels,
-              FileFormat format, ColorSpace cs) {
-    m_final = final_path;
-    m_tmp = (final_path.parent_path() /
-             ("." + final_path.filename().string() + ".tmp-" +
-              std::to_string(::getpid()) + "-assembly"))
-                .string();
-    if (format == FileFormat::png8)
-      return io("streamed 8-bit PNG is not an artifact");
-    if (Status s = m_out.open(m_tmp, w, h, channels, format, cs); !s)
-      return io(named(s));
-    return {};
-  }
-
-  /// `line`: width × channels floats, the next scanline `y`.
-  Status write(int y, const float *line) {
-    if (Status s = m_out.write_rows(y, y + 1, line); !s)
-      return io(named(s));
-    return {};
-  }
-
-  Status close() {
-    if (Status s = m_out.close(); !s)
-      return io(named(s));
-    return commit(m_tmp, m_final);
-  }
-
-  void abandon() { m_out.abandon(); }
-
-  size_t buffer_bytes() const { return m_out.buffer_bytes(); }
-
-private:
-  // The writer's message names its field ("output: cannot write the openexr
-  // image: …"); say which file instead.
-  std::string named(const Status &s) const {
-    std::string msg = s.error().message;
-    const std::string field = s.error().field + ": ";
-    if (msg.rfind(field, 0) == 0)
-      msg.erase(0, field.size());
-    return m_final.filename().string() + ": " + msg;
-  }
-
-  ImageStreamWriter m_out;
-  fs::path m_final;
-  std::string m_tmp;
-};
 
 std::string encode_header(int index, const Region &r, const TileGrid &g,
                           const TilePlanes &p) {
@@ -418,6 +338,67 @@ Result<TileInfo> bake_tile(const std::string &job_dir, int index, int threads) {
   return t;
 }
 
+namespace {
+
+// Tile row `ty` of the grid into `images`, scanline by scanline through `line` (one
+// output row per plane): its tiles verified (size, header, sha256) just before
+// they are read, their counts and bytes added.
+Status stream_tile_row(const std::string &job_dir, const TileManifest &m,
+                       const TilePlanes &planes, int ty,
+                       std::vector<float> (&line)[3], ArtifactStream &images,
+                       EvalCounts &counts, int64_t &tile_bytes) {
+  const TileGrid &g = m.grid;
+  const int plane_ch[3] = {planes.refined, planes.height, planes.normal};
+  std::vector<int> fds;
+  struct CloseAll {
+    std::vector<int> &fds;
+    ~CloseAll() {
+      for (int fd : fds)
+        ::close(fd);
+    }
+  } close_all{fds};
+  for (int tx = 0; tx < g.cols(); ++tx) {
+    const int index = ty * g.cols() + tx;
+    auto t = verify_tile(job_dir, m, index, planes);
+    if (!t)
+      return t.error();
+    add_counts(counts, t->counts);
+    tile_bytes += t->bytes;
+    int fd = ::open((tiles_dir(job_dir) / tile_name(index)).c_str(), O_RDONLY);
+    if (fd < 0)
+      return io("tile " + std::to_string(index) + ": cannot be opened");
+    fds.push_back(fd);
+  }
+  const Region row = g.region(ty * g.cols());
+  for (int y = row.y0; y < row.y1; ++y) {
+    for (int tx = 0; tx < g.cols(); ++tx) {
+      const Region r = g.region(ty * g.cols() + tx);
+      const int64_t px = int64_t(r.width()) * r.height();
+      int64_t plane_off = kHeaderBytes;
+      for (int p = 0; p < 3; ++p) {
+        if (plane_ch[p] == 0)
+          continue;
+        const size_t n =
+            size_t(r.width()) * size_t(plane_ch[p]) * sizeof(float);
+        const int64_t off = plane_off + int64_t(y - r.y0) * int64_t(n);
+        char *dst = reinterpret_cast<char *>(line[p].data() +
+                                             size_t(r.x0) * size_t(plane_ch[p]));
+        if (::pread(fds[size_t(tx)], dst, n, off) != ssize_t(n))
+          return io("tile " + std::to_string(ty * g.cols() + tx) +
+                    ": short read");
+        plane_off += px * plane_ch[p] * int64_t(sizeof(float));
+      }
+    }
+    if (Status s = images.write_rows(
+            y, y + 1, {line[0].data(), line[1].data(), line[2].data()});
+        !s)
+      return s;
+  }
+  return {};
+}
+
+} // namespace
+
 Result<RunResult> assemble_tiles(const std::string &job_dir,
                                  const std::string &out_dir,
                                  const RunOptions &opt_in,
@@ -433,22 +414,11 @@ Result<RunResult> assemble_tiles(const std::string &job_dir,
   RunOptions opt = opt_in;
   opt.read_limits = m->read_limits;
   opt.parse_limits = m->parse_limits;
-  auto ji = read_job_inputs(*job, opt);
-  if (!ji)
-    return ji.error();
-
-  // Everything that does not depend on the pixels baked (plan, LUTs, offsets,
-  // LUT errors, accuracy, an error budget's choice) from a one-pixel bake of
-  // the job.
-  BakeOptions bo;
-  bo.threads = std::max(1, opt.threads);
-  bo.region = Region{0, 0, 1, 1};
-  auto measured =
-      bake_measured(*job, ji->view(), bo, m->parse_limits.max_lut_size);
-  if (!measured)
-    return measured.error();
-  BakeResult &r = measured->result;
-  const Job &baked = measured->job;
+  // The inputs and the one-pixel measured bake, as run_job has them.
+  auto p = prepare_run(*job, opt);
+  if (!p)
+    return p.error();
+  const BakeResult &r = p->measured.result;
   const TilePlanes planes = tile_planes_of(r);
   const TileGrid &g = m->grid;
   if (r.plan.out_w != g.out_w || r.plan.out_h != g.out_h)
@@ -467,135 +437,37 @@ Result<RunResult> assemble_tiles(const std::string &job_dir,
 
   // The streamed images, in run_job's order and formats.
   t0 = Clock::now();
-  std::error_code ec;
-  fs::create_directories(out_dir, ec);
-  if (ec)
-    return Error{ErrorKind::io, "out", "cannot create the output folder"};
-  struct Stream {
-    std::string name;
-    int plane; // 0 refined, 1 height, 2 normal
-    FileFormat format;
-    ColorSpace cs;
-    ScanlineOut out;
-  };
-  std::vector<Stream> streams;
-  for (const auto &a : image_artifacts(baked, g.out_w, g.out_h))
-    streams.push_back({a.name, a.plane, a.format, a.colorspace, {}});
-  const int plane_ch[3] = {planes.refined, planes.height, planes.normal};
-  for (auto &s : streams)
-    if (plane_ch[s.plane] == 0)
-      return io(s.name + ": the tiles hold no such plane");
-  auto abandon_all = [&] {
-    for (auto &s : streams)
-      s.out.abandon();
-  };
-  for (auto &s : streams)
-    if (Status o = s.out.open(fs::path(out_dir) / s.name, g.out_w, g.out_h,
-                              plane_ch[s.plane], s.format, s.cs);
-        !o) {
-      abandon_all();
-      return o.error();
-    }
-  // A `pov` job's scene reference needs the refined image whole.
-  const bool keep_refined = baked.outputs.pov;
-  Image full_refined;
-  if (keep_refined)
-    full_refined = Image(g.out_w, g.out_h, planes.refined, ColorSpace::linear);
-
+  const std::array<int, 3> plane_ch = {planes.refined, planes.height,
+                                       planes.normal};
+  ArtifactStream images;
+  if (Status s = open_image_stream(*p, out_dir, plane_ch, images); !s)
+    return s.error();
   std::vector<float> line[3];
-  for (int p = 0; p < 3; ++p)
-    line[p].resize(size_t(g.out_w) * size_t(plane_ch[p]));
+  for (int q = 0; q < 3; ++q)
+    line[q].resize(size_t(g.out_w) * size_t(plane_ch[q]));
   int64_t buffers = 0;
-  for (int p = 0; p < 3; ++p)
-    buffers += int64_t(line[p].size() * sizeof(float));
-  for (auto &s : streams)
-    buffers += int64_t(s.out.buffer_bytes());
+  for (int q = 0; q < 3; ++q)
+    buffers += int64_t(line[q].size() * sizeof(float));
+  buffers += int64_t(images.buffer_bytes());
   st.peak_buffer_bytes = buffers;
 
   EvalCounts counts;
-  for (int ty = 0; ty < g.rows(); ++ty) {
-    // Verify the row's tiles (size, header, sha256) just before reading them.
-    std::vector<int> fds;
-    auto close_fds = [&] {
-      for (int fd : fds)
-        ::close(fd);
-    };
-    for (int tx = 0; tx < g.cols(); ++tx) {
-      const int index = ty * g.cols() + tx;
-      auto t = verify_tile(job_dir, *m, index, planes);
-      if (!t) {
-        close_fds();
-        abandon_all();
-        return t.error();
-      }
-      add_counts(counts, t->counts);
-      st.tile_bytes += t->bytes;
-      int fd =
-          ::open((tiles_dir(job_dir) / tile_name(index)).c_str(), O_RDONLY);
-      if (fd < 0) {
-        close_fds();
-        abandon_all();
-        return io("tile " + std::to_string(index) + ": cannot be opened");
-      }
-      fds.push_back(fd);
-    }
-    const Region row = g.region(ty * g.cols());
-    for (int y = row.y0; y < row.y1; ++y) {
-      for (int tx = 0; tx < g.cols(); ++tx) {
-        const Region r = g.region(ty * g.cols() + tx);
-        const int64_t px = int64_t(r.width()) * r.height();
-        int64_t plane_off = kHeaderBytes;
-        for (int p = 0; p < 3; ++p) {
-          if (plane_ch[p] == 0)
-            continue;
-          const size_t n =
-              size_t(r.width()) * size_t(plane_ch[p]) * sizeof(float);
-          const int64_t off = plane_off + int64_t(y - r.y0) * int64_t(n);
-          char *dst = reinterpret_cast<char *>(
-              line[p].data() + size_t(r.x0) * size_t(plane_ch[p]));
-          if (::pread(fds[size_t(tx)], dst, n, off) != ssize_t(n)) {
-            close_fds();
-            abandon_all();
-            return io("tile " + std::to_string(ty * g.cols() + tx) +
-                      ": short read");
-          }
-          plane_off += px * plane_ch[p] * int64_t(sizeof(float));
-        }
-      }
-      for (auto &s : streams)
-        if (Status w = s.out.write(y, line[s.plane].data()); !w) {
-          close_fds();
-          abandon_all();
-          return w.error();
-        }
-      if (keep_refined)
-        std::copy(line[0].begin(), line[0].end(), full_refined.at(0, y));
-    }
-    close_fds();
-  }
-  std::set<std::string> prewritten;
-  for (auto &s : streams) {
-    if (Status c = s.out.close(); !c) {
-      abandon_all();
-      return c.error();
-    }
-    prewritten.insert(s.name);
-  }
+  for (int ty = 0; ty < g.rows(); ++ty)
+    if (Status s = stream_tile_row(job_dir, *m, planes, ty, line, images,
+                                   counts, st.tile_bytes);
+        !s)
+      return s.error();
+  if (Status s = images.commit_all(); !s)
+    return s.error();
   st.stream_s = seconds_since(t0);
 
   // The rest as run_job writes it: LUTs, offsets, pov/, report.json.
   t0 = Clock::now();
-  r.region = {0, 0, g.out_w, g.out_h};
-  r.counts = counts;
-  r.refined = std::move(full_refined);
-  r.height = Image();
-  r.normal = Image();
   std::vector<StageTime> stages;
   for (const auto &s : r.stages)
     if (s.name != "refine" && s.name != "normal") // those ran in the tiles
       stages.push_back(s);
   stages.push_back({"assemble", st.prepare_s + st.stream_s});
-  r.stages = stages;
   if (opt.report_extra.contains("cluster"))
     opt.report_extra["cluster"]["assembly"] = {
         {"tiles", g.count()},
@@ -603,8 +475,8 @@ Result<RunResult> assemble_tiles(const std::string &job_dir,
         {"prepare_seconds", st.prepare_s},
         {"stream_seconds", st.stream_s},
         {"scanline_buffer_bytes", st.peak_buffer_bytes},
-        {"refined_in_memory", keep_refined}};
-  auto out = write_run_artifacts(*measured, *ji, out_dir, opt, prewritten);
+        {"refined_in_memory", p->measured.job.outputs.pov}};
+  auto out = finish_run(*p, images, counts, std::move(stages), out_dir, opt);
   st.write_s = seconds_since(t0);
   if (stats)
     *stats = st;

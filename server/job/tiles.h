@@ -25,8 +25,9 @@
 
 #include <nlohmann/json.hpp>
 
-#include "job/artifacts.h"
+#include "engine/quality.h"
 #include "engine/refine.h"
+#include "job/run_job.h"
 
 namespace procbake {
 

@@ -10,7 +10,7 @@
 
 #include <nlohmann/json.hpp>
 
-#include "job/artifacts.h"
+#include "job/run_job.h"
 #include "engine/image_io.h"
 #include "job/job_spec.h"
 

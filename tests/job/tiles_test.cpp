@@ -18,7 +18,7 @@
 
 #include <catch2/catch.hpp>
 
-#include "job/artifacts.h"
+#include "job/run_job.h"
 #include "engine/image_io.h"
 #include "engine/refine.h"
 #include "engine/plan.h"

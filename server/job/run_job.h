@@ -1,8 +1,8 @@
 #pragma once
 /// Running a job into a folder of artifacts: read inputs, bake, write every artifact
-/// atomically (temp → fsync → rename → fsync(dir)), and the report.json that lists
-/// them with their sha256. Shared by `procbake bake` and the daemon, so a local bake
-/// and a served one produce the same bytes.
+/// durably (job/durable_file.h) and the report.json that lists them with their sha256
+/// (job/report.h). Shared by `procbake bake`, the tile assembly and the daemon, so a
+/// local bake, a split one and a served one produce the same bytes.
 #include <cstdint>
 #include <functional>
 #include <optional>
@@ -14,20 +14,14 @@
 
 #include "engine/image_io.h"
 #include "engine/job.h"
+#include "engine/quality.h"
 #include "engine/refine.h"
 #include "engine/status.h"
-#include "job/accuracy.h"
+#include "job/artifact_stream.h"
+#include "job/durable_file.h"
 #include "job/job_spec.h"
 
 namespace procbake {
-
-struct ArtifactInfo {
-    std::string name;          ///< relative to the output folder, e.g. "refined.exr", "pov/verify.pov"
-    int64_t bytes = 0;
-    std::string sha256;        ///< lowercase hex
-    std::string content_type;
-    std::string colorspace;    ///< linear, srgb, data, or "" for non-images
-};
 
 struct RunOptions {
     int threads = 1;
@@ -73,45 +67,52 @@ struct RunResult {
 /// report.json "streaming" says how (strips, rows, formats, writer time).
 Result<RunResult> run_job(const Job& job, const std::string& out_dir, const RunOptions& opt);
 
-/// One image artifact: refined, height or normal (`plane` 0, 1, 2) in one file format.
-struct ImageArtifact {
-    const char* name;
-    int plane;
-    FileFormat format;
-    ColorSpace colorspace;
-};
-/// The image artifacts `job` asks for at out_w × out_h, in the formats resolved_formats
-/// gives, in the order report.json lists them (refined, then height, then normal; the
-/// LUT images come between refined and height). Shared by run_job, write_run_artifacts
-/// and the tile assembly, so all three write and list the same files.
-std::vector<ImageArtifact> image_artifacts(const Job& job, int out_w, int out_h);
-
 /// Rows per strip of a streamed bake of an out_w-wide output: about strip_pixels pixels,
 /// a multiple of 16 rows (EXR ZIP line blocks), at least 16.
 int stream_strip_rows(int out_w, int64_t strip_pixels);
 
+/// into += c, material by material (into grows to c's materials).
+void add_counts(EvalCounts& into, const EvalCounts& c);
+
+// ---- The recipe run_job and the tile assembly share ----------------------------------
+// prepare_run → open an ArtifactStream (open_image_stream) → write its rows → commit →
+// finish_run.
+
+/// A job ready to stream: its inputs and a one-pixel measured bake, which holds
+/// everything that does not depend on the pixels (plan, LUTs, offsets, LUT errors,
+/// accuracy, an error budget's choice: every pixel is a function of the job alone,
+/// refine.h).
+struct PreparedRun {
+    JobInputs inputs;
+    MeasuredBake measured;
+};
+
+/// Reads the job's inputs and bakes its first pixel, measured (engine/quality.h: the
+/// same call everywhere, so an error budget resolves the same lut.size and octaves).
+/// opt.progress may cancel it but sees no progress.
+Result<PreparedRun> prepare_run(const Job& job, const RunOptions& opt);
+
+/// Opens the stream of every image artifact of the prepared job, with `channels` per
+/// plane; a `pov` job keeps its refined image whole.
+Status open_image_stream(const PreparedRun& p, const std::string& out_dir, std::array<int, 3> channels,
+                         ArtifactStream& images);
+
+/// After every row of `images` is written and committed: the measured bake becomes the
+/// whole output's (region, `counts`, `stages`; the images are in their files, except the
+/// refined image a `pov` job kept), then every other artifact and report.json are
+/// written. `streamed_write_s`: time already spent writing images.
+Result<RunResult> finish_run(PreparedRun& p, ArtifactStream& images, const EvalCounts& counts,
+                             std::vector<StageTime> stages, const std::string& out_dir, const RunOptions& opt,
+                             double streamed_write_s = 0);
+
 /// The writing half of run_job: every artifact of `m` (the job as baked and its result)
 /// and report.json into `out_dir`. Images named in `prewritten` are already in `out_dir`
-/// (a streamed assembly wrote them, byte for byte as this would): they are listed, in
-/// run_job's order, not written. The result's images may then be empty, except the
-/// refined image of a `pov` job, which the scene's reference needs. `streamed_write_s`:
-/// time already spent writing those (added to the "write" stage).
+/// (streamed, byte for byte as this would write them): they are listed, in run_job's
+/// order, not written. The result's images may then be empty, except the refined image
+/// of a `pov` job, which the scene's reference needs. `streamed_write_s`: time already
+/// spent writing those (added to the "write" stage).
 Result<RunResult> write_run_artifacts(const MeasuredBake& m, const JobInputs& in, const std::string& out_dir,
                                       const RunOptions& opt, const std::set<std::string>& prewritten = {},
                                       double streamed_write_s = 0);
-
-/// Writes bytes to dir/name atomically: a temporary file in the same folder, fsync,
-/// rename, fsync of the folder. Creates intermediate folders of `name`.
-Status write_file_atomic(const std::string& dir, const std::string& name, const std::string& bytes);
-
-/// sha256 of a file's content (lowercase hex); empty on read failure.
-std::string sha256_file(const std::string& path);
-std::string sha256_hex(const std::string& bytes);
-
-/// Content-Type of an artifact name, from its extension.
-std::string content_type_of(const std::string& name);
-
-/// The plan as JSON (for report.json and GET /v1/jobs/{id}).
-nlohmann::json plan_to_json(const Plan& plan, const Job& job);
 
 }  // namespace procbake

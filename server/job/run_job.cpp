@@ -1,0 +1,342 @@
+#include "job/run_job.h"
+
+#include <algorithm>
+#include <atomic>
+#include <chrono>
+#include <filesystem>
+#include <map>
+#include <thread>
+
+#include "job/pov.h"
+#include "job/pov_folder.h"
+#include "job/report.h"
+
+namespace procbake {
+
+namespace fs = std::filesystem;
+
+namespace {
+
+using Clock = std::chrono::steady_clock;
+
+double seconds_since(Clock::time_point t0)
+{
+    return std::chrono::duration<double>(Clock::now() - t0).count();
+}
+
+// The offset map of eq. 2 as a 16-bit RGB image: R, G hold 4·k (k < 16384, so 4k/65535
+// is exact in 16 bits); the offset is k/256.
+Image offsets_image(const Image& offsets)
+{
+    Image img(offsets.width, offsets.height, 3, ColorSpace::data);
+    for (int y = 0; y < offsets.height; ++y)
+        for (int x = 0; x < offsets.width; ++x) {
+            const float* s = offsets.at(x, y);
+            float* d = img.at(x, y);
+            d[0] = static_cast<float>(4.0 * s[0] / 65535.0);
+            d[1] = static_cast<float>(4.0 * s[1] / 65535.0);
+            d[2] = 0.0f;
+        }
+    return img;
+}
+
+const Image& plane_of(const BakeResult& r, int plane)
+{
+    return plane == 0 ? r.refined : plane == 1 ? r.height : r.normal;
+}
+
+// What the strips of a streamed bake did, summed.
+struct StripTotals {
+    EvalCounts counts;
+    std::map<std::string, double> stage_s;  // every stage of every strip
+    double wait_s = 0;                      // the baking thread waiting for the writer
+    std::atomic<double> writer_busy_s{0};
+};
+
+// Bakes the output in `strips` strips of `rows` rows into `images`: strip k+1 bakes
+// while a writer thread writes strip k (each file on its own thread).
+Status stream_strips(const PreparedRun& p, const RunOptions& opt, int rows, int strips, ArtifactStream& images,
+                     StripTotals& t)
+{
+    const Job& job = p.measured.job;
+    const BakeResult& r = p.measured.result;
+    const BakeInputs in = p.inputs.view();
+    const int out_w = r.plan.out_w, out_h = r.plan.out_h;
+    BakeResult writing;  // the strip the writer thread holds
+    Status write_status;
+    std::thread writer;
+    auto join_writer = [&] {
+        if (!writer.joinable())
+            return;
+        auto t0 = Clock::now();
+        writer.join();
+        t.wait_s += seconds_since(t0);
+    };
+    // Whatever leaves this function (an error return or an exception), the writer is
+    // joined first: a joinable std::thread must never be destroyed.
+    struct JoinGuard {
+        std::thread& t;
+        ~JoinGuard()
+        {
+            if (t.joinable())
+                t.join();
+        }
+    } join_guard{writer};
+    for (int k = 0; k < strips; ++k) {
+        const int y0 = k * rows, y1 = std::min(out_h, y0 + rows);
+        BakeOptions so;
+        so.threads = opt.threads;
+        so.region = Region{0, y0, out_w, y1};
+        so.measure_lut_error = false;
+        so.prebuilt_luts = &r.luts;  // the one-pixel bake's tiles, never rebuilt per strip
+        if (opt.progress)
+            so.progress = [&, y0, y1](double q) { return opt.progress((y0 + q * (y1 - y0)) / out_h); };
+        auto strip = bake(job, in, so);
+        join_writer();
+        if (!strip)
+            return strip.error();
+        if (!write_status)
+            return write_status;
+        add_counts(t.counts, strip->counts);
+        for (const auto& st : strip->stages)
+            t.stage_s[st.name] += st.seconds;
+        writing = std::move(*strip);
+        writer = std::thread([&, y0, y1] {
+            // Nothing escapes this thread: an exception becomes write_status.
+            auto t0 = Clock::now();
+            try {
+                write_status = images.write_rows(y0, y1,
+                                                 {plane_of(writing, 0).pixels.data(),
+                                                  plane_of(writing, 1).pixels.data(),
+                                                  plane_of(writing, 2).pixels.data()},
+                                                 true);
+            } catch (const std::exception& e) {
+                write_status = Error{ErrorKind::internal, "out", std::string("writing strip: ") + e.what()};
+            }
+            t.writer_busy_s = t.writer_busy_s + seconds_since(t0);
+        });
+    }
+    join_writer();
+    return write_status;
+}
+
+}  // namespace
+
+void add_counts(EvalCounts& into, const EvalCounts& c)
+{
+    if (into.material.size() < c.material.size())
+        into.material.resize(c.material.size(), 0);
+    for (size_t m = 0; m < c.material.size(); ++m)
+        into.material[m] += c.material[m];
+    into.f2 += c.f2;
+    into.r += c.r;
+    into.lut_samples += c.lut_samples;
+    into.samples += c.samples;
+}
+
+Result<JobInputs> read_job_inputs(const Job& job, const RunOptions& opt)
+{
+    JobInputs ji;
+    auto t_read = Clock::now();
+    Decode decode = Decode::automatic;
+    if (!parse_decode(job.colorspace, &decode))
+        return invalid("colorspace", "colorspace \"" + job.colorspace + "\": must be one of auto, srgb, linear, data");
+    auto tex = read_image(job.texture, "texture", decode, opt.read_limits);
+    if (!tex)
+        return tex.error();
+    if (Status s = check_output_size(job, tex->width, tex->height, opt.parse_limits); !s)
+        return s.error();
+    ji.texture = std::move(*tex);
+    if (!job.heightfield.empty()) {
+        auto h = read_image(job.heightfield, "heightfield", Decode::data, opt.read_limits);
+        if (!h)
+            return h.error();
+        ji.height = std::move(*h);
+    }
+    if (!job.labels.empty()) {
+        auto l = read_image(job.labels, "labels", Decode::data, opt.read_limits);
+        if (!l)
+            return l.error();
+        ji.labels = std::move(*l);
+    }
+    // The scene reads the texture as a 16-bit PNG: bake from exactly those numbers, so
+    // the render can match the bake within 1 LSB16 (SPEC §8).
+    if (job.outputs.pov)
+        ji.texture = quantize_texture16(ji.texture, &ji.tex_exact16);
+    ji.read_s = std::chrono::duration<double>(Clock::now() - t_read).count();
+    return ji;
+}
+
+int stream_strip_rows(int out_w, int64_t strip_pixels)
+{
+    // Whole ZIP line blocks of 16 rows, about strip_pixels pixels.
+    int64_t rows = std::max<int64_t>(1, strip_pixels / std::max(1, out_w));
+    rows = std::max<int64_t>(16, rows / 16 * 16);
+    return static_cast<int>(std::min<int64_t>(rows, 65536));
+}
+
+Result<PreparedRun> prepare_run(const Job& job, const RunOptions& opt)
+{
+    auto ji = read_job_inputs(job, opt);
+    if (!ji)
+        return ji.error();
+    BakeOptions bo;
+    bo.threads = std::max(1, opt.threads);
+    // Cancel still works during the one-pixel bake(s), but they report no progress: the
+    // strips do (0 → 1 once).
+    if (opt.progress)
+        bo.progress = [&](double) { return opt.progress(0.0); };
+    bo.region = Region{0, 0, 1, 1};
+    auto measured = bake_measured(job, ji->view(), bo, opt.parse_limits.max_lut_size);
+    if (!measured)
+        return measured.error();
+    return PreparedRun{std::move(*ji), std::move(*measured)};
+}
+
+Status open_image_stream(const PreparedRun& p, const std::string& out_dir, std::array<int, 3> channels,
+                         ArtifactStream& images)
+{
+    const Plan& plan = p.measured.result.plan;
+    // A `pov` job's scene reference needs the refined image whole.
+    return images.open(p.measured.job, out_dir, plan.out_w, plan.out_h, channels, p.measured.job.outputs.pov);
+}
+
+Result<RunResult> finish_run(PreparedRun& p, ArtifactStream& images, const EvalCounts& counts,
+                             std::vector<StageTime> stages, const std::string& out_dir, const RunOptions& opt,
+                             double streamed_write_s)
+{
+    BakeResult& r = p.measured.result;
+    r.region = {0, 0, r.plan.out_w, r.plan.out_h};
+    r.counts = counts;
+    r.refined = images.take_refined();
+    r.height = Image();
+    r.normal = Image();
+    r.stages = std::move(stages);
+    return write_run_artifacts(p.measured, p.inputs, out_dir, opt, images.committed(), streamed_write_s);
+}
+
+Result<RunResult> run_job(const Job& job_in, const std::string& out_dir, const RunOptions& opt)
+{
+    auto p = prepare_run(job_in, opt);
+    if (!p)
+        return p.error();
+    const Job& job = p->measured.job;
+    const BakeResult& r = p->measured.result;
+    const int out_w = r.plan.out_w, out_h = r.plan.out_h;
+
+    ArtifactStream images;
+    if (Status s = open_image_stream(*p, out_dir, {r.plan.has_alpha ? 4 : 3, 1, 3}, images); !s)
+        return s.error();
+    const bool keep_refined = job.outputs.pov;
+    // Normals re-evaluate one row of heights on each side of a strip boundary: at least
+    // 64 rows a strip keeps that under 3% of the work (unless a test asks for less).
+    int rows = stream_strip_rows(out_w, opt.stream_strip_pixels);
+    if (r.plan.eval_normal && opt.stream_strip_pixels >= (int64_t(1) << 20))
+        rows = std::max(rows, 64);
+    // A job with no image to write (e.g. only `luts`) bakes no strip at all: the LUTs,
+    // offsets and accuracy came from the one-pixel bake.
+    const int strips = images.size() == 0 && !keep_refined ? 0 : (out_h + rows - 1) / rows;
+    StripTotals t;
+    t.counts = strips == 0 ? r.counts : EvalCounts{};
+    t.counts.material.resize(job.materials.size(), 0);
+    if (Status s = stream_strips(*p, opt, rows, strips, images, t); !s)
+        return s.error();
+    auto t0 = Clock::now();
+    Status committed = images.commit_all();
+    t.wait_s += seconds_since(t0);
+    if (!committed)
+        return committed.error();
+
+    // Counts are the strips' (with normals they include the one-row height apron each
+    // strip boundary re-evaluates); stage times add the strips' to the one-pixel bake's
+    // (whose tiles the strips reused).
+    std::vector<StageTime> stages = r.stages;
+    for (auto& st : stages) {
+        auto it = t.stage_s.find(st.name);
+        if (it != t.stage_s.end()) {
+            st.seconds += it->second;
+            t.stage_s.erase(it);
+        }
+    }
+    for (const auto& [name, seconds] : t.stage_s)
+        stages.push_back({name, seconds});
+    RunOptions wo = opt;
+    const unsigned formats = resolved_formats(job.output, out_w, out_h);
+    wo.report_extra["streaming"] = {{"strips", strips},
+                                    {"strip_rows", rows},
+                                    {"formats", nlohmann::json::array()},
+                                    {"writer_busy_seconds", t.writer_busy_s.load()},
+                                    {"write_wait_seconds", t.wait_s}};
+    if (formats & kFormatExr)
+        wo.report_extra["streaming"]["formats"].push_back("exr");
+    if (formats & kFormatPng)
+        wo.report_extra["streaming"]["formats"].push_back("png");
+    const EvalCounts counts = t.counts;
+    return finish_run(*p, images, counts, std::move(stages), out_dir, wo, t.wait_s);
+}
+
+Result<RunResult> write_run_artifacts(const MeasuredBake& m, const JobInputs& ji, const std::string& out_dir,
+                                      const RunOptions& opt, const std::set<std::string>& prewritten,
+                                      double streamed_write_s)
+{
+    // Accuracy (issue 5): an error budget resolved lut.size and octaves in bake_measured();
+    // everything after the bake reads the job as baked.
+    const Job& job = m.job;
+    const BakeResult& r = m.result;
+    auto t_write = Clock::now();
+    std::error_code ec;
+    fs::create_directories(out_dir, ec);
+    if (ec)
+        return Error{ErrorKind::io, "out", "cannot create the output folder"};
+    ArtifactWriter w{fs::path(out_dir), {}, &prewritten};
+    const std::vector<ImageArtifact> images = image_artifacts(job, r.plan.out_w, r.plan.out_h);
+    auto write_plane = [&](int plane) -> Status {
+        for (const auto& a : images)
+            if (a.plane == plane)
+                if (Status s = w.image(a.name, plane_of(r, plane), a.format, a.colorspace); !s)
+                    return s;
+        return {};
+    };
+    if (Status s = write_plane(0); !s)
+        return s.error();
+    if (job.outputs.luts) {
+        for (const auto& tp : r.luts) {
+            const LutTile& t = *tp;
+            Image img = lut_image(t);
+            if (Status s = w.image("luts/" + t.name + ".png", img, FileFormat::png16, ColorSpace::data); !s)
+                return s.error();
+            if (Status s = w.image("luts/" + t.name + ".exr", img, FileFormat::exr_float, ColorSpace::data); !s)
+                return s.error();
+        }
+        if (!r.offsets.empty())
+            if (Status s = w.image("luts/offsets.png", offsets_image(r.offsets), FileFormat::png16, ColorSpace::data);
+                !s)
+                return s.error();
+    }
+    for (int plane : {1, 2})
+        if (Status s = write_plane(plane); !s)
+            return s.error();
+    RunReportParts parts;
+    if (job.outputs.pov) {
+        PovFolderOptions po{opt.threads, opt.verify, opt.verify_seconds, ji.tex_exact16};
+        auto pov = write_pov_folder(job, ji.view(), r, po, w);
+        if (!pov)
+            return pov.error();
+        parts.has_pov = true;
+        parts.pov = std::move(pov->pov);
+        parts.has_verify = opt.verify;
+        parts.verify = std::move(pov->verify);
+    }
+    parts.read_s = ji.read_s;
+    parts.write_s = streamed_write_s + seconds_since(t_write);
+    parts.artifacts = &w.artifacts;
+    parts.extra = &opt.report_extra;
+    RunResult out;
+    out.report = run_report(m, parts);
+    if (Status s = write_file_atomic(out_dir, "report.json", out.report.dump(2) + "\n"); !s)
+        return s.error();
+    out.artifacts = w.artifacts;
+    return out;
+}
+
+}  // namespace procbake
