@@ -5,7 +5,8 @@
 #include "engine/image_io.h"
 #include "engine/plan.h"
 #include "engine/refine.h"
-#include "job/artifacts.h"
+#include "job/durable_file.h"
+#include "job/report.h"
 #include "job/schema_validate.h"
 
 namespace procbake {
