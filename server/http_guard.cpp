@@ -1,6 +1,7 @@
 #include "http_guard.h"
 
 #include <dirent.h>
+#include <malloc.h>
 #include <arpa/inet.h>
 #include <netinet/in.h>
 #include <sys/socket.h>
@@ -88,6 +89,11 @@ void send_json(httplib::Response& res, int status, const json& j)
 {
     res.status = status;
     res.set_content(dump_json(j, 2) + "\n", "application/json");
+}
+
+void return_free_memory()
+{
+    malloc_trim(0);
 }
 
 bool is_upload_route(const httplib::Request& req)
@@ -218,7 +224,7 @@ std::optional<Problem> RequestGuard::gate(const httplib::Request& req)
         if (auth) {
             if (is_upload_route(req) && !has_te && cl <= kDrainBeforeReject) {
                 t_ctx.deferred = auth;
-                return take_upload_slot();
+                return take_upload_slot(req);
             }
             // The body is left unread: a chunked one (any size) or a large one.
             auth->close = method_has_body && (cl > 0 || has_te);
@@ -226,7 +232,7 @@ std::optional<Problem> RequestGuard::gate(const httplib::Request& req)
         }
     }
     if (is_upload_route(req))
-        return take_upload_slot();
+        return take_upload_slot(req);
     return std::nullopt;
 }
 
@@ -235,22 +241,58 @@ int RequestGuard::upload_slots() const
     return std::max(1, m_cfg.http_threads - m_cfg.reserved_http_threads);
 }
 
-std::optional<Problem> RequestGuard::take_upload_slot()
+std::optional<Problem> RequestGuard::take_upload_slot(const httplib::Request& req)
 {
     const int slots = upload_slots();
-    if (m_uploads.fetch_add(1) >= slots) {
-        m_uploads--;
+    const auto now = Clock::now();
+    std::lock_guard lock(m_uploads_mutex);
+    int stalled = 0;
+    int active = 0;
+    for (const auto& [id, u] : m_uploads) {
+        stalled += !u.shed && now - u.start > kStallAfter;
+        active += !u.shed;
+    }
+    // One HTTP thread is never an upload's, stalled or not.
+    if (stalled >= slots || active >= std::max(1, m_cfg.http_threads - 1)) {
         m_refused_busy++;
         Problem p = problem(503, "busy", "Busy", "upload",
-                            "upload: " + std::to_string(slots) +
-                                " uploads are being received (http-threads minus reserved-http-threads); retry after 1 s");
+                            "upload: " + std::to_string(stalled) +
+                                " slow uploads hold http-threads minus reserved-http-threads; retry after 1 s");
         p.headers.push_back({"Retry-After", "1"});
         p.close = true;  // the body is left unread
         return p;
     }
-    // Released when t_ctx is reset: after the answer (logger) or at this thread's next gate.
-    t_ctx.upload_slot = std::shared_ptr<void>(nullptr, [this](void*) { m_uploads--; });
+    const uint64_t id = m_next_upload++;
+    m_uploads[id] = Upload{now, req.remote_addr, req.remote_port, false};
+    // Released once read_body() returns, or when t_ctx is reset (logger, next gate).
+    t_ctx.upload_slot = std::shared_ptr<void>(static_cast<void*>(this), [this, id](void*) {
+        std::lock_guard l(m_uploads_mutex);
+        m_uploads.erase(id);
+    });
     return std::nullopt;
+}
+
+void RequestGuard::shed_stalled(int local_port)
+{
+    std::vector<std::pair<std::string, int>> victims;
+    {
+        const auto now = Clock::now();
+        std::lock_guard lock(m_uploads_mutex);
+        std::vector<Upload*> stalled;
+        for (auto& [id, u] : m_uploads)  // in admission order: the youngest come last
+            if (!u.shed && now - u.start > kStallAfter)
+                stalled.push_back(&u);
+        for (size_t i = size_t(upload_slots()); i < stalled.size(); ++i) {
+            stalled[i]->shed = true;
+            victims.emplace_back(stalled[i]->addr, stalled[i]->port);
+        }
+    }
+    for (const auto& [addr, port] : victims) {
+        m_refused_busy++;
+        spdlog::warn("upload from {}:{} shut down: {} slow uploads already hold the upload threads", addr, port,
+                     upload_slots());
+        shutdown_connection(addr, port, local_port);
+    }
 }
 
 bool RequestGuard::body_late(int64_t seen) const
@@ -281,6 +323,8 @@ std::optional<Problem> RequestGuard::read_body(const httplib::ContentReader& rea
         body.clear();
         return seen <= 2 * cap;
     });
+    t_ctx.body_bytes = seen;
+    t_ctx.upload_slot.reset();
     if (late) {
         m_refused_slow++;
         double elapsed = std::chrono::duration<double>(Clock::now() - t_ctx.start).count();
@@ -312,10 +356,12 @@ std::optional<Problem> RequestGuard::read_body(const httplib::ContentReader& rea
 bool RequestGuard::drain_body(const httplib::ContentReader& reader)
 {
     int64_t seen = 0;
-    return reader([&](const char*, size_t n) {
+    bool all = reader([&](const char*, size_t n) {
         seen += int64_t(n);
         return seen <= kDrainBeforeReject && !body_late(seen);
     });
+    t_ctx.upload_slot.reset();
+    return all;
 }
 
 
@@ -364,6 +410,8 @@ void HeadWatchdog::run()
     while (!m_stop) {
         std::this_thread::sleep_for(std::chrono::milliseconds(250));
         scan();
+        if (after_scan)
+            after_scan();
     }
 }
 

@@ -8,6 +8,7 @@
 /// the watchdog has its own.
 #include <atomic>
 #include <chrono>
+#include <functional>
 #include <map>
 #include <memory>
 #include <mutex>
@@ -35,8 +36,17 @@ struct RequestContext {
     std::string content_type;         ///< the original Content-Type of a streamed upload
     std::optional<Problem> deferred;  ///< an auth failure answered after the body is read
     bool close = false;               ///< shut the connection down once the answer is sent
-    std::shared_ptr<void> upload_slot;  ///< held by an upload from its gate to its answer
+    std::shared_ptr<void> upload_slot;  ///< held by an upload from its gate until its body is read
+    int64_t body_bytes = 0;             ///< bytes of the body read_body() received
 };
+
+/// After a request with a body this large the freed heap is handed back (malloc_trim).
+constexpr int64_t kTrimAfterBytes = int64_t(1) << 20;
+/// Hands freed heap pages of every malloc arena back to the system (glibc malloc_trim):
+/// a large upload's buffers and JSON tree would otherwise stay resident in the arena of
+/// the HTTP thread that parsed it. Costs a walk over the arenas: call it after large
+/// requests only.
+void return_free_memory();
 extern thread_local RequestContext t_ctx;
 
 /// Writes `p` as application/problem+json (and marks the connection for closing if p.close).
@@ -46,10 +56,13 @@ void send_json(httplib::Response& res, int status, const nlohmann::json& j);
 /// POST /v1/jobs and POST /v1/preview: the routes whose handlers read the raw body.
 bool is_upload_route(const httplib::Request& req);
 
-/// Uploads (the two routes that read a body) may hold at most upload_slots() HTTP threads
-/// at once: reserved-http-threads of the pool stay free for /healthz, /metrics and the GET
-/// routes, whatever slow bodies do. An upload past that is answered 503 + Retry-After
-/// before its body is read.
+/// Slow uploads may hold at most upload_slots() HTTP threads: reserved-http-threads of the
+/// pool stay free for /healthz, /metrics and the GET routes, whatever slow bodies do. An
+/// upload whose body is still arriving kStallAfter after its head is "stalled". While
+/// upload_slots() uploads are stalled a new upload is answered 503 + Retry-After before its
+/// body is read, and shed_stalled() (run by the head watchdog) shuts down the youngest
+/// stalled uploads past that number. Fast uploads never stall, so a burst of them is
+/// admitted as before (httplib queues the connections).
 class RequestGuard {
 public:
     RequestGuard(const ServerConfig& cfg, TokenStore& tokens) : m_cfg(cfg), m_tokens(tokens) {}
@@ -62,13 +75,22 @@ public:
     bool drain_body(const httplib::ContentReader& reader);
     /// max(1, http-threads − reserved-http-threads).
     int upload_slots() const;
+    /// Shuts down the youngest stalled uploads beyond upload_slots() (watchdog thread).
+    void shed_stalled(int local_port);
+    static constexpr std::chrono::milliseconds kStallAfter{250};
     uint64_t refused_busy() const { return m_refused_busy.load(); }
     uint64_t refused_slow() const { return m_refused_slow.load(); }
 
 private:
     std::optional<Problem> authenticate(const httplib::Request& req);
     std::optional<Problem> check_head(const httplib::Request& req, int64_t& cl, bool& has_te);
-    std::optional<Problem> take_upload_slot();
+    std::optional<Problem> take_upload_slot(const httplib::Request& req);
+    struct Upload {
+        Clock::time_point start;
+        std::string addr;
+        int port = 0;
+        bool shed = false;
+    };
     /// The body deadline: `seen` bytes must have arrived within
     /// min(max-request-seconds, body-grace-seconds + seen / min-body-rate) of the head, so
     /// a trickled body is cut off after a few seconds while a large body that keeps the
@@ -76,7 +98,9 @@ private:
     bool body_late(int64_t seen) const;
     const ServerConfig& m_cfg;
     TokenStore& m_tokens;
-    std::atomic<int> m_uploads{0};
+    std::mutex m_uploads_mutex;
+    std::map<uint64_t, Upload> m_uploads;  ///< bodies being received, by admission number
+    uint64_t m_next_upload = 0;
     std::atomic<uint64_t> m_refused_busy{0};
     std::atomic<uint64_t> m_refused_slow{0};
 };
@@ -95,6 +119,8 @@ class HeadWatchdog {
 public:
     void start(int local_port, double deadline_s);
     ~HeadWatchdog();
+    /// Called after every scan (about every 250 ms), on the watchdog's thread.
+    std::function<void()> after_scan;
     /// The head of a request on this connection has been read (pre-routing handler).
     void request_started(const std::string& addr, int port);
     /// The answer has been written; the next head's clock starts now (logger).

@@ -2,6 +2,7 @@
 //   procbaked --listen HOST:PORT --data DIR [--config FILE] [--tokens FILE | --insecure-no-auth]
 // One process: HTTP threads (routes.*), a worker pool (queue.*), SQLite (store.*).
 // SIGTERM/SIGINT: stop accepting, requeue running bakes, exit 0. SIGHUP: reload tokens.
+#include <malloc.h>
 #include <signal.h>
 #include <sys/stat.h>
 
@@ -61,6 +62,13 @@ void clean_data_dir(const std::string& data_dir, Store& store)
 
 int main(int argc, char** argv)
 {
+    // glibc malloc (issue 15, D1): a fixed mmap threshold turns off its dynamic one, which
+    // after the first large free sends buffers of up to 32 MiB to the per-thread arenas,
+    // where freed memory stays resident; buffers of 1 MiB or more are now mapped and
+    // unmapped. Fewer arenas than glibc's 8 per core bound what idle HTTP threads hold.
+    // The HTTP logger trims the heap after large requests (http_guard.h).
+    mallopt(M_MMAP_THRESHOLD, 1 << 20);
+    mallopt(M_ARENA_MAX, 4);
     ServerConfig cfg;
     std::string msg;
     switch (parse_command_line(argc, argv, cfg, msg)) {

@@ -153,7 +153,7 @@ struct HttpService::Impl {
                                                      ": must be 1 to 128 visible ASCII characters"));
         }
         Submission sub;
-        if (auto p = parse_submission(body, t_ctx.content_type, false, ctx.cfg, decode_budget, sub))
+        if (auto p = parse_submission(std::move(body), t_ctx.content_type, false, ctx.cfg, decode_budget, sub))
             return send_problem(res, *p);
 
         std::lock_guard admission(ctx.queue.admission_mutex());
@@ -239,7 +239,7 @@ struct HttpService::Impl {
         if (auto p = guard.read_body(reader, body))
             return send_problem(res, *p);
         Submission sub;
-        if (auto p = parse_submission(body, t_ctx.content_type, true, ctx.cfg, decode_budget, sub))
+        if (auto p = parse_submission(std::move(body), t_ctx.content_type, true, ctx.cfg, decode_budget, sub))
             return send_problem(res, *p);
         Job job = sub.job;
         job.outputs = OutputSet{};  // refined only
@@ -552,7 +552,10 @@ struct HttpService::Impl {
             if (t_ctx.close || library_refusal)
                 shutdown_connection(req.remote_addr, req.remote_port, bound_port);
             head_watchdog.request_finished(req.remote_addr, req.remote_port);
+            bool large = t_ctx.body_bytes >= kTrimAfterBytes;
             t_ctx = RequestContext{};
+            if (large)
+                return_free_memory();
         });
 
         svr.Get("/healthz", [](const httplib::Request&, httplib::Response& res) {
@@ -611,6 +614,7 @@ void HttpService::run()
     // reset. listen() again on the bound socket raises it.
     if (m->listen_fd >= 0)
         ::listen(m->listen_fd, 1024);
+    m->head_watchdog.after_scan = [this] { m->guard.shed_stalled(m->bound_port); };
     m->head_watchdog.start(m->bound_port, m->ctx.cfg.header_timeout_s);
     m->svr.listen_after_bind();
 }

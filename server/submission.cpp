@@ -133,9 +133,9 @@ std::optional<Problem> parse_multipart(const std::string& body, const std::strin
 namespace {
 
 // Indexes the parts by name: each known name at most once, a part `job` present.
-std::optional<Problem> index_parts(const std::vector<Part>& parts, std::map<std::string, const Part*>& by_name)
+std::optional<Problem> index_parts(std::vector<Part>& parts, std::map<std::string, Part*>& by_name)
 {
-    for (const auto& part : parts) {
+    for (auto& part : parts) {
         bool known = part.name == "job";
         for (const char* k : kImageParts)
             known |= part.name == k;
@@ -189,14 +189,14 @@ std::optional<Problem> parse_job_part(const std::string& text, bool preview, con
                         format_number(limits.max_octaves) + " octaves; use POST /v1/jobs for more";
         return p;
     }
-    sub.job = *job;
-    sub.doc = *doc;
+    sub.job = std::move(*job);
+    sub.doc = std::move(*doc);
     return std::nullopt;
 }
 
 // One image part the job names: header checks (size limits, the output size that follows
 // from the texture) before anything is decoded, then the decode.
-std::optional<Problem> read_image_part(const char* key, const std::string& bytes, bool preview,
+std::optional<Problem> read_image_part(const char* key, std::string& bytes, bool preview,
                                        const ServerConfig& cfg, const ParseLimits& limits, DecodeBudget& budget,
                                        Submission& sub)
 {
@@ -259,13 +259,13 @@ std::optional<Problem> read_image_part(const char* key, const std::string& bytes
     }
     std::string file = std::string(key) + ext;
     sub.doc[key] = file;
-    sub.files[file] = bytes;
+    sub.files[file] = std::move(bytes);
     return std::nullopt;
 }
 
 }  // namespace
 
-std::optional<Problem> parse_submission(const std::string& body, const std::string& content_type, bool preview,
+std::optional<Problem> parse_submission(std::string body, const std::string& content_type, bool preview,
                                         const ServerConfig& cfg, DecodeBudget& budget, Submission& sub)
 {
     std::string boundary;
@@ -274,17 +274,22 @@ std::optional<Problem> parse_submission(const std::string& body, const std::stri
     std::vector<Part> parts;
     if (auto p = parse_multipart(body, boundary, parts))
         return p;
-    std::map<std::string, const Part*> by_name;
+    // Each buffer is held once (issue 15, D1): the body is dropped once split into parts,
+    // the job text once parsed and hashed, each image's bytes move to `sub.files`.
+    std::string().swap(body);
+    std::map<std::string, Part*> by_name;
     if (auto p = index_parts(parts, by_name))
         return p;
-    const Part& job_part = *by_name.at("job");
+    Part& job_part = *by_name.at("job");
     ParseLimits limits;
     if (auto p = parse_job_part(job_part.data, preview, cfg, limits, sub))
         return p;
+    const std::string job_sha = sha256_hex(job_part.data);
+    std::string().swap(job_part.data);
 
     // Images: exactly the parts the job names; the client's file names are never opened.
     const json& doc = sub.doc;
-    std::string hash_input = "job\n" + sha256_hex(job_part.data) + "\n";
+    std::string hash_input = "job\n" + job_sha + "\n";
     for (const char* key : kImageParts) {
         bool named = doc.contains(key) && doc[key].is_string() && !doc[key].get<std::string>().empty();
         auto it = by_name.find(key);
@@ -299,10 +304,10 @@ std::optional<Problem> parse_submission(const std::string& body, const std::stri
                                "; name the image in the job or leave the part out");
         if (!named)
             continue;
-        const std::string& bytes = it->second->data;
+        std::string& bytes = it->second->data;
+        hash_input += std::string(key) + "\n" + sha256_hex(bytes) + "\n";
         if (auto p = read_image_part(key, bytes, preview, cfg, limits, budget, sub))
             return p;
-        hash_input += std::string(key) + "\n" + sha256_hex(bytes) + "\n";
     }
     if (!sub.texture)
         return problem(422, "invalid-input", "Invalid input", "texture", "texture: missing; the job must name one");

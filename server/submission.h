@@ -39,12 +39,13 @@ struct Submission {
     std::vector<DecodeBudget::Ticket> decoded;  ///< the decode budget the images hold
 };
 
-/// Parses and checks a submission; nothing is written. `content_type` is the request's
+/// Parses and checks a submission (`body` is consumed: pass it with std::move, so that
+/// each upload is held once); nothing is written. `content_type` is the request's
 /// original Content-Type; `preview` applies the preview's output limits instead of the
 /// job limits. Images are checked from their headers (and a PNG's data for truncation)
 /// before each decode takes its pixels from `budget`; `sub` holds them until destroyed.
 /// Threads: any; reads `cfg` only.
-std::optional<Problem> parse_submission(const std::string& body, const std::string& content_type, bool preview,
+std::optional<Problem> parse_submission(std::string body, const std::string& content_type, bool preview,
                                         const ServerConfig& cfg, DecodeBudget& budget, Submission& sub);
 
 }  // namespace procbake
