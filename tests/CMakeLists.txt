@@ -77,6 +77,7 @@ foreach(t blender page nginx)
   set_tests_properties(clients_${t} PROPERTIES SKIP_RETURN_CODE 77)
 endforeach()
 set_tests_properties(clients_batch clients_blender clients_page clients_nginx PROPERTIES TIMEOUT 300 LABELS clients)
+set_tests_properties(clients_blender PROPERTIES TIMEOUT 600)
 
 # Cluster (issue 8, docs/cluster.md): tiles are exact and the streamed assembly equals
 # run_job byte for byte (C++, no Slurm needed); then procbaked with --backend slurm on a

@@ -80,12 +80,30 @@ def main():
     s.interpolation, s.r_min, s.H, s.lacunarity, s.octaves = ip["mode"], ip["r_min"], ip["H"], ip["lacunarity"], ip["octaves"]
     s.blend = job["blend"]["mode"]
     s.scale = job["output"]["scale"]
-    s.lut_size, s.lut_period = str(job["lut"]["size"]), job["lut"]["period"]
+    s.lut_size = str(job["lut"]["size"])
+    s.wrap, s.s_r = ip["wrap"], ip["scale"]
     s.seed = job["seed"]
     s.result = "REBUILD"
+    # Period 0 (the panel's default): no period key at all, the engine's default applies.
+    sent = ui.build_job(s)
+    check("period" not in sent and "period" not in sent["lut"], "period 0 sends no period: %s" % sent["lut"])
+    s.max_rmse = 0.01
+    q = ui.build_job(s)
+    check(q.get("quality") == {"max_rmse": 0.01} and "size" not in q["lut"], "quality budget sent: %s" % q.get("quality"))
+    s.max_rmse = 0.0
+    s.period = job["lut"]["period"]
     sent = ui.build_job(s)
     check([m["match"] for m in sent["materials"]] == [m["match"] for m in job["materials"]],
           "panel colours round-trip to the job's hex colours: %s" % [m["match"] for m in sent["materials"]])
+    check(sent["interpolation"]["wrap"] == ip["wrap"] and sent["interpolation"]["scale"] == ip["scale"]
+          and sent["lut"].get("period") == job["lut"]["period"], "wrap, s_r and period sent: %s" % sent["interpolation"])
+
+    # ETA: extrapolated from the progress since running began (closed form: 10 s for 25 %).
+    probe = jobs.Job("probe", "", "", {}, {}, "", None)
+    probe.state, probe.progress, probe.running_since = "running", 0.25, time.monotonic() - 10.0
+    eta = probe.eta_s()
+    check(eta is not None and 30.0 <= eta < 31.0 and "ETA 3" in ui.describe(probe),
+          "ETA after 10 s at 25 %%: %s (%s)" % (eta, ui.describe(probe)))
 
     # Submit through the operator: it must return at once (the work is on a thread).
     t0 = time.monotonic()
@@ -104,6 +122,16 @@ def main():
     check(s.status.startswith("succeeded"), "panel status shows the outcome: %r" % s.status)
     folder = job_obj.folder
     check(os.path.isfile(os.path.join(folder, "refined.exr")), "refined.exr downloaded")
+    # Unsaved .blend: the preferences' folder, a warning, never Blender's temp folder.
+    check(not bpy.data.filepath and folder.startswith(os.path.abspath(args["downloads"]) + os.sep),
+          "unsaved file: results in the preferences' folder: %s" % folder)
+    check(not (bpy.app.tempdir and folder.startswith(bpy.app.tempdir)), "results never in Blender's temp folder")
+    check("not saved" in s.warning, "unsaved file: the panel warns: %r" % s.warning)
+    check(os.path.basename(folder).endswith("-" + job_obj.job_id), "one folder per bake, named with the job id: %s" % folder)
+    result["apply_ticks"] = job_obj.apply_ticks
+    result["apply_max_tick_s"] = job_obj.apply_max_tick_s
+    result["apply_steps_ms"] = [round(x * 1000, 1) for x in job_obj.apply_steps]
+    check(job_obj.apply_ticks >= 5, "applying took %d drain ticks (split, not one freeze)" % job_obj.apply_ticks)
     check(not [f for f in os.listdir(os.path.dirname(folder)) if ".partial-" in f], "no partial download folders")
 
     # Images and colour spaces.
@@ -191,6 +219,53 @@ def main():
     result["worst_pixel_png16"] = [int(idx[1]) + b, int(OH - 1 - (idx[0] + b))]
     check(result["max_vs_png16"] <= 1e-3, "render vs bake (16-bit PNG) max %.3g on interior pixels (target 1e-3)"
           % result["max_vs_png16"])
+
+    # Saved .blend, rebake: results beside the file with relative paths, in a new folder;
+    # the first bake's files and group stay as they were.
+    import hashlib
+    first_files = {}
+    for base_, _, fs in os.walk(folder):
+        for f_ in fs:
+            with open(os.path.join(base_, f_), "rb") as fh:
+                first_files[os.path.join(base_, f_)] = hashlib.sha256(fh.read()).hexdigest()
+    proj = os.path.join(args["downloads"], "project")
+    os.makedirs(proj)
+    bpy.ops.wm.save_as_mainfile(filepath=os.path.join(proj, "scene.blend"))
+    nt.nodes.active = tex
+    for n in nt.nodes:
+        n.select = n == tex
+    r = bpy.ops.procbake.submit()
+    j3 = ui._current["job"]
+    st3 = jobs.wait(j3, timeout=args.get("timeout", 120))
+    check(st3 == "succeeded", "rebake in a saved file: %s %s" % (st3, j3.error))
+    if st3 == "succeeded":
+        check(j3.folder.startswith(os.path.join(proj, "procbake") + os.sep), "saved file: results beside it: %s" % j3.folder)
+        check(j3.folder != folder, "the rebake has its own folder")
+        im3 = bpy.data.images.get("%s refined" % j3.job_id)
+        check(im3 is not None and im3.filepath.startswith("//procbake/"), "relative image path: %s" % (im3 and im3.filepath))
+        changed = []
+        for path, h in first_files.items():
+            with open(path, "rb") as fh:
+                if hashlib.sha256(fh.read()).hexdigest() != h:
+                    changed.append(path)
+        check(not changed, "the rebake overwrote none of the first bake's files: %s" % changed[:3])
+        groups = sorted(g.name for g in bpy.data.node_groups if g.name.startswith("procbake rebuild"))
+        check(len(groups) == 2, "two rebuild groups after the rebake: %s" % groups)
+
+    # Batch: two selected image nodes, one job each, as one batch.
+    tex2 = nt.nodes.new("ShaderNodeTexImage")
+    tex2.image = bpy.data.images.load(args["texture"], check_existing=False)
+    for n in nt.nodes:
+        n.select = n in (tex, tex2)
+    s.result = "SWAP"
+    r = bpy.ops.procbake.submit()
+    batch = list(ui._current["jobs"])
+    check(len(batch) == 2, "two selected image nodes: %d jobs" % len(batch))
+    states = [jobs.wait(j, timeout=args.get("timeout", 120)) for j in batch]
+    check(states == ["succeeded", "succeeded"], "batch states %s" % states)
+    check(len({j.folder for j in batch}) == 2, "batch: one folder per job")
+    check(s.status.startswith("batch 2/2 done"), "panel shows the batch: %r" % s.status)
+    check(tex2.image.name.endswith("refined") and tex.image.name.endswith("refined"), "both images swapped")
 
     # Cancel: a larger job is canceled through the worker; the main thread stays free.
     big = ui.build_job(s)

@@ -52,7 +52,7 @@ def main():
                    HOME=tmp)
         r = subprocess.run([blender, "-b", "--factory-startup", "-noaudio", "--python-exit-code", "3",
                             "-P", os.path.join(here, "blender_inside.py"), "--", os.path.join(tmp, "args.json")],
-                           capture_output=True, text=True, timeout=280, env=env)
+                           capture_output=True, text=True, timeout=560, env=env)
         try:
             with open(args["result"]) as f:
                 res = json.load(f)
@@ -60,7 +60,7 @@ def main():
             print(r.stdout[-4000:], r.stderr[-4000:])
             print("FAIL: blender wrote no result (exit %d)" % r.returncode)
             sys.exit(1)
-        for k in ("submit_operator_s", "bake_wall_s", "render_s", "group_nodes", "max_vs_png16", "rmse_vs_png16",
+        for k in ("submit_operator_s", "bake_wall_s", "apply_ticks", "apply_max_tick_s", "apply_steps_ms", "render_s", "group_nodes", "max_vs_png16", "rmse_vs_png16",
                   "max_vs_exr", "rmse_vs_exr", "max_all_pixels_vs_png16", "worst_pixel_png16"):
             if k in res:
                 print("blender: %s = %s" % (k, res[k]))

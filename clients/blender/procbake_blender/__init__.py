@@ -27,8 +27,10 @@ class ProcbakePreferences(bpy.types.AddonPreferences):
     server_url: bpy.props.StringProperty(name="Server URL", default="http://127.0.0.1:8080")
     token: bpy.props.StringProperty(name="Token", default="", subtype="PASSWORD",
                                     description="Bearer token (the tenant's line in procbaked's token file)")
-    download_dir: bpy.props.StringProperty(name="Download folder", default="//procbake", subtype="DIR_PATH",
-                                           description="Artifacts land in a sub-folder per job ('//' is the .blend's folder)")
+    download_dir: bpy.props.StringProperty(
+        name="Folder for unsaved files", default="", subtype="DIR_PATH",
+        description="Where results go while the .blend is unsaved (empty: ~/procbake). A saved .blend keeps "
+                    "them in procbake/ beside it, one sub-folder per bake (image name and job id)")
 
     def draw(self, context):
         col = self.layout.column()

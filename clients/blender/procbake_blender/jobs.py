@@ -1,6 +1,10 @@
 """Background jobs: a worker thread does every HTTP call (submit, poll, download); the main
 thread applies the results in drain(). Events go worker → main through a queue.Queue;
-requests (cancel) go main → worker through Job.cancel_requested (a threading.Event)."""
+requests (cancel) go main → worker through Job.cancel_requested (a threading.Event).
+
+Applying a result may be long (loading a dozen images, building a node group of hundreds
+of nodes): on_done may return a generator, which drain() advances for at most
+APPLY_BUDGET_S per call, so the UI never freezes for the whole apply."""
 import os
 import queue
 import threading
@@ -11,6 +15,7 @@ import bpy
 from .client import Client, ProcbakeError
 
 POLL_S = 0.25
+APPLY_BUDGET_S = 0.04   # per drain() call while a result is being applied
 _events = queue.Queue()
 _jobs = {}          # local key -> Job
 _lock = threading.Lock()
@@ -32,6 +37,19 @@ class Job:
         self.files = {}
         self.cancel_requested = threading.Event()
         self.thread = None
+        self.running_since = None   # time.monotonic() when the server first said running
+        self.applying = None        # the on_done generator while it is being applied
+        self.apply_ticks = 0
+        self.apply_max_tick_s = 0.0
+        self.apply_steps = []       # seconds per generator step (the tests print them)
+
+    def eta_s(self):
+        """Seconds left, extrapolated from the progress since the job started running;
+        None before there is anything to extrapolate from."""
+        if self.running_since is None or not (0.02 < self.progress < 1.0):
+            return None
+        elapsed = time.monotonic() - self.running_since
+        return elapsed / self.progress * (1.0 - self.progress)
 
 
 def _post(job, kind, **payload):
@@ -43,7 +61,9 @@ def _run(job):
     try:
         c = Client(job.server, job.token)
         job_id = c.submit(job.job_doc, job.images)
-        _post(job, "submitted", job_id=job_id)
+        # One folder per bake: a rebake never overwrites files an earlier material reads.
+        folder = job.folder.replace("{job_id}", job_id)
+        _post(job, "submitted", job_id=job_id, folder=folder)
         failures = 0
         while True:
             if job.cancel_requested.is_set():
@@ -68,7 +88,7 @@ def _run(job):
             err = st.get("error") or {}
             _post(job, "finished", state=st["state"], error=err.get("message", st["state"]))
             return
-        files = c.download(job_id, job.folder, should_stop=job.cancel_requested.is_set)
+        files = c.download(job_id, folder, should_stop=job.cancel_requested.is_set)
         _post(job, "downloaded", files=files)
     except ProcbakeError as e:
         _post(job, "finished", state="failed", error=e.message)
@@ -101,8 +121,30 @@ def on(kind, fn):
     _handlers[kind] = fn
 
 
+def _advance(job, deadline):
+    """Runs the job's apply generator until it ends or the deadline passes."""
+    t0 = time.monotonic()
+    try:
+        while time.monotonic() < deadline:
+            ts = time.monotonic()
+            try:
+                next(job.applying)
+            finally:
+                job.apply_steps.append(time.monotonic() - ts)
+    except StopIteration:
+        job.applying = None
+        job.state, job.progress = "succeeded", 1.0
+    except Exception as e:
+        job.applying = None
+        job.state, job.error = "failed", "applying the result: %s: %s" % (type(e).__name__, e)
+    job.apply_ticks += 1
+    job.apply_max_tick_s = max(job.apply_max_tick_s, time.monotonic() - t0)
+
+
 def drain():
-    """Main thread: applies every pending event. Returns the timer interval."""
+    """Main thread: applies every pending event, then advances results being applied for
+    at most APPLY_BUDGET_S. Returns the timer interval."""
+    t_start = time.monotonic()
     while True:
         try:
             key, kind, payload = _events.get_nowait()
@@ -114,14 +156,21 @@ def drain():
             continue
         if kind == "submitted":
             job.job_id = payload["job_id"]
+            job.folder = payload["folder"]
             job.state = "queued"
         elif kind == "state":
             job.state, job.progress = payload["state"], payload["progress"]
+            if job.state == "running" and job.running_since is None:
+                job.running_since = time.monotonic()
         elif kind == "downloaded":
             job.files = payload["files"]
-            job.state, job.progress = "succeeded", 1.0
+            job.state, job.progress = "applying", 1.0
             try:
-                job.on_done(job)
+                r = job.on_done(job)
+                if hasattr(r, "__next__"):
+                    job.applying = r
+                else:
+                    job.state = "succeeded"
             except Exception as e:
                 job.state, job.error = "failed", "applying the result: %s: %s" % (type(e).__name__, e)
         elif kind == "finished":
@@ -129,8 +178,16 @@ def drain():
         fn = _handlers.get("update")
         if fn:
             fn(job)
+    deadline = t_start + APPLY_BUDGET_S
+    for job in active_jobs():
+        if job.applying is not None and time.monotonic() < deadline:
+            _advance(job, deadline)
+            fn = _handlers.get("update")
+            if fn:
+                fn(job)
     _redraw()
-    return POLL_S
+    applying = any(j.applying is not None for j in active_jobs())
+    return 0.01 if applying else POLL_S
 
 
 def wait(job, timeout=120.0):
@@ -138,7 +195,8 @@ def wait(job, timeout=120.0):
     deadline = time.time() + timeout
     while time.time() < deadline:
         drain()
-        if job.state in ("succeeded", "failed", "canceled") and (job.thread is None or not job.thread.is_alive()):
+        if job.state in ("succeeded", "failed", "canceled") and job.applying is None and \
+                (job.thread is None or not job.thread.is_alive()):
             drain()
             return job.state
         time.sleep(0.05)
@@ -178,8 +236,19 @@ def stop():
         bpy.app.timers.unregister(_timer)
 
 
-def job_folder(base, job_key):
-    base = bpy.path.abspath(base) if base.startswith("//") else base
-    if not os.path.isabs(base):
-        base = os.path.join(bpy.app.tempdir or "/tmp", base)
-    return os.path.join(base, job_key)
+def default_results_dir():
+    return os.path.join(os.path.expanduser("~"), "procbake")
+
+
+def results_base(prefs_dir):
+    """(folder, warning): where a bake's results go. Beside a saved .blend: its
+    `procbake/` folder. Unsaved: the preferences' folder (default ~/procbake), never
+    Blender's temp folder, which is deleted when Blender quits; the warning says so."""
+    if bpy.data.filepath:
+        return os.path.join(os.path.dirname(bpy.data.filepath), "procbake"), ""
+    base = prefs_dir or ""
+    if not base or base.startswith("//"):
+        base = default_results_dir()
+    base = os.path.abspath(os.path.expanduser(base))
+    return base, ("the .blend is not saved: results go to %s (add-on preferences); save the file "
+                  "first to keep them beside it with relative paths" % base)

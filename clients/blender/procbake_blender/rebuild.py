@@ -154,14 +154,39 @@ def build_rebuild_group(report, images, name=None):
     images = {"texture", "offsets", "materials", "lut_r", "lut_f2", "lut_f_<m>"} (bpy images,
     those the plan needs). The group has inputs UV (vector) and Snap (0/1) and outputs Color.
     Returns the group."""
+    gen = build_rebuild_group_steps(report, images, name)
+    try:
+        while True:
+            next(gen)
+    except StopIteration as e:
+        return e.value
+
+
+def _period(job):
+    """The functions' period in texels from the report's job: a top-level `period` (a
+    number or [Px, Py]) or `lut.period`. The rebuild tiles are square (one L)."""
+    p = job.get("period")
+    if p is None:
+        p = (job.get("lut") or {}).get("period")
+    if isinstance(p, dict):
+        p = p.get("x", p.get("value"))
+    if isinstance(p, (list, tuple)):
+        p = p[0]
+    if p is None:
+        raise ValueError("report.json names no period: the rebuild needs the LUT tiles' period")
+    return float(p)
+
+
+def build_rebuild_group_steps(report, images, name=None):
+    """Generator form of build_rebuild_group: yields between groups of nodes so that a
+    timer can spread the work over several UI ticks; its return value is the group."""
     job, plan = report["job"], report["plan"]
     W, H = plan["texture"]["width"], plan["texture"]["height"]
     OW, OH = plan["output"]["width"], plan["output"]["height"]
     interp = plan["interpolation"]
     wrap = plan["wrap"]
     blend = plan["blend"]
-    lut = job.get("lut") or {}
-    L = float(lut.get("period", 4))
+    L = _period(job)
     seed = int(job.get("seed", 0))
     used = [m["index"] for m in plan["materials"] if m["evaluated"]]
     name = name or "%s %s" % (GROUP_PREFIX, report.get("id", "bake"))
@@ -185,6 +210,8 @@ def build_rebuild_group(report, images, name=None):
     vs = b.mul(b.add(b.floor(b.mul(b.sub(1.0, uvy), OH)), 0.5), H / OH)
     u = b.add(uc, b.mul(snap, b.sub(us, uc)))
     v = b.add(vc, b.mul(snap, b.sub(vs, vc)))
+
+    yield
 
     def texel_uv(i, j):
         return b.vec(b.div(b.add(i, 0.5), W), b.sub(1.0, b.div(b.add(j, 0.5), H)))
@@ -219,6 +246,7 @@ def build_rebuild_group(report, images, name=None):
                                         "Linear", "REPEAT"))
                 r = b.add(r_min, b.mul(1.0 - r_min, b.add(1.0 - a, b.mul(a, R))))
                 wr.append(b.mul(w, r))
+                yield
             total = b.add(b.add(wr[0], wr[1]), b.add(wr[2], wr[3]))
             weights = [b.div(x, total) for x in wr]
 
@@ -234,6 +262,7 @@ def build_rebuild_group(report, images, name=None):
         f2 = tile(images["lut_f2"], pattern_offset(seed, -1))
     mats = []
     for k, m in enumerate(used):
+        yield
         spec = job["materials"][m]
         p = tile(images["lut_f_%d" % m], pattern_offset(seed, m))
         c = float(spec["coef"])
@@ -251,6 +280,7 @@ def build_rebuild_group(report, images, name=None):
 
     acc = None
     for (cx, cy, _), w in zip(corners, weights):
+        yield
         uvt = texel_uv(cx, cy)
         t = b.image(images["texture"], uvt, "Closest", "EXTEND")
         T = t

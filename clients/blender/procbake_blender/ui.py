@@ -26,37 +26,55 @@ def colorspace(kind):
 
 
 def load_image(path, kind, name=None):
-    """Loads (or reloads) an image with colour space `kind`; data images never convert."""
+    """Loads (or reloads) an image with colour space `kind`; data images never convert.
+    In a saved .blend the image keeps a relative path ("//procbake/…"), so the folder
+    can move with the file."""
     img = bpy.data.images.load(path, check_existing=True)
     img.reload()
     img.colorspace_settings.name = colorspace(kind)
     if name:
         img.name = name
+    if bpy.data.filepath:
+        try:
+            img.filepath = bpy.path.relpath(path)
+        except ValueError:  # another drive (Windows): keep it absolute
+            pass
     return img
 
 
-def load_artifacts(folder, tag):
-    """Loads what the add-on uses from a downloaded job folder: {"report", "refined",
-    "height", "normal", "offsets", "materials", "lut_*"} (those present)."""
+def load_artifacts_steps(folder, tag, out):
+    """Generator: loads what the add-on uses from a downloaded job folder into `out`
+    ({"report", "refined", "height", "normal", "offsets", "materials", "lut_*"}, those
+    present), one image per step."""
     with open(os.path.join(folder, "report.json")) as f:
-        report = json.load(f)
-    out = {"report": report}
+        out["report"] = json.load(f)
     p = lambda *n: os.path.join(folder, *n)  # noqa: E731
+    todo = []
     if os.path.exists(p("refined.exr")):
-        out["refined"] = load_image(p("refined.exr"), "linear", "%s refined" % tag)
+        todo.append(("refined", p("refined.exr"), "linear", "%s refined" % tag))
     for k in ("height", "normal"):
         if os.path.exists(p(k + ".exr")):
-            out[k] = load_image(p(k + ".exr"), "data", "%s %s" % (tag, k))
+            todo.append((k, p(k + ".exr"), "data", "%s %s" % (tag, k)))
     if os.path.exists(p("luts", "offsets.png")):
-        out["offsets"] = load_image(p("luts", "offsets.png"), "data", "%s offsets" % tag)
+        todo.append(("offsets", p("luts", "offsets.png"), "data", "%s offsets" % tag))
     if os.path.exists(p("pov", "materials.png")):
-        out["materials"] = load_image(p("pov", "materials.png"), "data", "%s materials" % tag)
+        todo.append(("materials", p("pov", "materials.png"), "data", "%s materials" % tag))
     if os.path.isdir(p("luts")):
         for f in sorted(os.listdir(p("luts"))):
             if f.startswith("lut_") and f.endswith(".exr"):
                 stem = f[:-4]
                 key = "lut_f_" + stem.split("_")[2] if stem.startswith("lut_f_") else stem
-                out[key] = load_image(p("luts", f), "data", "%s %s" % (tag, stem))
+                todo.append((key, p("luts", f), "data", "%s %s" % (tag, stem)))
+    for key, path, kind, name in todo:
+        yield
+        out[key] = load_image(path, kind, name)
+
+
+def load_artifacts(folder, tag):
+    """All of load_artifacts_steps at once."""
+    out = {}
+    for _ in load_artifacts_steps(folder, tag, out):
+        pass
     return out
 
 
@@ -87,18 +105,37 @@ def build_job(settings):
         mats.append(entry)
     job = {"texture": "texture.png", "colorspace": "srgb",
            "output": {"scale": settings.scale},
-           "interpolation": {"mode": settings.interpolation, "r_min": settings.r_min, "H": settings.H,
-                             "lacunarity": settings.lacunarity, "octaves": settings.octaves},
+           "interpolation": {"mode": settings.interpolation, "wrap": settings.wrap, "r_min": settings.r_min,
+                             "scale": settings.s_r, "H": settings.H, "lacunarity": settings.lacunarity,
+                             "octaves": settings.octaves},
            "materials": mats,
            "blend": {"mode": settings.blend},
-           "lut": {"size": int(settings.lut_size), "period": settings.lut_period},
+           "lut": {"size": int(settings.lut_size)},
            "outputs": ["refined", "luts", "pov"] + (["height", "normal"] if settings.maps else []),
            "seed": settings.seed}
+    # Period 0: the key is left out and the engine's default applies (SPEC §5: the texture's
+    # size with wrap repeat, else at least 64 texels per axis).
+    if settings.period > 0:
+        job["lut"]["period"] = float("%.6g" % settings.period)  # Blender floats are float32
+    # A quality budget picks the LUT size and octave counts itself (docs/accuracy.md).
+    if settings.max_rmse > 0:
+        job["quality"] = {"max_rmse": float("%.6g" % settings.max_rmse)}
+        del job["lut"]["size"]
     return job
 
 
 def _linear_to_srgb(rgb):
     return [12.92 * c if c <= 0.0031308 else 1.055 * c ** (1 / 2.4) - 0.055 for c in rgb[:3]]
+
+
+def selected_image_nodes(context):
+    """(material, [image nodes]): the selected Image Texture nodes of the active material,
+    else the active (or first) one."""
+    mat, node = active_image_node(context)
+    if not mat or not mat.use_nodes:
+        return mat, []
+    sel = [n for n in mat.node_tree.nodes if n.type == "TEX_IMAGE" and n.image and n.select]
+    return mat, sel if len(sel) > 1 else ([node] if node else [])
 
 
 def active_image_node(context):
@@ -123,11 +160,23 @@ def swap_image(node, refined):
 
 def insert_rebuild(mat, node, loaded, snap=0.0):
     """Result (b): a rebuild group fed by UV replaces the image node's Color output."""
+    gen = insert_rebuild_steps(mat, node, loaded, snap)
+    try:
+        while True:
+            next(gen)
+    except StopIteration as e:
+        return e.value
+
+
+def insert_rebuild_steps(mat, node, loaded, snap=0.0, tag=None):
+    """Generator form of insert_rebuild (the node building split into steps); its return
+    value is the group node. The group is named per bake (`tag`: the job id), so a rebake
+    never replaces the group an earlier material uses."""
     imgs = dict(loaded)
     imgs["texture"] = node.image
     node.interpolation = "Closest"
-    group = rebuild.build_rebuild_group(loaded["report"], imgs,
-                                        name="%s %s" % (rebuild.GROUP_PREFIX, node.image.name))
+    name = "%s %s" % (rebuild.GROUP_PREFIX, node.image.name) + (" %s" % tag if tag else "")
+    group = yield from rebuild.build_rebuild_group_steps(loaded["report"], imgs, name=name)
     nt = mat.node_tree
     coord = nt.nodes.new("ShaderNodeTexCoord")
     gnode = nt.nodes.new("ShaderNodeGroup")
@@ -163,7 +212,17 @@ class ProcbakeSettings(bpy.types.PropertyGroup):
     octaves: bpy.props.FloatProperty(name="Octaves", default=3.0, min=0.0, max=12.0)
     lut_size: bpy.props.EnumProperty(name="LUT size", default="256",
                                      items=[(str(n), str(n), "") for n in (64, 128, 256, 512, 1024)])
-    lut_period: bpy.props.FloatProperty(name="LUT period", default=4.0, min=1.0, max=64.0)
+    wrap: bpy.props.EnumProperty(name="Wrap", default="clamp",
+                                 items=[(k, k, "") for k in ("clamp", "repeat", "mirror")],
+                                 description="Corners outside the texture: repeat tiles, clamp and mirror do not")
+    s_r: bpy.props.FloatProperty(name="s_r", default=1.0, min=0.001, max=64.0,
+                                 description="Scale of the fractal weights' noise R (SPEC §5: about 1 at 4x)")
+    period: bpy.props.FloatProperty(name="Period", default=0.0, min=0.0, max=65536.0,
+                                    description="Period of the functions in texels; 0: the engine's default "
+                                                "(the texture's size with repeat, else at least 64)")
+    max_rmse: bpy.props.FloatProperty(name="Quality budget (RMSE)", default=0.0, min=0.0, max=1.0, precision=4,
+                                      description="0: off. Else the engine picks the LUT size and octaves whose "
+                                                  "error against the converged reference stays within this RMSE")
     seed: bpy.props.IntProperty(name="Seed", default=0, min=0)
     maps: bpy.props.BoolProperty(name="Height and normal maps", default=True)
     result: bpy.props.EnumProperty(name="Result", default="REBUILD",
@@ -172,26 +231,49 @@ class ProcbakeSettings(bpy.types.PropertyGroup):
     status: bpy.props.StringProperty(name="Status", default="")
     progress: bpy.props.FloatProperty(name="Progress", default=0.0, min=0.0, max=1.0, subtype="FACTOR")
     folder: bpy.props.StringProperty(name="Folder", default="")
+    warning: bpy.props.StringProperty(name="Warning", default="")
 
 
-_current = {"job": None}
+_current = {"job": None, "jobs": []}
+
+
+def describe(job):
+    """One line for the panel: state, progress and ETA, or the error."""
+    text = job.state
+    if job.state == "running":
+        text += " %d%%" % round(job.progress * 100)
+        eta = job.eta_s()
+        if eta is not None:
+            text += " · ETA %s" % ("%.0f s" % eta if eta < 90 else "%.1f min" % (eta / 60))
+    if job.error:
+        text += ": " + job.error
+    return text
 
 
 def _update(job):
     s = bpy.context.scene.procbake
-    s.status = job.state + (": " + job.error if job.error else "") + (" (%s)" % job.job_id if job.job_id else "")
-    s.progress = job.progress
+    batch = _current["jobs"] or [job]
+    if len(batch) > 1:
+        done = sum(j.state in ("succeeded", "failed", "canceled") and j.applying is None for j in batch)
+        failed = [j for j in batch if j.state in ("failed", "canceled")]
+        s.status = "batch %d/%d done%s · %s" % (done, len(batch), ", %d failed" % len(failed) if failed else "",
+                                              describe(job))
+        s.progress = sum(j.progress for j in batch) / len(batch)
+    else:
+        s.status = describe(job) + (" (%s)" % job.job_id if job.job_id else "")
+        s.progress = job.progress
 
 
 class PROCBAKE_OT_submit(bpy.types.Operator):
     bl_idname = "procbake.submit"
     bl_label = "Bake with procbake"
-    bl_description = "Submit the active image texture to the procbaked server (runs in the background)"
+    bl_description = ("Submit the selected image textures (or the active one) to the procbaked server, "
+                      "one job each, as one batch (runs in the background)")
 
     def execute(self, context):
         from . import prefs
-        mat, node = active_image_node(context)
-        if node is None:
+        mat, nodes = selected_image_nodes(context)
+        if not nodes:
             self.report({"ERROR"}, "procbake: select an Image Texture node with an image")
             return {"CANCELLED"}
         s = context.scene.procbake
@@ -199,25 +281,38 @@ class PROCBAKE_OT_submit(bpy.types.Operator):
             s.materials.add()
         p = prefs(context)
         job_doc = build_job(s)
-        folder = jobs.job_folder(p.download_dir, "job-%s" % bpy.path.clean_name(node.image.name))
-        mat_name, node_name, result = mat.name, node.name, s.result
-
-        def done(job):
-            # Main thread: the node may be gone; look it up again by name.
-            m = bpy.data.materials.get(mat_name)
-            n = m.node_tree.nodes.get(node_name) if m else None
-            loaded = load_artifacts(job.folder, job.job_id)
-            bpy.context.scene.procbake.folder = job.folder
-            if n is None:
-                return
-            if result == "SWAP":
-                swap_image(n, loaded["refined"])
-            else:
-                insert_rebuild(m, n, loaded)
-
-        _current["job"] = jobs.submit(p.server_url, p.token, job_doc, {"texture": image_bytes(node.image)}, folder, done)
-        s.status, s.progress = "submitting", 0.0
+        base, warning = jobs.results_base(p.download_dir)
+        if warning:
+            self.report({"WARNING"}, "procbake: " + warning)
+        s.warning = warning
+        mat_name, result = mat.name, s.result
+        batch = []
+        for node in nodes:
+            # {job_id} is filled in once the server has answered: one folder per bake.
+            folder = os.path.join(base, "%s-{job_id}" % bpy.path.clean_name(node.image.name))
+            batch.append(jobs.submit(p.server_url, p.token, job_doc, {"texture": image_bytes(node.image)}, folder,
+                                     _on_done(mat_name, node.name, result)))
+        _current["jobs"] = batch
+        _current["job"] = batch[0]
+        s.status, s.progress = "submitting %d job(s)" % len(batch), 0.0
         return {"FINISHED"}
+
+
+def _on_done(mat_name, node_name, result):
+    def done(job):
+        # Main thread, in steps (jobs.drain advances this generator a little per call).
+        loaded = {}
+        yield from load_artifacts_steps(job.folder, job.job_id, loaded)
+        bpy.context.scene.procbake.folder = job.folder
+        m = bpy.data.materials.get(mat_name)  # the node may be gone: look it up again
+        n = m.node_tree.nodes.get(node_name) if m else None
+        if n is None:
+            return
+        if result == "SWAP":
+            swap_image(n, loaded["refined"])
+        else:
+            yield from insert_rebuild_steps(m, n, loaded, tag=job.job_id)
+    return done
 
 
 class PROCBAKE_OT_cancel(bpy.types.Operator):
@@ -225,8 +320,8 @@ class PROCBAKE_OT_cancel(bpy.types.Operator):
     bl_label = "Cancel"
 
     def execute(self, context):
-        if _current["job"]:
-            jobs.cancel(_current["job"])
+        for j in _current["jobs"] or ([_current["job"]] if _current["job"] else []):
+            jobs.cancel(j)
         return {"FINISHED"}
 
 
@@ -275,14 +370,16 @@ class PROCBAKE_PT_panel(bpy.types.Panel):
             row.operator("procbake.material_remove", text="", icon="X").index = i
         box.operator("procbake.material_add", icon="ADD")
         col = lay.column()
-        for k in ("interpolation", "blend", "scale", "r_min", "H", "lacunarity", "octaves", "lut_size",
-                  "lut_period", "seed", "maps", "result"):
+        for k in ("interpolation", "wrap", "blend", "scale", "r_min", "s_r", "H", "lacunarity", "octaves",
+                  "lut_size", "period", "max_rmse", "seed", "maps", "result"):
             col.prop(s, k)
+        if not bpy.data.filepath:
+            lay.label(text="Unsaved .blend: results go to the preferences' folder", icon="ERROR")
         row = lay.row()
         row.operator("procbake.submit", icon="RENDER_STILL")
         row.operator("procbake.cancel", icon="CANCEL")
         if s.status:
-            lay.prop(s, "progress", text=s.status[:60])
+            lay.prop(s, "progress", text=s.status[:80])
 
 
 CLASSES = (ProcbakeMaterial, ProcbakeSettings, PROCBAKE_OT_submit, PROCBAKE_OT_cancel, PROCBAKE_OT_material_add,
