@@ -1,6 +1,7 @@
 // procbake tuning page: builds a job from the controls, bakes a preview through
 // POST /v1/preview on every change (debounced; an older request is aborted), and submits
-// the full bake through POST /v1/jobs (docs/api.md). No build step, no dependencies.
+// the full bake through POST /v1/jobs (docs/api.md). A palette from the texture (k-means
+// in CIELAB), an eyedropper, save/load of the job JSON. No build step, no dependencies.
 "use strict";
 
 const FUNCTIONS = ["water", "sand", "grass", "rock", "earth", "marble", "wood", "snow", "fbm",
@@ -35,16 +36,34 @@ function buildJob(forPreview) {
   const job = {
     texture: "texture.png",
     colorspace: "srgb",
-    output: { scale: num("outscale") },
+    output: { scale: forPreview ? previewScale() : num("bakescale") },
     interpolation: { mode: $("mode").value, r_min: num("r_min"), H: num("H"), lacunarity: num("lacunarity"),
       octaves: num("octaves"), scale: num("rscale") },
     materials,
     blend: { mode: $("blend").value },
-    lut: { size: 256, period: 4 },
+    // No period: the engine's default applies (SPEC §5), as in the full bake.
+    lut: { size: 256 },
     seed: Math.max(0, Math.floor(num("seed") || 0)),
   };
-  job.outputs = forPreview ? ["refined"] : ["refined", "luts", "height", "normal", "pov"];
+  const budget = num("maxrmse");
+  if (!forPreview && budget > 0) {
+    job.quality = { max_rmse: budget };  // picks LUT size and octaves (docs/accuracy.md)
+    delete job.lut.size;
+  }
+  job.outputs = forPreview || !$("maps").checked ? ["refined"] : ["refined", "luts", "height", "normal", "pov"];
   return job;
+}
+
+// The preview's magnification: the slider's, lowered so the preview fits the daemon's
+// preview limit (--preview-max-side, 512 by default); the full bake keeps its own.
+const PREVIEW_MAX_SIDE = 512;
+function previewScale() {
+  const mag = num("outscale");
+  if (!state.w || !state.h) return mag;
+  const fit = Math.floor(Math.min(PREVIEW_MAX_SIDE / state.w, PREVIEW_MAX_SIDE / state.h) * 100) / 100;
+  const s = Math.max(0.01, Math.min(mag, fit));
+  $("pnote").textContent = s < mag ? `preview at ${s}× (previews are at most ${PREVIEW_MAX_SIDE} pixels a side; the full bake uses its own magnification)` : "";
+  return s;
 }
 
 function form(job) {
@@ -67,6 +86,13 @@ function showError(msg) {
   $("error").textContent = msg || "";
 }
 
+// A preview that no longer matches the controls stays visible, greyed and labelled.
+function markStale(stale) {
+  $("afterfig").classList.toggle("stale", stale);
+  $("stale").hidden = !stale;
+  $("after").dataset.stale = stale ? "1" : "0";
+}
+
 // Debounced: a burst of slider events makes one request, and a newer one aborts the older.
 function schedulePreview() {
   clearTimeout(state.timer);
@@ -82,7 +108,8 @@ async function preview() {
   try {
     const res = await fetch("/v1/preview", { method: "POST", body: form(buildJob(true)), headers: authHeaders(), signal: ctl.signal });
     if (!res.ok) {
-      showError(await problemText(res));
+      showError("preview: " + await problemText(res));
+      markStale(true);
       return;
     }
     const blob = await res.blob();
@@ -93,8 +120,9 @@ async function preview() {
     $("after").dataset.previews = String(state.previews);
     $("ptime").textContent = `(${Math.round(performance.now() - t0)} ms)`;
     showError("");
+    markStale(false);
   } catch (e) {
-    if (e.name !== "AbortError") showError(String(e));
+    if (e.name !== "AbortError") { showError("preview: " + String(e)); markStale(true); }
   } finally {
     if (state.inflight === ctl) state.inflight = null;
   }
@@ -105,9 +133,171 @@ function setTexture(blob, label) {
   if (state.textureUrl) URL.revokeObjectURL(state.textureUrl);
   state.textureUrl = URL.createObjectURL(blob);
   $("before").src = state.textureUrl;
+  state.w = state.h = 0;
   $("before").onload = () => {
-    $("texinfo").textContent = `${label}: ${$("before").naturalWidth}×${$("before").naturalHeight}`;
+    state.w = $("before").naturalWidth;
+    state.h = $("before").naturalHeight;
+    $("texinfo").textContent = `${label}: ${state.w}×${state.h}`;
+    schedulePreview();
   };
+}
+
+// --- palette: k-means in CIELAB (Lloyd's algorithm; sRGB → linear → XYZ (D65) → L*a*b*,
+// CIE 15 formulas), reimplemented here; deterministic farthest-point initialisation.
+function srgbToLinear(c) {
+  c /= 255;
+  return c <= 0.04045 ? c / 12.92 : ((c + 0.055) / 1.055) ** 2.4;
+}
+function linearToSrgb(c) {
+  c = Math.min(1, Math.max(0, c));
+  return Math.round(255 * (c <= 0.0031308 ? 12.92 * c : 1.055 * c ** (1 / 2.4) - 0.055));
+}
+const D65 = [0.95047, 1.0, 1.08883];
+function rgbToLab(r, g, b) {
+  const R = srgbToLinear(r), G = srgbToLinear(g), B = srgbToLinear(b);
+  const xyz = [0.4124564 * R + 0.3575761 * G + 0.1804375 * B, 0.2126729 * R + 0.7151522 * G + 0.072175 * B,
+    0.0193339 * R + 0.119192 * G + 0.9503041 * B];
+  const f = (t) => (t > 216 / 24389 ? Math.cbrt(t) : (24389 / 27 * t + 16) / 116);
+  const [fx, fy, fz] = xyz.map((v, i) => f(v / D65[i]));
+  return [116 * fy - 16, 500 * (fx - fy), 200 * (fy - fz)];
+}
+function labToHex([L, a, b]) {
+  const fy = (L + 16) / 116, fx = fy + a / 500, fz = fy - b / 200;
+  const inv = (t) => (t ** 3 > 216 / 24389 ? t ** 3 : (116 * t - 16) / (24389 / 27));
+  const [X, Y, Z] = [inv(fx) * D65[0], inv(fy) * D65[1], inv(fz) * D65[2]];
+  const rgb = [3.2404542 * X - 1.5371385 * Y - 0.4985314 * Z, -0.969266 * X + 1.8760108 * Y + 0.041556 * Z,
+    0.0556434 * X - 0.2040259 * Y + 1.0572252 * Z];
+  return "#" + rgb.map((c) => linearToSrgb(c).toString(16).padStart(2, "0")).join("");
+}
+function dist2(p, q) {
+  return (p[0] - q[0]) ** 2 + (p[1] - q[1]) ** 2 + (p[2] - q[2]) ** 2;
+}
+function kmeans(points, k, iterations = 30) {
+  const mean = [0, 1, 2].map((i) => points.reduce((s, p) => s + p[i], 0) / points.length);
+  let first = points[0];
+  for (const p of points) if (dist2(p, mean) < dist2(first, mean)) first = p;
+  const centres = [first.slice()];
+  while (centres.length < k) {
+    let far = null, farD = -1;
+    for (const p of points) {
+      const d = Math.min(...centres.map((c) => dist2(p, c)));
+      if (d > farD) { farD = d; far = p; }
+    }
+    if (farD <= 1e-9) break;  // fewer distinct colours than k
+    centres.push(far.slice());
+  }
+  const count = new Array(centres.length).fill(0);
+  for (let it = 0; it < iterations; it++) {
+    const sum = centres.map(() => [0, 0, 0]);
+    count.fill(0);
+    for (const p of points) {
+      let best = 0;
+      for (let c = 1; c < centres.length; c++) if (dist2(p, centres[c]) < dist2(p, centres[best])) best = c;
+      for (let i = 0; i < 3; i++) sum[best][i] += p[i];
+      count[best]++;
+    }
+    let moved = 0;
+    centres.forEach((c, j) => {
+      if (!count[j]) return;
+      const n = sum[j].map((v) => v / count[j]);
+      moved += dist2(n, c);
+      centres[j] = n;
+    });
+    if (moved < 1e-10) break;
+  }
+  return centres.map((c, j) => ({ lab: c, count: count[j] })).filter((c) => c.count > 0).sort((a, b) => b.count - a.count);
+}
+// A first guess of the material for a colour; the user changes it in the table.
+function guessFunction([L, a, b]) {
+  const chroma = Math.hypot(a, b);
+  if (L > 85 && chroma < 12) return "snow";
+  if (b < -12 && b < a) return "water";
+  if (a < -8) return "grass";
+  if (b > 12 && L > 55) return "sand";
+  if (chroma < 12) return "rock";
+  return "earth";
+}
+function texturePixels() {
+  const img = $("before");
+  const c = document.createElement("canvas");
+  c.width = img.naturalWidth;
+  c.height = img.naturalHeight;
+  const ctx = c.getContext("2d", { willReadFrequently: true });
+  ctx.drawImage(img, 0, 0);
+  return ctx.getImageData(0, 0, c.width, c.height);
+}
+function paletteFromImage() {
+  if (!state.w) return showError("pick a texture first");
+  const data = texturePixels().data;
+  // At most ~16384 texels: a regular subsample keeps the palette quick on big textures.
+  const n = state.w * state.h, step = Math.max(1, Math.floor(n / 16384));
+  const pts = [];
+  for (let i = 0; i < n; i += step) pts.push(rgbToLab(data[4 * i], data[4 * i + 1], data[4 * i + 2]));
+  const k = Math.min(8, Math.max(1, Math.floor(num("kcolours") || 4)));
+  const clusters = kmeans(pts, k);
+  $("materials").querySelector("tbody").innerHTML = "";
+  for (const c of clusters) addMaterial(labToHex(c.lab), guessFunction(c.lab), 0.5);
+  schedulePreview();
+}
+// Eyedropper: the texel under the click becomes the selected material's colour.
+function pickColour(ev) {
+  const img = $("before");
+  if (!state.w) return;
+  const r = img.getBoundingClientRect();
+  // object-fit: contain letterboxes the image inside its box.
+  const s = Math.min(r.width / state.w, r.height / state.h);
+  const ox = (r.width - state.w * s) / 2, oy = (r.height - state.h * s) / 2;
+  const x = Math.floor((ev.clientX - r.left - ox) / s), y = Math.floor((ev.clientY - r.top - oy) / s);
+  if (x < 0 || y < 0 || x >= state.w || y >= state.h) return;
+  const d = texturePixels().data, i = 4 * (y * state.w + x);
+  const hex = "#" + [d[i], d[i + 1], d[i + 2]].map((v) => v.toString(16).padStart(2, "0")).join("");
+  let row = document.querySelector("#materials tr.selected");
+  if (!row) row = document.querySelector("#materials tbody tr:last-child");
+  if (!row) { addMaterial(hex, "rock", 0.5); } else { row.querySelector("input[type=color]").value = hex; }
+  $("before").dataset.picked = hex;
+  schedulePreview();
+}
+
+// --- save and load the job as JSON (docs/job.md) ------------------------------------------
+function saveJob() {
+  const url = URL.createObjectURL(new Blob([JSON.stringify(buildJob(false), null, 2) + "\n"], { type: "application/json" }));
+  const a = document.createElement("a");
+  a.href = url;
+  a.download = "job.json";
+  a.click();
+  setTimeout(() => URL.revokeObjectURL(url), 10000);
+}
+function setControl(id, v) {
+  if (v === undefined || v === null) return;
+  const el = $(id);
+  el.value = String(v);
+  const out = el.parentElement.querySelector("output");
+  if (out) out.textContent = el.value;
+}
+async function loadJob(file) {
+  let job;
+  try {
+    job = JSON.parse(await file.text());
+  } catch (e) {
+    return showError(`${file.name}: not JSON: ${e.message}`);
+  }
+  if (typeof job !== "object" || !job) return showError(`${file.name}: not a job object`);
+  const ip = job.interpolation || {};
+  setControl("mode", ip.mode);
+  setControl("H", ip.H);
+  setControl("lacunarity", ip.lacunarity);
+  setControl("octaves", ip.octaves);
+  setControl("r_min", ip.r_min);
+  setControl("rscale", ip.scale);
+  setControl("blend", (job.blend || {}).mode);
+  setControl("seed", job.seed);
+  if (job.output && job.output.scale) setControl("bakescale", job.output.scale);
+  setControl("maxrmse", job.quality ? job.quality.max_rmse : 0);
+  if (Array.isArray(job.materials) && job.materials.length) {
+    $("materials").querySelector("tbody").innerHTML = "";
+    for (const m of job.materials) addMaterial(m.match || "#808080", m.function || "rock", m.coef ?? 0.5);
+  }
+  $("loadjob").dataset.loaded = file.name;
   schedulePreview();
 }
 
@@ -122,6 +312,10 @@ function addMaterial(match, fn, coef) {
   range.oninput = () => { tr.querySelector("output").textContent = range.value; schedulePreview(); };
   tr.querySelector("select").onchange = schedulePreview;
   tr.querySelector("input[type=color]").onchange = schedulePreview;
+  tr.onclick = () => {
+    document.querySelectorAll("#materials tr.selected").forEach((x) => x.classList.remove("selected"));
+    tr.classList.add("selected");
+  };
   $("materials").querySelector("tbody").appendChild(tr);
 }
 
@@ -195,6 +389,10 @@ function init() {
   $("sample").onclick = loadSample;
   $("addmat").onclick = () => { addMaterial("#808080", "rock", 0.5); schedulePreview(); };
   $("bake").onclick = () => submitBake().catch((e) => showError(String(e)));
+  $("palette").onclick = paletteFromImage;
+  $("before").addEventListener("click", pickColour);
+  $("savejob").onclick = saveJob;
+  $("loadjob").onchange = () => { if ($("loadjob").files[0]) loadJob($("loadjob").files[0]); };
   loadSample().catch((e) => showError(String(e)));
 }
 

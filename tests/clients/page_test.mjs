@@ -4,8 +4,40 @@
 // page's own link. Talks only to 127.0.0.1. usage: node page_test.mjs URL TOKEN
 import { chromium } from "playwright-core";
 import { createHash } from "node:crypto";
+import zlib from "node:zlib";
+import fs from "node:fs";
+import pathMod from "node:path";
 
-const [url, token] = process.argv.slice(2);
+// A small RGB PNG written here (CRC-32 per ISO 3309, zlib from node) for the upload tests.
+const CRC = Array.from({ length: 256 }, (_, n) => {
+  let c = n;
+  for (let k = 0; k < 8; k++) c = c & 1 ? 0xedb88320 ^ (c >>> 1) : c >>> 1;
+  return c >>> 0;
+});
+function crc32(buf) {
+  let c = 0xffffffff;
+  for (const b of buf) c = CRC[(c ^ b) & 0xff] ^ (c >>> 8);
+  return (c ^ 0xffffffff) >>> 0;
+}
+function png(w, h, pixel) {
+  const raw = Buffer.alloc((3 * w + 1) * h);
+  for (let y = 0; y < h; y++) {
+    raw[y * (3 * w + 1)] = 0;
+    for (let x = 0; x < w; x++) pixel(x, y).forEach((v, i) => { raw[y * (3 * w + 1) + 1 + 3 * x + i] = v; });
+  }
+  const chunk = (tag, data) => {
+    const len = Buffer.alloc(4); len.writeUInt32BE(data.length);
+    const td = Buffer.concat([Buffer.from(tag), data]);
+    const crc = Buffer.alloc(4); crc.writeUInt32BE(crc32(td));
+    return Buffer.concat([len, td, crc]);
+  };
+  const ihdr = Buffer.alloc(13);
+  ihdr.writeUInt32BE(w, 0); ihdr.writeUInt32BE(h, 4); ihdr[8] = 8; ihdr[9] = 2;
+  return Buffer.concat([Buffer.from([137, 80, 78, 71, 13, 10, 26, 10]), chunk("IHDR", ihdr),
+    chunk("IDAT", zlib.deflateSync(raw)), chunk("IEND", Buffer.alloc(0))]);
+}
+
+const [url, token, shots] = process.argv.slice(2);
 let passed = 0;
 let failed = 0;
 function check(cond, what) {
@@ -23,6 +55,10 @@ try {
   const page = await browser.newPage({ acceptDownloads: true });
   const errors = [];
   page.on("pageerror", (e) => errors.push(String(e)));
+  page.on("response", (r) => { if (r.status() === 404) errors.push("404 " + r.url()); });
+  const previewBodies = [];
+  page.on("request", (r) => { if (r.url().endsWith("/v1/preview")) previewBodies.push(r.postData() || ""); });
+  await page.setViewportSize({ width: 1400, height: 900 });
   page.on("request", (r) => { if (!r.url().startsWith(url) && !r.url().startsWith("blob:") && !r.url().startsWith("data:")) errors.push("external request " + r.url()); });
   await page.addInitScript((t) => sessionStorage.setItem("procbake-token", t), token);
   await page.goto(url + "/", { timeout: 30000 });
@@ -66,11 +102,111 @@ try {
   const want = await link.getAttribute("data-sha256");
   const [dl] = await Promise.all([page.waitForEvent("download", { timeout: 30000 }), link.click()]);
   const path = await dl.path();
-  const fs = await import("node:fs");
   const got = createHash("sha256").update(fs.readFileSync(path)).digest("hex");
   check(got === want, "downloaded refined.png matches its sha256");
   check((await page.locator("#error").textContent()) === "", "no error shown: " + (await page.locator("#error").textContent()));
-  check(errors.length === 0, "no page errors or external requests: " + errors.join("; "));
+  const pjob = await page.evaluate(() => JSON.stringify([buildJob(true), buildJob(false)]));
+  check(previewBodies.length > 0 && pjob.includes('"lut":{"size":256}') && !pjob.includes("period"),
+    "preview and bake jobs send no period (the engine's default applies): " + pjob.slice(0, 200));
+
+  // Layout: original and preview side by side at their true aspect, no horizontal overflow.
+  const layout = async (w) => {
+    await page.setViewportSize({ width: w, height: 900 });
+    await page.waitForTimeout(200);
+    return page.evaluate(() => {
+      const r = (id) => document.getElementById(id).getBoundingClientRect();
+      const b = r("before"), a = r("after"), e = document.getElementById("error");
+      const img = (id) => document.getElementById(id);
+      return { scrollW: document.documentElement.scrollWidth, innerW: window.innerWidth, b, a,
+        bAspect: b.width / b.height, bNat: img("before").naturalWidth / img("before").naturalHeight,
+        aAspect: a.width / a.height, aNat: img("after").naturalWidth / img("after").naturalHeight,
+        errTop: e.getBoundingClientRect().top, controlsRight: document.querySelector(".controls").getBoundingClientRect().right,
+        overflow: [...document.querySelectorAll(".controls *")].filter((x) => x.getBoundingClientRect().right >
+          document.querySelector(".controls").getBoundingClientRect().right + 1).map((x) => x.tagName + "#" + x.id).slice(0, 5) };
+    });
+  };
+  const shot = async (name) => {
+    if (!shots) return;
+    fs.mkdirSync(shots, { recursive: true });
+    const p = pathMod.join(shots, name);
+    await page.screenshot({ path: p, fullPage: true });
+    console.log("page: screenshot " + p);
+  };
+  for (const w of [1400, 800]) {
+    const L = await layout(w);
+    check(L.scrollW <= L.innerW, `${w}x900: no horizontal overflow (${L.scrollW} > ${L.innerW})`);
+    check(L.overflow.length === 0, `${w}x900: nothing sticks out of the controls: ${L.overflow}`);
+    check(Math.abs(L.b.top - L.a.top) < 2 && L.a.left >= L.b.right, `${w}x900: original and preview side by side`);
+    check(Math.abs(L.bAspect - L.bNat) < 0.02 && Math.abs(L.aAspect - L.aNat) < 0.02,
+      `${w}x900: true aspect (original ${L.bAspect.toFixed(3)} vs ${L.bNat.toFixed(3)}, preview ${L.aAspect.toFixed(3)} vs ${L.aNat.toFixed(3)})`);
+    if (w === 1400) check(L.a.top < 900 && L.controlsRight < L.b.left, "1400x900: the preview starts above the fold, beside the controls");
+    await shot(`page_${w}x900_sample.png`);
+  }
+  await page.setViewportSize({ width: 1400, height: 900 });
+
+  // A 320x200 texture of four colour blocks: the preview fits the limit (no 413), the
+  // palette finds the four colours (k-means in CIELAB), the eyedropper picks one.
+  const blocks = [[48, 80, 160], [192, 168, 112], [74, 122, 48], [230, 230, 235]];
+  const W = 320, Hh = 200;
+  const buf = png(W, Hh, (x, y) => blocks[(x < W / 2 ? 0 : 1) + (y < Hh / 2 ? 0 : 2)]);
+  const n0 = Number(await page.locator("#after").getAttribute("data-previews"));
+  await page.locator("#file").setInputFiles({ name: "blocks.png", mimeType: "image/png", buffer: buf });
+  await page.waitForFunction((n) => Number(document.getElementById("after").dataset.previews) > n, n0, { timeout: 30000 });
+  const pv = await page.evaluate(() => ({ w: document.getElementById("after").naturalWidth, h: document.getElementById("after").naturalHeight,
+    err: document.getElementById("error").textContent, stale: document.getElementById("after").dataset.stale }));
+  check(pv.w <= 512 && pv.h <= 512 && pv.w > 320 && Math.abs(pv.w / pv.h - 1.6) < 0.01 && pv.err === "" && pv.stale === "0",
+    `320x200 texture previews within the limit at its aspect: ${pv.w}x${pv.h} ${pv.err}`);
+  await page.locator("#palette").click();
+  const cols = await page.$$eval("#materials input[type=color]", (xs) => xs.map((x) => x.value));
+  const rgb = (h) => [1, 3, 5].map((i) => parseInt(h.slice(i, i + 2), 16));
+  const matched = blocks.every((b) => cols.some((c) => rgb(c).every((v, i) => Math.abs(v - b[i]) <= 1)));
+  check(cols.length === 4 && matched, `palette = the four block colours: ${cols}`);
+  const fns = await page.$$eval("#materials select", (xs) => xs.map((x) => x.value));
+  console.log("page: palette " + cols.map((c, i) => c + " " + fns[i]).join(", "));
+  await shot("page_1400x900_blocks.png");
+  // Eyedropper into a new row; that row then repeats a palette colour (the daemon refuses
+  // two materials with one colour), so it is removed again afterwards.
+  await page.locator("#addmat").click();
+  const last = page.locator("#materials tbody tr").last();
+  await last.click();
+  const box = await page.locator("#before").boundingBox();
+  await page.locator("#before").click({ position: { x: box.width * 0.75, y: box.height * 0.75 } });
+  const picked = await last.locator("input[type=color]").inputValue();
+  check(picked === "#e6e6eb", `eyedropper: the clicked texel's colour in the selected row: ${picked}`);
+  await last.locator("button").click();
+  await page.waitForFunction(() => document.getElementById("after").dataset.stale === "0" &&
+    document.querySelectorAll("#materials tbody tr").length === 4, null, { timeout: 30000 });
+
+  // An error is shown next to the preview, and the preview is marked stale.
+  await page.evaluate(() => { document.getElementById("token").value = "wrong-token"; });
+  const n1 = previewBodies.length;
+  await page.locator("#H").fill("1.5");
+  await page.waitForFunction(() => document.getElementById("after").dataset.stale === "1", null, { timeout: 30000 });
+  const E = await page.evaluate(() => {
+    const e = document.getElementById("error"), a = document.getElementById("after");
+    return { text: e.textContent, top: e.getBoundingClientRect().top, bottom: e.getBoundingClientRect().bottom,
+      aTop: a.getBoundingClientRect().top, inViews: !!e.closest(".views"), label: !document.getElementById("stale").hidden };
+  });
+  check(previewBodies.length > n1 && E.text.includes("preview: HTTP 401") && E.inViews && E.bottom <= E.aTop + 1 && E.top < 900 && E.label,
+    `error next to the preview, visible, and the preview marked stale: ${JSON.stringify(E)}`);
+  await shot("page_1400x900_error.png");
+  await page.evaluate((t) => { document.getElementById("token").value = t; }, token);
+  await page.locator("#H").fill("1");
+  await page.waitForFunction(() => document.getElementById("after").dataset.stale === "0", null, { timeout: 30000 });
+  check((await page.locator("#error").textContent()) === "", "a good preview clears the error and the stale mark");
+
+  // Save and load the job as JSON.
+  const [sv] = await Promise.all([page.waitForEvent("download", { timeout: 30000 }), page.locator("#savejob").click()]);
+  const saved = JSON.parse(fs.readFileSync(await sv.path(), "utf8"));
+  check(saved.materials.length === 4 && saved.interpolation.H === 1 && !JSON.stringify(saved).includes("period"),
+    "saved job: 4 materials, H 1, no period");
+  await page.locator("#H").fill("2");
+  await page.locator("#loadjob").setInputFiles({ name: "job.json", mimeType: "application/json",
+    buffer: Buffer.from(JSON.stringify(Object.assign(saved, { seed: 42 }))) });
+  await page.waitForFunction(() => document.getElementById("loadjob").dataset.loaded === "job.json", null, { timeout: 10000 });
+  check(await page.locator("#H").inputValue() === "1" && await page.locator("#seed").inputValue() === "42",
+    "loading the job JSON restores the controls");
+  check(errors.length === 0, "no page errors, 404s or external requests: " + errors.join("; "));
 } finally {
   await browser.close();
 }

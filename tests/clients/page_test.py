@@ -32,7 +32,9 @@ def main():
         os.makedirs(data)
         d = common.Daemon(procbaked, data, auth=True).start()
         env = dict(os.environ, HOME=tmp, CHROMIUM=chromium)
-        r = subprocess.run([node, os.path.join(here, "page_test.mjs"), d.url, common.TOKENS["alice"]],
+        # Screenshots stay beside the test's working folder (CTest: build/tests/page_screens).
+        shots = os.path.abspath("page_screens")
+        r = subprocess.run([node, os.path.join(here, "page_test.mjs"), d.url, common.TOKENS["alice"], shots],
                            timeout=240, env=env, cwd=here)
         sys.exit(r.returncode)
     finally:
