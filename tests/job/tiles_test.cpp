@@ -18,7 +18,7 @@
 
 #include <catch2/catch.hpp>
 
-#include "job/artifacts.h"
+#include "job/run_job.h"
 #include "engine/image_io.h"
 #include "engine/refine.h"
 #include "engine/plan.h"
@@ -86,8 +86,8 @@ std::vector<std::string> listed(const fs::path &report) {
 }
 
 const char *kJob = R"({
-  "texture": "texture.png", "heightfield": "height.png", "colorspace": "srgb",
-  "output": { "width": 150, "height": 97 },
+  "texture": "texture.png", "colorspace": "srgb",
+  "output": { "width": 150, "height": 97, "stretch": true },
   "interpolation": { "mode": "fractal", "wrap": "clamp", "r_min": 0.1, "octaves": 3, "H": 0.9, "lacunarity": 2.1, "scale": 1.0 },
   "materials": [
     { "match": "#3050a0", "function": "water", "coef": 0.4 },
@@ -95,7 +95,8 @@ const char *kJob = R"({
     { "match": "#4a7a30", "function": "grass", "coef": 0.45 },
     { "match": "#7a7068", "function": "rock",  "coef": 0.6 } ],
   "blend": { "mode": "nonuniform", "f2": { "function": "fbm", "octaves": 2, "H": 1.0, "scale": 0.25 } },
-  "lut": { "size": 128, "period": 8 },
+  "period": [8, 12],
+  "lut": { "size": [128, 96] },
   "outputs": [ "refined", "luts", "normal", "height" OUTPUT_POV ],
   "seed": 7 })";
 

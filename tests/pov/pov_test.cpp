@@ -18,7 +18,7 @@
 
 #include <nlohmann/json.hpp>
 
-#include "job/artifacts.h"
+#include "job/run_job.h"
 #include "engine/color.h"
 #include "engine/image_io.h"
 #include "job/job_spec.h"
@@ -271,7 +271,7 @@ TEST_CASE("supersampling, odd sizes and other LUT layouts render within 1 LSB16"
         json interp_extra;
     };
     const Variant variants[] = {
-        {"samples 4, 100x72", {{"width", 100}, {"height", 72}, {"samples", 4}}, {{"size", 64}}, 4, json::object()},
+        {"samples 4, 100x72", {{"width", 100}, {"height", 72}, {"samples", 4}, {"stretch", true}}, {{"size", 64}}, 4, json::object()},
         {"scale 5.5, L 8 N 256, r_min 0", {{"scale", 5.5}}, {{"size", 256}}, 8,
          {{"r_min", 0.0}, {"amplitude", 0.7}, {"scale", 0.6}}},
         {"scale 3, no band limit", {{"scale", 3}, {"band_limit", false}}, {{"size", 128}}, 2, json::object()},
