@@ -84,7 +84,12 @@ Result<PovFolderReport> write_pov_folder(const Job& job, const BakeInputs& in, c
         BakeOptions bo;
         bo.threads = opt.threads;
         bo.measure_lut_error = false;
-        auto b = bake(lut_job, in, bo);
+        // A LUT cannot tabulate a heightfield's 3-D domain (SPEC §5): the rebuild is of the
+        // 2-D functions, and the tolerance below measures how far that is from the bake.
+        BakeInputs in2 = in;
+        in2.heightfield = nullptr;
+        lut_job.heightfield.clear();
+        auto b = bake(lut_job, in2, bo);
         if (!b)
             return b.error();
         aux = std::move(*b);
