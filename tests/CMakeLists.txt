@@ -104,6 +104,10 @@ set_tests_properties(bench_peers_quick PROPERTIES TIMEOUT 120 LABELS bench)
 
 # Byte identity (issue 12): every artifact of the sample and tests/e2e/hash_jobs/ has the
 # sha256 recorded in tests/e2e/artifact_hashes.json (regenerate only deliberately: --update).
+# Issue 13: a LUT bake stands for the direct bake of the same job; periods reported and warned.
+add_test(NAME period_e2e
+         COMMAND ${Python3_EXECUTABLE} ${CMAKE_CURRENT_SOURCE_DIR}/e2e/period_test.py
+                 $<TARGET_FILE:procbake> ${PROJECT_SOURCE_DIR})
 add_test(NAME artifact_hashes
          COMMAND ${Python3_EXECUTABLE} ${CMAKE_CURRENT_SOURCE_DIR}/e2e/artifact_hashes_test.py
                  $<TARGET_FILE:procbake> ${PROJECT_SOURCE_DIR})
