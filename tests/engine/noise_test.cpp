@@ -294,6 +294,13 @@ TEST_CASE("periodic noise has a period per axis; period 0 leaves an axis aperiod
         // An aperiodic z alone hashes as the plain noise does along z.
         REQUIRE(same_bits(perlin3_periodic(p, x, y, z, 256, 256, 0), perlin3(p, x, y, z)));
     }
+    // Continuous across the wrap: the last cell's far corner is cell 0 again.
+    for (int i = 0; i < 2000; ++i) {
+        double y = d(rng), z = d(rng);
+        REQUIRE(std::fabs(perlin2_periodic(p, 5 - 1e-9, y, 5, 37) - perlin2_periodic(p, 1e-9, y, 5, 37)) < 1e-6);
+        REQUIRE(std::fabs(perlin3_periodic(p, 3.3, 37 - 1e-9, z, 5, 37, 0) - perlin3_periodic(p, 3.3, 1e-9, z, 5, 37, 0)) <
+                1e-6);
+    }
     // A period of one cell per axis is allowed: the lattice repeats every cell.
     CHECK(std::fabs(perlin2_periodic(p, 0.3, 0.7, 1, 1) - perlin2_periodic(p, 7.3, -2.3, 1, 1)) < 1e-12);
 }
