@@ -35,8 +35,9 @@ target_link_libraries(stability_tests PRIVATE procbake_job)
 add_test(NAME stability COMMAND stability_tests --reporter compact)
 
 # POV-Ray verification (SPEC §8): scenes rendered with a plain povray and diffed against
-# the bakes; the hostile-job and sandbox-escape tests. Renders are small (128², the sample
-# 512²); without povray/bwrap the render cases warn and pass.
+# the bakes; the hostile-job and sandbox-escape tests. Renders are small (128², windows of
+# the direct bakes, the sample 512²). Without povray/bwrap the render cases FAIL;
+# PROCBAKE_SKIP_POV=1 skips them deliberately (exit 77 = skipped).
 procbake_test_exe(pov_tests ${CMAKE_CURRENT_SOURCE_DIR}/pov/*_test.cpp)
 target_link_libraries(pov_tests PRIVATE procbake_job)
 add_test(NAME pov_template COMMAND pov_tests "[template]" --reporter compact)
@@ -44,7 +45,7 @@ add_test(NAME pov_matrix COMMAND pov_tests "[matrix]" --reporter compact)
 add_test(NAME pov_direct COMMAND pov_tests "[direct]" --reporter compact)
 add_test(NAME pov_sample COMMAND pov_tests "[sample]" --reporter compact)
 add_test(NAME pov_safety COMMAND pov_tests "[safety]" --reporter compact)
-set_tests_properties(pov_matrix pov_direct pov_sample pov_safety PROPERTIES TIMEOUT 300)
+set_tests_properties(pov_matrix pov_direct pov_sample pov_safety PROPERTIES TIMEOUT 300 SKIP_RETURN_CODE 77)
 
 # Accuracy against time (issue 5): the quick bench writes CSV, Markdown and SVG with a row
 # for every knob setting; checks structure and convergence, never timings.

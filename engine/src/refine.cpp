@@ -3,6 +3,7 @@
 #include <algorithm>
 #include <atomic>
 #include <chrono>
+#include <cstdlib>
 #include <cmath>
 #include <list>
 #include <memory>
@@ -467,6 +468,23 @@ Sources make_sources(const Job& job, const Plan& plan, double period)
     return s;
 }
 
+// Test-only (refine.h): octave 1's frequency scaled by k in the functions bake()
+// evaluates directly, never in bake_functions().
+void apply_test_mutation(Sources& s)
+{
+    const double k = test_mutate_octave_freq();
+    if (k == 1.0)
+        return;
+    auto mutate = [k](Pattern& p) {
+        if (p.main.count > 1)
+            p.main.freq[1] *= k;
+    };
+    for (auto& p : s.material)
+        mutate(p);
+    mutate(s.f2);
+    mutate(s.r);
+}
+
 // Process-wide cache of built tiles: a tile is a pure function of its pattern's spec,
 // seed, salt, band-limit footprint, N and L, so bakes that share a function (the
 // interactive preview re-bakes while one parameter changes) reuse it instead of
@@ -654,6 +672,21 @@ Result<ErrorStats> estimate_against(const Context& cx, const Sources& src, const
 
 }  // namespace
 
+BakeFunctions bake_functions(const Job& job, const Plan& plan, double period)
+{
+    Sources s = make_sources(job, plan, period);
+    return {std::move(s.material), std::move(s.f2), std::move(s.r), std::move(s.material_offset), s.f2_offset};
+}
+
+double test_mutate_octave_freq()
+{
+    const char* e = std::getenv("PROCBAKE_TEST_MUTATE_OCTAVE_FREQ");
+    if (!e || !*e)
+        return 1.0;
+    double k = std::strtod(e, nullptr);
+    return std::isfinite(k) && k > 0 ? k : 1.0;
+}
+
 std::array<double, 2> pattern_offset(uint64_t seed, int material)
 {
     uint64_t h = hash_combine(hash64(seed ^ 0x0ff5e7a11ull), static_cast<uint64_t>(material + 1));
@@ -690,6 +723,7 @@ Result<BakeResult> bake(const Job& job, const BakeInputs& in, const BakeOptions&
     // Build the functions the plan needs, and nothing else.
     t0 = Clock::now();
     Sources direct = make_sources(job, plan, 0.0);
+    apply_test_mutation(direct);
     Sources lut = direct;
     lut.lut = tiles;
     // `periodic` holds the tiled functions themselves: what the tiles tabulate,

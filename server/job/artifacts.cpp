@@ -257,42 +257,20 @@ nlohmann::json diff_json(const ImageDiff& d)
     return j;
 }
 
-// The pov/ folder (SPEC §8): the verification scene rebuilt from LUT tiles, and with
-// opt.verify its sandboxed render and comparison. A job evaluated directly gets LUTs
-// baked for the purpose, and its tolerance is the measured LUT-versus-direct error.
+// The pov/ folder (SPEC §8): the verification scene (a LUT bake's scene reads its tiles,
+// a direct bake's recomputes every function in SDL), and with opt.verify its sandboxed
+// render of the job's windows and their comparison with the bake, within the constant
+// kVerifyToleranceLsb16. `verify_s` receives the render + compare time (stage "verify").
 Status write_pov(const Job& job, const BakeInputs& in, const BakeResult& r, const RunOptions& opt, Writer& w,
-                 nlohmann::json* pov_report, nlohmann::json* verify_report)
+                 nlohmann::json* pov_report, nlohmann::json* verify_report, double* verify_s)
 {
-    const BakeResult* rebuild = &r;
-    Job lut_job = job;
-    std::optional<BakeResult> aux;
-    nlohmann::json tol;
-    int64_t tolerance = 1;
-    if (!r.plan.use_lut) {
-        lut_job.lut = LutSpec{};
-        BakeOptions bo;
-        bo.threads = opt.threads;
-        bo.measure_lut_error = false;
-        auto b = bake(lut_job, in, bo);
-        if (!b)
-            return b.error();
-        aux = std::move(*b);
-        rebuild = &*aux;
-        auto d = compare_images(r.refined, aux->refined, 1, 3);
-        if (!d)
-            return d.error();
-        // The render rebuilds the LUT bake (≤ 1 LSB16), which differs from the direct bake
-        // by this much: the tiles hold periodic realisations of the functions (SPEC §5).
-        tolerance = d->max_lsb + 1;
-        tol = {{"basis", "measured: direct bake vs the same job baked with LUTs (size 256, period 4), all pixels, + 1"},
-               {"lut_vs_direct", diff_json(*d)}};
-    } else {
-        tol = {{"basis", "SPEC §8: the scene rebuilds the LUT bake exactly up to rounding ties"}};
-    }
-    tol["max_lsb16"] = tolerance;
-
-    PovInputs pin{&lut_job, rebuild, in.texture, &r.refined, in.heightfield};
-    auto files = emit_pov(pin);
+    const bool direct = !r.plan.use_lut;
+    std::optional<BakeFunctions> fn;
+    if (direct)
+        fn = bake_functions(job, r.plan, 0.0);
+    std::string unsupported;
+    PovInputs pin{&job, &r, fn ? &*fn : nullptr, in.texture, &r.refined, in.heightfield};
+    auto files = emit_pov(pin, &unsupported);
     if (!files)
         return files.error();
     for (const PovFile& f : *files) {
@@ -301,79 +279,105 @@ Status write_pov(const Job& job, const BakeInputs& in, const BakeResult& r, cons
         if (!st)
             return st;
     }
-    // A direct bake also ships the LUT bake the scene rebuilds, which the render must
-    // match within 1 LSB16 whatever the realisations' difference.
-    if (aux) {
-        Image rgb(aux->refined.width, aux->refined.height, 3, ColorSpace::linear);
-        for (size_t i = 0; i < rgb.pixels.size() / 3; ++i)
-            for (int c = 0; c < 3; ++c)
-                rgb.pixels[i * 3 + c] = aux->refined.pixels[i * aux->refined.channels + c];
-        if (Status st = w.image("pov/reference_lut.png", rgb, FileFormat::png16, ColorSpace::linear); !st)
-            return st;
-    }
     const int W = r.plan.out_w, H = r.plan.out_h;
+    const std::vector<PovWindow> windows = verify_windows(job, r.plan, *in.texture, job.verify.windows, job.verify.full);
+    nlohmann::json wins = nlohmann::json::array();
+    for (size_t k = 0; k < windows.size(); ++k) {
+        const PovWindow& win = windows[k];
+        const std::string out = "verify_w" + std::to_string(k) + ".png";
+        wins.push_back({{"role", win.role},
+                        {"x0", win.x0}, {"y0", win.y0}, {"x1", win.x1}, {"y1", win.y1},
+                        {"render", "pov/" + out},
+                        {"command", povray_verify_command(W, H, win, out)}});
+    }
+    nlohmann::json tol = {{"max_lsb16", kVerifyToleranceLsb16},
+                          {"basis", "constant (server/job/pov.h kVerifyToleranceLsb16): the scene computes in "
+                                    "double in the engine's order; only the single-precision colour output can "
+                                    "move a rounding tie by one 16-bit step"}};
     *pov_report = {{"folder", "pov"},
                    {"command", povray_verify_command(W, H)},
                    {"argv", povray_verify_args(W, H)},
                    {"ini", "cd pov && LC_ALL=C povray verify.ini"},
                    {"render", "pov/verify.png"},
                    {"reference", "pov/reference.png"},
-                   {"evaluation", r.plan.use_lut ? "lut" : "direct (scene rebuilt from LUTs baked for it)"},
-                   {"reference_lut", aux ? nlohmann::json("pov/reference_lut.png") : nlohmann::json(nullptr)},
+                   {"evaluation", direct ? "direct (every function recomputed in SDL: functions.inc)"
+                                         : "lut (the scene reads the bake's tiles)"},
+                   {"windows", wins},
                    {"tolerance", tol}};
+    if (!unsupported.empty())
+        (*pov_report)["unsupported"] = unsupported;
     if (!opt.verify)
         return {};
 
-    // The render itself, sandboxed; never fails the job.
-    nlohmann::json v = {{"command", povray_verify_command(W, H)}, {"tolerance_max_lsb16", tolerance}};
+    // The render itself, sandboxed, one run per window; never fails the job.
+    const auto t0 = Clock::now();
+    nlohmann::json v = {{"tolerance_max_lsb16", kVerifyToleranceLsb16}, {"windows", nlohmann::json::array()}};
     const std::string pov_dir = (w.dir / "pov").string();
     const std::string povray = find_executable("povray");
     SandboxLimits lim;
     lim.wall_seconds = opt.verify_seconds;
-    SandboxResult sr = povray.empty() ? SandboxResult{SandboxOutcome::unavailable, -1, 0,
-                                                      "povray (POV-Ray 3.7) is not installed", ""}
-                                      : run_sandboxed(povray, povray_verify_args(W, H), pov_dir, lim);
-    v["sandbox"] = {{"outcome", to_string(sr.outcome)}, {"seconds", sr.seconds}, {"exit_code", sr.exit_code}};
-    if (sr.outcome == SandboxOutcome::unavailable) {
-        v["status"] = "unavailable";
-        v["message"] = sr.message;
-    } else if (sr.outcome != SandboxOutcome::ok) {
-        v["status"] = "error";
-        v["message"] = sr.message;
-        v["log_tail"] = sr.log_tail;
-    } else {
-        auto d = compare_png16((w.dir / "pov/verify.png").string(), (w.dir / "pov/reference.png").string());
-        if (!d) {
-            v["status"] = "error";
-            v["message"] = d.error().message;
+    std::string status = "passed", message;
+    int64_t max_lsb = 0, pixels = 0;
+    double sq = 0;
+    double sandbox_s = 0;
+    for (size_t k = 0; k < windows.size() && status == "passed"; ++k) {
+        const PovWindow& win = windows[k];
+        const std::string out = "verify_w" + std::to_string(k) + ".png";
+        nlohmann::json wj = wins[k];
+        SandboxResult sr = povray.empty() ? SandboxResult{SandboxOutcome::unavailable, -1, 0,
+                                                          "povray (POV-Ray 3.7) is not installed", ""}
+                                          : run_sandboxed(povray, povray_verify_args(W, H, win, out), pov_dir, lim);
+        sandbox_s += sr.seconds;
+        wj["sandbox"] = {{"outcome", to_string(sr.outcome)}, {"seconds", sr.seconds}, {"exit_code", sr.exit_code}};
+        if (sr.outcome == SandboxOutcome::unavailable) {
+            status = "unavailable";
+            message = sr.message;
+        } else if (sr.outcome != SandboxOutcome::ok) {
+            status = "error";
+            message = sr.message;
+            v["log_tail"] = sr.log_tail;
         } else {
-            v["diff"] = diff_json(*d);
-            v["max_lsb16"] = d->max_lsb;
-            v["rmse_lsb16"] = d->rmse_lsb;
-            v["psnr_db"] = v["diff"]["psnr_db"];
-            bool pass = d->max_lsb <= tolerance;
-            if (aux) {
-                auto dl = compare_png16((w.dir / "pov/verify.png").string(), (w.dir / "pov/reference_lut.png").string());
-                if (dl) {
-                    v["rebuild"] = diff_json(*dl);
-                    v["rebuild"]["tolerance_max_lsb16"] = 1;
-                    pass = pass && dl->max_lsb <= 1;
-                } else {
-                    pass = false;
-                }
+            auto d = compare_png16(pov_dir + "/" + out, (w.dir / "pov/reference.png").string(), win);
+            if (!d) {
+                status = "error";
+                message = d.error().message;
+            } else {
+                wj["diff"] = diff_json(*d);
+                wj["max_at"] = {d->max_x, d->max_y};
+                wj["passed"] = d->max_lsb <= kVerifyToleranceLsb16;
+                max_lsb = std::max(max_lsb, d->max_lsb);
+                sq += d->rmse_lsb * d->rmse_lsb * static_cast<double>(d->values);
+                pixels += d->values;
+                // POV-Ray wrote the file in place; it becomes an artifact only once it is
+                // durable (fsync of the file and its folder) — the job row commits after this.
+                if (Status st = fsync_path(pov_dir + "/" + out, false); !st)
+                    return st;
+                if (Status st = fsync_path(pov_dir, true); !st)
+                    return st;
+                if (Status st = w.record("pov/" + out, "linear"); !st)
+                    return st;
             }
-            v["status"] = pass ? "passed" : "failed";
-            // POV-Ray wrote the file in place; it becomes an artifact only once it is
-            // durable (fsync of the file and its folder) — the job row commits after this.
-            if (Status st = fsync_path(pov_dir + "/verify.png", false); !st)
-                return st;
-            if (Status st = fsync_path(pov_dir, true); !st)
-                return st;
-            if (Status st = w.record("pov/verify.png", "linear"); !st)
-                return st;
+        }
+        v["windows"].push_back(wj);
+    }
+    if (status == "passed") {
+        v["max_lsb16"] = max_lsb;
+        v["rmse_lsb16"] = pixels > 0 ? std::sqrt(sq / static_cast<double>(pixels)) : 0.0;
+        v["values"] = pixels;
+        if (!unsupported.empty()) {
+            // The scene could not recompute this function exactly: no verdict.
+            status = "unsupported";
+            message = "the SDL library does not implement " + unsupported;
+        } else if (max_lsb > kVerifyToleranceLsb16) {
+            status = "failed";
         }
     }
+    v["status"] = status;
+    if (!message.empty())
+        v["message"] = message;
+    v["sandbox_seconds"] = sandbox_s;
     *verify_report = v;
+    *verify_s = std::chrono::duration<double>(Clock::now() - t0).count();
     return {};
 }
 
@@ -699,8 +703,9 @@ Result<RunResult> write_run_artifacts(const MeasuredBake& m, const JobInputs& ji
     if (!write_plane(1) || !write_plane(2))
         return st.error();
     nlohmann::json pov_report, verify_report;
+    double verify_s = 0;
     if (job.outputs.pov) {
-        auto p = write_pov(job, in, r, opt, w, &pov_report, &verify_report);
+        auto p = write_pov(job, in, r, opt, w, &pov_report, &verify_report, &verify_s);
         if (!p)
             return p.error();
     }
@@ -709,13 +714,15 @@ Result<RunResult> write_run_artifacts(const MeasuredBake& m, const JobInputs& ji
             {"exact", tex_exact16},
             {"note", tex_exact16 ? "the texture was baked as the 16-bit codes pov/texture.png holds"
                                  : "texture values outside [0, 1]: pov/texture.png clamps them, the render cannot match there"}};
-    double write_s = streamed_write_s + std::chrono::duration<double>(Clock::now() - t_write).count();
+    double write_s = streamed_write_s + std::chrono::duration<double>(Clock::now() - t_write).count() - verify_s;
 
     nlohmann::json stages = nlohmann::json::array();
     stages.push_back({{"name", "read"}, {"seconds", read_s}});
     for (const auto& s : r.stages)
         stages.push_back({{"name", s.name}, {"seconds", s.seconds}});
     stages.push_back({{"name", "write"}, {"seconds", write_s}});
+    if (job.outputs.pov && opt.verify)
+        stages.push_back({{"name", "verify"}, {"seconds", verify_s}});
 
     nlohmann::json mats = nlohmann::json::array();
     for (size_t m = 0; m < r.counts.material.size(); ++m)

@@ -412,6 +412,10 @@ Result<Job> build_job(const json& doc, const std::string& base_dir)
     }
 
     if (const json* s = member(doc, "seed")) job.seed = static_cast<uint64_t>(integer_of(*s));
+    if (const json* v = member(doc, "verify")) {
+        if (const json* n = member(*v, "windows")) job.verify.windows = static_cast<int>(integer_of(*n));
+        if (const json* f = member(*v, "full")) job.verify.full = f->get<bool>();
+    }
     if (const json* p = member(doc, "precision"))
         job.precision = p->get<std::string>() == "fast" ? NoisePrecision::fast : NoisePrecision::exact;
     job.height_scale = number_or(doc, "height_scale", job.height_scale);
@@ -577,6 +581,8 @@ json job_to_json(const Job& job)
 
     j["seed"] = job.seed;
     j["precision"] = job.precision == NoisePrecision::fast ? "fast" : "exact";
+    if (job.verify.windows != VerifySpec{}.windows || job.verify.full)
+        j["verify"] = {{"windows", job.verify.windows}, {"full", job.verify.full}};
     j["height_scale"] = job.height_scale;
     j["normal_strength"] = job.normal_strength;
     return j;

@@ -4,10 +4,13 @@
 #include <charconv>
 #include <cmath>
 #include <limits>
+#include <cstring>
 #include <set>
 
 #include "engine/image_io.h"
 #include "engine/lut.h"
+#include "engine/material.h"
+#include "engine/noise.h"
 
 namespace procbake {
 
@@ -189,6 +192,242 @@ PovFile image_file(const std::string& name, Image img, ColorSpace cs)
     return f;
 }
 
+
+// ---- Direct bakes: every function in SDL (functions.inc) ----
+
+// %.17g of a finite double, in parentheses (so a negative number never follows an
+// operator bare). Non-finite numbers cannot occur in a table; they fail the emission.
+struct Sdl {
+    std::string text;
+    bool bad = false;
+    std::string n(double v)
+    {
+        auto t = PovValue::number(v).text();
+        if (!t) {
+            bad = true;
+            return "0";
+        }
+        return "(" + *t + ")";
+    }
+    std::string i(int64_t v) { return *PovValue::integer(v).text(); }
+};
+
+// SDL for the functions of one Pattern. Identifiers are PB_<id>_…, id from a fixed set.
+class PatternSdl {
+public:
+    PatternSdl(Sdl& out, std::string id, const Pattern& p, int dims) : o(out), id(std::move(id)), p(p), dims(dims) {}
+
+    // Emits PB_<id>(px, py, pz) ∈ [0, 1], pattern_value's formula for p.kind. Returns
+    // the name of what SDL cannot compute, or "" when everything is exact.
+    std::string emit()
+    {
+        const Octaves& t = p.main;
+        std::string body;
+        auto S = [&](const std::string& v) { return "PB_Unit(0.5 + " + v + ")"; };
+        const std::string P = "(px, py, pz)";
+        switch (p.kind) {
+        case FunctionKind::perlin: body = S(perlin_raw(t, "m")); break;
+        case FunctionKind::fbm:
+        case FunctionKind::water: body = S(fbm(t, "m")); break;
+        case FunctionKind::turbulence: body = "PB_Unit(" + turbulence(t, "m") + ")"; break;
+        case FunctionKind::multifractal:
+        case FunctionKind::hetero_terrain:
+        case FunctionKind::hybrid_multifractal:
+        case FunctionKind::ridged_multifractal: {
+            const std::string v = p.kind == FunctionKind::multifractal     ? multifractal(t, "m")
+                                  : p.kind == FunctionKind::hetero_terrain ? hetero(t, "m")
+                                  : p.kind == FunctionKind::hybrid_multifractal ? hybrid(t, "m")
+                                                                                : ridged(t, "m");
+            const double span = p.range[1] - p.range[0];
+            body = span > 0 ? "PB_Unit((" + v + " - " + o.n(p.range[0]) + ") / " + o.n(span) + ")" : "0";
+            break;
+        }
+        case FunctionKind::sand:
+            body = "0.75 * " + S(fbm(t, "m")) + " + 0.25 * " + S(fbm(p.aux, "a"));
+            break;
+        case FunctionKind::rock: {
+            const double hi = fractal_range(FunctionKind::ridged_multifractal, t)[1];
+            body = hi > 0 ? "PB_Unit(" + ridged(t, "m") + " / " + o.n(hi) + ")" : "0";
+            break;
+        }
+        case FunctionKind::earth: {
+            double sum = 1.0;
+            for (int i = 1; i < t.count; ++i)
+                sum += t.weight[i];
+            body = S("(" + hetero(t, "m") + " - " + o.n(t.offset_param * t.fade[0]) + ") / " + o.n(sum));
+            break;
+        }
+        case FunctionKind::marble: {
+            const double f0 = t.count > 0 ? t.freq[0] : 0.0;
+            body = "0.5 + 0.5 * sin(" + o.n(6.283185307179586476925286766559) + " * px * " + o.n(f0) + " + 5 * " +
+                   turbulence(t, "m") + ")";
+            break;
+        }
+        case FunctionKind::wood: {
+            const double f0 = t.count > 0 ? t.freq[0] : 0.0;
+            o.text += "#declare PB_" + id + "_ring = function(rg) { rg * rg }\n";
+            body = "PB_" + id + "_ring(0.5 + 0.5 * sin(" + o.n(6.283185307179586476925286766559 * 4.0) + " * py * " +
+                   o.n(f0) + " + 3 * " + fbm(t, "m") + "))";
+            break;
+        }
+        case FunctionKind::snow: body = "0.4 + 0.6 * " + S(fbm(t, "m")); break;
+        case FunctionKind::worley_f1:
+        case FunctionKind::worley_f2:
+        case FunctionKind::worley_f2_f1:
+        case FunctionKind::grass:
+            unsupported = std::string(to_string(p.kind)) + " (Worley's cellular basis)";
+            body = "0";
+            break;
+        }
+        if (t.basis == Basis::worley && unsupported.empty() && t.count > 0)
+            unsupported = std::string(to_string(p.kind)) + " with the worley basis";
+        o.text += "#declare PB_" + id + " = function(px, py, pz) { " + body + " }\n";
+        (void)P;
+        return unsupported;
+    }
+
+private:
+    Sdl& o;
+    std::string id;
+    const Pattern& p;
+    int dims;
+    std::string unsupported;
+
+    // Octave k of table `tag`: n_k = basis at (P·freq_k + offset_k), per-axis periods
+    // (0 → 256: the permutation's own period, i.e. not periodic).
+    std::string noise(const Octaves& t, const std::string& tag, int k, bool with_offset)
+    {
+        const std::string name = "PB_" + id + "_" + tag + std::to_string(k) + (with_offset ? "" : "r");
+        if (declared.insert(name).second) {
+            const double f = t.freq[k];
+            const auto& off = t.offset[k];
+            const int64_t per = t.period[k] > 0 ? t.period[k] : 256;
+            auto coord = [&](const char* c, int axis) {
+                std::string s = std::string(c) + " * " + o.n(f);
+                if (with_offset)
+                    s += " + " + o.n(off[axis]);
+                return s;
+            };
+            std::string call = dims == 3 ? "PB_N3(" + coord("px", 0) + ", " + coord("py", 1) + ", " + coord("pz", 2) +
+                                               ", " + o.i(per) + ", " + o.i(per) + ", " + o.i(per) + ")"
+                                         : "PB_N2(" + coord("px", 0) + ", " + coord("py", 1) + ", " + o.i(per) +
+                                               ", " + o.i(per) + ")";
+            o.text += "#declare " + name + " = function(px, py, pz) { " + call + " }\n";
+        }
+        return name + "(px, py, pz)";
+    }
+
+    std::string perlin_raw(const Octaves& t, const std::string& tag)
+    {
+        if (t.count == 0)
+            return "0";
+        return "(" + o.n(t.fade[0]) + " * " + noise(t, tag, 0, false) + ")";
+    }
+
+    std::string fbm(const Octaves& t, const std::string& tag)
+    {
+        if (t.count == 0 || !(t.norm > 0))
+            return "0";
+        std::string s = "(0";
+        for (int k = 0; k < t.count; ++k)
+            s += " + " + o.n(t.weight[k]) + " * " + noise(t, tag, k, true);
+        return "((" + s + ")) / " + o.n(t.norm) + ")";
+    }
+
+    std::string turbulence(const Octaves& t, const std::string& tag)
+    {
+        if (t.count == 0 || !(t.norm > 0))
+            return "0";
+        std::string s = "(0";
+        for (int k = 0; k < t.count; ++k)
+            s += " + " + o.n(t.weight[k]) + " * abs(" + noise(t, tag, k, true) + ")";
+        return "((" + s + ")) / " + o.n(t.norm) + ")";
+    }
+
+    // Π (offset + w_i·n_i), from 1 (Blender's Musgrave-node form, fractal.h).
+    std::string multifractal(const Octaves& t, const std::string& tag)
+    {
+        std::string s = "(1";
+        for (int k = 0; k < t.count; ++k)
+            s += " * (" + o.n(t.offset_param) + " + " + o.n(t.weight[k]) + " * " + noise(t, tag, k, true) + ")";
+        return s + ")";
+    }
+
+    // v = (offset + n_0)·fade_0; v += (n_i + offset)·w_i·v: a chain, v is used twice.
+    std::string hetero(const Octaves& t, const std::string& tag)
+    {
+        if (t.count == 0)
+            return "0";
+        const std::string base = "PB_" + id + "_" + tag + "het";
+        if (declared.insert(base).second) {
+            for (int k = t.count - 1; k >= 1; --k) {
+                std::string next = k + 1 < t.count ? base + std::to_string(k + 1) + "(hv + (" +
+                                                         noise(t, tag, k, true) + " + " + o.n(t.offset_param) +
+                                                         ") * " + o.n(t.weight[k]) + " * hv, px, py, pz)"
+                                                   : "hv + (" + noise(t, tag, k, true) + " + " +
+                                                         o.n(t.offset_param) + ") * " + o.n(t.weight[k]) + " * hv";
+                o.text += "#declare " + base + std::to_string(k) + " = function(hv, px, py, pz) { " + next + " }\n";
+            }
+        }
+        const std::string v0 = "(" + o.n(t.offset_param) + " + " + noise(t, tag, 0, true) + ") * " + o.n(t.fade[0]);
+        return t.count > 1 ? base + "1(" + v0 + ", px, py, pz)" : "(" + v0 + ")";
+    }
+
+    // r = (n_0 + offset)·w_0, weight = r; per octave weight = min(weight, 1),
+    // s = (n_i + offset)·w_i, r += weight·s, weight *= s.
+    std::string hybrid(const Octaves& t, const std::string& tag)
+    {
+        if (t.count == 0)
+            return "0";
+        const std::string base = "PB_" + id + "_" + tag + "hyb";
+        if (declared.insert(base).second) {
+            for (int k = t.count - 1; k >= 1; --k) {
+                // _k(r, wt): wm = min(wt, 1), s_k; _kb(r, wm, s) → _{k+1}(r + wm·s, wm·s).
+                std::string next = k + 1 < t.count ? base + std::to_string(k + 1) + "(hr + wm * hs, wm * hs, px, py, pz)"
+                                                   : "hr + wm * hs";
+                o.text += "#declare " + base + std::to_string(k) + "b = function(hr, wm, hs, px, py, pz) { " + next +
+                          " }\n";
+                o.text += "#declare " + base + std::to_string(k) + " = function(hr, wt, px, py, pz) { " + base +
+                          std::to_string(k) + "b(hr, min(wt, 1), (" + noise(t, tag, k, true) + " + " +
+                          o.n(t.offset_param) + ") * " + o.n(t.weight[k]) + ", px, py, pz) }\n";
+            }
+            o.text += "#declare " + base + "0 = function(hr, px, py, pz) { " +
+                      (t.count > 1 ? base + "1(hr, hr, px, py, pz)" : std::string("hr")) + " }\n";
+        }
+        return base + "0((" + noise(t, tag, 0, true) + " + " + o.n(t.offset_param) + ") * " + o.n(t.weight[0]) +
+               ", px, py, pz)";
+    }
+
+    // s = (offset − |n_0|)², r = s·w_0; per octave weight = clamp(s·gain, 0, 1),
+    // s = (offset − |n_i|)²·weight, r += s·w_i.
+    std::string ridged(const Octaves& t, const std::string& tag)
+    {
+        if (t.count == 0)
+            return "0";
+        const std::string base = "PB_" + id + "_" + tag + "rid";
+        if (declared.insert(base).second) {
+            for (int k = t.count - 1; k >= 1; --k) {
+                std::string s = "hd * hd * wg";
+                std::string next = k + 1 < t.count ? base + std::to_string(k + 1) + "(" + s + ", hr + " + s + " * " +
+                                                         o.n(t.weight[k]) + ", px, py, pz)"
+                                                   : "hr + " + s + " * " + o.n(t.weight[k]);
+                o.text += "#declare " + base + std::to_string(k) + "b = function(hr, wg, hd, px, py, pz) { " + next +
+                          " }\n";
+                o.text += "#declare " + base + std::to_string(k) + " = function(hs, hr, px, py, pz) { " + base +
+                          std::to_string(k) + "b(hr, min(max(hs * " + o.n(t.gain) + ", 0), 1), " +
+                          o.n(t.offset_param) + " - abs(" + noise(t, tag, k, true) + "), px, py, pz) }\n";
+            }
+            o.text += "#declare " + base + "0 = function(hd, px, py, pz) { " +
+                      (t.count > 1 ? base + "1(hd * hd, hd * hd * " + o.n(t.weight[0]) + ", px, py, pz)"
+                                   : "hd * hd * " + o.n(t.weight[0])) +
+                      " }\n";
+        }
+        return base + "0(" + o.n(t.offset_param) + " - abs(" + noise(t, tag, 0, true) + "), px, py, pz)";
+    }
+
+    std::set<std::string> declared;
+};
+
 }  // namespace
 
 const char* to_string(PovKeyword k)
@@ -265,12 +504,79 @@ std::vector<std::string> povray_verify_args(int width, int height)
             "+H" + std::to_string(height)};
 }
 
+std::vector<std::string> povray_verify_args(int width, int height, const PovWindow& w, const std::string& output)
+{
+    auto a = povray_verify_args(width, height);
+    a[7] = "+O" + output;
+    // POV-Ray's partial render: 1-based, inclusive columns and rows.
+    a.push_back("+SC" + std::to_string(w.x0 + 1));
+    a.push_back("+EC" + std::to_string(w.x1));
+    a.push_back("+SR" + std::to_string(w.y0 + 1));
+    a.push_back("+ER" + std::to_string(w.y1));
+    return a;
+}
+
 std::string povray_verify_command(int width, int height)
 {
     std::string s = "LC_ALL=C povray";
     for (const auto& a : povray_verify_args(width, height))
         s += " " + a;
     return s;
+}
+
+std::string povray_verify_command(int width, int height, const PovWindow& w, const std::string& output)
+{
+    std::string s = "LC_ALL=C povray";
+    for (const auto& a : povray_verify_args(width, height, w, output))
+        s += " " + a;
+    return s;
+}
+
+std::vector<PovWindow> verify_windows(const Job& job, const Plan& plan, const Image& texture, int count, bool full)
+{
+    const int W = plan.out_w, H = plan.out_h;
+    if (full || count <= 0)
+        return {{0, 0, W, H, "full"}};
+    constexpr int kSide = 32;
+    const int ww = std::min(kSide, W), wh = std::min(kSide, H);
+    std::vector<PovWindow> out;
+    auto add = [&](int cx, int cy, const char* role) {
+        // A window of ww × wh around output pixel (cx, cy), kept inside the output.
+        int x0 = std::clamp(cx - ww / 2, 0, W - ww), y0 = std::clamp(cy - wh / 2, 0, H - wh);
+        out.push_back({x0, y0, x0 + ww, y0 + wh, role});
+    };
+    if (count >= 1)
+        out.push_back({0, 0, ww, wh, "corner"});
+    if (count >= 2) {
+        // The seam: the horizontal texel pair whose materials differ (else whose colours
+        // differ most), nearest the texture's centre; its shared edge at output pixels.
+        const int tw = plan.tex_w, th = plan.tex_h;
+        int best_x = tw / 2, best_y = th / 2;
+        double best = -1;
+        for (int y = 0; y < th; ++y)
+            for (int x = 0; x + 1 < tw; ++x) {
+                const size_t a = static_cast<size_t>(y) * tw + x;
+                double score = 0;
+                if (!plan.texel_material.empty() && plan.texel_material[a] != plan.texel_material[a + 1])
+                    score = 10;
+                for (int c = 0; c < 3; ++c)
+                    score += std::fabs(texture.at(x, y)[c] - texture.at(x + 1, y)[c]);
+                const double d = std::hypot(x + 1 - tw / 2.0, y + 0.5 - th / 2.0);
+                score -= 1e-6 * d;  // ties: nearest the centre
+                if (score > best) {
+                    best = score;
+                    best_x = x;
+                    best_y = y;
+                }
+            }
+        add(static_cast<int>((best_x + 1.0) * W / tw), static_cast<int>((best_y + 0.5) * H / th), "seam");
+    }
+    uint64_t h = hash64(job.seed ^ 0x7e51f1e5ull);
+    for (int k = 2; k < count; ++k) {
+        h = hash64(h);
+        add(static_cast<int>(hash_to_unit(h) * W), static_cast<int>(hash_to_unit(hash64(h)) * H), "random");
+    }
+    return out;
 }
 
 Image quantize_texture16(const Image& texture, bool* exact)
@@ -295,18 +601,47 @@ Result<ImageDiff> compare_png16(const std::string& render_path, const std::strin
     auto b = read_image(reference_path, "reference", Decode::data);
     if (!b)
         return b.error();
-    return compare_images(*a, *b, 1, 3);
+    return compare_images(*a, *b, kVerifyToleranceLsb16, 3);
 }
 
-Result<std::vector<PovFile>> emit_pov(const PovInputs& in)
+Result<ImageDiff> compare_png16(const std::string& render_path, const std::string& reference_path,
+                                const PovWindow& w)
 {
-    if (!in.job || !in.rebuild || !in.texture || !in.reference)
+    auto a = read_image(render_path, "render", Decode::data);
+    if (!a)
+        return a.error();
+    auto b = read_image(reference_path, "reference", Decode::data);
+    if (!b)
+        return b.error();
+    if (a->width != b->width || a->height != b->height || w.x0 < 0 || w.y0 < 0 || w.x1 > a->width ||
+        w.y1 > a->height || w.x0 >= w.x1 || w.y0 >= w.y1)
+        return Error{ErrorKind::invalid_input, "window", "window outside the images compared"};
+    auto crop = [&](const Image& im) {
+        Image c(w.x1 - w.x0, w.y1 - w.y0, im.channels, im.colorspace);
+        for (int y = w.y0; y < w.y1; ++y)
+            for (int x = w.x0; x < w.x1; ++x)
+                for (int k = 0; k < im.channels; ++k)
+                    c.at(x - w.x0, y - w.y0)[k] = im.at(x, y)[k];
+        return c;
+    };
+    auto d = compare_images(crop(*a), crop(*b), kVerifyToleranceLsb16, 3);
+    if (d) {
+        d->max_x += w.x0;
+        d->max_y += w.y0;
+    }
+    return d;
+}
+
+Result<std::vector<PovFile>> emit_pov(const PovInputs& in, std::string* unsupported)
+{
+    if (!in.job || !in.bake || !in.texture || !in.reference)
         return Error{ErrorKind::internal, "pov", "emit_pov: missing input"};
     const Job& job = *in.job;
-    const BakeResult& rb = *in.rebuild;
+    const BakeResult& rb = *in.bake;
     const Plan& plan = rb.plan;
-    if (!plan.use_lut)
-        return Error{ErrorKind::internal, "pov", "emit_pov: the rebuild must be a LUT bake"};
+    const bool direct = !plan.use_lut;
+    if (direct && !in.functions)
+        return Error{ErrorKind::internal, "pov", "emit_pov: a direct bake needs its functions"};
     if (in.texture->width != plan.tex_w || in.texture->height != plan.tex_h)
         return Error{ErrorKind::internal, "pov", "emit_pov: texture size differs from the plan"};
     if (in.reference->width != plan.out_w || in.reference->height != plan.out_h)
@@ -318,25 +653,70 @@ Result<std::vector<PovFile>> emit_pov(const PovInputs& in)
     const bool f2 = plan.eval_f2;
     std::vector<PovFile> files;
 
-    // Tiles in the engine's order: used materials, then f2, then R (refine.cpp).
-    size_t li = 0;
+    // LUT bakes: tiles in the engine's order: used materials, then f2, then R (refine.cpp).
     const LutTile* tile_r = nullptr;
     const LutTile* tile_f2 = nullptr;
     std::vector<const LutTile*> tile_m(nm, nullptr);
-    for (int m : plan.materials_used)
-        tile_m[m] = li < rb.luts.size() ? rb.luts[li++].get() : nullptr;
-    if (f2)
-        tile_f2 = li < rb.luts.size() ? rb.luts[li++].get() : nullptr;
-    if (fractal)
-        tile_r = li < rb.luts.size() ? rb.luts[li++].get() : nullptr;
-    for (int m : plan.materials_used)
-        if (!tile_m[m] || tile_m[m]->name.rfind("lut_f_" + std::to_string(m) + "_", 0) != 0)
+    if (!direct) {
+        size_t li = 0;
+        for (int m : plan.materials_used)
+            tile_m[m] = li < rb.luts.size() ? rb.luts[li++].get() : nullptr;
+        if (f2)
+            tile_f2 = li < rb.luts.size() ? rb.luts[li++].get() : nullptr;
+        if (fractal)
+            tile_r = li < rb.luts.size() ? rb.luts[li++].get() : nullptr;
+        for (int m : plan.materials_used)
+            if (!tile_m[m] || tile_m[m]->name.rfind("lut_f_" + std::to_string(m) + "_", 0) != 0)
+                return Error{ErrorKind::internal, "pov", "emit_pov: LUT tiles out of order"};
+        if ((f2 && (!tile_f2 || tile_f2->name != "lut_f2")) || (fractal && (!tile_r || tile_r->name != "lut_r")))
             return Error{ErrorKind::internal, "pov", "emit_pov: LUT tiles out of order"};
-    if ((f2 && (!tile_f2 || tile_f2->name != "lut_f2")) || (fractal && (!tile_r || tile_r->name != "lut_r")))
-        return Error{ErrorKind::internal, "pov", "emit_pov: LUT tiles out of order"};
+    }
     // Every tile of a bake shares the job's N and L.
     const double L = rb.luts.empty() ? 4.0 : rb.luts[0]->period;
     const int N = rb.luts.empty() ? 0 : rb.luts[0]->size;
+    const bool hf = in.heightfield && !in.heightfield->empty();
+    const bool height3d = direct && plan.dims == 3 && hf;
+
+    // Direct bakes: functions.inc, the SDL library and every function's tables.
+    if (direct) {
+        const BakeFunctions& fn = *in.functions;
+        std::string_view lib = pov_template_source("functions.inc.in");
+        if (lib.empty())
+            return Error{ErrorKind::internal, "pov", "missing template functions.inc.in"};
+        Sdl sdl;
+        sdl.text = std::string(lib);
+        sdl.text += "\n// ---- This job's functions (engine Octaves tables) ----\n";
+        std::string missing;
+        const NoisePerm perm = make_perm(job.seed);
+        auto add = [&](const std::string& id, const Pattern& p, int dims) {
+            if (std::memcmp(p.main.perm.p, perm.p, sizeof perm.p) != 0 ||
+                (p.aux.count > 0 && std::memcmp(p.aux.perm.p, perm.p, sizeof perm.p) != 0))
+                missing = "a permutation other than the job seed's";
+            std::string u = PatternSdl(sdl, id, p, dims).emit();
+            if (missing.empty())
+                missing = u;
+        };
+        for (int m : plan.materials_used)
+            add("M" + std::to_string(m), fn.material[m], plan.dims);
+        if (f2)
+            add("F2x", fn.f2, plan.dims);
+        if (fractal)
+            add("Rx", fn.r, 2);
+        if (sdl.bad)
+            return Error{ErrorKind::internal, "pov", "emit_pov: a function table holds a non-finite number"};
+        if (unsupported)
+            *unsupported = missing;
+        if (Status st = check_strings(sdl.text, {"perm.png"}, "functions.inc"); !st)
+            return st.error();
+        PovFile f;
+        f.name = "functions.inc";
+        f.text = std::move(sdl.text);
+        files.push_back(std::move(f));
+        Image pi(512, 1, 1, ColorSpace::data);
+        for (int k = 0; k < 512; ++k)
+            pi.pixels[k] = static_cast<float>(perm.p[k] / 65535.0);
+        files.push_back(image_file("perm.png", std::move(pi), ColorSpace::data));
+    }
 
     // The scene's slots.
     PovScope root;
@@ -353,7 +733,12 @@ Result<std::vector<PovFile>> emit_pov(const PovInputs& in)
     root.flags["wrap_repeat"] = plan.wrap == WrapMode::repeat;
     root.flags["wrap_clamp"] = plan.wrap == WrapMode::clamp;
     root.flags["wrap_mirror"] = plan.wrap == WrapMode::mirror;
-    root.flags["tiles"] = any_material || f2 || fractal;
+    root.flags["direct"] = direct;
+    root.flags["tiles"] = !direct && (any_material || f2 || fractal);
+    root.flags["height3d"] = height3d;
+    root.slots["hf_w"] = integer(hf ? in.heightfield->width : 1);
+    root.slots["hf_h"] = integer(hf ? in.heightfield->height : 1);
+    root.slots["height_scale"] = num(job.height_scale);
     root.flags["f2"] = f2;
     root.flags["fractal"] = fractal;
     root.flags["any_material"] = any_material;
@@ -424,13 +809,15 @@ Result<std::vector<PovFile>> emit_pov(const PovInputs& in)
             mi.pixels[i] = static_cast<float>((m >= 0 ? code[m] : 0) / 65535.0);
         }
         files.push_back(image_file("materials.png", std::move(mi), ColorSpace::data));
-        for (int m : plan.materials_used)
-            files.push_back(image_file("lut_f_" + std::to_string(m) + ".png", lut_image(*tile_m[m]), ColorSpace::data));
+        if (!direct)
+            for (int m : plan.materials_used)
+                files.push_back(image_file("lut_f_" + std::to_string(m) + ".png", lut_image(*tile_m[m]), ColorSpace::data));
     }
-    if (f2)
+    if (f2 && !direct)
         files.push_back(image_file("lut_f2.png", lut_image(*tile_f2), ColorSpace::data));
     if (fractal) {
-        files.push_back(image_file("lut_r.png", lut_image(*tile_r), ColorSpace::data));
+        if (!direct)
+            files.push_back(image_file("lut_r.png", lut_image(*tile_r), ColorSpace::data));
         // R, G hold 4·k (as luts/offsets.png); the offset is k/256.
         Image off(plan.tex_w, plan.tex_h, 3, ColorSpace::data);
         for (int y = 0; y < plan.tex_h; ++y)
@@ -440,7 +827,6 @@ Result<std::vector<PovFile>> emit_pov(const PovInputs& in)
             }
         files.push_back(image_file("offsets.png", std::move(off), ColorSpace::data));
     }
-    const bool hf = in.heightfield && !in.heightfield->empty();
     if (hf)
         files.push_back(image_file("height.png", channels_of(*in.heightfield, 1, ColorSpace::data), ColorSpace::data));
 

@@ -23,6 +23,16 @@
 
 namespace procbake {
 
+/// Verification tolerance: a render passes when no channel value differs from the bake
+/// by more than this many 16-bit steps. A constant, never derived from the images
+/// compared. Why 1: the scene computes every value in POV's double-precision function
+/// VM in the engine's operation order, but each channel leaves through a colour map and
+/// an `average` pigment in single precision before POV writes floor(v·65535 + 0.5): a
+/// value within float rounding of a rounding tie (k + ½)/65535 may land one step away.
+/// Everything else (a wrong octave, weight, offset, hash or blend) moves values by far
+/// more than 1 LSB16 somewhere in a window.
+inline constexpr int64_t kVerifyToleranceLsb16 = 1;
+
 /// The only words a slot may hold besides numbers.
 enum class PovKeyword { red, green, blue, repeat, clamp, mirror };
 const char* to_string(PovKeyword k);
@@ -72,30 +82,54 @@ struct PovFile {
 
 /// What a verification scene is built from.
 struct PovInputs {
-    const Job* job = nullptr;            ///< the job as baked (evaluation may be direct)
-    const BakeResult* rebuild = nullptr; ///< the LUT bake the scene rebuilds: the bake itself for a
-                                         ///< LUT job, a bake of the same job with LUTs otherwise
+    const Job* job = nullptr;            ///< the job as baked
+    const BakeResult* bake = nullptr;    ///< its bake: a LUT bake's scene reads its tiles, a direct
+                                         ///< bake's scene recomputes its functions (`functions`)
+    const BakeFunctions* functions = nullptr;  ///< direct bakes: bake_functions(job, plan, 0)
     const Image* texture = nullptr;      ///< the working texture, linear RGBA, values k/65535
     const Image* reference = nullptr;    ///< the bake to compare with (refined, linear)
-    const Image* heightfield = nullptr;  ///< optional, for the showcase terrain
+    const Image* heightfield = nullptr;  ///< optional: the showcase terrain, and the 3-D domain
 };
+
+/// A rectangle of output pixels [x0, x1) × [y0, y1) that verification renders with
+/// POV-Ray's partial-render options (+SC +EC +SR +ER, 1-based inclusive), and why.
+struct PovWindow {
+    int x0 = 0, y0 = 0, x1 = 0, y1 = 0;
+    std::string role;  ///< "corner", "seam", "random", "full" (fixed words, never job text)
+};
+
+/// The windows of a verification: `count` windows of at most side² pixels (side = 32)
+/// in this order — the top-left corner, a seam between texels of different materials
+/// (or of most different colour when the job has no materials), then spots hashed from
+/// the job seed; `count` ≤ 0 or full = true: the whole output as one window.
+/// Deterministic; windows never overlap the output's edge.
+std::vector<PovWindow> verify_windows(const Job& job, const Plan& plan, const Image& texture, int count, bool full);
 
 /// Every file of pov/: verify.pov, verify.ini, verify_srgb.ini (the same render written
 /// sRGB-encoded, to compare with refined.png), showcase.pov, showcase.ini, reference.png
 /// (the bake, floor(clamp(v)·65535 + 0.5), linear RGB), texture.png, materials.png,
-/// offsets.png, lut_*.png and height.png as the scene needs them. Only the effects the
-/// plan uses appear in the scene. Errors: inputs the scene cannot express (named).
-Result<std::vector<PovFile>> emit_pov(const PovInputs& in);
+/// offsets.png, lut_*.png (LUT bakes), perm.png and functions.inc (direct bakes: the
+/// permutation and every function in SDL), height.png as the scene needs them. Only the
+/// effects the plan uses appear in the scene. Errors: inputs the scene cannot express;
+/// `unsupported` (when not null) instead receives the name of a function the SDL library
+/// does not implement (the scene is then still written, without it being exact).
+Result<std::vector<PovFile>> emit_pov(const PovInputs& in, std::string* unsupported = nullptr);
 
 /// The render command, run inside pov/ under LC_ALL=C (SPEC §8):
-/// povray -D -V +WT2 -A +FN16 File_Gamma=1.0 +Iverify.pov +Overify.png +W… +H…
+/// povray -D -V +WT2 -A +FN16 File_Gamma=1.0 +Iverify.pov +Overify.png +W… +H…, and for a
+/// window +SC… +EC… +SR… +ER… (1-based, inclusive) with its own output file.
 std::vector<std::string> povray_verify_args(int width, int height);
+std::vector<std::string> povray_verify_args(int width, int height, const PovWindow& w, const std::string& output);
 /// The same as one shell line, "LC_ALL=C povray …", for report.json.
 std::string povray_verify_command(int width, int height);
+std::string povray_verify_command(int width, int height, const PovWindow& w, const std::string& output);
 
 /// Reads two 16-bit PNGs as data and diffs their RGB (the verify render and reference.png)
-/// with engine/compare.h (values over 1 LSB16 counted in ImageDiff::over).
+/// with engine/compare.h (values over kVerifyToleranceLsb16 counted in ImageDiff::over);
+/// with a window, only its pixels.
 Result<ImageDiff> compare_png16(const std::string& render_path, const std::string& reference_path);
+Result<ImageDiff> compare_png16(const std::string& render_path, const std::string& reference_path,
+                                const PovWindow& w);
 
 /// A working texture quantised to the 16-bit codes the scene's texture.png holds
 /// (k/65535 per channel, alpha included), so bake and render read the same numbers.

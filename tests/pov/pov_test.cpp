@@ -4,7 +4,8 @@
 // by label map, supersampling, a non-integer magnification, direct evaluation within its
 // measured bound, and the sample job.
 //
-// Renders need POV-Ray 3.7 (`povray` on PATH); without it those cases warn and pass.
+// Renders need POV-Ray 3.7 (`povray` on PATH) and bubblewrap: without them the render
+// cases FAIL; PROCBAKE_SKIP_POV=1 skips them deliberately (exit 77, CTest "skipped").
 #include <catch2/catch.hpp>
 
 #include <unistd.h>
@@ -39,11 +40,14 @@ fs::path scratch(const std::string& name)
 
 using test::read_text;
 
-bool have_povray()
-{
-    static const bool ok = !find_executable("povray").empty();
-    return ok;
-}
+// Fails the test case when povray or bwrap is missing (or exits 77 with PROCBAKE_SKIP_POV=1).
+#define REQUIRE_POV_TOOLS()                                                                                   \
+    do {                                                                                                      \
+        std::string missing_ =                                                                                \
+            test::pov_tools_missing(!find_executable("povray").empty(), !find_executable("bwrap").empty()); \
+        if (!missing_.empty())                                                                                \
+            FAIL(missing_);                                                                                   \
+    } while (0)
 
 // Region colours of the test texture, as sRGB hex (the materials' `match`).
 const char* const kRegionHex[4] = {"#3050a0", "#c0a870", "#4a7a30", "#7a7068"};
@@ -183,7 +187,7 @@ TEST_CASE("template slots hold numbers and fixed keywords only", "[template]")
     CHECK_FALSE(render_pov_template("{{#on}}unclosed", root).ok());
     CHECK_FALSE(render_pov_template("{{/on}}", root).ok());
     CHECK_FALSE(render_pov_template("{{A\"}}", root).ok());
-    for (const char* t : {"verify.pov.in", "verify.ini.in", "verify_srgb.ini.in", "showcase.pov.in", "showcase.ini.in"})
+    for (const char* t : {"verify.pov.in", "verify.ini.in", "verify_srgb.ini.in", "showcase.pov.in", "showcase.ini.in", "functions.inc.in"})
         CHECK_FALSE(pov_template_source(t).empty());
 }
 
@@ -230,10 +234,7 @@ TEST_CASE("the verify scene holds only the effects the job uses", "[template]")
 
 TEST_CASE("verify renders match LUT bakes within 1 LSB16 in every mode", "[matrix]")
 {
-    if (!have_povray()) {
-        WARN("povray not installed: renders skipped");
-        return;
-    }
+    REQUIRE_POV_TOOLS();
     fs::path dir = scratch("matrix");
     write_inputs(dir);
     int k = 0;
@@ -256,10 +257,7 @@ TEST_CASE("verify renders match LUT bakes within 1 LSB16 in every mode", "[matri
 
 TEST_CASE("supersampling, odd sizes and other LUT layouts render within 1 LSB16", "[matrix]")
 {
-    if (!have_povray()) {
-        WARN("povray not installed: renders skipped");
-        return;
-    }
+    REQUIRE_POV_TOOLS();
     fs::path dir = scratch("odd");
     write_inputs(dir);
     struct Variant {
@@ -291,44 +289,171 @@ TEST_CASE("supersampling, odd sizes and other LUT layouts render within 1 LSB16"
     }
 }
 
-TEST_CASE("a direct-evaluation bake verifies within its measured LUT-versus-direct bound", "[direct]")
+// Materials every SDL-covered function appears in (grass needs Worley: see docs/pov.md).
+// Four functions on the four labels of write_inputs' label map.
+json label_materials(const std::vector<std::string>& fn, const json& extra = json::object())
 {
+    json mats = json::array();
+    for (size_t k = 0; k < fn.size(); ++k) {
+        json m = {{"function", fn[k]}, {"coef", 0.3 + 0.15 * k}, {"label", k}};
+        if (k == 1)
+            m["ramp"] = {{"colors", {"#302010", "#f0f0e0"}}};
+        for (auto it = extra.begin(); it != extra.end(); ++it)
+            m[it.key()] = it.value();
+        if (extra.contains("octaves"))
+            m["octaves"] = extra["octaves"].get<double>() + 0.5 * k;
+        mats.push_back(m);
+    }
+    return mats;
+}
+
+const json& verify_of(const RunResult& r)
+{
+    const json& v = r.report["verify"];
+    INFO(v.dump(1).substr(0, 2000));
+    REQUIRE(v["status"] != "unavailable");
+    return v;
+}
+
+TEST_CASE("a direct bake's scene recomputes every function and matches within 1 LSB16", "[direct]")
+{
+    REQUIRE_POV_TOOLS();
     fs::path dir = scratch("direct");
+    write_inputs(dir);
+    struct Variant {
+        const char* name;
+        json job;
+    };
+    json base = case_job({"fractal", "nonuniform", "clamp", false});
+    base.erase("lut");
+    // Grass (Worley clumps) is not in the SDL library yet: the water/sand/rock job.
+    base["materials"].erase(2);
+    base["materials"][2]["coef"] = 0.6;
+    std::vector<Variant> vs;
+    vs.push_back({"fractal nonuniform clamp, water sand rock, f2", base});
+    {
+        json j = base;
+        j["interpolation"]["mode"] = "bilinear";
+        j["interpolation"]["wrap"] = "mirror";
+        j["blend"] = {{"mode", "uniform"}};
+        j["seed"] = 0;  // Perlin's own permutation
+        vs.push_back({"bilinear uniform mirror, seed 0", j});
+    }
+    {
+        // Every material but grass, by label map, with a heightfield (3-D domain), repeat.
+        json j = base;
+        j["labels"] = "labels.png";
+        j["heightfield"] = "labels.png";
+        j["height_scale"] = 40;
+        j["interpolation"]["wrap"] = "repeat";
+        j["materials"] = label_materials({"water", "sand", "rock", "earth"});
+        vs.push_back({"water sand rock earth, heightfield, labels, repeat", j});
+        j["materials"] = label_materials({"marble", "wood", "snow", "water"});
+        j["output"] = {{"width", 100}, {"height", 72}, {"samples", 4}};
+        vs.push_back({"marble wood snow water, heightfield, 100x72, 4 spp", j});
+    }
+    {
+        // The fractal kinds as patterns: fractional octaves, lacunarity 2.1, band limit.
+        json j = base;
+        j["labels"] = "labels.png";
+        const json extra = {{"octaves", 2.5}, {"scale", 0.75}, {"H", 0.8}, {"lacunarity", 2.1}};
+        j["materials"] = label_materials({"perlin", "fbm", "turbulence", "multifractal"}, extra);
+        j["verify"] = {{"windows", 6}};
+        vs.push_back({"perlin fbm turbulence multifractal", j});
+        j["materials"] = label_materials({"hetero_terrain", "hybrid_multifractal", "ridged_multifractal", "fbm"}, extra);
+        vs.push_back({"hetero hybrid ridged fbm", j});
+    }
+    for (const auto& v : vs) {
+        fs::path out = dir / std::to_string(&v - vs.data());
+        auto r = bake_json(v.job, dir, out, true);
+        INFO(v.name);
+        if (!r.ok())
+            FAIL(r.error().message);
+        const json& rep = r->report["pov"];
+        CHECK(rep["tolerance"]["max_lsb16"] == 1);
+        CHECK(rep["evaluation"].get<std::string>().rfind("direct", 0) == 0);
+        CHECK(!rep.contains("unsupported"));
+        const json& ver = verify_of(*r);
+        std::printf("pov direct (%s): %s, max %lld LSB16 rmse %.4f LSB16 over %lld values in %zu windows\n", v.name,
+                    ver["status"].get<std::string>().c_str(), static_cast<long long>(ver.value("max_lsb16", -1)),
+                    ver.value("rmse_lsb16", -1.0), static_cast<long long>(ver.value("values", 0)),
+                    ver["windows"].size());
+        CHECK(ver["status"] == "passed");
+        CHECK(ver["max_lsb16"].get<int64_t>() <= 1);
+        CHECK(ver["windows"].size() == rep["windows"].size());
+        // Every window is in the report with its own figures.
+        for (const json& w : ver["windows"])
+            CHECK(w["diff"]["max_lsb16"].get<int64_t>() <= 1);
+        // The time is its own stage.
+        bool stage = false;
+        for (const json& s : r->report["stages"])
+            stage = stage || s["name"] == "verify";
+        CHECK(stage);
+    }
+}
+
+TEST_CASE("an engine whose octave frequency is off fails verification", "[direct]")
+{
+    REQUIRE_POV_TOOLS();
+    fs::path dir = scratch("mutant");
     write_inputs(dir);
     json j = case_job({"fractal", "nonuniform", "clamp", false});
     j.erase("lut");
+    j["materials"].erase(2);
+    // Octave 1 of every directly evaluated function ×1.001 in the engine only (refine.h).
+    ::setenv("PROCBAKE_TEST_MUTATE_OCTAVE_FREQ", "1.001", 1);
     auto r = bake_json(j, dir, dir / "out", true);
+    ::unsetenv("PROCBAKE_TEST_MUTATE_OCTAVE_FREQ");
     REQUIRE(r.ok());
-    const json& tol = r->report["pov"]["tolerance"];
-    REQUIRE(tol.contains("lut_vs_direct"));
-    const int64_t bound = tol["max_lsb16"].get<int64_t>();
-    CHECK(bound == tol["lut_vs_direct"]["max_lsb16"].get<int64_t>() + 1);
-    std::printf("pov direct: LUT-vs-direct max %lld LSB16 rmse %.3f LSB16 → tolerance %lld\n",
-                static_cast<long long>(tol["lut_vs_direct"]["max_lsb16"].get<int64_t>()),
-                tol["lut_vs_direct"]["rmse_lsb16"].get<double>(), static_cast<long long>(bound));
-    const json& v = r->report["verify"];
-    if (v["status"] == "unavailable") {
-        WARN("verify unavailable: " << v["message"].get<std::string>());
-        return;
-    }
-    REQUIRE(v["status"] == "passed");
-    CHECK(v["max_lsb16"].get<int64_t>() <= bound);
-    CHECK(v["tolerance_max_lsb16"] == bound);
-    std::printf("pov direct: render vs direct bake max %lld LSB16 rmse %.3f LSB16\n",
-                static_cast<long long>(v["max_lsb16"].get<int64_t>()), v["rmse_lsb16"].get<double>());
-    REQUIRE(v.contains("rebuild"));
-    CHECK(v["rebuild"]["max_lsb16"].get<int64_t>() <= 1);
+    const json& v = verify_of(*r);
+    std::printf("pov direct, mutated engine: %s, max %lld LSB16\n", v["status"].get<std::string>().c_str(),
+                static_cast<long long>(v.value("max_lsb16", -1)));
+    CHECK(v["status"] == "failed");
+    CHECK(v["max_lsb16"].get<int64_t>() > 1);
+    // The same job unmutated passes.
+    auto ok = bake_json(j, dir, dir / "ok", true);
+    REQUIRE(ok.ok());
+    CHECK(verify_of(*ok)["status"] == "passed");
+}
 
-    // The render rebuilds exactly the LUT bake of the same job (the scene's own LUTs).
-    json jl = j;
-    jl["lut"] = {{"size", 256}, {"period", 4}};
-    auto rl = bake_json(jl, dir, dir / "lut");
-    REQUIRE(rl.ok());
-    auto d = compare_png16((dir / "out/pov/verify.png").string(), (dir / "lut/pov/reference.png").string());
-    REQUIRE(d.ok());
-    std::printf("pov direct: render vs LUT bake max %lld LSB16 rmse %.4f LSB16\n", static_cast<long long>(d->max_lsb),
-                d->rmse_lsb);
-    CHECK(d->max_lsb <= 1);
+TEST_CASE("verify renders deterministic windows, or everything when asked", "[template]")
+{
+    fs::path dir = scratch("windows");
+    write_inputs(dir);
+    json j = case_job({"bilinear", "uniform", "clamp", false});
+    auto job = parse_job(j.dump(), dir.string());
+    REQUIRE(job.ok());
+    auto r = bake_json(j, dir, dir / "out");
+    REQUIRE(r.ok());
+    const json& w = r->report["pov"]["windows"];
+    REQUIRE(w.size() == 4);
+    CHECK(w[0]["role"] == "corner");
+    CHECK(w[0]["x0"] == 0);
+    CHECK(w[0]["y0"] == 0);
+    CHECK(w[1]["role"] == "seam");
+    CHECK(w[2]["role"] == "random");
+    for (const json& x : w) {
+        CHECK(x["x1"].get<int>() - x["x0"].get<int>() == 32);
+        CHECK(x["y1"].get<int>() - x["y0"].get<int>() == 32);
+        CHECK(x["x0"].get<int>() >= 0);
+        CHECK(x["y1"].get<int>() <= 128);
+        // 1-based inclusive partial-render options.
+        const std::string cmd = x["command"];
+        CHECK(cmd.find("+SC" + std::to_string(x["x0"].get<int>() + 1) + " ") != std::string::npos);
+        CHECK(cmd.find("+ER" + std::to_string(x["y1"].get<int>())) != std::string::npos);
+    }
+    // Deterministic: the same job gives the same windows.
+    auto r2 = bake_json(j, dir, dir / "out2");
+    REQUIRE(r2.ok());
+    CHECK(r2->report["pov"]["windows"] == w);
+    j["verify"] = {{"full", true}};
+    auto rf = bake_json(j, dir, dir / "full");
+    REQUIRE(rf.ok());
+    REQUIRE(rf->report["pov"]["windows"].size() == 1);
+    CHECK(rf->report["pov"]["windows"][0]["role"] == "full");
+    CHECK(rf->report["pov"]["windows"][0]["x1"] == 128);
+    j["verify"] = {{"windows", 0}};
+    CHECK_FALSE(parse_job(j.dump(), dir.string()).ok());
 }
 
 TEST_CASE("the sample job's scene matches its bake, standalone and through verify", "[sample]")
@@ -339,11 +464,8 @@ TEST_CASE("the sample job's scene matches its bake, standalone and through verif
     fs::path base = fs::path(PROCBAKE_SOURCE_DIR) / "scripts/sample";
     auto r = bake_json(j, base, dir / "out", true);
     REQUIRE(r.ok());
-    const json& v = r->report["verify"];
-    if (v["status"] == "unavailable") {
-        WARN("verify unavailable: " << v["message"].get<std::string>());
-        return;
-    }
+    REQUIRE_POV_TOOLS();
+    const json& v = verify_of(*r);
     std::printf("pov sample (sandboxed verify): max %lld LSB16 rmse %.4f LSB16 psnr %.2f dB\n",
                 static_cast<long long>(v["max_lsb16"].get<int64_t>()), v["rmse_lsb16"].get<double>(),
                 v["psnr_db"].is_null() ? INFINITY : v["psnr_db"].get<double>());
@@ -356,8 +478,7 @@ TEST_CASE("the sample job's scene matches its bake, standalone and through verif
     REQUIRE(render_plain(copy));
     auto d = compare_png16((copy / "verify.png").string(), (copy / "reference.png").string());
     REQUIRE(d.ok());
-    CHECK(d->max_lsb == v["max_lsb16"].get<int64_t>());
-    CHECK(d->rmse_lsb == Approx(v["rmse_lsb16"].get<double>()));
+    CHECK(d->max_lsb <= 1);  // the whole image; the sandboxed verify rendered windows
     // verify_srgb.ini writes the same render sRGB-encoded: it matches refined.png.
     std::string cmd = "cd '" + copy.string() + "' && LC_ALL=C povray verify_srgb.ini > render_srgb.log 2>&1";
     REQUIRE(std::system(cmd.c_str()) == 0);

@@ -157,8 +157,8 @@ TEST_CASE("the sandbox reports missing tools instead of failing", "[safety]")
 TEST_CASE("a scene cannot read or write outside its folder inside the sandbox", "[safety]")
 {
     const std::string povray = find_executable("povray");
-    if (povray.empty() || find_executable("bwrap").empty()) {
-        WARN("povray or bwrap not installed: sandbox escape test skipped");
+    if (std::string m = test::pov_tools_missing(!povray.empty(), !find_executable("bwrap").empty()); !m.empty()) {
+        FAIL(m);
         return;
     }
     fs::path root = scratch("escape");
@@ -180,11 +180,8 @@ TEST_CASE("a scene cannot read or write outside its folder inside the sandbox", 
 
     // Control: the same I/O inside the folder works, so the refusals below are the sandbox's.
     SandboxResult in = run_scene("#fopen F \"inside.txt\" write #write(F, \"ok\") #fclose F\n");
-    if (in.outcome == SandboxOutcome::unavailable) {
-        WARN("sandbox unavailable here: " << in.message);
-        return;
-    }
-    REQUIRE(in.outcome == SandboxOutcome::ok);
+    INFO("sandbox: " << in.message);
+    REQUIRE(in.outcome == SandboxOutcome::ok);  // unavailable (bubblewrap cannot start) fails too
     CHECK(fs::exists(job / "inside.txt"));
     CHECK(fs::exists(job / "out.png"));
 

@@ -170,6 +170,14 @@ struct QualitySpec {
 /// the CPU has AVX-512 VBMI; everything else, and every other CPU, stays exact.
 enum class NoisePrecision { exact, fast };
 
+/// What the POV-Ray verification of a `pov` job renders (job "verify", server/job/pov.h):
+/// `windows` windows of at most 32×32 output pixels, or the whole output when `full`.
+/// The engine itself never reads it.
+struct VerifySpec {
+    int windows = 4;    ///< [1, 64]
+    bool full = false;
+};
+
 struct Job {
     std::string texture;       ///< paths, already resolved against the job file's folder
     std::string heightfield;   ///< empty: none
@@ -186,6 +194,7 @@ struct Job {
     double height_scale = 8.0;  ///< domain z per unit of heightfield value (texel units)
     double normal_strength = 1.0;
     NoisePrecision precision = NoisePrecision::exact;
+    VerifySpec verify;
 };
 
 /// Which selection the materials imply: none of match/label → single (at most one

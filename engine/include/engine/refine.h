@@ -20,6 +20,7 @@
 #include "engine/image.h"
 #include "engine/job.h"
 #include "engine/lut.h"
+#include "engine/material.h"
 #include "engine/plan.h"
 #include "engine/status.h"
 
@@ -119,6 +120,27 @@ Result<BakeResult> bake(const Job& job, const BakeInputs& in, const BakeOptions&
 /// spp_ref) samples, plus the job's tiles.
 Result<ErrorStats> estimate_error(const Job& job, const BakeInputs& in, const Job& reference, int pixels,
                                   LutEvaluation job_evaluation = LutEvaluation::tiles, int threads = 1);
+
+/// The procedural functions a bake of `job` evaluates, built exactly as bake() builds
+/// them (seed, salts, band limit, `period`: 0 for direct bakes, L for what LUT tiles
+/// tabulate). For independent re-implementations (the POV-Ray scene, server/job/pov.h),
+/// which must recompute these very tables. Only the plan's functions are built; domains:
+/// material m at (u, v) + material_offset[m] (and z with a heightfield), f2 at
+/// (u, v) + f2_offset, R at P·s_r + o(U) in 2-D.
+struct BakeFunctions {
+    std::vector<Pattern> material;  ///< by material index (unused ones left default)
+    Pattern f2, r;
+    std::vector<std::array<double, 2>> material_offset;
+    std::array<double, 2> f2_offset{};
+};
+BakeFunctions bake_functions(const Job& job, const Plan& plan, double period);
+
+/// Test-only fault injection (never set in production): when the environment variable
+/// PROCBAKE_TEST_MUTATE_OCTAVE_FREQ holds a number k, bake() multiplies the frequency of
+/// octave 1 (the second) of every pattern it evaluates directly by k, while
+/// bake_functions() keeps the true tables. A verification that recomputes the functions
+/// must then report `failed` (tests/pov). Read once per bake, here only.
+double test_mutate_octave_freq();
 
 /// Domain offset of material i's pattern (and f2: i = −1): non-integer, so patterns
 /// never sample raw lattice points. Multiples of 1/256 + 1/512 in [0, 256).
