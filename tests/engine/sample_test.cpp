@@ -1,6 +1,8 @@
 // Sampling: wrap modes, bilinear weights (the erratum), fractal weights of eq. 2.
 #include <catch2/catch.hpp>
 
+#include <array>
+
 #include <cmath>
 #include <random>
 
@@ -117,4 +119,28 @@ TEST_CASE("corner offsets are multiples of 1/256 in [0, 64), fixed per corner", 
         REQUIRE(ky >= 0);
         REQUIRE(ky < 16384);
     }
+}
+
+TEST_CASE("r_min sets the floor of every fractal weight: hand-computed eq. 2 at 0.1 and 0.9", "[sample][fractal]")
+{
+    // w = (0.4, 0.3, 0.2, 0.1), R = (0, 0.5, 1, 0.25), amplitude 1:
+    // r_i = r_min + (1 − r_min)·R_i, ŵ_i = w_i·r_i / Σ w_j·r_j (SPEC §2).
+    const std::array<double, 4> w{0.4, 0.3, 0.2, 0.1}, R{0.0, 0.5, 1.0, 0.25};
+    // r_min 0.1: r = (0.1, 0.55, 1, 0.325), w·r = (0.04, 0.165, 0.2, 0.0325), Σ = 0.4375.
+    const double lo[4] = {0.04 / 0.4375, 0.165 / 0.4375, 0.2 / 0.4375, 0.0325 / 0.4375};
+    // r_min 0.9: r = (0.9, 0.95, 1, 0.925), w·r = (0.36, 0.285, 0.2, 0.0925), Σ = 0.9375.
+    const double hi[4] = {0.36 / 0.9375, 0.285 / 0.9375, 0.2 / 0.9375, 0.0925 / 0.9375};
+    auto a = fractal_weights(w, R, 0.1, 1.0);
+    auto b = fractal_weights(w, R, 0.9, 1.0);
+    for (int i = 0; i < 4; ++i) {
+        CHECK(a[i] == Approx(lo[i]).epsilon(1e-13));
+        CHECK(b[i] == Approx(hi[i]).epsilon(1e-13));
+    }
+    // Amplitude 0.5 at r_min 0.1: r_i = 0.1 + 0.9·(0.5 + 0.5·R_i).
+    auto c = fractal_weights(w, R, 0.1, 0.5);
+    double rr[4], sum = 0;
+    for (int i = 0; i < 4; ++i)
+        sum += w[i] * (rr[i] = 0.1 + 0.9 * (0.5 + 0.5 * R[i]));
+    for (int i = 0; i < 4; ++i)
+        CHECK(c[i] == Approx(w[i] * rr[i] / sum).epsilon(1e-13));
 }

@@ -55,7 +55,12 @@ double basis_value(const Octaves& t, int octave, double x, double y, double z, i
 double fbm(const Octaves& t, double x, double y, double z, int dims);
 /// Turbulence: Σ w_i·|n(λ^i P)| / norm. Range [0, 1.04].
 double turbulence(const Octaves& t, double x, double y, double z, int dims);
-/// Musgrave's multifractal: Π (offset + w_i·n_i). Range [Π(offset − 1.04·w_i), Π(offset + 1.04·w_i)].
+/// Musgrave's multifractal in the form Blender's Musgrave node computes: Π (offset + w_i·n_i),
+/// starting from 1. Musgrave's book (Texturing & Modeling) and SPEC §3's first reading print
+/// Π ((n_i + offset)·w_i), which shrinks toward 0 as octaves are added because w_i < 1;
+/// procbake keeps Blender's form so a job looks alike in both (pinned by the closed-form
+/// test in tests/engine/fractal_test.cpp, and recomputed by the POV scene, docs/pov.md).
+/// Range [Π(offset − 1.04·w_i), Π(offset + 1.04·w_i)] (the products of the extreme factors).
 double multifractal(const Octaves& t, double x, double y, double z, int dims);
 /// Heterogeneous terrain: v = offset + n_0; v += (n_i + offset)·w_i·v. Range: see fractal_range.
 double hetero_terrain(const Octaves& t, double x, double y, double z, int dims);
