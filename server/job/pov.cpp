@@ -679,7 +679,7 @@ Result<std::vector<PovFile>> emit_pov(const PovInputs& in, std::string* unsuppor
 
     // Direct bakes: functions.inc, the SDL library and every function's tables.
     if (direct) {
-        const BakeFunctions& fn = *in.functions;
+        const PlanFunctions& fn = *in.functions;
         std::string_view lib = pov_template_source("functions.inc.in");
         if (lib.empty())
             return Error{ErrorKind::internal, "pov", "missing template functions.inc.in"};

@@ -85,7 +85,7 @@ struct PovInputs {
     const Job* job = nullptr;            ///< the job as baked
     const BakeResult* bake = nullptr;    ///< its bake: a LUT bake's scene reads its tiles, a direct
                                          ///< bake's scene recomputes its functions (`functions`)
-    const BakeFunctions* functions = nullptr;  ///< direct bakes: bake_functions(job, plan, 0)
+    const PlanFunctions* functions = nullptr;  ///< direct bakes: plan_functions(job, plan, 0)
     const Image* texture = nullptr;      ///< the working texture, linear RGBA, values k/65535
     const Image* reference = nullptr;    ///< the bake to compare with (refined, linear)
     const Image* heightfield = nullptr;  ///< optional: the showcase terrain, and the 3-D domain

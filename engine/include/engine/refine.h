@@ -127,18 +127,18 @@ Result<ErrorStats> estimate_error(const Job& job, const BakeInputs& in, const Jo
 /// which must recompute these very tables. Only the plan's functions are built; domains:
 /// material m at (u, v) + material_offset[m] (and z with a heightfield), f2 at
 /// (u, v) + f2_offset, R at P·s_r + o(U) in 2-D.
-struct BakeFunctions {
+struct PlanFunctions {
     std::vector<Pattern> material;  ///< by material index (unused ones left default)
     Pattern f2, r;
     std::vector<std::array<double, 2>> material_offset;
     std::array<double, 2> f2_offset{};
 };
-BakeFunctions bake_functions(const Job& job, const Plan& plan, double period);
+PlanFunctions plan_functions(const Job& job, const Plan& plan, double period);
 
 /// Test-only fault injection (never set in production): when the environment variable
 /// PROCBAKE_TEST_MUTATE_OCTAVE_FREQ holds a number k, bake() multiplies the frequency of
 /// octave 1 (the second) of every pattern it evaluates directly by k, while
-/// bake_functions() keeps the true tables. A verification that recomputes the functions
+/// plan_functions() keeps the true tables. A verification that recomputes the functions
 /// must then report `failed` (tests/pov). Read once per bake, here only.
 double test_mutate_octave_freq();
 
