@@ -251,6 +251,13 @@ Worley worley_search(uint64_t seed, double x, double y, double z, int64_t period
 
 }  // namespace
 
+std::array<uint64_t, 3> worley_cell_bits(uint64_t seed, int64_t cx, int64_t cy, int64_t cz)
+{
+    uint64_t h = cell_hash(seed, cx, cy, cz);
+    uint64_t h2 = hash64(h);
+    return {h >> 11, h2 >> 11, hash64(h2) >> 11};
+}
+
 std::array<double, 3> worley_point3(uint64_t seed, int64_t cx, int64_t cy, int64_t cz)
 {
     uint64_t h = cell_hash(seed, cx, cy, cz);

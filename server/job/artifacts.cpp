@@ -268,8 +268,10 @@ Status write_pov(const Job& job, const BakeInputs& in, const BakeResult& r, cons
     std::optional<PlanFunctions> fn;
     if (direct)
         fn = plan_functions(job, r.plan, 0.0);
+    const int W = r.plan.out_w, H = r.plan.out_h;
+    const std::vector<PovWindow> windows = verify_windows(job, r.plan, *in.texture, job.verify.windows, job.verify.full);
     std::string unsupported;
-    PovInputs pin{&job, &r, fn ? &*fn : nullptr, in.texture, &r.refined, in.heightfield};
+    PovInputs pin{&job, &r, fn ? &*fn : nullptr, in.texture, &r.refined, in.heightfield, &windows};
     auto files = emit_pov(pin, &unsupported);
     if (!files)
         return files.error();
@@ -279,8 +281,6 @@ Status write_pov(const Job& job, const BakeInputs& in, const BakeResult& r, cons
         if (!st)
             return st;
     }
-    const int W = r.plan.out_w, H = r.plan.out_h;
-    const std::vector<PovWindow> windows = verify_windows(job, r.plan, *in.texture, job.verify.windows, job.verify.full);
     nlohmann::json wins = nlohmann::json::array();
     for (size_t k = 0; k < windows.size(); ++k) {
         const PovWindow& win = windows[k];

@@ -212,10 +212,68 @@ struct Sdl {
     std::string i(int64_t v) { return *PovValue::integer(v).text(); }
 };
 
+// The domain a pattern is evaluated on inside one window: [u0, u1] × [v0, v1] × [z0, z1]
+// (pattern offset added), conservative.
+struct DomainBox {
+    double u0, u1, v0, v1, z0, z1;
+};
+
+// Worley's feature points cannot be computed in SDL (a 64-bit splitmix hash), so the scene
+// reads them as exact data: worley.png (16-bit RGB, 4096 texels a row) holds, for every
+// cell the windows can reach, the 53-bit hash fractions of its point as four 16-bit
+// pieces per coordinate (worley_cell_bits). Cells are stored in boxes of unwrapped cell
+// coordinates, one per Worley table and window; a periodic table stores the point of
+// the wrapped cell, so the scene needs no wrap.
+struct WorleyData {
+    static constexpr int kRow = 4096;
+    static constexpr int64_t kMaxTexels = int64_t(1) << 22;
+    std::vector<uint16_t> values;  // RGB triples, one texel each
+    bool too_large = false;
+
+    // Appends a box of cells; returns its first texel index.
+    int64_t add_box(uint64_t seed, int64_t period, int dims, int64_t x0, int64_t x1, int64_t y0, int64_t y1,
+                    int64_t z0, int64_t z1)
+    {
+        const int T = dims == 3 ? 4 : 3;  // texels per cell: 4·dims 16-bit pieces, 3 a texel
+        const int64_t cells = (x1 - x0) * (y1 - y0) * (z1 - z0);
+        const int64_t base = static_cast<int64_t>(values.size() / 3);
+        if (base + cells * T > kMaxTexels) {
+            too_large = true;
+            return base;
+        }
+        auto wrap = [&](int64_t c) { return period > 0 ? ((c % period) + period) % period : c; };
+        for (int64_t z = z0; z < z1; ++z)
+            for (int64_t y = y0; y < y1; ++y)
+                for (int64_t x = x0; x < x1; ++x) {
+                    auto bits = worley_cell_bits(seed, wrap(x), wrap(y), dims == 3 ? wrap(z) : 0);
+                    uint16_t piece[12] = {};
+                    for (int k = 0; k < dims; ++k)
+                        for (int j = 0; j < 4; ++j)
+                            piece[4 * k + j] = static_cast<uint16_t>((bits[k] >> (16 * (3 - j))) & 65535);
+                    for (int q = 0; q < 3 * T; ++q)
+                        values.push_back(piece[q]);
+                }
+        return base;
+    }
+
+    Image image() const
+    {
+        const int64_t texels = std::max<int64_t>(1, static_cast<int64_t>(values.size() / 3));
+        const int h = static_cast<int>((texels + kRow - 1) / kRow);
+        Image img(kRow, h, 3, ColorSpace::data);
+        for (size_t i = 0; i < values.size(); ++i)
+            img.pixels[i] = static_cast<float>(values[i] / 65535.0);
+        return img;
+    }
+};
+
 // SDL for the functions of one Pattern. Identifiers are PB_<id>_…, id from a fixed set.
 class PatternSdl {
 public:
-    PatternSdl(Sdl& out, std::string id, const Pattern& p, int dims) : o(out), id(std::move(id)), p(p), dims(dims) {}
+    PatternSdl(Sdl& out, std::string id, const Pattern& p, int dims, WorleyData& wd, const std::vector<DomainBox>& boxes)
+        : o(out), id(std::move(id)), p(p), dims(dims), wd(wd), boxes(boxes)
+    {
+    }
 
     // Emits PB_<id>(px, py, pz) ∈ [0, 1], pattern_value's formula for p.kind. Returns
     // the name of what SDL cannot compute, or "" when everything is exact.
@@ -273,14 +331,27 @@ public:
         case FunctionKind::snow: body = "0.4 + 0.6 * " + S(fbm(t, "m")); break;
         case FunctionKind::worley_f1:
         case FunctionKind::worley_f2:
-        case FunctionKind::worley_f2_f1:
-        case FunctionKind::grass:
-            unsupported = std::string(to_string(p.kind)) + " (Worley's cellular basis)";
-            body = "0";
+        case FunctionKind::worley_f2_f1: {
+            if (t.count == 0) {
+                body = "0";
+                break;
+            }
+            // eval_fractal: fade_0 · F(P·freq_0), no octave offset; patterns: F1, F2/1.5, F2 − F1.
+            const char* what = p.kind == FunctionKind::worley_f1 ? "sqrt(wf1)"
+                               : p.kind == FunctionKind::worley_f2 ? "sqrt(wf2)"
+                                                                   : "(sqrt(wf2) - sqrt(wf1))";
+            std::string v = "(" + o.n(t.fade[0]) + " * " + worley(t, "m", 0, false, what) + ")";
+            body = p.kind == FunctionKind::worley_f2 ? "PB_Unit(" + v + " / 1.5)" : "PB_Unit(" + v + ")";
             break;
         }
-        if (t.basis == Basis::worley && unsupported.empty() && t.count > 0)
-            unsupported = std::string(to_string(p.kind)) + " with the worley basis";
+        case FunctionKind::grass:
+            // Blades: fBm; clumps: 1 − F1 through the Worley basis (material.cpp).
+            body = "0.55 * " + S(fbm(t, "m")) + " + 0.45 * PB_Unit(1 - 0.5 * (1 - " + fbm(p.aux, "a") + "))";
+            break;
+        }
+        if (wd.too_large)
+            unsupported = std::string(to_string(p.kind)) + ": Worley feature points of these windows exceed " +
+                          std::to_string(WorleyData::kMaxTexels) + " texels";
         o.text += "#declare PB_" + id + " = function(px, py, pz) { " + body + " }\n";
         (void)P;
         return unsupported;
@@ -291,12 +362,99 @@ private:
     std::string id;
     const Pattern& p;
     int dims;
+    WorleyData& wd;
+    const std::vector<DomainBox>& boxes;
     std::string unsupported;
+
+    // A Worley table: F1/F2 of the point P·freq_k (+ offset_k) with seed and period of
+    // octave k, exact over every cell of the 5×5(×5) neighbourhood (the engine's search
+    // visits fewer cells but returns the same minimum, noise.cpp). `result` is an SDL
+    // expression of the squared distances wf1, wf2. Returns the call at (px, py, pz).
+    std::string worley(const Octaves& t, const std::string& tag, int k, bool with_offset, const std::string& result)
+    {
+        const std::string name = "PB_" + id + "_" + tag + "w" + std::to_string(k) + (with_offset ? "" : "r") +
+                                 (result == "sqrt(wf1)" ? "" : result == "sqrt(wf2)" ? "b" : "c");
+        if (!declared.insert(name).second)
+            return name + "(px, py, pz)";
+        const double f = t.freq[k];
+        const auto& off = t.offset[k];
+        const uint64_t seed = with_offset ? t.worley_seed + static_cast<uint64_t>(k) : t.worley_seed;
+        const int64_t per = t.period[k];
+        const int D = dims == 3 ? 3 : 2;
+        const int T = D == 3 ? 4 : 3;
+        // Boxes: the cells the windows reach, ±2 for the neighbourhood, ±1 for rounding.
+        std::string index = "0";
+        for (auto it = boxes.rbegin(); it != boxes.rend(); ++it) {
+            const DomainBox& b = *it;
+            auto cell = [&](double a, int axis) {
+                return static_cast<int64_t>(std::floor(a * f + (with_offset ? off[axis] : 0.0)));
+            };
+            const int64_t x0 = cell(b.u0, 0) - 3, x1 = cell(b.u1, 0) + 4;
+            const int64_t y0 = cell(b.v0, 1) - 3, y1 = cell(b.v1, 1) + 4;
+            const int64_t z0 = D == 3 ? cell(b.z0, 2) - 3 : 0, z1 = D == 3 ? cell(b.z1, 2) + 4 : 1;
+            const int64_t base = wd.add_box(seed, per, D, x0, x1, y0, y1, z0, z1);
+            const int64_t nx = x1 - x0, ny = y1 - y0;
+            index = "select(min(ux - " + o.i(x0) + ", " + o.i(x1 - 1) + " - ux, uy - " + o.i(y0) + ", " +
+                    o.i(y1 - 1) + " - uy, uz - " + o.i(z0) + ", " + o.i(z1 - 1) + " - uz), " + index + ", " +
+                    o.i(base) + " + " + o.i(T) + " * (((uz - " + o.i(z0) + ") * " + o.i(ny) + " + uy - " + o.i(y0) +
+                    ") * " + o.i(nx) + " + ux - " + o.i(x0) + "))";
+        }
+        o.text += "#declare " + name + "_i = function(ux, uy, uz) { " + index + " }\n";
+        // Coordinate c's fraction: pieces 4c … 4c + 3, piece q in texel q / 3, channel q % 3.
+        auto frac = [&](int c) {
+            std::string v[4];
+            for (int j = 0; j < 4; ++j) {
+                const int q = 4 * c + j;
+                const char* ch = q % 3 == 0 ? "PB_WR" : q % 3 == 1 ? "PB_WG" : "PB_WB";
+                v[j] = std::string(ch) + "(wb + " + std::to_string(q / 3) + ")";
+            }
+            return "((((" + v[0] + " * 65536 + " + v[1] + ") * 65536 + " + v[2] + ") * 65536 + " + v[3] + ") * " +
+                   o.n(1.0 / 9007199254740992.0) + ")";
+        };
+        std::string d2 = "PB_Sq(dx + " + frac(0) + " - fx) + PB_Sq(dy + " + frac(1) + " - fy)";
+        if (D == 3)
+            d2 += " + PB_Sq(dz + " + frac(2) + " - fz)";
+        o.text += "#declare " + name + "_d = function(wb, dx, dy, dz, fx, fy, fz) { " + d2 + " }\n";
+        // The cells in the engine's raster order; min and second min do not depend on it.
+        std::vector<std::array<int, 3>> cells;
+        for (int dz = (D == 3 ? -2 : 0); dz <= (D == 3 ? 2 : 0); ++dz)
+            for (int dy = -2; dy <= 2; ++dy)
+                for (int dx = -2; dx <= 2; ++dx)
+                    cells.push_back({dx, dy, dz});
+        const std::string args = "cx, cy, cz, fx, fy, fz";
+        o.text += "#declare " + name + "_s" + std::to_string(cells.size()) + " = function(wf1, wf2, " + args + ") { " +
+                  result + " }\n";
+        for (int c = static_cast<int>(cells.size()) - 1; c >= 0; --c) {
+            const auto& d = cells[c];
+            const std::string dx = std::to_string(d[0]), dy = std::to_string(d[1]), dz = std::to_string(d[2]);
+            // keep_two: d2 < f1 → (d2, f1); else (f1, min(f2, d2)).
+            o.text += "#declare " + name + "_t" + std::to_string(c) + " = function(wf1, wf2, wd, " + args + ") { " +
+                      name + "_s" + std::to_string(c + 1) + "(min(wf1, wd), select(wd - wf1, wf1, min(wf2, wd)), " +
+                      args + ") }\n";
+            o.text += "#declare " + name + "_s" + std::to_string(c) + " = function(wf1, wf2, " + args + ") { " + name +
+                      "_t" + std::to_string(c) + "(wf1, wf2, " + name + "_d(" + name + "_i(cx + (" + dx + "), cy + (" +
+                      dy + "), cz + (" + dz + ")), " + dx + ", " + dy + ", " + dz + ", fx, fy, fz), " + args + ") }\n";
+        }
+        auto coord = [&](const char* c, int axis) {
+            std::string v = std::string(c) + " * " + o.n(f);
+            if (with_offset)
+                v += " + " + o.n(off[axis]);
+            return v;
+        };
+        o.text += "#declare " + name + "_p = function(qx, qy, qz) { " + name + "_s0(1e300, 1e300, floor(qx), floor(qy), " +
+                  (D == 3 ? "floor(qz)" : "0") + ", qx - floor(qx), qy - floor(qy), " +
+                  (D == 3 ? "qz - floor(qz)" : "0") + ") }\n";
+        o.text += "#declare " + name + " = function(px, py, pz) { " + name + "_p(" + coord("px", 0) + ", " +
+                  coord("py", 1) + ", " + (D == 3 ? coord("pz", 2) : "0") + ") }\n";
+        return name + "(px, py, pz)";
+    }
 
     // Octave k of table `tag`: n_k = basis at (P·freq_k + offset_k), per-axis periods
     // (0 → 256: the permutation's own period, i.e. not periodic).
     std::string noise(const Octaves& t, const std::string& tag, int k, bool with_offset)
     {
+        if (t.basis == Basis::worley)  // basis_value: 1 − 2·min(F1, 1)
+            return "(1 - 2 * min(" + worley(t, tag, k, with_offset, "sqrt(wf1)") + ", 1))";
         const std::string name = "PB_" + id + "_" + tag + std::to_string(k) + (with_offset ? "" : "r");
         if (declared.insert(name).second) {
             const double f = t.freq[k];
@@ -684,33 +842,71 @@ Result<std::vector<PovFile>> emit_pov(const PovInputs& in, std::string* unsuppor
         if (lib.empty())
             return Error{ErrorKind::internal, "pov", "missing template functions.inc.in"};
         Sdl sdl;
-        sdl.text = std::string(lib);
-        sdl.text += "\n// ---- This job's functions (engine Octaves tables) ----\n";
+        WorleyData wd;
         std::string missing;
         const NoisePerm perm = make_perm(job.seed);
-        auto add = [&](const std::string& id, const Pattern& p, int dims) {
+        // The windows' domains: texture-space u, v of every sample of the window's pixels,
+        // and the height range (3-D) over the whole heightfield.
+        std::vector<PovWindow> wins = in.windows ? *in.windows : std::vector<PovWindow>{{0, 0, plan.out_w, plan.out_h, "full"}};
+        double zlo = 0, zhi = 0;
+        if (height3d) {
+            zlo = HUGE_VAL;
+            zhi = -HUGE_VAL;
+            for (float h : in.heightfield->pixels) {
+                zlo = std::min(zlo, static_cast<double>(h));
+                zhi = std::max(zhi, static_cast<double>(h));
+            }
+            const double a = zlo * job.height_scale, b = zhi * job.height_scale;
+            zlo = std::min(a, b);
+            zhi = std::max(a, b);
+        }
+        const double sxr = static_cast<double>(plan.tex_w) / plan.out_w, syr = static_cast<double>(plan.tex_h) / plan.out_h;
+        auto boxes_at = [&](std::array<double, 2> off) {
+            std::vector<DomainBox> b;
+            for (const PovWindow& w : wins)
+                b.push_back({w.x0 * sxr + off[0], w.x1 * sxr + off[0], w.y0 * syr + off[1], w.y1 * syr + off[1], zlo, zhi});
+            return b;
+        };
+        auto add = [&](const std::string& id, const Pattern& p, int dims, std::array<double, 2> off) {
             if (std::memcmp(p.main.perm.p, perm.p, sizeof perm.p) != 0 ||
                 (p.aux.count > 0 && std::memcmp(p.aux.perm.p, perm.p, sizeof perm.p) != 0))
                 missing = "a permutation other than the job seed's";
-            std::string u = PatternSdl(sdl, id, p, dims).emit();
+            const auto boxes = boxes_at(off);
+            std::string u = PatternSdl(sdl, id, p, dims, wd, boxes).emit();
             if (missing.empty())
                 missing = u;
         };
         for (int m : plan.materials_used)
-            add("M" + std::to_string(m), fn.material[m], plan.dims);
+            add("M" + std::to_string(m), fn.material[m], plan.dims, fn.material_offset[m]);
         if (f2)
-            add("F2x", fn.f2, plan.dims);
+            add("F2x", fn.f2, plan.dims, fn.f2_offset);
         if (fractal)
-            add("Rx", fn.r, 2);
+            add("Rx", fn.r, 2, {0.0, 0.0});
         if (sdl.bad)
             return Error{ErrorKind::internal, "pov", "emit_pov: a function table holds a non-finite number"};
         if (unsupported)
             *unsupported = missing;
-        if (Status st = check_strings(sdl.text, {"perm.png"}, "functions.inc"); !st)
+        std::string text(lib);
+        if (!wd.values.empty()) {
+            const Image wimg = wd.image();
+            text += "\n// Worley feature points (worley.png, " + std::to_string(wimg.height) +
+                    " rows of 4096 texels): texel q at ((q mod 4096) + 0.5)/4096, row floor(q/4096).\n"
+                    "#declare PB_WImg = function { pigment { image_map { png \"worley.png\" gamma 1.0 } } }\n"
+                    "#declare PB_WH = " + std::to_string(wimg.height) + ";\n"
+                    "#declare PB_WU = function(q) { (mod(q, 4096) + 0.5) / 4096 }\n"
+                    "#declare PB_WV = function(q) { 1 - (floor(q / 4096) + 0.5) / PB_WH }\n"
+                    "#declare PB_WR = function(q) { floor(PB_WImg(PB_WU(q), PB_WV(q), 0).red * 65535 + 0.5) }\n"
+                    "#declare PB_WG = function(q) { floor(PB_WImg(PB_WU(q), PB_WV(q), 0).green * 65535 + 0.5) }\n"
+                    "#declare PB_WB = function(q) { floor(PB_WImg(PB_WU(q), PB_WV(q), 0).blue * 65535 + 0.5) }\n"
+                    "#declare PB_Sq = function(a) { a * a }\n";
+            files.push_back(image_file("worley.png", wimg, ColorSpace::data));
+        }
+        text += "\n// ---- This job's functions (engine Octaves tables) ----\n" + sdl.text;
+        if (Status st = check_strings(text, {"perm.png", "worley.png"}, "functions.inc"); !st)
             return st.error();
         PovFile f;
         f.name = "functions.inc";
-        f.text = std::move(sdl.text);
+        f.text = std::move(text);
         files.push_back(std::move(f));
         Image pi(512, 1, 1, ColorSpace::data);
         for (int k = 0; k < 512; ++k)

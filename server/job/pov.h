@@ -80,6 +80,13 @@ struct PovFile {
     bool is_image = false;
 };
 
+/// A rectangle of output pixels [x0, x1) × [y0, y1) that verification renders with
+/// POV-Ray's partial-render options (+SC +EC +SR +ER, 1-based inclusive), and why.
+struct PovWindow {
+    int x0 = 0, y0 = 0, x1 = 0, y1 = 0;
+    std::string role;  ///< "corner", "seam", "random", "full" (fixed words, never job text)
+};
+
 /// What a verification scene is built from.
 struct PovInputs {
     const Job* job = nullptr;            ///< the job as baked
@@ -89,13 +96,9 @@ struct PovInputs {
     const Image* texture = nullptr;      ///< the working texture, linear RGBA, values k/65535
     const Image* reference = nullptr;    ///< the bake to compare with (refined, linear)
     const Image* heightfield = nullptr;  ///< optional: the showcase terrain, and the 3-D domain
-};
-
-/// A rectangle of output pixels [x0, x1) × [y0, y1) that verification renders with
-/// POV-Ray's partial-render options (+SC +EC +SR +ER, 1-based inclusive), and why.
-struct PovWindow {
-    int x0 = 0, y0 = 0, x1 = 0, y1 = 0;
-    std::string role;  ///< "corner", "seam", "random", "full" (fixed words, never job text)
+    /// The windows verification renders (verify_windows); Worley feature points are written
+    /// for the cells these reach (null: the whole output).
+    const std::vector<PovWindow>* windows = nullptr;
 };
 
 /// The windows of a verification: `count` windows of at most side² pixels (side = 32)

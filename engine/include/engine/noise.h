@@ -53,6 +53,10 @@ std::array<double, 2> worley_point2(uint64_t seed, int64_t cx, int64_t cy);
 Worley worley3(uint64_t seed, double x, double y, double z, int64_t period = 0);
 /// The feature point of 3-D cell (cx, cy, cz), in [cx, cx+1)×[cy, cy+1)×[cz, cz+1).
 std::array<double, 3> worley_point3(uint64_t seed, int64_t cx, int64_t cy, int64_t cz);
+/// The raw hash bits of cell (cx, cy, cz)'s feature point: coordinate k of the point is
+/// c_k + bits[k]·2^-53, bits[k] < 2^53 (the 2-D point uses bits 0 and 1 of cz = 0). For
+/// re-implementations that read the points as exact data (the POV scene, server/job/pov.h).
+std::array<uint64_t, 3> worley_cell_bits(uint64_t seed, int64_t cx, int64_t cy, int64_t cz);
 /// worley2(…).f1 and worley3(…).f1, bit for bit, searching fewer cells (F2 not needed).
 double worley2_f1(uint64_t seed, double x, double y, int64_t period = 0);
 double worley3_f1(uint64_t seed, double x, double y, double z, int64_t period = 0);
