@@ -415,25 +415,50 @@ private:
         if (D == 3)
             d2 += " + PB_Sq(dz + " + frac(2) + " - fz)";
         o.text += "#declare " + name + "_d = function(wb, dx, dy, dz, fx, fy, fz) { " + d2 + " }\n";
-        // The cells in the engine's raster order; min and second min do not depend on it.
+        // The cells nearest first (noise.cpp's CellOrder: by the lower bound of their gap,
+        // then by non-zero offsets), each skipped when its gap² exceeds the current bound
+        // by a relative 1e-12, as the engine does: the result is the minimum (second
+        // minimum) over all cells either way, so the same bits.
         std::vector<std::array<int, 3>> cells;
         for (int dz = (D == 3 ? -2 : 0); dz <= (D == 3 ? 2 : 0); ++dz)
             for (int dy = -2; dy <= 2; ++dy)
                 for (int dx = -2; dx <= 2; ++dx)
                     cells.push_back({dx, dy, dz});
+        auto key = [](const std::array<int, 3>& c) {
+            int far = 0, nonzero = 0;
+            for (int v : c) {
+                int a = v < 0 ? -v : v;
+                far += a > 1 ? (a - 1) * (a - 1) : 0;
+                nonzero += a != 0;
+            }
+            return far * 8 + nonzero;
+        };
+        std::stable_sort(cells.begin(), cells.end(), [&](const auto& a, const auto& b) { return key(a) < key(b); });
+        const bool f2_needed = result != "sqrt(wf1)";
+        const std::string bound = f2_needed ? "wf2" : "wf1";
         const std::string args = "cx, cy, cz, fx, fy, fz";
         o.text += "#declare " + name + "_s" + std::to_string(cells.size()) + " = function(wf1, wf2, " + args + ") { " +
                   result + " }\n";
+        auto gap = [](int d, const char* fr) -> std::string {
+            if (d < 0)
+                return std::string("(") + fr + " + " + std::to_string(-d - 1) + ")";
+            if (d > 0)
+                return "(" + std::to_string(d - 1) + " + (1 - " + fr + "))";
+            return "0";
+        };
         for (int c = static_cast<int>(cells.size()) - 1; c >= 0; --c) {
             const auto& d = cells[c];
             const std::string dx = std::to_string(d[0]), dy = std::to_string(d[1]), dz = std::to_string(d[2]);
+            const std::string next = name + "_s" + std::to_string(c + 1);
             // keep_two: d2 < f1 → (d2, f1); else (f1, min(f2, d2)).
             o.text += "#declare " + name + "_t" + std::to_string(c) + " = function(wf1, wf2, wd, " + args + ") { " +
-                      name + "_s" + std::to_string(c + 1) + "(min(wf1, wd), select(wd - wf1, wf1, min(wf2, wd)), " +
-                      args + ") }\n";
-            o.text += "#declare " + name + "_s" + std::to_string(c) + " = function(wf1, wf2, " + args + ") { " + name +
-                      "_t" + std::to_string(c) + "(wf1, wf2, " + name + "_d(" + name + "_i(cx + (" + dx + "), cy + (" +
-                      dy + "), cz + (" + dz + ")), " + dx + ", " + dy + ", " + dz + ", fx, fy, fz), " + args + ") }\n";
+                      next + "(min(wf1, wd), select(wd - wf1, wf1, min(wf2, wd)), " + args + ") }\n";
+            const std::string gx = gap(d[0], "fx"), gy = gap(d[1], "fy"), gz = D == 3 ? gap(d[2], "fz") : "0";
+            const std::string g2 = "PB_Sq(" + gx + ") + PB_Sq(" + gy + ")" + (D == 3 ? " + PB_Sq(" + gz + ")" : "");
+            o.text += "#declare " + name + "_s" + std::to_string(c) + " = function(wf1, wf2, " + args + ") { select(" +
+                      bound + " * (1 + 1e-12) - (" + g2 + "), " + next + "(wf1, wf2, " + args + "), " + name + "_t" +
+                      std::to_string(c) + "(wf1, wf2, " + name + "_d(" + name + "_i(cx + (" + dx + "), cy + (" + dy +
+                      "), cz + (" + dz + ")), " + dx + ", " + dy + ", " + dz + ", fx, fy, fz), " + args + ")) }\n";
         }
         auto coord = [&](const char* c, int axis) {
             std::string v = std::string(c) + " * " + o.n(f);

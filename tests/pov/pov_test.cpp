@@ -267,7 +267,7 @@ TEST_CASE("supersampling, odd sizes and other LUT layouts render within 1 LSB16"
         json interp_extra;
     };
     const Variant variants[] = {
-        {"samples 4, 100x72", {{"width", 100}, {"height", 72}, {"samples", 4}}, {{"size", 64}, {"period", 4}}, json::object()},
+        {"samples 4, 100x72", {{"width", 100}, {"height", 72}, {"samples", 4}, {"stretch", true}}, {{"size", 64}, {"period", 4}}, json::object()},
         {"scale 5.5, L 8 N 256, r_min 0", {{"scale", 5.5}}, {{"size", 256}, {"period", 8}},
          {{"r_min", 0.0}, {"amplitude", 0.7}, {"scale", 0.6}}},
         {"scale 3, no band limit", {{"scale", 3}, {"band_limit", false}}, {{"size", 128}, {"period", 2}}, json::object()},
@@ -289,7 +289,6 @@ TEST_CASE("supersampling, odd sizes and other LUT layouts render within 1 LSB16"
     }
 }
 
-// Materials every SDL-covered function appears in (grass needs Worley: see docs/pov.md).
 // Four functions on the four labels of write_inputs' label map.
 json label_materials(const std::vector<std::string>& fn, const json& extra = json::object())
 {
@@ -326,11 +325,9 @@ TEST_CASE("a direct bake's scene recomputes every function and matches within 1 
     };
     json base = case_job({"fractal", "nonuniform", "clamp", false});
     base.erase("lut");
-    // Grass (Worley clumps) is not in the SDL library yet: the water/sand/rock job.
-    base["materials"].erase(2);
-    base["materials"][2]["coef"] = 0.6;
+    base["materials"][3]["coef"] = 0.6;  // rock evaluated too
     std::vector<Variant> vs;
-    vs.push_back({"fractal nonuniform clamp, water sand rock, f2", base});
+    vs.push_back({"fractal nonuniform clamp, water sand grass rock, f2", base});
     {
         json j = base;
         j["interpolation"]["mode"] = "bilinear";
@@ -349,7 +346,7 @@ TEST_CASE("a direct bake's scene recomputes every function and matches within 1 
         j["materials"] = label_materials({"water", "sand", "rock", "earth"});
         vs.push_back({"water sand rock earth, heightfield, labels, repeat", j});
         j["materials"] = label_materials({"marble", "wood", "snow", "water"});
-        j["output"] = {{"width", 100}, {"height", 72}, {"samples", 4}};
+        j["output"] = {{"width", 100}, {"height", 72}, {"samples", 4}, {"stretch", true}};
         vs.push_back({"marble wood snow water, heightfield, 100x72, 4 spp", j});
     }
     {
@@ -362,6 +359,15 @@ TEST_CASE("a direct bake's scene recomputes every function and matches within 1 
         vs.push_back({"perlin fbm turbulence multifractal", j});
         j["materials"] = label_materials({"hetero_terrain", "hybrid_multifractal", "ridged_multifractal", "fbm"}, extra);
         vs.push_back({"hetero hybrid ridged fbm", j});
+        // Worley: F1, F2, F2 − F1 and fBm over the Worley basis, 2-D and then 3-D.
+        j["materials"] = label_materials({"worley_f1", "worley_f2", "worley_f2_f1", "fbm"}, {{"scale", 1.5}});
+        j["materials"][3]["basis"] = "worley";
+        j["materials"][3]["octaves"] = 2.5;
+        vs.push_back({"worley f1 f2 f2-f1, fbm on the worley basis", j});
+        j["heightfield"] = "labels.png";
+        j["height_scale"] = 40;
+        j["materials"][0]["function"] = "grass";
+        vs.push_back({"grass f2 f2-f1 worley-fbm, heightfield (3-D Worley)", j});
     }
     for (const auto& v : vs) {
         fs::path out = dir / std::to_string(&v - vs.data());
@@ -399,7 +405,6 @@ TEST_CASE("an engine whose octave frequency is off fails verification", "[direct
     write_inputs(dir);
     json j = case_job({"fractal", "nonuniform", "clamp", false});
     j.erase("lut");
-    j["materials"].erase(2);
     // Octave 1 of every directly evaluated function ×1.001 in the engine only (refine.h).
     ::setenv("PROCBAKE_TEST_MUTATE_OCTAVE_FREQ", "1.001", 1);
     auto r = bake_json(j, dir, dir / "out", true);
