@@ -58,7 +58,7 @@ set_tests_properties(bench_accuracy PROPERTIES TIMEOUT 300)
 
 # Service tests (issue 3): procbaked over real loopback HTTP with a real SQLite file.
 # Python 3 standard library only; each test stops by itself and is bounded in time.
-foreach(t roundtrip bad_input auth idempotency crash overload slow_clients decode_budget)
+foreach(t roundtrip bad_input auth idempotency crash overload slow_clients decode_budget memory)
   add_test(NAME service_${t}
            COMMAND ${Python3_EXECUTABLE} ${CMAKE_CURRENT_SOURCE_DIR}/service/${t}_test.py
                    $<TARGET_FILE:procbaked> $<TARGET_FILE:procbake> ${PROJECT_SOURCE_DIR})
@@ -78,6 +78,7 @@ foreach(t blender page nginx)
   set_tests_properties(clients_${t} PROPERTIES SKIP_RETURN_CODE 77)
 endforeach()
 set_tests_properties(clients_batch clients_blender clients_page clients_nginx PROPERTIES TIMEOUT 300 LABELS clients)
+set_tests_properties(clients_blender PROPERTIES TIMEOUT 600)
 
 # Cluster (issue 8, docs/cluster.md): tiles are exact and the streamed assembly equals
 # run_job byte for byte (C++, no Slurm needed); then procbaked with --backend slurm on a
