@@ -284,7 +284,7 @@ TEST_CASE("unknown keys name the allowed keys", "[job_spec][errors]")
           "output.foo: unknown key; allowed keys: scale, width, height, samples, band_limit, formats, stretch");
     CHECK_THAT(error_of(with(R"("colour": "srgb")")),
                Catch::StartsWith("colour: unknown key; allowed keys: texture, heightfield, labels, colorspace, "
-                                 "output, interpolation, materials, blend, lut, outputs, precision, seed, height_scale, "
+                                 "output, interpolation, materials, blend, lut, outputs, verify, precision, seed, height_scale, "
                                  "normal_strength"));
     CHECK_THAT(error_of(with(R"("materials": [{"function": "sand", "colour": 1}])")),
                Catch::StartsWith("materials[0].colour: unknown key; allowed keys: function, coef, match, label"));
