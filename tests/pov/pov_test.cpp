@@ -471,9 +471,9 @@ TEST_CASE("the sample job's scene matches its bake, standalone and through verif
     REQUIRE(r.ok());
     REQUIRE_POV_TOOLS();
     const json& v = verify_of(*r);
-    std::printf("pov sample (sandboxed verify): max %lld LSB16 rmse %.4f LSB16 psnr %.2f dB\n",
-                static_cast<long long>(v["max_lsb16"].get<int64_t>()), v["rmse_lsb16"].get<double>(),
-                v["psnr_db"].is_null() ? INFINITY : v["psnr_db"].get<double>());
+    std::printf("pov sample (sandboxed verify, %zu windows): %s, max %lld LSB16 rmse %.4f LSB16\n",
+                v["windows"].size(), v["status"].get<std::string>().c_str(),
+                static_cast<long long>(v.value("max_lsb16", int64_t(-1))), v.value("rmse_lsb16", -1.0));
     CHECK(v["status"] == "passed");
     CHECK(v["max_lsb16"].get<int64_t>() <= 1);
     // A copy of pov/ elsewhere renders on its own: `cd pov && povray verify.ini`.
