@@ -288,6 +288,7 @@ def build_rebuild_group_steps(report, images, name=None):
             code = b.floor(b.add(b.mul(b.scalar_of(b.image(images["materials"], uvt, "Closest", "EXTEND")), 65535.0), 0.5)) \
                 if "materials" in images else 1.0
             for (cval, kind, x, F) in mats:
+                yield
                 sel = b.math("COMPARE", code, float(cval), 0.25) if not isinstance(code, float) else float(code == cval)
                 if kind == "tinted":
                     T = b.vmath("ADD", T, b.vmath("SCALE", t, scale=b.mul(sel, x) if not isinstance(sel, float) else x))
@@ -297,6 +298,7 @@ def build_rebuild_group_steps(report, images, name=None):
                     T = b.vmath("ADD", T, b.vmath("SCALE", d, scale=s))
         term = b.vmath("SCALE", T, scale=w)
         acc = term if acc is None else b.vmath("ADD", acc, term)
+    yield
     b.links.new(acc, gout.inputs["Color"])
     g["procbake_nodes"] = b.count
     return g

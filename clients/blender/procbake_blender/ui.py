@@ -177,10 +177,12 @@ def insert_rebuild_steps(mat, node, loaded, snap=0.0, tag=None):
     node.interpolation = "Closest"
     name = "%s %s" % (rebuild.GROUP_PREFIX, node.image.name) + (" %s" % tag if tag else "")
     group = yield from rebuild.build_rebuild_group_steps(loaded["report"], imgs, name=name)
+    yield
     nt = mat.node_tree
     coord = nt.nodes.new("ShaderNodeTexCoord")
     gnode = nt.nodes.new("ShaderNodeGroup")
     gnode.node_tree = group
+    yield
     gnode.inputs["Snap"].default_value = snap
     gnode.location = (node.location.x, node.location.y - 300)
     coord.location = (node.location.x - 250, node.location.y - 300)
