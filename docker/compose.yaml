@@ -14,7 +14,13 @@ services:
     stop_grace_period: 60s           # SIGTERM finishes or requeues running bakes
     read_only: true
     tmpfs: [/tmp]
-    security_opt: ["no-new-privileges:true"]
+    # The sandboxed POV-Ray verification (bubblewrap) needs user namespaces and a fresh
+    # /proc: docker/README.md says why these options and what they leave open.
+    cap_drop: [ALL]
+    security_opt:
+      - "no-new-privileges:true"
+      - "seccomp=./seccomp-bwrap.json"
+      - "systempaths=unconfined"
   nginx:
     build: { context: .., dockerfile: docker/nginx.Dockerfile }
     restart: unless-stopped

@@ -13,6 +13,8 @@ if [ "$what" != build ]; then
   pkgs+=(blender python3-numpy chromium nginx)
   # Cluster tests (issue 8): a single-node Slurm on this machine (scripts/slurm/start-local.sh).
   pkgs+=(slurm-wlm munge)
+  # Container test (issue 16): Debian's dockerd and debootstrap for a local debian:12 base image.
+  pkgs+=(docker.io debootstrap)
   # Node.js may come from elsewhere (NodeSource bundles npm, and Debian's npm conflicts with it).
   command -v node >/dev/null || pkgs+=(nodejs)
   command -v npm >/dev/null || pkgs+=(npm)

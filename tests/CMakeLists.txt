@@ -79,6 +79,15 @@ endforeach()
 set_tests_properties(clients_batch clients_blender clients_page clients_nginx PROPERTIES TIMEOUT 300 LABELS clients)
 set_tests_properties(clients_blender PROPERTIES TIMEOUT 600)
 
+# The container image (issue 16, docker/README.md): Debian's dockerd, a debian:12 base made
+# with debootstrap when missing (nothing is pulled), the image built from the checkout and
+# run behind docker/nginx.conf; the sample's artifacts equal a local bake and verify passes
+# inside. Fails (no skip) when dockerd cannot start. The build compiles the project: slow.
+add_test(NAME container
+         COMMAND ${Python3_EXECUTABLE} ${CMAKE_CURRENT_SOURCE_DIR}/clients/container_test.py
+                 $<TARGET_FILE:procbake> ${PROJECT_SOURCE_DIR})
+set_tests_properties(container PROPERTIES TIMEOUT 2700 LABELS container RUN_SERIAL TRUE)
+
 # Cluster (issue 8, docs/cluster.md): tiles are exact and the streamed assembly equals
 # run_job byte for byte (C++, no Slurm needed); then procbaked with --backend slurm on a
 # single-node Slurm started by scripts/slurm/start-local.sh (exit 77 = skipped when Slurm
