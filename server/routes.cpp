@@ -426,6 +426,102 @@ struct HttpService::Impl {
                                  });
     }
 
+    // One ustar header block for a regular file (POSIX.1-1988 ustar layout); mtime 0 and
+    // fixed owner, so the archive's bytes are a function of the artifacts alone.
+    static std::string tar_header(const std::string& name, uint64_t size)
+    {
+        std::string h(512, '\0');
+        std::string base = name, prefix;
+        if (name.size() > 100) {  // split at a '/' into prefix (155) and name (100)
+            size_t cut = name.rfind('/', 155);
+            prefix = name.substr(0, cut);
+            base = name.substr(cut + 1);
+        }
+        auto put = [&](size_t at, size_t width, const std::string& v) { h.replace(at, std::min(v.size(), width), v.substr(0, width)); };
+        auto octal = [&](size_t at, size_t width, uint64_t v) {
+            char buf[24];
+            std::snprintf(buf, sizeof buf, "%0*llo", int(width - 1), static_cast<unsigned long long>(v));
+            put(at, width - 1, buf);
+        };
+        put(0, 100, base);
+        octal(100, 8, 0644);
+        octal(108, 8, 0);
+        octal(116, 8, 0);
+        octal(124, 12, size);
+        octal(136, 12, 0);
+        h.replace(148, 8, 8, ' ');
+        h[156] = '0';
+        put(257, 6, std::string("ustar\0", 6));
+        put(263, 2, "00");
+        put(265, 32, "procbake");
+        put(297, 32, "procbake");
+        put(345, 155, prefix);
+        unsigned sum = 0;
+        for (unsigned char c : h)
+            sum += c;
+        char chk[8];
+        std::snprintf(chk, sizeof chk, "%06o", sum);
+        h.replace(148, 7, std::string(chk, 6) + '\0');
+        return h;
+    }
+
+    // GET /v1/jobs/{id}/archive: every artifact in one uncompressed tar (the images are
+    // compressed already), streamed from the job folder.
+    void get_archive(const httplib::Request& req, httplib::Response& res)
+    {
+        std::string id = req.matches[1];
+        auto row = own_job(id);
+        if (!row)
+            return send_problem(res, not_found(id));
+        if (auto p = finished_job(*row))
+            return send_problem(res, *p);
+        struct Entry {
+            std::string header;
+            fs::path path;
+            uint64_t size;
+        };
+        auto entries = std::make_shared<std::vector<Entry>>();
+        uint64_t total = 1024;  // two zero blocks end the archive
+        for (const auto& a : ctx.store.artifacts(id)) {
+            fs::path path = fs::path(ctx.queue.job_dir(id)) / "out" / a.name;
+            std::error_code ec;
+            auto size = fs::file_size(path, ec);
+            if (ec || int64_t(size) != a.bytes || !is_safe_artifact_name(a.name))
+                return send_problem(res, problem(500, "internal", "Internal error", "name",
+                                                 "artifact " + quote_for_message(a.name) + ": cannot be read"));
+            entries->push_back({tar_header(a.name, size), path, size});
+            total += 512 + (size + 511) / 512 * 512;
+        }
+        // The stream as one sequence: per entry its header, the file, zero padding to 512.
+        auto produce = [entries](size_t offset, size_t length, httplib::DataSink& sink) {
+            uint64_t at = 0;
+            for (const auto& e : *entries) {
+                uint64_t padded = (e.size + 511) / 512 * 512, end = at + 512 + padded;
+                if (offset < end) {
+                    if (offset < at + 512)
+                        return sink.write(e.header.data() + (offset - at), std::min<size_t>(length, at + 512 - offset));
+                    uint64_t in = offset - at - 512;
+                    if (in < e.size) {
+                        std::ifstream f(e.path, std::ios::binary);
+                        f.seekg(std::streamoff(in));
+                        char buf[1 << 16];
+                        f.read(buf, std::streamsize(std::min<uint64_t>({length, sizeof buf, e.size - in})));
+                        auto n = f.gcount();
+                        return n > 0 && sink.write(buf, size_t(n));
+                    }
+                    static const char zeros[512] = {};
+                    return sink.write(zeros, std::min<size_t>(length, end - offset));
+                }
+                at = end;
+            }
+            static const char zeros[1024] = {};
+            return sink.write(zeros, std::min<size_t>(length, at + 1024 - offset));
+        };
+        res.status = 200;
+        res.set_header("Content-Disposition", "attachment; filename=\"" + id + ".tar\"");
+        res.set_content_provider(size_t(total), "application/x-tar", produce);
+    }
+
     void metrics(const httplib::Request&, httplib::Response& res)
     {
         std::ostringstream m;
@@ -581,6 +677,7 @@ struct HttpService::Impl {
         svr.Delete(R"(/v1/jobs/([^/]+))", guarded(&Impl::cancel_job));
         svr.Get(R"(/v1/jobs/([^/]+)/artifacts)", guarded(&Impl::list_artifacts));
         svr.Get(R"(/v1/jobs/([^/]+)/artifacts/(.*))", guarded(&Impl::get_artifact));
+        svr.Get(R"(/v1/jobs/([^/]+)/archive)", guarded(&Impl::get_archive));
     }
 };
 

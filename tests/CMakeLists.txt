@@ -70,13 +70,13 @@ endforeach()
 add_test(NAME clients_batch
          COMMAND ${Python3_EXECUTABLE} ${CMAKE_CURRENT_SOURCE_DIR}/clients/batch_test.py
                  $<TARGET_FILE:procbake> $<TARGET_FILE:procbaked>)
-foreach(t blender page nginx)
+foreach(t blender page nginx archive)
   add_test(NAME clients_${t}
            COMMAND ${Python3_EXECUTABLE} ${CMAKE_CURRENT_SOURCE_DIR}/clients/${t}_test.py
                    $<TARGET_FILE:procbaked> ${PROJECT_SOURCE_DIR})
   set_tests_properties(clients_${t} PROPERTIES SKIP_RETURN_CODE 77)
 endforeach()
-set_tests_properties(clients_batch clients_blender clients_page clients_nginx PROPERTIES TIMEOUT 300 LABELS clients)
+set_tests_properties(clients_batch clients_blender clients_page clients_nginx clients_archive PROPERTIES TIMEOUT 300 LABELS clients)
 set_tests_properties(clients_blender PROPERTIES TIMEOUT 600)
 
 # The container image (issue 16, docker/README.md): Debian's dockerd, a debian:12 base made
