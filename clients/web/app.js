@@ -351,12 +351,15 @@ async function submitBake() {
   const a = await fetch(`/v1/jobs/${id}/artifacts`, { headers: authHeaders() });
   if (!a.ok) return showError(await problemText(a));
   const list = (await a.json()).artifacts;
-  for (const art of list) {
+  // One archive of every artifact (GET /v1/jobs/{id}/archive), then the single files.
+  const all = { name: `${id}.tar`, url: `/v1/jobs/${id}/archive`, label: `all ${list.length} artifacts (${id}.tar)` };
+  for (const art of [all, ...list]) {
     const li = document.createElement("li");
     const link = document.createElement("a");
     link.href = art.url;
-    link.textContent = `${art.name} (${art.bytes} bytes)`;
-    link.dataset.sha256 = art.sha256;
+    link.textContent = art.label || `${art.name} (${art.bytes} bytes)`;
+    if (art.sha256) link.dataset.sha256 = art.sha256;
+    if (art === all) link.id = "archive";
     // Artifacts need the bearer token: fetch them and hand the browser a blob.
     link.onclick = async (ev) => {
       ev.preventDefault();

@@ -96,7 +96,7 @@ try {
   await page.waitForFunction(() => document.getElementById("artifacts").dataset.count, null, { timeout: 120000 });
   const state = await page.locator("#job").getAttribute("data-state");
   check(state === "succeeded", `bake state ${state}`);
-  const names = await page.locator("#artifacts a").allTextContents();
+  const names = (await page.locator("#artifacts a").allTextContents()).filter((n) => !n.startsWith("all "));
   check(names.some((n) => n.startsWith("refined.png")) && names.some((n) => n.startsWith("report.json")), "artifacts listed: " + names.length);
   const link = page.locator("#artifacts a", { hasText: "refined.png" });
   const want = await link.getAttribute("data-sha256");
@@ -104,6 +104,10 @@ try {
   const path = await dl.path();
   const got = createHash("sha256").update(fs.readFileSync(path)).digest("hex");
   check(got === want, "downloaded refined.png matches its sha256");
+  const [ad] = await Promise.all([page.waitForEvent("download", { timeout: 30000 }), page.locator("#archive").click()]);
+  const tarBytes = fs.readFileSync(await ad.path());
+  check(tarBytes.length > 1024 && tarBytes.length % 512 === 0 && tarBytes.subarray(257, 262).toString() === "ustar",
+    `archive download: a ustar file of ${tarBytes.length} bytes`);
   check((await page.locator("#error").textContent()) === "", "no error shown: " + (await page.locator("#error").textContent()));
   const pjob = await page.evaluate(() => JSON.stringify([buildJob(true), buildJob(false)]));
   check(previewBodies.length > 0 && pjob.includes('"lut":{"size":256}') && !pjob.includes("period"),
