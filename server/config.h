@@ -33,6 +33,9 @@ struct ServerConfig {
     int header_timeout_s = 10;                      ///< a whole request head; then the connection is shut
     int write_timeout_s = 5;
     int max_request_s = 60;                          ///< a whole upload, start to end → 408
+    int body_grace_s = 5;                           ///< a body may start this late…
+    int64_t min_body_rate = 65536;                  ///< …then must arrive at this many bytes/s → 408
+    int reserved_http_threads = 4;                  ///< never taken by uploads: /healthz, /metrics, GETs
     int keep_alive_max = 32;                        ///< requests per connection
 
     // Job limits.
@@ -41,6 +44,7 @@ struct ServerConfig {
     int retry_after_s = 5;
     int max_attempts = 3;           ///< restarts a job may survive while running
     ReadLimits read_limits{16384, 16384, int64_t(1) << 26};
+    int64_t max_decode_pixels = int64_t(1) << 26;  ///< decoded upload pixels in flight, all requests → wait, 503
     ParseLimits parse_limits{int64_t(1) << 26, 4096, 12, 64};
 
     // Execution backend (backend.h, docs/cluster.md).
