@@ -87,7 +87,7 @@ std::vector<std::string> listed(const fs::path &report) {
 
 const char *kJob = R"({
   "texture": "texture.png", "heightfield": "height.png", "colorspace": "srgb",
-  "output": { "width": 150, "height": 97 },
+  "output": { "width": 150, "height": 97, "stretch": true },
   "interpolation": { "mode": "fractal", "wrap": "clamp", "r_min": 0.1, "octaves": 3, "H": 0.9, "lacunarity": 2.1, "scale": 1.0 },
   "materials": [
     { "match": "#3050a0", "function": "water", "coef": 0.4 },
@@ -382,7 +382,7 @@ TEST_CASE("a streamed run_job does not hold the output in memory",
   // whole planes. With 64 Ki-pixel strips the bake and the writer hold two
   // strips (a few MiB) whatever the size: memory is flat in the output size.
   const std::string text = R"({ "texture": "texture.png", "colorspace": "srgb",
-      "output": { "width": 2048, "height": 512 },
+      "output": { "width": 2048, "height": 512, "stretch": true },
       "interpolation": { "mode": "bilinear", "wrap": "clamp" },
       "materials": [ { "match": "#3050a0", "function": "water", "coef": 0.4 } ],
       "outputs": [ "refined", "height", "normal" ], "seed": 3 })";
