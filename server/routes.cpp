@@ -1,6 +1,9 @@
 #include "routes.h"
 
+#include <fcntl.h>
 #include <sys/socket.h>
+#include <sys/stat.h>
+#include <unistd.h>
 #include <httplib.h>
 
 #include <atomic>
@@ -48,6 +51,26 @@ std::string iso_time(double unix_s)
 double now_s()
 {
     return std::chrono::duration<double>(std::chrono::system_clock::now().time_since_epoch()).count();
+}
+
+// Opens dir/name (name: checked, relative, '/'-separated) read-only, refusing a symlink at
+// the last step or any step below `dir`. -1 on any failure.
+int open_no_follow(const fs::path& dir, const std::string& name)
+{
+    int at = ::open(dir.c_str(), O_RDONLY | O_DIRECTORY | O_CLOEXEC);
+    size_t start = 0;
+    while (at >= 0) {
+        size_t slash = name.find('/', start);
+        std::string seg = name.substr(start, slash == std::string::npos ? std::string::npos : slash - start);
+        int flags = O_RDONLY | O_NOFOLLOW | O_CLOEXEC | (slash == std::string::npos ? 0 : O_DIRECTORY);
+        int next = ::openat(at, seg.c_str(), flags);
+        ::close(at);
+        if (slash == std::string::npos)
+            return next;
+        at = next;
+        start = slash + 1;
+    }
+    return -1;
 }
 
 std::string new_job_id()
@@ -403,22 +426,26 @@ struct HttpService::Impl {
             res.status = 304;
             return;
         }
-        fs::path path = fs::path(ctx.queue.job_dir(id)) / "out" / name;
-        std::error_code ec;
-        auto size = fs::file_size(path, ec);
-        if (ec || int64_t(size) != art->bytes) {
-            spdlog::error("job {}: artifact {} is missing or has the wrong size", id, name);
+        // Opened without following a symlink at any step (issue 15, D7): a link planted
+        // under out/ is never served with the stored ETag.
+        int fd = open_no_follow(fs::path(ctx.queue.job_dir(id)) / "out", name);
+        struct stat st;
+        if (fd < 0 || fstat(fd, &st) != 0 || !S_ISREG(st.st_mode) || int64_t(st.st_size) != art->bytes) {
+            if (fd >= 0)
+                ::close(fd);
+            spdlog::error("job {}: artifact {} is missing, not a regular file or has the wrong size", id, name);
             return send_problem(res, problem(500, "internal", "Internal error", "name",
                                              "artifact " + quote_for_message(name) + ": cannot be read"));
         }
-        auto file = std::make_shared<std::ifstream>(path, std::ios::binary);
+        auto file = std::shared_ptr<int>(new int(fd), [](int* f) {
+            ::close(*f);
+            delete f;
+        });
         res.status = 200;
-        res.set_content_provider(size_t(size), art->content_type,
+        res.set_content_provider(size_t(st.st_size), art->content_type,
                                  [file](size_t offset, size_t length, httplib::DataSink& sink) {
                                      char buf[1 << 16];
-                                     file->seekg(std::streamoff(offset));
-                                     file->read(buf, std::streamsize(std::min(length, sizeof buf)));
-                                     auto n = file->gcount();
+                                     ssize_t n = ::pread(*file, buf, std::min(length, sizeof buf), off_t(offset));
                                      if (n <= 0)
                                          return false;
                                      return sink.write(buf, size_t(n));
@@ -526,12 +553,20 @@ struct HttpService::Impl {
                 return;
             std::string detail = req.method + " " + quote_for_message(req.path) + ": no such route; see docs/api.md";
             Problem p = problem(res.status, "http-" + std::to_string(res.status), "Error", "path", detail);
-            if (res.status == 400)
+            if (res.status == 400 && !req.method.empty()) {
+                // httplib 0.11.4 answers 400 after a valid request line only when a header
+                // line is over its 8192-byte limit (other bad lines are skipped) or the
+                // connection ended mid-head, when nobody reads the answer (issue 15, D6).
+                res.status = 431;
+                p = problem(431, "headers-too-large", "Request header fields too large", "headers",
+                            "headers: a header line is longer than 8192 bytes");
+                p.close = true;
+            } else if (res.status == 400)
                 p = problem(400, "bad-request", "Bad request", "request", "request: malformed");
             else if (res.status == 413)
                 p = problem(413, "too-large", "Payload too large", "body", "body: over max-upload-bytes");
             else if (res.status == 414)
-                p = problem(414, "uri-too-long", "URI too long", "path", "request line: too long");
+                p = problem(414, "uri-too-long", "URI too long", "path", "path: the request line is longer than 8192 bytes");
             else if (res.status == 405)
                 p = problem(405, "method-not-allowed", "Method not allowed", "method", detail);
             send_problem(res, p);

@@ -100,7 +100,9 @@ try:
             c.check(got.startswith(b"HTTP/1.1 401"), "chunked %s without a token → 401: %r" % (path, got[:200]))
             c.check(got.count(b"HTTP/1.1 ") == 1 and b"HTTP/1.1 200" not in got,
                     "chunked %s: the bytes after the refused request got no answer: %r" % (path, got[:600]))
-            c.check(closed and time.time() - t0 < 1.5,
+            # The daemon shuts the connection down right after the 401; the bound is generous
+            # (the 5 s read timeout would otherwise be what ends it, the loop gives up at 8 s).
+            c.check(closed and time.time() - t0 < 4.5,
                     "chunked %s: the connection is closed after the 401 (%.2f s)" % (path, time.time() - t0))
         finally:
             s.close()

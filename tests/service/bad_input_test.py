@@ -23,6 +23,14 @@ d = Daemon(procbaked, os.path.join(root, "data"), args=["--max-upload-bytes", st
                                                         "--max-octaves", "8"]).start()
 
 
+def vm_kb(daemon, key):
+    with open("/proc/%d/status" % daemon.proc.pid) as f:
+        for line in f:
+            if line.startswith(key + ":"):
+                return int(line.split()[1])
+    return 0
+
+
 def expect(what, st, body, status, field, hd=None):
     try:
         p = json.loads(body)
@@ -127,10 +135,13 @@ try:
              {"texture": b"\x89PNG\r\n\x1a\n" + os.urandom(200)})
     job_case("not an image", json.dumps(small_job()).encode(), 422, "texture", {"texture": b"hello world"})
     job_case("0x0 image", json.dumps(small_job()).encode(), 422, "texture", {"texture": png_header_only(0, 0)})
-    t0 = time.time()
+    # Refused from its header: the daemon's peak resident memory grows by far less than
+    # the 40 GB a decode would take (a work count from /proc, not a timing).
+    hwm0 = vm_kb(d, "VmHWM")
     job_case("header claims 100000x100000", json.dumps(small_job()).encode(), 413, "texture",
              {"texture": png_header_only(100000, 100000)})
-    c.check(time.time() - t0 < 2, "the bomb was refused from its header (%.2f s)" % (time.time() - t0))
+    c.check(vm_kb(d, "VmHWM") - hwm0 < 100 * 1024, "the bomb was refused from its header (peak RSS +%d kB)" %
+            (vm_kb(d, "VmHWM") - hwm0))
     job_case("missing texture part", json.dumps(small_job()).encode(), 422, "texture", {})
     job_case("part the job does not name", json.dumps(small_job()).encode(), 422, "heightfield",
              {"texture": png(8, 8), "heightfield": png(8, 8)})
@@ -174,11 +185,14 @@ try:
            png_chunk(b"IEND", b""))
     c.check(len(big) < CAP, "the solid 4096x4096 PNG is small (%d bytes)" % len(big))
     t0 = time.time()
+    hwm0 = vm_kb(d, "VmHWM")
     st, hd, data = preview(small_job(output={"scale": 1}), {"texture": big})
     dt = time.time() - t0
     expect("preview of a 4096x4096 texture at scale 1", st, data, 413, "output", hd)
-    c.check(dt < 5, "the 4096x4096 preview was refused in %.2f s (want < 5 s)" % dt)
-    print("preview 4096x4096 refused in %.3f s" % dt)
+    # Not decoded: a decode would take 4096² × 16 bytes = 256 MB more at its peak.
+    grown = vm_kb(d, "VmHWM") - hwm0
+    c.check(grown < 100 * 1024, "the 4096x4096 preview was refused before decoding (peak RSS +%d kB)" % grown)
+    print("preview 4096x4096 refused in %.3f s, peak RSS +%d kB" % (dt, grown))
 
     # Previews bound the LUT stage (it has no progress callback, so no timeout stops it).
     st, hd, data = preview(small_job(lut={"size": 4096, "period": 4}), {"texture": png(8, 8)})
@@ -250,7 +264,10 @@ try:
     r = raw(d, ("GET /healthz HTTP/1.1\r\nHost: x\r\n" + "".join("X-H%d: v\r\n" % i for i in range(200)) + "\r\n").encode())
     expect("header flood", status_of(r), r.split(b"\r\n\r\n", 1)[-1], 431, "headers")
     r = raw(d, b"GET /" + b"a" * 100000 + b" HTTP/1.1\r\nHost: x\r\n\r\n")
-    c.check(status_of(r) in (414, 400, None), "100 KB request line refused: %s" % r[:100])
+    expect("100 KB request line", status_of(r), r.split(b"\r\n\r\n", 1)[-1], 414, "path")
+    # One header line over httplib's 8192-byte line limit: 431 like any oversized head (D6).
+    r = raw(d, b"GET /healthz HTTP/1.1\r\nHost: x\r\nX-Big: " + b"a" * (1 << 20) + b"\r\n\r\n")
+    expect("1 MB header line", status_of(r), r.split(b"\r\n\r\n", 1)[-1], 431, "headers")
     st, _, _ = request(d, "GET", "/healthz", timeout=2)
     c.check(st == 200, "healthy after the floods")
 
@@ -268,6 +285,20 @@ try:
     c.check(b"refined.png" in data, "the 404 lists the valid names")
     st, hd, data = request(d, "GET", "/v1/jobs/%s/artifacts/refined.png" % jid, token=tok)
     c.check(st == 200, "a good name still works")
+    # A symlink planted under out/ (someone with write access to the data folder), with
+    # the artifact's size: refused, never served with the stored ETag (D7).
+    out = os.path.join(root, "data", "jobs", jid, "out")
+    size = os.path.getsize(os.path.join(out, "refined.png"))
+    decoy = os.path.join(root, "decoy.bin")
+    with open(decoy, "wb") as f:
+        f.write(b"s" * size)
+    os.rename(os.path.join(out, "refined.png"), os.path.join(out, "refined.png.orig"))
+    os.symlink(decoy, os.path.join(out, "refined.png"))
+    st, hd, data = request(d, "GET", "/v1/jobs/%s/artifacts/refined.png" % jid, token=tok)
+    c.check(st == 500 and hd.get("content-type") == "application/problem+json" and b"sss" not in data,
+            "a same-size symlink artifact is refused: %d %r" % (st, data[:120]))
+    os.remove(os.path.join(out, "refined.png"))
+    os.rename(os.path.join(out, "refined.png.orig"), os.path.join(out, "refined.png"))
     st, hd, data = request(d, "GET", "/v1/jobs/..%2f..%2fetc", token=tok)
     c.check(st == 404, "job id with ../ → 404, got %d" % st)
     st, hd, data = request(d, "GET", "/v1/nothing", token=tok)
