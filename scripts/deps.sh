@@ -8,6 +8,8 @@ pkgs=(cmake g++ make pkg-config python3
       nlohmann-json3-dev libspdlog-dev catch2 libsqlite3-dev sqlite3 libhwy-dev)
 if [ "$what" != build ]; then
   pkgs+=(povray bubblewrap curl libnoise-dev)
+  # The format check (scripts/format.sh --check, CTest `format`): Debian's clang-format 14.
+  pkgs+=(clang-format)
   # Client tests (issue 7): the add-on in Blender (numpy for its image checks), the page in
   # Chromium (playwright-core from npm: scripts/clients_node.sh), nginx in front of procbaked.
   pkgs+=(blender python3-numpy chromium nginx)
