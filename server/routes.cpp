@@ -502,22 +502,31 @@ struct HttpService::Impl {
             return send_problem(res, not_found(id));
         if (auto p = finished_job(*row))
             return send_problem(res, *p);
+        // Every file opened now, as get_artifact does (no symlink at any step, a regular
+        // file of the stored size); the descriptors live as long as the response.
         struct Entry {
             std::string header;
-            fs::path path;
+            int fd;
             uint64_t size;
         };
-        auto entries = std::make_shared<std::vector<Entry>>();
+        auto entries = std::shared_ptr<std::vector<Entry>>(new std::vector<Entry>, [](std::vector<Entry>* v) {
+            for (const auto& e : *v)
+                ::close(e.fd);
+            delete v;
+        });
         uint64_t total = 1024;  // two zero blocks end the archive
         for (const auto& a : ctx.store.artifacts(id)) {
-            fs::path path = fs::path(ctx.queue.job_dir(id)) / "out" / a.name;
-            std::error_code ec;
-            auto size = fs::file_size(path, ec);
-            if (ec || int64_t(size) != a.bytes || !is_safe_artifact_name(a.name))
+            int fd = is_safe_artifact_name(a.name) ? open_no_follow(fs::path(ctx.queue.job_dir(id)) / "out", a.name) : -1;
+            struct stat st;
+            if (fd < 0 || fstat(fd, &st) != 0 || !S_ISREG(st.st_mode) || int64_t(st.st_size) != a.bytes) {
+                if (fd >= 0)
+                    ::close(fd);
+                spdlog::error("job {}: artifact {} is missing, not a regular file or has the wrong size", id, a.name);
                 return send_problem(res, problem(500, "internal", "Internal error", "name",
                                                  "artifact " + quote_for_message(a.name) + ": cannot be read"));
-            entries->push_back({tar_header(a.name, size), path, size});
-            total += 512 + (size + 511) / 512 * 512;
+            }
+            entries->push_back({tar_header(a.name, uint64_t(st.st_size)), fd, uint64_t(st.st_size)});
+            total += 512 + (uint64_t(st.st_size) + 511) / 512 * 512;
         }
         // The stream as one sequence: per entry its header, the file, zero padding to 512.
         auto produce = [entries](size_t offset, size_t length, httplib::DataSink& sink) {
@@ -529,11 +538,9 @@ struct HttpService::Impl {
                         return sink.write(e.header.data() + (offset - at), std::min<size_t>(length, at + 512 - offset));
                     uint64_t in = offset - at - 512;
                     if (in < e.size) {
-                        std::ifstream f(e.path, std::ios::binary);
-                        f.seekg(std::streamoff(in));
                         char buf[1 << 16];
-                        f.read(buf, std::streamsize(std::min<uint64_t>({length, sizeof buf, e.size - in})));
-                        auto n = f.gcount();
+                        ssize_t n = ::pread(e.fd, buf, size_t(std::min<uint64_t>({length, sizeof buf, e.size - in})),
+                                            off_t(in));
                         return n > 0 && sink.write(buf, size_t(n));
                     }
                     static const char zeros[512] = {};
