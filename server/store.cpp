@@ -1,5 +1,7 @@
 #include "store.h"
 
+#include <chrono>
+
 #include <sqlite3.h>
 
 namespace procbake {
@@ -100,6 +102,55 @@ Status Store::exec(const char* sql)
     return {};
 }
 
+namespace {
+double now_unix()
+{
+    return std::chrono::duration<double>(std::chrono::system_clock::now().time_since_epoch()).count();
+}
+}  // namespace
+
+Status Store::recover_attempts()
+{
+    // Schema of earlier versions: no deaths column, no run table.
+    bool has_deaths = false;
+    {
+        Stmt s(m_db, "PRAGMA table_info(jobs)");
+        while (s.step() == SQLITE_ROW)
+            has_deaths |= s.text(1) == "deaths";
+    }
+    if (!has_deaths)
+        if (Status st = exec("ALTER TABLE jobs ADD COLUMN deaths INTEGER NOT NULL DEFAULT 0"); !st)
+            return st;
+    if (Status st = exec("CREATE TABLE IF NOT EXISTS runs (started_at REAL NOT NULL)"); !st)
+        return st;
+    double previous_start = 0;
+    {
+        Stmt s(m_db, "SELECT max(started_at) FROM runs");
+        if (s.step() == SQLITE_ROW)
+            previous_start = s.real(0);
+    }
+    int64_t finished_in_run = 0;
+    {
+        Stmt s(m_db, "SELECT count(*) FROM jobs WHERE state IN ('succeeded', 'failed', 'canceled')"
+                     " AND finished_at >= ?1");
+        s.bind(1, previous_start);
+        if (s.step() == SQLITE_ROW)
+            finished_in_run = s.integer(0);
+    }
+    {
+        Stmt s(m_db, finished_in_run > 0 ? "UPDATE jobs SET deaths = deaths + 1 WHERE state = 'running'"
+                                         : "UPDATE jobs SET deaths = deaths + 1, attempts = max(attempts - 1, 0)"
+                                           " WHERE state = 'running'");
+        if (s.step() != SQLITE_DONE)
+            return db_error(m_db, "database: recovery");
+    }
+    Stmt s(m_db, "INSERT INTO runs (started_at) VALUES (?1)");
+    s.bind(1, now_unix());
+    if (s.step() != SQLITE_DONE)
+        return db_error(m_db, "database: recovery");
+    return exec("DELETE FROM runs WHERE started_at < (SELECT max(started_at) FROM runs)");
+}
+
 Status Store::open(const std::string& path, int max_attempts, RecoveryReport* recovery)
 {
     std::lock_guard lock(m_mutex);
@@ -131,13 +182,21 @@ Status Store::open(const std::string& path, int max_attempts, RecoveryReport* re
         " sha256 TEXT NOT NULL, content_type TEXT NOT NULL, PRIMARY KEY (job_id, name));");
     if (!st)
         return st;
-    // Recovery after a crash: the bake of a running job was lost with the process.
+    // Recovery after a crash: the bake of a running job was lost with the process. A death
+    // counts against the jobs running at it (the poison-pill rule, issue 15 D5) only when
+    // other jobs finished during the run that died, so the daemon was working and these
+    // jobs are suspects; a crash loop that lets nothing finish (kills from outside, a bad
+    // host) gives the attempt back. `deaths` counts every death, so a job that alone
+    // crashes every run is still failed after 3 × max-attempts deaths.
     RecoveryReport rec;
+    if (Status st = recover_attempts(); !st)
+        return st;
     {
         Stmt s(m_db,
                "UPDATE jobs SET state = 'failed', finished_at = ?1, error_kind = 'internal', error_field = '',"
-               " error_message = 'the daemon stopped during this job ' || attempts || ' times; not retried'"
-               " WHERE state = 'running' AND attempts >= ?2");
+               " error_message = 'the daemon stopped during this job ' || deaths || ' times (' || attempts ||"
+               " ' while other jobs finished); not retried'"
+               " WHERE state = 'running' AND (attempts >= ?2 OR deaths >= 3 * ?2)");
         s.bind(1, double(time(nullptr))).bind(2, int64_t(max_attempts));
         if (s.step() != SQLITE_DONE)
             return db_error(m_db, "database: recovery");

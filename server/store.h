@@ -47,7 +47,8 @@ public:
     ~Store();
     /// Opens (creating) DIR/jobs.sqlite, runs PRAGMA integrity_check (refuses a damaged
     /// file), and puts running jobs back in the queue (or fails those that were running
-    /// `max_attempts` times: a job that crashes the daemon must not crash it forever).
+    /// `max_attempts` times while other jobs finished, or 3 × max_attempts times in all: a job
+    /// that crashes the daemon must not crash it forever, a crash loop must not fail innocent jobs).
     Status open(const std::string& path, int max_attempts, RecoveryReport* recovery);
 
     /// Inserts a queued job; fails with invalid_input on a duplicate (tenant, idem_key).
@@ -77,6 +78,8 @@ public:
 
 private:
     Status exec(const char* sql);
+    /// At open: counts a death against the jobs that were running (see open()).
+    Status recover_attempts();
     sqlite3* m_db = nullptr;
     std::mutex m_mutex;
 };

@@ -57,7 +57,7 @@ set_tests_properties(bench_accuracy PROPERTIES TIMEOUT 300)
 
 # Service tests (issue 3): procbaked over real loopback HTTP with a real SQLite file.
 # Python 3 standard library only; each test stops by itself and is bounded in time.
-foreach(t roundtrip bad_input auth idempotency crash overload slow_clients decode_budget memory)
+foreach(t roundtrip bad_input auth idempotency crash overload slow_clients decode_budget memory kills)
   add_test(NAME service_${t}
            COMMAND ${Python3_EXECUTABLE} ${CMAKE_CURRENT_SOURCE_DIR}/service/${t}_test.py
                    $<TARGET_FILE:procbaked> $<TARGET_FILE:procbake> ${PROJECT_SOURCE_DIR})

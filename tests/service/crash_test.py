@@ -24,7 +24,7 @@ tex = png(16, 16)
 budget_end = time.time() + 60
 
 d = Daemon(procbaked, data, args=["--workers", "2", "--bake-threads", "1", "--max-queue", "1000",
-                                  "--max-jobs-per-tenant", "1000", "--max-attempts", "100"])
+                                  "--max-jobs-per-tenant", "1000"])  # default --max-attempts (3)
 try:
     for rnd in range(ROUNDS):
         if time.time() > budget_end:
