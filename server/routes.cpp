@@ -19,10 +19,11 @@
 #include <nlohmann/json.hpp>
 #include <spdlog/spdlog.h>
 
+#include "job/durable_file.h"
+#include "job/report.h"
 #include "engine/image_io.h"
 #include "engine/refine.h"
 #include "http_guard.h"
-#include "job/artifacts.h"
 #include "job/job_spec.h"
 #include "job/schema_validate.h"
 #include "static_files.h"
