@@ -7,16 +7,6 @@
 
 namespace procbake {
 
-bool is_safe_name(const std::string& s)
-{
-    if (s.empty() || s.size() > 64)
-        return false;
-    for (char c : s)
-        if (!(std::isalnum(static_cast<unsigned char>(c)) || c == '_' || c == '-' || c == '.'))
-            return false;
-    return true;
-}
-
 Status TokenStore::load(const std::string& path)
 {
     std::ifstream f(path);

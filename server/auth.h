@@ -10,6 +10,7 @@
 #include <string>
 
 #include "engine/status.h"
+#include "engine/util.h"
 
 namespace procbake {
 
@@ -28,7 +29,6 @@ private:
     std::string m_path;
 };
 
-/// Tenant names and job ids: [A-Za-z0-9_.-]{1,64}.
-bool is_safe_name(const std::string& s);
+// Tenant names and job ids are checked by is_safe_name (engine/util.h).
 
 }  // namespace procbake

@@ -25,11 +25,4 @@ std::string dump_json(const nlohmann::json& j, int indent)
     return j.dump(indent, ' ', false, nlohmann::json::error_handler_t::replace);
 }
 
-std::string ascii_lower(std::string s)
-{
-    for (auto& c : s)
-        c = char(std::tolower(static_cast<unsigned char>(c)));
-    return s;
-}
-
 }  // namespace procbake

@@ -9,6 +9,7 @@
 #include <nlohmann/json.hpp>
 
 #include "engine/status.h"
+#include "engine/util.h"
 
 namespace procbake {
 
@@ -31,7 +32,6 @@ Problem from_error(const Error& e);
 /// Every JSON answer is written with this: invalid UTF-8 is replaced, never thrown.
 std::string dump_json(const nlohmann::json& j, int indent = -1);
 
-/// ASCII lower case of a header name or value.
-std::string ascii_lower(std::string s);
+// ascii_lower (header names and values): engine/util.h.
 
 }  // namespace procbake

@@ -16,6 +16,7 @@
 #include <nlohmann/json.hpp>
 #include <spdlog/spdlog.h>
 
+#include "engine/util.h"
 #include "job/durable_file.h"
 #include "job/report.h"
 #include "engine/image_io.h"
@@ -32,24 +33,6 @@ namespace fs = std::filesystem;
 using json = nlohmann::json;
 
 namespace {
-
-std::string iso_time(double unix_s)
-{
-    if (unix_s <= 0)
-        return "";
-    std::time_t t = std::time_t(unix_s);
-    std::tm tm{};
-    gmtime_r(&t, &tm);
-    char buf[96];
-    std::snprintf(buf, sizeof buf, "%04d-%02d-%02dT%02d:%02d:%02d.%03dZ", tm.tm_year + 1900, tm.tm_mon + 1,
-                  tm.tm_mday, tm.tm_hour, tm.tm_min, tm.tm_sec, int(std::fmod(unix_s, 1.0) * 1000));
-    return buf;
-}
-
-double now_s()
-{
-    return std::chrono::duration<double>(std::chrono::system_clock::now().time_since_epoch()).count();
-}
 
 std::string new_job_id()
 {
@@ -191,7 +174,7 @@ struct HttpService::Impl {
         row.id = new_job_id();
         t_ctx.job_id = row.id;
         row.tenant = t_ctx.tenant;
-        row.created_at = now_s();
+        row.created_at = unix_now_s();
         row.idem_key = key;
         row.body_sha = sub.body_sha;
         row.job_json = dump_json(sub.doc);

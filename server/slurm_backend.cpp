@@ -18,6 +18,7 @@
 
 #include <spdlog/spdlog.h>
 
+#include "engine/util.h"
 #include "job/tiles.h"
 
 namespace procbake {
@@ -25,12 +26,6 @@ namespace procbake {
 namespace fs = std::filesystem;
 
 namespace {
-
-using Clock = std::chrono::steady_clock;
-
-double seconds_since(Clock::time_point t0) {
-  return std::chrono::duration<double>(Clock::now() - t0).count();
-}
 
 bool safe_id(const std::string &id) {
   if (id.empty() || id.size() > 64)

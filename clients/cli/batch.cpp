@@ -23,6 +23,7 @@
 
 #include <httplib.h>
 
+#include "engine/util.h"
 #include "job/run_job.h"
 #include "job/job_spec.h"
 #include "remote.h"
@@ -104,16 +105,6 @@ Result<json> load_job_doc(const json& v, const fs::path& base, const std::string
         return invalid(field, field + " \"" + v.get<std::string>() + "\": must hold a JSON object");
     absolutize_paths(*doc, p.parent_path());
     return *doc;
-}
-
-std::string iso_now()
-{
-    std::time_t t = std::time(nullptr);
-    std::tm tm{};
-    gmtime_r(&t, &tm);
-    char buf[32];
-    std::strftime(buf, sizeof buf, "%Y-%m-%dT%H:%M:%SZ", &tm);
-    return buf;
 }
 
 // ---------------------------------------------------------------------------------------
@@ -331,7 +322,7 @@ Status write_stamp(const std::string& dir, const std::string& key, const std::st
                   {"key_format", kKeyFormat},
                   {"engine_version", engine_version},
                   {"report_sha256", report_sha},
-                  {"baked_at", iso_now()}};
+                  {"baked_at", iso_time(unix_now_s(), false)}};
     if (!job_id.empty())
         stamp["job_id"] = job_id;
     return write_file_atomic(dir, kStampName, stamp.dump(2) + "\n");
@@ -862,7 +853,7 @@ int cmd_batch(const std::vector<std::string>& args)
                     {"mode", opt.local ? "local" : "server"},
                     {"server", opt.server},
                     {"engine_version", engine_version},
-                    {"finished_at", iso_now()},
+                    {"finished_at", iso_time(unix_now_s(), false)},
                     {"seconds", total_s},
                     {"parallel", parallel},
                     {"ok", ok && rc == kExitOk},

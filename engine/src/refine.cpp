@@ -7,19 +7,13 @@
 #include <mutex>
 
 #include "engine/noise.h"
+#include "engine/util.h"
 #include "parallel.h"
 #include "refine_internal.h"
 
 namespace procbake {
 
 namespace {
-
-using Clock = std::chrono::steady_clock;
-
-double seconds_since(Clock::time_point t0)
-{
-    return std::chrono::duration<double>(Clock::now() - t0).count();
-}
 
 // Runs `rows(y0, y1, counters)` over row blocks on `threads` threads; blocks map to
 // fixed rows, so the result does not depend on the thread count.

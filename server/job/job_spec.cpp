@@ -1,5 +1,7 @@
 #include "job/job_spec.h"
 
+#include "engine/util.h"
+
 #include <algorithm>
 #include <cctype>
 #include <cmath>
@@ -48,12 +50,6 @@ int64_t integer_of(const json& v)
 bool is_power_of_two(int64_t n)
 {
     return n > 0 && (n & (n - 1)) == 0;
-}
-
-std::string lower(std::string s)
-{
-    for (char& c : s) c = static_cast<char>(std::tolower(static_cast<unsigned char>(c)));
-    return s;
 }
 
 /// Collects rule errors up to a cap, like the schema validator.
@@ -166,7 +162,7 @@ void check_materials(const json& doc, const ParseLimits& limits, RuleErrors& out
                                      " (all materials must select the same way: " +
                                      (by_match ? "by colour table" : "by label map") + ")");
         if (const json* c = member(m, "match")) {
-            auto [it, fresh] = colours.emplace(lower(c->get<std::string>()), i);
+            auto [it, fresh] = colours.emplace(ascii_lower(c->get<std::string>()), i);
             if (!fresh) out.invalid_value(p + ".match", *c, "same colour as " + index_path("materials", it->second));
         }
         if (const json* l = member(m, "label")) {

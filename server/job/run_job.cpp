@@ -7,6 +7,7 @@
 #include <map>
 #include <thread>
 
+#include "engine/util.h"
 #include "job/pov.h"
 #include "job/pov_folder.h"
 #include "job/report.h"
@@ -16,13 +17,6 @@ namespace procbake {
 namespace fs = std::filesystem;
 
 namespace {
-
-using Clock = std::chrono::steady_clock;
-
-double seconds_since(Clock::time_point t0)
-{
-    return std::chrono::duration<double>(Clock::now() - t0).count();
-}
 
 // The offset map of eq. 2 as a 16-bit RGB image: R, G hold 4·k (k < 16384, so 4k/65535
 // is exact in 16 bits); the offset is k/256.

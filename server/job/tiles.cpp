@@ -16,6 +16,7 @@
 
 #include "engine/color.h"
 #include "engine/image_io.h"
+#include "engine/util.h"
 #include "job/artifact_stream.h"
 #include "job/durable_file.h"
 #include "job/job_spec.h"
@@ -33,15 +34,10 @@ static_assert(std::endian::native == std::endian::little,
 
 namespace {
 
-using Clock = std::chrono::steady_clock;
 constexpr char kMagic[8] = {'P', 'B', 'T', 'I', 'L', 'E', '1', '\0'};
 constexpr int64_t kHeaderBytes = 64;
 constexpr int kHeaderInts =
     10; // index, x0, y0, x1, y1, out_w, out_h, refined, height, normal
-
-double seconds_since(Clock::time_point t0) {
-  return std::chrono::duration<double>(Clock::now() - t0).count();
-}
 
 Error io(const std::string &msg) { return Error{ErrorKind::io, "tile", msg}; }
 
