@@ -1,12 +1,11 @@
 #pragma once
 /// Execution backends (docs/cluster.md): where a job's bake runs. The daemon
 /// stays the API and the source of truth (store.h); a backend only turns a
-/// running job into a folder of artifacts, the same bytes whichever backend ran
-/// it.
+/// running job into a folder of artifacts, the same bytes whichever backend
+/// ran it.
 ///   local: run_job in the daemon's worker threads (the default).
 ///   slurm: an array job of `procbake bake-tile` tasks on shared storage,
-///   assembled by
-///          the daemon (slurm_backend.h).
+///          assembled by the daemon (slurm_backend.h).
 #include <functional>
 #include <memory>
 #include <string>
@@ -20,8 +19,8 @@ namespace procbake {
 enum class BackendSignal {
   go,     ///< keep going
   cancel, ///< the user canceled: stop and clean up (Slurm: scancel)
-  stop,   ///< the daemon is stopping: stop here, leave cluster work running for
-          ///< the restart
+  stop,   ///< the daemon is stopping: stop here, leave cluster work running
+          ///< for the restart
 };
 
 struct BackendJob {

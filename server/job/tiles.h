@@ -6,19 +6,16 @@
 ///
 /// Rules shared by every function here:
 /// - A job folder on shared storage holds job.json (the job as submitted),
-/// input/ (its
-///   images), tiles.json (the grid and limits, written by the daemon) and
-///   tiles/.
-/// - Tile i covers output pixels [x0, x1) × [y0, y1) of a row-major grid of T×T
-/// tiles
-///   (the last column and row are cut to the image). Its pixels are
+///   input/ (its images), tiles.json (the grid and limits, written by the
+///   daemon) and tiles/.
+/// - Tile i covers output pixels [x0, x1) × [y0, y1) of a row-major grid of
+///   T×T tiles (the last column and row are cut to the image). Its pixels are
 ///   bit-identical to the same pixels of a whole bake (BakeOptions::region),
 ///   whatever process, thread count or order baked it.
 /// - tiles/<i>.tile holds a 64-byte header and the raw float planes;
-/// tiles/<i>.json,
-///   written after it, holds its size and sha256. Both go temp → fsync →
-///   rename, so a tile is either absent or complete; the sidecar's presence
-///   means "done".
+///   tiles/<i>.json, written after it, holds its size and sha256. Both go
+///   temp → fsync → rename, so a tile is either absent or complete; the
+///   sidecar's presence means "done".
 /// - Errors are values naming the tile and what is wrong; nothing here throws.
 #include <cstdint>
 #include <string>
@@ -98,16 +95,17 @@ void remove_tile(const std::string &job_dir, int index);
 struct AssemblyStats {
   double prepare_s = 0, stream_s = 0, write_s = 0;
   int64_t tile_bytes = 0;
-  int64_t peak_buffer_bytes =
-      0; ///< scanline buffers the streaming held at once
+  /// Scanline buffers the streaming held at once.
+  int64_t peak_buffer_bytes = 0;
 };
 
 /// Writes the job's artifacts into `out_dir` from its verified tiles,
-/// bit-identical to run_job: the LUTs, offsets, plan and accuracy come from a
-/// one-pixel bake of the job (region-independent), the images are streamed
-/// scanline by scanline from the tiles (memory ≈ one output row of every image,
-/// never the whole image), and report.json lists the artifacts in run_job's
-/// order. A `pov` job also needs its refined image in memory (the scene's
+/// bit-identical to run_job and by run_job's recipe (run_job.h: prepare_run,
+/// an ArtifactStream, finish_run): the LUTs, offsets, plan and accuracy come
+/// from a one-pixel bake of the job (region-independent), the images are
+/// streamed scanline by scanline from the tiles (memory ≈ one output row of
+/// every image, never the whole image), and report.json lists the artifacts in
+/// run_job's order. A `pov` job also needs its refined image in memory (the scene's
 /// reference). Every tile is verified again as it is read. `opt.report_extra`
 /// is merged into report.json.
 Result<RunResult> assemble_tiles(const std::string &job_dir,
