@@ -58,7 +58,7 @@ set_tests_properties(bench_accuracy PROPERTIES TIMEOUT 300)
 
 # Service tests (issue 3): procbaked over real loopback HTTP with a real SQLite file.
 # Python 3 standard library only; each test stops by itself and is bounded in time.
-foreach(t roundtrip bad_input auth idempotency crash overload slow_clients decode_budget memory)
+foreach(t roundtrip bad_input auth idempotency crash overload slow_clients decode_budget memory kills)
   add_test(NAME service_${t}
            COMMAND ${Python3_EXECUTABLE} ${CMAKE_CURRENT_SOURCE_DIR}/service/${t}_test.py
                    $<TARGET_FILE:procbaked> $<TARGET_FILE:procbake> ${PROJECT_SOURCE_DIR})
@@ -71,14 +71,23 @@ endforeach()
 add_test(NAME clients_batch
          COMMAND ${Python3_EXECUTABLE} ${CMAKE_CURRENT_SOURCE_DIR}/clients/batch_test.py
                  $<TARGET_FILE:procbake> $<TARGET_FILE:procbaked>)
-foreach(t blender page nginx)
+foreach(t blender page nginx archive)
   add_test(NAME clients_${t}
            COMMAND ${Python3_EXECUTABLE} ${CMAKE_CURRENT_SOURCE_DIR}/clients/${t}_test.py
                    $<TARGET_FILE:procbaked> ${PROJECT_SOURCE_DIR})
   set_tests_properties(clients_${t} PROPERTIES SKIP_RETURN_CODE 77)
 endforeach()
-set_tests_properties(clients_batch clients_blender clients_page clients_nginx PROPERTIES TIMEOUT 300 LABELS clients)
+set_tests_properties(clients_batch clients_blender clients_page clients_nginx clients_archive PROPERTIES TIMEOUT 300 LABELS clients)
 set_tests_properties(clients_blender PROPERTIES TIMEOUT 600)
+
+# The container image (issue 16, docker/README.md): Debian's dockerd, a debian:12 base made
+# with debootstrap when missing (nothing is pulled), the image built from the checkout and
+# run behind docker/nginx.conf; the sample's artifacts equal a local bake and verify passes
+# inside. Fails (no skip) when dockerd cannot start. The build compiles the project: slow.
+add_test(NAME container
+         COMMAND ${Python3_EXECUTABLE} ${CMAKE_CURRENT_SOURCE_DIR}/clients/container_test.py
+                 $<TARGET_FILE:procbake> ${PROJECT_SOURCE_DIR})
+set_tests_properties(container PROPERTIES TIMEOUT 2700 LABELS container RUN_SERIAL TRUE)
 
 # Cluster (issue 8, docs/cluster.md): tiles are exact and the streamed assembly equals
 # run_job byte for byte (C++, no Slurm needed); then procbaked with --backend slurm on a
