@@ -1,6 +1,9 @@
 #include "routes.h"
 
+#include <fcntl.h>
 #include <sys/socket.h>
+#include <sys/stat.h>
+#include <unistd.h>
 #include <httplib.h>
 
 #include <atomic>
@@ -16,6 +19,7 @@
 #include <nlohmann/json.hpp>
 #include <spdlog/spdlog.h>
 
+#include "engine/util.h"
 #include "job/durable_file.h"
 #include "job/report.h"
 #include "engine/image_io.h"
@@ -33,22 +37,24 @@ using json = nlohmann::json;
 
 namespace {
 
-std::string iso_time(double unix_s)
+// Opens dir/name (name: checked, relative, '/'-separated) read-only, refusing a symlink at
+// the last step or any step below `dir`. -1 on any failure.
+int open_no_follow(const fs::path& dir, const std::string& name)
 {
-    if (unix_s <= 0)
-        return "";
-    std::time_t t = std::time_t(unix_s);
-    std::tm tm{};
-    gmtime_r(&t, &tm);
-    char buf[96];
-    std::snprintf(buf, sizeof buf, "%04d-%02d-%02dT%02d:%02d:%02d.%03dZ", tm.tm_year + 1900, tm.tm_mon + 1,
-                  tm.tm_mday, tm.tm_hour, tm.tm_min, tm.tm_sec, int(std::fmod(unix_s, 1.0) * 1000));
-    return buf;
-}
-
-double now_s()
-{
-    return std::chrono::duration<double>(std::chrono::system_clock::now().time_since_epoch()).count();
+    int at = ::open(dir.c_str(), O_RDONLY | O_DIRECTORY | O_CLOEXEC);
+    size_t start = 0;
+    while (at >= 0) {
+        size_t slash = name.find('/', start);
+        std::string seg = name.substr(start, slash == std::string::npos ? std::string::npos : slash - start);
+        int flags = O_RDONLY | O_NOFOLLOW | O_CLOEXEC | (slash == std::string::npos ? 0 : O_DIRECTORY);
+        int next = ::openat(at, seg.c_str(), flags);
+        ::close(at);
+        if (slash == std::string::npos)
+            return next;
+        at = next;
+        start = slash + 1;
+    }
+    return -1;
 }
 
 std::string new_job_id()
@@ -191,7 +197,7 @@ struct HttpService::Impl {
         row.id = new_job_id();
         t_ctx.job_id = row.id;
         row.tenant = t_ctx.tenant;
-        row.created_at = now_s();
+        row.created_at = unix_now_s();
         row.idem_key = key;
         row.body_sha = sub.body_sha;
         row.job_json = dump_json(sub.doc);
@@ -404,26 +410,133 @@ struct HttpService::Impl {
             res.status = 304;
             return;
         }
-        fs::path path = fs::path(ctx.queue.job_dir(id)) / "out" / name;
-        std::error_code ec;
-        auto size = fs::file_size(path, ec);
-        if (ec || int64_t(size) != art->bytes) {
-            spdlog::error("job {}: artifact {} is missing or has the wrong size", id, name);
+        // Opened without following a symlink at any step (issue 15, D7): a link planted
+        // under out/ is never served with the stored ETag.
+        int fd = open_no_follow(fs::path(ctx.queue.job_dir(id)) / "out", name);
+        struct stat st;
+        if (fd < 0 || fstat(fd, &st) != 0 || !S_ISREG(st.st_mode) || int64_t(st.st_size) != art->bytes) {
+            if (fd >= 0)
+                ::close(fd);
+            spdlog::error("job {}: artifact {} is missing, not a regular file or has the wrong size", id, name);
             return send_problem(res, problem(500, "internal", "Internal error", "name",
                                              "artifact " + quote_for_message(name) + ": cannot be read"));
         }
-        auto file = std::make_shared<std::ifstream>(path, std::ios::binary);
+        auto file = std::shared_ptr<int>(new int(fd), [](int* f) {
+            ::close(*f);
+            delete f;
+        });
         res.status = 200;
-        res.set_content_provider(size_t(size), art->content_type,
+        res.set_content_provider(size_t(st.st_size), art->content_type,
                                  [file](size_t offset, size_t length, httplib::DataSink& sink) {
                                      char buf[1 << 16];
-                                     file->seekg(std::streamoff(offset));
-                                     file->read(buf, std::streamsize(std::min(length, sizeof buf)));
-                                     auto n = file->gcount();
+                                     ssize_t n = ::pread(*file, buf, std::min(length, sizeof buf), off_t(offset));
                                      if (n <= 0)
                                          return false;
                                      return sink.write(buf, size_t(n));
                                  });
+    }
+
+    // One ustar header block for a regular file (POSIX.1-1988 ustar layout); mtime 0 and
+    // fixed owner, so the archive's bytes are a function of the artifacts alone.
+    static std::string tar_header(const std::string& name, uint64_t size)
+    {
+        std::string h(512, '\0');
+        std::string base = name, prefix;
+        if (name.size() > 100) {  // split at a '/' into prefix (155) and name (100)
+            size_t cut = name.rfind('/', 155);
+            prefix = name.substr(0, cut);
+            base = name.substr(cut + 1);
+        }
+        auto put = [&](size_t at, size_t width, const std::string& v) { h.replace(at, std::min(v.size(), width), v.substr(0, width)); };
+        auto octal = [&](size_t at, size_t width, uint64_t v) {
+            char buf[24];
+            std::snprintf(buf, sizeof buf, "%0*llo", int(width - 1), static_cast<unsigned long long>(v));
+            put(at, width - 1, buf);
+        };
+        put(0, 100, base);
+        octal(100, 8, 0644);
+        octal(108, 8, 0);
+        octal(116, 8, 0);
+        octal(124, 12, size);
+        octal(136, 12, 0);
+        h.replace(148, 8, 8, ' ');
+        h[156] = '0';
+        put(257, 6, std::string("ustar\0", 6));
+        put(263, 2, "00");
+        put(265, 32, "procbake");
+        put(297, 32, "procbake");
+        put(345, 155, prefix);
+        unsigned sum = 0;
+        for (unsigned char c : h)
+            sum += c;
+        char chk[8];
+        std::snprintf(chk, sizeof chk, "%06o", sum);
+        h.replace(148, 7, std::string(chk, 6) + '\0');
+        return h;
+    }
+
+    // GET /v1/jobs/{id}/archive: every artifact in one uncompressed tar (the images are
+    // compressed already), streamed from the job folder.
+    void get_archive(const httplib::Request& req, httplib::Response& res)
+    {
+        std::string id = req.matches[1];
+        auto row = own_job(id);
+        if (!row)
+            return send_problem(res, not_found(id));
+        if (auto p = finished_job(*row))
+            return send_problem(res, *p);
+        // Every file opened now, as get_artifact does (no symlink at any step, a regular
+        // file of the stored size); the descriptors live as long as the response.
+        struct Entry {
+            std::string header;
+            int fd;
+            uint64_t size;
+        };
+        auto entries = std::shared_ptr<std::vector<Entry>>(new std::vector<Entry>, [](std::vector<Entry>* v) {
+            for (const auto& e : *v)
+                ::close(e.fd);
+            delete v;
+        });
+        uint64_t total = 1024;  // two zero blocks end the archive
+        for (const auto& a : ctx.store.artifacts(id)) {
+            int fd = is_safe_artifact_name(a.name) ? open_no_follow(fs::path(ctx.queue.job_dir(id)) / "out", a.name) : -1;
+            struct stat st;
+            if (fd < 0 || fstat(fd, &st) != 0 || !S_ISREG(st.st_mode) || int64_t(st.st_size) != a.bytes) {
+                if (fd >= 0)
+                    ::close(fd);
+                spdlog::error("job {}: artifact {} is missing, not a regular file or has the wrong size", id, a.name);
+                return send_problem(res, problem(500, "internal", "Internal error", "name",
+                                                 "artifact " + quote_for_message(a.name) + ": cannot be read"));
+            }
+            entries->push_back({tar_header(a.name, uint64_t(st.st_size)), fd, uint64_t(st.st_size)});
+            total += 512 + (uint64_t(st.st_size) + 511) / 512 * 512;
+        }
+        // The stream as one sequence: per entry its header, the file, zero padding to 512.
+        auto produce = [entries](size_t offset, size_t length, httplib::DataSink& sink) {
+            uint64_t at = 0;
+            for (const auto& e : *entries) {
+                uint64_t padded = (e.size + 511) / 512 * 512, end = at + 512 + padded;
+                if (offset < end) {
+                    if (offset < at + 512)
+                        return sink.write(e.header.data() + (offset - at), std::min<size_t>(length, at + 512 - offset));
+                    uint64_t in = offset - at - 512;
+                    if (in < e.size) {
+                        char buf[1 << 16];
+                        ssize_t n = ::pread(e.fd, buf, size_t(std::min<uint64_t>({length, sizeof buf, e.size - in})),
+                                            off_t(in));
+                        return n > 0 && sink.write(buf, size_t(n));
+                    }
+                    static const char zeros[512] = {};
+                    return sink.write(zeros, std::min<size_t>(length, end - offset));
+                }
+                at = end;
+            }
+            static const char zeros[1024] = {};
+            return sink.write(zeros, std::min<size_t>(length, at + 1024 - offset));
+        };
+        res.status = 200;
+        res.set_header("Content-Disposition", "attachment; filename=\"" + id + ".tar\"");
+        res.set_content_provider(size_t(total), "application/x-tar", produce);
     }
 
     void metrics(const httplib::Request&, httplib::Response& res)
@@ -527,12 +640,20 @@ struct HttpService::Impl {
                 return;
             std::string detail = req.method + " " + quote_for_message(req.path) + ": no such route; see docs/api.md";
             Problem p = problem(res.status, "http-" + std::to_string(res.status), "Error", "path", detail);
-            if (res.status == 400)
+            if (res.status == 400 && !req.method.empty()) {
+                // httplib 0.11.4 answers 400 after a valid request line only when a header
+                // line is over its 8192-byte limit (other bad lines are skipped) or the
+                // connection ended mid-head, when nobody reads the answer (issue 15, D6).
+                res.status = 431;
+                p = problem(431, "headers-too-large", "Request header fields too large", "headers",
+                            "headers: a header line is longer than 8192 bytes");
+                p.close = true;
+            } else if (res.status == 400)
                 p = problem(400, "bad-request", "Bad request", "request", "request: malformed");
             else if (res.status == 413)
                 p = problem(413, "too-large", "Payload too large", "body", "body: over max-upload-bytes");
             else if (res.status == 414)
-                p = problem(414, "uri-too-long", "URI too long", "path", "request line: too long");
+                p = problem(414, "uri-too-long", "URI too long", "path", "path: the request line is longer than 8192 bytes");
             else if (res.status == 405)
                 p = problem(405, "method-not-allowed", "Method not allowed", "method", detail);
             send_problem(res, p);
@@ -581,6 +702,7 @@ struct HttpService::Impl {
         svr.Delete(R"(/v1/jobs/([^/]+))", guarded(&Impl::cancel_job));
         svr.Get(R"(/v1/jobs/([^/]+)/artifacts)", guarded(&Impl::list_artifacts));
         svr.Get(R"(/v1/jobs/([^/]+)/artifacts/(.*))", guarded(&Impl::get_artifact));
+        svr.Get(R"(/v1/jobs/([^/]+)/archive)", guarded(&Impl::get_archive));
     }
 };
 

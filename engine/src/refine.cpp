@@ -7,19 +7,13 @@
 #include <mutex>
 
 #include "engine/noise.h"
+#include "engine/util.h"
 #include "parallel.h"
 #include "refine_internal.h"
 
 namespace procbake {
 
 namespace {
-
-using Clock = std::chrono::steady_clock;
-
-double seconds_since(Clock::time_point t0)
-{
-    return std::chrono::duration<double>(Clock::now() - t0).count();
-}
 
 // Runs `rows(y0, y1, counters)` over row blocks on `threads` threads; blocks map to
 // fixed rows, so the result does not depend on the thread count.
@@ -201,6 +195,7 @@ BakeFunctions functions_stage(const Job& job, const Plan& plan, const BakeOption
     BakeFunctions f;
     f.tiles = plan.use_lut && opt.lut_evaluation == LutEvaluation::tiles;
     f.direct = make_sources(job, plan);
+    apply_test_mutation(f.direct);
     f.lut = f.direct;
     f.lut.lut = f.tiles;
     if (f.tiles)

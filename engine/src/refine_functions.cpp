@@ -1,6 +1,8 @@
 // The functions a plan needs: its patterns (direct or periodic), their LUT tiles (built
 // once and shared through a process-wide cache) and the per-texel corner offsets of eq. 2.
 #include <algorithm>
+#include <cmath>
+#include <cstdlib>
 #include <list>
 #include <mutex>
 #include <string>
@@ -112,6 +114,39 @@ Sources make_sources(const Job& job, const Plan& plan)
     if (plan.eval_r)
         s.r = make_pattern(r_spec_of(job), job.seed, kSaltR, footprint * job.interpolation.scale, r_period_of(job, plan));
     return s;
+}
+
+PlanFunctions plan_functions(const Job& job, const Plan& plan)
+{
+    Sources s = make_sources(job, plan);
+    return {std::move(s.material), std::move(s.f2), std::move(s.r), std::move(s.material_offset), s.f2_offset};
+}
+
+double test_mutate_octave_freq()
+{
+    const char* e = std::getenv("PROCBAKE_TEST_MUTATE_OCTAVE_FREQ");
+    if (!e || !*e)
+        return 1.0;
+    double k = std::strtod(e, nullptr);
+    return std::isfinite(k) && k > 0 ? k : 1.0;
+}
+
+// Test-only (refine.h): octave 1's frequency scaled by k in the functions bake()
+// evaluates directly, never in plan_functions().
+void apply_test_mutation(Sources& s)
+{
+    const double k = test_mutate_octave_freq();
+    if (k == 1.0)
+        return;
+    auto mutate = [k](Pattern& p) {
+        if (p.main.count > 1)
+            for (double& f : p.main.freq[1])
+                f *= k;
+    };
+    for (auto& p : s.material)
+        mutate(p);
+    mutate(s.f2);
+    mutate(s.r);
 }
 
 void build_tiles(const Job& job, const Plan& plan, const Sources& periodic, int threads,

@@ -82,6 +82,8 @@ Sources make_sources(const Job& job, const Plan& plan);
 /// R's period in its own domain q = P·s_r + o: the job's period scaled by s_r, so
 /// R(P·s_r + o) repeats with the job's period in P.
 std::array<double, 2> r_period_of(const Job& job, const Plan& plan);
+/// Test-only fault injection of refine.h's test_mutate_octave_freq (no-op when unset).
+void apply_test_mutation(Sources& s);
 
 /// Tabulates the periodic patterns into `luts` and points `lut` at them (`lut` may be
 /// `periodic` itself). `luts` must not be resized afterwards. `prebuilt`: see

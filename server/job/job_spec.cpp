@@ -1,5 +1,7 @@
 #include "job/job_spec.h"
 
+#include "engine/util.h"
+
 #include <algorithm>
 #include <cctype>
 #include <cmath>
@@ -45,11 +47,6 @@ int64_t integer_of(const json& v)
     return static_cast<int64_t>(v.get<double>());
 }
 
-std::string lower(std::string s)
-{
-    for (char& c : s) c = static_cast<char>(std::tolower(static_cast<unsigned char>(c)));
-    return s;
-}
 
 /// Collects rule errors up to a cap, like the schema validator.
 struct RuleErrors {
@@ -161,7 +158,7 @@ void check_materials(const json& doc, const ParseLimits& limits, RuleErrors& out
                                      " (all materials must select the same way: " +
                                      (by_match ? "by colour table" : "by label map") + ")");
         if (const json* c = member(m, "match")) {
-            auto [it, fresh] = colours.emplace(lower(c->get<std::string>()), i);
+            auto [it, fresh] = colours.emplace(ascii_lower(c->get<std::string>()), i);
             if (!fresh) out.invalid_value(p + ".match", *c, "same colour as " + index_path("materials", it->second));
         }
         if (const json* l = member(m, "label")) {
@@ -433,6 +430,10 @@ Result<Job> build_job(const json& doc, const std::string& base_dir)
     }
 
     if (const json* s = member(doc, "seed")) job.seed = static_cast<uint64_t>(integer_of(*s));
+    if (const json* v = member(doc, "verify")) {
+        if (const json* n = member(*v, "windows")) job.verify.windows = static_cast<int>(integer_of(*n));
+        if (const json* f = member(*v, "full")) job.verify.full = f->get<bool>();
+    }
     if (const json* p = member(doc, "precision"))
         job.precision = p->get<std::string>() == "fast" ? NoisePrecision::fast : NoisePrecision::exact;
     job.height_scale = number_or(doc, "height_scale", job.height_scale);
@@ -618,6 +619,8 @@ json job_to_json(const Job& job)
 
     j["seed"] = job.seed;
     j["precision"] = job.precision == NoisePrecision::fast ? "fast" : "exact";
+    if (job.verify.windows != VerifySpec{}.windows || job.verify.full)
+        j["verify"] = {{"windows", job.verify.windows}, {"full", job.verify.full}};
     j["height_scale"] = job.height_scale;
     j["normal_strength"] = job.normal_strength;
     return j;

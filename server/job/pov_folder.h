@@ -1,8 +1,8 @@
 #pragma once
 /// The pov/ folder of a job with the `pov` output (SPEC §8): the verification scene
-/// rebuilt from LUT tiles (job/pov.h emits it) and, when asked, its sandboxed render
-/// compared with the reference. A job evaluated directly gets LUTs baked for the purpose;
-/// its tolerance is the measured LUT-versus-direct error.
+/// (job/pov.h emits it: a LUT bake's scene reads its tiles, a direct bake's recomputes
+/// every function in SDL) and, when asked, its sandboxed render of the job's windows
+/// compared with the reference within the constant kVerifyToleranceLsb16 (1 LSB16).
 #include <nlohmann/json.hpp>
 
 #include "engine/job.h"
@@ -13,7 +13,7 @@
 namespace procbake {
 
 struct PovFolderOptions {
-    int threads = 1;             ///< for the LUT bake of a job evaluated directly
+    int threads = 1;             ///< unused (kept for callers)
     bool verify = false;         ///< render pov/verify.pov in the sandbox and compare
     double verify_seconds = 300; ///< wall-time limit of the render
     bool texture_exact16 = true; ///< the texture was baked as the 16-bit codes pov/texture.png holds
@@ -22,10 +22,11 @@ struct PovFolderOptions {
 struct PovFolderReport {
     nlohmann::json pov;     ///< report.json "pov"
     nlohmann::json verify;  ///< report.json "verify" (with opt.verify)
+    double verify_s = 0;    ///< time of the renders and comparisons (stage "verify")
 };
 
 /// Writes pov/ through `w` for `job` baked as `r` from `in`; with opt.verify also the
-/// render (pov/verify.png, listed once durable). A failed or impossible render never
+/// window renders (pov/verify_wK.png, listed once durable). A failed or impossible render never
 /// fails: it is reported. Errors: writing or baking failed.
 Result<PovFolderReport> write_pov_folder(const Job& job, const BakeInputs& in, const BakeResult& r,
                                          const PovFolderOptions& opt, ArtifactWriter& w);

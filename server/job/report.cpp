@@ -150,6 +150,8 @@ nlohmann::json run_report(const MeasuredBake& m, const RunReportParts& p)
     for (const auto& s : r.stages)
         stages.push_back({{"name", s.name}, {"seconds", s.seconds}});
     stages.push_back({{"name", "write"}, {"seconds", p.write_s}});
+    if (p.has_pov && p.has_verify)
+        stages.push_back({{"name", "verify"}, {"seconds", p.verify_s}});
 
     nlohmann::json mats = nlohmann::json::array();
     for (size_t i = 0; i < r.counts.material.size(); ++i)

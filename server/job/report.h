@@ -35,6 +35,7 @@ nlohmann::json quality_json(const MeasuredBake& m);
 struct RunReportParts {
     double read_s = 0;   ///< the "read" stage
     double write_s = 0;  ///< the "write" stage
+    double verify_s = 0; ///< the "verify" stage (sandboxed POV-Ray windows), listed when has_verify
     const std::vector<ArtifactInfo>* artifacts = nullptr;  ///< in the order written
     bool has_pov = false;
     nlohmann::json pov;  ///< "pov", when has_pov

@@ -42,7 +42,7 @@ def main():
             with open(os.path.join(out, "report.json")) as f:
                 report = json.load(f)
             names = {a["name"] for a in report["artifacts"]}
-            for want in ("refined.exr", "refined.png", "height.exr", "height.png", "normal.png",
+            for want in ("refined.exr", "refined.png", "normal.png",
                          "luts/lut_r.png", "luts/offsets.png", "luts/lut_f2.png"):
                 check(want in names, f"artifact {want} missing (threads {threads})")
             for a in report["artifacts"]:
@@ -62,7 +62,8 @@ def main():
         cases = [
             ({"texture": "texture.png", "interpolation": {"mode": "cubic"}},
              'interpolation.mode "cubic": must be one of nearest, bilinear, fractal'),
-            ({"texture": "texture.png", "lut": {"size": 100}}, "lut.size 100"),
+            ({"texture": "texture.png", "lut": {"size": 9000}}, "lut.size 9000: must be in [1, 8192]"),
+            ({"texture": "texture.png", "lut": {"period": 4}}, 'lut.period 4: removed: the period belongs to the functions now'),
             ({"texture": "texture.png", "colour": 1}, "colour: unknown key"),
             ({"texture": "missing.png"}, "texture"),
         ]
