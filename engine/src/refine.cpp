@@ -242,21 +242,6 @@ void bake_row(const Context& cx, const Sources& src, Counters& cnt, int y, const
     }
 }
 
-EvalCounts merge_counts(const std::vector<Counters>& per_thread, size_t materials)
-{
-    EvalCounts out;
-    out.material.assign(materials, 0);
-    for (const auto& c : per_thread) {
-        for (size_t m = 0; m < materials; ++m)
-            out.material[m] += c.material[m];
-        out.f2 += c.f2;
-        out.r += c.r;
-        out.lut_samples += c.lut;
-        out.samples += c.samples;
-    }
-    return out;
-}
-
 // Stage "refine": eq. 5 over the region plus (for normals) a one-pixel apron of heights,
 // clipped to the image, since normals need their neighbours' heights. Fills
 // res.refined and res.counts, and `heights` over `hreg` when the plan wants heights.
@@ -276,7 +261,9 @@ bool refine_stage(const Context& cx, const Sources& src, const BakeOptions& opt,
         for (int y = hreg.y0 + r0; y < hreg.y0 + r1; ++y)
             bake_row(cx, src, cnt, y, reg, hreg, res.refined, heights);
     });
-    res.counts = merge_counts(per_thread, nm);
+    res.counts = zero_counters(nm);
+    for (const auto& c : per_thread)
+        add_counts(res.counts, c);
     return finished;
 }
 
@@ -377,6 +364,18 @@ std::vector<ErrorStats> lut_error_stage(const Context& cx, const BakeFunctions& 
 }
 
 }  // namespace
+
+void add_counts(EvalCounts& into, const EvalCounts& c)
+{
+    if (into.material.size() < c.material.size())
+        into.material.resize(c.material.size(), 0);
+    for (size_t m = 0; m < c.material.size(); ++m)
+        into.material[m] += c.material[m];
+    into.f2 += c.f2;
+    into.r += c.r;
+    into.lut_samples += c.lut_samples;
+    into.samples += c.samples;
+}
 
 std::array<double, 2> pattern_offset(uint64_t seed, int material)
 {

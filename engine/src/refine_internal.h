@@ -28,11 +28,8 @@ struct Sources {
     std::array<double, 2> f2_offset{};
 };
 
-/// Evaluation counts of one thread (merged into EvalCounts at the end of a bake).
-struct Counters {
-    std::vector<uint64_t> material;
-    uint64_t f2 = 0, r = 0, lut = 0, samples = 0;
-};
+/// Evaluation counts of one thread (summed with add_counts at the end of a bake).
+using Counters = EvalCounts;
 
 struct Context {
     const Job* job;

@@ -73,7 +73,7 @@ void fractal_reweight(const Context& cx, const Sources& src, Counters& cnt, size
     }
     if (src.lut) {
         sample_lut_batch(*src.r_lut, rs.qx.data(), rs.qy.data(), 4 * count, rs.R.data());
-        cnt.lut += 4 * count;
+        cnt.lut_samples += 4 * count;
     } else {
         pattern_batch(src.r, rs.qx.data(), rs.qy.data(), nullptr, 4 * count, 2, rs.R.data(), precision);
     }
@@ -142,7 +142,7 @@ void evaluate_for(const Context& cx, Counters& cnt, const Pattern& p, const LutT
     }
     if (tile) {
         sample_lut_batch(*tile, rs.qx.data(), rs.qy.data(), k, rs.val.data());
-        cnt.lut += k;
+        cnt.lut_samples += k;
     } else {
         pattern_batch(p, rs.qx.data(), rs.qy.data(), rs.qz.data(), k, cx.plan->dims, rs.val.data(), precision);
     }

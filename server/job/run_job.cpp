@@ -116,18 +116,6 @@ Status stream_strips(const PreparedRun& p, const RunOptions& opt, int rows, int 
 
 }  // namespace
 
-void add_counts(EvalCounts& into, const EvalCounts& c)
-{
-    if (into.material.size() < c.material.size())
-        into.material.resize(c.material.size(), 0);
-    for (size_t m = 0; m < c.material.size(); ++m)
-        into.material[m] += c.material[m];
-    into.f2 += c.f2;
-    into.r += c.r;
-    into.lut_samples += c.lut_samples;
-    into.samples += c.samples;
-}
-
 Result<JobInputs> read_job_inputs(const Job& job, const RunOptions& opt)
 {
     JobInputs ji;

@@ -71,9 +71,6 @@ Result<RunResult> run_job(const Job& job, const std::string& out_dir, const RunO
 /// a multiple of 16 rows (EXR ZIP line blocks), at least 16.
 int stream_strip_rows(int out_w, int64_t strip_pixels);
 
-/// into += c, material by material (into grows to c's materials).
-void add_counts(EvalCounts& into, const EvalCounts& c);
-
 // ---- The recipe run_job and the tile assembly share ----------------------------------
 // prepare_run → open an ArtifactStream (open_image_stream) → write its rows → commit →
 // finish_run.

@@ -106,6 +106,9 @@ struct BakeResult {
     std::optional<ErrorStats> accuracy;  ///< "accuracy": vs BakeOptions::accuracy_reference
 };
 
+/// into += c, field by field and material by material (into grows to c's materials).
+void add_counts(EvalCounts& into, const EvalCounts& c);
+
 /// Runs the whole bake. Errors: invalid inputs (named), canceled.
 Result<BakeResult> bake(const Job& job, const BakeInputs& in, const BakeOptions& opt);
 
