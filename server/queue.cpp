@@ -7,6 +7,7 @@
 
 #include <spdlog/spdlog.h>
 
+#include "engine/util.h"
 #include "job/run_job.h"
 #include "job/job_spec.h"
 
@@ -15,11 +16,6 @@ namespace procbake {
 namespace fs = std::filesystem;
 
 namespace {
-
-double now_s()
-{
-    return std::chrono::duration<double>(std::chrono::system_clock::now().time_since_epoch()).count();
-}
 
 const char* kind_name(ErrorKind k)
 {
@@ -108,7 +104,7 @@ CancelOutcome JobQueue::cancel(const std::string& id)
         m_queued.erase(q);
     // Not running here: queued (or just popped and not yet marked running; the worker's
     // mark_running then fails and it skips the job).
-    if (m_store.mark_canceled(id, now_s())) {
+    if (m_store.mark_canceled(id, unix_now_s())) {
         spdlog::info("job {} state canceled", id);
         return CancelOutcome::canceled;
     }
@@ -153,10 +149,10 @@ void JobQueue::work()
 void JobQueue::run_one(const std::string& id)
 {
     auto row = m_store.get(id);
-    if (!row || row->state != "queued" || !m_store.mark_running(id, now_s()))
+    if (!row || row->state != "queued" || !m_store.mark_running(id, unix_now_s()))
         return;
     if (row->cancel_requested) {
-        m_store.mark_canceled(id, now_s());
+        m_store.mark_canceled(id, unix_now_s());
         return;
     }
     spdlog::info("job {} state running tenant {} attempt {}", id, row->tenant, row->attempts + 1);
@@ -164,7 +160,7 @@ void JobQueue::run_one(const std::string& id)
     std::string dir = job_dir(id);
     auto job = parse_job(row->job_json, (fs::path(dir) / "input").string(), m_cfg.parse_limits);
     if (!job) {
-        m_store.mark_failed(id, now_s(), kind_name(job.error().kind), job.error().field,
+        m_store.mark_failed(id, unix_now_s(), kind_name(job.error().kind), job.error().field,
                             scrub(job.error().message, m_cfg.data_dir));
         spdlog::warn("job {} state failed: {}", id, job.error().message);
         return;
@@ -197,10 +193,10 @@ void JobQueue::run_one(const std::string& id)
             m_store.requeue(id);
             spdlog::info("job {} state queued (daemon stopping)", id);
         } else if (e.kind == ErrorKind::canceled) {
-            m_store.mark_canceled(id, now_s());
+            m_store.mark_canceled(id, unix_now_s());
             spdlog::info("job {} state canceled after {:.2f} s", id, secs);
         } else {
-            m_store.mark_failed(id, now_s(), kind_name(e.kind), e.field, scrub(e.message, m_cfg.data_dir));
+            m_store.mark_failed(id, unix_now_s(), kind_name(e.kind), e.field, scrub(e.message, m_cfg.data_dir));
             spdlog::warn("job {} state failed after {:.2f} s: {}", id, secs, scrub(e.message, m_cfg.data_dir));
         }
         return;
@@ -217,12 +213,12 @@ void JobQueue::run_one(const std::string& id)
     int64_t report_bytes = int64_t(fs::file_size(report_path, ec));
     std::string report_sha = sha256_file(report_path);
     if (ec || report_sha.empty()) {
-        m_store.mark_failed(id, now_s(), "io", "", "report.json could not be read back");
+        m_store.mark_failed(id, unix_now_s(), "io", "", "report.json could not be read back");
         return;
     }
     arts.push_back({"report.json", report_bytes, report_sha, "application/json"});
     bytes += uint64_t(report_bytes);
-    if (Status st = m_store.mark_succeeded(id, now_s(), r->report.dump(), arts); !st) {
+    if (Status st = m_store.mark_succeeded(id, unix_now_s(), r->report.dump(), arts); !st) {
         spdlog::error("job {}: {}", id, st.error().message);
         return;
     }
