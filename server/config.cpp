@@ -17,7 +17,11 @@ namespace {
 struct Option {
     const char* key;
     const char* help;
-    enum Kind { text, flag, integer } kind;
+    enum Kind {
+        text,
+        flag,
+        integer
+    } kind;
     std::string* s = nullptr;
     bool* b = nullptr;
     std::function<void(int64_t)> set_int;
@@ -27,20 +31,29 @@ struct Option {
 
 std::vector<Option> options(ServerConfig& c)
 {
-    auto i32 = [](int& v) { return std::pair{std::function<void(int64_t)>([&v](int64_t x) { v = int(x); }),
-                                             std::function<int64_t()>([&v] { return int64_t(v); })}; };
-    auto i64 = [](int64_t& v) { return std::pair{std::function<void(int64_t)>([&v](int64_t x) { v = x; }),
-                                                 std::function<int64_t()>([&v] { return v; })}; };
+    auto i32 = [](int& v) {
+        return std::pair{std::function<void(int64_t)>([&v](int64_t x) { v = int(x); }),
+                         std::function<int64_t()>([&v] { return int64_t(v); })};
+    };
+    auto i64 = [](int64_t& v) {
+        return std::pair{std::function<void(int64_t)>([&v](int64_t x) { v = x; }),
+                         std::function<int64_t()>([&v] { return v; })};
+    };
     std::vector<Option> o;
-    auto text = [&](const char* k, const char* h, std::string& v) { o.push_back({k, h, Option::text, &v, nullptr, {}, 0, 0, {}}); };
-    auto flag = [&](const char* k, const char* h, bool& v) { o.push_back({k, h, Option::flag, nullptr, &v, {}, 0, 0, {}}); };
+    auto text = [&](const char* k, const char* h, std::string& v) {
+        o.push_back({k, h, Option::text, &v, nullptr, {}, 0, 0, {}});
+    };
+    auto flag = [&](const char* k, const char* h, bool& v) {
+        o.push_back({k, h, Option::flag, nullptr, &v, {}, 0, 0, {}});
+    };
     auto num = [&](const char* k, const char* h, auto acc, int64_t lo, int64_t hi) {
         o.push_back({k, h, Option::integer, nullptr, nullptr, acc.first, lo, hi, acc.second});
     };
     text("data", "folder for jobs.sqlite and job folders (required)", c.data_dir);
     text("tokens", "token file: one `token tenant` per line, reloaded on SIGHUP", c.tokens_file);
     flag("insecure-no-auth", "no tokens: every caller is tenant `local` (local demo only)", c.insecure_no_auth);
-    flag("no-verify", "skip the sandboxed POV-Ray render + compare of jobs asking for `pov` (on by default)", c.no_verify);
+    flag("no-verify", "skip the sandboxed POV-Ray render + compare of jobs asking for `pov` (on by default)",
+         c.no_verify);
     text("log-level", "trace, debug, info, warn, error", c.log_level);
     num("http-threads", "HTTP connection threads", i32(c.http_threads), 1, 256);
     num("workers", "jobs baked at once", i32(c.workers), 1, 64);
@@ -49,7 +62,8 @@ std::vector<Option> options(ServerConfig& c)
     num("max-header-count", "headers per request (431)", i32(c.max_header_count), 8, 1000);
     num("max-header-bytes", "header bytes per request (431)", i64(c.max_header_bytes), 1024, 1 << 20);
     num("read-timeout", "seconds per read on a connection", i32(c.read_timeout_s), 1, 300);
-    num("header-timeout", "seconds for a whole request head (slow clients are cut off)", i32(c.header_timeout_s), 1, 300);
+    num("header-timeout", "seconds for a whole request head (slow clients are cut off)", i32(c.header_timeout_s), 1,
+        300);
     num("write-timeout", "seconds per write on a connection", i32(c.write_timeout_s), 1, 300);
     num("max-request-seconds", "a whole upload (408)", i32(c.max_request_s), 1, 3600);
     num("body-grace-seconds", "seconds a body may lag before min-body-rate applies (408)", i32(c.body_grace_s), 1,
@@ -141,33 +155,33 @@ bool apply(ServerConfig& c, const std::string& key, const std::string& value, bo
         if (key != o.key)
             continue;
         switch (o.kind) {
-        case Option::text:
-            if (!has_value || value.empty()) {
-                msg = where + key + ": needs a value";
-                return false;
+            case Option::text:
+                if (!has_value || value.empty()) {
+                    msg = where + key + ": needs a value";
+                    return false;
+                }
+                *o.s = value;
+                return true;
+            case Option::flag:
+                if (!has_value || value == "true" || value == "1" || value == "yes")
+                    *o.b = true;
+                else if (value == "false" || value == "0" || value == "no")
+                    *o.b = false;
+                else {
+                    msg = where + key + " \"" + value + "\": must be one of true, false";
+                    return false;
+                }
+                return true;
+            case Option::integer: {
+                int64_t v;
+                if (!has_value || !parse_i64(value, &v) || v < o.lo || v > o.hi) {
+                    msg = where + key + " \"" + value + "\": must be an integer in [" + std::to_string(o.lo) + ", " +
+                          std::to_string(o.hi) + "]";
+                    return false;
+                }
+                o.set_int(v);
+                return true;
             }
-            *o.s = value;
-            return true;
-        case Option::flag:
-            if (!has_value || value == "true" || value == "1" || value == "yes")
-                *o.b = true;
-            else if (value == "false" || value == "0" || value == "no")
-                *o.b = false;
-            else {
-                msg = where + key + " \"" + value + "\": must be one of true, false";
-                return false;
-            }
-            return true;
-        case Option::integer: {
-            int64_t v;
-            if (!has_value || !parse_i64(value, &v) || v < o.lo || v > o.hi) {
-                msg = where + key + " \"" + value + "\": must be an integer in [" + std::to_string(o.lo) + ", " +
-                      std::to_string(o.hi) + "]";
-                return false;
-            }
-            o.set_int(v);
-            return true;
-        }
         }
     }
     msg = where + "unknown option \"" + key + "\"; see --help";
@@ -313,10 +327,10 @@ ParseOutcome parse_command_line(int argc, char** argv, ServerConfig& cfg, std::s
                 return false;
         return true;
     };
-    for (auto [key, value, path] : {std::tuple{"slurm-partition", &cfg.slurm_partition, false},
-                                    std::tuple{"slurm-account", &cfg.slurm_account, false},
-                                    std::tuple{"shared", &cfg.shared_dir, true},
-                                    std::tuple{"slurm-procbake", &cfg.slurm_procbake, true}})
+    for (auto [key, value, path] :
+         {std::tuple{"slurm-partition", &cfg.slurm_partition, false},
+          std::tuple{"slurm-account", &cfg.slurm_account, false}, std::tuple{"shared", &cfg.shared_dir, true},
+          std::tuple{"slurm-procbake", &cfg.slurm_procbake, true}})
         if (!plain(*value, path)) {
             message = std::string(key) + " \"" + *value + "\": may hold only letters, digits and _ - ." +
                       (path ? " / + , =" : "");

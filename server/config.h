@@ -13,61 +13,65 @@ namespace procbake {
 struct ServerConfig {
     std::string host = "127.0.0.1";
     int port = 8080;
-    std::string data_dir;           ///< required: SQLite file, job folders
+    std::string data_dir;  ///< required: SQLite file, job folders
     std::string config_file;
-    std::string tokens_file;        ///< `token tenant` per line; reloaded on SIGHUP
+    std::string tokens_file;  ///< `token tenant` per line; reloaded on SIGHUP
     bool insecure_no_auth = false;  ///< local demo only: every caller is tenant "local"
-    bool no_verify = false;         ///< skip the sandboxed POV-Ray check of jobs with `pov` output
+    bool no_verify = false;  ///< skip the sandboxed POV-Ray check of jobs with `pov` output
     std::string log_level = "info";
 
     // Threads: HTTP connections and bakes are separate resources.
     int http_threads = 16;
-    int workers = 1;       ///< jobs baked at once
+    int workers = 1;  ///< jobs baked at once
     int bake_threads = 2;  ///< threads per bake
 
     // Request limits (SPEC §9: guard in-process against cpp-httplib 0.11.4's weaknesses).
     int64_t max_upload_bytes = int64_t(64) << 20;  ///< whole multipart body → 413
-    int max_header_count = 64;                      ///< → 431
-    int64_t max_header_bytes = 16384;               ///< sum of names and values → 431
-    int read_timeout_s = 5;                         ///< per read on a connection
-    int header_timeout_s = 10;                      ///< a whole request head; then the connection is shut
+    int max_header_count = 64;  ///< → 431
+    int64_t max_header_bytes = 16384;  ///< sum of names and values → 431
+    int read_timeout_s = 5;  ///< per read on a connection
+    int header_timeout_s = 10;  ///< a whole request head; then the connection is shut
     int write_timeout_s = 5;
-    int max_request_s = 60;                          ///< a whole upload, start to end → 408
-    int body_grace_s = 5;                           ///< a body may start this late…
-    int64_t min_body_rate = 65536;                  ///< …then must arrive at this many bytes/s → 408
-    int reserved_http_threads = 4;                  ///< never taken by uploads: /healthz, /metrics, GETs
-    int keep_alive_max = 32;                        ///< requests per connection
+    int max_request_s = 60;  ///< a whole upload, start to end → 408
+    int body_grace_s = 5;  ///< a body may start this late…
+    int64_t min_body_rate = 65536;  ///< …then must arrive at this many bytes/s → 408
+    int reserved_http_threads = 4;  ///< never taken by uploads: /healthz, /metrics, GETs
+    int keep_alive_max = 32;  ///< requests per connection
 
     // Job limits.
-    int max_queue = 64;             ///< queued jobs → 503 + Retry-After
-    int max_jobs_per_tenant = 32;   ///< queued + running jobs of one tenant → 429
+    int max_queue = 64;  ///< queued jobs → 503 + Retry-After
+    int max_jobs_per_tenant = 32;  ///< queued + running jobs of one tenant → 429
     int retry_after_s = 5;
-    int max_attempts = 3;           ///< restarts a job may survive while running
+    int max_attempts = 3;  ///< restarts a job may survive while running
     ReadLimits read_limits{16384, 16384, int64_t(1) << 26};
     int64_t max_decode_pixels = int64_t(1) << 26;  ///< decoded upload pixels in flight, all requests → wait, 503
     ParseLimits parse_limits{int64_t(1) << 26, 4096, 12, 64};
 
     // Execution backend (backend.h, docs/cluster.md).
     std::string backend = "local";  ///< local | slurm
-    std::string shared_dir;         ///< slurm: job folders every node sees (required)
-    std::string slurm_partition;    ///< empty: the cluster's default
-    std::string slurm_account;      ///< empty: none
+    std::string shared_dir;  ///< slurm: job folders every node sees (required)
+    std::string slurm_partition;  ///< empty: the cluster's default
+    std::string slurm_account;  ///< empty: none
     int slurm_time_limit_min = 60;  ///< per task; 0: the partition's limit
-    int slurm_mem_mb = 4096;        ///< memory per task
-    int slurm_cpus_per_task = 1;    ///< also the task's bake threads
-    int slurm_max_tasks = 16;       ///< K of --array=…%K: tasks of one job at once
-    int slurm_tile_attempts = 3;    ///< submissions of a tile before the job fails
-    int slurm_poll_ms = 1000;       ///< squeue and tile checks
-    std::string slurm_procbake;     ///< procbake on the nodes; empty: next to procbaked
-    int tile_size = 1024;           ///< tile side in pixels
+    int slurm_mem_mb = 4096;  ///< memory per task
+    int slurm_cpus_per_task = 1;  ///< also the task's bake threads
+    int slurm_max_tasks = 16;  ///< K of --array=…%K: tasks of one job at once
+    int slurm_tile_attempts = 3;  ///< submissions of a tile before the job fails
+    int slurm_poll_ms = 1000;  ///< squeue and tile checks
+    std::string slurm_procbake;  ///< procbake on the nodes; empty: next to procbaked
+    int tile_size = 1024;  ///< tile side in pixels
 
     // Preview: synchronous, small.
     int preview_max_side = 512;
-    int max_previews = 2;       ///< at once → 503
+    int max_previews = 2;  ///< at once → 503
     int preview_timeout_s = 20;
 };
 
-enum class ParseOutcome { ok, help, error };
+enum class ParseOutcome {
+    ok,
+    help,
+    error
+};
 
 /// Fills `cfg` from argv (and the file named by --config). On error, `message` names
 /// the option, the value and what is allowed.

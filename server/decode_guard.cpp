@@ -21,12 +21,23 @@ uint64_t expected_png_bytes(uint32_t w, uint32_t h, int bit_depth, int color_typ
 {
     int channels = 0;
     switch (color_type) {
-    case 0: channels = 1; break;
-    case 2: channels = 3; break;
-    case 3: channels = 1; break;
-    case 4: channels = 2; break;
-    case 6: channels = 4; break;
-    default: return 0;
+        case 0:
+            channels = 1;
+            break;
+        case 2:
+            channels = 3;
+            break;
+        case 3:
+            channels = 1;
+            break;
+        case 4:
+            channels = 2;
+            break;
+        case 6:
+            channels = 4;
+            break;
+        default:
+            return 0;
     }
     const uint64_t bpp = uint64_t(channels) * uint64_t(bit_depth);
     auto rows = [&](uint64_t pw, uint64_t ph) { return pw == 0 || ph == 0 ? 0 : ph * (1 + (pw * bpp + 7) / 8); };
@@ -120,10 +131,10 @@ DecodeBudget::Ticket DecodeBudget::acquire(int64_t pixels, const std::string& fi
     }
     if (!m_room.wait_for(lock, wait, [&] { return m_in_flight + pixels <= m_max; })) {
         ++m_refused;
-        refused = problem(503, "busy", "Busy", field,
-                          field + ": " + std::to_string(pixels) + " pixels to decode while " +
-                              std::to_string(m_in_flight) + " of max-decode-pixels " + std::to_string(m_max) +
-                              " are being decoded; retry after 1 s");
+        refused =
+            problem(503, "busy", "Busy", field,
+                    field + ": " + std::to_string(pixels) + " pixels to decode while " + std::to_string(m_in_flight) +
+                        " of max-decode-pixels " + std::to_string(m_max) + " are being decoded; retry after 1 s");
         refused.headers.push_back({"Retry-After", "1"});
         return nullptr;
     }

@@ -64,7 +64,10 @@ void for_each_connection(int local_port, const std::function<bool(int, const std
     closedir(dir);
 }
 
-std::string conn_key(const std::string& addr, int port) { return addr + "|" + std::to_string(port); }
+std::string conn_key(const std::string& addr, int port)
+{
+    return addr + "|" + std::to_string(port);
+}
 
 }  // namespace
 
@@ -127,11 +130,11 @@ std::optional<Problem> RequestGuard::check_head(const httplib::Request& req, int
     for (const auto& [k, v] : req.headers)
         header_bytes += int64_t(k.size() + v.size());
     if (int(req.headers.size()) > m_cfg.max_header_count || header_bytes > m_cfg.max_header_bytes) {
-        Problem p = problem(431, "headers-too-large", "Request header fields too large", "headers",
-                            "headers: " + std::to_string(req.headers.size()) + " fields, " +
-                                std::to_string(header_bytes) + " bytes; at most " +
-                                std::to_string(m_cfg.max_header_count) + " fields and " +
-                                std::to_string(m_cfg.max_header_bytes) + " bytes");
+        Problem p =
+            problem(431, "headers-too-large", "Request header fields too large", "headers",
+                    "headers: " + std::to_string(req.headers.size()) + " fields, " + std::to_string(header_bytes) +
+                        " bytes; at most " + std::to_string(m_cfg.max_header_count) + " fields and " +
+                        std::to_string(m_cfg.max_header_bytes) + " bytes");
         p.close = true;
         return p;
     }
@@ -328,11 +331,12 @@ std::optional<Problem> RequestGuard::read_body(const httplib::ContentReader& rea
     if (late) {
         m_refused_slow++;
         double elapsed = std::chrono::duration<double>(Clock::now() - t_ctx.start).count();
-        Problem p = problem(408, "request-timeout", "Request timeout", "body",
-                            "body: " + std::to_string(seen) + " bytes in " + format_number(std::round(elapsed * 10) / 10) +
-                                " s; after body-grace-seconds " + std::to_string(m_cfg.body_grace_s) +
-                                " a body must arrive at min-body-rate " + std::to_string(m_cfg.min_body_rate) +
-                                " bytes/s, and within max-request-seconds " + std::to_string(m_cfg.max_request_s));
+        Problem p =
+            problem(408, "request-timeout", "Request timeout", "body",
+                    "body: " + std::to_string(seen) + " bytes in " + format_number(std::round(elapsed * 10) / 10) +
+                        " s; after body-grace-seconds " + std::to_string(m_cfg.body_grace_s) +
+                        " a body must arrive at min-body-rate " + std::to_string(m_cfg.min_body_rate) +
+                        " bytes/s, and within max-request-seconds " + std::to_string(m_cfg.max_request_s));
         p.close = true;
         return p;
     }

@@ -33,11 +33,11 @@ struct RequestContext {
     Clock::time_point start = Clock::now();
     std::string tenant;
     std::string job_id;
-    std::string content_type;         ///< the original Content-Type of a streamed upload
+    std::string content_type;  ///< the original Content-Type of a streamed upload
     std::optional<Problem> deferred;  ///< an auth failure answered after the body is read
-    bool close = false;               ///< shut the connection down once the answer is sent
+    bool close = false;  ///< shut the connection down once the answer is sent
     std::shared_ptr<void> upload_slot;  ///< held by an upload from its gate until its body is read
-    int64_t body_bytes = 0;             ///< bytes of the body read_body() received
+    int64_t body_bytes = 0;  ///< bytes of the body read_body() received
 };
 
 /// After a request with a body this large the freed heap is handed back (malloc_trim).

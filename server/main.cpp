@@ -72,9 +72,14 @@ int main(int argc, char** argv)
     ServerConfig cfg;
     std::string msg;
     switch (parse_command_line(argc, argv, cfg, msg)) {
-    case ParseOutcome::help: std::fputs(usage_text().c_str(), stdout); return 0;
-    case ParseOutcome::error: std::fprintf(stderr, "procbaked: %s\n", msg.c_str()); return 2;
-    case ParseOutcome::ok: break;
+        case ParseOutcome::help:
+            std::fputs(usage_text().c_str(), stdout);
+            return 0;
+        case ParseOutcome::error:
+            std::fprintf(stderr, "procbaked: %s\n", msg.c_str());
+            return 2;
+        case ParseOutcome::ok:
+            break;
     }
     spdlog::set_default_logger(spdlog::stderr_color_mt("procbaked"));
     spdlog::set_level(spdlog::level::from_str(cfg.log_level));
@@ -98,8 +103,9 @@ int main(int argc, char** argv)
 
     TokenStore tokens;
     if (cfg.insecure_no_auth) {
-        spdlog::warn("*** --insecure-no-auth: NO AUTHENTICATION. Every caller is tenant \"local\". "
-                     "Use this only for a local demo on 127.0.0.1. ***");
+        spdlog::warn(
+            "*** --insecure-no-auth: NO AUTHENTICATION. Every caller is tenant \"local\". "
+            "Use this only for a local demo on 127.0.0.1. ***");
     } else if (Status st = tokens.load(cfg.tokens_file); !st) {
         std::fprintf(stderr, "procbaked: %s\n", st.error().message.c_str());
         return 2;

@@ -12,11 +12,16 @@ Problem problem(int status, std::string slug, std::string title, std::string fie
 Problem from_error(const Error& e)
 {
     switch (e.kind) {
-    case ErrorKind::too_large: return problem(413, "too-large", "Over a limit", e.field, e.message);
-    case ErrorKind::invalid_input: return problem(422, "invalid-input", "Invalid input", e.field, e.message);
-    case ErrorKind::io: return problem(422, "invalid-input", "Invalid input", e.field, e.message);
-    case ErrorKind::canceled: return problem(503, "canceled", "Canceled", e.field, e.message);
-    default: return problem(500, "internal", "Internal error", e.field, "internal error; see the server log");
+        case ErrorKind::too_large:
+            return problem(413, "too-large", "Over a limit", e.field, e.message);
+        case ErrorKind::invalid_input:
+            return problem(422, "invalid-input", "Invalid input", e.field, e.message);
+        case ErrorKind::io:
+            return problem(422, "invalid-input", "Invalid input", e.field, e.message);
+        case ErrorKind::canceled:
+            return problem(503, "canceled", "Canceled", e.field, e.message);
+        default:
+            return problem(500, "internal", "Internal error", e.field, "internal error; see the server log");
     }
 }
 

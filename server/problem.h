@@ -15,7 +15,7 @@ namespace procbake {
 
 struct Problem {
     int status = 500;
-    std::string slug;    ///< last part of `type`
+    std::string slug;  ///< last part of `type`
     std::string title;
     std::string detail;  ///< names the field, the value and what is allowed
     std::string field;

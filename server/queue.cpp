@@ -20,11 +20,16 @@ namespace {
 const char* kind_name(ErrorKind k)
 {
     switch (k) {
-    case ErrorKind::invalid_input: return "invalid_input";
-    case ErrorKind::too_large: return "too_large";
-    case ErrorKind::io: return "io";
-    case ErrorKind::canceled: return "canceled";
-    default: return "internal";
+        case ErrorKind::invalid_input:
+            return "invalid_input";
+        case ErrorKind::too_large:
+            return "too_large";
+        case ErrorKind::io:
+            return "io";
+        case ErrorKind::canceled:
+            return "canceled";
+        default:
+            return "internal";
     }
 }
 
@@ -43,7 +48,10 @@ JobQueue::JobQueue(Store& store, const ServerConfig& cfg, Backend& backend)
 {
 }
 
-JobQueue::~JobQueue() { stop(); }
+JobQueue::~JobQueue()
+{
+    stop();
+}
 
 std::string JobQueue::job_dir(const std::string& id) const
 {
@@ -170,14 +178,18 @@ void JobQueue::run_one(const std::string& id)
     opt.verify = !m_cfg.no_verify;  // only acts on jobs whose outputs include "pov"
     opt.read_limits = m_cfg.read_limits;
     opt.parse_limits = m_cfg.parse_limits;
-    BackendJob bj{id, row->job_json, &*job, (fs::path(dir) / "input").string(), (fs::path(dir) / "out").string(),
-                  opt, [this, &id](double p) {
-                      std::lock_guard lock(m_mutex);
-                      m_progress[id] = p;
-                      return m_cancel[id] ? BackendSignal::cancel
-                             : m_stopping ? BackendSignal::stop
-                                          : BackendSignal::go;
-                  }};
+    BackendJob bj{
+        id,
+        row->job_json,
+        &*job,
+        (fs::path(dir) / "input").string(),
+        (fs::path(dir) / "out").string(),
+        opt,
+        [this, &id](double p) {
+            std::lock_guard lock(m_mutex);
+            m_progress[id] = p;
+            return m_cancel[id] ? BackendSignal::cancel : m_stopping ? BackendSignal::stop : BackendSignal::go;
+        }};
     const std::string& out_dir = bj.out_dir;
     auto r = m_backend.run(bj);
     double secs = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();

@@ -28,7 +28,12 @@ struct BakeStats {
     uint64_t bytes_written = 0;
 };
 
-enum class CancelOutcome { canceled, canceling, already_finished, not_found };
+enum class CancelOutcome {
+    canceled,
+    canceling,
+    already_finished,
+    not_found
+};
 
 class JobQueue {
 public:
@@ -64,7 +69,7 @@ private:
     std::condition_variable m_cv;
     std::deque<std::string> m_queued;
     std::map<std::string, double> m_progress;  ///< running jobs
-    std::map<std::string, bool> m_cancel;      ///< running jobs: cancel asked
+    std::map<std::string, bool> m_cancel;  ///< running jobs: cancel asked
     std::vector<std::thread> m_workers;
     bool m_stopping = false;
     BakeStats m_stats;

@@ -121,8 +121,7 @@ struct HttpService::Impl {
                   {"finished_at", r.finished_at > 0 ? json(iso_time(r.finished_at)) : json(nullptr)},
                   {"attempts", r.attempts},
                   {"cancel_requested", r.cancel_requested},
-                  {"links",
-                   {{"self", "/v1/jobs/" + r.id}, {"artifacts", "/v1/jobs/" + r.id + "/artifacts"}}}};
+                  {"links", {{"self", "/v1/jobs/" + r.id}, {"artifacts", "/v1/jobs/" + r.id + "/artifacts"}}}};
         j["job"] = json::parse(r.job_json, nullptr, false);
         j["plan"] = r.plan_json.empty() ? json(nullptr) : json::parse(r.plan_json, nullptr, false);
         j["timings"] = json(nullptr);
@@ -168,13 +167,14 @@ struct HttpService::Impl {
             if (auto prior = ctx.store.get_by_key(t_ctx.tenant, key)) {
                 t_ctx.job_id = prior->id;
                 if (prior->body_sha != sub.body_sha)
-                    return send_problem(res, problem(422, "idempotency-key-reused", "Idempotency key reused",
-                                                     "Idempotency-Key",
-                                                     "Idempotency-Key " + quote_for_message(key) + ": already used for job " +
-                                                         prior->id + " with another body; use a new key"));
+                    return send_problem(
+                        res, problem(422, "idempotency-key-reused", "Idempotency key reused", "Idempotency-Key",
+                                     "Idempotency-Key " + quote_for_message(key) + ": already used for job " +
+                                         prior->id + " with another body; use a new key"));
                 res.set_header("Location", "/v1/jobs/" + prior->id);
                 res.set_header("Idempotent-Replayed", "true");
-                return send_json(res, 202, {{"id", prior->id}, {"state", prior->state}, {"location", "/v1/jobs/" + prior->id}});
+                return send_json(res, 202,
+                                 {{"id", prior->id}, {"state", prior->state}, {"location", "/v1/jobs/" + prior->id}});
             }
         }
         std::string retry = std::to_string(ctx.cfg.retry_after_s);
@@ -188,7 +188,8 @@ struct HttpService::Impl {
         }
         if (ctx.store.count_active(t_ctx.tenant) >= ctx.cfg.max_jobs_per_tenant) {
             Problem p = problem(429, "too-many-jobs", "Too many jobs", "tenant",
-                                "tenant " + quote_for_message(t_ctx.tenant) + ": " + std::to_string(ctx.cfg.max_jobs_per_tenant) +
+                                "tenant " + quote_for_message(t_ctx.tenant) + ": " +
+                                    std::to_string(ctx.cfg.max_jobs_per_tenant) +
                                     " jobs queued or running (max-jobs-per-tenant); retry after " + retry + " s");
             p.headers.push_back({"Retry-After", retry});
             return send_problem(res, p);
@@ -260,10 +261,10 @@ struct HttpService::Impl {
         auto baked = bake(job, in, bo);
         if (!baked) {
             if (baked.error().kind == ErrorKind::canceled)
-                return send_problem(res, problem(503, "timeout", "Preview timeout", "output",
-                                                 "preview: not baked within " +
-                                                     std::to_string(ctx.cfg.preview_timeout_s) +
-                                                     " s (preview-timeout); make the output smaller"));
+                return send_problem(res,
+                                    problem(503, "timeout", "Preview timeout", "output",
+                                            "preview: not baked within " + std::to_string(ctx.cfg.preview_timeout_s) +
+                                                " s (preview-timeout); make the output smaller"));
             return send_problem(res, from_error(baked.error()));
         }
         // Encoded in memory: no temporary file, nothing to clean up.
@@ -298,8 +299,9 @@ struct HttpService::Impl {
             char* end = nullptr;
             long x = std::strtol(v.c_str(), &end, 10);
             if (v.empty() || *end || x < 1 || x > 1000)
-                return send_problem(res, problem(400, "bad-request", "Bad request", "limit",
-                                                 "limit " + quote_for_message(v) + ": must be an integer in [1, 1000]"));
+                return send_problem(res,
+                                    problem(400, "bad-request", "Bad request", "limit",
+                                            "limit " + quote_for_message(v) + ": must be an integer in [1, 1000]"));
             limit = int(x);
         }
         json jobs = json::array();
@@ -319,11 +321,14 @@ struct HttpService::Impl {
         if (!row)
             return send_problem(res, not_found(id));
         switch (ctx.queue.cancel(id)) {
-        case CancelOutcome::canceled: return send_json(res, 200, {{"id", id}, {"state", "canceled"}});
-        case CancelOutcome::canceling:
-            return send_json(res, 202, {{"id", id}, {"state", "running"}, {"cancel_requested", true}});
-        case CancelOutcome::not_found: return send_problem(res, not_found(id));
-        case CancelOutcome::already_finished: break;
+            case CancelOutcome::canceled:
+                return send_json(res, 200, {{"id", id}, {"state", "canceled"}});
+            case CancelOutcome::canceling:
+                return send_json(res, 202, {{"id", id}, {"state", "running"}, {"cancel_requested", true}});
+            case CancelOutcome::not_found:
+                return send_problem(res, not_found(id));
+            case CancelOutcome::already_finished:
+                break;
         }
         auto now = ctx.store.get(id);
         if (now && now->state == "canceled")
@@ -399,8 +404,9 @@ struct HttpService::Impl {
             names += (names.empty() ? "" : ", ") + a.name;
         }
         if (!art)
-            return send_problem(res, problem(404, "not-found", "Not found", "name",
-                                             "artifact name " + quote_for_message(name) + ": not found; must be one of " + names));
+            return send_problem(
+                res, problem(404, "not-found", "Not found", "name",
+                             "artifact name " + quote_for_message(name) + ": not found; must be one of " + names));
         std::string etag = "\"" + art->sha256 + "\"";
         res.set_header("ETag", etag);
         res.set_header("Cache-Control", "private, max-age=31536000, immutable");
@@ -447,7 +453,9 @@ struct HttpService::Impl {
             prefix = name.substr(0, cut);
             base = name.substr(cut + 1);
         }
-        auto put = [&](size_t at, size_t width, const std::string& v) { h.replace(at, std::min(v.size(), width), v.substr(0, width)); };
+        auto put = [&](size_t at, size_t width, const std::string& v) {
+            h.replace(at, std::min(v.size(), width), v.substr(0, width));
+        };
         auto octal = [&](size_t at, size_t width, uint64_t v) {
             char buf[24];
             std::snprintf(buf, sizeof buf, "%0*llo", int(width - 1), static_cast<unsigned long long>(v));
@@ -499,7 +507,8 @@ struct HttpService::Impl {
         });
         uint64_t total = 1024;  // two zero blocks end the archive
         for (const auto& a : ctx.store.artifacts(id)) {
-            int fd = is_safe_artifact_name(a.name) ? open_no_follow(fs::path(ctx.queue.job_dir(id)) / "out", a.name) : -1;
+            int fd =
+                is_safe_artifact_name(a.name) ? open_no_follow(fs::path(ctx.queue.job_dir(id)) / "out", a.name) : -1;
             struct stat st;
             if (fd < 0 || fstat(fd, &st) != 0 || !S_ISREG(st.st_mode) || int64_t(st.st_size) != a.bytes) {
                 if (fd >= 0)
@@ -585,7 +594,8 @@ struct HttpService::Impl {
     }
 
     // Wraps a handler: exceptions become a 500 problem, never a what() or a stack trace.
-    template <typename F> auto guarded(F f)
+    template <typename F>
+    auto guarded(F f)
     {
         return [this, f](const httplib::Request& req, httplib::Response& res) {
             try {
@@ -596,7 +606,8 @@ struct HttpService::Impl {
             }
         };
     }
-    template <typename F> auto guarded_reader(F f)
+    template <typename F>
+    auto guarded_reader(F f)
     {
         return [this, f](const httplib::Request& req, httplib::Response& res, const httplib::ContentReader& r) {
             try {
@@ -653,7 +664,8 @@ struct HttpService::Impl {
             else if (res.status == 413)
                 p = problem(413, "too-large", "Payload too large", "body", "body: over max-upload-bytes");
             else if (res.status == 414)
-                p = problem(414, "uri-too-long", "URI too long", "path", "path: the request line is longer than 8192 bytes");
+                p = problem(414, "uri-too-long", "URI too long", "path",
+                            "path: the request line is longer than 8192 bytes");
             else if (res.status == 405)
                 p = problem(405, "method-not-allowed", "Method not allowed", "method", detail);
             send_problem(res, p);
@@ -667,10 +679,11 @@ struct HttpService::Impl {
                 requests_by_class[c]++;
             double ms = std::chrono::duration<double, std::milli>(Clock::now() - t_ctx.start).count();
             size_t bytes = res.body.empty() ? res.content_length_ : res.body.size();
-            spdlog::info("{} {} {} {}B {:.1f}ms tenant={} job={}", req.method, quote_for_message(req.path), res.status, bytes, ms,
-                         t_ctx.tenant.empty() ? "-" : t_ctx.tenant, t_ctx.job_id.empty() ? "-" : t_ctx.job_id);
-            bool library_refusal = res.status == 400 || res.status == 408 || res.status == 413 ||
-                                   res.status == 414 || res.status == 431 || res.status == 501;
+            spdlog::info("{} {} {} {}B {:.1f}ms tenant={} job={}", req.method, quote_for_message(req.path), res.status,
+                         bytes, ms, t_ctx.tenant.empty() ? "-" : t_ctx.tenant,
+                         t_ctx.job_id.empty() ? "-" : t_ctx.job_id);
+            bool library_refusal = res.status == 400 || res.status == 408 || res.status == 413 || res.status == 414 ||
+                                   res.status == 431 || res.status == 501;
             if (t_ctx.close || library_refusal)
                 shutdown_connection(req.remote_addr, req.remote_port, bound_port);
             head_watchdog.request_finished(req.remote_addr, req.remote_port);
@@ -687,11 +700,13 @@ struct HttpService::Impl {
         svr.Get("/metrics", guarded(&Impl::metrics));
         // The tuning page (clients/web, docs/clients.md): embedded files, no token; the page
         // sends the token on its /v1 calls.
-        svr.Get(R"(/|/[A-Za-z0-9_.-]+|/sample/[A-Za-z0-9_.-]+)", [](const httplib::Request& req, httplib::Response& res) {
-            if (!serve_static(req.path, res))
-                send_problem(res, problem(404, "not-found", "Not found", "path",
-                                          "GET path " + quote_for_message(req.path) + ": no such page or route; see docs/api.md"));
-        });
+        svr.Get(R"(/|/[A-Za-z0-9_.-]+|/sample/[A-Za-z0-9_.-]+)",
+                [](const httplib::Request& req, httplib::Response& res) {
+                    if (!serve_static(req.path, res))
+                        send_problem(res, problem(404, "not-found", "Not found", "path",
+                                                  "GET path " + quote_for_message(req.path) +
+                                                      ": no such page or route; see docs/api.md"));
+                });
         svr.Get("/v1/schema", [](const httplib::Request&, httplib::Response& res) {
             res.set_content(job_schema_text(), "application/schema+json");
         });
@@ -706,7 +721,10 @@ struct HttpService::Impl {
     }
 };
 
-HttpService::HttpService(ServiceContext ctx) : m(std::make_unique<Impl>(ctx)) { m->setup(); }
+HttpService::HttpService(ServiceContext ctx) : m(std::make_unique<Impl>(ctx))
+{
+    m->setup();
+}
 
 HttpService::~HttpService() = default;
 
@@ -729,7 +747,10 @@ bool HttpService::bind(std::string& error)
     return true;
 }
 
-int HttpService::port() const { return m->bound_port; }
+int HttpService::port() const
+{
+    return m->bound_port;
+}
 
 void HttpService::run()
 {
@@ -742,6 +763,9 @@ void HttpService::run()
     m->svr.listen_after_bind();
 }
 
-void HttpService::stop() { m->svr.stop(); }
+void HttpService::stop()
+{
+    m->svr.stop();
+}
 
 }  // namespace procbake

@@ -20,40 +20,37 @@ namespace procbake {
 /// A command's outcome: exit status (-1: could not run or timed out), stdout,
 /// stderr.
 struct CommandResult {
-  int status = -1;
-  std::string out, err;
+    int status = -1;
+    std::string out, err;
 };
 
 /// Runs argv without a shell, with a wall-time limit.
-CommandResult run_command(const std::vector<std::string> &argv,
-                          int timeout_s = 30);
+CommandResult run_command(const std::vector<std::string>& argv, int timeout_s = 30);
 
 /// "0-3,5,7-9" for sbatch --array.
-std::string array_ranges(const std::vector<int> &sorted_indices);
+std::string array_ranges(const std::vector<int>& sorted_indices);
 
 class SlurmBackend final : public Backend {
 public:
-  explicit SlurmBackend(const ServerConfig &cfg);
-  const char *name() const override { return "slurm"; }
-  Status check() override;
-  Result<RunResult> run(const BackendJob &job) override;
+    explicit SlurmBackend(const ServerConfig& cfg);
+    const char* name() const override { return "slurm"; }
+    Status check() override;
+    Result<RunResult> run(const BackendJob& job) override;
 
 private:
-  struct Tasks {
-    bool ok = false; ///< squeue answered
-    std::map<int, std::string>
-        state; ///< array index → state, tasks not finished
-    std::set<std::string> array_ids;
-  };
-  Tasks query(const std::string &slurm_name) const;
-  Result<std::string> submit(const std::string &id, const std::string &dir,
-                             const std::vector<int> &indices) const;
-  void cancel_all(const std::string &slurm_name) const;
-  std::string task_detail(const std::string &array_id, int index) const;
+    struct Tasks {
+        bool ok = false;  ///< squeue answered
+        std::map<int, std::string> state;  ///< array index → state, tasks not finished
+        std::set<std::string> array_ids;
+    };
+    Tasks query(const std::string& slurm_name) const;
+    Result<std::string> submit(const std::string& id, const std::string& dir, const std::vector<int>& indices) const;
+    void cancel_all(const std::string& slurm_name) const;
+    std::string task_detail(const std::string& array_id, int index) const;
 
-  const ServerConfig &m_cfg;
-  std::string m_procbake;
-  int64_t m_max_array = 1001;
+    const ServerConfig& m_cfg;
+    std::string m_procbake;
+    int64_t m_max_array = 1001;
 };
 
-} // namespace procbake
+}  // namespace procbake

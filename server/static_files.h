@@ -25,7 +25,8 @@ const char* static_content_type(std::string_view name);
 
 /// Answers a GET for a page file: headers (no-cache, nosniff, a same-origin content security
 /// policy) and the bytes. False when the path names no page file (answer 404).
-template <typename Response> bool serve_static(std::string_view url_path, Response& res)
+template <typename Response>
+bool serve_static(std::string_view url_path, Response& res)
 {
     const EmbeddedFile* f = find_static_file(url_path);
     if (!f)
@@ -33,7 +34,8 @@ template <typename Response> bool serve_static(std::string_view url_path, Respon
     res.set_header("Cache-Control", "no-cache");
     res.set_header("X-Content-Type-Options", "nosniff");
     res.set_header("Content-Security-Policy",
-                   "default-src 'self'; img-src 'self' blob: data:; connect-src 'self' blob:; script-src 'self'; style-src 'self'; "
+                   "default-src 'self'; img-src 'self' blob: data:; connect-src 'self' blob:; script-src 'self'; "
+                   "style-src 'self'; "
                    "frame-ancestors 'none'");
     res.set_content(std::string(reinterpret_cast<const char*>(f->data), f->size), static_content_type(f->name));
     return true;

@@ -131,8 +131,9 @@ Status Store::recover_attempts()
     }
     int64_t finished_in_run = 0;
     {
-        Stmt s(m_db, "SELECT count(*) FROM jobs WHERE state IN ('succeeded', 'failed', 'canceled')"
-                     " AND finished_at >= ?1");
+        Stmt s(m_db,
+               "SELECT count(*) FROM jobs WHERE state IN ('succeeded', 'failed', 'canceled')"
+               " AND finished_at >= ?1");
         s.bind(1, previous_start);
         if (s.step() == SQLITE_ROW)
             finished_in_run = s.integer(0);
@@ -210,7 +211,8 @@ Status Store::open(const std::string& path, int max_attempts, RecoveryReport* re
     }
     {
         // A cancel asked for before the crash is honoured now.
-        Stmt s(m_db, "UPDATE jobs SET state = 'canceled', finished_at = ?1 WHERE state = 'queued' AND cancel_requested = 1");
+        Stmt s(m_db,
+               "UPDATE jobs SET state = 'canceled', finished_at = ?1 WHERE state = 'queued' AND cancel_requested = 1");
         s.bind(1, double(time(nullptr)));
         s.step();
     }
@@ -311,8 +313,9 @@ std::vector<std::pair<std::string, int64_t>> Store::count_by_state()
 bool Store::mark_running(const std::string& id, double now)
 {
     std::lock_guard lock(m_mutex);
-    Stmt s(m_db, "UPDATE jobs SET state = 'running', started_at = ?2, attempts = attempts + 1"
-                 " WHERE id = ?1 AND state = 'queued'");
+    Stmt s(m_db,
+           "UPDATE jobs SET state = 'running', started_at = ?2, attempts = attempts + 1"
+           " WHERE id = ?1 AND state = 'queued'");
     s.bind(1, id).bind(2, now);
     return s.step() == SQLITE_DONE && sqlite3_changes(m_db) == 1;
 }
@@ -357,8 +360,9 @@ Status Store::mark_failed(const std::string& id, double now, const std::string& 
                           const std::string& message)
 {
     std::lock_guard lock(m_mutex);
-    Stmt s(m_db, "UPDATE jobs SET state = 'failed', finished_at = ?2, error_kind = ?3, error_field = ?4,"
-                 " error_message = ?5 WHERE id = ?1");
+    Stmt s(m_db,
+           "UPDATE jobs SET state = 'failed', finished_at = ?2, error_kind = ?3, error_field = ?4,"
+           " error_message = ?5 WHERE id = ?1");
     s.bind(1, id).bind(2, now).bind(3, kind).bind(4, field).bind(5, message);
     if (s.step() != SQLITE_DONE)
         return db_error(m_db, "database: failed");
@@ -368,8 +372,9 @@ Status Store::mark_failed(const std::string& id, double now, const std::string& 
 bool Store::mark_canceled(const std::string& id, double now)
 {
     std::lock_guard lock(m_mutex);
-    Stmt s(m_db, "UPDATE jobs SET state = 'canceled', finished_at = ?2, cancel_requested = 1"
-                 " WHERE id = ?1 AND state IN ('queued', 'running')");
+    Stmt s(m_db,
+           "UPDATE jobs SET state = 'canceled', finished_at = ?2, cancel_requested = 1"
+           " WHERE id = ?1 AND state IN ('queued', 'running')");
     s.bind(1, id).bind(2, now);
     return s.step() == SQLITE_DONE && sqlite3_changes(m_db) == 1;
 }
@@ -385,7 +390,8 @@ bool Store::mark_cancel_requested(const std::string& id)
 Status Store::requeue(const std::string& id)
 {
     std::lock_guard lock(m_mutex);
-    Stmt s(m_db, "UPDATE jobs SET state = 'queued', attempts = max(attempts - 1, 0) WHERE id = ?1 AND state = 'running'");
+    Stmt s(m_db,
+           "UPDATE jobs SET state = 'queued', attempts = max(attempts - 1, 0) WHERE id = ?1 AND state = 'running'");
     s.bind(1, id);
     if (s.step() != SQLITE_DONE)
         return db_error(m_db, "database: requeue");

@@ -28,8 +28,8 @@ struct JobRow {
     std::string state;  ///< queued, running, succeeded, failed, canceled
     double created_at = 0, started_at = 0, finished_at = 0;  ///< unix seconds, 0: not yet
     std::string idem_key, body_sha;
-    std::string job_json;     ///< the job as accepted, image paths rewritten to input/
-    std::string plan_json;    ///< computed when the job was accepted
+    std::string job_json;  ///< the job as accepted, image paths rewritten to input/
+    std::string plan_json;  ///< computed when the job was accepted
     std::string report_json;  ///< report.json, once succeeded
     std::string error_kind, error_field, error_message;
     int attempts = 0;
@@ -39,7 +39,7 @@ struct JobRow {
 /// What a restart found and did.
 struct RecoveryReport {
     int requeued = 0;  ///< running → queued
-    int failed = 0;    ///< running too many times → failed
+    int failed = 0;  ///< running too many times → failed
 };
 
 class Store {

@@ -48,10 +48,14 @@ std::string header_param(const std::string& header, const std::string& key)
 
 const char* extension_of(const std::string& format)
 {
-    if (format == "png") return ".png";
-    if (format == "jpeg") return ".jpg";
-    if (format == "tiff") return ".tif";
-    if (format == "openexr") return ".exr";
+    if (format == "png")
+        return ".png";
+    if (format == "jpeg")
+        return ".jpg";
+    if (format == "tiff")
+        return ".tif";
+    if (format == "openexr")
+        return ".exr";
     return nullptr;
 }
 
@@ -141,8 +145,9 @@ std::optional<Problem> index_parts(std::vector<Part>& parts, std::map<std::strin
         for (const char* k : kImageParts)
             known |= part.name == k;
         if (!known)
-            return problem(422, "invalid-input", "Invalid input", escape_for_message(part.name),
-                           "part " + quote_for_message(part.name) + ": unknown; must be one of job, texture, heightfield, labels");
+            return problem(
+                422, "invalid-input", "Invalid input", escape_for_message(part.name),
+                "part " + quote_for_message(part.name) + ": unknown; must be one of job, texture, heightfield, labels");
         if (by_name.count(part.name))
             return problem(422, "invalid-input", "Invalid input", escape_for_message(part.name),
                            "part " + quote_for_message(part.name) + ": sent twice; send each part once");
@@ -186,8 +191,8 @@ std::optional<Problem> parse_job_part(const std::string& text, bool preview, con
         // A job only a preview refuses: say so, and where it fits.
         if (preview && parse_job_value(*doc, "", cfg.parse_limits))
             p.detail += "; a preview allows at most lut.size " + std::to_string(limits.max_lut_size) + ", " +
-                        std::to_string(limits.max_materials) + " materials and " +
-                        format_number(limits.max_octaves) + " octaves; use POST /v1/jobs for more";
+                        std::to_string(limits.max_materials) + " materials and " + format_number(limits.max_octaves) +
+                        " octaves; use POST /v1/jobs for more";
         return p;
     }
     sub.job = std::move(*job);
@@ -197,9 +202,8 @@ std::optional<Problem> parse_job_part(const std::string& text, bool preview, con
 
 // One image part the job names: header checks (size limits, the output size that follows
 // from the texture) before anything is decoded, then the decode.
-std::optional<Problem> read_image_part(const char* key, std::string& bytes, bool preview,
-                                       const ServerConfig& cfg, const ParseLimits& limits, DecodeBudget& budget,
-                                       Submission& sub)
+std::optional<Problem> read_image_part(const char* key, std::string& bytes, bool preview, const ServerConfig& cfg,
+                                       const ParseLimits& limits, DecodeBudget& budget, Submission& sub)
 {
     auto info = probe_image_memory(bytes, key);
     if (!info)
@@ -212,15 +216,14 @@ std::optional<Problem> read_image_part(const char* key, std::string& bytes, bool
     const ReadLimits& rl = cfg.read_limits;
     if (info->width <= 0 || info->height <= 0)
         return problem(422, "invalid-input", "Invalid input", key,
-                       std::string(key) + " " + std::to_string(info->width) + "x" +
-                           std::to_string(info->height) + ": an image needs at least 1x1 pixels");
+                       std::string(key) + " " + std::to_string(info->width) + "x" + std::to_string(info->height) +
+                           ": an image needs at least 1x1 pixels");
     if (info->width > rl.max_width || info->height > rl.max_height ||
         int64_t(info->width) * info->height > rl.max_pixels)
         return problem(413, "too-large", "Image too large", key,
-                       std::string(key) + " " + std::to_string(info->width) + "x" +
-                           std::to_string(info->height) + ": must be at most " +
-                           std::to_string(rl.max_width) + "x" + std::to_string(rl.max_height) + " and " +
-                           std::to_string(rl.max_pixels) + " pixels");
+                       std::string(key) + " " + std::to_string(info->width) + "x" + std::to_string(info->height) +
+                           ": must be at most " + std::to_string(rl.max_width) + "x" + std::to_string(rl.max_height) +
+                           " and " + std::to_string(rl.max_pixels) + " pixels");
     if (std::string(key) == "texture") {
         // The output's size follows from the header: refused before anything is decoded.
         if (Status st = check_output_size(sub.job, info->width, info->height, limits); !st)
@@ -232,8 +235,8 @@ std::optional<Problem> read_image_part(const char* key, std::string& bytes, bool
             if (w > side || h > side)
                 return problem(413, "too-large", "Preview too large", "output",
                                "output " + std::to_string(w) + "x" + std::to_string(h) +
-                                   ": a preview must be at most " + std::to_string(side) + "x" +
-                                   std::to_string(side) + "; use POST /v1/jobs for larger bakes");
+                                   ": a preview must be at most " + std::to_string(side) + "x" + std::to_string(side) +
+                                   "; use POST /v1/jobs for larger bakes");
         }
     }
     // A header over a few bytes of data is refused here, before the decoder allocates
@@ -312,8 +315,7 @@ std::optional<Problem> parse_submission(std::string body, const std::string& con
     }
     if (!sub.texture)
         return problem(422, "invalid-input", "Invalid input", "texture", "texture: missing; the job must name one");
-    BakeInputs in{&*sub.texture, sub.heightfield ? &*sub.heightfield : nullptr,
-                  sub.labels ? &*sub.labels : nullptr};
+    BakeInputs in{&*sub.texture, sub.heightfield ? &*sub.heightfield : nullptr, sub.labels ? &*sub.labels : nullptr};
     auto plan = make_plan(sub.job, in);
     if (!plan)
         return from_error(plan.error());

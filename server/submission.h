@@ -26,11 +26,10 @@ struct Part {
 std::optional<Problem> parse_boundary(const std::string& content_type, std::string& boundary);
 
 /// Splits `body` into at most 8 parts, each with a name; 400 bad-multipart otherwise.
-std::optional<Problem> parse_multipart(const std::string& body, const std::string& boundary,
-                                       std::vector<Part>& parts);
+std::optional<Problem> parse_multipart(const std::string& body, const std::string& boundary, std::vector<Part>& parts);
 
 struct Submission {
-    Job job;             ///< image paths empty or the client's names (never opened)
+    Job job;  ///< image paths empty or the client's names (never opened)
     nlohmann::json doc;  ///< the job as sent, image keys rewritten to server files
     std::map<std::string, std::string> files;  ///< server file name → bytes
     std::optional<Image> texture, heightfield, labels;

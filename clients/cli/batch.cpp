@@ -100,7 +100,8 @@ Result<json> load_job_doc(const json& v, const fs::path& base, const std::string
         return Error{ErrorKind::io, field, field + " \"" + v.get<std::string>() + "\": cannot read the job file"};
     auto doc = parse_json_strict(text, field);
     if (!doc)
-        return Error{ErrorKind::invalid_input, field, field + " \"" + v.get<std::string>() + "\": " + doc.error().message};
+        return Error{ErrorKind::invalid_input, field,
+                     field + " \"" + v.get<std::string>() + "\": " + doc.error().message};
     if (!doc->is_object())
         return invalid(field, field + " \"" + v.get<std::string>() + "\": must hold a JSON object");
     absolutize_paths(*doc, p.parent_path());
@@ -110,18 +111,33 @@ Result<json> load_job_doc(const json& v, const fs::path& base, const std::string
 // ---------------------------------------------------------------------------------------
 // What the batch does with each asset.
 
-enum class AssetState { queued, checking, running, baked, skipped, failed, canceled };
+enum class AssetState {
+    queued,
+    checking,
+    running,
+    baked,
+    skipped,
+    failed,
+    canceled
+};
 
 const char* to_string(AssetState s)
 {
     switch (s) {
-    case AssetState::queued: return "queued";
-    case AssetState::checking: return "checking";
-    case AssetState::running: return "running";
-    case AssetState::baked: return "baked";
-    case AssetState::skipped: return "skipped";
-    case AssetState::failed: return "failed";
-    case AssetState::canceled: return "canceled";
+        case AssetState::queued:
+            return "queued";
+        case AssetState::checking:
+            return "checking";
+        case AssetState::running:
+            return "running";
+        case AssetState::baked:
+            return "baked";
+        case AssetState::skipped:
+            return "skipped";
+        case AssetState::failed:
+            return "failed";
+        case AssetState::canceled:
+            return "canceled";
     }
     return "?";
 }
@@ -136,7 +152,7 @@ struct AssetRun {
     std::string key;
     std::string why_rebaked;  ///< stale reason of the previous outputs, when there were any
     std::string error;
-    std::string job_id;       ///< server mode
+    std::string job_id;  ///< server mode
     double seconds = 0;
     double progress = 0;
     int artifacts = 0;
@@ -266,20 +282,25 @@ private:
         int work_total = 0;
         for (const auto& r : m_runs) {
             switch (r.state) {
-            case AssetState::baked:
-                ++done;
-                ++work_total;
-                work_done += 1;
-                break;
-            case AssetState::skipped: ++done, ++skipped; break;
-            case AssetState::failed:
-            case AssetState::canceled: ++failed; break;
-            case AssetState::running:
-                ++running;
-                ++work_total;
-                work_done += r.progress;
-                break;
-            default: ++queued, ++work_total;
+                case AssetState::baked:
+                    ++done;
+                    ++work_total;
+                    work_done += 1;
+                    break;
+                case AssetState::skipped:
+                    ++done, ++skipped;
+                    break;
+                case AssetState::failed:
+                case AssetState::canceled:
+                    ++failed;
+                    break;
+                case AssetState::running:
+                    ++running;
+                    ++work_total;
+                    work_done += r.progress;
+                    break;
+                default:
+                    ++queued, ++work_total;
             }
         }
         double el = std::chrono::duration<double>(Clock::now() - m_start).count();
@@ -333,7 +354,8 @@ Status write_stamp(const std::string& dir, const std::string& key, const std::st
 Status replace_folder(const fs::path& partial, const fs::path& final_dir)
 {
     std::error_code ec;
-    fs::path old = final_dir.parent_path() / ("." + final_dir.filename().string() + ".old-" + std::to_string(::getpid()));
+    fs::path old =
+        final_dir.parent_path() / ("." + final_dir.filename().string() + ".old-" + std::to_string(::getpid()));
     fs::remove_all(old, ec);
     bool had_old = fs::exists(final_dir, ec);
     if (had_old) {
@@ -402,9 +424,9 @@ public:
                 continue;
             std::string bytes;
             if (!cli::read_file(sent[k].get<std::string>(), bytes))
-                return Error{ErrorKind::io, k, std::string(k) + " \"" +
-                                                   fs::path(sent[k].get<std::string>()).filename().string() +
-                                                   "\": cannot read"};
+                return Error{ErrorKind::io, k,
+                             std::string(k) + " \"" + fs::path(sent[k].get<std::string>()).filename().string() +
+                                 "\": cannot read"};
             sent[k] = std::string(k) + ".png";
             images.emplace_back(k, std::move(bytes));
         }
@@ -435,7 +457,8 @@ public:
                 fresh = true;
                 continue;
             }
-            return Error{ErrorKind::invalid_input, "", "job " + *id + " " + *outcome + (last_error.empty() ? "" : ": " + last_error)};
+            return Error{ErrorKind::invalid_input, "",
+                         "job " + *id + " " + *outcome + (last_error.empty() ? "" : ": " + last_error)};
         }
         return Error{ErrorKind::internal, "", "job did not succeed"};
     }
@@ -587,8 +610,8 @@ Result<Manifest> load_manifest(const std::string& path)
 
 Result<std::string> asset_key(const BatchAsset& asset, const std::string& engine_version)
 {
-    std::string text = std::string(kKeyFormat) + "\nengine " + engine_version + "\njob " +
-                       job_to_json(asset.job).dump() + "\n";
+    std::string text =
+        std::string(kKeyFormat) + "\nengine " + engine_version + "\njob " + job_to_json(asset.job).dump() + "\n";
     const std::pair<const char*, const std::string*> inputs[] = {
         {"texture", &asset.job.texture}, {"heightfield", &asset.job.heightfield}, {"labels", &asset.job.labels}};
     for (const auto& [key, path] : inputs) {
@@ -596,8 +619,8 @@ Result<std::string> asset_key(const BatchAsset& asset, const std::string& engine
             continue;
         std::string sha = sha256_file(*path);
         if (sha.empty())
-            return Error{ErrorKind::io, key, std::string(key) + " \"" + fs::path(*path).filename().string() +
-                                                 "\": cannot read"};
+            return Error{ErrorKind::io, key,
+                         std::string(key) + " \"" + fs::path(*path).filename().string() + "\": cannot read"};
         text += std::string(key) + " " + sha + "\n";
     }
     return sha256_hex(text);
@@ -644,7 +667,8 @@ int cmd_batch(const std::vector<std::string>& args)
     struct sigaction sa {};
     sa.sa_handler = on_interrupt;
     sigemptyset(&sa.sa_mask);
-    struct sigaction old_int {}, old_term {};
+    struct sigaction old_int {
+    }, old_term{};
     sigaction(SIGINT, &sa, &old_int);
     sigaction(SIGTERM, &sa, &old_term);
     Options opt;
@@ -828,8 +852,8 @@ int cmd_batch(const std::vector<std::string>& args)
             note = r.why_rebaked;
         if (!r.job_id.empty())
             note = "job " + r.job_id + (note.empty() ? "" : "; " + note);
-        std::printf("%-24s %-8s %8.2f %9d  %s\n", m.assets[i].name.c_str(), to_string(r.state), r.seconds,
-                    r.artifacts, note.c_str());
+        std::printf("%-24s %-8s %8.2f %9d  %s\n", m.assets[i].name.c_str(), to_string(r.state), r.seconds, r.artifacts,
+                    note.c_str());
         json a = {{"name", m.assets[i].name},
                   {"state", to_string(r.state)},
                   {"key", r.key},

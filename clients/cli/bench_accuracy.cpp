@@ -115,8 +115,9 @@ Result<BenchJob> sample_job(const Settings& st)
     b.name = "sample";
     // LUT tiles are 2-D, so the sample's LUT bake ignores its heightfield for the
     // pattern domain; the bench drops it so direct and LUT bakes evaluate one function.
-    b.character = "scripts/sample/job.json: 4 materials by colour table, fractal weights, non-uniform blend, "
-                  "LUT 512 / period 8, heightfield dropped (LUT tiles are 2-D)";
+    b.character =
+        "scripts/sample/job.json: 4 materials by colour table, fractal weights, non-uniform blend, "
+        "LUT 512 / period 8, heightfield dropped (LUT tiles are 2-D)";
     b.job = *job;
     b.job.heightfield.clear();
     b.job.outputs = OutputSet{true, false, false, false, false};
@@ -129,8 +130,9 @@ BenchJob smooth_job()
 {
     BenchJob b;
     b.name = "smooth";
-    b.character = "one fbm material (H 1.5, 6 octaves, 0.25 cycles/texel) over a smooth 32x32 ramp, bilinear, "
-                  "uniform blend, LUT 256 / period 8";
+    b.character =
+        "one fbm material (H 1.5, 6 octaves, 0.25 cycles/texel) over a smooth 32x32 ramp, bilinear, "
+        "uniform blend, LUT 256 / period 8";
     const int n = 32;
     b.texture = Image(n, n, 4, ColorSpace::linear);
     for (int y = 0; y < n; ++y)
@@ -163,8 +165,9 @@ BenchJob labels_job()
 {
     BenchJob b;
     b.name = "labels";
-    b.character = "6 materials by a generated 32x32 label map, 10 octaves (H 0.5-0.8), fractal weights with "
-                  "8 octaves, non-uniform blend, LUT 256 / period 8";
+    b.character =
+        "6 materials by a generated 32x32 label map, 10 octaves (H 0.5-0.8), fractal weights with "
+        "8 octaves, non-uniform blend, LUT 256 / period 8";
     const int n = 32, regions = 6;
     double sx[regions], sy[regions];
     for (int r = 0; r < regions; ++r) {
@@ -198,8 +201,8 @@ BenchJob labels_job()
     j.interpolation.octaves = 8;
     j.interpolation.H = 0.7;
     j.blend.mode = BlendMode::nonuniform;
-    const FunctionKind kinds[regions] = {FunctionKind::water, FunctionKind::sand, FunctionKind::grass,
-                                         FunctionKind::rock, FunctionKind::hetero_terrain, FunctionKind::snow};
+    const FunctionKind kinds[regions] = {FunctionKind::water, FunctionKind::sand,           FunctionKind::grass,
+                                         FunctionKind::rock,  FunctionKind::hetero_terrain, FunctionKind::snow};
     for (int r = 0; r < regions; ++r) {
         MaterialSpec m;
         m.function.kind = kinds[r];
@@ -222,8 +225,8 @@ BenchJob labels_job()
 std::vector<Config> knob_configs(const Job& base, bool quick)
 {
     std::vector<Config> out;
-    auto add = [&](const std::string& knob, const std::string& value, Job j,
-                   LutEvaluation e = LutEvaluation::tiles, bool converged = false) {
+    auto add = [&](const std::string& knob, const std::string& value, Job j, LutEvaluation e = LutEvaluation::tiles,
+                   bool converged = false) {
         out.push_back({knob, value, std::move(j), e, converged});
     };
     for (InterpMode m : {InterpMode::nearest, InterpMode::bilinear, InterpMode::fractal}) {
@@ -232,13 +235,15 @@ std::vector<Config> knob_configs(const Job& base, bool quick)
         add("interpolation", to_string(m), j);
     }
     add("lut", "direct", base, LutEvaluation::direct);
-    std::vector<int> sizes = quick ? std::vector<int>{16, 64, 256} : std::vector<int>{16, 32, 64, 128, 256, 512, 1024, 2048, 4096};
+    std::vector<int> sizes =
+        quick ? std::vector<int>{16, 64, 256} : std::vector<int>{16, 32, 64, 128, 256, 512, 1024, 2048, 4096};
     for (int n : sizes) {
         Job j = base;
         j.lut->size_x = j.lut->size_y = n;
         add("lut", std::to_string(n), j);
     }
-    std::vector<int> octs = quick ? std::vector<int>{1, 2, 4, 8, 12} : std::vector<int>{1, 2, 3, 4, 5, 6, 7, 8, 9, 10, 11, 12};
+    std::vector<int> octs =
+        quick ? std::vector<int>{1, 2, 4, 8, 12} : std::vector<int>{1, 2, 3, 4, 5, 6, 7, 8, 9, 10, 11, 12};
     for (int k : octs)
         add("octaves", std::to_string(k), with_octaves(base, k), LutEvaluation::tiles, true);
     for (bool on : {true, false}) {
@@ -305,7 +310,10 @@ Fit fit_model(const std::vector<JobData>& data)
     // LUT: e_lut = the tiles' own error (against direct evaluation at the same samples;
     // against the 16-sample reference it hides under the sampling floor). Slope by pooled least squares in log-log with one intercept per job; the constant
     // is the upper envelope of the points, so predictions err towards accuracy.
-    struct P { double x, y; size_t job; };
+    struct P {
+        double x, y;
+        size_t job;
+    };
     std::vector<P> pts;
     for (size_t i = 0; i < data.size(); ++i) {
         const double L = data[i].bj->job.period.x;
@@ -318,14 +326,21 @@ Fit fit_model(const std::vector<JobData>& data)
         double mx = 0, my = 0;
         int n = 0;
         for (const auto& p : pts)
-            if (p.job == i) { mx += p.x; my += p.y; ++n; }
+            if (p.job == i) {
+                mx += p.x;
+                my += p.y;
+                ++n;
+            }
         if (n < 2)
             continue;
         mx /= n;
         my /= n;
         double jxy = 0, jxx = 0;
         for (const auto& p : pts)
-            if (p.job == i) { jxy += (p.x - mx) * (p.y - my); jxx += (p.x - mx) * (p.x - mx); }
+            if (p.job == i) {
+                jxy += (p.x - mx) * (p.y - my);
+                jxx += (p.x - mx) * (p.x - mx);
+            }
         sxy += jxy;
         sxx += jxx;
         if (jxx > 0)
@@ -397,10 +412,14 @@ std::string cpu_name()
 
 const char* knob_colour(const std::string& knob)
 {
-    if (knob == "interpolation") return "#1f77b4";
-    if (knob == "lut") return "#d62728";
-    if (knob == "octaves") return "#2ca02c";
-    if (knob == "band_limit") return "#9467bd";
+    if (knob == "interpolation")
+        return "#1f77b4";
+    if (knob == "lut")
+        return "#d62728";
+    if (knob == "octaves")
+        return "#2ca02c";
+    if (knob == "band_limit")
+        return "#9467bd";
     return "#ff7f0e";  // samples
 }
 
@@ -424,8 +443,10 @@ std::string svg_plot(const std::vector<JobData>& data)
         }
         double lx0 = std::floor(std::log10(x0)), lx1 = std::ceil(std::log10(x1));
         double ly0 = std::floor(std::log10(y0)), ly1 = std::ceil(std::log10(y1));
-        if (lx1 <= lx0) lx1 = lx0 + 1;
-        if (ly1 <= ly0) ly1 = ly0 + 1;
+        if (lx1 <= lx0)
+            lx1 = lx0 + 1;
+        if (ly1 <= ly0)
+            ly1 = ly0 + 1;
         const double ox = pw * p;
         auto X = [&](double v) { return ox + ml + (std::log10(v) - lx0) / (lx1 - lx0) * (pw - ml - mr); };
         auto Y = [&](double v) { return mt + (ly1 - std::log10(std::max(v, 1e-7))) / (ly1 - ly0) * (ph - mt - mb); };
@@ -436,14 +457,14 @@ std::string svg_plot(const std::vector<JobData>& data)
         for (double e = lx0; e <= lx1; ++e) {
             double x = X(std::pow(10, e));
             o << "<line x1=\"" << x << "\" y1=\"" << mt << "\" x2=\"" << x << "\" y2=\"" << ph - mb
-              << "\" stroke=\"#ddd\"/><text x=\"" << x << "\" y=\"" << ph - mb + 14
-              << "\" text-anchor=\"middle\">1e" << e << "</text>\n";
+              << "\" stroke=\"#ddd\"/><text x=\"" << x << "\" y=\"" << ph - mb + 14 << "\" text-anchor=\"middle\">1e"
+              << e << "</text>\n";
         }
         for (double e = ly0; e <= ly1; ++e) {
             double y = Y(std::pow(10, e));
             o << "<line x1=\"" << ox + ml << "\" y1=\"" << y << "\" x2=\"" << ox + pw - mr << "\" y2=\"" << y
-              << "\" stroke=\"#ddd\"/><text x=\"" << ox + ml - 4 << "\" y=\"" << y + 4
-              << "\" text-anchor=\"end\">1e" << e << "</text>\n";
+              << "\" stroke=\"#ddd\"/><text x=\"" << ox + ml - 4 << "\" y=\"" << y + 4 << "\" text-anchor=\"end\">1e"
+              << e << "</text>\n";
         }
         o << "<text x=\"" << ox + ml + (pw - ml - mr) / 2 << "\" y=\"" << ph - 12
           << "\" text-anchor=\"middle\">time, ms per output megapixel (median)</text>\n";
@@ -459,9 +480,8 @@ std::string svg_plot(const std::vector<JobData>& data)
             for (const auto& r : rows)
                 if (r.knob == knob)
                     o << "<circle cx=\"" << fmt("%.1f", X(r.ms_mp)) << "\" cy=\"" << fmt("%.1f", Y(r.rmse))
-                      << "\" r=\"2.5\" fill=\"" << knob_colour(knob) << "\"><title>" << knob << " " << r.value
-                      << ": " << fmt("%.3g", r.ms_mp) << " ms/MP, rmse " << fmt("%.3g", r.rmse)
-                      << "</title></circle>\n";
+                      << "\" r=\"2.5\" fill=\"" << knob_colour(knob) << "\"><title>" << knob << " " << r.value << ": "
+                      << fmt("%.3g", r.ms_mp) << " ms/MP, rmse " << fmt("%.3g", r.rmse) << "</title></circle>\n";
         }
         std::vector<const Row*> front;
         for (const auto& r : rows)
@@ -480,8 +500,8 @@ std::string svg_plot(const std::vector<JobData>& data)
     double lx = 10;
     for (const char* knob : kKnobs) {
         o << "<line x1=\"" << lx << "\" y1=\"" << H - 10 << "\" x2=\"" << lx + 18 << "\" y2=\"" << H - 10
-          << "\" stroke=\"" << knob_colour(knob) << "\" stroke-width=\"2\"/><text x=\"" << lx + 22 << "\" y=\""
-          << H - 6 << "\">" << knob << "</text>\n";
+          << "\" stroke=\"" << knob_colour(knob) << "\" stroke-width=\"2\"/><text x=\"" << lx + 22 << "\" y=\"" << H - 6
+          << "\">" << knob << "</text>\n";
         lx += 120;
     }
     o << "<circle cx=\"" << lx + 6 << "\" cy=\"" << H - 10 << "\" r=\"5\" fill=\"none\" stroke=\"black\"/><text x=\""
@@ -520,10 +540,9 @@ std::string md_text(const std::vector<JobData>& data, const Fit& fit, const Sett
     char date[32];
     std::strftime(date, sizeof date, "%Y-%m-%d", std::gmtime(&now));
     o << "# What accuracy costs in time\n\n"
-      << "Generated by `scripts/accuracy.sh` (`procbake bench accuracy --out docs`"
-      << (st.quick ? " --quick" : "") << ") on " << date << ", " << cpu_name() << ", " << st.threads
-      << " thread(s), outputs " << st.size << "x" << st.size << ", total " << fmt("%.0f", total_s)
-      << " s. Do not edit by hand: rerun the script.\n\n"
+      << "Generated by `scripts/accuracy.sh` (`procbake bench accuracy --out docs`" << (st.quick ? " --quick" : "")
+      << ") on " << date << ", " << cpu_name() << ", " << st.threads << " thread(s), outputs " << st.size << "x"
+      << st.size << ", total " << fmt("%.0f", total_s) << " s. Do not edit by hand: rerun the script.\n\n"
       << "![error against time](accuracy.svg)\n\n"
       << "## Method\n\n"
       << "- **Reference**: the job baked by direct evaluation in double, band-limited, 16 samples per pixel "
@@ -532,7 +551,8 @@ std::string md_text(const std::vector<JobData>& data, const Fit& fit, const Sett
          "bake is another realisation of the noise, not a reference.\n"
       << "- **Knobs**, each swept alone from the job's own settings (*base*, marked in the tables): interpolation "
          "mode; LUT size N versus direct evaluation of the same functions; octaves of every material and of the "
-         "fractal weights' R (against a *converged* reference with " << kReferenceOctaves
+         "fractal weights' R (against a *converged* reference with "
+      << kReferenceOctaves
       << " octaves, the engine's maximum — the other knobs are measured against the job's own octaves); band "
          "limit on/off; samples per pixel 1/4/16.\n"
       << "- **Float versus double**: the engine has only a double path today (every pattern, weight and blend is "
@@ -541,7 +561,8 @@ std::string md_text(const std::vector<JobData>& data, const Fit& fit, const Sett
       << "- **Error**: over the R, G, B values of every output pixel, linear units: RMSE, max |difference| and "
          "PSNR = 20·log10(1/RMSE) dB.\n"
       << "- **Time**: wall-clock of the whole `bake()` call (plan, functions or tile building, refinement), per "
-         "output megapixel; the median of " << (st.quick ? 1 : 3)
+         "output megapixel; the median of "
+      << (st.quick ? 1 : 3)
       << " runs, min–max shown; settings whose first run takes over 2 s run once. LUT tiles are built per bake, "
          "so at these output sizes large N is dominated by tile building.\n"
       << "- **Interpolation mode** changes the look, not only the accuracy: its error is the distance from the "
@@ -556,7 +577,8 @@ std::string md_text(const std::vector<JobData>& data, const Fit& fit, const Sett
       << "|---|---|---|---|\n";
     for (const auto& d : data) {
         auto cell = [&](const Row* r) {
-            return r ? r->knob + " " + r->value + ": " + fmt("%.3g", r->ms_mp) + " ms/MP, " + fmt("%.1f", r->psnr) + " dB"
+            return r ? r->knob + " " + r->value + ": " + fmt("%.3g", r->ms_mp) + " ms/MP, " + fmt("%.1f", r->psnr) +
+                           " dB"
                      : std::string("none measured");
         };
         o << "| " << d.bj->name << " | " << cell(cheapest_at(d, 30)) << " | " << cell(cheapest_at(d, 50)) << " | "
@@ -593,7 +615,8 @@ std::string md_text(const std::vector<JobData>& data, const Fit& fit, const Sett
             o << "| " << r.knob << " | " << r.value << (r.base ? " (base)" : "") << " | " << r.runs << " | "
               << fmt("%.4g", r.ms_mp) << " | " << fmt("%.4g", r.ms_mp_min) << "–" << fmt("%.4g", r.ms_mp_max) << " | "
               << fmt("%.3g", r.rmse) << " | " << fmt("%.3g", r.max) << " | " << fmt("%.1f", r.psnr) << " | "
-              << (r.pareto ? "P" : "") << " | " << (r.lut_rmse >= 0 ? fmt("%.3g", r.lut_rmse) : std::string()) << " |\n";
+              << (r.pareto ? "P" : "") << " | " << (r.lut_rmse >= 0 ? fmt("%.3g", r.lut_rmse) : std::string())
+              << " |\n";
         if (!d.skipped.empty()) {
             o << "\nNot run (tile building only grows from there, and the error had long reached its floor):";
             for (const auto& sk : d.skipped)

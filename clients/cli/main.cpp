@@ -45,23 +45,24 @@ constexpr int kExitBadInput = 2;
 std::string usage_text()
 {
     char buf[8192];
-    std::snprintf(buf, sizeof buf,
-                 "usage:\n"
-                 "  procbake bake JOB.json --out DIR [--threads N] [--verify] [--strip-pixels N]\n"
-                 "      (--strip-pixels: pixels per streamed strip, default 1048576; 0 = one strip, the\n"
-                 "       whole output baked before any writing: the bake stage measured alone)\n"
-                 "  procbake explain JOB.json\n"
-                 "  procbake bake-tile JOB_DIR --tile INDEX [--threads N]   (one tile of a split bake, docs/cluster.md)\n"
-                 "  procbake batch MANIFEST.json (--local | --server URL [--token T]) --out DIR [--jobs N] [--force]\n"
-                 "  procbake compare A.png B.png [--tolerance LSB16]   (exit 1 when max exceeds it)\n"
-                 "  procbake bench noise [--function fbm] [--octaves 6] [--dims 3] [--size 2048] [--threads 1]\n"
-                 "  procbake bench accuracy [--quick] [--out DIR] [--threads N] [--size PIXELS] [--sample JOB.json]\n"
-                 "  procbake eval FUNCTION X Y [Z] [--param KEY=VALUE ...] [--seed N]\n"
-                 "  procbake eval FUNCTION --stdin [...]     (points as lines \"X Y [Z]\", one value per line)\n"
-                 "      KEY: octaves, H, lacunarity, offset, gain, scale, basis (perlin|worley)\n"
-                 "      FUNCTION: %s\n"
-                 "%s",
-                 function_kind_names().c_str(), remote_usage());
+    std::snprintf(
+        buf, sizeof buf,
+        "usage:\n"
+        "  procbake bake JOB.json --out DIR [--threads N] [--verify] [--strip-pixels N]\n"
+        "      (--strip-pixels: pixels per streamed strip, default 1048576; 0 = one strip, the\n"
+        "       whole output baked before any writing: the bake stage measured alone)\n"
+        "  procbake explain JOB.json\n"
+        "  procbake bake-tile JOB_DIR --tile INDEX [--threads N]   (one tile of a split bake, docs/cluster.md)\n"
+        "  procbake batch MANIFEST.json (--local | --server URL [--token T]) --out DIR [--jobs N] [--force]\n"
+        "  procbake compare A.png B.png [--tolerance LSB16]   (exit 1 when max exceeds it)\n"
+        "  procbake bench noise [--function fbm] [--octaves 6] [--dims 3] [--size 2048] [--threads 1]\n"
+        "  procbake bench accuracy [--quick] [--out DIR] [--threads N] [--size PIXELS] [--sample JOB.json]\n"
+        "  procbake eval FUNCTION X Y [Z] [--param KEY=VALUE ...] [--seed N]\n"
+        "  procbake eval FUNCTION --stdin [...]     (points as lines \"X Y [Z]\", one value per line)\n"
+        "      KEY: octaves, H, lacunarity, offset, gain, scale, basis (perlin|worley)\n"
+        "      FUNCTION: %s\n"
+        "%s",
+        function_kind_names().c_str(), remote_usage());
     return std::string(buf) +
            "  procbake --version | COMMAND --help   (the usage of one command, on stdout)\n"
            "Exit codes: 0 ok, 2 bad input, 1 failure.\n";
@@ -72,8 +73,8 @@ void usage(FILE* out)
     std::fputs(usage_text().c_str(), out);
 }
 
-const char* const kCommands[] = {"bake", "bake-tile", "eval", "explain", "submit", "status", "fetch",
-                                 "cancel", "batch", "compare", "bench"};
+const char* const kCommands[] = {"bake",  "bake-tile", "eval",  "explain", "submit", "status",
+                                 "fetch", "cancel",    "batch", "compare", "bench"};
 
 // The usage lines of one command: its "  procbake CMD …" lines with their continuations.
 std::string command_usage(const std::string& cmd)
@@ -98,10 +99,13 @@ std::string g_command;  // the command being run, for the pointer to its --help
 int exit_code_of(const Error& e)
 {
     switch (e.kind) {
-    case ErrorKind::invalid_input:
-    case ErrorKind::too_large: return kExitBadInput;
-    case ErrorKind::io: return e.field.empty() ? kExitInternal : kExitBadInput;
-    default: return kExitInternal;
+        case ErrorKind::invalid_input:
+        case ErrorKind::too_large:
+            return kExitBadInput;
+        case ErrorKind::io:
+            return e.field.empty() ? kExitInternal : kExitBadInput;
+        default:
+            return kExitInternal;
     }
 }
 
@@ -248,8 +252,8 @@ int cmd_bake(const std::vector<std::string>& args)
     for (const auto& s : r->report["stages"])
         std::printf("  stage %-10s %.3f s\n", s["name"].get<std::string>().c_str(), s["seconds"].get<double>());
     for (const auto& e : r->report["lut_errors"])
-        std::printf("  lut error %-22s rmse %.3g max %.3g (against the direct bake)\n", e["name"].get<std::string>().c_str(),
-                    e["rmse"].get<double>(), e["max"].get<double>());
+        std::printf("  lut error %-22s rmse %.3g max %.3g (against the direct bake)\n",
+                    e["name"].get<std::string>().c_str(), e["rmse"].get<double>(), e["max"].get<double>());
     const auto& period = r->report["plan"]["period"];
     if (period.contains("output_pixels"))
         std::printf("  period %g x %g output pixels, %.4g x %.4g repeat(s) inside the texture\n",
@@ -339,8 +343,9 @@ int cmd_eval(const std::vector<std::string>& args)
         for (std::string n; std::getline(names, n, ',');)
             kinds.push_back(n.substr(n.find_first_not_of(' ')));
         const std::string hint = closest_name(pos[0], kinds);
-        return bad_usage("eval: function \"" + pos[0] + "\": " + (hint.empty() ? "" : "did you mean \"" + hint + "\"? ") +
-                         "must be one of " + function_kind_names());
+        return bad_usage("eval: function \"" + pos[0] +
+                         "\": " + (hint.empty() ? "" : "did you mean \"" + hint + "\"? ") + "must be one of " +
+                         function_kind_names());
     }
     f.params = default_params(f.kind);
     double p[3] = {0, 0, 0};
@@ -388,7 +393,8 @@ int cmd_eval(const std::vector<std::string>& args)
         if (!found) {
             const std::string hint =
                 closest_name(k, {"octaves", "H", "lacunarity", "offset", "gain", "scale", "basis"});
-            return bad_usage("--param " + k + ": unknown key; " + (hint.empty() ? "" : "did you mean \"" + hint + "\"? ") +
+            return bad_usage("--param " + k + ": unknown key; " +
+                             (hint.empty() ? "" : "did you mean \"" + hint + "\"? ") +
                              "allowed: octaves, H, lacunarity, offset, gain, scale, basis");
         }
     }
@@ -412,8 +418,8 @@ int cmd_eval(const std::vector<std::string>& args)
             ok = parse_number(words[i], &q[i]);
         if (!ok)
             return bad_usage("eval --stdin: line " + std::to_string(n) + ": must be 2 or 3 finite numbers \"X Y [Z]\"");
-        std::printf("%.17g\n", eval_function(f, static_cast<uint64_t>(seed), q[0], q[1], q[2],
-                                               static_cast<int>(words.size())));
+        std::printf("%.17g\n",
+                    eval_function(f, static_cast<uint64_t>(seed), q[0], q[1], q[2], static_cast<int>(words.size())));
     }
     return kExitOk;
 }
@@ -468,7 +474,8 @@ int main(int argc, char** argv)
         return kExitOk;
     }
     if (std::find(std::begin(kCommands), std::end(kCommands), cmd) == std::end(kCommands)) {
-        const std::string hint = closest_name(cmd, std::vector<std::string>(std::begin(kCommands), std::end(kCommands)));
+        const std::string hint =
+            closest_name(cmd, std::vector<std::string>(std::begin(kCommands), std::end(kCommands)));
         return bad_usage("unknown command \"" + cmd + "\"" + (hint.empty() ? "" : "; did you mean \"" + hint + "\"?"));
     }
     g_command = cmd;

@@ -242,8 +242,8 @@ int wait_for(const Remote& r, const std::string& id)
         double el = std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
         if (tty) {
             int pct = int(p * 100), bars = pct / 4;
-            std::fprintf(stderr, "\r%-9s [%.*s%*s] %3d%% %.1fs", state.c_str(), bars, "=========================",
-                         25 - bars, "", pct, el);
+            std::fprintf(stderr, "\r%-9s [%.*s%*s] %3d%% %.1fs", state.c_str(), bars,
+                         "=========================", 25 - bars, "", pct, el);
             std::fflush(stderr);
         } else if (state != last_state) {
             std::fprintf(stderr, "%s %s\n", id.c_str(), state.c_str());
@@ -339,8 +339,7 @@ int cmd_submit(const std::vector<std::string>& args)
         std::fprintf(stderr, "procbake: submit: the server answered without a job id\n");
         return kExitFailed;
     }
-    std::printf("submitted %s as job %s (%s/v1/jobs/%s)\n", job_path.c_str(), id.c_str(), r.server.c_str(),
-                id.c_str());
+    std::printf("submitted %s as job %s (%s/v1/jobs/%s)\n", job_path.c_str(), id.c_str(), r.server.c_str(), id.c_str());
     std::fflush(stdout);
     if (!r.wait)
         return kExitOk;
@@ -371,7 +370,8 @@ int cmd_status(const std::vector<std::string>& args)
         return kExitFailed;
     }
     std::string state = cli::json_string(j, "state");
-    std::printf("%s %s %.0f%%\n", cli::json_string(j, "id").c_str(), state.c_str(), 100 * cli::json_number(j, "progress", 0.0));
+    std::printf("%s %s %.0f%%\n", cli::json_string(j, "id").c_str(), state.c_str(),
+                100 * cli::json_number(j, "progress", 0.0));
     if (j.contains("error") && j["error"].is_object())
         std::printf("error: %s\n", cli::json_string(j["error"], "message").c_str());
     return state == "failed" || state == "canceled" ? kExitFailed : kExitOk;
@@ -428,14 +428,16 @@ Remote remote_of(const RemoteEndpoint& ep)
 Error http_error(const char* what, const httplib::Result& res)
 {
     if (!res)
-        return Error{ErrorKind::io, "server", std::string(what) + ": cannot reach the server at " + t_server + " (" +
-                                                  httplib::to_string(res.error()) + ")"};
+        return Error{ErrorKind::io, "server",
+                     std::string(what) + ": cannot reach the server at " + t_server + " (" +
+                         httplib::to_string(res.error()) + ")"};
     std::string detail = res->body;
     json j = json::parse(res->body, nullptr, false);
     if (j.is_object() && j.contains("detail") && j["detail"].is_string())
         detail = j["detail"].get<std::string>();
     ErrorKind kind = res->status >= 400 && res->status < 500 ? ErrorKind::invalid_input : ErrorKind::io;
-    return Error{kind, "server", std::string(what) + ": HTTP " + std::to_string(res->status) + " from " + t_server + ": " + detail};
+    return Error{kind, "server",
+                 std::string(what) + ": HTTP " + std::to_string(res->status) + " from " + t_server + ": " + detail};
 }
 
 }  // namespace

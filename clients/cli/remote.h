@@ -30,7 +30,7 @@ const char* remote_usage();
 /// for a 4xx refusal, io when the server cannot be reached or answers 5xx.
 struct RemoteEndpoint {
     std::string server;  ///< http(s)://host:port, no trailing slash
-    std::string token;   ///< empty: no Authorization header
+    std::string token;  ///< empty: no Authorization header
 };
 /// POST /v1/jobs: the job JSON and its images as (part name, bytes). Returns the job id.
 Result<std::string> remote_submit(const RemoteEndpoint& ep, const std::string& job_json,

@@ -42,7 +42,8 @@ Result<ImageDiff> compare_images(const Image& a, const Image& b, int64_t toleran
 std::string to_string(const ImageDiff& d)
 {
     char buf[256];
-    std::snprintf(buf, sizeof buf, "max %lld LSB16 at (%d, %d), RMSE %.4g LSB16, PSNR %.2f dB, %lld of %lld values over tolerance",
+    std::snprintf(buf, sizeof buf,
+                  "max %lld LSB16 at (%d, %d), RMSE %.4g LSB16, PSNR %.2f dB, %lld of %lld values over tolerance",
                   static_cast<long long>(d.max_lsb), d.max_x, d.max_y, d.rmse_lsb, d.psnr_db,
                   static_cast<long long>(d.over), static_cast<long long>(d.values));
     return buf;

@@ -78,7 +78,8 @@ double basis_value(const Octaves& t, int i, double x, double y, double z, int di
         return 1.0 - 2.0 * std::min(f1, 1.0);
     }
     if (is_periodic(t))
-        return dims == 3 ? perlin3_periodic(t.perm, x, y, z, n[0], n[1], n[2]) : perlin2_periodic(t.perm, x, y, n[0], n[1]);
+        return dims == 3 ? perlin3_periodic(t.perm, x, y, z, n[0], n[1], n[2])
+                         : perlin2_periodic(t.perm, x, y, n[0], n[1]);
     return dims == 3 ? perlin3(t.perm, x, y, z) : perlin2(t.perm, x, y);
 }
 
@@ -202,81 +203,95 @@ std::array<double, 2> fractal_range(FunctionKind kind, const Octaves& t)
 {
     const double b = kNoiseBound, off = t.offset_param;
     switch (kind) {
-    case FunctionKind::perlin:
-    case FunctionKind::fbm: return {-b, b};
-    case FunctionKind::turbulence: return {0.0, b};
-    case FunctionKind::multifractal: {
-        double lo = 1, hi = 1;
-        for (int i = 0; i < t.count; ++i) {
-            double a = off - b * t.weight[i], c = off + b * t.weight[i];
-            double cands[4] = {lo * a, lo * c, hi * a, hi * c};
-            lo = *std::min_element(cands, cands + 4);
-            hi = *std::max_element(cands, cands + 4);
+        case FunctionKind::perlin:
+        case FunctionKind::fbm:
+            return {-b, b};
+        case FunctionKind::turbulence:
+            return {0.0, b};
+        case FunctionKind::multifractal: {
+            double lo = 1, hi = 1;
+            for (int i = 0; i < t.count; ++i) {
+                double a = off - b * t.weight[i], c = off + b * t.weight[i];
+                double cands[4] = {lo * a, lo * c, hi * a, hi * c};
+                lo = *std::min_element(cands, cands + 4);
+                hi = *std::max_element(cands, cands + 4);
+            }
+            return {lo, hi};
         }
-        return {lo, hi};
-    }
-    case FunctionKind::hetero_terrain: {
-        double m = std::fabs(off) + b;
-        double hi = m;
-        for (int i = 1; i < t.count; ++i)
-            hi *= 1 + m * t.weight[i];
-        return {-hi, hi};
-    }
-    case FunctionKind::hybrid_multifractal: {
-        double m = std::fabs(off) + b;
-        double hi = m * (t.count > 0 ? t.weight[0] : 0);
-        for (int i = 1; i < t.count; ++i)
-            hi += m * t.weight[i] * std::max(1.0, m);
-        return {-hi, hi};
-    }
-    case FunctionKind::ridged_multifractal: {
-        // s = (offset − |n|)² with |n| ∈ [0, b]; the weights after octave 0 are ≤ 1.
-        double m = std::max(off * off, (off - b) * (off - b));
-        double hi = 0;
-        for (int i = 0; i < t.count; ++i)
-            hi += m * t.weight[i];
-        return {0.0, hi};
-    }
-    case FunctionKind::worley_f1: return {0.0, 1.75};
-    case FunctionKind::worley_f2: return {0.0, 2.25};
-    case FunctionKind::worley_f2_f1: return {0.0, 2.25};
-    default: return {0.0, 1.0};
+        case FunctionKind::hetero_terrain: {
+            double m = std::fabs(off) + b;
+            double hi = m;
+            for (int i = 1; i < t.count; ++i)
+                hi *= 1 + m * t.weight[i];
+            return {-hi, hi};
+        }
+        case FunctionKind::hybrid_multifractal: {
+            double m = std::fabs(off) + b;
+            double hi = m * (t.count > 0 ? t.weight[0] : 0);
+            for (int i = 1; i < t.count; ++i)
+                hi += m * t.weight[i] * std::max(1.0, m);
+            return {-hi, hi};
+        }
+        case FunctionKind::ridged_multifractal: {
+            // s = (offset − |n|)² with |n| ∈ [0, b]; the weights after octave 0 are ≤ 1.
+            double m = std::max(off * off, (off - b) * (off - b));
+            double hi = 0;
+            for (int i = 0; i < t.count; ++i)
+                hi += m * t.weight[i];
+            return {0.0, hi};
+        }
+        case FunctionKind::worley_f1:
+            return {0.0, 1.75};
+        case FunctionKind::worley_f2:
+            return {0.0, 2.25};
+        case FunctionKind::worley_f2_f1:
+            return {0.0, 2.25};
+        default:
+            return {0.0, 1.0};
     }
 }
 
 double eval_fractal(FunctionKind kind, const Octaves& t, double x, double y, double z, int dims)
 {
     switch (kind) {
-    case FunctionKind::perlin: {
-        if (t.count == 0)
+        case FunctionKind::perlin: {
+            if (t.count == 0)
+                return 0.0;
+            const auto& f = t.freq[0];
+            const auto& c = t.period[0];
+            double n =
+                is_periodic(t)
+                    ? (dims == 3 ? perlin3_periodic(t.perm, x * f[0], y * f[1], z * f[2], c[0], c[1], c[2])
+                                 : perlin2_periodic(t.perm, x * f[0], y * f[1], c[0], c[1]))
+                    : (dims == 3 ? perlin3(t.perm, x * f[0], y * f[1], z * f[2]) : perlin2(t.perm, x * f[0], y * f[1]));
+            return t.fade[0] * n;
+        }
+        case FunctionKind::fbm:
+            return fbm(t, x, y, z, dims);
+        case FunctionKind::turbulence:
+            return turbulence(t, x, y, z, dims);
+        case FunctionKind::multifractal:
+            return multifractal(t, x, y, z, dims);
+        case FunctionKind::hetero_terrain:
+            return hetero_terrain(t, x, y, z, dims);
+        case FunctionKind::hybrid_multifractal:
+            return hybrid_multifractal(t, x, y, z, dims);
+        case FunctionKind::ridged_multifractal:
+            return ridged_multifractal(t, x, y, z, dims);
+        case FunctionKind::worley_f1:
+        case FunctionKind::worley_f2:
+        case FunctionKind::worley_f2_f1: {
+            if (t.count == 0)
+                return 0.0;
+            const auto& f = t.freq[0];
+            const auto& c = t.period[0];
+            Worley w = dims == 3 ? worley3(t.worley_seed, x * f[0], y * f[1], z * f[2], c[0], c[1], c[2])
+                                 : worley2(t.worley_seed, x * f[0], y * f[1], c[0], c[1]);
+            double v = kind == FunctionKind::worley_f1 ? w.f1 : kind == FunctionKind::worley_f2 ? w.f2 : w.f2 - w.f1;
+            return t.fade[0] * v;
+        }
+        default:
             return 0.0;
-        const auto& f = t.freq[0];
-        const auto& c = t.period[0];
-        double n = is_periodic(t)
-                       ? (dims == 3 ? perlin3_periodic(t.perm, x * f[0], y * f[1], z * f[2], c[0], c[1], c[2])
-                                    : perlin2_periodic(t.perm, x * f[0], y * f[1], c[0], c[1]))
-                       : (dims == 3 ? perlin3(t.perm, x * f[0], y * f[1], z * f[2]) : perlin2(t.perm, x * f[0], y * f[1]));
-        return t.fade[0] * n;
-    }
-    case FunctionKind::fbm: return fbm(t, x, y, z, dims);
-    case FunctionKind::turbulence: return turbulence(t, x, y, z, dims);
-    case FunctionKind::multifractal: return multifractal(t, x, y, z, dims);
-    case FunctionKind::hetero_terrain: return hetero_terrain(t, x, y, z, dims);
-    case FunctionKind::hybrid_multifractal: return hybrid_multifractal(t, x, y, z, dims);
-    case FunctionKind::ridged_multifractal: return ridged_multifractal(t, x, y, z, dims);
-    case FunctionKind::worley_f1:
-    case FunctionKind::worley_f2:
-    case FunctionKind::worley_f2_f1: {
-        if (t.count == 0)
-            return 0.0;
-        const auto& f = t.freq[0];
-        const auto& c = t.period[0];
-        Worley w = dims == 3 ? worley3(t.worley_seed, x * f[0], y * f[1], z * f[2], c[0], c[1], c[2])
-                             : worley2(t.worley_seed, x * f[0], y * f[1], c[0], c[1]);
-        double v = kind == FunctionKind::worley_f1 ? w.f1 : kind == FunctionKind::worley_f2 ? w.f2 : w.f2 - w.f1;
-        return t.fade[0] * v;
-    }
-    default: return 0.0;
     }
 }
 

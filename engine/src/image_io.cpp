@@ -64,8 +64,7 @@ std::string scrub(std::string msg, const std::string& path, const std::string& f
     auto replace_all = [&](const std::string& needle) {
         if (needle.empty())
             return;
-        for (size_t pos = msg.find(needle); pos != std::string::npos;
-             pos = msg.find(needle, pos + field.size()))
+        for (size_t pos = msg.find(needle); pos != std::string::npos; pos = msg.find(needle, pos + field.size()))
             msg.replace(pos, needle.size(), field);
     };
     replace_all(path);
@@ -137,8 +136,7 @@ Result<std::unique_ptr<OpenedInput>> open_input(const Source& src, const std::st
     opened->m_input = ImageInput::create(format);
     if (!opened->m_input) {
         OIIO::geterror();  // clear this thread's pending message
-        return Error{ErrorKind::internal, field,
-                     field + ": OpenImageIO has no '" + format + "' reader"};
+        return Error{ErrorKind::internal, field, field + ": OpenImageIO has no '" + format + "' reader"};
     }
     ImageSpec config;
     // PNG stores straight alpha; without this OIIO premultiplies it on read.
@@ -147,8 +145,7 @@ Result<std::unique_ptr<OpenedInput>> open_input(const Source& src, const std::st
         if (!opened->m_input->supports("ioproxy"))
             return Error{ErrorKind::internal, field,
                          field + ": the OpenImageIO '" + format + "' reader cannot read memory"};
-        opened->m_proxy = std::make_unique<OIIO::Filesystem::IOMemReader>(src.m_bytes.data(),
-                                                                          src.m_bytes.size());
+        opened->m_proxy = std::make_unique<OIIO::Filesystem::IOMemReader>(src.m_bytes.data(), src.m_bytes.size());
         void* proxy = opened->m_proxy.get();
         config.attribute("oiio:ioproxy", TypeDesc::PTR, &proxy);
         // A name with the right extension; never opened as a file (the proxy is used).
@@ -164,8 +161,7 @@ Result<std::unique_ptr<OpenedInput>> open_input(const Source& src, const std::st
     const ImageSpec& spec = opened->m_spec;
     if (spec.width <= 0 || spec.height <= 0 || spec.nchannels <= 0)
         return invalid(field, field + ": the image is " + std::to_string(spec.width) + "x" +
-                                  std::to_string(spec.height) + "x" +
-                                  std::to_string(spec.nchannels) +
+                                  std::to_string(spec.height) + "x" + std::to_string(spec.nchannels) +
                                   ": it must have at least one texel and one channel");
     if (spec.depth > 1 || spec.deep)
         return invalid(field, field + ": volume and deep images are not supported");
@@ -212,17 +208,26 @@ void expand_to_rgba(std::vector<float>& px, int k)
     for (size_t i = 0; i < px.size(); i += 4) {
         float* p = &px[i];
         switch (k) {
-        case 1: p[1] = p[2] = p[0]; p[3] = 1.0f; break;
-        case 2: p[3] = p[1]; p[1] = p[2] = p[0]; break;
-        case 3: p[3] = 1.0f; break;
-        default: break;
+            case 1:
+                p[1] = p[2] = p[0];
+                p[3] = 1.0f;
+                break;
+            case 2:
+                p[3] = p[1];
+                p[1] = p[2] = p[0];
+                break;
+            case 3:
+                p[3] = 1.0f;
+                break;
+            default:
+                break;
         }
     }
 }
 
 /// Finds the first non-finite value among the first `k` channels of each 4-float slot.
-bool find_non_finite(const std::vector<float>& px, int width, int k, const std::string& field,
-                     const char* what, Error* err)
+bool find_non_finite(const std::vector<float>& px, int width, int k, const std::string& field, const char* what,
+                     Error* err)
 {
     for (size_t i = 0; i < px.size(); i += 4) {
         for (int c = 0; c < k; ++c) {
@@ -233,17 +238,15 @@ bool find_non_finite(const std::vector<float>& px, int width, int k, const std::
             const size_t x = texel % static_cast<size_t>(width);
             const size_t y = texel / static_cast<size_t>(width);
             const char* kind = std::isnan(v) ? "NaN" : (v > 0 ? "+Inf" : "-Inf");
-            *err = invalid(field, field + ": texel (" + std::to_string(x) + ", " +
-                                      std::to_string(y) + ") channel " + std::to_string(c) +
-                                      " is " + kind + what + ": image values must be finite");
+            *err = invalid(field, field + ": texel (" + std::to_string(x) + ", " + std::to_string(y) + ") channel " +
+                                      std::to_string(c) + " is " + kind + what + ": image values must be finite");
             return true;
         }
     }
     return false;
 }
 
-Result<Image> read(const Source& src, const std::string& field, Decode decode,
-                   const ReadLimits& limits)
+Result<Image> read(const Source& src, const std::string& field, Decode decode, const ReadLimits& limits)
 {
     auto opened_r = open_input(src, field);
     if (!opened_r)
@@ -256,9 +259,8 @@ Result<Image> read(const Source& src, const std::string& field, Decode decode,
     const int64_t h = spec.height;
     if (w > limits.max_width || h > limits.max_height || w * h > limits.max_pixels)
         return Error{ErrorKind::too_large, field,
-                     field + ": " + std::to_string(w) + "x" + std::to_string(h) +
-                         " exceeds the limit of " + std::to_string(limits.max_width) + "x" +
-                         std::to_string(limits.max_height) + " (or " +
+                     field + ": " + std::to_string(w) + "x" + std::to_string(h) + " exceeds the limit of " +
+                         std::to_string(limits.max_width) + "x" + std::to_string(limits.max_height) + " (or " +
                          std::to_string(limits.max_pixels) + " pixels)"};
 
     // Channels beyond the fourth (EXR/TIFF extras; OIIO orders R, G, B, A first) are ignored.
@@ -270,15 +272,20 @@ Result<Image> read(const Source& src, const std::string& field, Decode decode,
 
     bool to_linear = false;  // apply srgb_to_linear to the colour channels
     switch (decode) {
-    case Decode::automatic: to_linear = !is_float; break;
-    case Decode::srgb: to_linear = true; break;
-    case Decode::linear:
-    case Decode::data: to_linear = false; break;
+        case Decode::automatic:
+            to_linear = !is_float;
+            break;
+        case Decode::srgb:
+            to_linear = true;
+            break;
+        case Decode::linear:
+        case Decode::data:
+            to_linear = false;
+            break;
     }
     const int colour_channels = (k == 2) ? 1 : std::min(k, 3);  // alpha is never decoded
 
-    Image img(spec.width, spec.height, 4,
-              decode == Decode::data ? ColorSpace::data : ColorSpace::linear);
+    Image img(spec.width, spec.height, 4, decode == Decode::data ? ColorSpace::data : ColorSpace::linear);
     const size_t texels = static_cast<size_t>(w) * static_cast<size_t>(h);
     const OIIO::stride_t xstride = 4 * sizeof(float);
     const OIIO::stride_t ystride = xstride * spec.width;
@@ -288,8 +295,7 @@ Result<Image> read(const Source& src, const std::string& field, Decode decode,
         const std::string global = OIIO::geterror();
         if (msg.empty())
             msg = global;
-        return invalid(field, field + ": the image data is corrupt or truncated: " +
-                                  scrub(msg, in.m_path, field));
+        return invalid(field, field + ": the image data is corrupt or truncated: " + scrub(msg, in.m_path, field));
     };
 
     if (native_int) {
@@ -320,8 +326,7 @@ Result<Image> read(const Source& src, const std::string& field, Decode decode,
     } else {
         // Float, half, and the rarer integer types (OIIO normalises those to [0,1]):
         // read straight into the RGBA slots.
-        if (!in.m_input->read_image(0, 0, 0, k, TypeDesc::FLOAT, img.pixels.data(), xstride,
-                                    ystride))
+        if (!in.m_input->read_image(0, 0, 0, k, TypeDesc::FLOAT, img.pixels.data(), xstride, ystride))
             return decode_error();
         Error err;
         if (find_non_finite(img.pixels, spec.width, k, field, "", &err))
@@ -354,9 +359,12 @@ double quantize(double v, double max_code)
 const char* oiio_colorspace_name(ColorSpace cs)
 {
     switch (cs) {
-    case ColorSpace::srgb: return "sRGB";
-    case ColorSpace::linear: return "Linear";
-    case ColorSpace::data: return "raw";
+        case ColorSpace::srgb:
+            return "sRGB";
+        case ColorSpace::linear:
+            return "Linear";
+        case ColorSpace::data:
+            return "raw";
     }
     return "raw";
 }
@@ -388,8 +396,7 @@ Result<ImageInfo> probe_image_memory(std::string_view bytes, const std::string& 
     return probe(Source{nullptr, bytes}, field);
 }
 
-Result<Image> read_image(const std::string& path, const std::string& field, Decode decode,
-                         const ReadLimits& limits)
+Result<Image> read_image(const std::string& path, const std::string& field, Decode decode, const ReadLimits& limits)
 {
     return read(Source{&path, {}}, field, decode, limits);
 }
@@ -418,7 +425,10 @@ struct ImageStreamWriter::Impl {
 };
 
 ImageStreamWriter::ImageStreamWriter() = default;
-ImageStreamWriter::~ImageStreamWriter() { abandon(); }
+ImageStreamWriter::~ImageStreamWriter()
+{
+    abandon();
+}
 ImageStreamWriter::ImageStreamWriter(ImageStreamWriter&&) noexcept = default;
 ImageStreamWriter& ImageStreamWriter::operator=(ImageStreamWriter&& o) noexcept
 {
@@ -460,18 +470,38 @@ Status ImageStreamWriter::open_impl(const std::string& path, void* proxy, int wi
                      "write_image: sRGB encoding is for PNG only; EXR holds linear or data values"};
     TypeDesc type = TypeDesc::FLOAT;
     switch (format) {
-    case FileFormat::exr_half: type = TypeDesc::HALF; break;
-    case FileFormat::exr_float: type = TypeDesc::FLOAT; break;
-    case FileFormat::png8: type = TypeDesc::UINT8; break;
-    case FileFormat::png16: type = TypeDesc::UINT16; break;
+        case FileFormat::exr_half:
+            type = TypeDesc::HALF;
+            break;
+        case FileFormat::exr_float:
+            type = TypeDesc::FLOAT;
+            break;
+        case FileFormat::png8:
+            type = TypeDesc::UINT8;
+            break;
+        case FileFormat::png16:
+            type = TypeDesc::UINT16;
+            break;
     }
     ImageSpec spec(width, height, channels, type);
     // Grey for 1 channel, grey + alpha for 2 (what PNG stores and what read_image expects).
     switch (channels) {
-    case 1: spec.channelnames = {"Y"}; spec.alpha_channel = -1; break;
-    case 2: spec.channelnames = {"Y", "A"}; spec.alpha_channel = 1; break;
-    case 3: spec.channelnames = {"R", "G", "B"}; spec.alpha_channel = -1; break;
-    default: spec.channelnames = {"R", "G", "B", "A"}; spec.alpha_channel = 3; break;
+        case 1:
+            spec.channelnames = {"Y"};
+            spec.alpha_channel = -1;
+            break;
+        case 2:
+            spec.channelnames = {"Y", "A"};
+            spec.alpha_channel = 1;
+            break;
+        case 3:
+            spec.channelnames = {"R", "G", "B"};
+            spec.alpha_channel = -1;
+            break;
+        default:
+            spec.channelnames = {"R", "G", "B", "A"};
+            spec.alpha_channel = 3;
+            break;
     }
     spec.attribute("procbake:colorspace", to_string(colorspace));
     spec.attribute("oiio:ColorSpace", oiio_colorspace_name(colorspace));
@@ -520,8 +550,8 @@ Status ImageStreamWriter::write_rows(int y0, int y1, const float* rows)
         return Error{ErrorKind::internal, kField, "write_image: write_rows on a closed writer"};
     if (y0 != m->next_row || y1 <= y0 || y1 > m->h)
         return Error{ErrorKind::internal, kField,
-                     "write_image: rows [" + std::to_string(y0) + ", " + std::to_string(y1) + ") out of order; next is " +
-                         std::to_string(m->next_row) + " of " + std::to_string(m->h)};
+                     "write_image: rows [" + std::to_string(y0) + ", " + std::to_string(y1) +
+                         ") out of order; next is " + std::to_string(m->next_row) + " of " + std::to_string(m->h)};
     const size_t row_values = static_cast<size_t>(m->w) * static_cast<size_t>(m->channels);
     const char* plugin = m->png ? "png" : "openexr";
     // Quantise here, not in OIIO, so the rounding is exactly SPEC §8's. Converted in
@@ -609,8 +639,8 @@ size_t ImageStreamWriter::buffer_bytes() const
 static Status check_image(const Image& img)
 {
     if (img.empty() || img.channels > 4 ||
-        img.pixels.size() != static_cast<size_t>(img.width) * static_cast<size_t>(img.height) *
-                                 static_cast<size_t>(img.channels))
+        img.pixels.size() !=
+            static_cast<size_t>(img.width) * static_cast<size_t>(img.height) * static_cast<size_t>(img.channels))
         return Error{ErrorKind::internal, kField,
                      "write_image: invalid image " + to_string(img) + " with " + std::to_string(img.pixels.size()) +
                          " values (1-4 channels allowed)"};

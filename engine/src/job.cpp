@@ -39,9 +39,12 @@ constexpr KindName kKinds[kFunctionKindCount] = {
 const char* to_string(WrapMode m)
 {
     switch (m) {
-    case WrapMode::repeat: return "repeat";
-    case WrapMode::clamp: return "clamp";
-    case WrapMode::mirror: return "mirror";
+        case WrapMode::repeat:
+            return "repeat";
+        case WrapMode::clamp:
+            return "clamp";
+        case WrapMode::mirror:
+            return "mirror";
     }
     return "?";
 }
@@ -49,9 +52,12 @@ const char* to_string(WrapMode m)
 const char* to_string(InterpMode m)
 {
     switch (m) {
-    case InterpMode::nearest: return "nearest";
-    case InterpMode::bilinear: return "bilinear";
-    case InterpMode::fractal: return "fractal";
+        case InterpMode::nearest:
+            return "nearest";
+        case InterpMode::bilinear:
+            return "bilinear";
+        case InterpMode::fractal:
+            return "fractal";
     }
     return "?";
 }
@@ -69,9 +75,12 @@ const char* to_string(Basis b)
 const char* to_string(Selection s)
 {
     switch (s) {
-    case Selection::single: return "single";
-    case Selection::color_table: return "color_table";
-    case Selection::label_map: return "label_map";
+        case Selection::single:
+            return "single";
+        case Selection::color_table:
+            return "color_table";
+        case Selection::label_map:
+            return "label_map";
     }
     return "?";
 }
@@ -116,8 +125,7 @@ bool is_material(FunctionKind k)
 std::string to_string(const FractalParams& p)
 {
     char buf[256];
-    std::snprintf(buf, sizeof buf,
-                  "{octaves %g, H %g, lacunarity %g, offset %g, gain %g, scale %g, basis %s}",
+    std::snprintf(buf, sizeof buf, "{octaves %g, H %g, lacunarity %g, offset %g, gain %g, scale %g, basis %s}",
                   p.octaves, p.H, p.lacunarity, p.offset, p.gain, p.scale, to_string(p.basis));
     return buf;
 }
@@ -125,9 +133,12 @@ std::string to_string(const FractalParams& p)
 const char* to_string(PeriodMode m)
 {
     switch (m) {
-    case PeriodMode::automatic: return "automatic";
-    case PeriodMode::given: return "given";
-    case PeriodMode::none: return "none";
+        case PeriodMode::automatic:
+            return "automatic";
+        case PeriodMode::given:
+            return "given";
+        case PeriodMode::none:
+            return "none";
     }
     return "?";
 }
@@ -135,9 +146,12 @@ const char* to_string(PeriodMode m)
 std::array<double, 2> resolved_period(const Job& job, int tex_w, int tex_h)
 {
     switch (job.period.mode) {
-    case PeriodMode::given: return {job.period.x, job.period.y};
-    case PeriodMode::none: return {0.0, 0.0};
-    case PeriodMode::automatic: break;
+        case PeriodMode::given:
+            return {job.period.x, job.period.y};
+        case PeriodMode::none:
+            return {0.0, 0.0};
+        case PeriodMode::automatic:
+            break;
     }
     if (job.interpolation.wrap == WrapMode::repeat)
         return {static_cast<double>(tex_w), static_cast<double>(tex_h)};
@@ -160,26 +174,42 @@ FractalParams default_params(FunctionKind k)
     // Domain units are texels (SPEC §1), so `scale` is cycles per texel.
     // {octaves, H, lacunarity, offset, gain, scale, basis}
     switch (k) {
-    case FunctionKind::perlin: return {1, 1, 2, 1, 2, 1, Basis::perlin};
-    case FunctionKind::fbm: return {4, 1, 2, 1, 2, 1, Basis::perlin};
-    case FunctionKind::turbulence: return {4, 1, 2, 1, 2, 1, Basis::perlin};
-    case FunctionKind::multifractal: return {4, 0.8, 2, 1, 2, 1, Basis::perlin};
-    case FunctionKind::hetero_terrain: return {4, 0.8, 2, 0.7, 2, 1, Basis::perlin};
-    case FunctionKind::hybrid_multifractal: return {4, 0.25, 2, 0.7, 2, 1, Basis::perlin};
-    case FunctionKind::ridged_multifractal: return {4, 1, 2, 1, 2, 1, Basis::perlin};
-    case FunctionKind::worley_f1:
-    case FunctionKind::worley_f2:
-    case FunctionKind::worley_f2_f1: return {1, 1, 2, 1, 2, 1, Basis::worley};
-    // Materials (paper §3-4): water is fBm with 2-3 octaves; terrain materials are
-    // multifractal. Their scale is chosen so one pattern cycle spans a few texels.
-    case FunctionKind::water: return {2.5, 1.0, 2, 1, 2, 0.5, Basis::perlin};
-    case FunctionKind::sand: return {4, 0.5, 2, 1, 2, 2, Basis::perlin};
-    case FunctionKind::grass: return {3, 0.7, 2, 1, 2, 1, Basis::perlin};
-    case FunctionKind::rock: return {5, 1.0, 2, 1, 2, 0.5, Basis::perlin};
-    case FunctionKind::earth: return {5, 0.8, 2, 0.7, 2, 0.5, Basis::perlin};
-    case FunctionKind::marble: return {4, 1.0, 2, 1, 2, 0.25, Basis::perlin};
-    case FunctionKind::wood: return {3, 1.0, 2, 1, 2, 0.25, Basis::perlin};
-    case FunctionKind::snow: return {4, 0.6, 2, 1, 2, 1, Basis::perlin};
+        case FunctionKind::perlin:
+            return {1, 1, 2, 1, 2, 1, Basis::perlin};
+        case FunctionKind::fbm:
+            return {4, 1, 2, 1, 2, 1, Basis::perlin};
+        case FunctionKind::turbulence:
+            return {4, 1, 2, 1, 2, 1, Basis::perlin};
+        case FunctionKind::multifractal:
+            return {4, 0.8, 2, 1, 2, 1, Basis::perlin};
+        case FunctionKind::hetero_terrain:
+            return {4, 0.8, 2, 0.7, 2, 1, Basis::perlin};
+        case FunctionKind::hybrid_multifractal:
+            return {4, 0.25, 2, 0.7, 2, 1, Basis::perlin};
+        case FunctionKind::ridged_multifractal:
+            return {4, 1, 2, 1, 2, 1, Basis::perlin};
+        case FunctionKind::worley_f1:
+        case FunctionKind::worley_f2:
+        case FunctionKind::worley_f2_f1:
+            return {1, 1, 2, 1, 2, 1, Basis::worley};
+        // Materials (paper §3-4): water is fBm with 2-3 octaves; terrain materials are
+        // multifractal. Their scale is chosen so one pattern cycle spans a few texels.
+        case FunctionKind::water:
+            return {2.5, 1.0, 2, 1, 2, 0.5, Basis::perlin};
+        case FunctionKind::sand:
+            return {4, 0.5, 2, 1, 2, 2, Basis::perlin};
+        case FunctionKind::grass:
+            return {3, 0.7, 2, 1, 2, 1, Basis::perlin};
+        case FunctionKind::rock:
+            return {5, 1.0, 2, 1, 2, 0.5, Basis::perlin};
+        case FunctionKind::earth:
+            return {5, 0.8, 2, 0.7, 2, 0.5, Basis::perlin};
+        case FunctionKind::marble:
+            return {4, 1.0, 2, 1, 2, 0.25, Basis::perlin};
+        case FunctionKind::wood:
+            return {3, 1.0, 2, 1, 2, 0.25, Basis::perlin};
+        case FunctionKind::snow:
+            return {4, 0.6, 2, 1, 2, 1, Basis::perlin};
     }
     return {};
 }

@@ -18,20 +18,18 @@ using detail::lerp;
 // The permutation published with K. Perlin's reference implementation of improved
 // noise (2002). It is data that must match the reference exactly for seed 0.
 constexpr uint16_t kPerlinPermutation[256] = {
-    151, 160, 137, 91,  90,  15,  131, 13,  201, 95,  96,  53,  194, 233, 7,   225, 140, 36,  103,
-    30,  69,  142, 8,   99,  37,  240, 21,  10,  23,  190, 6,   148, 247, 120, 234, 75,  0,   26,
-    197, 62,  94,  252, 219, 203, 117, 35,  11,  32,  57,  177, 33,  88,  237, 149, 56,  87,  174,
-    20,  125, 136, 171, 168, 68,  175, 74,  165, 71,  134, 139, 48,  27,  166, 77,  146, 158, 231,
-    83,  111, 229, 122, 60,  211, 133, 230, 220, 105, 92,  41,  55,  46,  245, 40,  244, 102, 143,
-    54,  65,  25,  63,  161, 1,   216, 80,  73,  209, 76,  132, 187, 208, 89,  18,  169, 200, 196,
-    135, 130, 116, 188, 159, 86,  164, 100, 109, 198, 173, 186, 3,   64,  52,  217, 226, 250, 124,
-    123, 5,   202, 38,  147, 118, 126, 255, 82,  85,  212, 207, 206, 59,  227, 47,  16,  58,  17,
-    182, 189, 28,  42,  223, 183, 170, 213, 119, 248, 152, 2,   44,  154, 163, 70,  221, 153, 101,
-    155, 167, 43,  172, 9,   129, 22,  39,  253, 19,  98,  108, 110, 79,  113, 224, 232, 178, 185,
-    112, 104, 218, 246, 97,  228, 251, 34,  242, 193, 238, 210, 144, 12,  191, 179, 162, 241, 81,
-    51,  145, 235, 249, 14,  239, 107, 49,  192, 214, 31,  181, 199, 106, 157, 184, 84,  204, 176,
-    115, 121, 50,  45,  127, 4,   150, 254, 138, 236, 205, 93,  222, 114, 67,  29,  24,  72,  243,
-    141, 128, 195, 78,  66,  215, 61,  156, 180};
+    151, 160, 137, 91,  90,  15,  131, 13,  201, 95,  96,  53,  194, 233, 7,   225, 140, 36,  103, 30,  69,  142,
+    8,   99,  37,  240, 21,  10,  23,  190, 6,   148, 247, 120, 234, 75,  0,   26,  197, 62,  94,  252, 219, 203,
+    117, 35,  11,  32,  57,  177, 33,  88,  237, 149, 56,  87,  174, 20,  125, 136, 171, 168, 68,  175, 74,  165,
+    71,  134, 139, 48,  27,  166, 77,  146, 158, 231, 83,  111, 229, 122, 60,  211, 133, 230, 220, 105, 92,  41,
+    55,  46,  245, 40,  244, 102, 143, 54,  65,  25,  63,  161, 1,   216, 80,  73,  209, 76,  132, 187, 208, 89,
+    18,  169, 200, 196, 135, 130, 116, 188, 159, 86,  164, 100, 109, 198, 173, 186, 3,   64,  52,  217, 226, 250,
+    124, 123, 5,   202, 38,  147, 118, 126, 255, 82,  85,  212, 207, 206, 59,  227, 47,  16,  58,  17,  182, 189,
+    28,  42,  223, 183, 170, 213, 119, 248, 152, 2,   44,  154, 163, 70,  221, 153, 101, 155, 167, 43,  172, 9,
+    129, 22,  39,  253, 19,  98,  108, 110, 79,  113, 224, 232, 178, 185, 112, 104, 218, 246, 97,  228, 251, 34,
+    242, 193, 238, 210, 144, 12,  191, 179, 162, 241, 81,  51,  145, 235, 249, 14,  239, 107, 49,  192, 214, 31,
+    181, 199, 106, 157, 184, 84,  204, 176, 115, 121, 50,  45,  127, 4,   150, 254, 138, 236, 205, 93,  222, 114,
+    67,  29,  24,  72,  243, 141, 128, 195, 78,  66,  215, 61,  156, 180};
 
 NoisePerm build_reference()
 {
@@ -97,9 +95,15 @@ NoisePerm make_perm(uint64_t seed)
     return perm;
 }
 
-double perlin3(const NoisePerm& perm, double x, double y, double z) { return detail::perlin3(perm, x, y, z); }
+double perlin3(const NoisePerm& perm, double x, double y, double z)
+{
+    return detail::perlin3(perm, x, y, z);
+}
 
-double perlin2(const NoisePerm& perm, double x, double y) { return detail::perlin2(perm, x, y); }
+double perlin2(const NoisePerm& perm, double x, double y)
+{
+    return detail::perlin2(perm, x, y);
+}
 
 namespace {
 
@@ -121,8 +125,7 @@ inline void periodic_cells(double x, int64_t period, int* c0, int* c1)
 
 }  // namespace
 
-double perlin3_periodic(const NoisePerm& perm, double x, double y, double z, int64_t px, int64_t py,
-                        int64_t pz)
+double perlin3_periodic(const NoisePerm& perm, double x, double y, double z, int64_t px, int64_t py, int64_t pz)
 {
     const uint16_t* p = perm.p;
     int X0, X1, Y0, Y1, Z0, Z1;
@@ -137,10 +140,8 @@ double perlin3_periodic(const NoisePerm& perm, double x, double y, double z, int
     return lerp(w,
                 lerp(v, lerp(u, grad(h(X0, Y0, Z0), x, y, z), grad(h(X1, Y0, Z0), x - 1, y, z)),
                      lerp(u, grad(h(X0, Y1, Z0), x, y - 1, z), grad(h(X1, Y1, Z0), x - 1, y - 1, z))),
-                lerp(v,
-                     lerp(u, grad(h(X0, Y0, Z1), x, y, z - 1), grad(h(X1, Y0, Z1), x - 1, y, z - 1)),
-                     lerp(u, grad(h(X0, Y1, Z1), x, y - 1, z - 1),
-                          grad(h(X1, Y1, Z1), x - 1, y - 1, z - 1))));
+                lerp(v, lerp(u, grad(h(X0, Y0, Z1), x, y, z - 1), grad(h(X1, Y0, Z1), x - 1, y, z - 1)),
+                     lerp(u, grad(h(X0, Y1, Z1), x, y - 1, z - 1), grad(h(X1, Y1, Z1), x - 1, y - 1, z - 1))));
 }
 
 double perlin2_periodic(const NoisePerm& perm, double x, double y, int64_t px, int64_t py)
@@ -215,7 +216,10 @@ struct CellOrder {
     }
 };
 
-inline double gap(int d, double f) { return d < 0 ? f + (-d - 1) : (d > 0 ? (d - 1) + (1 - f) : 0.0); }
+inline double gap(int d, double f)
+{
+    return d < 0 ? f + (-d - 1) : (d > 0 ? (d - 1) + (1 - f) : 0.0);
+}
 
 // The exact F1 (and F2 when kF2) of a point: every cell that can hold a nearer point is
 // visited. A cell is skipped only when its gap² exceeds the bound by a relative 1e-12,

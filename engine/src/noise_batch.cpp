@@ -41,7 +41,7 @@ namespace procbake::batch {
 
 // Permutation tables shared by every target (see the top of the file).
 struct Tables {
-    alignas(64) int64_t p[512];   // p[i] (periodic kernels)
+    alignas(64) int64_t p[512];  // p[i] (periodic kernels)
     alignas(64) int64_t qq[512];  // p[p[i]] (periodic 2-D kernel)
     std::vector<uint32_t> ab, h3, h2;  // 65536 entries each
 };
@@ -159,7 +159,10 @@ HWY_INLINE VF fade(VF t)
     return hn::Mul(a, b);
 }
 
-HWY_INLINE VF lerp(VF t, VF a, VF b) { return hn::Add(a, hn::Mul(t, hn::Sub(b, a))); }
+HWY_INLINE VF lerp(VF t, VF a, VF b)
+{
+    return hn::Add(a, hn::Mul(t, hn::Sub(b, a)));
+}
 
 
 // Perlin's gradient selection on bits 8K…8K+3 of h (the K-th packed hash byte).
@@ -219,8 +222,8 @@ HWY_INLINE VF grad_t(const GradRegs& G, VI h, VF x, VF y, VF z)
     const __m512d g0 = _mm512_permutex2var_pd(G.g[0][0], i, G.g[0][1]);
     const __m512d g1 = _mm512_permutex2var_pd(G.g[1][0], i, G.g[1][1]);
     const __m512d g2 = _mm512_permutex2var_pd(G.g[2][0], i, G.g[2][1]);
-    return VF{_mm512_add_pd(_mm512_add_pd(_mm512_mul_pd(g0, x.raw), _mm512_mul_pd(g1, y.raw)),
-                            _mm512_mul_pd(g2, z.raw))};
+    return VF{
+        _mm512_add_pd(_mm512_add_pd(_mm512_mul_pd(g0, x.raw), _mm512_mul_pd(g1, y.raw)), _mm512_mul_pd(g2, z.raw))};
 }
 #undef PROCBAKE_GRAD
 #undef PROCBAKE_GRAD_SETUP
@@ -236,8 +239,14 @@ HWY_INLINE VF grad_t(const GradRegs& G, VI h, VF x, VF y, VF z)
 using DU32 = hn::Rebind<uint32_t, DF>;
 using VU32 = hn::Vec<DU32>;
 
-HWY_INLINE VU32 narrow(VI v) { return hn::TruncateTo(DU32(), hn::BitCast(DU(), v)); }
-HWY_INLINE VI widen(VU32 v) { return hn::BitCast(DI(), hn::PromoteTo(DU(), v)); }
+HWY_INLINE VU32 narrow(VI v)
+{
+    return hn::TruncateTo(DU32(), hn::BitCast(DU(), v));
+}
+HWY_INLINE VI widen(VU32 v)
+{
+    return hn::BitCast(DI(), hn::PromoteTo(DU(), v));
+}
 HWY_INLINE VU32 gather32(const std::vector<uint32_t>& t, VU32 i)
 {
     const DU32 d;
@@ -328,11 +337,17 @@ HWY_INLINE void split_periodic(VF x, const AxisPeriod& ap, VI* c0, VI* c1, VF* f
 
 // Kernels use no lambdas: GCC does not give a lambda its enclosing function's target
 // attributes, so it would not be inlined.
-HWY_INLINE VI gp(const batch::Tables& tb, VI i) { return hn::GatherIndex(DI(), tb.p, i); }
-HWY_INLINE VI gqq(const batch::Tables& tb, VI a, VI b) { return hn::GatherIndex(DI(), tb.qq, hn::Add(a, b)); }
+HWY_INLINE VI gp(const batch::Tables& tb, VI i)
+{
+    return hn::GatherIndex(DI(), tb.p, i);
+}
+HWY_INLINE VI gqq(const batch::Tables& tb, VI a, VI b)
+{
+    return hn::GatherIndex(DI(), tb.qq, hn::Add(a, b));
+}
 
-HWY_INLINE VF perlin3v_periodic(const batch::Tables& tb, VF x, VF y, VF z, const AxisPeriod& px,
-                                 const AxisPeriod& py, const AxisPeriod& pz)
+HWY_INLINE VF perlin3v_periodic(const batch::Tables& tb, VF x, VF y, VF z, const AxisPeriod& px, const AxisPeriod& py,
+                                const AxisPeriod& pz)
 {
     const DF df;
     VI X0, X1, Y0, Y1, Z0, Z1;
@@ -345,10 +360,12 @@ HWY_INLINE VF perlin3v_periodic(const batch::Tables& tb, VF x, VF y, VF z, const
     const VI b01 = gp(tb, hn::Add(a0, Y1)), b11 = gp(tb, hn::Add(a1, Y1));
     const VF one = hn::Set(df, 1.0);
     const VF x1 = hn::Sub(x, one), y1 = hn::Sub(y, one), z1 = hn::Sub(z, one);
-    const VF near = lerp(v, lerp(u, grad<0>(gp(tb, hn::Add(b00, Z0)), x, y, z), grad<0>(gp(tb, hn::Add(b10, Z0)), x1, y, z)),
-                         lerp(u, grad<0>(gp(tb, hn::Add(b01, Z0)), x, y1, z), grad<0>(gp(tb, hn::Add(b11, Z0)), x1, y1, z)));
-    const VF far = lerp(v, lerp(u, grad<0>(gp(tb, hn::Add(b00, Z1)), x, y, z1), grad<0>(gp(tb, hn::Add(b10, Z1)), x1, y, z1)),
-                        lerp(u, grad<0>(gp(tb, hn::Add(b01, Z1)), x, y1, z1), grad<0>(gp(tb, hn::Add(b11, Z1)), x1, y1, z1)));
+    const VF near =
+        lerp(v, lerp(u, grad<0>(gp(tb, hn::Add(b00, Z0)), x, y, z), grad<0>(gp(tb, hn::Add(b10, Z0)), x1, y, z)),
+             lerp(u, grad<0>(gp(tb, hn::Add(b01, Z0)), x, y1, z), grad<0>(gp(tb, hn::Add(b11, Z0)), x1, y1, z)));
+    const VF far =
+        lerp(v, lerp(u, grad<0>(gp(tb, hn::Add(b00, Z1)), x, y, z1), grad<0>(gp(tb, hn::Add(b10, Z1)), x1, y, z1)),
+             lerp(u, grad<0>(gp(tb, hn::Add(b01, Z1)), x, y1, z1), grad<0>(gp(tb, hn::Add(b11, Z1)), x1, y1, z1)));
     return lerp(w, near, far);
 }
 
@@ -367,7 +384,10 @@ HWY_INLINE VF perlin2v_periodic(const batch::Tables& tb, VF x, VF y, const AxisP
                 lerp(u, grad<0>(gqq(tb, a0, Y1), x, y1, zero), grad<0>(gqq(tb, a1, Y1), x1, y1, zero)));
 }
 
-HWY_INLINE VF select_lt(VF a, VF b, VF if_lt, VF otherwise) { return hn::IfThenElse(hn::Lt(a, b), if_lt, otherwise); }
+HWY_INLINE VF select_lt(VF a, VF b, VF if_lt, VF otherwise)
+{
+    return hn::IfThenElse(hn::Lt(a, b), if_lt, otherwise);
+}
 
 // Octave i's noise at P·freq_i + offset_i.
 template <bool kPeriodic, bool kThree, bool kSmall>
@@ -401,63 +421,64 @@ HWY_INLINE VF fractal_vec(const batch::FractalArgs& a, VF x, VF y, VF z)
     const VF zero = hn::Zero(df), one = hn::Set(df, 1.0);
     const VF off = hn::Set(df, t.offset_param);
     switch (a.kind) {
-    case FunctionKind::fbm:
-    case FunctionKind::turbulence: {
-        if (t.count == 0 || !(t.norm > 0))
-            return zero;
-        VF sum = zero;
-        for (int i = 0; i < t.count; ++i) {
-            VF v = PROCBAKE_N(i);
-            if (a.kind == FunctionKind::turbulence)
-                v = hn::Abs(v);
-            sum = hn::Add(sum, hn::Mul(hn::Set(df, t.weight[i]), v));
+        case FunctionKind::fbm:
+        case FunctionKind::turbulence: {
+            if (t.count == 0 || !(t.norm > 0))
+                return zero;
+            VF sum = zero;
+            for (int i = 0; i < t.count; ++i) {
+                VF v = PROCBAKE_N(i);
+                if (a.kind == FunctionKind::turbulence)
+                    v = hn::Abs(v);
+                sum = hn::Add(sum, hn::Mul(hn::Set(df, t.weight[i]), v));
+            }
+            return hn::Div(sum, hn::Set(df, t.norm));
         }
-        return hn::Div(sum, hn::Set(df, t.norm));
-    }
-    case FunctionKind::multifractal: {
-        VF v = one;
-        for (int i = 0; i < t.count; ++i)
-            v = hn::Mul(v, hn::Add(off, hn::Mul(hn::Set(df, t.weight[i]), PROCBAKE_N(i))));
-        return v;
-    }
-    case FunctionKind::hetero_terrain: {
-        if (t.count == 0)
-            return zero;
-        VF v = hn::Mul(hn::Add(off, PROCBAKE_N(0)), hn::Set(df, t.fade[0]));
-        for (int i = 1; i < t.count; ++i)
-            v = hn::Add(v, hn::Mul(hn::Mul(hn::Add(PROCBAKE_N(i), off), hn::Set(df, t.weight[i])), v));
-        return v;
-    }
-    case FunctionKind::hybrid_multifractal: {
-        if (t.count == 0)
-            return zero;
-        VF r = hn::Mul(hn::Add(PROCBAKE_N(0), off), hn::Set(df, t.weight[0]));
-        VF weight = r;
-        for (int i = 1; i < t.count; ++i) {
-            weight = select_lt(one, weight, one, weight);  // std::min(weight, 1.0)
-            const VF s = hn::Mul(hn::Add(PROCBAKE_N(i), off), hn::Set(df, t.weight[i]));
-            r = hn::Add(r, hn::Mul(weight, s));
-            weight = hn::Mul(weight, s);
+        case FunctionKind::multifractal: {
+            VF v = one;
+            for (int i = 0; i < t.count; ++i)
+                v = hn::Mul(v, hn::Add(off, hn::Mul(hn::Set(df, t.weight[i]), PROCBAKE_N(i))));
+            return v;
         }
-        return r;
-    }
-    case FunctionKind::ridged_multifractal: {
-        if (t.count == 0)
-            return zero;
-        VF s = hn::Sub(off, hn::Abs(PROCBAKE_N(0)));
-        s = hn::Mul(s, s);
-        VF r = hn::Mul(s, hn::Set(df, t.weight[0]));
-        const VF gain = hn::Set(df, t.gain);
-        for (int i = 1; i < t.count; ++i) {
-            VF weight = hn::Mul(s, gain);  // std::clamp(weight, 0.0, 1.0)
-            weight = select_lt(weight, zero, zero, select_lt(one, weight, one, weight));
-            s = hn::Sub(off, hn::Abs(PROCBAKE_N(i)));
-            s = hn::Mul(hn::Mul(s, s), weight);
-            r = hn::Add(r, hn::Mul(s, hn::Set(df, t.weight[i])));
+        case FunctionKind::hetero_terrain: {
+            if (t.count == 0)
+                return zero;
+            VF v = hn::Mul(hn::Add(off, PROCBAKE_N(0)), hn::Set(df, t.fade[0]));
+            for (int i = 1; i < t.count; ++i)
+                v = hn::Add(v, hn::Mul(hn::Mul(hn::Add(PROCBAKE_N(i), off), hn::Set(df, t.weight[i])), v));
+            return v;
         }
-        return r;
-    }
-    default: return zero;  // not reached: the caller checks the kind
+        case FunctionKind::hybrid_multifractal: {
+            if (t.count == 0)
+                return zero;
+            VF r = hn::Mul(hn::Add(PROCBAKE_N(0), off), hn::Set(df, t.weight[0]));
+            VF weight = r;
+            for (int i = 1; i < t.count; ++i) {
+                weight = select_lt(one, weight, one, weight);  // std::min(weight, 1.0)
+                const VF s = hn::Mul(hn::Add(PROCBAKE_N(i), off), hn::Set(df, t.weight[i]));
+                r = hn::Add(r, hn::Mul(weight, s));
+                weight = hn::Mul(weight, s);
+            }
+            return r;
+        }
+        case FunctionKind::ridged_multifractal: {
+            if (t.count == 0)
+                return zero;
+            VF s = hn::Sub(off, hn::Abs(PROCBAKE_N(0)));
+            s = hn::Mul(s, s);
+            VF r = hn::Mul(s, hn::Set(df, t.weight[0]));
+            const VF gain = hn::Set(df, t.gain);
+            for (int i = 1; i < t.count; ++i) {
+                VF weight = hn::Mul(s, gain);  // std::clamp(weight, 0.0, 1.0)
+                weight = select_lt(weight, zero, zero, select_lt(one, weight, one, weight));
+                s = hn::Sub(off, hn::Abs(PROCBAKE_N(i)));
+                s = hn::Mul(hn::Mul(s, s), weight);
+                r = hn::Add(r, hn::Mul(s, hn::Set(df, t.weight[i])));
+            }
+            return r;
+        }
+        default:
+            return zero;  // not reached: the caller checks the kind
     }
 #undef PROCBAKE_N
 }
@@ -467,8 +488,8 @@ HWY_INLINE bool small(const batch::FractalArgs& a, VF x, VF y, VF z)
 {
     const DF df;
     const VF m = hn::Max(hn::Abs(x), hn::Max(hn::Abs(y), hn::Abs(z)));
-    return hn::AllTrue(df, hn::Lt(hn::Add(hn::Mul(m, hn::Set(df, a.top_freq)), hn::Set(df, 512.0)),
-                                  hn::Set(df, 2251799813685248.0)));
+    return hn::AllTrue(
+        df, hn::Lt(hn::Add(hn::Mul(m, hn::Set(df, a.top_freq)), hn::Set(df, 512.0)), hn::Set(df, 2251799813685248.0)));
 }
 
 template <bool kPeriodic, bool kThree>
@@ -534,8 +555,7 @@ void FractalBatch(const batch::FractalArgs& a)
         three ? fractal_loop<false, true>(a) : fractal_loop<false, false>(a);
 }
 
-void Perlin3Batch(const batch::Tables& tb, const double* x, const double* y, const double* z, size_t n,
-                  double* out)
+void Perlin3Batch(const batch::Tables& tb, const double* x, const double* y, const double* z, size_t n, double* out)
 {
     const DF df;
     const size_t N = hn::Lanes(df);
@@ -585,8 +605,8 @@ void SampleLutBatch(const LutTile& t, const double* x, const double* y, size_t n
     const size_t N = hn::Lanes(df);
     const double scale_x = t.size_x / t.period_x, scale_y = t.size_y / t.period_y;
     const double* vals = t.values.data();
-    const VF vsx = hn::Set(df, scale_x), vsy = hn::Set(df, scale_y), half = hn::Set(df, 0.5),
-             one = hn::Set(df, 1.0), zero = hn::Zero(df), big = hn::Set(df, 2251799813685248.0);  // 2^51
+    const VF vsx = hn::Set(df, scale_x), vsy = hn::Set(df, scale_y), half = hn::Set(df, 0.5), one = hn::Set(df, 1.0),
+             zero = hn::Zero(df), big = hn::Set(df, 2251799813685248.0);  // 2^51
     const VF nxv = hn::Set(df, static_cast<double>(t.size_x)), nyv = hn::Set(df, static_cast<double>(t.size_y));
     const VF inx = hn::Set(df, 1.0 / t.size_x), iny = hn::Set(df, 1.0 / t.size_y);
     size_t i = 0;
@@ -641,17 +661,22 @@ std::atomic<bool> g_simd{true};
 bool vector_kind(FunctionKind k)
 {
     switch (k) {
-    case FunctionKind::fbm:
-    case FunctionKind::turbulence:
-    case FunctionKind::multifractal:
-    case FunctionKind::hetero_terrain:
-    case FunctionKind::hybrid_multifractal:
-    case FunctionKind::ridged_multifractal: return true;
-    default: return false;
+        case FunctionKind::fbm:
+        case FunctionKind::turbulence:
+        case FunctionKind::multifractal:
+        case FunctionKind::hetero_terrain:
+        case FunctionKind::hybrid_multifractal:
+        case FunctionKind::ridged_multifractal:
+            return true;
+        default:
+            return false;
     }
 }
 
-inline double unit(double v) { return std::clamp(v, 0.0, 1.0); }
+inline double unit(double v)
+{
+    return std::clamp(v, 0.0, 1.0);
+}
 
 // NoisePrecision::fast applies now: the CPU has the kernel, SIMD is on and dispatch is
 // not restricted below AVX-512 (set_simd_target).
@@ -710,27 +735,28 @@ bool fast_kernel(FunctionKind kind, const Octaves& t, int dims, fastnoise::Kerne
     k->dims = dims;
     k->count = 0;
     switch (kind) {
-    case FunctionKind::perlin:
-        if (t.count > 0) {
-            k->count = 1;
-            k->freq[0] = t.freq[0][0];
-            k->weight[0] = static_cast<float>(t.fade[0]);
-        }
-        break;
-    case FunctionKind::fbm:
-    case FunctionKind::turbulence:
-        k->absolute = kind == FunctionKind::turbulence;
-        if (t.count > 0 && t.norm > 0) {
-            k->count = t.count;
-            for (int i = 0; i < t.count; ++i) {
-                k->freq[i] = t.freq[i][0];
-                for (int c = 0; c < 3; ++c)
-                    k->offset[i][c] = t.offset[i][c];
-                k->weight[i] = static_cast<float>(t.weight[i] / t.norm);
+        case FunctionKind::perlin:
+            if (t.count > 0) {
+                k->count = 1;
+                k->freq[0] = t.freq[0][0];
+                k->weight[0] = static_cast<float>(t.fade[0]);
             }
-        }
-        break;
-    default: return false;
+            break;
+        case FunctionKind::fbm:
+        case FunctionKind::turbulence:
+            k->absolute = kind == FunctionKind::turbulence;
+            if (t.count > 0 && t.norm > 0) {
+                k->count = t.count;
+                for (int i = 0; i < t.count; ++i) {
+                    k->freq[i] = t.freq[i][0];
+                    for (int c = 0; c < 3; ++c)
+                        k->offset[i][c] = t.offset[i][c];
+                    k->weight[i] = static_cast<float>(t.weight[i] / t.norm);
+                }
+            }
+            break;
+        default:
+            return false;
     }
     k->top_freq = 1.0;
     for (int i = 0; i < k->count; ++i)
@@ -738,13 +764,16 @@ bool fast_kernel(FunctionKind kind, const Octaves& t, int dims, fastnoise::Kerne
     fast_perm(t.perm, k);
     return true;
 }
-inline double signed_to_unit(double v) { return unit(0.5 + v); }
+inline double signed_to_unit(double v)
+{
+    return unit(0.5 + v);
+}
 
 }  // namespace
 
 // Plain noise (one octave, frequency 1, weight 1) on the fast kernel.
 static void fast_plain(const NoisePerm& perm, int dims, const double* x, const double* y, const double* z, size_t n,
-                double* out)
+                       double* out)
 {
     fastnoise::Kernel k;
     k.dims = dims;
@@ -757,8 +786,8 @@ static void fast_plain(const NoisePerm& perm, int dims, const double* x, const d
     fastnoise::run(k, x, y, z, n, out);
 }
 
-void perlin3_batch(const NoisePerm& perm, const double* x, const double* y, const double* z, size_t n,
-                   double* out, NoisePrecision precision)
+void perlin3_batch(const NoisePerm& perm, const double* x, const double* y, const double* z, size_t n, double* out,
+                   NoisePrecision precision)
 {
     if (precision == NoisePrecision::fast && fast_usable())
         return fast_plain(perm, 3, x, y, z, n, out);
@@ -783,8 +812,8 @@ void perlin2_batch(const NoisePerm& perm, const double* x, const double* y, size
     HWY_DYNAMIC_DISPATCH(Perlin2Batch)(*batch::tables_for(perm), x, y, n, out);
 }
 
-void fractal_batch(FunctionKind kind, const Octaves& t, const double* x, const double* y, const double* z,
-                   size_t n, int dims, double* out, NoisePrecision precision)
+void fractal_batch(FunctionKind kind, const Octaves& t, const double* x, const double* y, const double* z, size_t n,
+                   int dims, double* out, NoisePrecision precision)
 {
     if (precision == NoisePrecision::fast && fast_usable()) {
         fastnoise::Kernel k;
@@ -810,60 +839,60 @@ void fractal_batch(FunctionKind kind, const Octaves& t, const double* x, const d
     HWY_DYNAMIC_DISPATCH(FractalBatch)(a);
 }
 
-void pattern_batch(const Pattern& p, const double* x, const double* y, const double* z, size_t n, int dims,
-                   double* out, NoisePrecision precision)
+void pattern_batch(const Pattern& p, const double* x, const double* y, const double* z, size_t n, int dims, double* out,
+                   NoisePrecision precision)
 {
     const Octaves& t = p.main;
     // The post-processing below repeats pattern_value's expressions exactly.
     switch (p.kind) {
-    case FunctionKind::fbm:
-    case FunctionKind::water:
-        fractal_batch(FunctionKind::fbm, t, x, y, z, n, dims, out, precision);
-        for (size_t i = 0; i < n; ++i)
-            out[i] = signed_to_unit(out[i]);
-        return;
-    case FunctionKind::snow:
-        fractal_batch(FunctionKind::fbm, t, x, y, z, n, dims, out, precision);
-        for (size_t i = 0; i < n; ++i)
-            out[i] = 0.4 + 0.6 * signed_to_unit(out[i]);
-        return;
-    case FunctionKind::turbulence:
-        fractal_batch(FunctionKind::turbulence, t, x, y, z, n, dims, out, precision);
-        for (size_t i = 0; i < n; ++i)
-            out[i] = unit(out[i]);
-        return;
-    case FunctionKind::multifractal:
-    case FunctionKind::hetero_terrain:
-    case FunctionKind::hybrid_multifractal:
-    case FunctionKind::ridged_multifractal: {
-        fractal_batch(p.kind, t, x, y, z, n, dims, out, precision);
-        const double span = p.range[1] - p.range[0];
-        for (size_t i = 0; i < n; ++i)
-            out[i] = span > 0 ? unit((out[i] - p.range[0]) / span) : 0.0;
-        return;
-    }
-    case FunctionKind::rock: {
-        fractal_batch(FunctionKind::ridged_multifractal, t, x, y, z, n, dims, out, precision);
-        const double hi = fractal_range(FunctionKind::ridged_multifractal, t)[1];
-        for (size_t i = 0; i < n; ++i)
-            out[i] = hi > 0 ? unit(out[i] / hi) : 0.0;
-        return;
-    }
-    case FunctionKind::sand:
-    case FunctionKind::grass: {
-        std::vector<double> aux(n);
-        fractal_batch(FunctionKind::fbm, t, x, y, z, n, dims, out, precision);
-        fractal_batch(FunctionKind::fbm, p.aux, x, y, z, n, dims, aux.data(), precision);
-        for (size_t i = 0; i < n; ++i)
-            out[i] = p.kind == FunctionKind::sand
-                         ? 0.75 * signed_to_unit(out[i]) + 0.25 * signed_to_unit(aux[i])
-                         : 0.55 * signed_to_unit(out[i]) + 0.45 * unit(1.0 - 0.5 * (1.0 - aux[i]));
-        return;
-    }
-    default:
-        for (size_t i = 0; i < n; ++i)
-            out[i] = pattern_value(p, x[i], y[i], z ? z[i] : 0.0, dims);
-        return;
+        case FunctionKind::fbm:
+        case FunctionKind::water:
+            fractal_batch(FunctionKind::fbm, t, x, y, z, n, dims, out, precision);
+            for (size_t i = 0; i < n; ++i)
+                out[i] = signed_to_unit(out[i]);
+            return;
+        case FunctionKind::snow:
+            fractal_batch(FunctionKind::fbm, t, x, y, z, n, dims, out, precision);
+            for (size_t i = 0; i < n; ++i)
+                out[i] = 0.4 + 0.6 * signed_to_unit(out[i]);
+            return;
+        case FunctionKind::turbulence:
+            fractal_batch(FunctionKind::turbulence, t, x, y, z, n, dims, out, precision);
+            for (size_t i = 0; i < n; ++i)
+                out[i] = unit(out[i]);
+            return;
+        case FunctionKind::multifractal:
+        case FunctionKind::hetero_terrain:
+        case FunctionKind::hybrid_multifractal:
+        case FunctionKind::ridged_multifractal: {
+            fractal_batch(p.kind, t, x, y, z, n, dims, out, precision);
+            const double span = p.range[1] - p.range[0];
+            for (size_t i = 0; i < n; ++i)
+                out[i] = span > 0 ? unit((out[i] - p.range[0]) / span) : 0.0;
+            return;
+        }
+        case FunctionKind::rock: {
+            fractal_batch(FunctionKind::ridged_multifractal, t, x, y, z, n, dims, out, precision);
+            const double hi = fractal_range(FunctionKind::ridged_multifractal, t)[1];
+            for (size_t i = 0; i < n; ++i)
+                out[i] = hi > 0 ? unit(out[i] / hi) : 0.0;
+            return;
+        }
+        case FunctionKind::sand:
+        case FunctionKind::grass: {
+            std::vector<double> aux(n);
+            fractal_batch(FunctionKind::fbm, t, x, y, z, n, dims, out, precision);
+            fractal_batch(FunctionKind::fbm, p.aux, x, y, z, n, dims, aux.data(), precision);
+            for (size_t i = 0; i < n; ++i)
+                out[i] = p.kind == FunctionKind::sand
+                             ? 0.75 * signed_to_unit(out[i]) + 0.25 * signed_to_unit(aux[i])
+                             : 0.55 * signed_to_unit(out[i]) + 0.45 * unit(1.0 - 0.5 * (1.0 - aux[i]));
+            return;
+        }
+        default:
+            for (size_t i = 0; i < n; ++i)
+                out[i] = pattern_value(p, x[i], y[i], z ? z[i] : 0.0, dims);
+            return;
     }
 }
 
@@ -914,8 +943,14 @@ void sample_lut_batch(const LutTile& t, const double* x, const double* y, size_t
     HWY_DYNAMIC_DISPATCH(SampleLutBatch)(t, x, y, n, out);
 }
 
-void set_simd_enabled(bool on) { g_simd = on; }
-bool simd_enabled() { return g_simd; }
+void set_simd_enabled(bool on)
+{
+    g_simd = on;
+}
+bool simd_enabled()
+{
+    return g_simd;
+}
 
 }  // namespace procbake
 #endif  // HWY_ONCE

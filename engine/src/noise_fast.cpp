@@ -47,11 +47,11 @@ namespace procbake::fastnoise {
 namespace {
 
 struct alignas(64) Consts {
-    float g[3][16];          // gradient components of hash h & 15 (detail::kGrad)
+    float g[3][16];  // gradient components of hash h & 15 (detail::kGrad)
     uint8_t cell_bytes[64];  // vpermt2b: byte 3 of qword k of (lo, hi) → all 4 bytes of dword k
     uint8_t frac_bytes[64];  // vpermt2b: bytes 0–2 of qword k → bytes 0–2 of dword k (byte 3 zeroed)
-    uint8_t inc01[64];       // + {0, 1, 0, 1} in every dword
-    uint8_t dup0011[64];     // vpshufb: dword bytes [b0, b1, …] → [b0, b0, b1, b1]
+    uint8_t inc01[64];  // + {0, 1, 0, 1} in every dword
+    uint8_t dup0011[64];  // vpshufb: dword bytes [b0, b1, …] → [b0, b0, b1, b1]
 };
 
 constexpr Consts make_consts()
@@ -112,21 +112,24 @@ PB_INLINE __m512 fade(__m512 t)
 {
     const __m512 d = _mm512_sub_ps(t, _mm512_set1_ps(0.5f));
     const __m512 d2 = _mm512_mul_ps(d, d);
-    const __m512 b = _mm512_fmadd_ps(d2, _mm512_fmadd_ps(d2, _mm512_set1_ps(6.0f), _mm512_set1_ps(-5.0f)),
-                                     _mm512_set1_ps(1.875f));
+    const __m512 b =
+        _mm512_fmadd_ps(d2, _mm512_fmadd_ps(d2, _mm512_set1_ps(6.0f), _mm512_set1_ps(-5.0f)), _mm512_set1_ps(1.875f));
     return _mm512_fmadd_ps(d, b, _mm512_set1_ps(0.5f));
 }
 
 // (1 − t)·a + t·b for t ∈ [0, 1], as a − t·a then + t·b: two roundings of terms no larger
 // than the result's inputs, where a + t·(b − a) would round b − a (up to 4 here) first.
-PB_INLINE __m512 lerp(__m512 t, __m512 a, __m512 b) { return _mm512_fmadd_ps(t, b, _mm512_fnmadd_ps(t, a, a)); }
+PB_INLINE __m512 lerp(__m512 t, __m512 a, __m512 b)
+{
+    return _mm512_fmadd_ps(t, b, _mm512_fnmadd_ps(t, a, a));
+}
 
 // Gradient of hash byte (low 4 bits of each dword of h) dotted with (x, y, z).
 PB_INLINE __m512 grad3(const Regs& R, __m512i h, __m512 x, __m512 y, __m512 z)
 {
-    return _mm512_fmadd_ps(_mm512_permutexvar_ps(h, R.gx), x,
-                           _mm512_fmadd_ps(_mm512_permutexvar_ps(h, R.gy), y,
-                                           _mm512_mul_ps(_mm512_permutexvar_ps(h, R.gz), z)));
+    return _mm512_fmadd_ps(
+        _mm512_permutexvar_ps(h, R.gx), x,
+        _mm512_fmadd_ps(_mm512_permutexvar_ps(h, R.gy), y, _mm512_mul_ps(_mm512_permutexvar_ps(h, R.gz), z)));
 }
 
 PB_INLINE __m512 grad2(const Regs& R, __m512i h, __m512 x, __m512 y)
@@ -141,13 +144,13 @@ PB_INLINE __m512 grad2(const Regs& R, __m512i h, __m512 x, __m512 y)
 // z1 (8-lane halves); octave s at c·freq[s] + offset[s]. Range per octave: 3-D
 // [−1.04, 1.04], 2-D [−1, 1] (as perlin3/perlin2), within float rounding.
 template <int D, int S>
-PB_INLINE void octaves(const Regs& R, const __m512d* c, const double* freq24, const double (*off24)[3],
-                       __m512* out)
+PB_INLINE void octaves(const Regs& R, const __m512d* c, const double* freq24, const double (*off24)[3], __m512* out)
 {
     const __m512 one = _mm512_set1_ps(1.0f);
     __m512i X[S], Y[S], Z[S], h[S];
     __m512 x[S], y[S], z[S];
-    PB_EACH {
+    PB_EACH
+    {
         const __m512d F = _mm512_set1_pd(freq24[s]);
         x[s] = split(R, c[0], c[1], F, _mm512_set1_pd(off24[s][0]), &X[s]);
         y[s] = split(R, c[2], c[3], F, _mm512_set1_pd(off24[s][1]), &Y[s]);
@@ -161,30 +164,34 @@ PB_INLINE void octaves(const Regs& R, const __m512d* c, const double* freq24, co
     if constexpr (D == 2) {
         // z = 0: AA = p[A], AB = p[A+1], BA = p[B], BB = p[B+1]; corner hashes p[·].
         PB_EACH h[s] = lookup(R, h[s]);
-        PB_EACH {
+        PB_EACH
+        {
             const __m512 u = fade(x[s]), v = fade(y[s]);
             const __m512 x1 = _mm512_sub_ps(x[s], one), y1 = _mm512_sub_ps(y[s], one);
             const __m512i g = h[s];
-            out[s] = lerp(v, lerp(u, grad2(R, g, x[s], y[s]), grad2(R, _mm512_srli_epi32(g, 16), x1, y[s])),
-                          lerp(u, grad2(R, _mm512_srli_epi32(g, 8), x[s], y1),
-                               grad2(R, _mm512_srli_epi32(g, 24), x1, y1)));
+            out[s] =
+                lerp(v, lerp(u, grad2(R, g, x[s], y[s]), grad2(R, _mm512_srli_epi32(g, 16), x1, y[s])),
+                     lerp(u, grad2(R, _mm512_srli_epi32(g, 8), x[s], y1), grad2(R, _mm512_srli_epi32(g, 24), x1, y1)));
         }
     } else {
         __m512i g0[S], g1[S];
         PB_EACH h[s] = _mm512_add_epi8(h[s], Z[s]);  // [AA, AB, BA, BB]
-        PB_EACH g0[s] = lookup(R, h[s]);            // hashes of the z0 face
+        PB_EACH g0[s] = lookup(R, h[s]);  // hashes of the z0 face
         PB_EACH g1[s] = lookup(R, _mm512_add_epi8(h[s], R.ones));  // [AA+1, AB+1, BA+1, BB+1]
         __m512 u[S], v[S], near[S];
-        PB_EACH {
+        PB_EACH
+        {
             u[s] = fade(x[s]);
             v[s] = fade(y[s]);
             const __m512 x1 = _mm512_sub_ps(x[s], one), y1 = _mm512_sub_ps(y[s], one);
             const __m512i g = g0[s];
-            near[s] = lerp(v[s], lerp(u[s], grad3(R, g, x[s], y[s], z[s]), grad3(R, _mm512_srli_epi32(g, 16), x1, y[s], z[s])),
-                           lerp(u[s], grad3(R, _mm512_srli_epi32(g, 8), x[s], y1, z[s]),
-                                grad3(R, _mm512_srli_epi32(g, 24), x1, y1, z[s])));
+            near[s] = lerp(
+                v[s], lerp(u[s], grad3(R, g, x[s], y[s], z[s]), grad3(R, _mm512_srli_epi32(g, 16), x1, y[s], z[s])),
+                lerp(u[s], grad3(R, _mm512_srli_epi32(g, 8), x[s], y1, z[s]),
+                     grad3(R, _mm512_srli_epi32(g, 24), x1, y1, z[s])));
         }
-        PB_EACH {
+        PB_EACH
+        {
             const __m512 x1 = _mm512_sub_ps(x[s], one), y1 = _mm512_sub_ps(y[s], one);
             const __m512 z1 = _mm512_sub_ps(z[s], one);
             const __m512i g = g1[s];
@@ -245,10 +252,8 @@ PB_TARGET void run_dims(const Kernel& k, const double* x, const double* y, const
             m0 = _mm512_max_pd(m0, _mm512_abs_pd(c[4]));
             m1 = _mm512_max_pd(m1, _mm512_abs_pd(c[5]));
         }
-        const __mmask8 ok0 =
-            _mm512_cmp_pd_mask(_mm512_add_pd(_mm512_mul_pd(m0, top), pad), limit, _CMP_LT_OQ);
-        const __mmask8 ok1 =
-            _mm512_cmp_pd_mask(_mm512_add_pd(_mm512_mul_pd(m1, top), pad), limit, _CMP_LT_OQ);
+        const __mmask8 ok0 = _mm512_cmp_pd_mask(_mm512_add_pd(_mm512_mul_pd(m0, top), pad), limit, _CMP_LT_OQ);
+        const __mmask8 ok1 = _mm512_cmp_pd_mask(_mm512_add_pd(_mm512_mul_pd(m1, top), pad), limit, _CMP_LT_OQ);
         // Out-of-range lanes compute garbage harmlessly (every index is a byte); zero them
         // so nothing overflows.
         const __mmask8 z0 = ok0 & l0, z1 = ok1 & l1;

@@ -14,9 +14,9 @@ namespace procbake::fastnoise {
 /// w_i / norm). The scaled point P·freq_i + offset_i is computed in double exactly as the
 /// exact path computes it; only the noise itself and the sum are float32.
 struct Kernel {
-    int dims = 3;            ///< 2: (x, y); 3: (x, y, z)
-    bool absolute = false;   ///< turbulence: Σ weight_i · |n_i|
-    int count = 0;           ///< octaves, ≤ kMaxOctaves + 1
+    int dims = 3;  ///< 2: (x, y); 3: (x, y, z)
+    bool absolute = false;  ///< turbulence: Σ weight_i · |n_i|
+    int count = 0;  ///< octaves, ≤ kMaxOctaves + 1
     double freq[kMaxOctaves + 1] = {};
     double offset[kMaxOctaves + 1][3] = {};
     float weight[kMaxOctaves + 1] = {};

@@ -11,8 +11,14 @@
 namespace procbake::detail {
 
 // Quintic fade 6t^5 - 15t^4 + 10t^3, in the reference's operation order.
-inline double fade(double t) { return t * t * t * (t * (t * 6 - 15) + 10); }
-inline double lerp(double t, double a, double b) { return a + t * (b - a); }
+inline double fade(double t)
+{
+    return t * t * t * (t * (t * 6 - 15) + 10);
+}
+inline double lerp(double t, double a, double b)
+{
+    return a + t * (b - a);
+}
 
 // The reference's gradient selection: one of 12 cube-edge gradients (16 hashed).
 // Used once, to build kGrad; the hot path must not branch on a random hash.
@@ -56,7 +62,7 @@ inline void split(double x, int* cell, double* frac)
     // |f| < 2^62 covers every coordinate whose fraction still means anything; beyond,
     // lattice_floor reduces exactly.
     *cell = std::fabs(f) < 4611686018427387904.0 ? static_cast<int>(static_cast<int64_t>(f) & 255)
-                                                  : static_cast<int>(lattice_floor(x) & 255);
+                                                 : static_cast<int>(lattice_floor(x) & 255);
     *frac = x - f;
 }
 

@@ -52,21 +52,25 @@ Result<Plan> make_plan(const Job& job, const BakeInputs& in)
     p.samples = p.sample_grid * p.sample_grid;
     p.band_limit = job.output.band_limit;
     if (in.heightfield && p.use_lut)
-        return invalid("lut", "lut: not possible with heightfield: the heightfield makes the domain 3-D, P = (x, y, height), and "
-                              "LUT tiles are 2-D; drop lut (direct evaluation) or heightfield");
+        return invalid(
+            "lut",
+            "lut: not possible with heightfield: the heightfield makes the domain 3-D, P = (x, y, height), and "
+            "LUT tiles are 2-D; drop lut (direct evaluation) or heightfield");
     if (p.use_lut && job.period.mode == PeriodMode::none)
-        return invalid("lut", "lut with period \"none\": a tile tabulates one period of the functions; give a period "
-                              "or leave it out (the default)");
+        return invalid("lut",
+                       "lut with period \"none\": a tile tabulates one period of the functions; give a period "
+                       "or leave it out (the default)");
     p.dims = in.heightfield ? 3 : 2;
     if (in.heightfield)
         p.notes.push_back("domain: P = (x, y, height·height_scale) on the heightfield (z aperiodic)");
     if (job.precision == NoisePrecision::fast)
-        p.notes.push_back(job.period.mode != PeriodMode::none
-                              ? std::string("precision fast: the functions are periodic (period), and periodic noise has "
-                                            "no fast kernel; the bake is exact (period \"none\" enables fast)")
-                                    : "precision fast: Perlin noise, fBm and turbulence on " + fast_noise_target() +
-                                          ", within 1e-6 x the octave amplitudes of exact; the rest exact, and so are the "
-                                          "sparse pixels report.json accuracy measures (they differ by at most that)");
+        p.notes.push_back(
+            job.period.mode != PeriodMode::none
+                ? std::string("precision fast: the functions are periodic (period), and periodic noise has "
+                              "no fast kernel; the bake is exact (period \"none\" enables fast)")
+                : "precision fast: Perlin noise, fBm and turbulence on " + fast_noise_target() +
+                      ", within 1e-6 x the octave amplitudes of exact; the rest exact, and so are the "
+                      "sparse pixels report.json accuracy measures (they differ by at most that)");
 
     // A heightfield is per texel like a label map: the same rule for both, the texture's size.
     if (in.heightfield && (in.heightfield->width != tex.width || in.heightfield->height != tex.height))
@@ -101,61 +105,64 @@ Result<Plan> make_plan(const Job& job, const BakeInputs& in)
     p.texel_coef.assign(n, 0.0);
     p.texels_per_material.assign(nm, 0);
     switch (p.selection) {
-    case Selection::single:
-        if (nm > 0)
-            std::fill(p.texel_material.begin(), p.texel_material.end(), 0);
-        break;
-    case Selection::color_table: {
-        std::vector<Lab> refs(nm);
-        for (int m = 0; m < nm; ++m)
-            refs[m] = linear_rgb_to_lab(*job.materials[m].match);
-        int64_t ties = 0;
-        for (size_t i = 0; i < n; ++i) {
-            const float* t = &tex.pixels[i * 4];
-            Lab lab = linear_rgb_to_lab({t[0], t[1], t[2]});
-            int best = 0;
-            double best_d = lab_distance2(lab, refs[0]);
-            bool tie = false;
-            for (int m = 1; m < nm; ++m) {
-                double d = lab_distance2(lab, refs[m]);
-                if (d < best_d) {
-                    best_d = d;
-                    best = m;
-                    tie = false;
-                } else if (d == best_d) {
-                    tie = true;  // the lower index keeps it: deterministic
+        case Selection::single:
+            if (nm > 0)
+                std::fill(p.texel_material.begin(), p.texel_material.end(), 0);
+            break;
+        case Selection::color_table: {
+            std::vector<Lab> refs(nm);
+            for (int m = 0; m < nm; ++m)
+                refs[m] = linear_rgb_to_lab(*job.materials[m].match);
+            int64_t ties = 0;
+            for (size_t i = 0; i < n; ++i) {
+                const float* t = &tex.pixels[i * 4];
+                Lab lab = linear_rgb_to_lab({t[0], t[1], t[2]});
+                int best = 0;
+                double best_d = lab_distance2(lab, refs[0]);
+                bool tie = false;
+                for (int m = 1; m < nm; ++m) {
+                    double d = lab_distance2(lab, refs[m]);
+                    if (d < best_d) {
+                        best_d = d;
+                        best = m;
+                        tie = false;
+                    } else if (d == best_d) {
+                        tie = true;  // the lower index keeps it: deterministic
+                    }
                 }
+                ties += tie;
+                p.texel_material[i] = best;
             }
-            ties += tie;
-            p.texel_material[i] = best;
+            if (ties > 0)
+                p.notes.push_back(
+                    fmt("selection: %.0f texel(s) equidistant from two reference colours; the first listed material "
+                        "was chosen",
+                        static_cast<double>(ties)));
+            break;
         }
-        if (ties > 0)
-            p.notes.push_back(fmt("selection: %.0f texel(s) equidistant from two reference colours; the first listed material was chosen", static_cast<double>(ties)));
-        break;
-    }
-    case Selection::label_map: {
-        if (!in.labels || in.labels->empty())
-            return invalid("labels", "labels: label selection needs a label map image");
-        if (in.labels->width != tex.width || in.labels->height != tex.height)
-            return invalid("labels", "labels: " + std::to_string(in.labels->width) + "x" +
-                                         std::to_string(in.labels->height) +
-                                         " must match the texture's size " + std::to_string(tex.width) +
-                                         "x" + std::to_string(tex.height));
-        int by_label[256];
-        std::fill(by_label, by_label + 256, -1);
-        for (int m = 0; m < nm; ++m)
-            by_label[*job.materials[m].label] = m;
-        int64_t unmatched = 0;
-        for (size_t i = 0; i < n; ++i) {
-            double v = in.labels->pixels[i * in.labels->channels];
-            int label = static_cast<int>(std::clamp(std::floor(v * 255.0 + 0.5), 0.0, 255.0));
-            p.texel_material[i] = by_label[label];
-            unmatched += by_label[label] < 0;
+        case Selection::label_map: {
+            if (!in.labels || in.labels->empty())
+                return invalid("labels", "labels: label selection needs a label map image");
+            if (in.labels->width != tex.width || in.labels->height != tex.height)
+                return invalid("labels", "labels: " + std::to_string(in.labels->width) + "x" +
+                                             std::to_string(in.labels->height) + " must match the texture's size " +
+                                             std::to_string(tex.width) + "x" + std::to_string(tex.height));
+            int by_label[256];
+            std::fill(by_label, by_label + 256, -1);
+            for (int m = 0; m < nm; ++m)
+                by_label[*job.materials[m].label] = m;
+            int64_t unmatched = 0;
+            for (size_t i = 0; i < n; ++i) {
+                double v = in.labels->pixels[i * in.labels->channels];
+                int label = static_cast<int>(std::clamp(std::floor(v * 255.0 + 0.5), 0.0, 255.0));
+                p.texel_material[i] = by_label[label];
+                unmatched += by_label[label] < 0;
+            }
+            if (unmatched > 0)
+                p.notes.push_back(fmt("selection: %.0f texel(s) carry a label no material names; they keep the texture",
+                                      static_cast<double>(unmatched)));
+            break;
         }
-        if (unmatched > 0)
-            p.notes.push_back(fmt("selection: %.0f texel(s) carry a label no material names; they keep the texture", static_cast<double>(unmatched)));
-        break;
-    }
     }
     for (size_t i = 0; i < n; ++i) {
         int m = p.texel_material[i];
@@ -193,14 +200,12 @@ Result<Plan> make_plan(const Job& job, const BakeInputs& in)
         p.repeats_inside = p.repeats_inside || p.repeats[a] > 1.0 + 1e-9;
     }
     if (p.repeats_inside)
-        p.notes.push_back(fmt("period: the pattern repeats %.4g x %.4g times inside the texture", p.repeats[0],
-                              p.repeats[1]));
+        p.notes.push_back(
+            fmt("period: the pattern repeats %.4g x %.4g times inside the texture", p.repeats[0], p.repeats[1]));
     if (p.use_lut) {
         p.lut_tiles = static_cast<int>(p.materials_used.size()) + (p.eval_f2 ? 1 : 0) + (p.eval_r ? 1 : 0);
         const LutSpec& l = *job.lut;
-        auto texels = [&](double d, int a) {
-            return static_cast<int64_t>(std::max(1.0, std::round(p.period[a] * d)));
-        };
+        auto texels = [&](double d, int a) { return static_cast<int64_t>(std::max(1.0, std::round(p.period[a] * d))); };
         int64_t nx, ny;
         if (l.size_x > 0 && l.size_y > 0) {
             nx = l.size_x;
@@ -210,16 +215,16 @@ Result<Plan> make_plan(const Job& job, const BakeInputs& in)
             nx = texels(d, 0);
             ny = texels(d, 1);
             const int64_t tiles = std::max(1, p.lut_tiles);
-            if (l.density_is_default &&
-                (nx > kMaxLutSize || ny > kMaxLutSize || nx * ny * tiles > kMaxLutTexels)) {
+            if (l.density_is_default && (nx > kMaxLutSize || ny > kMaxLutSize || nx * ny * tiles > kMaxLutTexels)) {
                 // Lower the default density until every axis and the total fit.
-                double k = std::min({static_cast<double>(kMaxLutSize) / nx, static_cast<double>(kMaxLutSize) / ny,
-                                     std::sqrt(static_cast<double>(kMaxLutTexels) / (static_cast<double>(nx) * ny * tiles))});
+                double k =
+                    std::min({static_cast<double>(kMaxLutSize) / nx, static_cast<double>(kMaxLutSize) / ny,
+                              std::sqrt(static_cast<double>(kMaxLutTexels) / (static_cast<double>(nx) * ny * tiles))});
                 while (k > 0 && (texels(d * k, 0) > kMaxLutSize || texels(d * k, 1) > kMaxLutSize ||
                                  texels(d * k, 0) * texels(d * k, 1) * tiles > kMaxLutTexels))
                     k *= 0.99;
-                p.notes.push_back(fmt("lut: default density %.6g lowered to %.6g texels/unit to fit the tile memory cap",
-                                      d, d * k));
+                p.notes.push_back(
+                    fmt("lut: default density %.6g lowered to %.6g texels/unit to fit the tile memory cap", d, d * k));
                 d *= k;
                 nx = texels(d, 0);
                 ny = texels(d, 1);
@@ -233,7 +238,8 @@ Result<Plan> make_plan(const Job& job, const BakeInputs& in)
         if (nx * ny * std::max(1, p.lut_tiles) > kMaxLutTexels)
             return invalid("lut", "lut: " + std::to_string(p.lut_tiles) + " tile(s) of " + std::to_string(nx) + "x" +
                                       std::to_string(ny) + " texels exceed the memory cap of " +
-                                      std::to_string(kMaxLutTexels) + " texels (10 bytes each); lower lut.density or lut.size");
+                                      std::to_string(kMaxLutTexels) +
+                                      " texels (10 bytes each); lower lut.density or lut.size");
         p.lut_nx = static_cast<int>(nx);
         p.lut_ny = static_cast<int>(ny);
     }
@@ -245,18 +251,21 @@ std::string to_string(const Plan& p, const Job& job)
 {
     std::string s;
     char buf[256];
-    std::snprintf(buf, sizeof buf, "texture      %dx%d → output %dx%d (footprint %.6g texel/pixel, %d sample(s)/pixel)\n",
-                  p.tex_w, p.tex_h, p.out_w, p.out_h, p.footprint, p.samples);
+    std::snprintf(buf, sizeof buf,
+                  "texture      %dx%d → output %dx%d (footprint %.6g texel/pixel, %d sample(s)/pixel)\n", p.tex_w,
+                  p.tex_h, p.out_w, p.out_h, p.footprint, p.samples);
     s += buf;
     std::snprintf(buf, sizeof buf, "interpolation %s, wrap %s%s\n", to_string(p.interp), to_string(p.wrap),
                   p.eval_r ? ", fractal weights from R" : "");
     s += buf;
-    std::snprintf(buf, sizeof buf, "evaluation   %s, domain %dD, band limit %s\n",
-                  p.use_lut ? "LUT tiles" : "direct", p.dims, p.band_limit ? "on" : "off");
+    std::snprintf(buf, sizeof buf, "evaluation   %s, domain %dD, band limit %s\n", p.use_lut ? "LUT tiles" : "direct",
+                  p.dims, p.band_limit ? "on" : "off");
     s += buf;
     if (p.period[0] > 0 || p.period[1] > 0)
-        std::snprintf(buf, sizeof buf, "period       %.6g x %.6g texels (%.6g x %.6g output pixels, %.4g x %.4g repeat(s) in the texture)\n",
-                      p.period[0], p.period[1], p.period_pixels[0], p.period_pixels[1], p.repeats[0], p.repeats[1]);
+        std::snprintf(
+            buf, sizeof buf,
+            "period       %.6g x %.6g texels (%.6g x %.6g output pixels, %.4g x %.4g repeat(s) in the texture)\n",
+            p.period[0], p.period[1], p.period_pixels[0], p.period_pixels[1], p.repeats[0], p.repeats[1]);
     else
         std::snprintf(buf, sizeof buf, "period       none (aperiodic)\n");
     s += buf;

@@ -22,7 +22,7 @@ double fade_of(double cells_per_pixel)
 // Octaves being nearly uncorrelated, the rms difference is sqrt(Σ (a_i − b_i)²).
 struct Weights {
     double distance = 0;  // sqrt(Σ (a_i − b_i)²), a: `octaves`, b: kReferenceOctaves
-    int visible = 0;      // octaves with fade > 0 up to kReferenceOctaves
+    int visible = 0;  // octaves with fade > 0 up to kReferenceOctaves
 };
 
 Weights weights_of(const FractalParams& p, double footprint, double octaves)
@@ -48,7 +48,8 @@ Weights weights_of(const FractalParams& p, double footprint, double octaves)
     return w;
 }
 
-template <typename F> void for_each_function(const Job& job, const Plan& plan, F&& f)
+template <typename F>
+void for_each_function(const Job& job, const Plan& plan, F&& f)
 {
     const double fp = plan.band_limit ? plan.footprint : 0.0;
     for (int m : plan.materials_used)
@@ -96,7 +97,8 @@ double octave_tail(const Job& job, const Plan& plan, double octaves)
 int visible_octaves(const Job& job, const Plan& plan)
 {
     int v = 1;
-    for_each_function(job, plan, [&](const FractalParams& p, double fp) { v = std::max(v, weights_of(p, fp, 0).visible); });
+    for_each_function(job, plan,
+                      [&](const FractalParams& p, double fp) { v = std::max(v, weights_of(p, fp, 0).visible); });
     return v;
 }
 
@@ -185,8 +187,8 @@ std::string num(double v)
 // floor + octave error, the rest is the tiles'; each term of the model is scaled by how
 // far it was off. Only scales up.
 Status rescale_after_miss(QualityModel& model, const Job& job, const Plan& plan, const Job& cand,
-                          const QualityChoice& c, double measured, double floor, const BakeInputs& in,
-                          const Job& ref, int pixels, int threads)
+                          const QualityChoice& c, double measured, double floor, const BakeInputs& in, const Job& ref,
+                          int pixels, int threads)
 {
     auto dir = estimate_error(cand, in, ref, pixels, LutEvaluation::direct, threads);
     if (!dir)
@@ -204,8 +206,7 @@ Status rescale_after_miss(QualityModel& model, const Job& job, const Plan& plan,
 }
 
 // bake_measured with an error budget (job.quality set).
-Result<MeasuredBake> bake_to_budget(const Job& job, const BakeInputs& in, BakeOptions o, int max_lut_size,
-                                    int pixels)
+Result<MeasuredBake> bake_to_budget(const Job& job, const BakeInputs& in, BakeOptions o, int max_lut_size, int pixels)
 {
     // The floor first, cheaply (no tiles), so an impossible budget costs no bake.
     const double budget = job.quality->max_rmse;
@@ -217,17 +218,17 @@ Result<MeasuredBake> bake_to_budget(const Job& job, const BakeInputs& in, BakeOp
     out.converged = true;
     out.pixels = pixels;
     const Job& ref = out.reference;
-    auto floor = estimate_error(with_octaves(job, kReferenceOctaves), in, ref, pixels, LutEvaluation::direct,
-                                o.threads);
+    auto floor =
+        estimate_error(with_octaves(job, kReferenceOctaves), in, ref, pixels, LutEvaluation::direct, o.threads);
     if (!floor)
         return floor.error();
     const std::string spp = std::to_string(job.output.samples);
     if (floor->rmse > budget)
-        return invalid("quality.max_rmse",
-                       "quality.max_rmse " + num(budget) + ": below what this job can reach; the best is rmse " +
-                           num(floor->rmse) + " (direct evaluation, " + std::to_string(kReferenceOctaves) +
-                           " octaves, " + spp + " sample(s) per pixel, measured on " + std::to_string(pixels) +
-                           " pixels); raise max_rmse or output.samples");
+        return invalid("quality.max_rmse", "quality.max_rmse " + num(budget) +
+                                               ": below what this job can reach; the best is rmse " + num(floor->rmse) +
+                                               " (direct evaluation, " + std::to_string(kReferenceOctaves) +
+                                               " octaves, " + spp + " sample(s) per pixel, measured on " +
+                                               std::to_string(pixels) + " pixels); raise max_rmse or output.samples");
 
     QualitySearch q;
     q.max_rmse = budget;
@@ -266,8 +267,8 @@ Result<MeasuredBake> bake_to_budget(const Job& job, const BakeInputs& in, BakeOp
             out.quality = std::move(q);
             return out;
         }
-        if (Status s = rescale_after_miss(q.model, job, *plan, cand, *c, measured, floor->rmse, in, ref, pixels,
-                                          o.threads);
+        if (Status s =
+                rescale_after_miss(q.model, job, *plan, cand, *c, measured, floor->rmse, in, ref, pixels, o.threads);
             !s)
             return s.error();
         // Then only more accurate candidates.

@@ -18,8 +18,8 @@ namespace {
 // Runs `rows(y0, y1, counters)` over row blocks on `threads` threads; blocks map to
 // fixed rows, so the result does not depend on the thread count.
 template <typename F>
-bool parallel_rows(int height, int threads, const std::function<bool(double)>& progress, std::vector<Counters>& per_thread,
-                   F&& rows)
+bool parallel_rows(int height, int threads, const std::function<bool(double)>& progress,
+                   std::vector<Counters>& per_thread, F&& rows)
 {
     constexpr int kBlock = 8;
     const int blocks = (height + kBlock - 1) / kBlock;
@@ -96,7 +96,10 @@ void pixel_samples(const Plan& plan, int x, int y, std::vector<double>& us, std:
 }
 
 // The mean of one pixel's n² samples, as a bake writes it (float, n = 1 unscaled).
-float pixel_mean(double sum, int n) { return static_cast<float>(n == 1 ? sum : sum * (1.0 / (n * n))); }
+float pixel_mean(double sum, int n)
+{
+    return static_cast<float>(n == 1 ? sum : sum * (1.0 / (n * n)));
+}
 
 // ---- Sparse estimates ----------------------------------------------------------------
 
@@ -121,8 +124,8 @@ void pixel_rgb(const Context& cx, const Sources& src, Counters& cnt, RowScratch&
 // The error of the job behind (cx, src) against `reference` (evaluated directly) on
 // sparse pixels. Positions depend on the reference's seed only, so every setting of a
 // job is measured on the same pixels.
-Result<ErrorStats> estimate_against(const Context& cx, const Sources& src, const Job& reference,
-                                    const BakeInputs& in, int pixels)
+Result<ErrorStats> estimate_against(const Context& cx, const Sources& src, const Job& reference, const BakeInputs& in,
+                                    int pixels)
 {
     if (pixels < 1 || pixels > 1000000)
         return invalid("accuracy_pixels", "accuracy_pixels " + std::to_string(pixels) + ": must be in [1, 1000000]");
@@ -369,11 +372,13 @@ std::vector<ErrorStats> lut_error_stage(const Context& cx, const BakeFunctions& 
             e.samples += pe.samples;
         }
     } else {
-        const double sx = static_cast<double>(plan.tex_w) / plan.out_w, sy = static_cast<double>(plan.tex_h) / plan.out_h;
+        const double sx = static_cast<double>(plan.tex_w) / plan.out_w,
+                     sy = static_cast<double>(plan.tex_h) / plan.out_h;
         std::vector<double> us(kSamples), vs(kSamples);
         for (int i = 0; i < kSamples; ++i) {
             auto q = sample_point(job.seed, i, plan.out_w, plan.out_h);
-            int x = std::min(plan.out_w - 1, static_cast<int>(q[0])), y = std::min(plan.out_h - 1, static_cast<int>(q[1]));
+            int x = std::min(plan.out_w - 1, static_cast<int>(q[0])),
+                y = std::min(plan.out_h - 1, static_cast<int>(q[1]));
             us[i] = (x + 0.5) * sx;
             vs[i] = (y + 0.5) * sy;
         }

@@ -19,7 +19,10 @@ namespace {
 // Salts that decorrelate the functions of one bake.
 constexpr uint64_t kSaltR = 0x52;
 constexpr uint64_t kSaltF2 = 0xf2;
-inline uint64_t material_salt(int m) { return 0x1000 + static_cast<uint64_t>(m); }
+inline uint64_t material_salt(int m)
+{
+    return 0x1000 + static_cast<uint64_t>(m);
+}
 
 FunctionSpec r_spec_of(const Job& job)
 {
@@ -35,15 +38,14 @@ FunctionSpec r_spec_of(const Job& job)
 class TileCache {
 public:
     static std::string key(const FunctionSpec& f, uint64_t seed, uint64_t salt, double footprint, int nx, int ny,
-                           std::array<double, 2> L,
-                           const std::string& name)
+                           std::array<double, 2> L, const std::string& name)
     {
         std::string k = name;
         auto put = [&k](const void* p, size_t n) { k.append(static_cast<const char*>(p), n); };
         const FractalParams& q = f.params;
         const double d[] = {q.octaves, q.H, q.lacunarity, q.offset, q.gain, q.scale, footprint, L[0], L[1]};
         const int64_t i[] = {static_cast<int64_t>(f.kind), static_cast<int64_t>(q.basis), nx, ny,
-                             static_cast<int64_t>(seed), static_cast<int64_t>(salt)};
+                             static_cast<int64_t>(seed),   static_cast<int64_t>(salt)};
         put(d, sizeof d);
         put(i, sizeof i);
         return k;
@@ -112,7 +114,8 @@ Sources make_sources(const Job& job, const Plan& plan)
         s.f2 = make_pattern(job.blend.f2, job.seed, kSaltF2, footprint, period);
     // R's domain is q = P·s_r + o, so its footprint is scaled by s_r.
     if (plan.eval_r)
-        s.r = make_pattern(r_spec_of(job), job.seed, kSaltR, footprint * job.interpolation.scale, r_period_of(job, plan));
+        s.r =
+            make_pattern(r_spec_of(job), job.seed, kSaltR, footprint * job.interpolation.scale, r_period_of(job, plan));
     return s;
 }
 
@@ -163,14 +166,14 @@ void build_tiles(const Job& job, const Plan& plan, const Sources& periodic, int 
     // Tiles handed in by the caller, taken in order when they are the ones this plan needs.
     size_t next = 0;
     const size_t want = plan.materials_used.size() + (plan.eval_f2 ? 1 : 0) + (plan.eval_r ? 1 : 0);
-    const bool reuse = prebuilt && prebuilt->size() == want &&
-                       std::all_of(prebuilt->begin(), prebuilt->end(), [&](const auto& t) {
-                           return t && t->size_x == NX && t->size_y == NY &&
-                                  ((t->period_x == L[0] && t->period_y == L[1]) ||
-                                   (t->name == "lut_r" && t->period_x == LR[0] && t->period_y == LR[1]));
-                       });
-    auto cached = [&](const std::string& name, const FunctionSpec& f, uint64_t salt, double fp,
-                      const Pattern& p, std::array<double, 2> period) -> std::shared_ptr<const LutTile> {
+    const bool reuse =
+        prebuilt && prebuilt->size() == want && std::all_of(prebuilt->begin(), prebuilt->end(), [&](const auto& t) {
+            return t && t->size_x == NX && t->size_y == NY &&
+                   ((t->period_x == L[0] && t->period_y == L[1]) ||
+                    (t->name == "lut_r" && t->period_x == LR[0] && t->period_y == LR[1]));
+        });
+    auto cached = [&](const std::string& name, const FunctionSpec& f, uint64_t salt, double fp, const Pattern& p,
+                      std::array<double, 2> period) -> std::shared_ptr<const LutTile> {
         if (reuse && (*prebuilt)[next]->name == name)
             return (*prebuilt)[next++];
         return tile_cache().get(TileCache::key(f, job.seed, salt, fp, NX, NY, period, name),

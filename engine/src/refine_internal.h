@@ -35,7 +35,7 @@ struct Context {
     const Job* job;
     const Plan* plan;
     const Image* tex;
-    const Image* height;                           // may be null
+    const Image* height;  // may be null
     std::vector<std::array<int, 2>> texel_offset;  // o(U) integers per texel (fractal)
 };
 
@@ -54,10 +54,10 @@ struct RowScratch {
         double u, v, z;
     };
     std::vector<Sample> s;
-    std::vector<double> qx, qy, qz, val;     // batch inputs and outputs
-    std::vector<double> R;                   // 4 per sample (fractal)
-    std::vector<double> f2;                  // per sample (1 where not needed)
-    std::vector<std::vector<double>> mat;    // per material, per sample
+    std::vector<double> qx, qy, qz, val;  // batch inputs and outputs
+    std::vector<double> R;  // 4 per sample (fractal)
+    std::vector<double> f2;  // per sample (1 where not needed)
+    std::vector<std::vector<double>> mat;  // per material, per sample
     std::vector<std::vector<uint32_t>> who;  // per material: samples that need it
     std::vector<uint32_t> f2_who;
 };
@@ -69,8 +69,8 @@ struct RowScratch {
 /// sample and f2 only where a material blends, which is what `cnt` counts. `precision`
 /// applies to direct evaluation (exact: bit-identical to pattern_value). out[i].height
 /// is written only when `want_height`. Deterministic; thread-safe for distinct `cnt`/`rs`.
-void refine_row(const Context& cx, const Sources& src, Counters& cnt, const double* us, const double* vs,
-                size_t count, bool want_height, NoisePrecision precision, RowScratch& rs, SampleOut* out);
+void refine_row(const Context& cx, const Sources& src, Counters& cnt, const double* us, const double* vs, size_t count,
+                bool want_height, NoisePrecision precision, RowScratch& rs, SampleOut* out);
 
 /// The patterns the plan needs, periodic with the job's period (plan.period, SPEC §5:
 /// the direct bake and the tiles evaluate the same functions)

@@ -24,7 +24,10 @@ double sample_height(const Image& h, double u, double v, int tw, int th, WrapMod
     return s;
 }
 
-size_t texel_index(const Plan& plan, int64_t x, int64_t y) { return static_cast<size_t>(y) * plan.tex_w + x; }
+size_t texel_index(const Plan& plan, int64_t x, int64_t y)
+{
+    return static_cast<size_t>(y) * plan.tex_w + x;
+}
 
 // Corners and their bilinear (or nearest) weights ŵ_i, and the height coordinate z.
 void place_samples(const Context& cx, const double* us, const double* vs, size_t count, RowScratch& rs)
@@ -55,8 +58,8 @@ void place_samples(const Context& cx, const double* us, const double* vs, size_t
 }
 
 // R at the 4 corners of every sample in one batch, and the fractal weights (eq. 2).
-void fractal_reweight(const Context& cx, const Sources& src, Counters& cnt, size_t count,
-                      NoisePrecision precision, RowScratch& rs)
+void fractal_reweight(const Context& cx, const Sources& src, Counters& cnt, size_t count, NoisePrecision precision,
+                      RowScratch& rs)
 {
     const Plan& plan = *cx.plan;
     const InterpSpec& is = cx.job->interpolation;
@@ -123,9 +126,9 @@ void list_needs(const Plan& plan, size_t materials, size_t count, RowScratch& rs
 
 // Pattern p (or its LUT tile, when `tile`) at (u, v) + off of the samples listed in
 // `who`, into dst (indexed by sample; dst is sized to `count`).
-void evaluate_for(const Context& cx, Counters& cnt, const Pattern& p, const LutTile* tile,
-                  std::array<double, 2> off, const std::vector<uint32_t>& who, size_t count,
-                  NoisePrecision precision, RowScratch& rs, std::vector<double>& dst)
+void evaluate_for(const Context& cx, Counters& cnt, const Pattern& p, const LutTile* tile, std::array<double, 2> off,
+                  const std::vector<uint32_t>& who, size_t count, NoisePrecision precision, RowScratch& rs,
+                  std::vector<double>& dst)
 {
     const size_t k = who.size();
     if (k == 0)
@@ -188,8 +191,7 @@ void compose(const Context& cx, size_t count, bool want_height, const RowScratch
         for (int ch = 0; ch < 4; ++ch)
             out[i].rgba[ch] = acc[ch];
         if (want_height) {
-            double base =
-                cx.height ? sample_height(*cx.height, S.u, S.v, plan.tex_w, plan.tex_h, plan.wrap) : 0.5;
+            double base = cx.height ? sample_height(*cx.height, S.u, S.v, plan.tex_w, plan.tex_h, plan.wrap) : 0.5;
             out[i].height = base + 0.05 * bump;
         }
     }
@@ -197,8 +199,8 @@ void compose(const Context& cx, size_t count, bool want_height, const RowScratch
 
 }  // namespace
 
-void refine_row(const Context& cx, const Sources& src, Counters& cnt, const double* us, const double* vs,
-                size_t count, bool want_height, NoisePrecision precision, RowScratch& rs, SampleOut* out)
+void refine_row(const Context& cx, const Sources& src, Counters& cnt, const double* us, const double* vs, size_t count,
+                bool want_height, NoisePrecision precision, RowScratch& rs, SampleOut* out)
 {
     const Plan& plan = *cx.plan;
     const size_t nm = cx.job->materials.size();

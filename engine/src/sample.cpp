@@ -13,14 +13,14 @@ std::array<int64_t, 2> nearest_texel(double u, double v, int64_t width, int64_t 
 
 void corner_offset(uint64_t seed, int64_t cx, int64_t cy, int* kx, int* ky)
 {
-    uint64_t h = hash_combine(hash_combine(hash64(seed ^ 0x0ff5e7ull), static_cast<uint64_t>(cx)),
-                              static_cast<uint64_t>(cy));
-    *kx = static_cast<int>(h & 16383);          // [0, 64·256)
+    uint64_t h =
+        hash_combine(hash_combine(hash64(seed ^ 0x0ff5e7ull), static_cast<uint64_t>(cx)), static_cast<uint64_t>(cy));
+    *kx = static_cast<int>(h & 16383);  // [0, 64·256)
     *ky = static_cast<int>((h >> 14) & 16383);
 }
 
-std::array<double, 4> fractal_weights(const std::array<double, 4>& w, const std::array<double, 4>& R,
-                                      double r_min, double amplitude)
+std::array<double, 4> fractal_weights(const std::array<double, 4>& w, const std::array<double, 4>& R, double r_min,
+                                      double amplitude)
 {
     if (amplitude == 0.0)
         return w;

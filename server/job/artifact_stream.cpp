@@ -13,13 +13,12 @@ namespace fs = std::filesystem;
 
 std::vector<ImageArtifact> image_artifacts(const Job& job, int out_w, int out_h)
 {
-    static const ImageArtifact kAll[] = {
-        {"refined.exr", 0, FileFormat::exr_half, ColorSpace::linear},
-        {"refined.png", 0, FileFormat::png16, ColorSpace::srgb},
-        {"height.exr", 1, FileFormat::exr_float, ColorSpace::data},
-        {"height.png", 1, FileFormat::png16, ColorSpace::data},
-        {"normal.png", 2, FileFormat::png16, ColorSpace::data},
-        {"normal.exr", 2, FileFormat::exr_half, ColorSpace::data}};
+    static const ImageArtifact kAll[] = {{"refined.exr", 0, FileFormat::exr_half, ColorSpace::linear},
+                                         {"refined.png", 0, FileFormat::png16, ColorSpace::srgb},
+                                         {"height.exr", 1, FileFormat::exr_float, ColorSpace::data},
+                                         {"height.png", 1, FileFormat::png16, ColorSpace::data},
+                                         {"normal.png", 2, FileFormat::png16, ColorSpace::data},
+                                         {"normal.exr", 2, FileFormat::exr_half, ColorSpace::data}};
     const unsigned formats = resolved_formats(job.output, out_w, out_h);
     const bool wanted[3] = {job.outputs.refined, job.outputs.height, job.outputs.normal};
     std::vector<ImageArtifact> out;

@@ -46,9 +46,8 @@ Status fsync_path(const std::string& path, bool directory)
 std::string temp_name(const fs::path& final_path)
 {
     static std::atomic<uint64_t> counter{0};
-    return (final_path.parent_path() /
-            ("." + final_path.filename().string() + ".tmp-" + std::to_string(::getpid()) + "-" +
-             std::to_string(counter.fetch_add(1))))
+    return (final_path.parent_path() / ("." + final_path.filename().string() + ".tmp-" + std::to_string(::getpid()) +
+                                        "-" + std::to_string(counter.fetch_add(1))))
         .string();
 }
 

@@ -36,11 +36,11 @@ std::string sha256_hex(const std::string& bytes);
 std::string content_type_of(const std::string& name);
 
 struct ArtifactInfo {
-    std::string name;          ///< relative to the output folder, e.g. "refined.exr", "pov/verify.pov"
+    std::string name;  ///< relative to the output folder, e.g. "refined.exr", "pov/verify.pov"
     int64_t bytes = 0;
-    std::string sha256;        ///< lowercase hex
+    std::string sha256;  ///< lowercase hex
     std::string content_type;
-    std::string colorspace;    ///< linear, srgb, data, or "" for non-images
+    std::string colorspace;  ///< linear, srgb, data, or "" for non-images
 };
 
 /// Writes artifacts durably into `dir` and lists each (size, sha256 read back from disk)

@@ -42,8 +42,10 @@ double number_or(const json& obj, const char* key, double fallback)
 /// Only for schema-checked integers: they may arrive as 2.0.
 int64_t integer_of(const json& v)
 {
-    if (v.is_number_unsigned()) return static_cast<int64_t>(v.get<uint64_t>());
-    if (v.is_number_integer()) return v.get<int64_t>();
+    if (v.is_number_unsigned())
+        return static_cast<int64_t>(v.get<uint64_t>());
+    if (v.is_number_integer())
+        return v.get<int64_t>();
     return static_cast<int64_t>(v.get<double>());
 }
 
@@ -55,7 +57,8 @@ struct RuleErrors {
 
     void add(ErrorKind kind, const std::string& field, std::string message)
     {
-        if (errors.size() < max_errors) errors.push_back(Error{kind, field, std::move(message)});
+        if (errors.size() < max_errors)
+            errors.push_back(Error{kind, field, std::move(message)});
     }
     void invalid_value(const std::string& field, const json& value, const std::string& what)
     {
@@ -69,7 +72,8 @@ struct RuleErrors {
 
 void check_octaves(const json* obj, const std::string& path, const ParseLimits& limits, RuleErrors& out)
 {
-    if (!obj) return;
+    if (!obj)
+        return;
     const json* oct = member(*obj, "octaves");
     if (oct && oct->get<double>() > limits.max_octaves)
         out.invalid_value(join_path(path, "octaves"), *oct,
@@ -81,28 +85,33 @@ void check_paths(const json& doc, RuleErrors& out)
     // A control character in a path (NUL above all) would cut or disguise the file name.
     for (const char* key : {"texture", "heightfield", "labels"}) {
         const json* p = member(doc, key);
-        if (!p) continue;
+        if (!p)
+            continue;
         const std::string& s = p->get_ref<const std::string&>();
         const bool bad = std::any_of(s.begin(), s.end(), [](char c) {
             const auto u = static_cast<unsigned char>(c);
             return u < 0x20 || u == 0x7F;
         });
-        if (bad) out.invalid_value(key, *p, "must not contain control characters");
+        if (bad)
+            out.invalid_value(key, *p, "must not contain control characters");
     }
 }
 
 void check_output(const json& doc, const ParseLimits& limits, RuleErrors& out)
 {
     const json* o = member(doc, "output");
-    if (!o) return;
+    if (!o)
+        return;
     const json* w = member(*o, "width");
     const json* h = member(*o, "height");
     if (member(*o, "scale") && (w || h)) {
         out.invalid_field("output", "give either scale or width and height, not both");
         return;
     }
-    if (w && !h) out.invalid_field("output.height", "required key is missing (output.width needs it)");
-    if (h && !w) out.invalid_field("output.width", "required key is missing (output.height needs it)");
+    if (w && !h)
+        out.invalid_field("output.height", "required key is missing (output.width needs it)");
+    if (h && !w)
+        out.invalid_field("output.width", "required key is missing (output.height needs it)");
     if (w && h) {
         const int64_t pixels = integer_of(*w) * integer_of(*h);
         if (pixels > limits.max_output_pixels)
@@ -118,7 +127,8 @@ void check_materials(const json& doc, const ParseLimits& limits, RuleErrors& out
     const json* mats = member(doc, "materials");
     const bool has_labels_file = member(doc, "labels") != nullptr;
     if (!mats || mats->empty()) {
-        if (has_labels_file) out.invalid_field("labels", "given, but no material selects by \"label\"");
+        if (has_labels_file)
+            out.invalid_field("labels", "given, but no material selects by \"label\"");
         return;
     }
     if (static_cast<int64_t>(mats->size()) > limits.max_materials)
@@ -159,11 +169,13 @@ void check_materials(const json& doc, const ParseLimits& limits, RuleErrors& out
                                      (by_match ? "by colour table" : "by label map") + ")");
         if (const json* c = member(m, "match")) {
             auto [it, fresh] = colours.emplace(ascii_lower(c->get<std::string>()), i);
-            if (!fresh) out.invalid_value(p + ".match", *c, "same colour as " + index_path("materials", it->second));
+            if (!fresh)
+                out.invalid_value(p + ".match", *c, "same colour as " + index_path("materials", it->second));
         }
         if (const json* l = member(m, "label")) {
             auto [it, fresh] = labels.emplace(integer_of(*l), i);
-            if (!fresh) out.invalid_value(p + ".label", *l, "same label as " + index_path("materials", it->second));
+            if (!fresh)
+                out.invalid_value(p + ".label", *l, "same label as " + index_path("materials", it->second));
         }
         check_octaves(&m, p, limits, out);
         if (const json* r = member(m, "ramp"))
@@ -173,7 +185,8 @@ void check_materials(const json& doc, const ParseLimits& limits, RuleErrors& out
     const bool by_label = first >= 0 && !by_match;
     if (by_label && !has_labels_file)
         out.invalid_field("labels", "required key is missing (materials select by label, from " + first_path + ")");
-    if (!by_label && has_labels_file) out.invalid_field("labels", "given, but no material selects by \"label\"");
+    if (!by_label && has_labels_file)
+        out.invalid_field("labels", "given, but no material selects by \"label\"");
 }
 
 void check_lut_and_outputs(const json& doc, const ParseLimits& limits, RuleErrors& out)
@@ -185,8 +198,9 @@ void check_lut_and_outputs(const json& doc, const ParseLimits& limits, RuleError
                           "needs a period: with \"period\": \"none\" the functions are aperiodic and no tile can "
                           "hold them; drop lut or give a period");
     if (lut && member(doc, "heightfield"))
-        out.invalid_field("lut", "not possible with heightfield: the heightfield makes the domain 3-D, P = (x, y, height), "
-                                 "and LUT tiles are 2-D; drop lut (direct evaluation) or heightfield");
+        out.invalid_field("lut",
+                          "not possible with heightfield: the heightfield makes the domain 3-D, P = (x, y, height), "
+                          "and LUT tiles are 2-D; drop lut (direct evaluation) or heightfield");
     if (lut) {
         if (const json* old = member(*lut, "period"))
             out.invalid_value("lut.period", *old,
@@ -216,7 +230,8 @@ void check_quality(const json& doc, RuleErrors& out)
 {
     const json* q = member(doc, "quality");
     const json* lut = member(doc, "lut");
-    if (!q || !lut) return;
+    if (!q || !lut)
+        return;
     for (const char* k : {"size", "density"})
         if (const json* v = member(*lut, k))
             out.invalid_value(std::string("lut.") + k, *v,
@@ -230,7 +245,8 @@ void check_rules(const json& doc, const ParseLimits& limits, RuleErrors& out)
     check_output(doc, limits, out);
     check_octaves(member(doc, "interpolation"), "interpolation", limits, out);
     check_materials(doc, limits, out);
-    if (const json* blend = member(doc, "blend")) check_octaves(member(*blend, "f2"), "blend.f2", limits, out);
+    if (const json* blend = member(doc, "blend"))
+        check_octaves(member(*blend, "f2"), "blend.f2", limits, out);
     check_lut_and_outputs(doc, limits, out);
 }
 
@@ -240,7 +256,8 @@ void check_rules(const json& doc, const ParseLimits& limits, RuleErrors& out)
 std::string resolve_path(const std::string& base_dir, const std::string& p)
 {
     namespace fs = std::filesystem;
-    if (base_dir.empty() || fs::path(p).is_absolute()) return p;
+    if (base_dir.empty() || fs::path(p).is_absolute())
+        return p;
     return (fs::path(base_dir) / p).lexically_normal().string();
 }
 
@@ -289,14 +306,16 @@ void apply_params(const json& obj, FractalParams& p)
     p.offset = number_or(obj, "offset", p.offset);
     p.gain = number_or(obj, "gain", p.gain);
     p.scale = number_or(obj, "scale", p.scale);
-    if (const json* b = member(obj, "basis")) p.basis = basis_of(b->get<std::string>());
+    if (const json* b = member(obj, "basis"))
+        p.basis = basis_of(b->get<std::string>());
 }
 
 template <typename Enum, std::size_t N>
 Enum enum_of(const std::string& s, const std::array<Enum, N>& all, Enum fallback)
 {
     for (Enum e : all)
-        if (s == to_string(e)) return e;
+        if (s == to_string(e))
+            return e;
     return fallback;
 }
 
@@ -304,9 +323,12 @@ Result<Job> build_job(const json& doc, const std::string& base_dir)
 {
     Job job;
     job.texture = resolve_path(base_dir, doc.at("texture").get<std::string>());
-    if (const json* p = member(doc, "heightfield")) job.heightfield = resolve_path(base_dir, p->get<std::string>());
-    if (const json* p = member(doc, "labels")) job.labels = resolve_path(base_dir, p->get<std::string>());
-    if (const json* c = member(doc, "colorspace")) job.colorspace = c->get<std::string>();
+    if (const json* p = member(doc, "heightfield"))
+        job.heightfield = resolve_path(base_dir, p->get<std::string>());
+    if (const json* p = member(doc, "labels"))
+        job.labels = resolve_path(base_dir, p->get<std::string>());
+    if (const json* c = member(doc, "colorspace"))
+        job.colorspace = c->get<std::string>();
 
     // Output: scale 4 unless width and height are given.
     job.output.scale = 4.0;
@@ -318,9 +340,12 @@ Result<Job> build_job(const json& doc, const std::string& base_dir)
         } else {
             job.output.scale = number_or(*o, "scale", 4.0);
         }
-        if (const json* s = member(*o, "samples")) job.output.samples = static_cast<int>(integer_of(*s));
-        if (const json* b = member(*o, "band_limit")) job.output.band_limit = b->get<bool>();
-        if (const json* b = member(*o, "stretch")) job.output.stretch = b->get<bool>();
+        if (const json* s = member(*o, "samples"))
+            job.output.samples = static_cast<int>(integer_of(*s));
+        if (const json* b = member(*o, "band_limit"))
+            job.output.band_limit = b->get<bool>();
+        if (const json* b = member(*o, "stretch"))
+            job.output.stretch = b->get<bool>();
         if (const json* f = member(*o, "formats"))
             for (const auto& name : *f)
                 job.output.formats |= name.get<std::string>() == "png" ? kFormatPng : kFormatExr;
@@ -332,8 +357,8 @@ Result<Job> build_job(const json& doc, const std::string& base_dir)
             s.mode = enum_of(m->get<std::string>(),
                              std::array{InterpMode::nearest, InterpMode::bilinear, InterpMode::fractal}, s.mode);
         if (const json* w = member(*in, "wrap"))
-            s.wrap = enum_of(w->get<std::string>(), std::array{WrapMode::repeat, WrapMode::clamp, WrapMode::mirror},
-                             s.wrap);
+            s.wrap =
+                enum_of(w->get<std::string>(), std::array{WrapMode::repeat, WrapMode::clamp, WrapMode::mirror}, s.wrap);
         s.r_min = number_or(*in, "r_min", s.r_min);
         s.amplitude = number_or(*in, "amplitude", s.amplitude);
         s.octaves = number_or(*in, "octaves", s.octaves);
@@ -347,14 +372,17 @@ Result<Job> build_job(const json& doc, const std::string& base_dir)
             const json& m = (*mats)[i];
             const std::string p = index_path("materials", i);
             auto kind = function_of(m.at("function"), p + ".function");
-            if (!kind) return kind.error();
+            if (!kind)
+                return kind.error();
             MaterialSpec spec;
             spec.function.kind = *kind;
             spec.function.params = default_params(*kind);
             apply_params(m, spec.function.params);
             spec.coef = number_or(m, "coef", spec.coef);
-            if (const json* c = member(m, "match")) spec.match = rgb_from_hex(c->get<std::string>());
-            if (const json* l = member(m, "label")) spec.label = static_cast<int>(integer_of(*l));
+            if (const json* c = member(m, "match"))
+                spec.match = rgb_from_hex(c->get<std::string>());
+            if (const json* l = member(m, "label"))
+                spec.label = static_cast<int>(integer_of(*l));
             if (const json* r = member(m, "ramp")) {
                 if (const json* colors = member(*r, "colors")) {
                     spec.ramp.tinted = false;
@@ -377,7 +405,8 @@ Result<Job> build_job(const json& doc, const std::string& base_dir)
             FunctionKind kind = defaults.f2.kind;
             if (const json* f = member(*f2, "function")) {
                 auto k = function_of(*f, "blend.f2.function");
-                if (!k) return k.error();
+                if (!k)
+                    return k.error();
                 kind = *k;
             }
             // The blend's own f2 defaults (a soft, low-frequency mask) hold for its default
@@ -414,25 +443,34 @@ Result<Job> build_job(const json& doc, const std::string& base_dir)
     if (const json* q = member(doc, "quality")) {
         // An error budget bakes through LUT tiles whose size the engine chooses.
         job.quality = QualitySpec{q->at("max_rmse").get<double>()};
-        if (!job.lut) job.lut = LutSpec{};
+        if (!job.lut)
+            job.lut = LutSpec{};
     }
 
     if (const json* outs = member(doc, "outputs")) {
         job.outputs = OutputSet{false, false, false, false, false};
         for (const json& o : *outs) {
             const std::string& s = o.get_ref<const std::string&>();
-            if (s == "refined") job.outputs.refined = true;
-            if (s == "luts") job.outputs.luts = true;
-            if (s == "normal") job.outputs.normal = true;
-            if (s == "height") job.outputs.height = true;
-            if (s == "pov") job.outputs.pov = true;
+            if (s == "refined")
+                job.outputs.refined = true;
+            if (s == "luts")
+                job.outputs.luts = true;
+            if (s == "normal")
+                job.outputs.normal = true;
+            if (s == "height")
+                job.outputs.height = true;
+            if (s == "pov")
+                job.outputs.pov = true;
         }
     }
 
-    if (const json* s = member(doc, "seed")) job.seed = static_cast<uint64_t>(integer_of(*s));
+    if (const json* s = member(doc, "seed"))
+        job.seed = static_cast<uint64_t>(integer_of(*s));
     if (const json* v = member(doc, "verify")) {
-        if (const json* n = member(*v, "windows")) job.verify.windows = static_cast<int>(integer_of(*n));
-        if (const json* f = member(*v, "full")) job.verify.full = f->get<bool>();
+        if (const json* n = member(*v, "windows"))
+            job.verify.windows = static_cast<int>(integer_of(*n));
+        if (const json* f = member(*v, "full"))
+            job.verify.full = f->get<bool>();
     }
     if (const json* p = member(doc, "precision"))
         job.precision = p->get<std::string>() == "fast" ? NoisePrecision::fast : NoisePrecision::exact;
@@ -453,12 +491,14 @@ std::string file_name(const std::string& p)
 /// here instead of overflowing an int there.
 std::pair<int64_t, int64_t> output_size(const Job& job, int tex_w, int tex_h)
 {
-    if (job.output.width > 0 && job.output.height > 0) return {job.output.width, job.output.height};
+    if (job.output.width > 0 && job.output.height > 0)
+        return {job.output.width, job.output.height};
     const double scale = job.output.scale > 0 ? job.output.scale : 4.0;  // as the engine reads 0
     const auto side = [&](int n) -> int64_t {
         const double v = std::round(static_cast<double>(n) * scale);
         // Keeps the conversion defined for any scale; such sizes fail the limit anyway.
-        if (!(v >= 1.0)) return 1;
+        if (!(v >= 1.0))
+            return 1;
         return v > 1e15 ? int64_t(1e15) : static_cast<int64_t>(v);
     };
     return {side(tex_w), side(tex_h)};
@@ -466,9 +506,8 @@ std::pair<int64_t, int64_t> output_size(const Job& job, int tex_w, int tex_h)
 
 json params_to_json(const FractalParams& p)
 {
-    return json{{"octaves", p.octaves}, {"H", p.H},         {"lacunarity", p.lacunarity},
-                {"offset", p.offset},   {"gain", p.gain},   {"scale", p.scale},
-                {"basis", to_string(p.basis)}};
+    return json{{"octaves", p.octaves}, {"H", p.H},         {"lacunarity", p.lacunarity}, {"offset", p.offset},
+                {"gain", p.gain},       {"scale", p.scale}, {"basis", to_string(p.basis)}};
 }
 
 }  // namespace
@@ -476,7 +515,8 @@ json params_to_json(const FractalParams& p)
 std::vector<Error> validate_job_value(const json& doc, const ParseLimits& limits, std::size_t max_errors)
 {
     const auto& validator = job_validator();
-    if (!validator) return {validator.error()};
+    if (!validator)
+        return {validator.error()};
     std::vector<Error> errors = validator->validate(doc, max_errors);
     // Rules read the document as the schema promises it (types, ranges), so they run
     // only on a schema-valid job.
@@ -490,14 +530,16 @@ std::vector<Error> validate_job_value(const json& doc, const ParseLimits& limits
 std::vector<Error> validate_job_json(std::string_view json_text, const ParseLimits& limits, std::size_t max_errors)
 {
     auto doc = parse_json_strict(json_text);
-    if (!doc) return {doc.error()};
+    if (!doc)
+        return {doc.error()};
     return validate_job_value(*doc, limits, max_errors);
 }
 
 Result<Job> parse_job_value(const json& doc, const std::string& base_dir, const ParseLimits& limits)
 {
     std::vector<Error> errors = validate_job_value(doc, limits, 1);
-    if (!errors.empty()) return errors.front();
+    if (!errors.empty())
+        return errors.front();
     try {
         return build_job(doc, base_dir);
     } catch (const std::exception& e) {
@@ -510,7 +552,8 @@ Result<Job> parse_job_value(const json& doc, const std::string& base_dir, const 
 Result<Job> parse_job(std::string_view json_text, const std::string& base_dir, const ParseLimits& limits)
 {
     auto doc = parse_json_strict(json_text);
-    if (!doc) return doc.error();
+    if (!doc)
+        return doc.error();
     return parse_job_value(*doc, base_dir, limits);
 }
 
@@ -545,8 +588,10 @@ json job_to_json(const Job& job)
 {
     json j;
     j["texture"] = file_name(job.texture);
-    if (!job.heightfield.empty()) j["heightfield"] = file_name(job.heightfield);
-    if (!job.labels.empty()) j["labels"] = file_name(job.labels);
+    if (!job.heightfield.empty())
+        j["heightfield"] = file_name(job.heightfield);
+    if (!job.labels.empty())
+        j["labels"] = file_name(job.labels);
     j["colorspace"] = job.colorspace;
 
     json out;
@@ -558,19 +603,21 @@ json job_to_json(const Job& job)
     }
     out["samples"] = job.output.samples;
     out["band_limit"] = job.output.band_limit;
-    if (job.output.stretch) out["stretch"] = true;
+    if (job.output.stretch)
+        out["stretch"] = true;
     if (job.output.formats != 0) {
         json f = json::array();
-        if (job.output.formats & kFormatExr) f.push_back("exr");
-        if (job.output.formats & kFormatPng) f.push_back("png");
+        if (job.output.formats & kFormatExr)
+            f.push_back("exr");
+        if (job.output.formats & kFormatPng)
+            f.push_back("png");
         out["formats"] = f;
     }
     j["output"] = out;
 
     const InterpSpec& in = job.interpolation;
-    j["interpolation"] = json{{"mode", to_string(in.mode)}, {"wrap", to_string(in.wrap)},
-                              {"r_min", in.r_min},          {"amplitude", in.amplitude},
-                              {"octaves", in.octaves},      {"H", in.H},
+    j["interpolation"] = json{{"mode", to_string(in.mode)},  {"wrap", to_string(in.wrap)}, {"r_min", in.r_min},
+                              {"amplitude", in.amplitude},   {"octaves", in.octaves},      {"H", in.H},
                               {"lacunarity", in.lacunarity}, {"scale", in.scale}};
 
     json mats = json::array();
@@ -578,8 +625,10 @@ json job_to_json(const Job& job)
         json e = params_to_json(m.function.params);
         e["function"] = to_string(m.function.kind);
         e["coef"] = m.coef;
-        if (m.match) e["match"] = hex_from_rgb(*m.match);
-        if (m.label) e["label"] = *m.label;
+        if (m.match)
+            e["match"] = hex_from_rgb(*m.match);
+        if (m.label)
+            e["label"] = *m.label;
         if (m.ramp.tinted)
             e["ramp"] = json{{"lo", m.ramp.lo}, {"hi", m.ramp.hi}};
         else
@@ -595,7 +644,8 @@ json job_to_json(const Job& job)
     if (job.quality) {
         // The size is the engine's choice (report.json "quality"), so it is not part of the job.
         j["quality"] = json{{"max_rmse", job.quality->max_rmse}};
-        if (job.lut) j["lut"] = json::object();
+        if (job.lut)
+            j["lut"] = json::object();
     } else if (job.lut) {
         json l = json::object();
         if (job.lut->size_x > 0 && job.lut->size_y > 0)
@@ -610,11 +660,16 @@ json job_to_json(const Job& job)
         j["period"] = "none";
 
     json outs = json::array();
-    if (job.outputs.refined) outs.push_back("refined");
-    if (job.outputs.luts) outs.push_back("luts");
-    if (job.outputs.normal) outs.push_back("normal");
-    if (job.outputs.height) outs.push_back("height");
-    if (job.outputs.pov) outs.push_back("pov");
+    if (job.outputs.refined)
+        outs.push_back("refined");
+    if (job.outputs.luts)
+        outs.push_back("luts");
+    if (job.outputs.normal)
+        outs.push_back("normal");
+    if (job.outputs.height)
+        outs.push_back("height");
+    if (job.outputs.pov)
+        outs.push_back("pov");
     j["outputs"] = outs;
 
     j["seed"] = job.seed;

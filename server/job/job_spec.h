@@ -24,9 +24,9 @@ namespace procbake {
 /// They may only tighten the schema's ranges.
 struct ParseLimits {
     int64_t max_output_pixels = int64_t(1) << 30;  ///< W'·H' of the refined bake
-    int max_lut_size = 8192;                       ///< lut.size
-    double max_octaves = 16;                       ///< every octaves key
-    int max_materials = 64;                        ///< materials array length
+    int max_lut_size = 8192;  ///< lut.size
+    double max_octaves = 16;  ///< every octaves key
+    int max_materials = 64;  ///< materials array length
 };
 
 /// Parses and checks a job file. Relative paths are resolved against `base_dir` (the job

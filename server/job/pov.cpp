@@ -168,8 +168,14 @@ Status check_strings(const std::string& text, const std::set<std::string>& allow
     }
 }
 
-PovValue num(double v) { return PovValue::number(v); }
-PovValue integer(int64_t v) { return PovValue::integer(v); }
+PovValue num(double v)
+{
+    return PovValue::number(v);
+}
+PovValue integer(int64_t v)
+{
+    return PovValue::integer(v);
+}
 
 // A k-channel image of `texture`'s first k channels.
 Image channels_of(const Image& src, int k, ColorSpace cs)
@@ -231,8 +237,8 @@ struct WorleyData {
     bool too_large = false;
 
     // Appends a box of cells; returns its first texel index.
-    int64_t add_box(uint64_t seed, const std::array<int64_t, 3>& period, int dims, int64_t x0, int64_t x1, int64_t y0, int64_t y1,
-                    int64_t z0, int64_t z1)
+    int64_t add_box(uint64_t seed, const std::array<int64_t, 3>& period, int dims, int64_t x0, int64_t x1, int64_t y0,
+                    int64_t y1, int64_t z0, int64_t z1)
     {
         const int T = dims == 3 ? 4 : 3;  // texels per cell: 4·dims 16-bit pieces, 3 a texel
         const int64_t cells = (x1 - x0) * (y1 - y0) * (z1 - z0);
@@ -270,7 +276,8 @@ struct WorleyData {
 // SDL for the functions of one Pattern. Identifiers are PB_<id>_…, id from a fixed set.
 class PatternSdl {
 public:
-    PatternSdl(Sdl& out, std::string id, const Pattern& p, int dims, WorleyData& wd, const std::vector<DomainBox>& boxes)
+    PatternSdl(Sdl& out, std::string id, const Pattern& p, int dims, WorleyData& wd,
+               const std::vector<DomainBox>& boxes)
         : o(out), id(std::move(id)), p(p), dims(dims), wd(wd), boxes(boxes)
     {
     }
@@ -284,70 +291,78 @@ public:
         auto S = [&](const std::string& v) { return "PB_Unit(0.5 + " + v + ")"; };
         const std::string P = "(px, py, pz)";
         switch (p.kind) {
-        case FunctionKind::perlin: body = S(perlin_raw(t, "m")); break;
-        case FunctionKind::fbm:
-        case FunctionKind::water: body = S(fbm(t, "m")); break;
-        case FunctionKind::turbulence: body = "PB_Unit(" + turbulence(t, "m") + ")"; break;
-        case FunctionKind::multifractal:
-        case FunctionKind::hetero_terrain:
-        case FunctionKind::hybrid_multifractal:
-        case FunctionKind::ridged_multifractal: {
-            const std::string v = p.kind == FunctionKind::multifractal     ? multifractal(t, "m")
-                                  : p.kind == FunctionKind::hetero_terrain ? hetero(t, "m")
-                                  : p.kind == FunctionKind::hybrid_multifractal ? hybrid(t, "m")
-                                                                                : ridged(t, "m");
-            const double span = p.range[1] - p.range[0];
-            body = span > 0 ? "PB_Unit((" + v + " - " + o.n(p.range[0]) + ") / " + o.n(span) + ")" : "0";
-            break;
-        }
-        case FunctionKind::sand:
-            body = "0.75 * " + S(fbm(t, "m")) + " + 0.25 * " + S(fbm(p.aux, "a"));
-            break;
-        case FunctionKind::rock: {
-            const double hi = fractal_range(FunctionKind::ridged_multifractal, t)[1];
-            body = hi > 0 ? "PB_Unit(" + ridged(t, "m") + " / " + o.n(hi) + ")" : "0";
-            break;
-        }
-        case FunctionKind::earth: {
-            double sum = 1.0;
-            for (int i = 1; i < t.count; ++i)
-                sum += t.weight[i];
-            body = S("(" + hetero(t, "m") + " - " + o.n(t.offset_param * t.fade[0]) + ") / " + o.n(sum));
-            break;
-        }
-        case FunctionKind::marble: {
-            const double f0 = t.count > 0 ? t.freq[0][0] : 0.0;  // material.cpp: x's frequency
-            body = "0.5 + 0.5 * sin(" + o.n(6.283185307179586476925286766559) + " * px * " + o.n(f0) + " + 5 * " +
-                   turbulence(t, "m") + ")";
-            break;
-        }
-        case FunctionKind::wood: {
-            const double f0 = t.count > 0 ? t.freq[0][1] : 0.0;  // material.cpp: y's frequency
-            o.text += "#declare PB_" + id + "_ring = function(rg) { rg * rg }\n";
-            body = "PB_" + id + "_ring(0.5 + 0.5 * sin(" + o.n(6.283185307179586476925286766559 * 4.0) + " * py * " +
-                   o.n(f0) + " + 3 * " + fbm(t, "m") + "))";
-            break;
-        }
-        case FunctionKind::snow: body = "0.4 + 0.6 * " + S(fbm(t, "m")); break;
-        case FunctionKind::worley_f1:
-        case FunctionKind::worley_f2:
-        case FunctionKind::worley_f2_f1: {
-            if (t.count == 0) {
-                body = "0";
+            case FunctionKind::perlin:
+                body = S(perlin_raw(t, "m"));
+                break;
+            case FunctionKind::fbm:
+            case FunctionKind::water:
+                body = S(fbm(t, "m"));
+                break;
+            case FunctionKind::turbulence:
+                body = "PB_Unit(" + turbulence(t, "m") + ")";
+                break;
+            case FunctionKind::multifractal:
+            case FunctionKind::hetero_terrain:
+            case FunctionKind::hybrid_multifractal:
+            case FunctionKind::ridged_multifractal: {
+                const std::string v = p.kind == FunctionKind::multifractal          ? multifractal(t, "m")
+                                      : p.kind == FunctionKind::hetero_terrain      ? hetero(t, "m")
+                                      : p.kind == FunctionKind::hybrid_multifractal ? hybrid(t, "m")
+                                                                                    : ridged(t, "m");
+                const double span = p.range[1] - p.range[0];
+                body = span > 0 ? "PB_Unit((" + v + " - " + o.n(p.range[0]) + ") / " + o.n(span) + ")" : "0";
                 break;
             }
-            // eval_fractal: fade_0 · F(P·freq_0), no octave offset; patterns: F1, F2/1.5, F2 − F1.
-            const char* what = p.kind == FunctionKind::worley_f1 ? "sqrt(wf1)"
-                               : p.kind == FunctionKind::worley_f2 ? "sqrt(wf2)"
-                                                                   : "(sqrt(wf2) - sqrt(wf1))";
-            std::string v = "(" + o.n(t.fade[0]) + " * " + worley(t, "m", 0, false, what) + ")";
-            body = p.kind == FunctionKind::worley_f2 ? "PB_Unit(" + v + " / 1.5)" : "PB_Unit(" + v + ")";
-            break;
-        }
-        case FunctionKind::grass:
-            // Blades: fBm; clumps: 1 − F1 through the Worley basis (material.cpp).
-            body = "0.55 * " + S(fbm(t, "m")) + " + 0.45 * PB_Unit(1 - 0.5 * (1 - " + fbm(p.aux, "a") + "))";
-            break;
+            case FunctionKind::sand:
+                body = "0.75 * " + S(fbm(t, "m")) + " + 0.25 * " + S(fbm(p.aux, "a"));
+                break;
+            case FunctionKind::rock: {
+                const double hi = fractal_range(FunctionKind::ridged_multifractal, t)[1];
+                body = hi > 0 ? "PB_Unit(" + ridged(t, "m") + " / " + o.n(hi) + ")" : "0";
+                break;
+            }
+            case FunctionKind::earth: {
+                double sum = 1.0;
+                for (int i = 1; i < t.count; ++i)
+                    sum += t.weight[i];
+                body = S("(" + hetero(t, "m") + " - " + o.n(t.offset_param * t.fade[0]) + ") / " + o.n(sum));
+                break;
+            }
+            case FunctionKind::marble: {
+                const double f0 = t.count > 0 ? t.freq[0][0] : 0.0;  // material.cpp: x's frequency
+                body = "0.5 + 0.5 * sin(" + o.n(6.283185307179586476925286766559) + " * px * " + o.n(f0) + " + 5 * " +
+                       turbulence(t, "m") + ")";
+                break;
+            }
+            case FunctionKind::wood: {
+                const double f0 = t.count > 0 ? t.freq[0][1] : 0.0;  // material.cpp: y's frequency
+                o.text += "#declare PB_" + id + "_ring = function(rg) { rg * rg }\n";
+                body = "PB_" + id + "_ring(0.5 + 0.5 * sin(" + o.n(6.283185307179586476925286766559 * 4.0) +
+                       " * py * " + o.n(f0) + " + 3 * " + fbm(t, "m") + "))";
+                break;
+            }
+            case FunctionKind::snow:
+                body = "0.4 + 0.6 * " + S(fbm(t, "m"));
+                break;
+            case FunctionKind::worley_f1:
+            case FunctionKind::worley_f2:
+            case FunctionKind::worley_f2_f1: {
+                if (t.count == 0) {
+                    body = "0";
+                    break;
+                }
+                // eval_fractal: fade_0 · F(P·freq_0), no octave offset; patterns: F1, F2/1.5, F2 − F1.
+                const char* what = p.kind == FunctionKind::worley_f1   ? "sqrt(wf1)"
+                                   : p.kind == FunctionKind::worley_f2 ? "sqrt(wf2)"
+                                                                       : "(sqrt(wf2) - sqrt(wf1))";
+                std::string v = "(" + o.n(t.fade[0]) + " * " + worley(t, "m", 0, false, what) + ")";
+                body = p.kind == FunctionKind::worley_f2 ? "PB_Unit(" + v + " / 1.5)" : "PB_Unit(" + v + ")";
+                break;
+            }
+            case FunctionKind::grass:
+                // Blades: fBm; clumps: 1 − F1 through the Worley basis (material.cpp).
+                body = "0.55 * " + S(fbm(t, "m")) + " + 0.45 * PB_Unit(1 - 0.5 * (1 - " + fbm(p.aux, "a") + "))";
+                break;
         }
         if (wd.too_large)
             unsupported = std::string(to_string(p.kind)) + ": Worley feature points of these windows exceed " +
@@ -373,7 +388,9 @@ private:
     std::string worley(const Octaves& t, const std::string& tag, int k, bool with_offset, const std::string& result)
     {
         const std::string name = "PB_" + id + "_" + tag + "w" + std::to_string(k) + (with_offset ? "" : "r") +
-                                 (result == "sqrt(wf1)" ? "" : result == "sqrt(wf2)" ? "b" : "c");
+                                 (result == "sqrt(wf1)"   ? ""
+                                  : result == "sqrt(wf2)" ? "b"
+                                                          : "c");
         if (!declared.insert(name).second)
             return name + "(px, py, pz)";
         const auto& f = t.freq[k];
@@ -394,10 +411,10 @@ private:
             const int64_t z0 = D == 3 ? cell(b.z0, 2) - 3 : 0, z1 = D == 3 ? cell(b.z1, 2) + 4 : 1;
             const int64_t base = wd.add_box(seed, per, D, x0, x1, y0, y1, z0, z1);
             const int64_t nx = x1 - x0, ny = y1 - y0;
-            index = "select(min(ux - " + o.i(x0) + ", " + o.i(x1 - 1) + " - ux, uy - " + o.i(y0) + ", " +
-                    o.i(y1 - 1) + " - uy, uz - " + o.i(z0) + ", " + o.i(z1 - 1) + " - uz), " + index + ", " +
-                    o.i(base) + " + " + o.i(T) + " * (((uz - " + o.i(z0) + ") * " + o.i(ny) + " + uy - " + o.i(y0) +
-                    ") * " + o.i(nx) + " + ux - " + o.i(x0) + "))";
+            index = "select(min(ux - " + o.i(x0) + ", " + o.i(x1 - 1) + " - ux, uy - " + o.i(y0) + ", " + o.i(y1 - 1) +
+                    " - uy, uz - " + o.i(z0) + ", " + o.i(z1 - 1) + " - uz), " + index + ", " + o.i(base) + " + " +
+                    o.i(T) + " * (((uz - " + o.i(z0) + ") * " + o.i(ny) + " + uy - " + o.i(y0) + ") * " + o.i(nx) +
+                    " + ux - " + o.i(x0) + "))";
         }
         o.text += "#declare " + name + "_i = function(ux, uy, uz) { " + index + " }\n";
         // Coordinate c's fraction: pieces 4c … 4c + 3, piece q in texel q / 3, channel q % 3.
@@ -466,9 +483,9 @@ private:
                 v += " + " + o.n(off[axis]);
             return v;
         };
-        o.text += "#declare " + name + "_p = function(qx, qy, qz) { " + name + "_s0(1e300, 1e300, floor(qx), floor(qy), " +
-                  (D == 3 ? "floor(qz)" : "0") + ", qx - floor(qx), qy - floor(qy), " +
-                  (D == 3 ? "qz - floor(qz)" : "0") + ") }\n";
+        o.text += "#declare " + name + "_p = function(qx, qy, qz) { " + name +
+                  "_s0(1e300, 1e300, floor(qx), floor(qy), " + (D == 3 ? "floor(qz)" : "0") +
+                  ", qx - floor(qx), qy - floor(qy), " + (D == 3 ? "qz - floor(qz)" : "0") + ") }\n";
         o.text += "#declare " + name + " = function(px, py, pz) { " + name + "_p(" + coord("px", 0) + ", " +
                   coord("py", 1) + ", " + (D == 3 ? coord("pz", 2) : "0") + ") }\n";
         return name + "(px, py, pz)";
@@ -491,10 +508,10 @@ private:
                     s += " + " + o.n(off[axis]);
                 return s;
             };
-            std::string call = dims == 3 ? "PB_N3(" + coord("px", 0) + ", " + coord("py", 1) + ", " + coord("pz", 2) +
-                                               ", " + per(0) + ", " + per(1) + ", " + per(2) + ")"
-                                         : "PB_N2(" + coord("px", 0) + ", " + coord("py", 1) + ", " + per(0) +
-                                               ", " + per(1) + ")";
+            std::string call =
+                dims == 3 ? "PB_N3(" + coord("px", 0) + ", " + coord("py", 1) + ", " + coord("pz", 2) + ", " + per(0) +
+                                ", " + per(1) + ", " + per(2) + ")"
+                          : "PB_N2(" + coord("px", 0) + ", " + coord("py", 1) + ", " + per(0) + ", " + per(1) + ")";
             o.text += "#declare " + name + " = function(px, py, pz) { " + call + " }\n";
         }
         return name + "(px, py, pz)";
@@ -544,11 +561,11 @@ private:
         const std::string base = "PB_" + id + "_" + tag + "het";
         if (declared.insert(base).second) {
             for (int k = t.count - 1; k >= 1; --k) {
-                std::string next = k + 1 < t.count ? base + std::to_string(k + 1) + "(hv + (" +
-                                                         noise(t, tag, k, true) + " + " + o.n(t.offset_param) +
-                                                         ") * " + o.n(t.weight[k]) + " * hv, px, py, pz)"
-                                                   : "hv + (" + noise(t, tag, k, true) + " + " +
-                                                         o.n(t.offset_param) + ") * " + o.n(t.weight[k]) + " * hv";
+                std::string next = k + 1 < t.count
+                                       ? base + std::to_string(k + 1) + "(hv + (" + noise(t, tag, k, true) + " + " +
+                                             o.n(t.offset_param) + ") * " + o.n(t.weight[k]) + " * hv, px, py, pz)"
+                                       : "hv + (" + noise(t, tag, k, true) + " + " + o.n(t.offset_param) + ") * " +
+                                             o.n(t.weight[k]) + " * hv";
                 o.text += "#declare " + base + std::to_string(k) + " = function(hv, px, py, pz) { " + next + " }\n";
             }
         }
@@ -566,10 +583,11 @@ private:
         if (declared.insert(base).second) {
             for (int k = t.count - 1; k >= 1; --k) {
                 // _k(r, wt): wm = min(wt, 1), s_k; _kb(r, wm, s) → _{k+1}(r + wm·s, wm·s).
-                std::string next = k + 1 < t.count ? base + std::to_string(k + 1) + "(hr + wm * hs, wm * hs, px, py, pz)"
-                                                   : "hr + wm * hs";
-                o.text += "#declare " + base + std::to_string(k) + "b = function(hr, wm, hs, px, py, pz) { " + next +
-                          " }\n";
+                std::string next = k + 1 < t.count
+                                       ? base + std::to_string(k + 1) + "(hr + wm * hs, wm * hs, px, py, pz)"
+                                       : "hr + wm * hs";
+                o.text +=
+                    "#declare " + base + std::to_string(k) + "b = function(hr, wm, hs, px, py, pz) { " + next + " }\n";
                 o.text += "#declare " + base + std::to_string(k) + " = function(hr, wt, px, py, pz) { " + base +
                           std::to_string(k) + "b(hr, min(wt, 1), (" + noise(t, tag, k, true) + " + " +
                           o.n(t.offset_param) + ") * " + o.n(t.weight[k]) + ", px, py, pz) }\n";
@@ -594,11 +612,11 @@ private:
                 std::string next = k + 1 < t.count ? base + std::to_string(k + 1) + "(" + s + ", hr + " + s + " * " +
                                                          o.n(t.weight[k]) + ", px, py, pz)"
                                                    : "hr + " + s + " * " + o.n(t.weight[k]);
-                o.text += "#declare " + base + std::to_string(k) + "b = function(hr, wg, hd, px, py, pz) { " + next +
-                          " }\n";
+                o.text +=
+                    "#declare " + base + std::to_string(k) + "b = function(hr, wg, hd, px, py, pz) { " + next + " }\n";
                 o.text += "#declare " + base + std::to_string(k) + " = function(hs, hr, px, py, pz) { " + base +
-                          std::to_string(k) + "b(hr, min(max(hs * " + o.n(t.gain) + ", 0), 1), " +
-                          o.n(t.offset_param) + " - abs(" + noise(t, tag, k, true) + "), px, py, pz) }\n";
+                          std::to_string(k) + "b(hr, min(max(hs * " + o.n(t.gain) + ", 0), 1), " + o.n(t.offset_param) +
+                          " - abs(" + noise(t, tag, k, true) + "), px, py, pz) }\n";
             }
             o.text += "#declare " + base + "0 = function(hd, px, py, pz) { " +
                       (t.count > 1 ? base + "1(hd * hd, hd * hd * " + o.n(t.weight[0]) + ", px, py, pz)"
@@ -616,12 +634,18 @@ private:
 const char* to_string(PovKeyword k)
 {
     switch (k) {
-    case PovKeyword::red: return "red";
-    case PovKeyword::green: return "green";
-    case PovKeyword::blue: return "blue";
-    case PovKeyword::repeat: return "repeat";
-    case PovKeyword::clamp: return "clamp";
-    case PovKeyword::mirror: return "mirror";
+        case PovKeyword::red:
+            return "red";
+        case PovKeyword::green:
+            return "green";
+        case PovKeyword::blue:
+            return "blue";
+        case PovKeyword::repeat:
+            return "repeat";
+        case PovKeyword::clamp:
+            return "clamp";
+        case PovKeyword::mirror:
+            return "mirror";
     }
     return "red";
 }
@@ -654,18 +678,19 @@ Result<std::string> PovValue::text() const
 {
     char buf[64];
     switch (m_kind) {
-    case Kind::number: {
-        if (!std::isfinite(m_number))
-            return Error{ErrorKind::internal, "pov", "not a finite number"};
-        // to_chars ignores the locale; 17 significant digits round-trip a double.
-        auto r = std::to_chars(buf, buf + sizeof buf, m_number, std::chars_format::general, 17);
-        return std::string(buf, r.ptr);
-    }
-    case Kind::integer: {
-        auto r = std::to_chars(buf, buf + sizeof buf, m_integer);
-        return std::string(buf, r.ptr);
-    }
-    case Kind::keyword: return std::string(to_string(m_keyword));
+        case Kind::number: {
+            if (!std::isfinite(m_number))
+                return Error{ErrorKind::internal, "pov", "not a finite number"};
+            // to_chars ignores the locale; 17 significant digits round-trip a double.
+            auto r = std::to_chars(buf, buf + sizeof buf, m_number, std::chars_format::general, 17);
+            return std::string(buf, r.ptr);
+        }
+        case Kind::integer: {
+            auto r = std::to_chars(buf, buf + sizeof buf, m_integer);
+            return std::string(buf, r.ptr);
+        }
+        case Kind::keyword:
+            return std::string(to_string(m_keyword));
     }
     return std::string();
 }
@@ -681,9 +706,15 @@ Result<std::string> render_pov_template(std::string_view source, const PovScope&
 
 std::vector<std::string> povray_verify_args(int width, int height)
 {
-    return {"-D",           "-V",           "+WT2",
-            "-A",           "+FN16",        "File_Gamma=1.0",
-            "+Iverify.pov", "+Overify.png", "+W" + std::to_string(width),
+    return {"-D",
+            "-V",
+            "+WT2",
+            "-A",
+            "+FN16",
+            "File_Gamma=1.0",
+            "+Iverify.pov",
+            "+Overify.png",
+            "+W" + std::to_string(width),
             "+H" + std::to_string(height)};
 }
 
@@ -787,8 +818,7 @@ Result<ImageDiff> compare_png16(const std::string& render_path, const std::strin
     return compare_images(*a, *b, kVerifyToleranceLsb16, 3);
 }
 
-Result<ImageDiff> compare_png16(const std::string& render_path, const std::string& reference_path,
-                                const PovWindow& w)
+Result<ImageDiff> compare_png16(const std::string& render_path, const std::string& reference_path, const PovWindow& w)
 {
     auto a = read_image(render_path, "render", Decode::data);
     if (!a)
@@ -796,8 +826,8 @@ Result<ImageDiff> compare_png16(const std::string& render_path, const std::strin
     auto b = read_image(reference_path, "reference", Decode::data);
     if (!b)
         return b.error();
-    if (a->width != b->width || a->height != b->height || w.x0 < 0 || w.y0 < 0 || w.x1 > a->width ||
-        w.y1 > a->height || w.x0 >= w.x1 || w.y0 >= w.y1)
+    if (a->width != b->width || a->height != b->height || w.x0 < 0 || w.y0 < 0 || w.x1 > a->width || w.y1 > a->height ||
+        w.x0 >= w.x1 || w.y0 >= w.y1)
         return Error{ErrorKind::invalid_input, "window", "window outside the images compared"};
     auto crop = [&](const Image& im) {
         Image c(w.x1 - w.x0, w.y1 - w.y0, im.channels, im.colorspace);
@@ -857,7 +887,8 @@ Result<std::vector<PovFile>> emit_pov(const PovInputs& in, std::string* unsuppor
     // Every tile of a bake has the same N_x × N_y over one period of its function: the
     // job's (P_x, P_y), R's scaled by s_r (its domain is q = P·s_r + o).
     const std::array<double, 2> L = plan.period;
-    const std::array<double, 2> LR = {plan.period[0] * job.interpolation.scale, plan.period[1] * job.interpolation.scale};
+    const std::array<double, 2> LR = {plan.period[0] * job.interpolation.scale,
+                                      plan.period[1] * job.interpolation.scale};
     const bool hf = in.heightfield && !in.heightfield->empty();
     const bool height3d = direct && plan.dims == 3 && hf;
 
@@ -873,7 +904,8 @@ Result<std::vector<PovFile>> emit_pov(const PovInputs& in, std::string* unsuppor
         const NoisePerm perm = make_perm(job.seed);
         // The windows' domains: texture-space u, v of every sample of the window's pixels,
         // and the height range (3-D) over the whole heightfield.
-        std::vector<PovWindow> wins = in.windows ? *in.windows : std::vector<PovWindow>{{0, 0, plan.out_w, plan.out_h, "full"}};
+        std::vector<PovWindow> wins =
+            in.windows ? *in.windows : std::vector<PovWindow>{{0, 0, plan.out_w, plan.out_h, "full"}};
         double zlo = 0, zhi = 0;
         if (height3d) {
             zlo = HUGE_VAL;
@@ -886,11 +918,13 @@ Result<std::vector<PovFile>> emit_pov(const PovInputs& in, std::string* unsuppor
             zlo = std::min(a, b);
             zhi = std::max(a, b);
         }
-        const double sxr = static_cast<double>(plan.tex_w) / plan.out_w, syr = static_cast<double>(plan.tex_h) / plan.out_h;
+        const double sxr = static_cast<double>(plan.tex_w) / plan.out_w,
+                     syr = static_cast<double>(plan.tex_h) / plan.out_h;
         auto boxes_at = [&](std::array<double, 2> off) {
             std::vector<DomainBox> b;
             for (const PovWindow& w : wins)
-                b.push_back({w.x0 * sxr + off[0], w.x1 * sxr + off[0], w.y0 * syr + off[1], w.y1 * syr + off[1], zlo, zhi});
+                b.push_back(
+                    {w.x0 * sxr + off[0], w.x1 * sxr + off[0], w.y0 * syr + off[1], w.y1 * syr + off[1], zlo, zhi});
             return b;
         };
         auto add = [&](const std::string& id, const Pattern& p, int dims, std::array<double, 2> off) {
@@ -918,7 +952,9 @@ Result<std::vector<PovFile>> emit_pov(const PovInputs& in, std::string* unsuppor
             text += "\n// Worley feature points (worley.png, " + std::to_string(wimg.height) +
                     " rows of 4096 texels): texel q at ((q mod 4096) + 0.5)/4096, row floor(q/4096).\n"
                     "#declare PB_WImg = function { pigment { image_map { png \"worley.png\" gamma 1.0 } } }\n"
-                    "#declare PB_WH = " + std::to_string(wimg.height) + ";\n"
+                    "#declare PB_WH = " +
+                    std::to_string(wimg.height) +
+                    ";\n"
                     "#declare PB_WU = function(q) { (mod(q, 4096) + 0.5) / 4096 }\n"
                     "#declare PB_WV = function(q) { 1 - (floor(q / 4096) + 0.5) / PB_WH }\n"
                     "#declare PB_WR = function(q) { floor(PB_WImg(PB_WU(q), PB_WV(q), 0).red * 65535 + 0.5) }\n"
@@ -1037,7 +1073,8 @@ Result<std::vector<PovFile>> emit_pov(const PovInputs& in, std::string* unsuppor
         files.push_back(image_file("materials.png", std::move(mi), ColorSpace::data));
         if (!direct)
             for (int m : plan.materials_used)
-                files.push_back(image_file("lut_f_" + std::to_string(m) + ".png", lut_image(*tile_m[m]), ColorSpace::data));
+                files.push_back(
+                    image_file("lut_f_" + std::to_string(m) + ".png", lut_image(*tile_m[m]), ColorSpace::data));
     }
     if (f2 && !direct)
         files.push_back(image_file("lut_f2.png", lut_image(*tile_f2), ColorSpace::data));

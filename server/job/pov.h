@@ -34,7 +34,14 @@ namespace procbake {
 inline constexpr int64_t kVerifyToleranceLsb16 = 1;
 
 /// The only words a slot may hold besides numbers.
-enum class PovKeyword { red, green, blue, repeat, clamp, mirror };
+enum class PovKeyword {
+    red,
+    green,
+    blue,
+    repeat,
+    clamp,
+    mirror
+};
 const char* to_string(PovKeyword k);
 
 /// A template slot value: a number, an integer or a keyword. There is no way to build
@@ -49,7 +56,11 @@ public:
     Result<std::string> text() const;
 
 private:
-    enum class Kind { number, integer, keyword } m_kind = Kind::number;
+    enum class Kind {
+        number,
+        integer,
+        keyword
+    } m_kind = Kind::number;
     double m_number = 0;
     int64_t m_integer = 0;
     PovKeyword m_keyword = PovKeyword::red;
@@ -73,9 +84,9 @@ std::string_view pov_template_source(std::string_view name);
 
 /// One file of a job's pov/ folder, relative to it.
 struct PovFile {
-    std::string name;       ///< fixed: "verify.pov", "texture.png", "lut_f_0.png", …
-    std::string text;       ///< scene or INI text (when !is_image)
-    Image image;            ///< 16-bit PNG content (when is_image)
+    std::string name;  ///< fixed: "verify.pov", "texture.png", "lut_f_0.png", …
+    std::string text;  ///< scene or INI text (when !is_image)
+    Image image;  ///< 16-bit PNG content (when is_image)
     ColorSpace colorspace = ColorSpace::data;
     bool is_image = false;
 };
@@ -89,12 +100,12 @@ struct PovWindow {
 
 /// What a verification scene is built from.
 struct PovInputs {
-    const Job* job = nullptr;            ///< the job as baked
-    const BakeResult* bake = nullptr;    ///< its bake: a LUT bake's scene reads its tiles, a direct
-                                         ///< bake's scene recomputes its functions (`functions`)
+    const Job* job = nullptr;  ///< the job as baked
+    const BakeResult* bake = nullptr;  ///< its bake: a LUT bake's scene reads its tiles, a direct
+        ///< bake's scene recomputes its functions (`functions`)
     const PlanFunctions* functions = nullptr;  ///< direct bakes: plan_functions(job, plan)
-    const Image* texture = nullptr;      ///< the working texture, linear RGBA, values k/65535
-    const Image* reference = nullptr;    ///< the bake to compare with (refined, linear)
+    const Image* texture = nullptr;  ///< the working texture, linear RGBA, values k/65535
+    const Image* reference = nullptr;  ///< the bake to compare with (refined, linear)
     const Image* heightfield = nullptr;  ///< optional: the showcase terrain, and the 3-D domain
     /// The windows verification renders (verify_windows); Worley feature points are written
     /// for the cells these reach (null: the whole output).
@@ -131,8 +142,7 @@ std::string povray_verify_command(int width, int height, const PovWindow& w, con
 /// with engine/compare.h (values over kVerifyToleranceLsb16 counted in ImageDiff::over);
 /// with a window, only its pixels.
 Result<ImageDiff> compare_png16(const std::string& render_path, const std::string& reference_path);
-Result<ImageDiff> compare_png16(const std::string& render_path, const std::string& reference_path,
-                                const PovWindow& w);
+Result<ImageDiff> compare_png16(const std::string& render_path, const std::string& reference_path, const PovWindow& w);
 
 /// A working texture quantised to the 16-bit codes the scene's texture.png holds
 /// (k/65535 per channel, alpha included), so bake and render read the same numbers.

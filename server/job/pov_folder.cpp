@@ -33,7 +33,8 @@ Result<PovFolderReport> write_pov_folder(const Job& job, const BakeInputs& in, c
     if (direct)
         fn = plan_functions(job, r.plan);
     const int W = r.plan.out_w, H = r.plan.out_h;
-    const std::vector<PovWindow> windows = verify_windows(job, r.plan, *in.texture, job.verify.windows, job.verify.full);
+    const std::vector<PovWindow> windows =
+        verify_windows(job, r.plan, *in.texture, job.verify.windows, job.verify.full);
     std::string unsupported;
     PovInputs pin{&job, &r, fn ? &*fn : nullptr, in.texture, &r.refined, in.heightfield, &windows};
     auto files = emit_pov(pin, &unsupported);
@@ -50,14 +51,18 @@ Result<PovFolderReport> write_pov_folder(const Job& job, const BakeInputs& in, c
         const PovWindow& win = windows[k];
         const std::string out = "verify_w" + std::to_string(k) + ".png";
         wins.push_back({{"role", win.role},
-                        {"x0", win.x0}, {"y0", win.y0}, {"x1", win.x1}, {"y1", win.y1},
+                        {"x0", win.x0},
+                        {"y0", win.y0},
+                        {"x1", win.x1},
+                        {"y1", win.y1},
                         {"render", "pov/" + out},
                         {"command", povray_verify_command(W, H, win, out)}});
     }
     nlohmann::json tol = {{"max_lsb16", kVerifyToleranceLsb16},
-                          {"basis", "constant (server/job/pov.h kVerifyToleranceLsb16): the scene computes in "
-                                    "double in the engine's order; only the single-precision colour output can "
-                                    "move a rounding tie by one 16-bit step"}};
+                          {"basis",
+                           "constant (server/job/pov.h kVerifyToleranceLsb16): the scene computes in "
+                           "double in the engine's order; only the single-precision colour output can "
+                           "move a rounding tie by one 16-bit step"}};
     *pov_report = {{"folder", "pov"},
                    {"command", povray_verify_command(W, H)},
                    {"argv", povray_verify_args(W, H)},

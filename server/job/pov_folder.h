@@ -13,16 +13,16 @@
 namespace procbake {
 
 struct PovFolderOptions {
-    int threads = 1;             ///< unused (kept for callers)
-    bool verify = false;         ///< render pov/verify.pov in the sandbox and compare
-    double verify_seconds = 300; ///< wall-time limit of the render
-    bool texture_exact16 = true; ///< the texture was baked as the 16-bit codes pov/texture.png holds
+    int threads = 1;  ///< unused (kept for callers)
+    bool verify = false;  ///< render pov/verify.pov in the sandbox and compare
+    double verify_seconds = 300;  ///< wall-time limit of the render
+    bool texture_exact16 = true;  ///< the texture was baked as the 16-bit codes pov/texture.png holds
 };
 
 struct PovFolderReport {
-    nlohmann::json pov;     ///< report.json "pov"
+    nlohmann::json pov;  ///< report.json "pov"
     nlohmann::json verify;  ///< report.json "verify" (with opt.verify)
-    double verify_s = 0;    ///< time of the renders and comparisons (stage "verify")
+    double verify_s = 0;  ///< time of the renders and comparisons (stage "verify")
 };
 
 /// Writes pov/ through `w` for `job` baked as `r` from `in`; with opt.verify also the

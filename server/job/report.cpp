@@ -54,7 +54,8 @@ nlohmann::json period_to_json(const Plan& p, const Job& job)
         j["warning"] = buf;
     }
     if (p.use_lut)
-        j["lut"] = {{"texels", {p.lut_nx, p.lut_ny}}, {"tiles", p.lut_tiles},
+        j["lut"] = {{"texels", {p.lut_nx, p.lut_ny}},
+                    {"tiles", p.lut_tiles},
                     {"density", p.lut_density > 0 ? nlohmann::json(p.lut_density) : nlohmann::json(nullptr)}};
     return j;
 }
@@ -63,8 +64,8 @@ nlohmann::json plan_to_json(const Plan& p, const Job& job)
 {
     nlohmann::json mats = nlohmann::json::array();
     for (size_t m = 0; m < job.materials.size(); ++m) {
-        bool used = std::find(p.materials_used.begin(), p.materials_used.end(), static_cast<int>(m)) !=
-                    p.materials_used.end();
+        bool used =
+            std::find(p.materials_used.begin(), p.materials_used.end(), static_cast<int>(m)) != p.materials_used.end();
         mats.push_back({{"index", m},
                         {"function", to_string(job.materials[m].function.kind)},
                         {"texels", p.texels_per_material[m]},
@@ -91,10 +92,8 @@ nlohmann::json plan_to_json(const Plan& p, const Job& job)
 
 nlohmann::json diff_json(const ImageDiff& d)
 {
-    nlohmann::json j = {{"max_lsb16", d.max_lsb},
-                        {"rmse_lsb16", d.rmse_lsb},
-                        {"values_over_1_lsb16", d.over},
-                        {"values", d.values}};
+    nlohmann::json j = {
+        {"max_lsb16", d.max_lsb}, {"rmse_lsb16", d.rmse_lsb}, {"values_over_1_lsb16", d.over}, {"values", d.values}};
     // JSON has no infinity: identical images have no PSNR.
     j["psnr_db"] = std::isfinite(d.psnr_db) ? nlohmann::json(d.psnr_db) : nlohmann::json(nullptr);
     return j;

@@ -33,9 +33,9 @@ nlohmann::json quality_json(const MeasuredBake& m);
 
 /// What a run adds to its measured bake in report.json.
 struct RunReportParts {
-    double read_s = 0;   ///< the "read" stage
+    double read_s = 0;  ///< the "read" stage
     double write_s = 0;  ///< the "write" stage
-    double verify_s = 0; ///< the "verify" stage (sandboxed POV-Ray windows), listed when has_verify
+    double verify_s = 0;  ///< the "verify" stage (sandboxed POV-Ray windows), listed when has_verify
     const std::vector<ArtifactInfo>* artifacts = nullptr;  ///< in the order written
     bool has_pov = false;
     nlohmann::json pov;  ///< "pov", when has_pov

@@ -43,7 +43,7 @@ const Image& plane_of(const BakeResult& r, int plane)
 struct StripTotals {
     EvalCounts counts;
     std::map<std::string, double> stage_s;  // every stage of every strip
-    double wait_s = 0;                      // the baking thread waiting for the writer
+    double wait_s = 0;  // the baking thread waiting for the writer
     std::atomic<double> writer_busy_s{0};
 };
 
@@ -99,11 +99,11 @@ Status stream_strips(const PreparedRun& p, const RunOptions& opt, int rows, int 
             // Nothing escapes this thread: an exception becomes write_status.
             auto t0 = Clock::now();
             try {
-                write_status = images.write_rows(y0, y1,
-                                                 {plane_of(writing, 0).pixels.data(),
-                                                  plane_of(writing, 1).pixels.data(),
-                                                  plane_of(writing, 2).pixels.data()},
-                                                 true);
+                write_status =
+                    images.write_rows(y0, y1,
+                                      {plane_of(writing, 0).pixels.data(), plane_of(writing, 1).pixels.data(),
+                                       plane_of(writing, 2).pixels.data()},
+                                      true);
             } catch (const std::exception& e) {
                 write_status = Error{ErrorKind::internal, "out", std::string("writing strip: ") + e.what()};
             }

@@ -40,8 +40,8 @@ void keep_tail(std::string& log, const char* data, size_t n)
 std::vector<std::string> bwrap_args(const std::string& bwrap, const std::string& program,
                                     const std::vector<std::string>& args, const std::string& work_dir)
 {
-    std::vector<std::string> a = {bwrap, "--unshare-all", "--die-with-parent", "--new-session", "--cap-drop", "ALL",
-                                  "--ro-bind", "/usr", "/usr"};
+    std::vector<std::string> a = {
+        bwrap, "--unshare-all", "--die-with-parent", "--new-session", "--cap-drop", "ALL", "--ro-bind", "/usr", "/usr"};
     for (const char* top : {"/bin", "/sbin", "/lib", "/lib32", "/lib64", "/libx32"}) {
         std::error_code ec;
         auto st = fs::symlink_status(top, ec);
@@ -61,9 +61,10 @@ std::vector<std::string> bwrap_args(const std::string& bwrap, const std::string&
     std::string dir = fs::path(program).parent_path().string();
     if (dir.rfind("/usr/", 0) != 0)
         a.insert(a.end(), {"--ro-bind", dir, dir});
-    a.insert(a.end(), {"--dev", "/dev", "--proc", "/proc", "--bind", work_dir, "/job", "--remount-ro", "/",
-                       "--chdir", "/job", "--clearenv", "--setenv", "LC_ALL", "C", "--setenv", "PATH", "/usr/bin:/bin",
-                       "--setenv", "HOME", "/nonexistent", "--", program});
+    a.insert(a.end(),
+             {"--dev", "/dev",          "--proc",   "/proc",      "--bind",       work_dir, "/job", "--remount-ro",
+              "/",     "--chdir",       "/job",     "--clearenv", "--setenv",     "LC_ALL", "C",    "--setenv",
+              "PATH",  "/usr/bin:/bin", "--setenv", "HOME",       "/nonexistent", "--",     program});
     a.insert(a.end(), args.begin(), args.end());
     return a;
 }
@@ -73,10 +74,14 @@ std::vector<std::string> bwrap_args(const std::string& bwrap, const std::string&
 const char* to_string(SandboxOutcome o)
 {
     switch (o) {
-    case SandboxOutcome::ok: return "ok";
-    case SandboxOutcome::failed: return "failed";
-    case SandboxOutcome::timed_out: return "timed_out";
-    case SandboxOutcome::unavailable: return "unavailable";
+        case SandboxOutcome::ok:
+            return "ok";
+        case SandboxOutcome::failed:
+            return "failed";
+        case SandboxOutcome::timed_out:
+            return "timed_out";
+        case SandboxOutcome::unavailable:
+            return "unavailable";
     }
     return "unavailable";
 }
@@ -185,7 +190,9 @@ SandboxResult run_sandboxed(const std::string& program, const std::vector<std::s
     char buf[4096];
     while (!exited) {
         if (!eof) {
-            struct pollfd p{pipefd[0], POLLIN, 0};
+            struct pollfd p {
+                pipefd[0], POLLIN, 0
+            };
             if (::poll(&p, 1, 100) > 0) {
                 ssize_t k = ::read(pipefd[0], buf, sizeof buf);
                 if (k > 0)

@@ -14,25 +14,25 @@
 namespace procbake {
 
 enum class SandboxOutcome {
-    ok,           ///< the program ran and exited with status 0
-    failed,       ///< it ran and failed (non-zero exit, signal, limit)
-    timed_out,    ///< killed at the wall-time limit
-    unavailable   ///< bwrap or the program is missing, or the sandbox cannot start here
+    ok,  ///< the program ran and exited with status 0
+    failed,  ///< it ran and failed (non-zero exit, signal, limit)
+    timed_out,  ///< killed at the wall-time limit
+    unavailable  ///< bwrap or the program is missing, or the sandbox cannot start here
 };
 const char* to_string(SandboxOutcome o);
 
 struct SandboxLimits {
-    double wall_seconds = 300;                 ///< killed after this
-    int64_t memory_bytes = int64_t(4) << 30;   ///< RLIMIT_AS of the sandboxed tree
-    int64_t file_bytes = int64_t(1) << 30;     ///< RLIMIT_FSIZE: largest file it may write
+    double wall_seconds = 300;  ///< killed after this
+    int64_t memory_bytes = int64_t(4) << 30;  ///< RLIMIT_AS of the sandboxed tree
+    int64_t file_bytes = int64_t(1) << 30;  ///< RLIMIT_FSIZE: largest file it may write
 };
 
 struct SandboxResult {
     SandboxOutcome outcome = SandboxOutcome::unavailable;
-    int exit_code = -1;        ///< exit status, or 128 + signal
+    int exit_code = -1;  ///< exit status, or 128 + signal
     double seconds = 0;
-    std::string message;       ///< why, for anything but ok
-    std::string log_tail;      ///< last lines of the program's stdout + stderr (≤ 8 KiB)
+    std::string message;  ///< why, for anything but ok
+    std::string log_tail;  ///< last lines of the program's stdout + stderr (≤ 8 KiB)
 };
 
 /// Path of an executable found on PATH (then /usr/bin, /bin); empty when missing.

@@ -40,14 +40,17 @@ std::size_t decode_utf8(std::string_view s, std::size_t i, uint32_t* cp)
     } else {
         return 0;
     }
-    if (i + len > s.size()) return 0;
+    if (i + len > s.size())
+        return 0;
     for (std::size_t k = 1; k < len; ++k) {
-        if ((byte(i + k) & 0xC0) != 0x80) return 0;
+        if ((byte(i + k) & 0xC0) != 0x80)
+            return 0;
         c = (c << 6) | (byte(i + k) & 0x3F);
     }
     // Reject overlong forms, surrogates and code points past U+10FFFF.
     static constexpr uint32_t kMinForLength[5] = {0, 0, 0x80, 0x800, 0x10000};
-    if (c < kMinForLength[len] || (c >= 0xD800 && c <= 0xDFFF) || c > 0x10FFFF) return 0;
+    if (c < kMinForLength[len] || (c >= 0xD800 && c <= 0xDFFF) || c > 0x10FFFF)
+        return 0;
     *cp = c;
     return len;
 }
@@ -56,16 +59,16 @@ std::size_t decode_utf8(std::string_view s, std::size_t i, uint32_t* cp)
 /// C0/C1 controls, DEL, line separators, bidi overrides (they can disguise a message).
 bool needs_escape(uint32_t cp)
 {
-    return cp < 0x20 || (cp >= 0x7F && cp <= 0x9F) || cp == 0x2028 || cp == 0x2029 ||
-           (cp >= 0x202A && cp <= 0x202E) || (cp >= 0x2066 && cp <= 0x2069) || cp == 0x200E ||
-           cp == 0x200F || cp == 0xFEFF;
+    return cp < 0x20 || (cp >= 0x7F && cp <= 0x9F) || cp == 0x2028 || cp == 0x2029 || (cp >= 0x202A && cp <= 0x202E) ||
+           (cp >= 0x2066 && cp <= 0x2069) || cp == 0x200E || cp == 0x200F || cp == 0xFEFF;
 }
 
 void append_hex(std::string& out, const char* prefix, uint32_t v, int digits)
 {
     static constexpr char kHex[] = "0123456789abcdef";
     out += prefix;
-    for (int k = digits - 1; k >= 0; --k) out += kHex[(v >> (4 * k)) & 0xF];
+    for (int k = digits - 1; k >= 0; --k)
+        out += kHex[(v >> (4 * k)) & 0xF];
 }
 
 std::string escape_impl(std::string_view s, std::size_t max_chars, bool quoted)
@@ -85,16 +88,26 @@ std::string escape_impl(std::string_view s, std::size_t max_chars, bool quoted)
             i += 1;
         } else {
             switch (cp) {
-            case '"': out += quoted ? "\\\"" : "\""; break;
-            case '\\': out += "\\\\"; break;
-            case '\n': out += "\\n"; break;
-            case '\r': out += "\\r"; break;
-            case '\t': out += "\\t"; break;
-            default:
-                if (needs_escape(cp))
-                    append_hex(out, "\\u", cp, 4);
-                else
-                    out.append(s.substr(i, len));
+                case '"':
+                    out += quoted ? "\\\"" : "\"";
+                    break;
+                case '\\':
+                    out += "\\\\";
+                    break;
+                case '\n':
+                    out += "\\n";
+                    break;
+                case '\r':
+                    out += "\\r";
+                    break;
+                case '\t':
+                    out += "\\t";
+                    break;
+                default:
+                    if (needs_escape(cp))
+                        append_hex(out, "\\u", cp, 4);
+                    else
+                        out.append(s.substr(i, len));
             }
             i += len;
         }
@@ -111,45 +124,61 @@ void describe_into(const json& v, std::string& out, std::size_t budget)
     }
     const std::size_t left = budget - out.size();
     switch (v.type()) {
-    case json::value_t::null: out += "null"; break;
-    case json::value_t::boolean: out += v.get<bool>() ? "true" : "false"; break;
-    case json::value_t::number_integer: out += std::to_string(v.get<int64_t>()); break;
-    case json::value_t::number_unsigned: out += std::to_string(v.get<uint64_t>()); break;
-    case json::value_t::number_float: out += format_number(v.get<double>()); break;
-    case json::value_t::string: out += quote_for_message(v.get_ref<const std::string&>(), left); break;
-    case json::value_t::array: {
-        out += '[';
-        bool first = true;
-        for (const json& e : v) {
-            if (!first) out += ", ";
-            first = false;
-            if (out.size() >= budget) {
-                out += "...";
-                break;
+        case json::value_t::null:
+            out += "null";
+            break;
+        case json::value_t::boolean:
+            out += v.get<bool>() ? "true" : "false";
+            break;
+        case json::value_t::number_integer:
+            out += std::to_string(v.get<int64_t>());
+            break;
+        case json::value_t::number_unsigned:
+            out += std::to_string(v.get<uint64_t>());
+            break;
+        case json::value_t::number_float:
+            out += format_number(v.get<double>());
+            break;
+        case json::value_t::string:
+            out += quote_for_message(v.get_ref<const std::string&>(), left);
+            break;
+        case json::value_t::array: {
+            out += '[';
+            bool first = true;
+            for (const json& e : v) {
+                if (!first)
+                    out += ", ";
+                first = false;
+                if (out.size() >= budget) {
+                    out += "...";
+                    break;
+                }
+                describe_into(e, out, budget);
             }
-            describe_into(e, out, budget);
+            out += ']';
+            break;
         }
-        out += ']';
-        break;
-    }
-    case json::value_t::object: {
-        out += '{';
-        bool first = true;
-        for (auto it = v.begin(); it != v.end(); ++it) {
-            if (!first) out += ", ";
-            first = false;
-            if (out.size() >= budget) {
-                out += "...";
-                break;
+        case json::value_t::object: {
+            out += '{';
+            bool first = true;
+            for (auto it = v.begin(); it != v.end(); ++it) {
+                if (!first)
+                    out += ", ";
+                first = false;
+                if (out.size() >= budget) {
+                    out += "...";
+                    break;
+                }
+                out += quote_for_message(it.key(), budget - out.size());
+                out += ": ";
+                describe_into(it.value(), out, budget);
             }
-            out += quote_for_message(it.key(), budget - out.size());
-            out += ": ";
-            describe_into(it.value(), out, budget);
+            out += '}';
+            break;
         }
-        out += '}';
-        break;
-    }
-    default: out += "<binary>"; break;
+        default:
+            out += "<binary>";
+            break;
     }
 }
 
@@ -207,7 +236,8 @@ std::string closest_name(std::string_view word, const std::vector<std::string>& 
     const auto lower = [](char ch) { return ch >= 'A' && ch <= 'Z' ? static_cast<char>(ch - 'A' + 'a') : ch; };
     const auto distance = [&](std::string_view a, std::string_view b) {
         std::vector<std::size_t> row(b.size() + 1);
-        for (std::size_t k = 0; k <= b.size(); ++k) row[k] = k;
+        for (std::size_t k = 0; k <= b.size(); ++k)
+            row[k] = k;
         for (std::size_t i = 1; i <= a.size(); ++i) {
             std::size_t diag = row[0];
             row[0] = i;
@@ -219,7 +249,8 @@ std::string closest_name(std::string_view word, const std::vector<std::string>& 
         }
         return row[b.size()];
     };
-    if (word.empty() || word.size() > 64) return "";
+    if (word.empty() || word.size() > 64)
+        return "";
     const std::size_t limit = word.size() <= 4 ? 1 : word.size() <= 8 ? 2 : 3;
     std::string best;
     std::size_t best_d = limit + 1;
@@ -267,7 +298,8 @@ public:
     {
         Frame& top = m_stack.back();
         top.key = k;
-        if (top.node->contains(k)) return fail(current_path(), "duplicate key");
+        if (top.node->contains(k))
+            return fail(current_path(), "duplicate key");
         return true;
     }
 
@@ -375,8 +407,10 @@ Result<json> parse_json_strict(std::string_view text, std::string_view root_name
     StrictDomBuilder builder(root_name, max_depth);
     try {
         const bool ok = json::sax_parse(text.data(), text.data() + text.size(), &builder);
-        if (builder.error()) return *builder.error();
-        if (!ok) return invalid("", std::string(root_name) + ": malformed JSON");
+        if (builder.error())
+            return *builder.error();
+        if (!ok)
+            return invalid("", std::string(root_name) + ": malformed JSON");
     } catch (const std::exception& e) {
         return Error{ErrorKind::internal, "", std::string(root_name) + ": JSON reader failed: " + e.what()};
     }
@@ -390,17 +424,38 @@ namespace {
 
 const std::set<std::string, std::less<>>& known_keywords()
 {
-    static const std::set<std::string, std::less<>> k = {
-        "$schema", "$id", "$defs", "$ref", "$comment", "title", "description", "default", "examples",
-        "type", "properties", "required", "additionalProperties", "enum", "const", "minimum", "maximum",
-        "exclusiveMinimum", "exclusiveMaximum", "minLength", "maxLength", "pattern", "minItems",
-        "maxItems", "uniqueItems", "items"};
+    static const std::set<std::string, std::less<>> k = {"$schema",
+                                                         "$id",
+                                                         "$defs",
+                                                         "$ref",
+                                                         "$comment",
+                                                         "title",
+                                                         "description",
+                                                         "default",
+                                                         "examples",
+                                                         "type",
+                                                         "properties",
+                                                         "required",
+                                                         "additionalProperties",
+                                                         "enum",
+                                                         "const",
+                                                         "minimum",
+                                                         "maximum",
+                                                         "exclusiveMinimum",
+                                                         "exclusiveMaximum",
+                                                         "minLength",
+                                                         "maxLength",
+                                                         "pattern",
+                                                         "minItems",
+                                                         "maxItems",
+                                                         "uniqueItems",
+                                                         "items"};
     return k;
 }
 
 bool is_type_name(const ordered_json& t)
 {
-    static const std::set<std::string, std::less<>> names = {"object", "array", "string", "number",
+    static const std::set<std::string, std::less<>> names = {"object",  "array",   "string", "number",
                                                              "integer", "boolean", "null"};
     return t.is_string() && names.count(t.get_ref<const std::string&>()) != 0;
 }
@@ -411,47 +466,60 @@ const std::string kRefPrefix = "#/$defs/";
 std::optional<std::string> check_schema(const ordered_json& node, const ordered_json& root, const std::string& where,
                                         std::set<std::string>& patterns)
 {
-    if (!node.is_object()) return where + ": a schema must be an object";
+    if (!node.is_object())
+        return where + ": a schema must be an object";
     for (auto it = node.begin(); it != node.end(); ++it) {
         const std::string& kw = it.key();
         const ordered_json& val = it.value();
         const std::string here = where + "/" + kw;
-        if (known_keywords().count(kw) == 0) return here + ": keyword not supported by this validator";
+        if (known_keywords().count(kw) == 0)
+            return here + ": keyword not supported by this validator";
         if (kw == "properties" || kw == "$defs") {
-            if (!val.is_object()) return here + ": must be an object";
+            if (!val.is_object())
+                return here + ": must be an object";
             for (auto p = val.begin(); p != val.end(); ++p)
-                if (auto e = check_schema(p.value(), root, here + "/" + p.key(), patterns)) return e;
+                if (auto e = check_schema(p.value(), root, here + "/" + p.key(), patterns))
+                    return e;
         } else if (kw == "items") {
-            if (auto e = check_schema(val, root, here, patterns)) return e;
+            if (auto e = check_schema(val, root, here, patterns))
+                return e;
         } else if (kw == "$ref") {
             if (!val.is_string() || val.get_ref<const std::string&>().rfind(kRefPrefix, 0) != 0)
                 return here + ": only local \"#/$defs/NAME\" references are supported";
             const std::string name = val.get<std::string>().substr(kRefPrefix.size());
-            if (!root.contains("$defs") || !root["$defs"].contains(name)) return here + ": unresolved reference";
+            if (!root.contains("$defs") || !root["$defs"].contains(name))
+                return here + ": unresolved reference";
         } else if (kw == "type") {
             if (val.is_array()) {
                 for (const auto& t : val)
-                    if (!is_type_name(t)) return here + ": unknown type";
+                    if (!is_type_name(t))
+                        return here + ": unknown type";
             } else if (!is_type_name(val)) {
                 return here + ": unknown type";
             }
         } else if (kw == "required") {
-            if (!val.is_array()) return here + ": must be an array";
+            if (!val.is_array())
+                return here + ": must be an array";
             for (const auto& r : val)
-                if (!r.is_string()) return here + ": entries must be strings";
+                if (!r.is_string())
+                    return here + ": entries must be strings";
         } else if (kw == "additionalProperties" || kw == "uniqueItems") {
             // A schema-valued additionalProperties is legal JSON Schema, but this
             // validator only implements the closed/open switch.
-            if (!val.is_boolean()) return here + ": only true or false is supported";
+            if (!val.is_boolean())
+                return here + ": only true or false is supported";
         } else if (kw == "enum") {
-            if (!val.is_array() || val.empty()) return here + ": must be a non-empty array";
+            if (!val.is_array() || val.empty())
+                return here + ": must be a non-empty array";
         } else if (kw == "minimum" || kw == "maximum" || kw == "exclusiveMinimum" || kw == "exclusiveMaximum") {
-            if (!val.is_number()) return here + ": must be a number";
+            if (!val.is_number())
+                return here + ": must be a number";
         } else if (kw == "minLength" || kw == "maxLength" || kw == "minItems" || kw == "maxItems") {
             if (!val.is_number_unsigned() && !(val.is_number_integer() && val.get<int64_t>() >= 0))
                 return here + ": must be a non-negative integer";
         } else if (kw == "pattern") {
-            if (!val.is_string()) return here + ": must be a string";
+            if (!val.is_string())
+                return here + ": must be a string";
             patterns.insert(val.get<std::string>());
         }
     }
@@ -492,26 +560,35 @@ bool json_equal(const ordered_json& a, const json& b)
     if (a.is_number() && b.is_number()) {
         // long double holds every int64/uint64 exactly on the platforms we build for.
         const auto as_ld = [](const auto& n) -> long double {
-            if (n.is_number_unsigned()) return static_cast<long double>(n.template get<uint64_t>());
-            if (n.is_number_integer()) return static_cast<long double>(n.template get<int64_t>());
+            if (n.is_number_unsigned())
+                return static_cast<long double>(n.template get<uint64_t>());
+            if (n.is_number_integer())
+                return static_cast<long double>(n.template get<int64_t>());
             return static_cast<long double>(n.template get<double>());
         };
         return as_ld(a) == as_ld(b);
     }
-    if (a.is_string() && b.is_string()) return a.get_ref<const std::string&>() == b.get_ref<const std::string&>();
-    if (a.is_boolean() && b.is_boolean()) return a.get<bool>() == b.get<bool>();
-    if (a.is_null() && b.is_null()) return true;
+    if (a.is_string() && b.is_string())
+        return a.get_ref<const std::string&>() == b.get_ref<const std::string&>();
+    if (a.is_boolean() && b.is_boolean())
+        return a.get<bool>() == b.get<bool>();
+    if (a.is_null() && b.is_null())
+        return true;
     if (a.is_array() && b.is_array()) {
-        if (a.size() != b.size()) return false;
+        if (a.size() != b.size())
+            return false;
         for (std::size_t i = 0; i < a.size(); ++i)
-            if (!json_equal(a[i], b[i])) return false;
+            if (!json_equal(a[i], b[i]))
+                return false;
         return true;
     }
     if (a.is_object() && b.is_object()) {
-        if (a.size() != b.size()) return false;
+        if (a.size() != b.size())
+            return false;
         for (auto it = a.begin(); it != a.end(); ++it) {
             auto f = b.find(it.key());
-            if (f == b.end() || !json_equal(it.value(), *f)) return false;
+            if (f == b.end() || !json_equal(it.value(), *f))
+                return false;
         }
         return true;
     }
@@ -521,34 +598,46 @@ bool json_equal(const ordered_json& a, const json& b)
 /// A schema literal (enum entry, bound) as a message shows it: strings unquoted.
 std::string literal_text(const ordered_json& v)
 {
-    if (v.is_string()) return v.get<std::string>();
-    if (v.is_number_float()) return format_number(v.get<double>());
+    if (v.is_string())
+        return v.get<std::string>();
+    if (v.is_number_float())
+        return format_number(v.get<double>());
     return v.dump();
 }
 
 bool is_integral(const json& v)
 {
-    if (v.is_number_integer() || v.is_number_unsigned()) return true;
-    if (!v.is_number_float()) return false;
+    if (v.is_number_integer() || v.is_number_unsigned())
+        return true;
+    if (!v.is_number_float())
+        return false;
     const double x = v.get<double>();
     return std::isfinite(x) && x == std::floor(x);
 }
 
 bool has_type(const json& v, const std::string& t)
 {
-    if (t == "object") return v.is_object();
-    if (t == "array") return v.is_array();
-    if (t == "string") return v.is_string();
-    if (t == "boolean") return v.is_boolean();
-    if (t == "null") return v.is_null();
-    if (t == "number") return v.is_number();
-    if (t == "integer") return is_integral(v);
+    if (t == "object")
+        return v.is_object();
+    if (t == "array")
+        return v.is_array();
+    if (t == "string")
+        return v.is_string();
+    if (t == "boolean")
+        return v.is_boolean();
+    if (t == "null")
+        return v.is_null();
+    if (t == "number")
+        return v.is_number();
+    if (t == "integer")
+        return is_integral(v);
     return false;
 }
 
 std::string with_article(const std::string& t)
 {
-    if (t == "null") return "null";
+    if (t == "null")
+        return "null";
     const bool vowel = t[0] == 'a' || t[0] == 'i' || t[0] == 'o';
     return (vowel ? "an " : "a ") + t;
 }
@@ -556,7 +645,8 @@ std::string with_article(const std::string& t)
 std::size_t utf8_length(const std::string& s)
 {
     std::size_t n = 0;
-    for (unsigned char c : s) n += (c & 0xC0) != 0x80;
+    for (unsigned char c : s)
+        n += (c & 0xC0) != 0x80;
     return n;
 }
 
@@ -570,16 +660,19 @@ struct Walker {
 
     void report(const std::string& path, const json* value, const std::string& what)
     {
-        if (full()) return;
+        if (full())
+            return;
         std::string msg = display_path(path);
-        if (value) msg += " " + describe_value(*value);
+        if (value)
+            msg += " " + describe_value(*value);
         msg += ": " + what;
         errors.push_back(invalid(path, std::move(msg)));
     }
 
     void walk(const ordered_json& schema, const json& v, const std::string& path, int depth)
     {
-        if (full()) return;
+        if (full())
+            return;
         if (depth > 64) {
             report(path, nullptr, "schema references nest too deeply");
             return;
@@ -588,7 +681,8 @@ struct Walker {
             const std::string name = ref->get<std::string>().substr(kRefPrefix.size());
             walk(root.at("$defs").at(name), v, path, depth + 1);
         }
-        if (!check_type(schema, v, path)) return;
+        if (!check_type(schema, v, path))
+            return;
 
         if (auto e = schema.find("enum"); e != schema.end()) {
             bool found = false;
@@ -597,7 +691,8 @@ struct Walker {
             for (const auto& c : *e) {
                 found = found || json_equal(c, v);
                 names += (names.empty() ? "" : ", ") + literal_text(c);
-                if (c.is_string()) strings.push_back(c.get<std::string>());
+                if (c.is_string())
+                    strings.push_back(c.get<std::string>());
             }
             const std::string hint = v.is_string() ? closest_name(v.get<std::string>(), strings) : "";
             if (!found)
@@ -605,30 +700,38 @@ struct Walker {
         }
         if (auto c = schema.find("const"); c != schema.end() && !json_equal(*c, v))
             report(path, &v, "must be " + literal_text(*c));
-        if (v.is_number()) check_range(schema, v, path);
-        if (v.is_string()) check_string(schema, v, path);
-        if (v.is_array()) check_array(schema, v, path, depth);
-        if (v.is_object()) check_object(schema, v, path, depth);
+        if (v.is_number())
+            check_range(schema, v, path);
+        if (v.is_string())
+            check_string(schema, v, path);
+        if (v.is_array())
+            check_array(schema, v, path, depth);
+        if (v.is_object())
+            check_object(schema, v, path, depth);
     }
 
     /// False when the value has the wrong type (the other keywords would only add noise).
     bool check_type(const ordered_json& schema, const json& v, const std::string& path)
     {
         auto t = schema.find("type");
-        if (t == schema.end()) return true;
+        if (t == schema.end())
+            return true;
         std::vector<std::string> types;
         if (t->is_array())
-            for (const auto& e : *t) types.push_back(e.get<std::string>());
+            for (const auto& e : *t)
+                types.push_back(e.get<std::string>());
         else
             types.push_back(t->get<std::string>());
         bool numeric = false;
-        for (const auto& name : types) numeric = numeric || name == "number" || name == "integer";
+        for (const auto& name : types)
+            numeric = numeric || name == "number" || name == "integer";
         if (numeric && v.is_number_float() && !std::isfinite(v.get<double>())) {
             report(path, &v, "must be a finite number");
             return false;
         }
         for (const auto& name : types)
-            if (has_type(v, name)) return true;
+            if (has_type(v, name))
+                return true;
         std::string allowed;
         for (std::size_t i = 0; i < types.size(); ++i)
             allowed += (i == 0 ? "" : " or ") + with_article(types[i]);
@@ -668,7 +771,8 @@ struct Walker {
             }
             bad = bad || x >= m->get<double>();
         }
-        if (!bad) return;
+        if (!bad)
+            return;
         std::string allowed;
         if (lo && hi)
             allowed = "must be in " + std::string(lo_open ? "(" : "[") + literal_text(*lo) + ", " + literal_text(*hi) +
@@ -707,9 +811,11 @@ struct Walker {
             return;
         }
         if (too_short)
-            report(path, &v, min_len == 1 ? std::string("must not be empty")
-                                          : "must be at least " + std::to_string(min_len) + " characters long");
-        if (too_long) report(path, &v, "must be at most " + std::to_string(max_len) + " characters long");
+            report(path, &v,
+                   min_len == 1 ? std::string("must not be empty")
+                                : "must be at least " + std::to_string(min_len) + " characters long");
+        if (too_long)
+            report(path, &v, "must be at most " + std::to_string(max_len) + " characters long");
     }
 
     void check_array(const ordered_json& schema, const json& v, const std::string& path, int depth)
@@ -717,8 +823,10 @@ struct Walker {
         const std::size_t n = v.size();
         std::size_t min_items = 0;
         std::size_t max_items = SIZE_MAX;
-        if (auto m = schema.find("minItems"); m != schema.end()) min_items = m->get<std::size_t>();
-        if (auto m = schema.find("maxItems"); m != schema.end()) max_items = m->get<std::size_t>();
+        if (auto m = schema.find("minItems"); m != schema.end())
+            min_items = m->get<std::size_t>();
+        if (auto m = schema.find("maxItems"); m != schema.end())
+            max_items = m->get<std::size_t>();
         const std::string has = " (has " + std::to_string(n) + ")";
         const auto items = [](std::size_t k) { return std::to_string(k) + (k == 1 ? " item" : " items"); };
         if (n < min_items || n > max_items) {
@@ -729,18 +837,22 @@ struct Walker {
             else
                 report(path, nullptr, "must have at most " + items(max_items) + has);
             // An oversized array is not worth walking: the request is wrong already.
-            if (n > max_items) return;
+            if (n > max_items)
+                return;
         }
         if (auto item = schema.find("items"); item != schema.end())
-            for (std::size_t i = 0; i < n && !full(); ++i) walk(*item, v[i], index_path(path, i), depth + 1);
+            for (std::size_t i = 0; i < n && !full(); ++i)
+                walk(*item, v[i], index_path(path, i), depth + 1);
         if (auto u = schema.find("uniqueItems"); u != schema.end() && u->get<bool>()) {
             // Ordered set: O(n log n) even for a hostile array.
             const auto less = [](const json* a, const json* b) { return *a < *b; };
             std::map<const json*, std::size_t, decltype(less)> seen(less);
             for (std::size_t i = 0; i < n && !full(); ++i) {
-                if (v[i].is_number_float() && !std::isfinite(v[i].get<double>())) continue;  // NaN breaks ordering
+                if (v[i].is_number_float() && !std::isfinite(v[i].get<double>()))
+                    continue;  // NaN breaks ordering
                 auto [it, fresh] = seen.emplace(&v[i], i);
-                if (!fresh) report(index_path(path, i), &v[i], "duplicate of " + index_path(path, it->second));
+                if (!fresh)
+                    report(index_path(path, i), &v[i], "duplicate of " + index_path(path, it->second));
             }
         }
     }
@@ -754,7 +866,8 @@ struct Walker {
                     report(join_path(path, r.get<std::string>()), nullptr, "required key is missing");
         if (auto ap = schema.find("additionalProperties"); ap != schema.end() && !ap->get<bool>()) {
             for (auto it = v.begin(); it != v.end() && !full(); ++it) {
-                if (props != schema.end() && props->contains(it.key())) continue;
+                if (props != schema.end() && props->contains(it.key()))
+                    continue;
                 std::string allowed;
                 std::vector<std::string> keys;
                 if (props != schema.end())
@@ -769,10 +882,12 @@ struct Walker {
                                              "allowed keys: " + allowed);
             }
         }
-        if (props == schema.end()) return;
+        if (props == schema.end())
+            return;
         for (auto p = props->begin(); p != props->end() && !full(); ++p) {
             auto member = v.find(p.key());
-            if (member != v.end()) walk(p.value(), *member, join_path(path, p.key()), depth + 1);
+            if (member != v.end())
+                walk(p.value(), *member, join_path(path, p.key()), depth + 1);
         }
     }
 };
@@ -782,7 +897,8 @@ struct Walker {
 std::vector<Error> SchemaValidator::validate(const json& doc, std::size_t max_errors) const
 {
     std::vector<Error> errors;
-    if (max_errors == 0) return errors;
+    if (max_errors == 0)
+        return errors;
     Walker w{m_schema, m_patterns, errors, max_errors};
     w.walk(m_schema, doc, "", 0);
     return errors;

@@ -37,8 +37,7 @@ namespace procbake {
 ///   `lut.period 1e999: must be a finite number`
 ///   `output.scale: duplicate key`
 /// `root_name` replaces "job" in messages about the document as a whole.
-Result<nlohmann::json> parse_json_strict(std::string_view text, std::string_view root_name = "job",
-                                         int max_depth = 64);
+Result<nlohmann::json> parse_json_strict(std::string_view text, std::string_view root_name = "job", int max_depth = 64);
 
 /// A compiled schema. Copyable and movable; validate() is const and may run on many
 /// threads at once.

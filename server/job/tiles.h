@@ -29,74 +29,72 @@
 namespace procbake {
 
 struct TileGrid {
-  int out_w = 0, out_h = 0;
-  int tile = 1024; ///< side in pixels
-  int cols() const { return (out_w + tile - 1) / tile; }
-  int rows() const { return (out_h + tile - 1) / tile; }
-  int count() const { return cols() * rows(); }
-  /// Tile `index` in [0, count()): its output pixels.
-  Region region(int index) const;
-  std::string to_string() const;
+    int out_w = 0, out_h = 0;
+    int tile = 1024;  ///< side in pixels
+    int cols() const { return (out_w + tile - 1) / tile; }
+    int rows() const { return (out_h + tile - 1) / tile; }
+    int count() const { return cols() * rows(); }
+    /// Tile `index` in [0, count()): its output pixels.
+    Region region(int index) const;
+    std::string to_string() const;
 };
 
 /// tiles.json: what every task needs besides job.json and input/.
 struct TileManifest {
-  std::string job_id;
-  TileGrid grid;
-  ReadLimits read_limits;
-  ParseLimits parse_limits;
+    std::string job_id;
+    TileGrid grid;
+    ReadLimits read_limits;
+    ParseLimits parse_limits;
 };
 
 /// Float planes a tile stores per pixel: refined (3 or 4), height (0 or 1),
 /// normal (0 or 3).
 struct TilePlanes {
-  int refined = 0, height = 0, normal = 0;
-  int per_pixel() const { return refined + height + normal; }
+    int refined = 0, height = 0, normal = 0;
+    int per_pixel() const { return refined + height + normal; }
 };
 
 /// One verified tile, from its sidecar.
 struct TileInfo {
-  int index = -1;
-  Region region;
-  int64_t bytes = 0;
-  std::string sha256;
-  EvalCounts counts;
-  double seconds = 0;
+    int index = -1;
+    Region region;
+    int64_t bytes = 0;
+    std::string sha256;
+    EvalCounts counts;
+    double seconds = 0;
 };
 
 /// Bytes of tile `index`'s file for these planes (header included).
-int64_t tile_file_bytes(const TileGrid &grid, int index,
-                        const TilePlanes &planes);
+int64_t tile_file_bytes(const TileGrid& grid, int index, const TilePlanes& planes);
 
-Status write_manifest(const std::string &job_dir, const TileManifest &m);
-Result<TileManifest> read_manifest(const std::string &job_dir);
+Status write_manifest(const std::string& job_dir, const TileManifest& m);
+Result<TileManifest> read_manifest(const std::string& job_dir);
 
 /// Parses job_dir/job.json against job_dir/input with the manifest's limits.
-Result<Job> read_tile_job(const std::string &job_dir, const TileManifest &m);
+Result<Job> read_tile_job(const std::string& job_dir, const TileManifest& m);
 
 /// Bakes tile `index` and writes it (file, then sidecar). A tile already done
 /// and valid is left alone (a requeued task that had finished). `threads` ≥ 1.
-Result<TileInfo> bake_tile(const std::string &job_dir, int index, int threads);
+Result<TileInfo> bake_tile(const std::string& job_dir, int index, int threads);
 
 /// Whether tile `index` has its sidecar (it may still fail verification).
-bool tile_present(const std::string &job_dir, int index);
+bool tile_present(const std::string& job_dir, int index);
 
 /// Checks tile `index`: sidecar readable, file size as the grid and planes say,
 /// header matching, sha256 of the file equal to the sidecar's. ErrorKind::io
 /// names the problem.
-Result<TileInfo> verify_tile(const std::string &job_dir, const TileManifest &m,
-                             int index, const TilePlanes &planes);
+Result<TileInfo> verify_tile(const std::string& job_dir, const TileManifest& m, int index, const TilePlanes& planes);
 
 /// Removes tile `index` (file and sidecar), e.g. after it failed verification.
-void remove_tile(const std::string &job_dir, int index);
+void remove_tile(const std::string& job_dir, int index);
 
 /// Statistics of an assembly, for report.json's "cluster" section and
 /// docs/cluster.md.
 struct AssemblyStats {
-  double prepare_s = 0, stream_s = 0, write_s = 0;
-  int64_t tile_bytes = 0;
-  /// Scanline buffers the streaming held at once.
-  int64_t peak_buffer_bytes = 0;
+    double prepare_s = 0, stream_s = 0, write_s = 0;
+    int64_t tile_bytes = 0;
+    /// Scanline buffers the streaming held at once.
+    int64_t peak_buffer_bytes = 0;
 };
 
 /// Writes the job's artifacts into `out_dir` from its verified tiles,
@@ -108,12 +106,10 @@ struct AssemblyStats {
 /// run_job's order. A `pov` job also needs its refined image in memory (the scene's
 /// reference). Every tile is verified again as it is read. `opt.report_extra`
 /// is merged into report.json.
-Result<RunResult> assemble_tiles(const std::string &job_dir,
-                                 const std::string &out_dir,
-                                 const RunOptions &opt,
-                                 AssemblyStats *stats = nullptr);
+Result<RunResult> assemble_tiles(const std::string& job_dir, const std::string& out_dir, const RunOptions& opt,
+                                 AssemblyStats* stats = nullptr);
 
 /// The planes a job's tiles hold, from a bake result (any region).
-TilePlanes tile_planes_of(const BakeResult &r);
+TilePlanes tile_planes_of(const BakeResult& r);
 
-} // namespace procbake
+}  // namespace procbake

@@ -11,7 +11,10 @@ using namespace procbake;
 
 namespace {
 
-bool near(double a, double b, double tol) { return std::fabs(a - b) <= tol; }
+bool near(double a, double b, double tol)
+{
+    return std::fabs(a - b) <= tol;
+}
 
 }  // namespace
 

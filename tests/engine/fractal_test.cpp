@@ -102,9 +102,12 @@ TEST_CASE("band limit drops octaves finer than the output pixel", "[fractal][ban
 
 TEST_CASE("every fractal function stays in fractal_range over 10^6 points", "[fractal][range]")
 {
-    const FunctionKind kinds[] = {FunctionKind::fbm,          FunctionKind::turbulence,
-                                  FunctionKind::multifractal, FunctionKind::hetero_terrain,
-                                  FunctionKind::hybrid_multifractal, FunctionKind::ridged_multifractal};
+    const FunctionKind kinds[] = {FunctionKind::fbm,
+                                  FunctionKind::turbulence,
+                                  FunctionKind::multifractal,
+                                  FunctionKind::hetero_terrain,
+                                  FunctionKind::hybrid_multifractal,
+                                  FunctionKind::ridged_multifractal};
     std::mt19937_64 rng(11);
     std::uniform_real_distribution<double> d(-500, 500);
     for (FunctionKind k : kinds) {
@@ -173,81 +176,81 @@ TEST_CASE("periodic tables round frequencies and tile exactly", "[fractal][lut]"
 // read from the table, so zeroing or moving them fails here.
 TEST_CASE("multifractals and turbulence equal their closed forms over 3 octaves", "[fractal][closed]")
 {
-  // Offset 0.7 keeps every clamp inactive; offset 1 makes hybrid's min(weight, 1) and
-  // ridged's clamp(s·gain, 0, 1) bite at some of the points (counted below).
-  int hybrid_clamped = 0, ridged_clamped = 0;
-  for (const double o : {0.7, 1.0}) {
-    FractalParams p = params(3, 1.0, 2.0);
-    p.offset = o;
-    p.gain = 2.0;
-    const uint64_t seed = 5, salt = 9;
-    Octaves t = make_octaves(p, seed, salt, 0, {0.0, 0.0});
-    REQUIRE(t.count == 3);
-    // Weights 1, 1/2, 1/4; frequencies 1, 2, 4; norm 1.75.
-    CHECK(t.weight[0] == 1.0);
-    CHECK(t.weight[1] == 0.5);
-    CHECK(t.weight[2] == 0.25);
-    CHECK(t.norm == 1.75);
-    // Octave offsets: octave 0 none; then three hash64 steps each, (h >> 44) / 4096.
-    double off[3][3] = {{0, 0, 0}};
-    uint64_t h = hash_combine(hash64(seed), salt);
-    for (int i = 1; i < 3; ++i)
-        for (int c = 0; c < 3; ++c) {
-            h = hash64(h);
-            off[i][c] = static_cast<double>(h >> 44) / 4096.0;
-        }
-    for (int i = 0; i < 3; ++i)
-        for (int c = 0; c < 3; ++c)
-            CHECK(t.offset[i][c] == off[i][c]);
-    CHECK(off[1][0] != 0.0);
-    CHECK(off[2][1] != 0.0);
-
-    const NoisePerm perm = make_perm(seed);
-    const double f[3] = {1, 2, 4}, w[3] = {1, 0.5, 0.25}, g = 2.0;
-    std::mt19937_64 rng(14);
-    std::uniform_real_distribution<double> d(-30, 30);
-    for (int k = 0; k < 200; ++k) {
-        const std::array<double, 3> P{d(rng), d(rng), d(rng)};
-        double n[3];
+    // Offset 0.7 keeps every clamp inactive; offset 1 makes hybrid's min(weight, 1) and
+    // ridged's clamp(s·gain, 0, 1) bite at some of the points (counted below).
+    int hybrid_clamped = 0, ridged_clamped = 0;
+    for (const double o : {0.7, 1.0}) {
+        FractalParams p = params(3, 1.0, 2.0);
+        p.offset = o;
+        p.gain = 2.0;
+        const uint64_t seed = 5, salt = 9;
+        Octaves t = make_octaves(p, seed, salt, 0, {0.0, 0.0});
+        REQUIRE(t.count == 3);
+        // Weights 1, 1/2, 1/4; frequencies 1, 2, 4; norm 1.75.
+        CHECK(t.weight[0] == 1.0);
+        CHECK(t.weight[1] == 0.5);
+        CHECK(t.weight[2] == 0.25);
+        CHECK(t.norm == 1.75);
+        // Octave offsets: octave 0 none; then three hash64 steps each, (h >> 44) / 4096.
+        double off[3][3] = {{0, 0, 0}};
+        uint64_t h = hash_combine(hash64(seed), salt);
+        for (int i = 1; i < 3; ++i)
+            for (int c = 0; c < 3; ++c) {
+                h = hash64(h);
+                off[i][c] = static_cast<double>(h >> 44) / 4096.0;
+            }
         for (int i = 0; i < 3; ++i)
-            n[i] = perlin3(perm, P[0] * f[i] + off[i][0], P[1] * f[i] + off[i][1], P[2] * f[i] + off[i][2]);
-        INFO("P = " << P[0] << ", " << P[1] << ", " << P[2]);
-        CHECK(fbm(t, P[0], P[1], P[2], 3) == Approx((n[0] + 0.5 * n[1] + 0.25 * n[2]) / 1.75).epsilon(1e-14));
-        CHECK(turbulence(t, P[0], P[1], P[2], 3) ==
-              Approx((std::fabs(n[0]) + 0.5 * std::fabs(n[1]) + 0.25 * std::fabs(n[2])) / 1.75).epsilon(1e-14));
-        // Multifractal, Blender's Musgrave-node form Π(offset + w_i·n_i) (fractal.h) ...
-        const double mf = (o + n[0]) * (o + 0.5 * n[1]) * (o + 0.25 * n[2]);
-        CHECK(multifractal(t, P[0], P[1], P[2], 3) == Approx(mf).epsilon(1e-14));
-        // ... not the book's Π((n_i + offset)·w_i).
-        const double book = (n[0] + o) * 1.0 * (n[1] + o) * 0.5 * (n[2] + o) * 0.25;
-        CHECK(std::fabs(multifractal(t, P[0], P[1], P[2], 3) - book) > 1e-3);
-        // Heterogeneous terrain: v = offset + n_0, v += (n_i + offset)·w_i·v.
-        double v = o + n[0];
-        v += (n[1] + o) * 0.5 * v;
-        v += (n[2] + o) * 0.25 * v;
-        CHECK(hetero_terrain(t, P[0], P[1], P[2], 3) == Approx(v).epsilon(1e-14));
-        // Hybrid: r = (n_0 + offset)·w_0, weight = r; weight = min(weight, 1),
-        // s = (n_i + offset)·w_i, r += weight·s, weight *= s.
-        double r = (n[0] + o) * 1.0, wt = r;
-        for (int i = 1; i < 3; ++i) {
-            hybrid_clamped += wt > 1.0;
-            wt = std::min(wt, 1.0);
-            double s = (n[i] + o) * w[i];
-            r += wt * s;
-            wt *= s;
+            for (int c = 0; c < 3; ++c)
+                CHECK(t.offset[i][c] == off[i][c]);
+        CHECK(off[1][0] != 0.0);
+        CHECK(off[2][1] != 0.0);
+
+        const NoisePerm perm = make_perm(seed);
+        const double f[3] = {1, 2, 4}, w[3] = {1, 0.5, 0.25}, g = 2.0;
+        std::mt19937_64 rng(14);
+        std::uniform_real_distribution<double> d(-30, 30);
+        for (int k = 0; k < 200; ++k) {
+            const std::array<double, 3> P{d(rng), d(rng), d(rng)};
+            double n[3];
+            for (int i = 0; i < 3; ++i)
+                n[i] = perlin3(perm, P[0] * f[i] + off[i][0], P[1] * f[i] + off[i][1], P[2] * f[i] + off[i][2]);
+            INFO("P = " << P[0] << ", " << P[1] << ", " << P[2]);
+            CHECK(fbm(t, P[0], P[1], P[2], 3) == Approx((n[0] + 0.5 * n[1] + 0.25 * n[2]) / 1.75).epsilon(1e-14));
+            CHECK(turbulence(t, P[0], P[1], P[2], 3) ==
+                  Approx((std::fabs(n[0]) + 0.5 * std::fabs(n[1]) + 0.25 * std::fabs(n[2])) / 1.75).epsilon(1e-14));
+            // Multifractal, Blender's Musgrave-node form Π(offset + w_i·n_i) (fractal.h) ...
+            const double mf = (o + n[0]) * (o + 0.5 * n[1]) * (o + 0.25 * n[2]);
+            CHECK(multifractal(t, P[0], P[1], P[2], 3) == Approx(mf).epsilon(1e-14));
+            // ... not the book's Π((n_i + offset)·w_i).
+            const double book = (n[0] + o) * 1.0 * (n[1] + o) * 0.5 * (n[2] + o) * 0.25;
+            CHECK(std::fabs(multifractal(t, P[0], P[1], P[2], 3) - book) > 1e-3);
+            // Heterogeneous terrain: v = offset + n_0, v += (n_i + offset)·w_i·v.
+            double v = o + n[0];
+            v += (n[1] + o) * 0.5 * v;
+            v += (n[2] + o) * 0.25 * v;
+            CHECK(hetero_terrain(t, P[0], P[1], P[2], 3) == Approx(v).epsilon(1e-14));
+            // Hybrid: r = (n_0 + offset)·w_0, weight = r; weight = min(weight, 1),
+            // s = (n_i + offset)·w_i, r += weight·s, weight *= s.
+            double r = (n[0] + o) * 1.0, wt = r;
+            for (int i = 1; i < 3; ++i) {
+                hybrid_clamped += wt > 1.0;
+                wt = std::min(wt, 1.0);
+                double s = (n[i] + o) * w[i];
+                r += wt * s;
+                wt *= s;
+            }
+            CHECK(hybrid_multifractal(t, P[0], P[1], P[2], 3) == Approx(r).epsilon(1e-14));
+            // Ridged: s = (offset − |n_0|)², r = s; weight = clamp(s·gain, 0, 1),
+            // s = (offset − |n_i|)²·weight, r += s·w_i.
+            double s0 = (o - std::fabs(n[0])) * (o - std::fabs(n[0]));
+            ridged_clamped += s0 * g > 1.0;
+            double wt1 = std::clamp(s0 * g, 0.0, 1.0);
+            double s1 = (o - std::fabs(n[1])) * (o - std::fabs(n[1])) * wt1;
+            double wt2 = std::clamp(s1 * g, 0.0, 1.0);
+            double s2 = (o - std::fabs(n[2])) * (o - std::fabs(n[2])) * wt2;
+            CHECK(ridged_multifractal(t, P[0], P[1], P[2], 3) == Approx(s0 + s1 * 0.5 + s2 * 0.25).epsilon(1e-14));
         }
-        CHECK(hybrid_multifractal(t, P[0], P[1], P[2], 3) == Approx(r).epsilon(1e-14));
-        // Ridged: s = (offset − |n_0|)², r = s; weight = clamp(s·gain, 0, 1),
-        // s = (offset − |n_i|)²·weight, r += s·w_i.
-        double s0 = (o - std::fabs(n[0])) * (o - std::fabs(n[0]));
-        ridged_clamped += s0 * g > 1.0;
-        double wt1 = std::clamp(s0 * g, 0.0, 1.0);
-        double s1 = (o - std::fabs(n[1])) * (o - std::fabs(n[1])) * wt1;
-        double wt2 = std::clamp(s1 * g, 0.0, 1.0);
-        double s2 = (o - std::fabs(n[2])) * (o - std::fabs(n[2])) * wt2;
-        CHECK(ridged_multifractal(t, P[0], P[1], P[2], 3) == Approx(s0 + s1 * 0.5 + s2 * 0.25).epsilon(1e-14));
     }
-  }
-  CHECK(hybrid_clamped > 0);
-  CHECK(ridged_clamped > 0);
+    CHECK(hybrid_clamped > 0);
+    CHECK(ridged_clamped > 0);
 }

@@ -18,23 +18,20 @@ namespace {
 
 // W water, S sand, G grass, R rock.
 const char* const kMap[8] = {
-    "WWWWWWWW",
-    "WWWSSWWW",
-    "WWSSGGSW",
-    "WSSGGRGS",
-    "WSGGRRGS",
-    "WWSGGGSW",
-    "WWWSSSWW",
-    "WWWWWWWW",
+    "WWWWWWWW", "WWWSSWWW", "WWSSGGSW", "WSSGGRGS", "WSGGRRGS", "WWSGGGSW", "WWWSSSWW", "WWWWWWWW",
 };
 
 Rgb color_of(char c)
 {
     switch (c) {
-    case 'W': return {0.03, 0.08, 0.35};
-    case 'S': return {0.52, 0.40, 0.16};
-    case 'G': return {0.07, 0.20, 0.03};
-    default: return {0.19, 0.16, 0.14};
+        case 'W':
+            return {0.03, 0.08, 0.35};
+        case 'S':
+            return {0.52, 0.40, 0.16};
+        case 'G':
+            return {0.07, 0.20, 0.03};
+        default:
+            return {0.19, 0.16, 0.14};
     }
 }
 
@@ -70,7 +67,7 @@ Job golden_job(InterpMode mode, BlendMode blend, bool lut)
     j.blend.mode = blend;
     if (lut)
         j.lut = LutSpec::with_size(128, 128);
-        j.period = {PeriodMode::given, 4, 4};
+    j.period = {PeriodMode::given, 4, 4};
     j.seed = 3;
     return j;
 }

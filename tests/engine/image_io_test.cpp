@@ -31,8 +31,8 @@ public:
     {
         static std::atomic<int> counter{0};
         const auto stamp = std::chrono::steady_clock::now().time_since_epoch().count();
-        m_path = fs::temp_directory_path() /
-                 ("procbake_io_test_" + std::to_string(stamp) + "_" + std::to_string(counter++));
+        m_path =
+            fs::temp_directory_path() / ("procbake_io_test_" + std::to_string(stamp) + "_" + std::to_string(counter++));
         fs::create_directories(m_path);
     }
     ~TempDir()
@@ -136,14 +136,13 @@ std::string ihdr(uint32_t w, uint32_t h, int bit_depth, int color_type)
 const std::string kPngSignature = "\x89PNG\r\n\x1a\n";
 
 /// A PNG from raw scanlines (each row given without its filter byte; filter 0 added).
-std::string make_png(int w, int h, int bit_depth, int color_type,
-                     const std::vector<std::string>& rows, const std::string& extra_chunks = "")
+std::string make_png(int w, int h, int bit_depth, int color_type, const std::vector<std::string>& rows,
+                     const std::string& extra_chunks = "")
 {
     std::string raw;
     for (const auto& r : rows)
         raw += std::string(1, '\0') + r;
-    return kPngSignature +
-           ihdr(static_cast<uint32_t>(w), static_cast<uint32_t>(h), bit_depth, color_type) +
+    return kPngSignature + ihdr(static_cast<uint32_t>(w), static_cast<uint32_t>(h), bit_depth, color_type) +
            extra_chunks + chunk("IDAT", zlib_stored(raw)) + chunk("IEND", "");
 }
 
@@ -242,8 +241,7 @@ TEST_CASE("16-bit PNG round trip is exact at every code", "[image_io]")
     for (int k = 0; k < 65536; ++k) {
         const float* p = r->at(k % 256, k / 256);
         const float expect = static_cast<float>(k / 65535.0);
-        if (p[0] != expect || p[1] != expect || p[2] != expect || p[3] != 1.0f ||
-            quantize16(p[0]) != k)
+        if (p[0] != expect || p[1] != expect || p[2] != expect || p[3] != 1.0f || quantize16(p[0]) != k)
             ++mismatches;
     }
     CHECK(mismatches == 0);
@@ -408,8 +406,7 @@ TEST_CASE("RGBA PNG alpha is straight, not premultiplied", "[image_io]")
 TEST_CASE("palette PNG with tRNS comes out as straight RGBA", "[image_io]")
 {
     // 2x1, 8-bit indices: palette 0 = red (opaque), 1 = blue (fully transparent).
-    const std::string extra = chunk("PLTE", bytes_of({255, 0, 0, 0, 0, 255})) +
-                              chunk("tRNS", bytes_of({255, 0}));
+    const std::string extra = chunk("PLTE", bytes_of({255, 0, 0, 0, 0, 255})) + chunk("tRNS", bytes_of({255, 0}));
     const std::string png = make_png(2, 1, 8, 3, {bytes_of({0, 1})}, extra);
     auto r = read_image_memory(png, "texture", Decode::automatic);
     REQUIRE(r.ok());
@@ -437,7 +434,7 @@ TEST_CASE("EXR half round trip within half precision, float exact", "[image_io]"
 {
     TempDir tmp;
     Image img = make_image(7, 5, 4, 42);
-    img.pixels[0] = 3.75f;   // HDR values pass untouched
+    img.pixels[0] = 3.75f;  // HDR values pass untouched
     img.pixels[1] = -0.125f;  // so do negatives
     img.pixels[2] = 1000.5f;
     const std::string ph = tmp.file("half.exr");
@@ -559,8 +556,7 @@ TEST_CASE("1x1 images and every channel count", "[image_io]")
             REQUIRE(r->height == 1);
             const float* p = r->at(0, 0);
             const float grey = img.pixels[0];
-            const float expect_rgb[3] = {grey, c >= 3 ? img.pixels[1] : grey,
-                                         c >= 3 ? img.pixels[2] : grey};
+            const float expect_rgb[3] = {grey, c >= 3 ? img.pixels[1] : grey, c >= 3 ? img.pixels[2] : grey};
             const float expect_a = c == 2 ? img.pixels[1] : (c == 4 ? img.pixels[3] : 1.0f);
             for (int i = 0; i < 3; ++i)
                 CHECK(quantize16(p[i]) == quantize16(expect_rgb[i]));
@@ -575,12 +571,10 @@ TEST_CASE("write_image refuses bad arguments", "[image_io]")
     Image five(1, 1, 5);
     CHECK_FALSE(write_image(tmp.file("a.exr"), five, FileFormat::exr_float, ColorSpace::data).ok());
     Image empty;
-    CHECK_FALSE(
-        write_image(tmp.file("b.exr"), empty, FileFormat::exr_float, ColorSpace::data).ok());
+    CHECK_FALSE(write_image(tmp.file("b.exr"), empty, FileFormat::exr_float, ColorSpace::data).ok());
     Image img(1, 1, 3);
     CHECK_FALSE(write_image(tmp.file("c.exr"), img, FileFormat::exr_half, ColorSpace::srgb).ok());
-    const Status s = write_image(tmp.file("no/such/dir/d.png"), img, FileFormat::png8,
-                                 ColorSpace::linear);
+    const Status s = write_image(tmp.file("no/such/dir/d.png"), img, FileFormat::png8, ColorSpace::linear);
     REQUIRE_FALSE(s.ok());
     CHECK(s.error().kind == ErrorKind::io);
     CHECK_FALSE(s.error().message.empty());
@@ -598,8 +592,7 @@ TEST_CASE("non-finite texels are refused with the texel named", "[image_io]")
     REQUIRE_FALSE(r.ok());
     CHECK(r.error().kind == ErrorKind::invalid_input);
     CHECK(r.error().field == "texture");
-    CHECK(r.error().message ==
-          "texture: texel (2, 1) channel 1 is NaN: image values must be finite");
+    CHECK(r.error().message == "texture: texel (2, 1) channel 1 is NaN: image values must be finite");
 
     Image inf(2, 2, 1);
     inf.at(1, 1)[0] = -std::numeric_limits<float>::infinity();
@@ -607,8 +600,7 @@ TEST_CASE("non-finite texels are refused with the texel named", "[image_io]")
     REQUIRE(write_image(pinf, inf, FileFormat::exr_half, ColorSpace::data).ok());
     auto ri = read_image(pinf, "heightfield", Decode::data);
     REQUIRE_FALSE(ri.ok());
-    CHECK(ri.error().message ==
-          "heightfield: texel (1, 1) channel 0 is -Inf: image values must be finite");
+    CHECK(ri.error().message == "heightfield: texel (1, 1) channel 0 is -Inf: image values must be finite");
 }
 
 TEST_CASE("corrupt, truncated and empty files fail cleanly", "[image_io]")
@@ -685,8 +677,7 @@ TEST_CASE("a PNG claiming 100000x100000 is refused before decoding", "[image_io]
     REQUIRE_FALSE(r.ok());
     CHECK(r.error().kind == ErrorKind::too_large);
     CHECK(r.error().field == "texture");
-    CHECK(r.error().message ==
-          "texture: 100000x100000 exceeds the limit of 65536x65536 (or 268435456 pixels)");
+    CHECK(r.error().message == "texture: 100000x100000 exceeds the limit of 65536x65536 (or 268435456 pixels)");
 
     TempDir tmp;
     const std::string path = tmp.file("bomb.png");
@@ -771,8 +762,8 @@ namespace {
 
 /// Writes `codes` (w×h×c, native type `type`) with OIIO's own writer for `plugin`.
 template <typename T>
-void oiio_write(const std::string& path, const char* plugin, int w, int h, int c,
-                OIIO::TypeDesc type, const std::vector<T>& values)
+void oiio_write(const std::string& path, const char* plugin, int w, int h, int c, OIIO::TypeDesc type,
+                const std::vector<T>& values)
 {
     auto out = OIIO::ImageOutput::create(plugin);
     REQUIRE(out);
@@ -790,8 +781,7 @@ TEST_CASE("TIFF inputs: 8-bit, 16-bit and float", "[image_io]")
 {
     TempDir tmp;
     const std::string t8 = tmp.file("a.tif");
-    oiio_write(t8, "tiff", 2, 1, 3, OIIO::TypeDesc::UINT8,
-               std::vector<uint8_t>{0, 128, 255, 10, 20, 30});
+    oiio_write(t8, "tiff", 2, 1, 3, OIIO::TypeDesc::UINT8, std::vector<uint8_t>{0, 128, 255, 10, 20, 30});
     auto r8 = read_image(t8, "texture", Decode::automatic);
     REQUIRE(r8.ok());
     CHECK(r8->at(0, 0)[1] == static_cast<float>(srgb_to_linear(128.0 / 255.0)));
@@ -799,8 +789,7 @@ TEST_CASE("TIFF inputs: 8-bit, 16-bit and float", "[image_io]")
     CHECK(r8->at(1, 0)[3] == 1.0f);
 
     const std::string t16 = tmp.file("b.tiff");
-    oiio_write(t16, "tiff", 1, 2, 2, OIIO::TypeDesc::UINT16,
-               std::vector<uint16_t>{1, 65535, 40000, 12345});
+    oiio_write(t16, "tiff", 1, 2, 2, OIIO::TypeDesc::UINT16, std::vector<uint16_t>{1, 65535, 40000, 12345});
     auto r16 = read_image(t16, "texture", Decode::data);
     REQUIRE(r16.ok());
     CHECK(r16->at(0, 0)[0] == static_cast<float>(1 / 65535.0));
@@ -825,8 +814,7 @@ TEST_CASE("JPEG input is decoded as sRGB", "[image_io]")
     TempDir tmp;
     const std::string path = tmp.file("flat.jpg");
     // A flat 16x16 grey of code 128 survives JPEG at quality 100 to within a code.
-    oiio_write(path, "jpeg", 16, 16, 3, OIIO::TypeDesc::UINT8,
-               std::vector<uint8_t>(16 * 16 * 3, 128));
+    oiio_write(path, "jpeg", 16, 16, 3, OIIO::TypeDesc::UINT8, std::vector<uint8_t>(16 * 16 * 3, 128));
     for (const bool memory : {false, true}) {
         auto r = memory ? read_image_memory(read_bytes(path), "texture", Decode::automatic)
                         : read_image(path, "texture", Decode::automatic);
@@ -856,8 +844,7 @@ TEST_CASE("EXR from memory", "[image_io]")
     CHECK(r->at(2, 3)[3] == 1.0f);
     // Cut short: a clean error, not a crash.
     const std::string bytes = read_bytes(path);
-    auto cut = read_image_memory(std::string_view(bytes).substr(0, bytes.size() / 2), "texture",
-                                 Decode::automatic);
+    auto cut = read_image_memory(std::string_view(bytes).substr(0, bytes.size() / 2), "texture", Decode::automatic);
     CHECK_FALSE(cut.ok());
 }
 

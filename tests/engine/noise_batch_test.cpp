@@ -34,13 +34,20 @@ Points make_points(size_t n, uint64_t seed)
     p.z.resize(n);
     auto one = [&]() {
         switch (pick(rng)) {
-        case 0: return std::round(u(rng));               // lattice-aligned
-        case 1: return std::round(u(rng)) + 0.5;
-        case 2: return -1e-17 * (1 + pick(rng));         // fraction rounds to 1
-        case 3: return pick(rng) < 5 ? 0.0 : -0.0;
-        case 4: return u(rng) * 1e9;                     // huge
-        case 5: return std::ldexp(u(rng), 40);           // near 2^48
-        default: return u(rng);
+            case 0:
+                return std::round(u(rng));  // lattice-aligned
+            case 1:
+                return std::round(u(rng)) + 0.5;
+            case 2:
+                return -1e-17 * (1 + pick(rng));  // fraction rounds to 1
+            case 3:
+                return pick(rng) < 5 ? 0.0 : -0.0;
+            case 4:
+                return u(rng) * 1e9;  // huge
+            case 5:
+                return std::ldexp(u(rng), 40);  // near 2^48
+            default:
+                return u(rng);
         }
     };
     for (size_t i = 0; i < n; ++i) {
@@ -104,12 +111,18 @@ TEST_CASE("every SIMD target reproduces the fractal sums and patterns", "[noise_
         q.y.push_back(u(rng));
         q.z.push_back(u(rng) * 0.01);
     }
-    const FunctionKind kinds[] = {FunctionKind::fbm,           FunctionKind::turbulence,
-                                  FunctionKind::multifractal,  FunctionKind::hetero_terrain,
-                                  FunctionKind::hybrid_multifractal, FunctionKind::ridged_multifractal,
-                                  FunctionKind::water,         FunctionKind::sand,
-                                  FunctionKind::grass,         FunctionKind::rock,
-                                  FunctionKind::snow,          FunctionKind::marble};
+    const FunctionKind kinds[] = {FunctionKind::fbm,
+                                  FunctionKind::turbulence,
+                                  FunctionKind::multifractal,
+                                  FunctionKind::hetero_terrain,
+                                  FunctionKind::hybrid_multifractal,
+                                  FunctionKind::ridged_multifractal,
+                                  FunctionKind::water,
+                                  FunctionKind::sand,
+                                  FunctionKind::grass,
+                                  FunctionKind::rock,
+                                  FunctionKind::snow,
+                                  FunctionKind::marble};
     std::vector<double> ref(n), got(n);
     TargetGuard guard;
     for (FunctionKind kind : kinds)
@@ -166,8 +179,10 @@ TEST_CASE("sample_lut_batch equals sample_lut bit for bit", "[noise_batch][lut]"
     // P_x × P_y); counts that are not multiples of the lane count.
     std::mt19937_64 rng(11);
     std::uniform_real_distribution<double> d(-500, 500);
-    const struct { int nx, ny; double px, py; } shapes[] = {{1, 1, 4, 4}, {8, 8, 4, 4}, {64, 64, 4, 4}, {48, 48, 3, 3},
-                                                           {48, 7, 3, 64}, {5, 64, 37.5, 4}};
+    const struct {
+        int nx, ny;
+        double px, py;
+    } shapes[] = {{1, 1, 4, 4}, {8, 8, 4, 4}, {64, 64, 4, 4}, {48, 48, 3, 3}, {48, 7, 3, 64}, {5, 64, 37.5, 4}};
     for (const auto& sh : shapes) {
         const int size = sh.nx;
         LutTile t;

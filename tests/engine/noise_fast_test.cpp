@@ -32,19 +32,28 @@ Points make_points(size_t n, uint64_t seed)
     Points p;
     auto one = [&]() {
         switch (pick(rng)) {
-        case 0: return std::round(u(rng));                            // lattice-aligned
-        case 1: return std::round(u(rng)) + 0.5;
-        case 2: return -1e-17 * (1 + pick(rng));                      // fraction rounds to 1
-        case 3: return pick(rng) < 8 ? 0.0 : -0.0;
-        case 4: return std::nextafter(std::round(u(rng)), -1e300);    // just below an integer
-        case 5: return u(rng) * 1e-30;                                // tiny
-        case 6: return u(rng) * (1e9 / 300);                          // up to 1e9
-        case 7: {
-            const double huge[] = {1e9, -1e9, 1e15, -1e15, 4503599627370496.0, -4503599627370496.0, 1e300};
-            return huge[pick(rng) % 7];
-        }
-        case 8: return std::ldexp(u(rng), 25);                        // ~1e10
-        default: return u(rng);
+            case 0:
+                return std::round(u(rng));  // lattice-aligned
+            case 1:
+                return std::round(u(rng)) + 0.5;
+            case 2:
+                return -1e-17 * (1 + pick(rng));  // fraction rounds to 1
+            case 3:
+                return pick(rng) < 8 ? 0.0 : -0.0;
+            case 4:
+                return std::nextafter(std::round(u(rng)), -1e300);  // just below an integer
+            case 5:
+                return u(rng) * 1e-30;  // tiny
+            case 6:
+                return u(rng) * (1e9 / 300);  // up to 1e9
+            case 7: {
+                const double huge[] = {1e9, -1e9, 1e15, -1e15, 4503599627370496.0, -4503599627370496.0, 1e300};
+                return huge[pick(rng) % 7];
+            }
+            case 8:
+                return std::ldexp(u(rng), 25);  // ~1e10
+            default:
+                return u(rng);
         }
     };
     for (size_t i = 0; i < n; ++i) {
@@ -55,7 +64,10 @@ Points make_points(size_t n, uint64_t seed)
     return p;
 }
 
-bool fast_available() { return fast_noise_target().rfind("none", 0) != 0; }
+bool fast_available()
+{
+    return fast_noise_target().rfind("none", 0) != 0;
+}
 
 size_t count_mismatches(const std::vector<double>& a, const std::vector<double>& b)
 {
@@ -82,8 +94,8 @@ struct Guard {
 };
 
 // Max |fast − exact| over the points; fails on any point beyond bound (reporting the first).
-double max_error(const std::vector<double>& fast, const std::vector<double>& exact, const Points& p,
-                 double bound, size_t* beyond)
+double max_error(const std::vector<double>& fast, const std::vector<double>& exact, const Points& p, double bound,
+                 size_t* beyond)
 {
     double worst = 0;
     *beyond = 0;

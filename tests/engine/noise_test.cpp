@@ -206,8 +206,7 @@ TEST_CASE("worley F1 and F2 equal a brute-force search", "[noise][worley]")
     }
 }
 
-TEST_CASE("3-D worley equals a brute-force search; the F1-only search gives F1 bit for bit",
-          "[noise][worley]")
+TEST_CASE("3-D worley equals a brute-force search; the F1-only search gives F1 bit for bit", "[noise][worley]")
 {
     // The search visits near cells first and skips cells that cannot beat its bound;
     // the minimum must not depend on that: brute force over 7×7×7 cells from the
@@ -224,8 +223,8 @@ TEST_CASE("3-D worley equals a brute-force search; the F1-only search gives F1 b
             for (int64_t j = cy - 3; j <= cy + 3; ++j)
                 for (int64_t k = cx - 3; k <= cx + 3; ++k) {
                     auto pt = worley_point3(5, k, j, l);
-                    double dd = std::sqrt((pt[0] - x) * (pt[0] - x) + (pt[1] - y) * (pt[1] - y) +
-                                          (pt[2] - z) * (pt[2] - z));
+                    double dd =
+                        std::sqrt((pt[0] - x) * (pt[0] - x) + (pt[1] - y) * (pt[1] - y) + (pt[2] - z) * (pt[2] - z));
                     if (dd < b1) {
                         b2 = b1;
                         b1 = dd;
@@ -245,7 +244,8 @@ TEST_CASE("3-D worley equals a brute-force search; the F1-only search gives F1 b
         if (i % 4 == 2)
             y = std::nextafter(std::floor(y), -1e9);
         const int64_t period = i % 3 == 0 ? 7 : 0;
-        REQUIRE(worley3_f1(5, x, y, z, period, period + 2, period) == worley3(5, x, y, z, period, period + 2, period).f1);
+        REQUIRE(worley3_f1(5, x, y, z, period, period + 2, period) ==
+                worley3(5, x, y, z, period, period + 2, period).f1);
         REQUIRE(worley2_f1(5, x, y, period, period) == worley2(5, x, y, period, period).f1);
     }
 }
@@ -298,8 +298,8 @@ TEST_CASE("periodic noise has a period per axis; period 0 leaves an axis aperiod
     for (int i = 0; i < 2000; ++i) {
         double y = d(rng), z = d(rng);
         REQUIRE(std::fabs(perlin2_periodic(p, 5 - 1e-9, y, 5, 37) - perlin2_periodic(p, 1e-9, y, 5, 37)) < 1e-6);
-        REQUIRE(std::fabs(perlin3_periodic(p, 3.3, 37 - 1e-9, z, 5, 37, 0) - perlin3_periodic(p, 3.3, 1e-9, z, 5, 37, 0)) <
-                1e-6);
+        REQUIRE(std::fabs(perlin3_periodic(p, 3.3, 37 - 1e-9, z, 5, 37, 0) -
+                          perlin3_periodic(p, 3.3, 1e-9, z, 5, 37, 0)) < 1e-6);
     }
     // A period of one cell per axis is allowed: the lattice repeats every cell.
     CHECK(std::fabs(perlin2_periodic(p, 0.3, 0.7, 1, 1) - perlin2_periodic(p, 7.3, -2.3, 1, 1)) < 1e-12);

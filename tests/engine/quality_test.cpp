@@ -175,7 +175,8 @@ TEST_CASE("choose_quality: a looser target never costs more, and respects max_lu
         CHECK(nx <= 1024);
         CHECK(ny <= 1024);
         if (c->predicted_rmse > target)  // unreachable target: the most accurate candidate, the densest that fits
-            CHECK(std::max(std::round(plan->period[0] * 2 * c->density), std::round(plan->period[1] * 2 * c->density)) > 1024);
+            CHECK(std::max(std::round(plan->period[0] * 2 * c->density), std::round(plan->period[1] * 2 * c->density)) >
+                  1024);
         prev_cost = c->cost;
     }
 }

@@ -328,8 +328,7 @@ TEST_CASE("a bake split into regions is bit-identical to the whole bake", "[refi
     CHECK(e.error().message.find("region") != std::string::npos);
 }
 
-TEST_CASE("precision fast: within 1e-6 of exact, the same evaluations, thread-independent",
-          "[refine][precision]")
+TEST_CASE("precision fast: within 1e-6 of exact, the same evaluations, thread-independent", "[refine][precision]")
 {
     // water (fBm) and sand (turbulence) have fast kernels, so does R's fBm; the blend
     // is linear in the pattern values with coefficients ≤ 1, so the bake moves by at
@@ -365,8 +364,7 @@ TEST_CASE("precision fast: within 1e-6 of exact, the same evaluations, thread-in
         CHECK(same_image(fast.refined, exact.refined));
 }
 
-TEST_CASE("prebuilt LUT tiles are used as they are; a list that does not fit is ignored",
-          "[refine][lut]")
+TEST_CASE("prebuilt LUT tiles are used as they are; a list that does not fit is ignored", "[refine][lut]")
 {
     Image tex = checker(16, 12);
     Job j = two_material_job();

@@ -248,7 +248,8 @@ TEST_CASE("label selection, width/height output and every enum value parse", "[j
 
 TEST_CASE("integer fields accept 2.0 and refuse 1.5", "[job_spec]")
 {
-    auto parsed = parse_job(with(R"("output": {"width": 64.0, "height": 32}, "seed": 2.0, "lut": {"size": 512.0})"), "");
+    auto parsed =
+        parse_job(with(R"("output": {"width": 64.0, "height": 32}, "seed": 2.0, "lut": {"size": 512.0})"), "");
     REQUIRE(parsed.ok());
     CHECK(parsed->output.width == 64);
     CHECK(parsed->seed == 2);
@@ -286,10 +287,12 @@ TEST_CASE("unknown keys name the allowed keys", "[job_spec][errors]")
 {
     CHECK(error_of(with(R"("output": {"scale": 2, "foo": 1})")) ==
           "output.foo: unknown key; allowed keys: scale, width, height, samples, band_limit, formats, stretch");
-    CHECK_THAT(error_of(with(R"("colour": "srgb")")),
-               Catch::StartsWith("colour: unknown key; allowed keys: texture, heightfield, labels, colorspace, "
-                                 "output, interpolation, materials, blend, period, lut, outputs, verify, precision, seed, height_scale, "
-                                 "normal_strength"));
+    CHECK_THAT(
+        error_of(with(R"("colour": "srgb")")),
+        Catch::StartsWith(
+            "colour: unknown key; allowed keys: texture, heightfield, labels, colorspace, "
+            "output, interpolation, materials, blend, period, lut, outputs, verify, precision, seed, height_scale, "
+            "normal_strength"));
     CHECK_THAT(error_of(with(R"("materials": [{"function": "sand", "colour": 1}])")),
                Catch::StartsWith("materials[0].colour: unknown key; allowed keys: function, coef, match, label"));
     CHECK_THAT(error_of(with(R"("blend": {"f2": {"function": "fbm", "seed": 1}})")),
@@ -336,8 +339,7 @@ TEST_CASE("out-of-range values name the range", "[job_spec][errors]")
     CHECK(error_of(with(R"("interpolation": {"r_min": -0.1})")) == "interpolation.r_min -0.1: must be in [0, 1]");
     CHECK(error_of(with(R"("output": {"scale": 0})")) == "output.scale 0: must be in (0, 256]");
     CHECK(error_of(with(R"("output": {"scale": 256.5})")) == "output.scale 256.5: must be in (0, 256]");
-    CHECK(error_of(with(R"("interpolation": {"lacunarity": 1})")) ==
-          "interpolation.lacunarity 1: must be in (1, 16]");
+    CHECK(error_of(with(R"("interpolation": {"lacunarity": 1})")) == "interpolation.lacunarity 1: must be in (1, 16]");
     CHECK(error_of(with(R"("interpolation": {"octaves": 17})")) == "interpolation.octaves 17: must be in [0, 16]");
     CHECK(error_of(with(R"("seed": -1)")) == "seed -1: must be in [0, 9007199254740991]");
     CHECK(error_of(with(R"("seed": 9007199254740992)")) == "seed 9007199254740992: must be in [0, 9007199254740991]");
@@ -406,16 +408,21 @@ TEST_CASE("cross-field rules", "[job_spec][errors]")
     }
     SECTION("materials select all the same way")
     {
-        CHECK(error_of(with(R"("labels": "l.png", "materials": [{"function": "sand", "match": "#102030"},
+        CHECK(
+            error_of(with(R"("labels": "l.png", "materials": [{"function": "sand", "match": "#102030"},
                                                                 {"function": "rock", "label": 2}])")) ==
-              R"(materials[1]: needs "match" like materials[0] (all materials must select the same way: by colour table))");
-        CHECK(error_of(with(R"("materials": [{"function": "sand", "match": "#102030"}, {"function": "rock"}])")) ==
-              R"(materials[1]: needs "match" like materials[0] (all materials must select the same way: by colour table))");
-        CHECK(error_of(with(R"("labels": "l.png", "materials": [{"function": "sand"}, {"function": "rock", "label": 1}])")) ==
-              R"(materials[0]: needs "label" like materials[1] (all materials must select the same way: by label map))");
+            R"(materials[1]: needs "match" like materials[0] (all materials must select the same way: by colour table))");
+        CHECK(
+            error_of(with(R"("materials": [{"function": "sand", "match": "#102030"}, {"function": "rock"}])")) ==
+            R"(materials[1]: needs "match" like materials[0] (all materials must select the same way: by colour table))");
+        CHECK(
+            error_of(
+                with(R"("labels": "l.png", "materials": [{"function": "sand"}, {"function": "rock", "label": 1}])")) ==
+            R"(materials[0]: needs "label" like materials[1] (all materials must select the same way: by label map))");
         CHECK_THAT(error_of(with(R"("materials": [{"function": "sand"}, {"function": "rock"}])")),
                    Catch::StartsWith(R"(materials[1]: a second material needs "match" or "label")"));
-        CHECK(error_of(with(R"("labels": "l.png", "materials": [{"function": "sand", "label": 1, "match": "#102030"}])")) ==
+        CHECK(error_of(
+                  with(R"("labels": "l.png", "materials": [{"function": "sand", "label": 1, "match": "#102030"}])")) ==
               R"(materials[0]: give "match" or "label", not both)");
     }
     SECTION("match colours and labels are unique")
@@ -438,7 +445,8 @@ TEST_CASE("cross-field rules", "[job_spec][errors]")
     }
     SECTION("a ramp is tinted or explicit")
     {
-        CHECK(error_of(with(R"("materials": [{"function": "sand", "ramp": {"lo": 0.5, "colors": ["#000000", "#ffffff"]}}])")) ==
+        CHECK(error_of(with(
+                  R"("materials": [{"function": "sand", "ramp": {"lo": 0.5, "colors": ["#000000", "#ffffff"]}}])")) ==
               "materials[0].ramp: give lo/hi (tinted ramp) or colors (explicit ramp), not both");
     }
     SECTION("the luts output needs LUT evaluation")
@@ -449,7 +457,8 @@ TEST_CASE("cross-field rules", "[job_spec][errors]")
     }
     SECTION("paths hold no control characters")
     {
-        CHECK(error_of(R"({"texture": "a\u0000.png"})") == R"(texture "a\u0000.png": must not contain control characters)");
+        CHECK(error_of(R"({"texture": "a\u0000.png"})") ==
+              R"(texture "a\u0000.png": must not contain control characters)");
     }
 }
 
@@ -543,7 +552,8 @@ TEST_CASE("messages are bounded and escape what a client must not see raw", "[jo
     const std::string accents = error_of(with("\"colorspace\": \"" + std::string(100, 'a') + "\xc3\xa9\xc3\xa9\""));
     CHECK_NOTHROW(json(accents).dump());  // valid UTF-8, or dump() would throw
     std::string many;
-    for (int i = 0; i < 70; ++i) many += "\xc3\xa9";
+    for (int i = 0; i < 70; ++i)
+        many += "\xc3\xa9";
     CHECK_NOTHROW(json(error_of(with("\"colorspace\": \"" + many + "\""))).dump());
 
     // Unknown keys are escaped too.
@@ -574,7 +584,8 @@ TEST_CASE("validate_job_json returns every error", "[job_spec][errors]")
           errors.front().message);
 
     std::string flood = R"({"texture": "t.png")";
-    for (int i = 0; i < 50; ++i) flood += ", \"k" + std::to_string(i) + "\": 0";
+    for (int i = 0; i < 50; ++i)
+        flood += ", \"k" + std::to_string(i) + "\": 0";
     flood += "}";
     CHECK(validate_job_json(flood).size() == 20);
     CHECK(validate_job_json(kIssueExample).empty());
@@ -673,9 +684,11 @@ TEST_CASE("the schema is valid JSON and documents every property", "[job_spec][s
                 CHECK_FALSE(it->value("description", "").empty());
                 walk(*it, where + "/" + it.key());
             }
-        if (node.contains("items")) walk(node["items"], where + "/items");
+        if (node.contains("items"))
+            walk(node["items"], where + "/items");
         if (node.contains("$defs"))
-            for (auto it = node["$defs"].begin(); it != node["$defs"].end(); ++it) walk(*it, where + "/$defs/" + it.key());
+            for (auto it = node["$defs"].begin(); it != node["$defs"].end(); ++it)
+                walk(*it, where + "/$defs/" + it.key());
     };
     walk(schema, "#");
     CHECK(properties > 50);
@@ -703,28 +716,30 @@ TEST_CASE("the schema's defaults are the ones the parser fills in", "[job_spec][
     // depend on their function and are checked against default_params above).
     int compared = 0;
     std::function<void(const json&, const json&, const std::string&)> walk = [&](const json& node, const json& doc,
-                                                                                  const std::string& where) {
-        if (!node.contains("properties")) return;
+                                                                                 const std::string& where) {
+        if (!node.contains("properties"))
+            return;
         for (auto it = node["properties"].begin(); it != node["properties"].end(); ++it) {
-            if (it.key() == "materials") continue;
-            if (!doc.contains(it.key())) continue;
+            if (it.key() == "materials")
+                continue;
+            if (!doc.contains(it.key()))
+                continue;
             const json& value = doc[it.key()];
             if (it->contains("default") && !value.is_object()) {
                 INFO(where + "/" + it.key());
                 CHECK((*it)["default"] == value);
                 ++compared;
             }
-            if (value.is_object()) walk(*it, value, where + "/" + it.key());
+            if (value.is_object())
+                walk(*it, value, where + "/" + it.key());
         }
     };
     walk(schema, filled, "#");
     CHECK(compared >= 25);
     CHECK(schema["properties"]["output"]["default"] == json{{"scale", 4}});
     CHECK(schema["properties"]["materials"]["items"]["properties"]["coef"]["default"] == MaterialSpec{}.coef);
-    CHECK(schema["properties"]["materials"]["items"]["properties"]["ramp"]["properties"]["lo"]["default"] ==
-          Ramp{}.lo);
-    CHECK(schema["properties"]["materials"]["items"]["properties"]["ramp"]["properties"]["hi"]["default"] ==
-          Ramp{}.hi);
+    CHECK(schema["properties"]["materials"]["items"]["properties"]["ramp"]["properties"]["lo"]["default"] == Ramp{}.lo);
+    CHECK(schema["properties"]["materials"]["items"]["properties"]["ramp"]["properties"]["hi"]["default"] == Ramp{}.hi);
 }
 
 TEST_CASE("the validator refuses schemas it cannot honour", "[job_spec][schema]")

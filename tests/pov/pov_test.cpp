@@ -41,12 +41,12 @@ fs::path scratch(const std::string& name)
 using test::read_text;
 
 // Fails the test case when povray or bwrap is missing (or exits 77 with PROCBAKE_SKIP_POV=1).
-#define REQUIRE_POV_TOOLS()                                                                                   \
-    do {                                                                                                      \
-        std::string missing_ =                                                                                \
+#define REQUIRE_POV_TOOLS()                                                                                 \
+    do {                                                                                                    \
+        std::string missing_ =                                                                              \
             test::pov_tools_missing(!find_executable("povray").empty(), !find_executable("bwrap").empty()); \
-        if (!missing_.empty())                                                                                \
-            FAIL(missing_);                                                                                   \
+        if (!missing_.empty())                                                                              \
+            FAIL(missing_);                                                                                 \
     } while (0)
 
 // Region colours of the test texture, as sRGB hex (the materials' `match`).
@@ -165,12 +165,14 @@ TEST_CASE("template slots hold numbers and fixed keywords only", "[template]")
     i1.slots["v"] = PovValue::number(1.0 / 3.0);
     i2.slots["v"] = PovValue::number(1e-300);
     root.lists["items"] = {i1, i2};
-    auto r = render_pov_template("a={{a}} n={{n}} k={{k}}\n{{#on}}\nON\n{{/on}}\n{{^off}}OFF{{/off}}"
-                                 "{{#off}}never{{/off}} [{{#items}}{{v}}/{{a}};{{/items}}]",
-                                 root);
+    auto r = render_pov_template(
+        "a={{a}} n={{n}} k={{k}}\n{{#on}}\nON\n{{/on}}\n{{^off}}OFF{{/off}}"
+        "{{#off}}never{{/off}} [{{#items}}{{v}}/{{a}};{{/items}}]",
+        root);
     REQUIRE(r.ok());
-    CHECK(*r == "a=0.10000000000000001 n=-42 k=mirror\nON\nOFF [0.33333333333333331/0.10000000000000001;1e-300/"
-                "0.10000000000000001;]");
+    CHECK(*r ==
+          "a=0.10000000000000001 n=-42 k=mirror\nON\nOFF [0.33333333333333331/0.10000000000000001;1e-300/"
+          "0.10000000000000001;]");
     // %.17g round-trips every double.
     for (double v : {0.1, 1.0 / 3.0, 6.02214076e23, -2.5e-310, 0.4}) {
         PovScope s;
@@ -188,7 +190,8 @@ TEST_CASE("template slots hold numbers and fixed keywords only", "[template]")
     CHECK_FALSE(render_pov_template("{{#on}}unclosed", root).ok());
     CHECK_FALSE(render_pov_template("{{/on}}", root).ok());
     CHECK_FALSE(render_pov_template("{{A\"}}", root).ok());
-    for (const char* t : {"verify.pov.in", "verify.ini.in", "verify_srgb.ini.in", "showcase.pov.in", "showcase.ini.in", "functions.inc.in"})
+    for (const char* t : {"verify.pov.in", "verify.ini.in", "verify_srgb.ini.in", "showcase.pov.in", "showcase.ini.in",
+                          "functions.inc.in"})
         CHECK_FALSE(pov_template_source(t).empty());
 }
 
@@ -248,7 +251,10 @@ TEST_CASE("verify renders match LUT bakes within 1 LSB16 in every mode", "[matri
                 REQUIRE(r.ok());
                 ImageDiff d = render_and_diff(out);
                 std::printf("pov %-8s %-10s %-6s %-6s max %lld LSB16  rmse %.4f LSB16  >1: %lld of %lld\n", interp,
-                            blend, wrap, c.blend == "none" ? "-" : c.by_label ? "label" : "colour",
+                            blend, wrap,
+                            c.blend == "none" ? "-"
+                            : c.by_label      ? "label"
+                                              : "colour",
                             static_cast<long long>(d.max_lsb), d.rmse_lsb, static_cast<long long>(d.over),
                             static_cast<long long>(d.values));
                 INFO(interp << "/" << blend << "/" << wrap << (c.by_label ? " label map" : " colour table"));
@@ -269,8 +275,15 @@ TEST_CASE("supersampling, odd sizes and other LUT layouts render within 1 LSB16"
         json interp_extra;
     };
     const Variant variants[] = {
-        {"samples 4, 100x72", {{"width", 100}, {"height", 72}, {"samples", 4}, {"stretch", true}}, {{"size", 64}}, 4, json::object()},
-        {"scale 5.5, L 8 N 256, r_min 0", {{"scale", 5.5}}, {{"size", 256}}, 8,
+        {"samples 4, 100x72",
+         {{"width", 100}, {"height", 72}, {"samples", 4}, {"stretch", true}},
+         {{"size", 64}},
+         4,
+         json::object()},
+        {"scale 5.5, L 8 N 256, r_min 0",
+         {{"scale", 5.5}},
+         {{"size", 256}},
+         8,
          {{"r_min", 0.0}, {"amplitude", 0.7}, {"scale", 0.6}}},
         {"scale 3, no band limit", {{"scale", 3}, {"band_limit", false}}, {{"size", 128}}, 2, json::object()},
         // Non-square, non-power-of-two tiles over a non-square period (issue 13).
@@ -367,7 +380,8 @@ TEST_CASE("a direct bake's scene recomputes every function and matches within 1 
         j["materials"] = label_materials({"perlin", "fbm", "turbulence", "multifractal"}, extra);
         j["verify"] = {{"windows", 6}};
         vs.push_back({"perlin fbm turbulence multifractal", j});
-        j["materials"] = label_materials({"hetero_terrain", "hybrid_multifractal", "ridged_multifractal", "fbm"}, extra);
+        j["materials"] =
+            label_materials({"hetero_terrain", "hybrid_multifractal", "ridged_multifractal", "fbm"}, extra);
         vs.push_back({"hetero hybrid ridged fbm", j});
         // Worley: F1, F2, F2 − F1 and fBm over the Worley basis, 2-D and then 3-D.
         j["materials"] = label_materials({"worley_f1", "worley_f2", "worley_f2_f1", "fbm"}, {{"scale", 1.5}});
@@ -482,9 +496,9 @@ TEST_CASE("the sample job's scene matches its bake, standalone and through verif
     REQUIRE(r.ok());
     REQUIRE_POV_TOOLS();
     const json& v = verify_of(*r);
-    std::printf("pov sample (sandboxed verify, %zu windows): %s, max %lld LSB16 rmse %.4f LSB16\n",
-                v["windows"].size(), v["status"].get<std::string>().c_str(),
-                static_cast<long long>(v.value("max_lsb16", int64_t(-1))), v.value("rmse_lsb16", -1.0));
+    std::printf("pov sample (sandboxed verify, %zu windows): %s, max %lld LSB16 rmse %.4f LSB16\n", v["windows"].size(),
+                v["status"].get<std::string>().c_str(), static_cast<long long>(v.value("max_lsb16", int64_t(-1))),
+                v.value("rmse_lsb16", -1.0));
     CHECK(v["status"] == "passed");
     CHECK(v["max_lsb16"].get<int64_t>() <= 1);
     // A copy of pov/ elsewhere renders on its own: `cd pov && povray verify.ini`.

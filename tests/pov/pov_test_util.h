@@ -30,7 +30,8 @@ inline std::string pov_tools_missing(bool have_povray, bool have_bwrap)
         missing += "povray (POV-Ray 3.7) ";
     if (!have_bwrap)
         missing += "bwrap (bubblewrap) ";
-    return missing.empty() ? missing : missing + "not installed: run scripts/deps.sh, or set PROCBAKE_SKIP_POV=1 to skip";
+    return missing.empty() ? missing
+                           : missing + "not installed: run scripts/deps.sh, or set PROCBAKE_SKIP_POV=1 to skip";
 }
 
 /// An empty folder <tmp>/<prefix><pid>/<name>, made anew.

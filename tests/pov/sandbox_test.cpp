@@ -40,10 +40,7 @@ void write_text(const fs::path& p, const std::string& s)
 
 // What a hostile job tries to smuggle into SDL.
 const char* const kHostile[] = {
-    "#fopen F \"/tmp/pwned\" write",
-    "#include \"/etc/passwd\"",
-    "\"} #declare X = 1; {\"",
-    "water\n#system",
+    "#fopen F \"/tmp/pwned\" write", "#include \"/etc/passwd\"", "\"} #declare X = 1; {\"", "water\n#system",
     "nearest } #write(F, \"x\")",
 };
 
@@ -120,8 +117,9 @@ TEST_CASE("a hostile job's text never reaches the emitted scene", "[safety]")
     auto r = run_job(*job, (dir / "out").string(), opt);
     REQUIRE(r.ok());
     const std::regex quoted("\"([^\"]*)\"");
-    const std::regex fixed_name("^(verify|showcase|reference|texture|materials|offsets|height|lut_f2|lut_r|lut_f_[0-9]+)"
-                                "\\.(png|pov)$");
+    const std::regex fixed_name(
+        "^(verify|showcase|reference|texture|materials|offsets|height|lut_f2|lut_r|lut_f_[0-9]+)"
+        "\\.(png|pov)$");
     int files = 0;
     for (const auto& e : fs::directory_iterator(dir / "out/pov")) {
         std::string ext = e.path().extension().string();
@@ -171,8 +169,9 @@ TEST_CASE("a scene cannot read or write outside its folder inside the sandbox", 
     const fs::path secret = root / "secret.txt";
     write_text(secret, "42");
     const std::vector<std::string> args = {"-D", "-V", "+WT1", "-A", "+Iscene.pov", "+Oout.png", "+W8", "+H8"};
-    const std::string plain = "#version 3.7;\ncamera { orthographic location <0.5,0.5,-1> direction z right x up y }\n"
-                              "plane { z, 0 pigment { rgb 1 } finish { ambient 1 diffuse 0 } }\n";
+    const std::string plain =
+        "#version 3.7;\ncamera { orthographic location <0.5,0.5,-1> direction z right x up y }\n"
+        "plane { z, 0 pigment { rgb 1 } finish { ambient 1 diffuse 0 } }\n";
     auto run_scene = [&](const std::string& sdl) {
         write_text(job / "scene.pov", sdl + plain);
         fs::remove(job / "out.png");
@@ -207,7 +206,8 @@ TEST_CASE("a scene cannot read or write outside its folder inside the sandbox", 
     }
     // The wall-time limit kills a scene that never ends.
     write_text(job / "scene.pov", "#while (1) #end\n" + plain);
-    SandboxResult slow = run_sandboxed(povray, args, job.string(), SandboxLimits{2, int64_t(2) << 30, int64_t(64) << 20});
+    SandboxResult slow =
+        run_sandboxed(povray, args, job.string(), SandboxLimits{2, int64_t(2) << 30, int64_t(64) << 20});
     CHECK(slow.outcome == SandboxOutcome::timed_out);
     CHECK(slow.seconds < 10);
     fs::remove(outside_tmp);

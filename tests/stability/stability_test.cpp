@@ -114,12 +114,24 @@ std::string job_error(const std::string& json)
     return r.ok() ? "" : r.error().message;
 }
 
-const FunctionKind kAllKinds[] = {
-    FunctionKind::perlin,       FunctionKind::fbm,          FunctionKind::turbulence,
-    FunctionKind::multifractal, FunctionKind::hetero_terrain, FunctionKind::hybrid_multifractal,
-    FunctionKind::ridged_multifractal, FunctionKind::worley_f1, FunctionKind::worley_f2,
-    FunctionKind::worley_f2_f1, FunctionKind::water, FunctionKind::sand, FunctionKind::grass,
-    FunctionKind::rock, FunctionKind::earth, FunctionKind::marble, FunctionKind::wood, FunctionKind::snow};
+const FunctionKind kAllKinds[] = {FunctionKind::perlin,
+                                  FunctionKind::fbm,
+                                  FunctionKind::turbulence,
+                                  FunctionKind::multifractal,
+                                  FunctionKind::hetero_terrain,
+                                  FunctionKind::hybrid_multifractal,
+                                  FunctionKind::ridged_multifractal,
+                                  FunctionKind::worley_f1,
+                                  FunctionKind::worley_f2,
+                                  FunctionKind::worley_f2_f1,
+                                  FunctionKind::water,
+                                  FunctionKind::sand,
+                                  FunctionKind::grass,
+                                  FunctionKind::rock,
+                                  FunctionKind::earth,
+                                  FunctionKind::marble,
+                                  FunctionKind::wood,
+                                  FunctionKind::snow};
 
 }  // namespace
 
@@ -309,9 +321,9 @@ TEST_CASE("S10 coef 0 and coef 1", "[stability]")
     Pattern water = make_pattern(j.materials[0].function, j.seed, 0x1000, r1.plan.footprint, r1.plan.period);
     auto off = pattern_offset(j.seed, 0);
     const float* t = tex.at(0, 0);  // a water texel
-    double u = 0.25, v = 0.25;      // pixel (0, 0) at 2×
-    double k = j.materials[0].ramp.lo + (j.materials[0].ramp.hi - j.materials[0].ramp.lo) *
-                                             pattern_value(water, u + off[0], v + off[1], 0, 2);
+    double u = 0.25, v = 0.25;  // pixel (0, 0) at 2×
+    double k = j.materials[0].ramp.lo +
+               (j.materials[0].ramp.hi - j.materials[0].ramp.lo) * pattern_value(water, u + off[0], v + off[1], 0, 2);
     CHECK(r1.refined.at(0, 0)[0] == Approx(t[0] * k).epsilon(1e-6));
 }
 

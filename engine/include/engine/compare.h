@@ -10,11 +10,11 @@
 namespace procbake {
 
 struct ImageDiff {
-    int64_t values = 0;        ///< compared channel values
-    int64_t max_lsb = 0;       ///< largest |a − b| in LSB16
-    double rmse_lsb = 0;       ///< root mean square difference in LSB16
-    double psnr_db = 0;        ///< 20·log10(65535 / RMSE); +inf when identical
-    int64_t over = 0;          ///< values whose difference exceeds `tolerance_lsb`
+    int64_t values = 0;  ///< compared channel values
+    int64_t max_lsb = 0;  ///< largest |a − b| in LSB16
+    double rmse_lsb = 0;  ///< root mean square difference in LSB16
+    double psnr_db = 0;  ///< 20·log10(65535 / RMSE); +inf when identical
+    int64_t over = 0;  ///< values whose difference exceeds `tolerance_lsb`
     int max_x = 0, max_y = 0;  ///< where max_lsb was first seen
 };
 

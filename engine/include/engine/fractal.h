@@ -33,7 +33,7 @@ namespace procbake {
 struct Octaves {
     int count = 0;  ///< octaves evaluated (faded-out octaves are dropped)
     std::array<double, kMaxOctaves + 1> weight{};  ///< λ^(−iH) · fraction · fade
-    std::array<double, kMaxOctaves + 1> fade{};    ///< band-limit factor alone, [0, 1]
+    std::array<double, kMaxOctaves + 1> fade{};  ///< band-limit factor alone, [0, 1]
     /// Lattice cells per domain unit, per axis (x, y, z): equal on every axis unless
     /// periodic, where x and y are rounded to period[i][a] / tile[a].
     std::array<std::array<double, 3>, kMaxOctaves + 1> freq{};
@@ -41,16 +41,19 @@ struct Octaves {
     std::array<std::array<int64_t, 3>, kMaxOctaves + 1> period{};
     std::array<std::array<double, 3>, kMaxOctaves + 1> offset{};  ///< added after scaling, in cells
     std::array<double, 2> tile{};  ///< the function's period (P_x, P_y) in domain units; 0: none
-    double norm = 0;    ///< Σ λ^(−iH)·fraction over the requested octaves (unfaded)
+    double norm = 0;  ///< Σ λ^(−iH)·fraction over the requested octaves (unfaded)
     double offset_param = 1.0;  ///< Musgrave's offset
-    double gain = 2.0;          ///< Musgrave's gain
+    double gain = 2.0;  ///< Musgrave's gain
     Basis basis = Basis::perlin;
     uint64_t worley_seed = 0;
     NoisePerm perm{};
 };
 
 /// Whether any axis of the table is periodic.
-inline bool is_periodic(const Octaves& t) { return t.tile[0] > 0 || t.tile[1] > 0; }
+inline bool is_periodic(const Octaves& t)
+{
+    return t.tile[0] > 0 || t.tile[1] > 0;
+}
 
 /// Builds the table. `footprint`: domain units per output pixel (≤ 0: no band limit).
 /// `period`: (P_x, P_y) in domain units; an axis ≤ 0 is aperiodic. `seed` picks the

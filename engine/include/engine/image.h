@@ -12,8 +12,8 @@ namespace procbake {
 /// How the numbers of an image are to be read.
 enum class ColorSpace {
     linear,  ///< scene-linear colour
-    srgb,    ///< sRGB-encoded colour (decoded to linear on read)
-    data     ///< not a colour: heights, normals, LUT values, labels
+    srgb,  ///< sRGB-encoded colour (decoded to linear on read)
+    data  ///< not a colour: heights, normals, LUT values, labels
 };
 const char* to_string(ColorSpace c);
 
@@ -26,7 +26,10 @@ struct Image {
 
     Image() = default;
     Image(int w, int h, int c, ColorSpace cs = ColorSpace::linear)
-        : width(w), height(h), channels(c), colorspace(cs),
+        : width(w),
+          height(h),
+          channels(c),
+          colorspace(cs),
           pixels(static_cast<size_t>(w) * static_cast<size_t>(h) * static_cast<size_t>(c), 0.0f)
     {
     }

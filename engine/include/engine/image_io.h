@@ -19,9 +19,9 @@ struct ImageInfo {
     int width = 0;
     int height = 0;
     int channels = 0;
-    int bits = 0;             ///< bits per channel of the stored data (8, 16, 32 for float, 16 for half)
-    bool is_float = false;    ///< half/float storage
-    std::string format;       ///< OIIO format name: "png", "openexr", "jpeg", "tiff"
+    int bits = 0;  ///< bits per channel of the stored data (8, 16, 32 for float, 16 for half)
+    bool is_float = false;  ///< half/float storage
+    std::string format;  ///< OIIO format name: "png", "openexr", "jpeg", "tiff"
 };
 
 struct ReadLimits {
@@ -33,7 +33,12 @@ struct ReadLimits {
 /// How stored values become engine values.
 /// "auto": 8/16-bit integer files are sRGB, half/float files are linear.
 /// "srgb", "linear": forced. "data": no conversion at all (heights, labels).
-enum class Decode { automatic, srgb, linear, data };
+enum class Decode {
+    automatic,
+    srgb,
+    linear,
+    data
+};
 bool parse_decode(std::string_view name, Decode* out);  ///< "auto", "srgb", "linear", "data"
 
 /// Reads only the header. `field` names the input in messages ("texture", "heightfield").
@@ -49,7 +54,12 @@ Result<Image> read_image(const std::string& path, const std::string& field, Deco
 Result<Image> read_image_memory(std::string_view bytes, const std::string& field, Decode decode,
                                 const ReadLimits& limits = {});
 
-enum class FileFormat { exr_half, exr_float, png8, png16 };
+enum class FileFormat {
+    exr_half,
+    exr_float,
+    png8,
+    png16
+};
 
 /// PNG settings of every PNG we write: zlib level 3 with the "up" filter writes 16-bit
 /// noise about 3.6x faster than libpng's defaults (level 6, adaptive filters) for
@@ -81,14 +91,13 @@ public:
     ImageStreamWriter(ImageStreamWriter&&) noexcept;
     ImageStreamWriter& operator=(ImageStreamWriter&&) noexcept;
 
-    Status open(const std::string& path, int width, int height, int channels, FileFormat format,
-                ColorSpace colorspace);
+    Status open(const std::string& path, int width, int height, int channels, FileFormat format, ColorSpace colorspace);
     /// `rows`: (y1 − y0)·width·channels floats; y0 must be the first row not yet written.
     Status write_rows(int y0, int y1, const float* rows);
     Status close();
-    void abandon();                ///< closes and removes the file (no-op when closed)
+    void abandon();  ///< closes and removes the file (no-op when closed)
     bool is_open() const { return m != nullptr; }
-    size_t buffer_bytes() const;   ///< conversion buffers held now
+    size_t buffer_bytes() const;  ///< conversion buffers held now
 
 private:
     friend Result<std::string> encode_image(const Image&, FileFormat, ColorSpace);

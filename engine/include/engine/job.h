@@ -14,10 +14,24 @@
 
 namespace procbake {
 
-enum class WrapMode { repeat, clamp, mirror };
-enum class InterpMode { nearest, bilinear, fractal };
-enum class BlendMode { uniform, nonuniform };
-enum class Basis { perlin, worley };
+enum class WrapMode {
+    repeat,
+    clamp,
+    mirror
+};
+enum class InterpMode {
+    nearest,
+    bilinear,
+    fractal
+};
+enum class BlendMode {
+    uniform,
+    nonuniform
+};
+enum class Basis {
+    perlin,
+    worley
+};
 
 /// Every procedural function a job can name: noise and fractal functions that
 /// can be used directly as a pattern, and the named materials.
@@ -56,7 +70,7 @@ bool is_material(FunctionKind k);
 
 /// Hard limits of the engine (the schema and the service may be stricter).
 constexpr int kMaxOctaves = 16;
-constexpr int kMaxLutSize = 8192;   ///< texels per tile axis
+constexpr int kMaxLutSize = 8192;  ///< texels per tile axis
 constexpr int kMinLutSize = 1;
 /// Texels of all of a bake's tiles together (each costs 10 bytes: a 16-bit code and a
 /// double): 2^25 texels ≈ 320 MiB.
@@ -68,11 +82,11 @@ constexpr int kMaxDimension = 65536;
 /// octaves blend the last one); H [0, 3]; lacunarity (1, 16]; scale (0, 1e6].
 struct FractalParams {
     double octaves = 4.0;
-    double H = 1.0;           ///< spectral exponent: octave i weighs lacunarity^(-i·H)
+    double H = 1.0;  ///< spectral exponent: octave i weighs lacunarity^(-i·H)
     double lacunarity = 2.0;  ///< frequency ratio between octaves
-    double offset = 1.0;      ///< Musgrave's offset (multifractals)
-    double gain = 2.0;        ///< Musgrave's gain (hybrid, ridged)
-    double scale = 1.0;       ///< base frequency in cycles per domain unit
+    double offset = 1.0;  ///< Musgrave's offset (multifractals)
+    double gain = 2.0;  ///< Musgrave's gain (hybrid, ridged)
+    double scale = 1.0;  ///< base frequency in cycles per domain unit
     Basis basis = Basis::perlin;
 };
 std::string to_string(const FractalParams& p);
@@ -97,25 +111,29 @@ struct Ramp {
 
 struct MaterialSpec {
     FunctionSpec function;
-    double coef = 0.5;           ///< eq. 3/4 blending coefficient, [0, 1]
-    std::optional<Rgb> match;    ///< reference colour (linear) for colour-table selection
-    std::optional<int> label;    ///< label-map value [0, 255] for label selection
+    double coef = 0.5;  ///< eq. 3/4 blending coefficient, [0, 1]
+    std::optional<Rgb> match;  ///< reference colour (linear) for colour-table selection
+    std::optional<int> label;  ///< label-map value [0, 255] for label selection
     Ramp ramp;
 };
 
-enum class Selection { single, color_table, label_map };
+enum class Selection {
+    single,
+    color_table,
+    label_map
+};
 const char* to_string(Selection s);
 
 struct InterpSpec {
     InterpMode mode = InterpMode::bilinear;
     WrapMode wrap = WrapMode::clamp;
     // fractal weights (SPEC §2): r_i = r_min + (1 − r_min)·(1 − a + a·R(P·s_r + o(U_i)))
-    double r_min = 0.1;      ///< [0, 1]; 0 needs the explicit bilinear fallback
+    double r_min = 0.1;  ///< [0, 1]; 0 needs the explicit bilinear fallback
     double amplitude = 1.0;  ///< a in [0, 1]; 0 gives exactly bilinear
     double octaves = 3.0;
     double H = 1.0;
     double lacunarity = 2.0;
-    double scale = 1.0;      ///< s_r, cycles per texel
+    double scale = 1.0;  ///< s_r, cycles per texel
 };
 
 struct BlendSpec {
@@ -126,7 +144,11 @@ struct BlendSpec {
 /// The period of every function a job evaluates (SPEC §5: periods belong to the
 /// functions, in the direct and the LUT path alike). Job key `period`: absent → automatic;
 /// [Px, Py] or one number → given; "none" → aperiodic (no LUT possible).
-enum class PeriodMode { automatic, given, none };
+enum class PeriodMode {
+    automatic,
+    given,
+    none
+};
 struct PeriodSpec {
     PeriodMode mode = PeriodMode::automatic;
     double x = 0, y = 0;  ///< given: domain units per axis, [1, kMaxPeriod]
@@ -162,20 +184,23 @@ struct LutSpec {
 };
 
 /// File formats of the image outputs (refined, height, normal): `output.formats`.
-enum : unsigned { kFormatExr = 1u, kFormatPng = 2u };
+enum : unsigned {
+    kFormatExr = 1u,
+    kFormatPng = 2u
+};
 /// With formats absent ("auto"): EXR and PNG up to this many output pixels (4096²),
 /// EXR alone above, where a 16-bit PNG costs more than the bake itself
 /// (docs/performance.md); a job that wants the PNG anyway says ["exr", "png"].
 inline constexpr int64_t kPngAutoMaxPixels = int64_t(4096) * 4096;
 
 struct OutputSpec {
-    double scale = 0.0;   ///< magnification; used when width/height are 0
+    double scale = 0.0;  ///< magnification; used when width/height are 0
     int width = 0;
     int height = 0;
-    int samples = 1;      ///< samples per pixel: 1, 4 or 16 (n×n stratified grid)
+    int samples = 1;  ///< samples per pixel: 1, 4 or 16 (n×n stratified grid)
     bool band_limit = true;  ///< fade octaves finer than the output pixel (SPEC §3)
-    unsigned formats = 0;    ///< kFormat* bits; 0 = auto (see kPngAutoMaxPixels)
-    bool stretch = false;    ///< width/height may change the texture's aspect ratio
+    unsigned formats = 0;  ///< kFormat* bits; 0 = auto (see kPngAutoMaxPixels)
+    bool stretch = false;  ///< width/height may change the texture's aspect ratio
 };
 
 /// The formats an output of out_w × out_h pixels is written in: `formats` if given,
@@ -206,20 +231,23 @@ struct QualitySpec {
 /// bit for bit; `fast` evaluates Perlin noise, fBm and turbulence in float32 lanes
 /// (engine/noise_batch.h) within 1e-6 × the sum of octave amplitudes of exact, where
 /// the CPU has AVX-512 VBMI; everything else, and every other CPU, stays exact.
-enum class NoisePrecision { exact, fast };
+enum class NoisePrecision {
+    exact,
+    fast
+};
 
 /// What the POV-Ray verification of a `pov` job renders (job "verify", server/job/pov.h):
 /// `windows` windows of at most 32×32 output pixels, or the whole output when `full`.
 /// The engine itself never reads it.
 struct VerifySpec {
-    int windows = 4;    ///< [1, 64]
+    int windows = 4;  ///< [1, 64]
     bool full = false;
 };
 
 struct Job {
-    std::string texture;       ///< paths, already resolved against the job file's folder
-    std::string heightfield;   ///< empty: none
-    std::string labels;        ///< empty: none
+    std::string texture;  ///< paths, already resolved against the job file's folder
+    std::string heightfield;  ///< empty: none
+    std::string labels;  ///< empty: none
     std::string colorspace = "auto";  ///< texture's: auto, srgb, linear, data
     OutputSpec output;
     InterpSpec interpolation;

@@ -20,13 +20,13 @@
 namespace procbake {
 
 struct LutTile {
-    std::string name;       ///< artifact stem: "lut_f_0_water", "lut_f2", "lut_r"
-    int size_x = 0;         ///< N_x, texels per row
-    int size_y = 0;         ///< N_y, rows
-    double period_x = 0;    ///< P_x, domain units the tile covers along x (> 0)
-    double period_y = 0;    ///< P_y
+    std::string name;  ///< artifact stem: "lut_f_0_water", "lut_f2", "lut_r"
+    int size_x = 0;  ///< N_x, texels per row
+    int size_y = 0;  ///< N_y, rows
+    double period_x = 0;  ///< P_x, domain units the tile covers along x (> 0)
+    double period_y = 0;  ///< P_y
     std::vector<uint16_t> codes;  ///< N_x·N_y, row-major, the 16-bit codes
-    std::vector<double> values;   ///< codes[i] / 65535
+    std::vector<double> values;  ///< codes[i] / 65535
 };
 
 /// Evaluates a pattern that is periodic with `period` (built with it) at the N_x × N_y

@@ -22,7 +22,7 @@ namespace procbake {
 struct Pattern {
     FunctionKind kind = FunctionKind::fbm;
     Octaves main;  ///< the function's own table
-    Octaves aux;   ///< second table (sand grain, grass clumps), unused otherwise
+    Octaves aux;  ///< second table (sand grain, grass clumps), unused otherwise
     std::array<double, 2> range{0, 1};
 };
 
@@ -49,8 +49,7 @@ inline Rgb ramp_color(const Ramp& r, double p, const float* tex)
         double k = r.lo + (r.hi - r.lo) * p;
         return {tex[0] * k, tex[1] * k, tex[2] * k};
     }
-    return {r.c0[0] + (r.c1[0] - r.c0[0]) * p, r.c0[1] + (r.c1[1] - r.c0[1]) * p,
-            r.c0[2] + (r.c1[2] - r.c0[2]) * p};
+    return {r.c0[0] + (r.c1[0] - r.c0[0]) * p, r.c0[1] + (r.c1[1] - r.c0[1]) * p, r.c0[2] + (r.c1[2] - r.c0[2]) * p};
 }
 
 }  // namespace procbake

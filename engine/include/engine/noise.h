@@ -35,8 +35,7 @@ double perlin2(const NoisePerm& perm, double x, double y);
 /// integer period of their axis before hashing, so n(x + px, y) = n(x, y) for every x.
 /// A period ≤ 0 leaves its axis aperiodic: that axis then hashes exactly as perlin3
 /// does (perlin3_periodic(…, 0, 0, 0) equals perlin3 bit for bit). Range as perlin3/2.
-double perlin3_periodic(const NoisePerm& perm, double x, double y, double z, int64_t px, int64_t py,
-                        int64_t pz);
+double perlin3_periodic(const NoisePerm& perm, double x, double y, double z, int64_t px, int64_t py, int64_t pz);
 double perlin2_periodic(const NoisePerm& perm, double x, double y, int64_t px, int64_t py);
 
 /// Worley cellular noise (S. Worley, "A Cellular Texture Basis Function", SIGGRAPH 96):

@@ -45,16 +45,16 @@ namespace procbake {
 // NoisePrecision { exact, fast } is declared in engine/job.h (a job chooses it).
 
 /// perlin3(perm, x[i], y[i], z[i]) for i < n.
-void perlin3_batch(const NoisePerm& perm, const double* x, const double* y, const double* z, size_t n,
-                   double* out, NoisePrecision precision = NoisePrecision::exact);
+void perlin3_batch(const NoisePerm& perm, const double* x, const double* y, const double* z, size_t n, double* out,
+                   NoisePrecision precision = NoisePrecision::exact);
 /// perlin2(perm, x[i], y[i]) for i < n.
 void perlin2_batch(const NoisePerm& perm, const double* x, const double* y, size_t n, double* out,
                    NoisePrecision precision = NoisePrecision::exact);
 
 /// eval_fractal(kind, t, x[i], y[i], z[i], dims) for i < n, any FunctionKind that
 /// eval_fractal accepts.
-void fractal_batch(FunctionKind kind, const Octaves& t, const double* x, const double* y, const double* z,
-                   size_t n, int dims, double* out, NoisePrecision precision = NoisePrecision::exact);
+void fractal_batch(FunctionKind kind, const Octaves& t, const double* x, const double* y, const double* z, size_t n,
+                   int dims, double* out, NoisePrecision precision = NoisePrecision::exact);
 /// fbm(t, …) for i < n.
 inline void fbm_batch(const Octaves& t, const double* x, const double* y, const double* z, size_t n, int dims,
                       double* out, NoisePrecision precision = NoisePrecision::exact)
@@ -64,8 +64,8 @@ inline void fbm_batch(const Octaves& t, const double* x, const double* y, const 
 
 /// pattern_value(p, x[i], y[i], z[i], dims) for i < n. Range [0, 1]. `precision` is
 /// passed to the fractal sums it evaluates (kinds without a fast kernel use exact).
-void pattern_batch(const Pattern& p, const double* x, const double* y, const double* z, size_t n, int dims,
-                   double* out, NoisePrecision precision = NoisePrecision::exact);
+void pattern_batch(const Pattern& p, const double* x, const double* y, const double* z, size_t n, int dims, double* out,
+                   NoisePrecision precision = NoisePrecision::exact);
 
 /// The kernel NoisePrecision::fast runs now: "AVX512-VBMI float32x16", or
 /// "none (exact fallback)" (CPU without it, SIMD off or restricted below AVX3).

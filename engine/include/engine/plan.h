@@ -14,44 +14,44 @@
 namespace procbake {
 
 struct BakeInputs {
-    const Image* texture = nullptr;      ///< required, 4 channels, linear
+    const Image* texture = nullptr;  ///< required, 4 channels, linear
     const Image* heightfield = nullptr;  ///< optional, channel 0 is the height (data)
-    const Image* labels = nullptr;       ///< optional, channel 0 holds label/255 (data)
+    const Image* labels = nullptr;  ///< optional, channel 0 holds label/255 (data)
 };
 
 struct Plan {
     int tex_w = 0, tex_h = 0;
     int out_w = 0, out_h = 0;
-    double footprint = 0;      ///< texels per output pixel (max of x, y); band limit input
-    int dims = 2;              ///< 3 when a heightfield lifts P to (x, y, height) (direct only)
+    double footprint = 0;  ///< texels per output pixel (max of x, y); band limit input
+    int dims = 2;  ///< 3 when a heightfield lifts P to (x, y, height) (direct only)
     InterpMode interp = InterpMode::bilinear;
     WrapMode wrap = WrapMode::clamp;
     Selection selection = Selection::single;
     BlendMode blend = BlendMode::uniform;
     bool use_lut = false;
-    int samples = 1;           ///< samples per pixel: 1, 4 or 16
-    int sample_grid = 1;       ///< side of the stratified grid: 1, 2 or 4 (samples = grid²)
+    int samples = 1;  ///< samples per pixel: 1, 4 or 16
+    int sample_grid = 1;  ///< side of the stratified grid: 1, 2 or 4 (samples = grid²)
     bool band_limit = true;
-    bool has_alpha = false;                ///< some texel has alpha ≠ 1
-    std::vector<int> texel_material;       ///< per texel: material index, −1 for none
-    std::vector<double> texel_coef;        ///< per texel: coef of its material (0 for none)
+    bool has_alpha = false;  ///< some texel has alpha ≠ 1
+    std::vector<int> texel_material;  ///< per texel: material index, −1 for none
+    std::vector<double> texel_coef;  ///< per texel: coef of its material (0 for none)
     std::vector<int64_t> texels_per_material;
-    std::vector<int> materials_used;       ///< materials some texel uses with coef > 0
-    bool eval_f2 = false;                  ///< non-uniform blend with some material in use
-    bool eval_r = false;                   ///< fractal interpolation with amplitude > 0
+    std::vector<int> materials_used;  ///< materials some texel uses with coef > 0
+    bool eval_f2 = false;  ///< non-uniform blend with some material in use
+    bool eval_r = false;  ///< fractal interpolation with amplitude > 0
     bool eval_height = false, eval_normal = false;
     /// SPEC §5: the period (P_x, P_y) of every function, in domain units (texels);
     /// {0, 0}: aperiodic (period "none").
     std::array<double, 2> period{};
     std::array<double, 2> period_pixels{};  ///< the period in output pixels per axis (0: none)
-    std::array<double, 2> repeats{};        ///< texture extent / period per axis (0: none)
-    bool repeats_inside = false;            ///< some axis repeats more than once inside the texture
+    std::array<double, 2> repeats{};  ///< texture extent / period per axis (0: none)
+    bool repeats_inside = false;  ///< some axis repeats more than once inside the texture
     /// LUT bakes: every tile is lut_nx × lut_ny texels over its function's period;
     /// lut_density = the texels per domain unit it came from (0 with explicit sizes).
     int lut_nx = 0, lut_ny = 0;
     double lut_density = 0;
-    int lut_tiles = 0;                      ///< tiles the plan builds
-    std::vector<std::string> notes;        ///< what was skipped and why, ties, fallbacks
+    int lut_tiles = 0;  ///< tiles the plan builds
+    std::vector<std::string> notes;  ///< what was skipped and why, ties, fallbacks
 };
 
 /// Resolves the plan. Errors: missing texture, label selection without a label map,

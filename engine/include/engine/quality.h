@@ -95,21 +95,21 @@ struct QualityAttempt {
 
 /// How an error budget (job.quality) was met.
 struct QualitySearch {
-    double max_rmse = 0;      ///< the budget
-    QualityChoice chosen;     ///< the candidate baked last; its predicted_rmse as predicted then
+    double max_rmse = 0;  ///< the budget
+    QualityChoice chosen;  ///< the candidate baked last; its predicted_rmse as predicted then
     double measured_rmse = 0;
-    double floor_rmse = 0;    ///< direct evaluation at kReferenceOctaves against the reference
+    double floor_rmse = 0;  ///< direct evaluation at kReferenceOctaves against the reference
     std::vector<QualityAttempt> attempts;  ///< in order, the last one is `chosen`
-    QualityModel model;       ///< the model after any rescaling
+    QualityModel model;  ///< the model after any rescaling
 };
 
 /// A bake together with its error against its reference (sparse pixels).
 struct MeasuredBake {
-    Job job;                  ///< the job as baked: with a budget, its chosen lut.size and octaves
-    BakeResult result;        ///< result.accuracy is set
-    Job reference;            ///< reference_job(job, converged)
-    bool converged = false;   ///< the reference has kReferenceOctaves (with a budget)
-    int pixels = 0;           ///< sparse pixels measured
+    Job job;  ///< the job as baked: with a budget, its chosen lut.size and octaves
+    BakeResult result;  ///< result.accuracy is set
+    Job reference;  ///< reference_job(job, converged)
+    bool converged = false;  ///< the reference has kReferenceOctaves (with a budget)
+    int pixels = 0;  ///< sparse pixels measured
     std::optional<QualitySearch> quality;  ///< with a budget only
 };
 

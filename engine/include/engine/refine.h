@@ -27,7 +27,10 @@
 namespace procbake {
 
 /// Uniform blend, eq. 3: T = tex·(1 − c) + f·c.
-inline double blend_uniform(double tex, double f, double c) { return tex * (1 - c) + f * c; }
+inline double blend_uniform(double tex, double f, double c)
+{
+    return tex * (1 - c) + f * c;
+}
 /// Non-uniform blend, eq. 4: T = tex·(1 − c·f2) + f·c·f2.
 inline double blend_nonuniform(double tex, double f, double c, double f2)
 {
@@ -39,7 +42,10 @@ inline double blend_nonuniform(double tex, double f, double c, double f2)
 /// tiles — exactly the direct bake of the same job without `lut` (SPEC §5: the functions
 /// are periodic with the job's period on both paths), the reference a LUT bake is
 /// measured against. Jobs without `lut` are always evaluated directly.
-enum class LutEvaluation { tiles, direct };
+enum class LutEvaluation {
+    tiles,
+    direct
+};
 
 /// A rectangle of output pixels, [x0, x1) × [y0, y1).
 struct Region {
@@ -74,9 +80,9 @@ struct BakeOptions {
 struct EvalCounts {
     std::vector<uint64_t> material;  ///< pattern evaluations per material index
     uint64_t f2 = 0;
-    uint64_t r = 0;                  ///< R evaluations (4 per fractal sample)
-    uint64_t lut_samples = 0;        ///< bilinear tile look-ups (LUT bakes)
-    uint64_t samples = 0;            ///< sample points computed
+    uint64_t r = 0;  ///< R evaluations (4 per fractal sample)
+    uint64_t lut_samples = 0;  ///< bilinear tile look-ups (LUT bakes)
+    uint64_t samples = 0;  ///< sample points computed
 };
 
 struct StageTime {
@@ -95,8 +101,8 @@ struct BakeResult {
     Plan plan;
     Region region;  ///< the output pixels baked (the whole output unless BakeOptions::region)
     Image refined;  ///< region-sized (out_w × out_h by default), RGBA (RGB without alpha), linear
-    Image height;   ///< 1 channel data, when asked
-    Image normal;   ///< 3 channels data, tangent space, OpenGL (+Y up), when asked
+    Image height;  ///< 1 channel data, when asked
+    Image normal;  ///< 3 channels data, tangent space, OpenGL (+Y up), when asked
     Image offsets;  ///< fractal: tex_w × tex_h, 2 channels, the o(U) integers k (o = k/256)
     /// The tiles, shared with the process-wide tile cache (a strip or a preview that
     /// reuses a tile copies nothing); immutable.

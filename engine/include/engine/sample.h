@@ -18,18 +18,19 @@ inline int64_t wrap_index(int64_t i, int64_t n, WrapMode mode)
     if (n <= 1)
         return 0;
     switch (mode) {
-    case WrapMode::repeat: {
-        int64_t r = i % n;
-        return r < 0 ? r + n : r;
-    }
-    case WrapMode::clamp: return i < 0 ? 0 : (i >= n ? n - 1 : i);
-    case WrapMode::mirror: {
-        int64_t period = 2 * n;
-        int64_t r = i % period;
-        if (r < 0)
-            r += period;
-        return r < n ? r : period - 1 - r;
-    }
+        case WrapMode::repeat: {
+            int64_t r = i % n;
+            return r < 0 ? r + n : r;
+        }
+        case WrapMode::clamp:
+            return i < 0 ? 0 : (i >= n ? n - 1 : i);
+        case WrapMode::mirror: {
+            int64_t period = 2 * n;
+            int64_t r = i % period;
+            if (r < 0)
+                r += period;
+            return r < n ? r : period - 1 - r;
+        }
     }
     return 0;
 }
@@ -74,7 +75,7 @@ void corner_offset(uint64_t seed, int64_t cx, int64_t cy, int* kx, int* ky);
 /// ŵ_i = w_i·r_i / Σ w_j·r_j. The result is in [0, 1] and sums to 1. With r_min > 0 the
 /// denominator is ≥ r_min·Σw; when it is below 1e-12 (possible only with r_min = 0)
 /// the bilinear weights are returned. amplitude = 0 returns the bilinear weights exactly.
-std::array<double, 4> fractal_weights(const std::array<double, 4>& w, const std::array<double, 4>& R,
-                                      double r_min, double amplitude);
+std::array<double, 4> fractal_weights(const std::array<double, 4>& w, const std::array<double, 4>& R, double r_min,
+                                      double amplitude);
 
 }  // namespace procbake

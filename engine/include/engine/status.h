@@ -10,15 +10,15 @@ namespace procbake {
 
 enum class ErrorKind {
     invalid_input,  ///< the caller's data is wrong (exit code 2, HTTP 4xx)
-    too_large,      ///< a size limit was exceeded (HTTP 413)
-    io,             ///< a file could not be read or written
-    canceled,       ///< the caller asked to stop
-    internal        ///< a bug or an unexpected failure (exit code 1, HTTP 500)
+    too_large,  ///< a size limit was exceeded (HTTP 413)
+    io,  ///< a file could not be read or written
+    canceled,  ///< the caller asked to stop
+    internal  ///< a bug or an unexpected failure (exit code 1, HTTP 500)
 };
 
 struct Error {
     ErrorKind kind = ErrorKind::internal;
-    std::string field;    ///< dotted path of the offending field, may be empty
+    std::string field;  ///< dotted path of the offending field, may be empty
     std::string message;  ///< full human-readable message (already names field and value)
 };
 
@@ -28,7 +28,8 @@ inline Error invalid(std::string field, std::string message)
 }
 
 /// A value or an Error.
-template <typename T> class Result {
+template <typename T>
+class Result {
 public:
     Result(T value) : m_v(std::move(value)) {}
     Result(Error e) : m_v(std::move(e)) {}
