@@ -121,3 +121,6 @@ add_test(NAME period_e2e
 add_test(NAME artifact_hashes
          COMMAND ${Python3_EXECUTABLE} ${CMAKE_CURRENT_SOURCE_DIR}/e2e/artifact_hashes_test.py
                  $<TARGET_FILE:procbake> ${PROJECT_SOURCE_DIR})
+
+# Formatting (issue 12): every tracked C++ file matches the checked-in .clang-format.
+add_test(NAME format COMMAND bash ${PROJECT_SOURCE_DIR}/scripts/format.sh --check)
