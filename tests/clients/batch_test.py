@@ -52,7 +52,7 @@ TEMPLATE = {
     "materials": [{"match": "#3050a0", "function": "water", "coef": 0.4},
                   {"match": "#c0a870", "function": "sand", "coef": 0.5}],
     "blend": {"mode": "nonuniform"},
-    "lut": {"size": 32, "period": 4},
+    "lut": {"size": 32}, "period": 4,
     "outputs": ["refined", "luts", "height", "normal"],
 }
 

@@ -80,7 +80,7 @@ def main():
     s.interpolation, s.r_min, s.H, s.lacunarity, s.octaves = ip["mode"], ip["r_min"], ip["H"], ip["lacunarity"], ip["octaves"]
     s.blend = job["blend"]["mode"]
     s.scale = job["output"]["scale"]
-    s.lut_size = str(job["lut"]["size"])
+    s.lut_size = "256"  # the panel's sizes are powers of two; the sample job gives a density
     s.wrap, s.s_r = ip["wrap"], ip["scale"]
     s.seed = job["seed"]
     s.result = "REBUILD"
@@ -91,12 +91,13 @@ def main():
     q = ui.build_job(s)
     check(q.get("quality") == {"max_rmse": 0.01} and "size" not in q["lut"], "quality budget sent: %s" % q.get("quality"))
     s.max_rmse = 0.0
-    s.period = job["lut"]["period"]
+    s.period = 8.0
     sent = ui.build_job(s)
     check([m["match"] for m in sent["materials"]] == [m["match"] for m in job["materials"]],
           "panel colours round-trip to the job's hex colours: %s" % [m["match"] for m in sent["materials"]])
     check(sent["interpolation"]["wrap"] == ip["wrap"] and sent["interpolation"]["scale"] == ip["scale"]
-          and sent["lut"].get("period") == job["lut"]["period"], "wrap, s_r and period sent: %s" % sent["interpolation"])
+          and sent.get("period") == 8.0 and "period" not in sent["lut"],
+          "wrap, s_r and the top-level period sent: %s %s" % (sent["interpolation"], sent.get("period")))
 
     # ETA: extrapolated from the progress since running began (closed form: 10 s for 25 %).
     probe = jobs.Job("probe", "", "", {}, {}, "", None)

@@ -195,13 +195,13 @@ try:
     print("preview 4096x4096 refused in %.3f s, peak RSS +%d kB" % (dt, grown))
 
     # Previews bound the LUT stage (it has no progress callback, so no timeout stops it).
-    st, hd, data = preview(small_job(lut={"size": 4096, "period": 4}), {"texture": png(8, 8)})
+    st, hd, data = preview(small_job(lut={"size": 4096}), {"texture": png(8, 8)})
     expect("preview lut.size 4096", st, data, 413, "lut.size", hd)
     c.check(b"4096" in data and b"512" in data, "the preview lut.size message names 4096 and 512: %r" % data[:300])
-    st, hd, data = preview(small_job(lut={"size": 1024, "period": 4}), {"texture": png(8, 8)})
+    st, hd, data = preview(small_job(lut={"size": 1024}), {"texture": png(8, 8)})
     expect("preview lut.size 1024 (a job may)", st, data, 413, "lut.size", hd)
     c.check(b"preview" in data and b"512" in data, "the message says previews allow 512: %r" % data[:300])
-    st, _, p = submit(d, small_job(lut={"size": 1024, "period": 4}), token=tok)
+    st, _, p = submit(d, small_job(lut={"size": 1024}), token=tok)
     c.check(st == 202, "a job may use lut.size 1024: %d %s" % (st, p))
 
     # The preview slot is taken before the body is read: two uploads that stall hold both

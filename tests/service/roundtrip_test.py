@@ -35,14 +35,16 @@ try:
     lf.pop("report.json", None)
     rf_report = rf.pop("report.json", None)
     rf_all = dict(rf)
-    # POV-Ray stamps its render date into verify.png: compare that one by its pixels.
-    if "pov/verify.png" in lf or "pov/verify.png" in rf:
-        lf.pop("pov/verify.png", None)
-        rf.pop("pov/verify.png", None)
-        r = subprocess.run([procbake, "compare", os.path.join(local_out, "pov", "verify.png"),
-                            os.path.join(remote_out, "pov", "verify.png"), "--tolerance", "0"],
-                           capture_output=True, text=True, timeout=60)
-        c.check(r.returncode == 0, "verify renders differ: " + r.stdout + r.stderr)
+    # POV-Ray stamps its render date into its renders (verify.png, or verify_w<k>.png per
+    # window): compare those by their pixels.
+    renders = sorted(k for k in set(lf) | set(rf) if k.startswith("pov/verify") and k.endswith(".png"))
+    c.check(renders, "the verify step left no render to compare")
+    for name in renders:
+        lf.pop(name, None)
+        rf.pop(name, None)
+        r = subprocess.run([procbake, "compare", os.path.join(local_out, name), os.path.join(remote_out, name),
+                            "--tolerance", "0"], capture_output=True, text=True, timeout=60)
+        c.check(r.returncode == 0, name + ": verify renders differ: " + r.stdout + r.stderr)
     c.check(len(lf) >= 10, "local bake made %d artifacts" % len(lf))
     c.check(lf == rf, "remote artifacts differ from the local bake: %s" %
             sorted(k for k in set(lf) | set(rf) if lf.get(k) != rf.get(k)))
@@ -56,7 +58,7 @@ try:
     j = json.loads(body)
     c.check(st == 200 and j["state"] == "succeeded" and j["progress"] == 1.0, "job view: %s" % body[:200])
     c.check(j["plan"]["interpolation"] == "fractal" and j["timings"], "plan and timings in the job view")
-    c.check(j["job"]["texture"] == "texture.png" and "/" not in j["job"]["heightfield"], "no server paths in the job")
+    c.check(j["job"]["texture"] == "texture.png" and "/" not in json.dumps(j["job"]), "no server paths in the job")
     st, h, body = request(d, "GET", "/v1/jobs/%s/artifacts" % job_id)
     arts = json.loads(body)["artifacts"]
     names = {a["name"]: a for a in arts}

@@ -162,19 +162,17 @@ def build_rebuild_group(report, images, name=None):
         return e.value
 
 
-def _period(job):
-    """The functions' period in texels from the report's job: a top-level `period` (a
-    number or [Px, Py]) or `lut.period`. The rebuild tiles are square (one L)."""
-    p = job.get("period")
+def _period(report):
+    """The functions' period (P_x, P_y) in texels (SPEC §5): the plan's resolved
+    `period.texels`, else the job's top-level `period` (a number or [Px, Py])."""
+    p = (report.get("plan", {}).get("period") or {}).get("texels")
     if p is None:
-        p = (job.get("lut") or {}).get("period")
-    if isinstance(p, dict):
-        p = p.get("x", p.get("value"))
-    if isinstance(p, (list, tuple)):
-        p = p[0]
-    if p is None:
+        p = report["job"].get("period")
+    if isinstance(p, (int, float)):
+        p = [p, p]
+    if not isinstance(p, (list, tuple)) or len(p) != 2:
         raise ValueError("report.json names no period: the rebuild needs the LUT tiles' period")
-    return float(p)
+    return float(p[0]), float(p[1])
 
 
 def build_rebuild_group_steps(report, images, name=None):
@@ -186,7 +184,7 @@ def build_rebuild_group_steps(report, images, name=None):
     interp = plan["interpolation"]
     wrap = plan["wrap"]
     blend = plan["blend"]
-    L = _period(job)
+    Lx, Ly = _period(report)
     seed = int(job.get("seed", 0))
     used = [m["index"] for m in plan["materials"] if m["evaluated"]]
     name = name or "%s %s" % (GROUP_PREFIX, report.get("id", "bake"))
@@ -240,9 +238,11 @@ def build_rebuild_group_steps(report, images, name=None):
                 off = b.sep(b.image(images["offsets"], texel_uv(cx, cy), "Closest", "EXTEND"))
                 kx = b.floor(b.add(b.mul(off[0], 65535.0 / 4.0), 0.5))
                 ky = b.floor(b.add(b.mul(off[1], 65535.0 / 4.0), 0.5))
-                qx = b.add(b.mul(u, s_r), b.math("MODULO", b.div(kx, 256.0), L))
-                qy = b.add(b.mul(v, s_r), b.math("MODULO", b.div(ky, 256.0), L))
-                R = b.scalar_of(b.image(images["lut_r"], b.vec(b.div(qx, L), b.sub(1.0, b.div(qy, L))),
+                # R's tile covers its own period in q = P·s_r + o: (P_x·s_r, P_y·s_r).
+                LRx, LRy = Lx * s_r, Ly * s_r
+                qx = b.add(b.mul(u, s_r), b.math("MODULO", b.div(kx, 256.0), LRx))
+                qy = b.add(b.mul(v, s_r), b.math("MODULO", b.div(ky, 256.0), LRy))
+                R = b.scalar_of(b.image(images["lut_r"], b.vec(b.div(qx, LRx), b.sub(1.0, b.div(qy, LRy))),
                                         "Linear", "REPEAT"))
                 r = b.add(r_min, b.mul(1.0 - r_min, b.add(1.0 - a, b.mul(a, R))))
                 wr.append(b.mul(w, r))
@@ -251,9 +251,9 @@ def build_rebuild_group_steps(report, images, name=None):
             weights = [b.div(x, total) for x in wr]
 
     def tile(img, ofs):
-        # Offsets are reduced modulo L in double here, so the float sums stay small.
-        ox, oy = math.fmod(ofs[0], L), math.fmod(ofs[1], L)
-        vec = b.vec(b.div(b.add(u, ox), L), b.sub(1.0, b.div(b.add(v, oy), L)))
+        # Offsets are reduced modulo the period in double here, so the float sums stay small.
+        ox, oy = math.fmod(ofs[0], Lx), math.fmod(ofs[1], Ly)
+        vec = b.vec(b.div(b.add(u, ox), Lx), b.sub(1.0, b.div(b.add(v, oy), Ly)))
         return b.scalar_of(b.image(img, vec, "Linear", "REPEAT"))
 
     # Per-material terms, shared by the corners: T = t + c·f2·(F(p, t) − t).

@@ -116,7 +116,7 @@ def build_job(settings):
     # Period 0: the key is left out and the engine's default applies (SPEC §5: the texture's
     # size with wrap repeat, else at least 64 texels per axis).
     if settings.period > 0:
-        job["lut"]["period"] = float("%.6g" % settings.period)  # Blender floats are float32
+        job["period"] = float("%.6g" % settings.period)  # both axes; Blender floats are float32
     # A quality budget picks the LUT size and octave counts itself (docs/accuracy.md).
     if settings.max_rmse > 0:
         job["quality"] = {"max_rmse": float("%.6g" % settings.max_rmse)}
