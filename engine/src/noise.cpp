@@ -188,32 +188,14 @@ std::array<double, 2> worley_point2(uint64_t seed, int64_t cx, int64_t cy)
 
 namespace {
 
-// Cells of the 5×5(×5) neighbourhood in the order a search should visit them: by the
-// least distance any point of the cell can have (its gap), known only per point, so by
-// its lower bound Σ max(|d| − 1, 0)² and then by the number of non-zero offsets
-// (centre, faces, edges, corners, then the outer ring). Near cells first make the
-// current best small early, so the gap test skips most far cells.
+// Cells of the 5×5(×5) neighbourhood in the order a search should visit them
+// (worley_cell_order): by the least distance any point of the cell can have (its gap),
+// known only per point, so by its lower bound Σ max(|d| − 1, 0)² and then by the number
+// of non-zero offsets (centre, faces, edges, corners, then the outer ring). Near cells
+// first make the current best small early, so the gap test skips most far cells.
 template <int D>
 struct CellOrder {
-    std::array<std::array<int, 3>, D == 3 ? 125 : 25> d{};
-    CellOrder()
-    {
-        size_t n = 0;
-        for (int z = (D == 3 ? -2 : 0); z <= (D == 3 ? 2 : 0); ++z)
-            for (int y = -2; y <= 2; ++y)
-                for (int x = -2; x <= 2; ++x)
-                    d[n++] = {x, y, z};
-        auto key = [](const std::array<int, 3>& c) {
-            int far = 0, nonzero = 0;
-            for (int v : c) {
-                int a = v < 0 ? -v : v;
-                far += a > 1 ? (a - 1) * (a - 1) : 0;
-                nonzero += a != 0;
-            }
-            return far * 8 + nonzero;
-        };
-        std::stable_sort(d.begin(), d.end(), [&](const auto& a, const auto& b) { return key(a) < key(b); });
-    }
+    std::vector<std::array<int, 3>> d = worley_cell_order(D);
 };
 
 inline double gap(int d, double f)
@@ -268,6 +250,26 @@ Worley worley_search(uint64_t seed, double x, double y, double z, int64_t px, in
 }
 
 }  // namespace
+
+std::vector<std::array<int, 3>> worley_cell_order(int dims)
+{
+    std::vector<std::array<int, 3>> d;
+    for (int z = (dims == 3 ? -2 : 0); z <= (dims == 3 ? 2 : 0); ++z)
+        for (int y = -2; y <= 2; ++y)
+            for (int x = -2; x <= 2; ++x)
+                d.push_back({x, y, z});
+    auto key = [](const std::array<int, 3>& c) {
+        int far = 0, nonzero = 0;
+        for (int v : c) {
+            int a = v < 0 ? -v : v;
+            far += a > 1 ? (a - 1) * (a - 1) : 0;
+            nonzero += a != 0;
+        }
+        return far * 8 + nonzero;
+    };
+    std::stable_sort(d.begin(), d.end(), [&](const auto& a, const auto& b) { return key(a) < key(b); });
+    return d;
+}
 
 std::array<uint64_t, 3> worley_cell_bits(uint64_t seed, int64_t cx, int64_t cy, int64_t cz)
 {

@@ -436,21 +436,7 @@ private:
         // then by non-zero offsets), each skipped when its gap² exceeds the current bound
         // by a relative 1e-12, as the engine does: the result is the minimum (second
         // minimum) over all cells either way, so the same bits.
-        std::vector<std::array<int, 3>> cells;
-        for (int dz = (D == 3 ? -2 : 0); dz <= (D == 3 ? 2 : 0); ++dz)
-            for (int dy = -2; dy <= 2; ++dy)
-                for (int dx = -2; dx <= 2; ++dx)
-                    cells.push_back({dx, dy, dz});
-        auto key = [](const std::array<int, 3>& c) {
-            int far = 0, nonzero = 0;
-            for (int v : c) {
-                int a = v < 0 ? -v : v;
-                far += a > 1 ? (a - 1) * (a - 1) : 0;
-                nonzero += a != 0;
-            }
-            return far * 8 + nonzero;
-        };
-        std::stable_sort(cells.begin(), cells.end(), [&](const auto& a, const auto& b) { return key(a) < key(b); });
+        const std::vector<std::array<int, 3>> cells = worley_cell_order(D);
         const bool f2_needed = result != "sqrt(wf1)";
         const std::string bound = f2_needed ? "wf2" : "wf1";
         const std::string args = "cx, cy, cz, fx, fy, fz";

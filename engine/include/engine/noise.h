@@ -6,6 +6,7 @@
 ///  - Deterministic: the same (perm, point) gives the same bits on every thread and run.
 ///  - Perlin noise is 0 at every lattice point (integer coordinates).
 #include <array>
+#include <vector>
 #include <cmath>
 #include <cstdint>
 
@@ -59,6 +60,11 @@ std::array<double, 3> worley_point3(uint64_t seed, int64_t cx, int64_t cy, int64
 /// c_k + bits[k]·2^-53, bits[k] < 2^53 (the 2-D point uses bits 0 and 1 of cz = 0). For
 /// re-implementations that read the points as exact data (the POV scene, server/job/pov.h).
 std::array<uint64_t, 3> worley_cell_bits(uint64_t seed, int64_t cx, int64_t cy, int64_t cz);
+/// The cells of the 5×5 (dims 2) or 5×5×5 (dims 3) neighbourhood, as offsets (z = 0 in
+/// 2-D), in the order the Worley search visits them: by the lower bound Σ max(|d| − 1, 0)²
+/// of their gap, then by the number of non-zero offsets. Re-implementations of the search
+/// (the POV-Ray scene) take this order to reproduce the engine's minimum bit for bit.
+std::vector<std::array<int, 3>> worley_cell_order(int dims);
 /// worley2(…).f1 and worley3(…).f1, bit for bit, searching fewer cells (F2 not needed).
 double worley2_f1(uint64_t seed, double x, double y, int64_t px = 0, int64_t py = 0);
 double worley3_f1(uint64_t seed, double x, double y, double z, int64_t px = 0, int64_t py = 0, int64_t pz = 0);
