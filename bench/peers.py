@@ -210,7 +210,7 @@ class Bench:
             "| procbake, equivalent job, %d², bake stages | %s | %.3g | **%.1f×** |" % (side, fmt_s(ours["compute"]), ours_pps, ours_pps / bl_pps),
             "| procbake, equivalent job, %d², end to end (read, bake, write EXR+PNG16) | %s | %.3g | %.1f× |" % (
                 side, fmt_s(ours["wall"]), px / ours["wall"]["median"], (px / ours["wall"]["median"]) / (px / bt["median"])),
-            "| procbake sample job (4 materials, fractal interpolation, heightfield), %d², direct | %s | %.3g | **%.1f×** |" % (
+            "| procbake sample job (4 materials, fractal interpolation), %d², direct | %s | %.3g | **%.1f×** |" % (
                 big, fmt_s(sd["compute"]), d_pps, d_pps / bl_pps),
             "| procbake sample job, %d², direct, precision fast | %s | %.3g | **%.1f×** |" % (
                 big, fmt_s(sf["compute"]), f_pps, f_pps / bl_pps),
@@ -389,12 +389,11 @@ class Bench:
                     raise RuntimeError("procbaked did not start")
                 time.sleep(0.1)
             job = self.sample_job(side, lut=True)
-            job["texture"], job["heightfield"] = "texture.png", "height.png"
+            job["texture"] = "texture.png"  # LUT tiles are 2-D: the sample has no heightfield (SPEC §5)
             boundary = "pb" + uuid.uuid4().hex
             body = b""
             for name, fn, blob, ct in (("job", "job.json", json.dumps(job).encode(), "application/json"),
-                                       ("texture", "texture.png", open(os.path.join(self.work, "texture.png"), "rb").read(), "image/png"),
-                                       ("heightfield", "height.png", open(os.path.join(self.work, "height.png"), "rb").read(), "image/png")):
+                                       ("texture", "texture.png", open(os.path.join(self.work, "texture.png"), "rb").read(), "image/png")):
                 body += b"--" + boundary.encode() + b"\r\n"
                 body += ('Content-Disposition: form-data; name="%s"; filename="%s"\r\n' % (name, fn)).encode()
                 body += ("Content-Type: %s\r\n\r\n" % ct).encode() + blob + b"\r\n"
@@ -437,7 +436,7 @@ class Bench:
         lat.sort()
         p50 = lat[len(lat) // 2]
         p99 = lat[min(len(lat) - 1, int(round(0.99 * (len(lat) - 1))))]
-        self.md += ["The sample job (LUT tiles, fractal interpolation, heightfield) at %d², refined PNG returned; "
+        self.md += ["The sample job (LUT tiles, fractal interpolation) at %d², refined PNG returned; "
                     "procbaked on 127.0.0.1 (`--insecure-no-auth --max-previews 4`), 4 client threads × %d requests, "
                     "a fresh connection each." % (side, per_client), "",
                     "| requests | p50 | p99 | max | throughput |", "|---|---|---|---|---|",

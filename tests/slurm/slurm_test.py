@@ -42,7 +42,9 @@ with open(os.path.join(sample_dir, "job.json"), "rb") as f:
     sample_job = f.read()
 images = {}
 for part in ("texture", "heightfield"):
-    name = json.loads(sample_job)[part]
+    name = json.loads(sample_job).get(part)
+    if name is None:
+        continue
     with open(os.path.join(sample_dir, name), "rb") as f:
         images[part] = f.read()
 
