@@ -36,9 +36,13 @@ python3 - "$arts/report.json" <<'PY'
 import json, sys
 r = json.load(open(sys.argv[1]))
 v = r.get("verify", {})
-d = v.get("diff", {})
-print(f"daemon's sandboxed POV-Ray check: {v.get('status', 'not run')}: max {d.get('max_lsb16')} LSB16, "
-      f"RMSE {d.get('rmse_lsb16', 0):.4g} LSB16, PSNR {d.get('psnr_db', 0):.1f} dB (tolerance {v.get('tolerance_max_lsb16')})")
+wins = v.get("windows", [])
+print(f"daemon's sandboxed POV-Ray check: {v.get('status', 'not run')}: max {v.get('max_lsb16')} LSB16, "
+      f"RMSE {v.get('rmse_lsb16', 0):.4g} LSB16 over {v.get('values', 0)} values in {len(wins)} windows "
+      f"(tolerance {v.get('tolerance_max_lsb16')} LSB16, a constant)")
+for w in wins:
+    print(f"  window {w.get('role')} x {w.get('x0')}..{w.get('x1')} y {w.get('y0')}..{w.get('y1')}: "
+          f"max {w.get('diff', {}).get('max_lsb16')} LSB16")
 PY
 echo "independent POV-Ray check: rendering pov/verify.pov with a plain povray"
 ( cd "$arts/pov" && LC_ALL=C povray verify.ini >"$out/povray.log" 2>&1 )
