@@ -224,9 +224,11 @@ def main():
         with open(os.path.join(sample, "job.json"), "rb") as f:
             job = f.read()
         images = {}
-        for part, name in (("texture", "texture.png"), ("heightfield", "height.png")):
-            with open(os.path.join(sample, name), "rb") as f:
-                images[part] = f.read()
+        for part in ("texture", "heightfield", "labels"):  # the images the job names
+            name = json.loads(job).get(part)
+            if name:
+                with open(os.path.join(sample, name), "rb") as f:
+                    images[part] = f.read()
         tok = common.TOKENS["alice"]
         t2 = time.monotonic()
         st, _, body = common.submit(front, job, images, token=tok)
