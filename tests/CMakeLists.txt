@@ -124,3 +124,10 @@ add_test(NAME artifact_hashes
 
 # Formatting (issue 12): every tracked C++ file matches the checked-in .clang-format.
 add_test(NAME format COMMAND bash ${PROJECT_SOURCE_DIR}/scripts/format.sh --check)
+# Size (issue 12): no tracked C++/Python/JS source over 700 lines, no function over 120
+# (scripts/code_size.py, allow-list for data tables only); code_size_checker tests the checker.
+add_test(NAME code_size COMMAND ${Python3_EXECUTABLE} ${PROJECT_SOURCE_DIR}/scripts/code_size.py
+                                --root ${PROJECT_SOURCE_DIR})
+add_test(NAME code_size_checker
+         COMMAND ${Python3_EXECUTABLE} ${CMAKE_CURRENT_SOURCE_DIR}/scripts/code_size_test.py ${PROJECT_SOURCE_DIR})
+set_tests_properties(format code_size code_size_checker PROPERTIES LABELS style TIMEOUT 120)
