@@ -30,6 +30,197 @@ std::string fmt(const char* f, double a, double b = 0)
     return buf;
 }
 
+/// Every texel of every input image is finite (field names the image).
+Status check_finite(const BakeInputs& in)
+{
+    // read_image refuses NaN/Inf already; images built in code are checked here too,
+    // since one NaN texel would spread through every weight that touches it.
+    for (const Image* img : {in.texture, in.heightfield, in.labels}) {
+        if (!img)
+            continue;
+        const char* field = img == in.texture ? "texture" : img == in.heightfield ? "heightfield" : "labels";
+        for (size_t i = 0; i < img->pixels.size(); ++i)
+            if (!std::isfinite(img->pixels[i])) {
+                size_t texel = i / static_cast<size_t>(img->channels);
+                return invalid(field, std::string(field) + ": texel (" + std::to_string(texel % img->width) + ", " +
+                                          std::to_string(texel / img->width) + ") channel " +
+                                          std::to_string(i % img->channels) + " is " +
+                                          (std::isnan(img->pixels[i]) ? "NaN" : "infinite") +
+                                          ": image values must be finite");
+            }
+    }
+    return {};
+}
+
+/// Selection by colour: each texel takes the material whose reference colour is nearest
+/// in CIELAB (ties: the lower index).
+void select_by_colour(const Job& job, const Image& tex, Plan& p)
+{
+    const int nm = static_cast<int>(job.materials.size());
+    const size_t n = static_cast<size_t>(tex.width) * tex.height;
+    std::vector<Lab> refs(nm);
+    for (int m = 0; m < nm; ++m)
+        refs[m] = linear_rgb_to_lab(*job.materials[m].match);
+    int64_t ties = 0;
+    for (size_t i = 0; i < n; ++i) {
+        const float* t = &tex.pixels[i * 4];
+        Lab lab = linear_rgb_to_lab({t[0], t[1], t[2]});
+        int best = 0;
+        double best_d = lab_distance2(lab, refs[0]);
+        bool tie = false;
+        for (int m = 1; m < nm; ++m) {
+            double d = lab_distance2(lab, refs[m]);
+            if (d < best_d) {
+                best_d = d;
+                best = m;
+                tie = false;
+            } else if (d == best_d) {
+                tie = true;  // the lower index keeps it: deterministic
+            }
+        }
+        ties += tie;
+        p.texel_material[i] = best;
+    }
+    if (ties > 0)
+        p.notes.push_back(
+            fmt("selection: %.0f texel(s) equidistant from two reference colours; the first listed material "
+                "was chosen",
+                static_cast<double>(ties)));
+}
+
+/// Selection by label map: each texel takes the material naming its 8-bit label (-1: none).
+Status select_by_label(const Job& job, const BakeInputs& in, const Image& tex, Plan& p)
+{
+    const int nm = static_cast<int>(job.materials.size());
+    const size_t n = static_cast<size_t>(tex.width) * tex.height;
+    if (!in.labels || in.labels->empty())
+        return invalid("labels", "labels: label selection needs a label map image");
+    if (in.labels->width != tex.width || in.labels->height != tex.height)
+        return invalid("labels", "labels: " + std::to_string(in.labels->width) + "x" +
+                                     std::to_string(in.labels->height) + " must match the texture's size " +
+                                     std::to_string(tex.width) + "x" + std::to_string(tex.height));
+    int by_label[256];
+    std::fill(by_label, by_label + 256, -1);
+    for (int m = 0; m < nm; ++m)
+        by_label[*job.materials[m].label] = m;
+    int64_t unmatched = 0;
+    for (size_t i = 0; i < n; ++i) {
+        double v = in.labels->pixels[i * in.labels->channels];
+        int label = static_cast<int>(std::clamp(std::floor(v * 255.0 + 0.5), 0.0, 255.0));
+        p.texel_material[i] = by_label[label];
+        unmatched += by_label[label] < 0;
+    }
+    if (unmatched > 0)
+        p.notes.push_back(fmt("selection: %.0f texel(s) carry a label no material names; they keep the texture",
+                              static_cast<double>(unmatched)));
+    return {};
+}
+
+/// Which material each texel uses (p.selection), its coefficient, the texels per material
+/// and the materials in use, with a note for each material that is never evaluated.
+Status select_materials(const Job& job, const BakeInputs& in, const Image& tex, Plan& p)
+{
+    const size_t n = static_cast<size_t>(tex.width) * tex.height;
+    const int nm = static_cast<int>(job.materials.size());
+    p.texel_material.assign(n, -1);
+    p.texel_coef.assign(n, 0.0);
+    p.texels_per_material.assign(nm, 0);
+    switch (p.selection) {
+        case Selection::single:
+            if (nm > 0)
+                std::fill(p.texel_material.begin(), p.texel_material.end(), 0);
+            break;
+        case Selection::color_table:
+            select_by_colour(job, tex, p);
+            break;
+        case Selection::label_map:
+            if (Status st = select_by_label(job, in, tex, p); !st)
+                return st;
+            break;
+    }
+    for (size_t i = 0; i < n; ++i) {
+        int m = p.texel_material[i];
+        if (m >= 0) {
+            p.texel_coef[i] = job.materials[m].coef;
+            ++p.texels_per_material[m];
+        }
+    }
+    for (int m = 0; m < nm; ++m) {
+        if (p.texels_per_material[m] > 0 && job.materials[m].coef > 0)
+            p.materials_used.push_back(m);
+        else if (p.texels_per_material[m] == 0)
+            p.notes.push_back("material " + std::to_string(m) + " (" + to_string(job.materials[m].function.kind) +
+                              "): no texel selects it; never evaluated");
+        else
+            p.notes.push_back("material " + std::to_string(m) + " (" + to_string(job.materials[m].function.kind) +
+                              "): coef 0; never evaluated");
+    }
+    return {};
+}
+
+/// The period (SPEC §5) and how often it repeats inside the texture's extent.
+void plan_period(const Job& job, const Image& tex, Plan& p)
+{
+    p.period = resolved_period(job, tex.width, tex.height);
+    const int ext[2] = {tex.width, tex.height}, out_ext[2] = {p.out_w, p.out_h};
+    for (int a = 0; a < 2; ++a) {
+        if (!(p.period[a] > 0))
+            continue;
+        p.period_pixels[a] = p.period[a] * out_ext[a] / ext[a];
+        p.repeats[a] = ext[a] / p.period[a];
+        p.repeats_inside = p.repeats_inside || p.repeats[a] > 1.0 + 1e-9;
+    }
+    if (p.repeats_inside)
+        p.notes.push_back(
+            fmt("period: the pattern repeats %.4g x %.4g times inside the texture", p.repeats[0], p.repeats[1]));
+}
+
+/// The LUT tiles: how many, their texels per axis (lut.size, or lut.density over the
+/// period, a default density lowered to fit the memory cap), refused over the caps.
+Status plan_lut(const Job& job, Plan& p)
+{
+    p.lut_tiles = static_cast<int>(p.materials_used.size()) + (p.eval_f2 ? 1 : 0) + (p.eval_r ? 1 : 0);
+    const LutSpec& l = *job.lut;
+    auto texels = [&](double d, int a) { return static_cast<int64_t>(std::max(1.0, std::round(p.period[a] * d))); };
+    int64_t nx, ny;
+    if (l.size_x > 0 && l.size_y > 0) {
+        nx = l.size_x;
+        ny = l.size_y;
+    } else {
+        double d = l.density;
+        nx = texels(d, 0);
+        ny = texels(d, 1);
+        const int64_t tiles = std::max(1, p.lut_tiles);
+        if (l.density_is_default && (nx > kMaxLutSize || ny > kMaxLutSize || nx * ny * tiles > kMaxLutTexels)) {
+            // Lower the default density until every axis and the total fit.
+            double k =
+                std::min({static_cast<double>(kMaxLutSize) / nx, static_cast<double>(kMaxLutSize) / ny,
+                          std::sqrt(static_cast<double>(kMaxLutTexels) / (static_cast<double>(nx) * ny * tiles))});
+            while (k > 0 && (texels(d * k, 0) > kMaxLutSize || texels(d * k, 1) > kMaxLutSize ||
+                             texels(d * k, 0) * texels(d * k, 1) * tiles > kMaxLutTexels))
+                k *= 0.99;
+            p.notes.push_back(
+                fmt("lut: default density %.6g lowered to %.6g texels/unit to fit the tile memory cap", d, d * k));
+            d *= k;
+            nx = texels(d, 0);
+            ny = texels(d, 1);
+        }
+        p.lut_density = d;
+    }
+    if (nx > kMaxLutSize || ny > kMaxLutSize)
+        return invalid("lut", "lut tiles " + std::to_string(nx) + "x" + std::to_string(ny) + " over period " +
+                                  fmt("%.17g x %.17g", p.period[0], p.period[1]) + ": at most " +
+                                  std::to_string(kMaxLutSize) + " texels per axis; lower lut.density or lut.size");
+    if (nx * ny * std::max(1, p.lut_tiles) > kMaxLutTexels)
+        return invalid("lut", "lut: " + std::to_string(p.lut_tiles) + " tile(s) of " + std::to_string(nx) + "x" +
+                                  std::to_string(ny) + " texels exceed the memory cap of " +
+                                  std::to_string(kMaxLutTexels) +
+                                  " texels (10 bytes each); lower lut.density or lut.size");
+    p.lut_nx = static_cast<int>(nx);
+    p.lut_ny = static_cast<int>(ny);
+    return {};
+}
+
 }  // namespace
 
 Result<Plan> make_plan(const Job& job, const BakeInputs& in)
@@ -78,109 +269,16 @@ Result<Plan> make_plan(const Job& job, const BakeInputs& in)
                                           std::to_string(in.heightfield->height) + " must match the texture's size " +
                                           std::to_string(tex.width) + "x" + std::to_string(tex.height));
     const size_t n = static_cast<size_t>(tex.width) * tex.height;
-    // read_image refuses NaN/Inf already; images built in code are checked here too,
-    // since one NaN texel would spread through every weight that touches it.
-    for (const Image* img : {in.texture, in.heightfield, in.labels}) {
-        if (!img)
-            continue;
-        const char* field = img == in.texture ? "texture" : img == in.heightfield ? "heightfield" : "labels";
-        for (size_t i = 0; i < img->pixels.size(); ++i)
-            if (!std::isfinite(img->pixels[i])) {
-                size_t texel = i / static_cast<size_t>(img->channels);
-                return invalid(field, std::string(field) + ": texel (" + std::to_string(texel % img->width) + ", " +
-                                          std::to_string(texel / img->width) + ") channel " +
-                                          std::to_string(i % img->channels) + " is " +
-                                          (std::isnan(img->pixels[i]) ? "NaN" : "infinite") +
-                                          ": image values must be finite");
-            }
-    }
+    if (Status st = check_finite(in); !st)
+        return st.error();
     for (size_t i = 0; i < n; ++i)
         if (tex.pixels[i * 4 + 3] != 1.0f) {
             p.has_alpha = true;
             break;
         }
 
-    const int nm = static_cast<int>(job.materials.size());
-    p.texel_material.assign(n, -1);
-    p.texel_coef.assign(n, 0.0);
-    p.texels_per_material.assign(nm, 0);
-    switch (p.selection) {
-        case Selection::single:
-            if (nm > 0)
-                std::fill(p.texel_material.begin(), p.texel_material.end(), 0);
-            break;
-        case Selection::color_table: {
-            std::vector<Lab> refs(nm);
-            for (int m = 0; m < nm; ++m)
-                refs[m] = linear_rgb_to_lab(*job.materials[m].match);
-            int64_t ties = 0;
-            for (size_t i = 0; i < n; ++i) {
-                const float* t = &tex.pixels[i * 4];
-                Lab lab = linear_rgb_to_lab({t[0], t[1], t[2]});
-                int best = 0;
-                double best_d = lab_distance2(lab, refs[0]);
-                bool tie = false;
-                for (int m = 1; m < nm; ++m) {
-                    double d = lab_distance2(lab, refs[m]);
-                    if (d < best_d) {
-                        best_d = d;
-                        best = m;
-                        tie = false;
-                    } else if (d == best_d) {
-                        tie = true;  // the lower index keeps it: deterministic
-                    }
-                }
-                ties += tie;
-                p.texel_material[i] = best;
-            }
-            if (ties > 0)
-                p.notes.push_back(
-                    fmt("selection: %.0f texel(s) equidistant from two reference colours; the first listed material "
-                        "was chosen",
-                        static_cast<double>(ties)));
-            break;
-        }
-        case Selection::label_map: {
-            if (!in.labels || in.labels->empty())
-                return invalid("labels", "labels: label selection needs a label map image");
-            if (in.labels->width != tex.width || in.labels->height != tex.height)
-                return invalid("labels", "labels: " + std::to_string(in.labels->width) + "x" +
-                                             std::to_string(in.labels->height) + " must match the texture's size " +
-                                             std::to_string(tex.width) + "x" + std::to_string(tex.height));
-            int by_label[256];
-            std::fill(by_label, by_label + 256, -1);
-            for (int m = 0; m < nm; ++m)
-                by_label[*job.materials[m].label] = m;
-            int64_t unmatched = 0;
-            for (size_t i = 0; i < n; ++i) {
-                double v = in.labels->pixels[i * in.labels->channels];
-                int label = static_cast<int>(std::clamp(std::floor(v * 255.0 + 0.5), 0.0, 255.0));
-                p.texel_material[i] = by_label[label];
-                unmatched += by_label[label] < 0;
-            }
-            if (unmatched > 0)
-                p.notes.push_back(fmt("selection: %.0f texel(s) carry a label no material names; they keep the texture",
-                                      static_cast<double>(unmatched)));
-            break;
-        }
-    }
-    for (size_t i = 0; i < n; ++i) {
-        int m = p.texel_material[i];
-        if (m >= 0) {
-            p.texel_coef[i] = job.materials[m].coef;
-            ++p.texels_per_material[m];
-        }
-    }
-    for (int m = 0; m < nm; ++m) {
-        if (p.texels_per_material[m] > 0 && job.materials[m].coef > 0)
-            p.materials_used.push_back(m);
-        else if (p.texels_per_material[m] == 0)
-            p.notes.push_back("material " + std::to_string(m) + " (" + to_string(job.materials[m].function.kind) +
-                              "): no texel selects it; never evaluated");
-        else
-            p.notes.push_back("material " + std::to_string(m) + " (" + to_string(job.materials[m].function.kind) +
-                              "): coef 0; never evaluated");
-    }
+    if (Status st = select_materials(job, in, tex, p); !st)
+        return st.error();
     p.eval_f2 = p.blend == BlendMode::nonuniform && !p.materials_used.empty();
     if (p.blend == BlendMode::nonuniform && !p.eval_f2)
         p.notes.push_back("f2: no material in use; never evaluated");
@@ -189,60 +287,10 @@ Result<Plan> make_plan(const Job& job, const BakeInputs& in)
         p.notes.push_back("R: amplitude 0 or r_min 1 makes fractal weights bilinear; R never evaluated");
     p.eval_height = job.outputs.height || job.outputs.normal;
 
-    // The period (SPEC §5) and how often it repeats inside the texture's extent.
-    p.period = resolved_period(job, tex.width, tex.height);
-    const int ext[2] = {tex.width, tex.height}, out_ext[2] = {p.out_w, p.out_h};
-    for (int a = 0; a < 2; ++a) {
-        if (!(p.period[a] > 0))
-            continue;
-        p.period_pixels[a] = p.period[a] * out_ext[a] / ext[a];
-        p.repeats[a] = ext[a] / p.period[a];
-        p.repeats_inside = p.repeats_inside || p.repeats[a] > 1.0 + 1e-9;
-    }
-    if (p.repeats_inside)
-        p.notes.push_back(
-            fmt("period: the pattern repeats %.4g x %.4g times inside the texture", p.repeats[0], p.repeats[1]));
-    if (p.use_lut) {
-        p.lut_tiles = static_cast<int>(p.materials_used.size()) + (p.eval_f2 ? 1 : 0) + (p.eval_r ? 1 : 0);
-        const LutSpec& l = *job.lut;
-        auto texels = [&](double d, int a) { return static_cast<int64_t>(std::max(1.0, std::round(p.period[a] * d))); };
-        int64_t nx, ny;
-        if (l.size_x > 0 && l.size_y > 0) {
-            nx = l.size_x;
-            ny = l.size_y;
-        } else {
-            double d = l.density;
-            nx = texels(d, 0);
-            ny = texels(d, 1);
-            const int64_t tiles = std::max(1, p.lut_tiles);
-            if (l.density_is_default && (nx > kMaxLutSize || ny > kMaxLutSize || nx * ny * tiles > kMaxLutTexels)) {
-                // Lower the default density until every axis and the total fit.
-                double k =
-                    std::min({static_cast<double>(kMaxLutSize) / nx, static_cast<double>(kMaxLutSize) / ny,
-                              std::sqrt(static_cast<double>(kMaxLutTexels) / (static_cast<double>(nx) * ny * tiles))});
-                while (k > 0 && (texels(d * k, 0) > kMaxLutSize || texels(d * k, 1) > kMaxLutSize ||
-                                 texels(d * k, 0) * texels(d * k, 1) * tiles > kMaxLutTexels))
-                    k *= 0.99;
-                p.notes.push_back(
-                    fmt("lut: default density %.6g lowered to %.6g texels/unit to fit the tile memory cap", d, d * k));
-                d *= k;
-                nx = texels(d, 0);
-                ny = texels(d, 1);
-            }
-            p.lut_density = d;
-        }
-        if (nx > kMaxLutSize || ny > kMaxLutSize)
-            return invalid("lut", "lut tiles " + std::to_string(nx) + "x" + std::to_string(ny) + " over period " +
-                                      fmt("%.17g x %.17g", p.period[0], p.period[1]) + ": at most " +
-                                      std::to_string(kMaxLutSize) + " texels per axis; lower lut.density or lut.size");
-        if (nx * ny * std::max(1, p.lut_tiles) > kMaxLutTexels)
-            return invalid("lut", "lut: " + std::to_string(p.lut_tiles) + " tile(s) of " + std::to_string(nx) + "x" +
-                                      std::to_string(ny) + " texels exceed the memory cap of " +
-                                      std::to_string(kMaxLutTexels) +
-                                      " texels (10 bytes each); lower lut.density or lut.size");
-        p.lut_nx = static_cast<int>(nx);
-        p.lut_ny = static_cast<int>(ny);
-    }
+    plan_period(job, tex, p);
+    if (p.use_lut)
+        if (Status st = plan_lut(job, p); !st)
+            return st.error();
     p.eval_normal = job.outputs.normal;
     return p;
 }

@@ -25,7 +25,7 @@ add_custom_command(
   COMMENT "Embedding pov_templates/")
 
 add_library(procbake_job STATIC
-  job_spec.cpp schema_validate.cpp strict_json.cpp messages.cpp ${PROCBAKE_SCHEMA_CPP}
+  job_spec.cpp job_rules.cpp schema_validate.cpp strict_json.cpp messages.cpp ${PROCBAKE_SCHEMA_CPP}
   durable_file.cpp artifact_stream.cpp report.cpp pov_folder.cpp run_job.cpp
   pov.cpp sandbox.cpp ${PROCBAKE_POV_TEMPLATES_CPP}
   tiles.cpp)

@@ -10,12 +10,16 @@
 #include <utility>
 
 #include "engine/color.h"
+#include "job/job_rules.h"
 #include "job/schema_validate.h"
 
 namespace procbake {
 
 extern const char* const kJobSchemaText;  // generated from job.schema.json (embed_schema.cmake)
 
+using job_rules::integer_of;
+using job_rules::member;
+using job_rules::number_or;
 using nlohmann::json;
 
 namespace {
@@ -25,229 +29,6 @@ const Result<SchemaValidator>& job_validator()
 {
     static const Result<SchemaValidator> validator = SchemaValidator::compile(kJobSchemaText);
     return validator;
-}
-
-const json* member(const json& obj, const char* key)
-{
-    auto it = obj.find(key);
-    return it == obj.end() ? nullptr : &*it;
-}
-
-double number_or(const json& obj, const char* key, double fallback)
-{
-    const json* v = member(obj, key);
-    return v ? v->get<double>() : fallback;
-}
-
-/// Only for schema-checked integers: they may arrive as 2.0.
-int64_t integer_of(const json& v)
-{
-    if (v.is_number_unsigned())
-        return static_cast<int64_t>(v.get<uint64_t>());
-    if (v.is_number_integer())
-        return v.get<int64_t>();
-    return static_cast<int64_t>(v.get<double>());
-}
-
-
-/// Collects rule errors up to a cap, like the schema validator.
-struct RuleErrors {
-    std::vector<Error>& errors;
-    std::size_t max_errors;
-
-    void add(ErrorKind kind, const std::string& field, std::string message)
-    {
-        if (errors.size() < max_errors)
-            errors.push_back(Error{kind, field, std::move(message)});
-    }
-    void invalid_value(const std::string& field, const json& value, const std::string& what)
-    {
-        add(ErrorKind::invalid_input, field, field + " " + describe_value(value) + ": " + what);
-    }
-    void invalid_field(const std::string& field, const std::string& what)
-    {
-        add(ErrorKind::invalid_input, field, field + ": " + what);
-    }
-};
-
-void check_octaves(const json* obj, const std::string& path, const ParseLimits& limits, RuleErrors& out)
-{
-    if (!obj)
-        return;
-    const json* oct = member(*obj, "octaves");
-    if (oct && oct->get<double>() > limits.max_octaves)
-        out.invalid_value(join_path(path, "octaves"), *oct,
-                          "must be in [0, " + format_number(limits.max_octaves) + "] (this service's limit)");
-}
-
-void check_paths(const json& doc, RuleErrors& out)
-{
-    // A control character in a path (NUL above all) would cut or disguise the file name.
-    for (const char* key : {"texture", "heightfield", "labels"}) {
-        const json* p = member(doc, key);
-        if (!p)
-            continue;
-        const std::string& s = p->get_ref<const std::string&>();
-        const bool bad = std::any_of(s.begin(), s.end(), [](char c) {
-            const auto u = static_cast<unsigned char>(c);
-            return u < 0x20 || u == 0x7F;
-        });
-        if (bad)
-            out.invalid_value(key, *p, "must not contain control characters");
-    }
-}
-
-void check_output(const json& doc, const ParseLimits& limits, RuleErrors& out)
-{
-    const json* o = member(doc, "output");
-    if (!o)
-        return;
-    const json* w = member(*o, "width");
-    const json* h = member(*o, "height");
-    if (member(*o, "scale") && (w || h)) {
-        out.invalid_field("output", "give either scale or width and height, not both");
-        return;
-    }
-    if (w && !h)
-        out.invalid_field("output.height", "required key is missing (output.width needs it)");
-    if (h && !w)
-        out.invalid_field("output.width", "required key is missing (output.height needs it)");
-    if (w && h) {
-        const int64_t pixels = integer_of(*w) * integer_of(*h);
-        if (pixels > limits.max_output_pixels)
-            out.add(ErrorKind::too_large, "output",
-                    "output " + std::to_string(integer_of(*w)) + "x" + std::to_string(integer_of(*h)) + ": " +
-                        std::to_string(pixels) + " pixels exceed the limit of " +
-                        std::to_string(limits.max_output_pixels));
-    }
-}
-
-void check_materials(const json& doc, const ParseLimits& limits, RuleErrors& out)
-{
-    const json* mats = member(doc, "materials");
-    const bool has_labels_file = member(doc, "labels") != nullptr;
-    if (!mats || mats->empty()) {
-        if (has_labels_file)
-            out.invalid_field("labels", "given, but no material selects by \"label\"");
-        return;
-    }
-    if (static_cast<int64_t>(mats->size()) > limits.max_materials)
-        out.add(ErrorKind::too_large, "materials",
-                "materials: " + std::to_string(mats->size()) + " materials exceed this service's limit of " +
-                    std::to_string(limits.max_materials));
-
-    // The selection is decided by the first material that selects at all (SPEC §4:
-    // one material, a colour table or a label map, never a mixture).
-    std::ptrdiff_t first = -1;
-    bool by_match = false;
-    for (std::size_t i = 0; i < mats->size(); ++i) {
-        const json& m = (*mats)[i];
-        const bool hm = m.contains("match"), hl = m.contains("label");
-        if (hm && hl) {
-            out.invalid_field(index_path("materials", i), "give \"match\" or \"label\", not both");
-            return;
-        }
-        if ((hm || hl) && first < 0) {
-            first = static_cast<std::ptrdiff_t>(i);
-            by_match = hm;
-        }
-    }
-    if (first < 0 && mats->size() > 1)
-        out.invalid_field("materials[1]",
-                          "a second material needs \"match\" or \"label\"; without them one material covers the "
-                          "whole texture");
-    const std::string first_path = first >= 0 ? index_path("materials", static_cast<std::size_t>(first)) : "";
-    const char* want = by_match ? "match" : "label";
-    std::map<std::string, std::size_t> colours;
-    std::map<int64_t, std::size_t> labels;
-    for (std::size_t i = 0; i < mats->size(); ++i) {
-        const json& m = (*mats)[i];
-        const std::string p = index_path("materials", i);
-        if (first >= 0 && !m.contains(want))
-            out.invalid_field(p, std::string("needs \"") + want + "\" like " + first_path +
-                                     " (all materials must select the same way: " +
-                                     (by_match ? "by colour table" : "by label map") + ")");
-        if (const json* c = member(m, "match")) {
-            auto [it, fresh] = colours.emplace(ascii_lower(c->get<std::string>()), i);
-            if (!fresh)
-                out.invalid_value(p + ".match", *c, "same colour as " + index_path("materials", it->second));
-        }
-        if (const json* l = member(m, "label")) {
-            auto [it, fresh] = labels.emplace(integer_of(*l), i);
-            if (!fresh)
-                out.invalid_value(p + ".label", *l, "same label as " + index_path("materials", it->second));
-        }
-        check_octaves(&m, p, limits, out);
-        if (const json* r = member(m, "ramp"))
-            if (r->contains("colors") && (r->contains("lo") || r->contains("hi")))
-                out.invalid_field(p + ".ramp", "give lo/hi (tinted ramp) or colors (explicit ramp), not both");
-    }
-    const bool by_label = first >= 0 && !by_match;
-    if (by_label && !has_labels_file)
-        out.invalid_field("labels", "required key is missing (materials select by label, from " + first_path + ")");
-    if (!by_label && has_labels_file)
-        out.invalid_field("labels", "given, but no material selects by \"label\"");
-}
-
-void check_lut_and_outputs(const json& doc, const ParseLimits& limits, RuleErrors& out)
-{
-    const json* lut = member(doc, "lut");
-    const json* period = member(doc, "period");
-    if (period && period->is_string() && lut)
-        out.invalid_value("lut", *lut,
-                          "needs a period: with \"period\": \"none\" the functions are aperiodic and no tile can "
-                          "hold them; drop lut or give a period");
-    if (lut && member(doc, "heightfield"))
-        out.invalid_field("lut",
-                          "not possible with heightfield: the heightfield makes the domain 3-D, P = (x, y, height), "
-                          "and LUT tiles are 2-D; drop lut (direct evaluation) or heightfield");
-    if (lut) {
-        if (const json* old = member(*lut, "period"))
-            out.invalid_value("lut.period", *old,
-                              "removed: the period belongs to the functions now (SPEC §5); give the top-level "
-                              "\"period\" ([Px, Py] in domain units, one number, or \"none\"), or leave it out for "
-                              "the default (the texture's size with wrap repeat, else max(W, 64) x max(H, 64))");
-        if (const json* size = member(*lut, "size")) {
-            for (std::size_t i = 0; i < (size->is_array() ? size->size() : 1); ++i) {
-                const int64_t n = integer_of(size->is_array() ? (*size)[i] : *size);
-                if (n > limits.max_lut_size)
-                    out.add(ErrorKind::too_large, "lut.size",
-                            "lut.size " + std::to_string(n) + ": exceeds this service's limit of " +
-                                std::to_string(limits.max_lut_size) + " texels per axis");
-            }
-        }
-    }
-    if (const json* outs = member(doc, "outputs")) {
-        for (std::size_t i = 0; i < outs->size(); ++i)
-            if ((*outs)[i] == "luts" && !lut && !member(doc, "quality"))
-                out.invalid_value(index_path("outputs", i), (*outs)[i],
-                                  "needs the \"lut\" key (LUT tiles exist only for a job evaluated through LUTs)");
-    }
-}
-
-// quality.max_rmse chooses lut.size (issue 5); giving both would leave one unused.
-void check_quality(const json& doc, RuleErrors& out)
-{
-    const json* q = member(doc, "quality");
-    const json* lut = member(doc, "lut");
-    if (!q || !lut)
-        return;
-    for (const char* k : {"size", "density"})
-        if (const json* v = member(*lut, k))
-            out.invalid_value(std::string("lut.") + k, *v,
-                              "chosen by quality.max_rmse; give \"lut\": {} only, or drop quality");
-}
-
-void check_rules(const json& doc, const ParseLimits& limits, RuleErrors& out)
-{
-    check_quality(doc, out);
-    check_paths(doc, out);
-    check_output(doc, limits, out);
-    check_octaves(member(doc, "interpolation"), "interpolation", limits, out);
-    check_materials(doc, limits, out);
-    if (const json* blend = member(doc, "blend"))
-        check_octaves(member(*blend, "f2"), "blend.f2", limits, out);
-    check_lut_and_outputs(doc, limits, out);
 }
 
 // ---------------------------------------------------------------------------
@@ -319,6 +100,115 @@ Enum enum_of(const std::string& s, const std::array<Enum, N>& all, Enum fallback
     return fallback;
 }
 
+/// The "output" object over job.output (scale 4 unless width and height are given).
+void read_output(const json& o, OutputSpec& out)
+{
+    if (o.contains("width")) {
+        out.scale = 0.0;
+        out.width = static_cast<int>(integer_of(o.at("width")));
+        out.height = static_cast<int>(integer_of(o.at("height")));
+    } else {
+        out.scale = number_or(o, "scale", 4.0);
+    }
+    if (const json* s = member(o, "samples"))
+        out.samples = static_cast<int>(integer_of(*s));
+    if (const json* b = member(o, "band_limit"))
+        out.band_limit = b->get<bool>();
+    if (const json* b = member(o, "stretch"))
+        out.stretch = b->get<bool>();
+    if (const json* f = member(o, "formats"))
+        for (const auto& name : *f)
+            out.formats |= name.get<std::string>() == "png" ? kFormatPng : kFormatExr;
+}
+
+/// The "interpolation" object over the defaults in s.
+void read_interpolation(const json& in, InterpSpec& s)
+{
+    if (const json* m = member(in, "mode"))
+        s.mode = enum_of(m->get<std::string>(),
+                         std::array{InterpMode::nearest, InterpMode::bilinear, InterpMode::fractal}, s.mode);
+    if (const json* w = member(in, "wrap"))
+        s.wrap =
+            enum_of(w->get<std::string>(), std::array{WrapMode::repeat, WrapMode::clamp, WrapMode::mirror}, s.wrap);
+    s.r_min = number_or(in, "r_min", s.r_min);
+    s.amplitude = number_or(in, "amplitude", s.amplitude);
+    s.octaves = number_or(in, "octaves", s.octaves);
+    s.H = number_or(in, "H", s.H);
+    s.lacunarity = number_or(in, "lacunarity", s.lacunarity);
+    s.scale = number_or(in, "scale", s.scale);
+}
+
+/// One element of "materials"; `p` is its path for messages.
+Result<MaterialSpec> read_material(const json& m, const std::string& p)
+{
+    auto kind = function_of(m.at("function"), p + ".function");
+    if (!kind)
+        return kind.error();
+    MaterialSpec spec;
+    spec.function.kind = *kind;
+    spec.function.params = default_params(*kind);
+    apply_params(m, spec.function.params);
+    spec.coef = number_or(m, "coef", spec.coef);
+    if (const json* c = member(m, "match"))
+        spec.match = rgb_from_hex(c->get<std::string>());
+    if (const json* l = member(m, "label"))
+        spec.label = static_cast<int>(integer_of(*l));
+    if (const json* r = member(m, "ramp")) {
+        if (const json* colors = member(*r, "colors")) {
+            spec.ramp.tinted = false;
+            spec.ramp.c0 = rgb_from_hex((*colors)[0].get<std::string>());
+            spec.ramp.c1 = rgb_from_hex((*colors)[1].get<std::string>());
+        } else {
+            spec.ramp.lo = number_or(*r, "lo", spec.ramp.lo);
+            spec.ramp.hi = number_or(*r, "hi", spec.ramp.hi);
+        }
+    }
+    return spec;
+}
+
+/// The "blend" object over job.blend.
+Status read_blend(const json& b, BlendSpec& blend)
+{
+    if (const json* m = member(b, "mode"))
+        blend.mode = m->get<std::string>() == "nonuniform" ? BlendMode::nonuniform : BlendMode::uniform;
+    if (const json* f2 = member(b, "f2")) {
+        const BlendSpec defaults;
+        FunctionKind kind = defaults.f2.kind;
+        if (const json* f = member(*f2, "function")) {
+            auto k = function_of(*f, "blend.f2.function");
+            if (!k)
+                return k.error();
+            kind = *k;
+        }
+        // The blend's own f2 defaults (a soft, low-frequency mask) hold for its default
+        // function; another function starts from that function's defaults.
+        blend.f2.kind = kind;
+        blend.f2.params = kind == defaults.f2.kind ? defaults.f2.params : default_params(kind);
+        apply_params(*f2, blend.f2.params);
+    }
+    return {};
+}
+
+/// The "outputs" list: only the artifacts it names.
+OutputSet read_outputs(const json& outs)
+{
+    OutputSet set{false, false, false, false, false};
+    for (const json& o : outs) {
+        const std::string& s = o.get_ref<const std::string&>();
+        if (s == "refined")
+            set.refined = true;
+        if (s == "luts")
+            set.luts = true;
+        if (s == "normal")
+            set.normal = true;
+        if (s == "height")
+            set.height = true;
+        if (s == "pov")
+            set.pov = true;
+    }
+    return set;
+}
+
 Result<Job> build_job(const json& doc, const std::string& base_dir)
 {
     Job job;
@@ -332,91 +222,20 @@ Result<Job> build_job(const json& doc, const std::string& base_dir)
 
     // Output: scale 4 unless width and height are given.
     job.output.scale = 4.0;
-    if (const json* o = member(doc, "output")) {
-        if (o->contains("width")) {
-            job.output.scale = 0.0;
-            job.output.width = static_cast<int>(integer_of(o->at("width")));
-            job.output.height = static_cast<int>(integer_of(o->at("height")));
-        } else {
-            job.output.scale = number_or(*o, "scale", 4.0);
-        }
-        if (const json* s = member(*o, "samples"))
-            job.output.samples = static_cast<int>(integer_of(*s));
-        if (const json* b = member(*o, "band_limit"))
-            job.output.band_limit = b->get<bool>();
-        if (const json* b = member(*o, "stretch"))
-            job.output.stretch = b->get<bool>();
-        if (const json* f = member(*o, "formats"))
-            for (const auto& name : *f)
-                job.output.formats |= name.get<std::string>() == "png" ? kFormatPng : kFormatExr;
-    }
-
-    if (const json* in = member(doc, "interpolation")) {
-        InterpSpec& s = job.interpolation;
-        if (const json* m = member(*in, "mode"))
-            s.mode = enum_of(m->get<std::string>(),
-                             std::array{InterpMode::nearest, InterpMode::bilinear, InterpMode::fractal}, s.mode);
-        if (const json* w = member(*in, "wrap"))
-            s.wrap =
-                enum_of(w->get<std::string>(), std::array{WrapMode::repeat, WrapMode::clamp, WrapMode::mirror}, s.wrap);
-        s.r_min = number_or(*in, "r_min", s.r_min);
-        s.amplitude = number_or(*in, "amplitude", s.amplitude);
-        s.octaves = number_or(*in, "octaves", s.octaves);
-        s.H = number_or(*in, "H", s.H);
-        s.lacunarity = number_or(*in, "lacunarity", s.lacunarity);
-        s.scale = number_or(*in, "scale", s.scale);
-    }
-
-    if (const json* mats = member(doc, "materials")) {
+    if (const json* o = member(doc, "output"))
+        read_output(*o, job.output);
+    if (const json* in = member(doc, "interpolation"))
+        read_interpolation(*in, job.interpolation);
+    if (const json* mats = member(doc, "materials"))
         for (std::size_t i = 0; i < mats->size(); ++i) {
-            const json& m = (*mats)[i];
-            const std::string p = index_path("materials", i);
-            auto kind = function_of(m.at("function"), p + ".function");
-            if (!kind)
-                return kind.error();
-            MaterialSpec spec;
-            spec.function.kind = *kind;
-            spec.function.params = default_params(*kind);
-            apply_params(m, spec.function.params);
-            spec.coef = number_or(m, "coef", spec.coef);
-            if (const json* c = member(m, "match"))
-                spec.match = rgb_from_hex(c->get<std::string>());
-            if (const json* l = member(m, "label"))
-                spec.label = static_cast<int>(integer_of(*l));
-            if (const json* r = member(m, "ramp")) {
-                if (const json* colors = member(*r, "colors")) {
-                    spec.ramp.tinted = false;
-                    spec.ramp.c0 = rgb_from_hex((*colors)[0].get<std::string>());
-                    spec.ramp.c1 = rgb_from_hex((*colors)[1].get<std::string>());
-                } else {
-                    spec.ramp.lo = number_or(*r, "lo", spec.ramp.lo);
-                    spec.ramp.hi = number_or(*r, "hi", spec.ramp.hi);
-                }
-            }
-            job.materials.push_back(spec);
+            auto spec = read_material((*mats)[i], index_path("materials", i));
+            if (!spec)
+                return spec.error();
+            job.materials.push_back(*spec);
         }
-    }
-
-    if (const json* b = member(doc, "blend")) {
-        if (const json* m = member(*b, "mode"))
-            job.blend.mode = m->get<std::string>() == "nonuniform" ? BlendMode::nonuniform : BlendMode::uniform;
-        if (const json* f2 = member(*b, "f2")) {
-            const BlendSpec defaults;
-            FunctionKind kind = defaults.f2.kind;
-            if (const json* f = member(*f2, "function")) {
-                auto k = function_of(*f, "blend.f2.function");
-                if (!k)
-                    return k.error();
-                kind = *k;
-            }
-            // The blend's own f2 defaults (a soft, low-frequency mask) hold for its default
-            // function; another function starts from that function's defaults.
-            job.blend.f2.kind = kind;
-            job.blend.f2.params = kind == defaults.f2.kind ? defaults.f2.params : default_params(kind);
-            apply_params(*f2, job.blend.f2.params);
-        }
-    }
-
+    if (const json* b = member(doc, "blend"))
+        if (Status st = read_blend(*b, job.blend); !st)
+            return st.error();
     if (const json* p = member(doc, "period")) {
         if (p->is_string()) {
             job.period.mode = PeriodMode::none;
@@ -447,23 +266,8 @@ Result<Job> build_job(const json& doc, const std::string& base_dir)
             job.lut = LutSpec{};
     }
 
-    if (const json* outs = member(doc, "outputs")) {
-        job.outputs = OutputSet{false, false, false, false, false};
-        for (const json& o : *outs) {
-            const std::string& s = o.get_ref<const std::string&>();
-            if (s == "refined")
-                job.outputs.refined = true;
-            if (s == "luts")
-                job.outputs.luts = true;
-            if (s == "normal")
-                job.outputs.normal = true;
-            if (s == "height")
-                job.outputs.height = true;
-            if (s == "pov")
-                job.outputs.pov = true;
-        }
-    }
-
+    if (const json* outs = member(doc, "outputs"))
+        job.outputs = read_outputs(*outs);
     if (const json* s = member(doc, "seed"))
         job.seed = static_cast<uint64_t>(integer_of(*s));
     if (const json* v = member(doc, "verify")) {
@@ -521,8 +325,8 @@ std::vector<Error> validate_job_value(const json& doc, const ParseLimits& limits
     // Rules read the document as the schema promises it (types, ranges), so they run
     // only on a schema-valid job.
     if (errors.empty()) {
-        RuleErrors out{errors, max_errors};
-        check_rules(doc, limits, out);
+        job_rules::RuleErrors out{errors, max_errors};
+        job_rules::check_rules(doc, limits, out);
     }
     return errors;
 }
