@@ -27,16 +27,6 @@ namespace fs = std::filesystem;
 
 namespace {
 
-bool safe_id(const std::string& id)
-{
-    if (id.empty() || id.size() > 64)
-        return false;
-    for (char c : id)
-        if (!(std::isalnum(static_cast<unsigned char>(c)) || c == '-' || c == '_'))
-            return false;
-    return true;
-}
-
 // Single-quoted for /bin/sh; config.cpp allows no quote in these paths, this is
 // belt and braces.
 std::string sh_quote(const std::string& s)
@@ -304,14 +294,23 @@ void SlurmBackend::cancel_all(const std::string& slurm_name) const
     spdlog::warn("{}: tasks still listed 60 s after scancel", slurm_name);
 }
 
-Result<RunResult> SlurmBackend::run(const BackendJob& j)
+/// What the poll loop knows of each tile and what it did, for the report.
+struct SlurmBackend::Watch {
+    explicit Watch(int n) : done(size_t(n), false), absent(size_t(n), 0), attempts(size_t(n), 0) {}
+    std::vector<bool> done;
+    std::vector<int> absent, attempts;
+    std::vector<std::string> array_ids;
+    int done_count = 0, submissions = 0, resubmitted_tiles = 0, corrupt_tiles = 0;
+    bool first = true;
+    // The planes the tiles hold, from the first tile's header (a one-pixel bake
+    // would cost the LUTs again); the assembly verifies every tile against the
+    // job's own planes.
+    std::optional<TilePlanes> planes;
+};
+
+Result<TileManifest> SlurmBackend::stage_job(const BackendJob& j, const std::string& sdir) const
 {
-    if (!safe_id(j.id))
-        return Error{ErrorKind::internal, "", "job id is not a plain name"};
-    const auto t_start = Clock::now();
-    const std::string slurm_name = "procbake-" + j.id;
-    const fs::path dir = fs::path(m_cfg.shared_dir) / "jobs" / j.id;
-    const std::string sdir = dir.string();
+    const fs::path dir = sdir;
     std::error_code ec;
     fs::create_directories(dir / "slurm", ec);
     fs::create_directories(dir / "tiles", ec);
@@ -361,22 +360,86 @@ Result<RunResult> SlurmBackend::run(const BackendJob& j)
                     fs::perms::owner_all | fs::perms::group_read | fs::perms::group_exec | fs::perms::others_read |
                         fs::perms::others_exec,
                     ec);
+    return manifest;
+}
 
-    std::vector<bool> done(size_t(n), false);
-    std::vector<int> absent(size_t(n), 0), attempts(size_t(n), 0);
-    std::vector<std::string> array_ids;
-    int done_count = 0, submissions = 0, resubmitted_tiles = 0, corrupt_tiles = 0;
-    bool first = true;
-    // The planes the tiles hold, from the first tile's header (a one-pixel bake
-    // would cost the LUTs again); the assembly verifies every tile against the
-    // job's own planes.
-    std::optional<TilePlanes> planes;
+void SlurmBackend::collect_tiles(const BackendJob& j, const std::string& sdir, const TileManifest& manifest,
+                                 const Tasks& tasks, Watch& w) const
+{
+    for (int i = 0; i < manifest.grid.count(); ++i) {
+        if (w.done[size_t(i)] || !tile_present(sdir, i))
+            continue;
+        if (!w.planes)
+            w.planes = tile_header_planes(sdir, i);
+        auto t = w.planes ? verify_tile(sdir, manifest, i, *w.planes) : Result<TileInfo>(Error{ErrorKind::io, "", ""});
+        if (t) {
+            w.done[size_t(i)] = true;
+            ++w.done_count;
+        } else if (!tasks.state.count(i)) {
+            spdlog::warn("job {}: {}; removed, it will be baked again", j.id, t.error().message);
+            remove_tile(sdir, i);
+            ++w.corrupt_tiles;
+        }
+    }
+}
+
+Status SlurmBackend::submit_lost(const BackendJob& j, const std::string& slurm_name, const std::string& sdir,
+                                 const Tasks& tasks, Watch& w) const
+{
+    // Tiles neither done nor queued: lost after two polls in a row (a task
+    // killed or failed; Slurm's --requeue covers node failures, not these).
+    std::vector<int> lost;
+    for (int i = 0; i < int(w.done.size()); ++i) {
+        if (w.done[size_t(i)] || tasks.state.count(i)) {
+            w.absent[size_t(i)] = 0;
+            continue;
+        }
+        if (w.first && tasks.state.empty())
+            w.absent[size_t(i)] = 2;  // nothing of this job on the cluster: submit at once
+        else
+            ++w.absent[size_t(i)];
+        if (w.absent[size_t(i)] >= 2)
+            lost.push_back(i);
+    }
+    if (lost.empty())
+        return {};
+    for (int i : lost) {
+        if (w.attempts[size_t(i)] >= m_cfg.slurm_tile_attempts) {
+            std::string detail = w.array_ids.empty() ? "" : task_detail(w.array_ids.back(), i);
+            cancel_all(slurm_name);
+            spdlog::warn("job {}: tile {} failed {} times ({}); task logs in {}/slurm", j.id, i, w.attempts[size_t(i)],
+                         detail, sdir);
+            return Error{ErrorKind::internal, "",
+                         "tile " + std::to_string(i) + " failed on Slurm " + std::to_string(w.attempts[size_t(i)]) +
+                             " times" + (detail.empty() ? "" : " (" + detail + ")")};
+        }
+        if (w.attempts[size_t(i)] > 0 && !w.array_ids.empty())
+            spdlog::warn("job {}: tile {} lost ({}); submitting it again", j.id, i, task_detail(w.array_ids.back(), i));
+        if (w.attempts[size_t(i)] > 0)
+            ++w.resubmitted_tiles;
+        ++w.attempts[size_t(i)];
+        w.absent[size_t(i)] = 0;
+    }
+    auto jid = submit(j.id, sdir, lost);
+    if (!jid)
+        return jid.error();
+    w.array_ids.push_back(*jid);
+    ++w.submissions;
+    spdlog::info("job {}: slurm array job {} ({}), tiles {}", j.id, *jid, slurm_name, array_ranges(lost));
+    return {};
+}
+
+Status SlurmBackend::wait_for_tiles(const BackendJob& j, const std::string& slurm_name, const std::string& sdir,
+                                    const TileManifest& manifest, Watch& w) const
+{
+    const int n = manifest.grid.count();
     const auto poll_every = std::chrono::milliseconds(m_cfg.slurm_poll_ms);
     for (;;) {
-        BackendSignal sig = j.poll(0.95 * done_count / n);
+        BackendSignal sig = j.poll(0.95 * w.done_count / n);
         if (sig == BackendSignal::cancel) {
             cancel_all(slurm_name);
-            fs::remove_all(dir, ec);
+            std::error_code ec;
+            fs::remove_all(sdir, ec);
             spdlog::info("job {}: slurm tasks canceled", j.id);
             return Error{ErrorKind::canceled, "", "bake canceled"};
         }
@@ -384,90 +447,48 @@ Result<RunResult> SlurmBackend::run(const BackendJob& j)
             spdlog::info(
                 "job {}: daemon stopping, {} of {} tiles done; slurm job {} "
                 "keeps running",
-                j.id, done_count, n, slurm_name);
+                j.id, w.done_count, n, slurm_name);
             return Error{ErrorKind::canceled, "", "daemon stopping"};
         }
         // squeue first, then the tiles: a task that ends in between has written its
         // tile.
         Tasks tasks = query(slurm_name);
-        for (int i = 0; i < n; ++i) {
-            if (done[size_t(i)] || !tile_present(sdir, i))
-                continue;
-            if (!planes) {
-                std::ifstream f(dir / "tiles" / (std::to_string(i) + ".tile"), std::ios::binary);
-                char head[64] = {};
-                if (f.read(head, 64)) {
-                    int32_t v[10];
-                    std::memcpy(v, head + 8, sizeof v);
-                    planes = TilePlanes{v[7], v[8], v[9]};
-                }
-            }
-            auto t = planes ? verify_tile(sdir, *manifest, i, *planes) : Result<TileInfo>(Error{ErrorKind::io, "", ""});
-            if (t) {
-                done[size_t(i)] = true;
-                ++done_count;
-            } else if (!tasks.state.count(i)) {
-                spdlog::warn("job {}: {}; removed, it will be baked again", j.id, t.error().message);
-                remove_tile(sdir, i);
-                ++corrupt_tiles;
-            }
-        }
-        if (done_count == n)
-            break;
+        collect_tiles(j, sdir, manifest, tasks, w);
+        if (w.done_count == n)
+            return {};
         if (!tasks.ok) {
             std::this_thread::sleep_for(poll_every);
             continue;
         }
-        if (first && !tasks.state.empty())
+        if (w.first && !tasks.state.empty())
             spdlog::info(
                 "job {}: adopted slurm job {} ({} tasks pending or running, "
                 "{} of {} tiles done)",
-                j.id, slurm_name, tasks.state.size(), done_count, n);
-        // Tiles neither done nor queued: lost after two polls in a row (a task
-        // killed or failed; Slurm's --requeue covers node failures, not these).
-        std::vector<int> lost;
-        for (int i = 0; i < n; ++i) {
-            if (done[size_t(i)] || tasks.state.count(i)) {
-                absent[size_t(i)] = 0;
-                continue;
-            }
-            if (first && tasks.state.empty())
-                absent[size_t(i)] = 2;  // nothing of this job on the cluster: submit at once
-            else
-                ++absent[size_t(i)];
-            if (absent[size_t(i)] >= 2)
-                lost.push_back(i);
-        }
-        if (!lost.empty()) {
-            for (int i : lost) {
-                if (attempts[size_t(i)] >= m_cfg.slurm_tile_attempts) {
-                    std::string detail = array_ids.empty() ? "" : task_detail(array_ids.back(), i);
-                    cancel_all(slurm_name);
-                    spdlog::warn("job {}: tile {} failed {} times ({}); task logs in {}/slurm", j.id, i,
-                                 attempts[size_t(i)], detail, sdir);
-                    return Error{ErrorKind::internal, "",
-                                 "tile " + std::to_string(i) + " failed on Slurm " +
-                                     std::to_string(attempts[size_t(i)]) + " times" +
-                                     (detail.empty() ? "" : " (" + detail + ")")};
-                }
-                if (attempts[size_t(i)] > 0 && !array_ids.empty())
-                    spdlog::warn("job {}: tile {} lost ({}); submitting it again", j.id, i,
-                                 task_detail(array_ids.back(), i));
-                if (attempts[size_t(i)] > 0)
-                    ++resubmitted_tiles;
-                ++attempts[size_t(i)];
-                absent[size_t(i)] = 0;
-            }
-            auto jid = submit(j.id, sdir, lost);
-            if (!jid)
-                return jid.error();
-            array_ids.push_back(*jid);
-            ++submissions;
-            spdlog::info("job {}: slurm array job {} ({}), tiles {}", j.id, *jid, slurm_name, array_ranges(lost));
-        }
-        first = false;
+                j.id, slurm_name, tasks.state.size(), w.done_count, n);
+        if (Status s = submit_lost(j, slurm_name, sdir, tasks, w); !s)
+            return s;
+        w.first = false;
         std::this_thread::sleep_for(poll_every);
     }
+}
+
+Result<RunResult> SlurmBackend::run(const BackendJob& j)
+{
+    // The id becomes a folder of the shared directory and part of the Slurm job name;
+    // the daemon makes it ("j" and 24 hex digits), and the one name checker keeps it plain.
+    if (!is_safe_name(j.id))
+        return Error{ErrorKind::internal, "", "job id is not a plain name"};
+    const auto t_start = Clock::now();
+    const std::string slurm_name = "procbake-" + j.id;
+    const std::string sdir = (fs::path(m_cfg.shared_dir) / "jobs" / j.id).string();
+    auto manifest = stage_job(j, sdir);
+    if (!manifest)
+        return manifest.error();
+    const TileGrid grid = manifest->grid;
+    const int n = grid.count();
+    Watch w(n);
+    if (Status s = wait_for_tiles(j, slurm_name, sdir, *manifest, w); !s)
+        return s.error();
     const double tiles_s = seconds_since(t_start);
 
     // Every tile is there and verified: assemble.
@@ -482,9 +503,9 @@ Result<RunResult> SlurmBackend::run(const BackendJob& j)
                                      {"columns", grid.cols()},
                                      {"rows", grid.rows()},
                                      {"tiles", n}}},
-                                   {"submissions", submissions},
-                                   {"tiles_resubmitted", resubmitted_tiles},
-                                   {"tiles_corrupt_rebaked", corrupt_tiles},
+                                   {"submissions", w.submissions},
+                                   {"tiles_resubmitted", w.resubmitted_tiles},
+                                   {"tiles_corrupt_rebaked", w.corrupt_tiles},
                                    {"max_parallel_tasks", m_cfg.slurm_max_tasks},
                                    {"tiles_seconds", tiles_s}};
     AssemblyStats st;
@@ -495,7 +516,8 @@ Result<RunResult> SlurmBackend::run(const BackendJob& j)
         "job {}: assembled {} tiles ({} bytes) in {:.2f} s after {:.2f} "
         "s on slurm",
         j.id, n, st.tile_bytes, st.prepare_s + st.stream_s + st.write_s, tiles_s);
-    fs::remove_all(dir, ec);
+    std::error_code ec;
+    fs::remove_all(sdir, ec);
     return r;
 }
 

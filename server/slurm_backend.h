@@ -14,6 +14,7 @@
 #include <vector>
 
 #include "backend.h"
+#include "job/tiles.h"
 
 namespace procbake {
 
@@ -47,6 +48,18 @@ private:
     Result<std::string> submit(const std::string& id, const std::string& dir, const std::vector<int>& indices) const;
     void cancel_all(const std::string& slurm_name) const;
     std::string task_detail(const std::string& array_id, int index) const;
+
+    // The stages of run(): stage the job and its tile grid in the shared folder, poll
+    // Slurm and the tiles (collecting the verified ones, submitting the lost ones)
+    // until every tile is there; run() then assembles them.
+    struct Watch;
+    Result<TileManifest> stage_job(const BackendJob& j, const std::string& sdir) const;
+    Status wait_for_tiles(const BackendJob& j, const std::string& slurm_name, const std::string& sdir,
+                          const TileManifest& manifest, Watch& w) const;
+    void collect_tiles(const BackendJob& j, const std::string& sdir, const TileManifest& manifest, const Tasks& tasks,
+                       Watch& w) const;
+    Status submit_lost(const BackendJob& j, const std::string& slurm_name, const std::string& sdir, const Tasks& tasks,
+                       Watch& w) const;
 
     const ServerConfig& m_cfg;
     std::string m_procbake;

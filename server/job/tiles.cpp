@@ -240,6 +240,17 @@ Result<TileInfo> verify_tile(const std::string& job_dir, const TileManifest& m, 
     return t;
 }
 
+std::optional<TilePlanes> tile_header_planes(const std::string& job_dir, int index)
+{
+    std::ifstream f(tiles_dir(job_dir) / tile_name(index), std::ios::binary);
+    std::string head(kHeaderBytes, '\0');
+    if (!f.read(head.data(), kHeaderBytes))
+        return std::nullopt;
+    int32_t v[kHeaderInts];
+    std::memcpy(v, head.data() + 8, sizeof v);
+    return TilePlanes{v[7], v[8], v[9]};
+}
+
 Result<TileInfo> bake_tile(const std::string& job_dir, int index, int threads)
 {
     auto t0 = Clock::now();
@@ -253,14 +264,9 @@ Result<TileInfo> bake_tile(const std::string& job_dir, int index, int threads)
     if (tile_present(job_dir, index)) {
         // A requeued task whose tile was written: keep it when it verifies with the
         // planes its header names (the daemon verifies again with the job's).
-        std::ifstream f(tiles_dir(job_dir) / tile_name(index), std::ios::binary);
-        std::string head(kHeaderBytes, '\0');
-        if (f.read(head.data(), kHeaderBytes)) {
-            int32_t v[kHeaderInts];
-            std::memcpy(v, head.data() + 8, sizeof v);
-            if (auto done = verify_tile(job_dir, *m, index, TilePlanes{v[7], v[8], v[9]}))
+        if (auto planes = tile_header_planes(job_dir, index))
+            if (auto done = verify_tile(job_dir, *m, index, *planes))
                 return done;
-        }
     }
     auto job = read_tile_job(job_dir, *m);
     if (!job)

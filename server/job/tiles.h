@@ -18,6 +18,7 @@
 ///   sidecar's presence means "done".
 /// - Errors are values naming the tile and what is wrong; nothing here throws.
 #include <cstdint>
+#include <optional>
 #include <string>
 
 #include <nlohmann/json.hpp>
@@ -84,6 +85,10 @@ bool tile_present(const std::string& job_dir, int index);
 /// header matching, sha256 of the file equal to the sidecar's. ErrorKind::io
 /// names the problem.
 Result<TileInfo> verify_tile(const std::string& job_dir, const TileManifest& m, int index, const TilePlanes& planes);
+
+/// The planes tile `index`'s header names, or nullopt when its header cannot be read.
+/// Unverified: pass them to verify_tile, which checks the header against the region.
+std::optional<TilePlanes> tile_header_planes(const std::string& job_dir, int index);
 
 /// Removes tile `index` (file and sidecar), e.g. after it failed verification.
 void remove_tile(const std::string& job_dir, int index);
