@@ -20,7 +20,8 @@ procbake_test_exe(engine_tests ${CMAKE_CURRENT_SOURCE_DIR}/engine/*_test.cpp)
 add_test(NAME engine COMMAND engine_tests --reporter compact)
 
 # The job library (server/job/): job file, runner, report, accuracy.
-procbake_test_exe(job_tests ${CMAKE_CURRENT_SOURCE_DIR}/job/job_spec_test.cpp ${CMAKE_CURRENT_SOURCE_DIR}/job/accuracy_test.cpp)
+procbake_test_exe(job_tests ${CMAKE_CURRENT_SOURCE_DIR}/job/job_spec_test.cpp
+                  ${CMAKE_CURRENT_SOURCE_DIR}/job/job_spec_errors_test.cpp ${CMAKE_CURRENT_SOURCE_DIR}/job/accuracy_test.cpp)
 target_link_libraries(job_tests PRIVATE procbake_job)
 add_test(NAME job COMMAND job_tests --reporter compact)
 
