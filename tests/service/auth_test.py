@@ -7,7 +7,7 @@ import signal
 import socket
 import time
 
-from common import (Checker, Daemon, TOKENS, cleanup, multipart, parse_args, png, request, small_job, submit,
+from common import (Checker, Daemon, TOKENS, finish, multipart, parse_args, png, request, small_job, submit,
                     tmpdir, wait_state)
 
 procbaked, procbake, src = parse_args()
@@ -125,8 +125,5 @@ try:
     time.sleep(0.3)
     c.check(request(d, "GET", "/v1/jobs", token=carol)[0] == 200, "a bad token file keeps the old tokens")
 finally:
-    d.stop()
-    if c.failed:
-        print(d.tail())
-    cleanup(root)
+    finish(d, c, root)
 c.done()

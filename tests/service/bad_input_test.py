@@ -11,7 +11,7 @@ import threading
 import time
 import zlib
 
-from common import (Checker, Daemon, TOKENS, cleanup, multipart, parse_args, png, png_header_only, raw, request,
+from common import (Checker, Daemon, TOKENS, finish, multipart, parse_args, png, png_header_only, raw, request,
                     small_job, status_of, submit, tmpdir, wait_state)
 
 procbaked, procbake, src = parse_args()
@@ -113,7 +113,15 @@ def job_case(what, job_bytes, status, field, images=None):
     expect(what, st, json.dumps(p).encode() if isinstance(p, dict) else p, status, field, hd)
 
 
-try:
+def preview(job, images):
+    parts = [("job", "job.json", json.dumps(job).encode(), "application/json")]
+    parts += [(k, k + ".png", v, "image/png") for k, v in images.items()]
+    body, ctype = multipart(parts)
+    return request(d, "POST", "/v1/preview", body, {"Content-Type": ctype}, tok)
+
+
+def job_and_image_cases():
+    """The job JSON and its images: each refused naming the field, images from their header."""
     # The job JSON.
     job_case("malformed JSON", b'{"texture": "t.png", ', 400, "job")
     job_case("unknown key", json.dumps(small_job(colour="red")).encode(), 422, "colour")
@@ -170,12 +178,6 @@ try:
              json.dumps(small_job(output={"scale": 2})).encode(), 413, "output",
              {"texture": png_header_only(8000, 8000)})
 
-    def preview(job, images):
-        parts = [("job", "job.json", json.dumps(job).encode(), "application/json")]
-        parts += [(k, k + ".png", v, "image/png") for k, v in images.items()]
-        body, ctype = multipart(parts)
-        return request(d, "POST", "/v1/preview", body, {"Content-Type": ctype}, tok)
-
     st, hd, data = preview(small_job(output={"scale": 1}), {"texture": png_header_only(4096, 4096)})
     expect("preview output over preview-max-side, refused before decoding", st, data, 413, "output", hd)
     # A real (solid colour, so tiny) 4096² PNG at scale 1: refused quickly, not decoded.
@@ -194,6 +196,9 @@ try:
     c.check(grown < 100 * 1024, "the 4096x4096 preview was refused before decoding (peak RSS +%d kB)" % grown)
     print("preview 4096x4096 refused in %.3f s, peak RSS +%d kB" % (dt, grown))
 
+
+def preview_cases():
+    """Previews: their own LUT limit, and the slot taken before the body is read."""
     # Previews bound the LUT stage (it has no progress callback, so no timeout stops it).
     st, hd, data = preview(small_job(lut={"size": 4096}), {"texture": png(8, 8)})
     expect("preview lut.size 4096", st, data, 413, "lut.size", hd)
@@ -226,6 +231,9 @@ try:
         time.sleep(0.1)
     c.check(st == 200 and hd.get("content-type") == "image/png", "preview works once the slots are free: %d" % st)
 
+
+def request_cases():
+    """The request itself: content types, multipart, Idempotency-Key, sizes, heads, floods."""
     # The request itself.
     st, hd, data = request(d, "POST", "/v1/jobs", json.dumps(small_job()), {"Content-Type": "application/json"}, tok)
     expect("wrong Content-Type", st, data, 415, "Content-Type", hd)
@@ -271,6 +279,9 @@ try:
     st, _, _ = request(d, "GET", "/healthz", timeout=2)
     c.check(st == 200, "healthy after the floods")
 
+
+def artifact_and_route_cases():
+    """Artifact names that leave the job's folder, a planted symlink, unknown routes and pages."""
     # Artifact names that try to leave the job's folder.
     st, hd, p = submit(d, small_job(), token=tok)
     jid = p["id"]
@@ -312,10 +323,14 @@ try:
         expect("unknown static path " + path, st, data, 404, "path", hd)
         c.check(b"urn:procbake:problem:not-found" in data and path.encode() in data,
                 "unknown static path %s names itself in a not-found problem: %r" % (path, data[:200]))
+
+
+try:
+    job_and_image_cases()
+    preview_cases()
+    request_cases()
+    artifact_and_route_cases()
     cli_against_fake_servers()
 finally:
-    d.stop()
-    if c.failed:
-        print(d.tail())
-    cleanup(root)
+    finish(d, c, root)
 c.done()

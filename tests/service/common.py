@@ -259,3 +259,15 @@ def tmpdir(prefix):
 
 def cleanup(path):
     shutil.rmtree(path, ignore_errors=True)
+
+
+def finish(d, c, root, clean_exit=False):
+    """The end of a service test (in its finally): stops the daemon (with clean_exit,
+    checks that SIGTERM made it exit 0), prints the tail of its log when a check failed,
+    removes the test's folder."""
+    rc = d.stop()
+    if clean_exit:
+        c.check(rc == 0, "SIGTERM → exit 0, got %s" % rc)
+    if c.failed:
+        print(d.tail())
+    cleanup(root)

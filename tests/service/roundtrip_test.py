@@ -8,7 +8,7 @@ import os
 import subprocess
 import time
 
-from common import (Checker, Daemon, cleanup, files, parse_args, png, request, small_job, submit, tmpdir, wait_state,
+from common import (Checker, Daemon, files, finish, parse_args, png, request, small_job, submit, tmpdir, wait_state,
                     multipart)
 
 procbaked, procbake, src = parse_args()
@@ -18,7 +18,10 @@ sample = os.path.join(src, "scripts", "sample", "job.json")
 
 
 d = Daemon(procbaked, os.path.join(root, "data"), auth=False, args=["--bake-threads", "2"]).start()
-try:
+
+
+def readme_round_trip():
+    """The README's submit --wait --out, byte-identical to a local bake; the job's id and folder."""
     # The README's command.
     remote_out = os.path.join(root, "remote")
     r = subprocess.run([procbake, "submit", sample, "--server", d.url, "--wait", "--out", remote_out],
@@ -52,7 +55,11 @@ try:
     rep = json.load(open(os.path.join(remote_out, "report.json")))
     for a in rep["artifacts"]:
         c.check(rf_all.get(a["name"]) == a["sha256"], "report sha256 of " + a["name"])
+    return job_id, remote_out
 
+
+def api_as_curl(job_id):
+    """The job view, artifact list, ETag/304, schema, list filter and metrics."""
     # The API as curl sees it.
     st, h, body = request(d, "GET", "/v1/jobs/" + job_id)
     j = json.loads(body)
@@ -85,6 +92,9 @@ try:
                  "procbake_artifact_bytes_written_total"):
         c.check(name in text, "metrics has " + name)
 
+
+def cli_and_cancel(job_id, remote_out):
+    """CLI status/fetch; cancel of a running, a queued and a succeeded job."""
     # CLI status / fetch.
     r = subprocess.run([procbake, "status", job_id, "--server", d.url], capture_output=True, text=True, timeout=30)
     c.check(r.returncode == 0 and "succeeded" in r.stdout, "procbake status: " + r.stdout + r.stderr)
@@ -120,6 +130,9 @@ try:
     request(d, "DELETE", "/v1/jobs/" + s1["id"])
     wait_state(d, s1["id"], timeout=30)
 
+
+def preview_and_refusal():
+    """A preview PNG, a preview over its limit, exit code 2 for a refused job."""
     # Preview: a small synchronous bake returning PNG.
     body, ctype = multipart([("job", None, json.dumps(small_job()).encode(), "application/json"),
                              ("texture", "t.png", png(16, 16), "image/png")])
@@ -143,10 +156,13 @@ try:
                        timeout=30)
     c.check(r.returncode == 2 and "output.scale" in r.stderr, "bad job → exit 2 naming the field: %d %s" %
             (r.returncode, r.stderr))
+
+
+try:
+    job_id, remote_out = readme_round_trip()
+    api_as_curl(job_id)
+    cli_and_cancel(job_id, remote_out)
+    preview_and_refusal()
 finally:
-    rc = d.stop()
-    c.check(rc == 0, "SIGTERM → exit 0, got %s" % rc)
-    if c.failed:
-        print(d.tail())
-    cleanup(root)
+    finish(d, c, root, clean_exit=True)
 c.done()
