@@ -110,6 +110,20 @@ std::string escape_impl(std::string_view s, std::size_t max_chars, bool quoted)
     return out;
 }
 
+/// Before each element of a described container: the separator, then false (with "...")
+/// when the budget is spent, so the caller stops.
+bool next_element(std::string& out, bool& first, std::size_t budget)
+{
+    if (!first)
+        out += ", ";
+    first = false;
+    if (out.size() >= budget) {
+        out += "...";
+        return false;
+    }
+    return true;
+}
+
 void describe_into(const json& v, std::string& out, std::size_t budget)
 {
     if (out.size() >= budget) {
@@ -140,13 +154,8 @@ void describe_into(const json& v, std::string& out, std::size_t budget)
             out += '[';
             bool first = true;
             for (const json& e : v) {
-                if (!first)
-                    out += ", ";
-                first = false;
-                if (out.size() >= budget) {
-                    out += "...";
+                if (!next_element(out, first, budget))
                     break;
-                }
                 describe_into(e, out, budget);
             }
             out += ']';
@@ -156,13 +165,8 @@ void describe_into(const json& v, std::string& out, std::size_t budget)
             out += '{';
             bool first = true;
             for (auto it = v.begin(); it != v.end(); ++it) {
-                if (!first)
-                    out += ", ";
-                first = false;
-                if (out.size() >= budget) {
-                    out += "...";
+                if (!next_element(out, first, budget))
                     break;
-                }
                 out += quote_for_message(it.key(), budget - out.size());
                 out += ": ";
                 describe_into(it.value(), out, budget);

@@ -10,17 +10,11 @@ import subprocess
 import sys
 import tempfile
 
-failures = []
-passed = 0
+sys.path.insert(0, os.path.join(os.path.dirname(os.path.abspath(__file__)), "..", "service"))
+from common import Checker  # noqa: E402
 
-
-def check(cond, what):
-    global passed
-    if cond:
-        passed += 1
-    else:
-        failures.append(what)
-        print("FAIL", what)
+checker = Checker("cli_e2e")
+check = checker.check
 
 
 def sha256(path):
@@ -91,8 +85,7 @@ def main():
         check(r.returncode == 2, "eval with NaN coordinate must be refused")
     finally:
         shutil.rmtree(tmp, ignore_errors=True)
-    print(f"{passed} passed, {len(failures)} failed")
-    return 1 if failures else 0
+    checker.done()
 
 
 if __name__ == "__main__":

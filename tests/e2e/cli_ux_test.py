@@ -13,28 +13,17 @@ import subprocess
 import sys
 import tempfile
 import zlib
-import struct
 
-failures = []
-passed = 0
+sys.path.insert(0, os.path.join(os.path.dirname(os.path.abspath(__file__)), "..", "service"))
+from common import Checker, png_file  # noqa: E402
 
-
-def check(cond, what):
-    global passed
-    if cond:
-        passed += 1
-    else:
-        failures.append(what)
-        print("FAIL", what)
+checker = Checker("cli_ux")
+check = checker.check
 
 
 def png_gray(w, h):
     raw = b"".join(b"\x00" + bytes((x * 7 + y * 3) % 256 for x in range(w)) for y in range(h))
-
-    def chunk(tag, data):
-        return struct.pack(">I", len(data)) + tag + data + struct.pack(">I", zlib.crc32(tag + data) & 0xFFFFFFFF)
-    return (b"\x89PNG\r\n\x1a\n" + chunk(b"IHDR", struct.pack(">IIBBBBB", w, h, 8, 0, 0, 0, 0)) +
-            chunk(b"IDAT", zlib.compress(raw)) + chunk(b"IEND", b""))
+    return png_file(w, h, zlib.compress(raw), color_type=0)
 
 
 def main():
@@ -141,8 +130,7 @@ def main():
         check(r.returncode != 0 and url in r.stderr, f"unreachable server named: {r.stderr!r}")
     finally:
         shutil.rmtree(tmp, ignore_errors=True)
-    print(f"cli_ux: {passed} checks passed, {len(failures)} failed")
-    sys.exit(1 if failures else 0)
+    checker.done()
 
 
 if __name__ == "__main__":

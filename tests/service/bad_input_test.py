@@ -5,14 +5,13 @@ import http.server
 import json
 import os
 import socket
-import struct
 import subprocess
 import threading
 import time
 import zlib
 
-from common import (Checker, Daemon, TOKENS, finish, multipart, parse_args, png, png_header_only, raw, request,
-                    small_job, status_of, submit, tmpdir, wait_state)
+from common import (Checker, Daemon, TOKENS, finish, multipart, parse_args, png, png_file, png_header_only, raw,
+                    request, small_job, status_of, submit, tmpdir, wait_state)
 
 procbaked, procbake, src = parse_args()
 c = Checker("bad_input")
@@ -44,11 +43,6 @@ def expect(what, st, body, status, field, hd=None):
     ok = ok and key.lower() in detail.lower()
     ok = ok and root not in detail and "/tmp" not in detail
     c.check(ok, "%s: want %d field %r, got %d %s" % (what, status, field, st, body[:300]))
-
-
-def png_chunk(tag, data):
-    c = struct.pack(">I", len(data)) + tag + data
-    return c + struct.pack(">I", zlib.crc32(tag + data) & 0xFFFFFFFF)
 
 
 class FakeServer:
@@ -182,9 +176,7 @@ def job_and_image_cases():
     expect("preview output over preview-max-side, refused before decoding", st, data, 413, "output", hd)
     # A real (solid colour, so tiny) 4096² PNG at scale 1: refused quickly, not decoded.
     row = b"\x00" + bytes((90, 120, 200)) * 4096
-    ihdr = struct.pack(">IIBBBBB", 4096, 4096, 8, 2, 0, 0, 0)
-    big = (b"\x89PNG\r\n\x1a\n" + png_chunk(b"IHDR", ihdr) + png_chunk(b"IDAT", zlib.compress(row * 4096, 9)) +
-           png_chunk(b"IEND", b""))
+    big = png_file(4096, 4096, zlib.compress(row * 4096, 9))
     c.check(len(big) < CAP, "the solid 4096x4096 PNG is small (%d bytes)" % len(big))
     t0 = time.time()
     hwm0 = vm_kb(d, "VmHWM")

@@ -162,23 +162,28 @@ def multipart(parts, boundary=None):
     return out, "multipart/form-data; boundary=" + boundary
 
 
+def png_chunk(tag, data):
+    """One PNG chunk: length, tag, data, CRC-32 of tag and data (PNG spec §5.3)."""
+    c = struct.pack(">I", len(data)) + tag + data
+    return c + struct.pack(">I", zlib.crc32(tag + data) & 0xFFFFFFFF)
+
+
+def png_file(w, h, idat, color_type=2):
+    """A PNG of 8-bit samples (colour type 2: RGB, 0: grey) around compressed IDAT data."""
+    ihdr = struct.pack(">IIBBBBB", w, h, 8, color_type, 0, 0, 0)
+    return b"\x89PNG\r\n\x1a\n" + png_chunk(b"IHDR", ihdr) + png_chunk(b"IDAT", idat) + png_chunk(b"IEND", b"")
+
+
 def png(w, h, pixel=lambda x, y: (40 + 20 * x % 200, 80 + 15 * y % 160, 160)):
-    """An 8-bit RGB PNG, written by hand (zlib + struct)."""
-    def chunk(tag, data):
-        c = struct.pack(">I", len(data)) + tag + data
-        return c + struct.pack(">I", zlib.crc32(tag + data) & 0xFFFFFFFF)
+    """An 8-bit RGB PNG, written by hand (zlib + struct); pixel(x, y) -> (r, g, b) in 0..255,
+    row 0 the top row. The one PNG writer of the Python tests (tests/clients/tinypng.py too)."""
     rows = b"".join(b"\x00" + b"".join(bytes(pixel(x, y)) for x in range(w)) for y in range(h))
-    ihdr = struct.pack(">IIBBBBB", w, h, 8, 2, 0, 0, 0)
-    return b"\x89PNG\r\n\x1a\n" + chunk(b"IHDR", ihdr) + chunk(b"IDAT", zlib.compress(rows)) + chunk(b"IEND", b"")
+    return png_file(w, h, zlib.compress(rows))
 
 
 def png_header_only(w, h):
     """A PNG whose header claims w×h but whose data is a few bytes (a decompression bomb's shape)."""
-    def chunk(tag, data):
-        c = struct.pack(">I", len(data)) + tag + data
-        return c + struct.pack(">I", zlib.crc32(tag + data) & 0xFFFFFFFF)
-    ihdr = struct.pack(">IIBBBBB", w, h, 8, 2, 0, 0, 0)
-    return b"\x89PNG\r\n\x1a\n" + chunk(b"IHDR", ihdr) + chunk(b"IDAT", zlib.compress(b"\x00" * 64)) + chunk(b"IEND", b"")
+    return png_file(w, h, zlib.compress(b"\x00" * 64))
 
 
 def small_job(**over):
