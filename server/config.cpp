@@ -77,6 +77,12 @@ std::vector<Option> options(ServerConfig& c)
     num("max-jobs-per-tenant", "queued + running jobs of one tenant (429)", i32(c.max_jobs_per_tenant), 1, 1000000);
     num("retry-after", "seconds sent in Retry-After", i32(c.retry_after_s), 1, 3600);
     num("max-attempts", "restarts a running job may survive", i32(c.max_attempts), 1, 100);
+    num("min-free-bytes", "free bytes on --data below which no job starts and submits get 507", i64(c.min_free_bytes),
+        0, int64_t(1) << 50);
+    num("retain-days", "finished jobs are removed this many days after they finished (0: kept)", i32(c.retain_days), 0,
+        36500);
+    num("max-tenant-bytes", "artifact bytes one tenant may keep (507 beyond; 0: no quota)", i64(c.max_tenant_bytes), 0,
+        int64_t(1) << 50);
     num("max-image-side", "width or height of an uploaded image (413)", i64(c.read_limits.max_width), 1, 65536);
     num("max-image-pixels", "pixels of an uploaded image (413)", i64(c.read_limits.max_pixels), 1, int64_t(1) << 32);
     num("max-decode-pixels", "uploaded pixels decoded at once across all requests (wait, then 503)",

@@ -43,6 +43,9 @@ struct ServerConfig {
     int max_jobs_per_tenant = 32;  ///< queued + running jobs of one tenant → 429
     int retry_after_s = 5;
     int max_attempts = 3;  ///< restarts a job may survive while running
+    int64_t min_free_bytes = int64_t(128) << 20;  ///< free space on data_dir; below: no job starts, submits → 507
+    int retain_days = 0;  ///< finished jobs removed after this many days; 0: kept
+    int64_t max_tenant_bytes = 0;  ///< artifact bytes per tenant; beyond: submits → 507; 0: no quota
     ReadLimits read_limits{16384, 16384, int64_t(1) << 26};
     int64_t max_decode_pixels = int64_t(1) << 26;  ///< decoded upload pixels in flight, all requests → wait, 503
     ParseLimits parse_limits{int64_t(1) << 26, 4096, 12, 64};

@@ -127,8 +127,9 @@ int main(int argc, char** argv)
         std::fprintf(stderr, "procbaked: backend %s: %s\n", backend->name(), st.error().message.c_str());
         return 1;
     }
-    JobQueue queue(store, cfg, *backend);
-    HttpService http(ServiceContext{cfg, store, queue, tokens});
+    StorageWatch storage(cfg.data_dir, cfg.min_free_bytes);
+    JobQueue queue(store, cfg, *backend, &storage);
+    HttpService http(ServiceContext{cfg, store, queue, tokens, storage});
     if (!http.bind(msg)) {
         std::fprintf(stderr, "procbaked: %s\n", msg.c_str());
         return 1;

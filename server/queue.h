@@ -15,6 +15,7 @@
 
 #include "backend.h"
 #include "config.h"
+#include "storage.h"
 #include "store.h"
 
 namespace procbake {
@@ -38,7 +39,9 @@ enum class CancelOutcome {
 class JobQueue {
 public:
     /// Jobs run on `backend` (backend.h): the local worker pool or Slurm.
-    JobQueue(Store& store, const ServerConfig& cfg, Backend& backend);
+    /// `storage` (optional): no job starts while it reports low; a job whose writes fail goes
+    /// back to queued, its attempt not counted, its partial out/ removed (issue 15, D4).
+    JobQueue(Store& store, const ServerConfig& cfg, Backend& backend, StorageWatch* storage = nullptr);
     ~JobQueue();
     /// Loads the queued jobs and starts the workers.
     void start();
@@ -55,22 +58,40 @@ public:
     /// Serialises admission (queue depth, idempotency keys) across HTTP threads.
     std::mutex& admission_mutex() { return m_admission; }
 
+    /// Removes a finished job: its row and artifact rows, then DATA/jobs/<id> (artifacts and
+    /// inputs). False when the job is not finished (or not there).
+    bool remove_finished(const std::string& id);
+    /// Removes every job finished more than cfg.retain_days days before `now` (unix s);
+    /// the number removed. start() runs it, then a housekeeping thread every 10 minutes.
+    int sweep_expired(double now);
+
     /// DATA/jobs/<id>: input/ holds the uploads, out/ the artifacts.
     std::string job_dir(const std::string& id) const;
 
 private:
     void work();
     void run_one(const std::string& id);
+    /// A running job's write failed: partial out/ removed, back to queued (attempt given
+    /// back), storage paused; failed after 3 × max-attempts such faults in one run.
+    void storage_fault(const std::string& id, const std::string& why);
+    /// While storage is low: false after a bounded wait (the caller loops).
+    bool storage_ready(std::unique_lock<std::mutex>& lock);
+    void housekeeping();
 
     Store& m_store;
     const ServerConfig& m_cfg;
     Backend& m_backend;
     mutable std::mutex m_mutex;
     std::condition_variable m_cv;
+    std::condition_variable m_house_cv;
     std::deque<std::string> m_queued;
     std::map<std::string, double> m_progress;  ///< running jobs
     std::map<std::string, bool> m_cancel;  ///< running jobs: cancel asked
     std::vector<std::thread> m_workers;
+    std::thread m_housekeeper;
+    StorageWatch* m_storage = nullptr;
+    std::map<std::string, int> m_storage_faults;  ///< per job, this run
+    std::vector<std::string> m_stuck;  ///< requeue failed (database full): retried on resume
     bool m_stopping = false;
     BakeStats m_stats;
     std::mutex m_admission;

@@ -102,6 +102,12 @@ json HttpService::Impl::job_view(const JobRow& r)
 void HttpService::Impl::submit(const httplib::Request& req, httplib::Response& res,
                                const httplib::ContentReader& reader)
 {
+    // Refused before the body is read: a full disk or a full quota costs no upload.
+    if (!t_ctx.deferred)
+        if (auto p = storage_refusal(t_ctx.tenant)) {
+            p->close = !guard.drain_body(reader);
+            return send_problem(res, *p);
+        }
     std::string body;
     if (auto p = guard.read_body(reader, body))
         return send_problem(res, *p);
@@ -165,14 +171,11 @@ void HttpService::Impl::submit(const httplib::Request& req, httplib::Response& r
     // The inputs are on disk (atomically) before the row commits, the row before the 202.
     std::string input_dir = (fs::path(ctx.queue.job_dir(row.id)) / "input").string();
     for (const auto& [name, bytes] : sub.files)
-        if (Status st = write_file_atomic(input_dir, name, bytes); !st) {
-            spdlog::error("job {}: {}", row.id, st.error().message);
-            return send_problem(res, problem(500, "internal", "Internal error", "", "cannot store the upload"));
-        }
-    if (Status st = ctx.store.insert(row); !st) {
-        spdlog::error("job {}: {}", row.id, st.error().message);
-        return send_problem(res, problem(500, "internal", "Internal error", "", "cannot store the job"));
-    }
+        if (Status st = write_file_atomic(input_dir, name, bytes); !st)
+            return send_problem(res, store_failed(row.id, st.error().message, true));
+    if (Status st = ctx.store.insert(row); !st)
+        return send_problem(
+            res, store_failed(row.id, st.error().message, st.error().message.find("full") != std::string::npos));
     ctx.queue.push(row.id);
     spdlog::info("job {} state queued tenant {}", row.id, row.tenant);
     res.set_header("Location", "/v1/jobs/" + row.id);
@@ -270,6 +273,68 @@ void HttpService::Impl::list_jobs(const httplib::Request& req, httplib::Response
     send_json(res, 200, {{"jobs", jobs}});
 }
 
+std::optional<Problem> HttpService::Impl::storage_refusal(const std::string& tenant)
+{
+    std::string retry = std::to_string(ctx.cfg.retry_after_s);
+    if (!ctx.storage.ok()) {
+        Problem p =
+            problem(507, "insufficient-storage", "Insufficient storage", "storage",
+                    "storage: " + std::to_string(ctx.storage.free_bytes()) +
+                        " bytes free on the data folder (min-free-bytes " + std::to_string(ctx.storage.floor()) +
+                        "); no job is accepted until space returns; retry after " + retry + " s");
+        p.headers.push_back({"Retry-After", retry});
+        return p;
+    }
+    if (ctx.cfg.max_tenant_bytes > 0) {
+        int64_t used = ctx.store.tenant_bytes(tenant);
+        if (used >= ctx.cfg.max_tenant_bytes)
+            return problem(507, "over-quota", "Over quota", "tenant",
+                           "tenant " + quote_for_message(tenant) + ": " + std::to_string(used) +
+                               " artifact bytes stored (max-tenant-bytes " + std::to_string(ctx.cfg.max_tenant_bytes) +
+                               "); delete finished jobs (DELETE /v1/jobs/ID) to submit more");
+    }
+    return std::nullopt;
+}
+
+Problem HttpService::Impl::store_failed(const std::string& id, const std::string& why, bool storage)
+{
+    spdlog::error("job {}: {}", id, why);
+    std::error_code ec;
+    fs::remove_all(ctx.queue.job_dir(id), ec);  // nothing half-stored stays behind
+    if (!storage)
+        return problem(500, "internal", "Internal error", "", "cannot store the job");
+    ctx.storage.fault(0);
+    std::string retry = std::to_string(ctx.cfg.retry_after_s);
+    Problem p = problem(507, "insufficient-storage", "Insufficient storage", "storage",
+                        "storage: the upload could not be stored on the data folder; retry after " + retry + " s");
+    p.headers.push_back({"Retry-After", retry});
+    return p;
+}
+
+void HttpService::Impl::delete_job(const httplib::Request& req, httplib::Response& res)
+{
+    std::string id = req.matches[1];
+    auto row = own_job(id);
+    if (!row)
+        return send_problem(res, not_found(id));
+    std::string keep = req.get_param_value("keep");
+    if (req.has_param("keep") && keep != "true" && keep != "false")
+        return send_problem(res, problem(400, "bad-request", "Bad request", "keep",
+                                         "keep " + quote_for_message(keep) + ": must be true or false"));
+    // An active job is canceled (and kept, so its state can be read); ?keep=true never removes.
+    if (row->state == "queued" || row->state == "running" || keep == "true")
+        return cancel_job(req, res);
+    if (!ctx.queue.remove_finished(id)) {
+        auto now = ctx.store.get(id);
+        if (!now)
+            return send_problem(res, not_found(id));
+        return send_problem(
+            res, problem(409, "conflict", "Conflict", "state",
+                         "job " + id + " state " + quote_for_message(now->state) + ": changed while deleting; retry"));
+    }
+    res.status = 204;
+}
+
 void HttpService::Impl::cancel_job(const httplib::Request& req, httplib::Response& res)
 {
     std::string id = req.matches[1];
@@ -291,7 +356,8 @@ void HttpService::Impl::cancel_job(const httplib::Request& req, httplib::Respons
         return send_json(res, 200, {{"id", id}, {"state", "canceled"}});
     send_problem(res, problem(409, "conflict", "Conflict", "state",
                               "job " + id + " state " + quote_for_message(now ? now->state : "") +
-                                  ": only queued or running jobs can be canceled"));
+                                  ": only queued or running jobs can be canceled (DELETE without ?keep=true "
+                                  "removes a finished job)"));
 }
 
 void HttpService::Impl::setup()
@@ -367,9 +433,16 @@ void HttpService::Impl::setup()
             return_free_memory();
     });
 
-    svr.Get("/healthz", [](const httplib::Request&, httplib::Response& res) {
+    svr.Get("/healthz", [this](const httplib::Request&, httplib::Response& res) {
         // The version is the engine's, as report.json names it (batch manifests record it).
-        res.set_content(dump_json({{"status", "ok"}, {"version", PROCBAKE_VERSION}}) + "\n", "application/json");
+        // storage "low": no job starts and submits get 507 until space returns (issue 15, D4).
+        bool ok = ctx.storage.ok();
+        res.set_content(dump_json({{"status", "ok"},
+                                   {"version", PROCBAKE_VERSION},
+                                   {"storage", ok ? "ok" : "low"},
+                                   {"free_bytes", ctx.storage.free_bytes()}}) +
+                            "\n",
+                        "application/json");
     });
     svr.Get("/metrics", guarded(&Impl::metrics));
     // The tuning page (clients/web, docs/clients.md): embedded files, no token; the page
@@ -387,7 +460,7 @@ void HttpService::Impl::setup()
     svr.Post("/v1/preview", guarded_reader(&Impl::preview));
     svr.Get("/v1/jobs", guarded(&Impl::list_jobs));
     svr.Get(R"(/v1/jobs/([^/]+))", guarded(&Impl::get_job));
-    svr.Delete(R"(/v1/jobs/([^/]+))", guarded(&Impl::cancel_job));
+    svr.Delete(R"(/v1/jobs/([^/]+))", guarded(&Impl::delete_job));
     svr.Get(R"(/v1/jobs/([^/]+)/artifacts)", guarded(&Impl::list_artifacts));
     svr.Get(R"(/v1/jobs/([^/]+)/artifacts/(.*))", guarded(&Impl::get_artifact));
     svr.Get(R"(/v1/jobs/([^/]+)/archive)", guarded(&Impl::get_archive));

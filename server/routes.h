@@ -11,6 +11,7 @@
 #include "auth.h"
 #include "config.h"
 #include "queue.h"
+#include "storage.h"
 #include "store.h"
 
 namespace procbake {
@@ -20,6 +21,7 @@ struct ServiceContext {
     Store& store;
     JobQueue& queue;
     TokenStore& tokens;
+    StorageWatch& storage;  ///< free space on --data: submits get 507 while low
 };
 
 class HttpService {

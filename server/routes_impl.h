@@ -45,6 +45,12 @@ struct HttpService::Impl {
     void get_job(const httplib::Request& req, httplib::Response& res);
     void list_jobs(const httplib::Request& req, httplib::Response& res);
     void cancel_job(const httplib::Request& req, httplib::Response& res);
+    /// DELETE /v1/jobs/{id}: a finished job removed (204), an active one canceled.
+    void delete_job(const httplib::Request& req, httplib::Response& res);
+    /// 507 while storage is low or the tenant is over max-tenant-bytes.
+    std::optional<Problem> storage_refusal(const std::string& tenant);
+    /// A submit could not store its upload or row: its folder removed; 507 when `storage`.
+    Problem store_failed(const std::string& id, const std::string& why, bool storage);
 
     // routes_artifacts.cpp.
     std::optional<Problem> finished_job(const JobRow& row);

@@ -47,6 +47,15 @@ void HttpService::Impl::metrics(const httplib::Request&, httplib::Response& res)
     m << "# HELP procbake_rejected_decode_budget_total Decodes refused by max-decode-pixels (413 or 503).\n"
       << "# TYPE procbake_rejected_decode_budget_total counter\n"
       << "procbake_rejected_decode_budget_total " << decode_budget.refused() << "\n";
+    m << "# HELP procbake_storage_low 1 while no job starts for lack of space on the data folder.\n"
+      << "# TYPE procbake_storage_low gauge\n"
+      << "procbake_storage_low " << (ctx.storage.low() ? 1 : 0) << "\n";
+    m << "# HELP procbake_storage_free_bytes Free bytes on the data folder.\n"
+      << "# TYPE procbake_storage_free_bytes gauge\n"
+      << "procbake_storage_free_bytes " << ctx.storage.free_bytes() << "\n";
+    m << "# HELP procbake_storage_faults_total Job writes that failed and put the job back in the queue.\n"
+      << "# TYPE procbake_storage_faults_total counter\n"
+      << "procbake_storage_faults_total " << ctx.storage.faults() << "\n";
     res.set_content(m.str(), "text/plain; version=0.0.4");
 }
 

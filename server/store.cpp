@@ -398,6 +398,46 @@ Status Store::requeue(const std::string& id)
     return {};
 }
 
+bool Store::delete_finished(const std::string& id)
+{
+    std::lock_guard lock(m_mutex);
+    if (!exec("BEGIN IMMEDIATE"))
+        return false;
+    Stmt a(m_db,
+           "DELETE FROM artifacts WHERE job_id = ?1 AND EXISTS (SELECT 1 FROM jobs WHERE id = ?1"
+           " AND state IN ('succeeded', 'failed', 'canceled'))");
+    a.bind(1, id);
+    Stmt j(m_db, "DELETE FROM jobs WHERE id = ?1 AND state IN ('succeeded', 'failed', 'canceled')");
+    j.bind(1, id);
+    if (a.step() != SQLITE_DONE || j.step() != SQLITE_DONE || sqlite3_changes(m_db) != 1 || !exec("COMMIT")) {
+        exec("ROLLBACK");
+        return false;
+    }
+    return true;
+}
+
+std::vector<std::string> Store::finished_before(double before)
+{
+    std::lock_guard lock(m_mutex);
+    Stmt s(m_db,
+           "SELECT id FROM jobs WHERE state IN ('succeeded', 'failed', 'canceled') AND finished_at > 0"
+           " AND finished_at < ?1 ORDER BY finished_at");
+    s.bind(1, before);
+    std::vector<std::string> out;
+    while (s.step() == SQLITE_ROW)
+        out.push_back(s.text(0));
+    return out;
+}
+
+int64_t Store::tenant_bytes(const std::string& tenant)
+{
+    std::lock_guard lock(m_mutex);
+    Stmt s(m_db,
+           "SELECT coalesce(sum(a.bytes), 0) FROM artifacts a JOIN jobs j ON a.job_id = j.id WHERE j.tenant = ?1");
+    s.bind(1, tenant);
+    return s.step() == SQLITE_ROW ? s.integer(0) : 0;
+}
+
 std::vector<StoredArtifact> Store::artifacts(const std::string& id)
 {
     std::lock_guard lock(m_mutex);

@@ -73,6 +73,14 @@ public:
     bool mark_cancel_requested(const std::string& id);
     Status requeue(const std::string& id);  ///< running → queued (shutdown)
 
+    /// Removes a finished (succeeded, failed, canceled) job's row and its artifact rows, so
+    /// the id answers 404 from now on (no tombstone). False when not finished or not there.
+    bool delete_finished(const std::string& id);
+    /// Finished jobs with 0 < finished_at < before (unix seconds), oldest first.
+    std::vector<std::string> finished_before(double before);
+    /// Sum of the recorded (durable) artifact sizes of a tenant's jobs, in bytes.
+    int64_t tenant_bytes(const std::string& tenant);
+
     std::vector<StoredArtifact> artifacts(const std::string& id);
     std::vector<std::string> all_ids();
 

@@ -58,11 +58,12 @@ set_tests_properties(bench_accuracy PROPERTIES TIMEOUT 300)
 
 # Service tests (issue 3): procbaked over real loopback HTTP with a real SQLite file.
 # Python 3 standard library only; each test stops by itself and is bounded in time.
-foreach(t roundtrip bad_input auth idempotency crash overload slow_clients decode_budget memory kills)
+foreach(t roundtrip bad_input auth idempotency crash overload slow_clients decode_budget memory kills retention
+          disk_full)
   add_test(NAME service_${t}
            COMMAND ${Python3_EXECUTABLE} ${CMAKE_CURRENT_SOURCE_DIR}/service/${t}_test.py
                    $<TARGET_FILE:procbaked> $<TARGET_FILE:procbake> ${PROJECT_SOURCE_DIR})
-  set_tests_properties(service_${t} PROPERTIES TIMEOUT 180 LABELS service)
+  set_tests_properties(service_${t} PROPERTIES TIMEOUT 180 LABELS service SKIP_RETURN_CODE 77)
 endforeach()
 
 # Clients (issue 7): batch manifests (local and through procbaked), the Blender add-on in

@@ -2,7 +2,7 @@
 //   procbake bake JOB.json --out DIR [--threads N] [--verify] [--strip-pixels N]
 //   procbake eval FUNCTION X Y [Z] [--param KEY=VALUE ...] [--seed N]
 //   procbake explain JOB.json
-//   procbake submit|status|fetch|cancel …  (remote mode, clients/cli/remote.h)
+//   procbake submit|status|fetch|cancel|delete …  (remote mode, clients/cli/remote.h)
 //   procbake batch MANIFEST.json (--local | --server URL) --out DIR  (clients/cli/batch.h)
 // Exit codes: 0 ok, 2 bad input, 1 internal failure.
 #include <unistd.h>
@@ -73,8 +73,8 @@ void usage(FILE* out)
     std::fputs(usage_text().c_str(), out);
 }
 
-const char* const kCommands[] = {"bake",  "bake-tile", "eval",  "explain", "submit", "status",
-                                 "fetch", "cancel",    "batch", "compare", "bench"};
+const char* const kCommands[] = {"bake",  "bake-tile", "eval",   "explain", "submit",  "status",
+                                 "fetch", "cancel",    "delete", "batch",   "compare", "bench"};
 
 // The usage lines of one command: its "  procbake CMD …" lines with their continuations.
 std::string command_usage(const std::string& cmd)
@@ -501,6 +501,8 @@ int main(int argc, char** argv)
         return cmd_fetch(args);
     if (cmd == "cancel")
         return cmd_cancel(args);
+    if (cmd == "delete")
+        return cmd_delete(args);
     if (cmd == "batch")
         return cmd_batch(args);
     if (cmd == "compare")

@@ -275,6 +275,7 @@ const char* remote_usage()
            "  procbake status ID [--server URL] [--token T]\n"
            "  procbake fetch ID --out DIR [--server URL] [--token T]\n"
            "  procbake cancel ID [--server URL] [--token T]\n"
+           "  procbake delete ID [--server URL] [--token T]   (finished: removed; active: canceled)\n"
            "      URL from --server or PROCBAKE_SERVER, token from --token or PROCBAKE_TOKEN\n";
 }
 
@@ -399,7 +400,8 @@ int cmd_cancel(const std::vector<std::string>& args)
     if (r.positional.size() != 1)
         return usage_error("cancel: exactly one job ID is required");
     auto c = client_for(r);
-    auto res = c->Delete(("/v1/jobs/" + r.positional[0]).c_str(), auth_headers(r));
+    // ?keep=true: a cancel never removes a job that finished meanwhile (docs/api.md).
+    auto res = c->Delete(("/v1/jobs/" + r.positional[0] + "?keep=true").c_str(), auth_headers(r));
     if (!res || (res->status != 200 && res->status != 202))
         return report_http_error("cancel", res);
     json j = json::parse(res->body, nullptr, false);
@@ -410,6 +412,29 @@ int cmd_cancel(const std::vector<std::string>& args)
     std::printf("%s %s%s\n", r.positional[0].c_str(), cli::json_string(j, "state").c_str(),
                 res->status == 202 ? " (cancel requested; the bake stops at its next row block)" : "");
     return kExitOk;
+}
+
+int cmd_delete(const std::vector<std::string>& args)
+{
+    s_command = "delete";
+    Remote r;
+    int code = 0;
+    if (!parse_remote(args, r, false, &code))
+        return code;
+    if (r.positional.size() != 1)
+        return usage_error("delete: exactly one job ID is required");
+    auto res = client_for(r)->Delete(("/v1/jobs/" + r.positional[0]).c_str(), auth_headers(r));
+    if (res && res->status == 204) {
+        std::printf("%s deleted\n", r.positional[0].c_str());
+        return kExitOk;
+    }
+    if (!res || (res->status != 200 && res->status != 202))
+        return report_http_error("delete", res);
+    // An active job was canceled, not removed: a second delete removes it once it stopped.
+    json j = json::parse(res->body, nullptr, false);
+    std::printf("%s %s (canceled, not removed yet; delete it again once it stopped)\n", r.positional[0].c_str(),
+                j.is_object() ? cli::json_string(j, "state").c_str() : "?");
+    return kExitFailed;
 }
 
 // ---------------------------------------------------------------------------------------
@@ -489,7 +514,7 @@ Result<json> remote_job(const RemoteEndpoint& ep, const std::string& id)
 Status remote_cancel(const RemoteEndpoint& ep, const std::string& id)
 {
     Remote r = remote_of(ep);
-    auto res = client_for(r)->Delete(("/v1/jobs/" + id).c_str(), auth_headers(r));
+    auto res = client_for(r)->Delete(("/v1/jobs/" + id + "?keep=true").c_str(), auth_headers(r));
     if (!res || (res->status != 200 && res->status != 202 && res->status != 409))
         return http_error("cancel", res);
     return {};

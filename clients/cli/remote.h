@@ -4,6 +4,7 @@
 ///   procbake status ID   [--server URL] [--token T]
 ///   procbake fetch ID --out DIR [--server URL] [--token T]
 ///   procbake cancel ID   [--server URL] [--token T]
+///   procbake delete ID   [--server URL] [--token T]
 /// The server comes from --server or PROCBAKE_SERVER, the token from --token or
 /// PROCBAKE_TOKEN. Exit codes: 0 ok (job succeeded), 1 job failed or canceled, or a
 /// server/network failure, 2 bad input (usage, or the server refused the job with a 4xx).
@@ -21,6 +22,7 @@ int cmd_submit(const std::vector<std::string>& args);
 int cmd_status(const std::vector<std::string>& args);
 int cmd_fetch(const std::vector<std::string>& args);
 int cmd_cancel(const std::vector<std::string>& args);
+int cmd_delete(const std::vector<std::string>& args);
 
 /// Usage lines for the remote commands.
 const char* remote_usage();

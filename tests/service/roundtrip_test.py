@@ -108,8 +108,8 @@ try:
     c.check(time.time() - t0 < 10, "cancel took %.1f s" % (time.time() - t0))
     st, h, body = request(d, "GET", "/v1/jobs/%s/artifacts" % big_id)
     c.check(st == 409, "no artifacts for a canceled job: %d" % st)
-    st, h, body = request(d, "DELETE", "/v1/jobs/" + job_id)
-    c.check(st == 409 and json.loads(body)["field"] == "state", "cancel of a succeeded job → 409")
+    st, h, body = request(d, "DELETE", "/v1/jobs/%s?keep=true" % job_id)
+    c.check(st == 409 and json.loads(body)["field"] == "state", "cancel (keep=true) of a succeeded job → 409")
 
     # Cancel of a queued job, and --wait exit code 1 for it.
     slow = small_job(output={"width": 3000, "height": 3000}, interpolation={"mode": "fractal"})
