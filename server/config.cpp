@@ -59,6 +59,7 @@ std::vector<Option> options(ServerConfig& c)
     num("workers", "jobs baked at once", i32(c.workers), 1, 64);
     num("bake-threads", "threads per bake", i32(c.bake_threads), 1, 256);
     num("max-upload-bytes", "request body limit (413)", i64(c.max_upload_bytes), 1024, int64_t(1) << 34);
+    num("max-job-bytes", "the job part, refused before parsing (413)", i64(c.max_job_bytes), 1024, int64_t(1) << 34);
     num("max-header-count", "headers per request (431)", i32(c.max_header_count), 8, 1000);
     num("max-header-bytes", "header bytes per request (431)", i64(c.max_header_bytes), 1024, 1 << 20);
     num("read-timeout", "seconds per read on a connection", i32(c.read_timeout_s), 1, 300);

@@ -27,6 +27,7 @@ struct ServerConfig {
 
     // Request limits (SPEC §9: guard in-process against cpp-httplib 0.11.4's weaknesses).
     int64_t max_upload_bytes = int64_t(64) << 20;  ///< whole multipart body → 413
+    int64_t max_job_bytes = int64_t(1) << 20;  ///< the `job` part (JSON) → 413 before it is parsed
     int max_header_count = 64;  ///< → 431
     int64_t max_header_bytes = 16384;  ///< sum of names and values → 431
     int read_timeout_s = 5;  ///< per read on a connection

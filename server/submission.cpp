@@ -285,6 +285,12 @@ std::optional<Problem> parse_submission(std::string body, const std::string& con
     if (auto p = index_parts(parts, by_name))
         return p;
     Part& job_part = *by_name.at("job");
+    // A job is a few kB; a parsed JSON document takes ~5 × its text (one DOM node per
+    // value), so a large part is refused before it is parsed (issue 15, D1).
+    if (int64_t(job_part.data.size()) > cfg.max_job_bytes)
+        return problem(413, "too-large", "Payload too large", "job",
+                       "job: " + std::to_string(job_part.data.size()) + " bytes; at most " +
+                           std::to_string(cfg.max_job_bytes) + " (max-job-bytes)");
     ParseLimits limits;
     if (auto p = parse_job_part(job_part.data, preview, cfg, limits, sub))
         return p;
