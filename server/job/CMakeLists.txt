@@ -27,7 +27,7 @@ add_custom_command(
 add_library(procbake_job STATIC
   job_spec.cpp schema_validate.cpp ${PROCBAKE_SCHEMA_CPP}
   durable_file.cpp artifact_stream.cpp report.cpp pov_folder.cpp run_job.cpp
-  pov.cpp sandbox.cpp ${PROCBAKE_POV_TEMPLATES_CPP}
+  pov.cpp pov_sdl.cpp pov_template.cpp pov_windows.cpp sandbox.cpp ${PROCBAKE_POV_TEMPLATES_CPP}
   tiles.cpp)
 # Clients and the daemon include this library as "job/…".
 target_include_directories(procbake_job PUBLIC ${PROJECT_SOURCE_DIR}/server)
