@@ -3,7 +3,7 @@
 // gradients over 16 hashes, fade 6t⁵ − 15t⁴ + 10t³); the fractal sums of fractal.h.
 //
 // Compiled with function attributes, not global -m flags: the binary runs on any x86-64
-// and noise_batch.cpp calls run() only where cpu_supported() says so.
+// and noise_dispatch.cpp calls run() only where cpu_supported() says so.
 //
 // What stays in double / int64 (SPEC §3, large coordinates):
 //  - the octave's point P·freq_i + offset_i, with the same separate multiply and add as

@@ -1,6 +1,6 @@
 #pragma once
 // Internal interface of the fast (float32) noise kernels, noise_fast.cpp. The public
-// contract is NoisePrecision::fast in noise_batch.h; noise_batch.cpp decides when these
+// contract is NoisePrecision::fast in noise_batch.h; noise_dispatch.cpp decides when these
 // kernels apply and builds the Kernel description from an Octaves table.
 #include <cstddef>
 #include <cstdint>

@@ -1,0 +1,39 @@
+#pragma once
+// Internal to the batch noise (noise_batch.cpp, noise_simd-inl.h, noise_dispatch.cpp): the
+// per-seed permutation tables the exact vector kernels gather from, and the arguments of
+// one fractal batch. See noise_batch.cpp for the table layout.
+#include <cstddef>
+#include <cstdint>
+#include <memory>
+#include <vector>
+
+#include "engine/fractal.h"
+#include "engine/noise.h"
+
+namespace procbake::batch {
+
+// Permutation tables shared by every target (see the top of the file).
+struct Tables {
+    alignas(64) int64_t p[512];  // p[i] (periodic kernels)
+    alignas(64) int64_t qq[512];  // p[p[i]] (periodic 2-D kernel)
+    std::vector<uint32_t> ab, h3, h2;  // 65536 entries each
+};
+
+/// The tables of `perm`, built on first use and cached (a bake uses one or two seeds;
+/// at most 8 are kept). Thread-safe.
+std::shared_ptr<const Tables> tables_for(const NoisePerm& perm);
+
+struct FractalArgs {
+    FunctionKind kind;
+    const Octaves* t;
+    const Tables* tables;
+    const double* x;
+    const double* y;
+    const double* z;  // may be null
+    size_t n;
+    double top_freq;  // max(1, highest octave frequency)
+    int dims;
+    double* out;
+};
+
+}  // namespace procbake::batch
