@@ -140,17 +140,19 @@ double exact_perlin2(const void* c, double x, double y, double)
 // turbulence (weights w_i / norm). false: no fast kernel for this case.
 bool fast_kernel(FunctionKind kind, const Octaves& t, int dims, fastnoise::Kernel* k)
 {
-    // The float32 kernel has no periodic lattice (an aperiodic table has one frequency
-    // on every axis).
-    if (t.basis != Basis::perlin || is_periodic(t) || (dims != 2 && dims != 3))
+    if (t.basis != Basis::perlin || (dims != 2 && dims != 3))
         return false;
     k->dims = dims;
     k->count = 0;
+    k->periodic = is_periodic(t);
     switch (kind) {
         case FunctionKind::perlin:
             if (t.count > 0) {
                 k->count = 1;
-                k->freq[0] = t.freq[0][0];
+                for (int c = 0; c < 3; ++c) {
+                    k->freq[0][c] = t.freq[0][c];
+                    k->period[0][c] = t.period[0][c];
+                }
                 k->weight[0] = static_cast<float>(t.fade[0]);
             }
             break;
@@ -160,9 +162,11 @@ bool fast_kernel(FunctionKind kind, const Octaves& t, int dims, fastnoise::Kerne
             if (t.count > 0 && t.norm > 0) {
                 k->count = t.count;
                 for (int i = 0; i < t.count; ++i) {
-                    k->freq[i] = t.freq[i][0];
-                    for (int c = 0; c < 3; ++c)
+                    for (int c = 0; c < 3; ++c) {
+                        k->freq[i][c] = t.freq[i][c];
                         k->offset[i][c] = t.offset[i][c];
+                        k->period[i][c] = t.period[i][c];
+                    }
                     k->weight[i] = static_cast<float>(t.weight[i] / t.norm);
                 }
             }
@@ -172,7 +176,8 @@ bool fast_kernel(FunctionKind kind, const Octaves& t, int dims, fastnoise::Kerne
     }
     k->top_freq = 1.0;
     for (int i = 0; i < k->count; ++i)
-        k->top_freq = std::max(k->top_freq, std::fabs(k->freq[i]));
+        for (int c = 0; c < 3; ++c)
+            k->top_freq = std::max(k->top_freq, std::fabs(k->freq[i][c]));
     fast_perm(t.perm, k);
     return true;
 }
@@ -190,7 +195,7 @@ static void fast_plain(const NoisePerm& perm, int dims, const double* x, const d
     fastnoise::Kernel k;
     k.dims = dims;
     k.count = 1;
-    k.freq[0] = 1.0;
+    k.freq[0][0] = k.freq[0][1] = k.freq[0][2] = 1.0;
     k.weight[0] = 1.0f;
     fast_perm(perm, &k);
     k.exact = dims == 3 ? exact_perlin3 : exact_perlin2;
@@ -338,6 +343,24 @@ bool set_simd_target(const std::string& name)
             return true;
         }
     return false;
+}
+
+std::string fast_coverage(const FunctionSpec& f)
+{
+    if (f.params.basis != Basis::perlin)
+        return "exact (no fast kernel for the Worley basis)";
+    switch (f.kind) {
+        case FunctionKind::fbm:
+        case FunctionKind::water:
+        case FunctionKind::snow:
+        case FunctionKind::turbulence:
+        case FunctionKind::sand:
+            return "fast";
+        case FunctionKind::grass:
+            return "partly fast (its fBm; the Worley clumps exact)";
+        default:
+            return std::string("exact (no fast kernel for ") + to_string(f.kind) + ")";
+    }
 }
 
 std::string fast_noise_target()

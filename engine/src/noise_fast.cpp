@@ -13,6 +13,9 @@
 //    lattice index ⌊p⌋ mod 256, the reference's (int64)floor & 255 — and bits 0–23 the
 //    fraction to 2^−25, converted to float exactly (a 24-bit integer). Valid for
 //    |p| < 2^38 (≈ 2.7e11); points beyond take the exact path, per point.
+//  - periodic tables (per-axis periods, as perlin3_periodic): ⌊p⌋ = q >> 24 reduced mod
+//    the period in double (exact below 2^51), the pair (r, r + 1 mod P) & 255 packed into
+//    the bytes the hashing below adds (instead of X + {0, 1}; same look-up count).
 // Everything after that is float32 with FMA: fade, gradient dot products, lerps, the sum.
 // Measured |fast − exact| ≤ 1.8e-7 over 10⁶ points (tests/engine/noise_fast_test.cpp;
 // contract 1e-6 × the octave amplitudes' sum).
@@ -52,6 +55,8 @@ struct alignas(64) Consts {
     uint8_t frac_bytes[64];  // vpermt2b: bytes 0–2 of qword k → bytes 0–2 of dword k (byte 3 zeroed)
     uint8_t inc01[64];  // + {0, 1, 0, 1} in every dword
     uint8_t dup0011[64];  // vpshufb: dword bytes [b0, b1, …] → [b0, b0, b1, b1]
+    uint8_t pair_bytes[64];  // vpermt2b: bytes 0, 1 of qword k → bytes [0, 1, 0, 1] of dword k
+    uint8_t bcast0[64], bcast1[64];  // vpshufb: dword byte 0 (1) → all 4 bytes
 };
 
 constexpr Consts make_consts()
@@ -66,6 +71,9 @@ constexpr Consts make_consts()
         c.frac_bytes[b] = static_cast<uint8_t>(8 * (b / 4) + (b % 4 == 3 ? 0 : b % 4));
         c.inc01[b] = static_cast<uint8_t>(b & 1);
         c.dup0011[b] = static_cast<uint8_t>(4 * ((b % 16) / 4) + ((b % 4) >> 1));
+        c.pair_bytes[b] = static_cast<uint8_t>(8 * (b / 4) + (b % 2));
+        c.bcast0[b] = static_cast<uint8_t>(4 * ((b % 16) / 4));
+        c.bcast1[b] = static_cast<uint8_t>(4 * ((b % 16) / 4) + 1);
     }
     return c;
 }
@@ -75,7 +83,14 @@ alignas(64) constexpr Consts kConsts = make_consts();
 struct Regs {
     __m512i p0, p1, p2, p3;  // permutation bytes 0–63, 64–127, 128–191, 192–255
     __m512 gx, gy, gz;
-    __m512i cell_bytes, frac_bytes, inc01, dup0011, ones;
+    __m512i cell_bytes, frac_bytes, inc01, dup0011, ones, pair_bytes, bcast0, bcast1;
+};
+
+// One octave's constants per axis: F = freq·2^24, O = offset·2^24 (exact: powers of two),
+// and the period in cells as a double with its reciprocal (2^52 on an aperiodic axis:
+// a multiple of 256 beyond every |⌊p⌋| < 2^38, so the pair is ⌊p⌋ & 255, (⌊p⌋ + 1) & 255).
+struct OctaveArgs {
+    double F[3], O[3], P[3], inv_P[3];
 };
 
 // p[idx] for 64 byte indices, any byte value (the full 0…255 range).
@@ -95,11 +110,39 @@ PB_INLINE __m512i lookup(const Regs& R, __m512i idx)
 // fraction rounds up to 1 the cell is the next one with fraction 0: the same point, and
 // the noise is continuous there. Returns the fraction (float, in [0, 1)); *cell gets
 // the index in all 4 bytes of each dword.
-PB_INLINE __m512 split(const Regs& R, __m512d a0, __m512d a1, __m512d F, __m512d O, __m512i* cell)
+// Periodic (kPer): *cell gets [c0, c1, c0, c1] in each dword instead, c0 = ⌊p⌋ mod P and
+// c1 = (c0 + 1) mod P (each & 255), with ⌊p⌋ = q >> 24 — the same cell the fraction is
+// taken in, so a fraction rounded up to 1 moves both to the next cell together.
+PB_INLINE __m512i periodic_pair(__m512i q, __m512d P, __m512d inv_P)
 {
+    // f = ⌊p⌋ (|f| < 2^38, exact in double); r0 = f − P·⌊f/P⌋ with the quotient taken by
+    // the reciprocal (at most one off below 2^51) and corrected into [0, P): exact, as the
+    // exact vector path's wrap() (noise_simd-inl.h).
+    const __m512d f = _mm512_cvtepi64_pd(_mm512_srai_epi64(q, 24));
+    const __m512d k = _mm512_roundscale_pd(_mm512_mul_pd(f, inv_P), _MM_FROUND_TO_NEG_INF | _MM_FROUND_NO_EXC);
+    __m512d r0 = _mm512_sub_pd(f, _mm512_mul_pd(P, k));
+    r0 = _mm512_mask_add_pd(r0, _mm512_cmp_pd_mask(r0, _mm512_setzero_pd(), _CMP_LT_OQ), r0, P);
+    r0 = _mm512_mask_sub_pd(r0, _mm512_cmp_pd_mask(r0, P, _CMP_GE_OQ), r0, P);
+    __m512d r1 = _mm512_add_pd(r0, _mm512_set1_pd(1.0));
+    r1 = _mm512_mask_mov_pd(r1, _mm512_cmp_pd_mask(r1, P, _CMP_EQ_OQ), _mm512_setzero_pd());
+    const __m512i m = _mm512_set1_epi64(255);
+    const __m512i c0 = _mm512_and_si512(_mm512_cvttpd_epi64(r0), m);
+    const __m512i c1 = _mm512_and_si512(_mm512_cvttpd_epi64(r1), m);
+    return _mm512_or_si512(c0, _mm512_slli_epi64(c1, 8));
+}
+
+template <bool kPer>
+PB_INLINE __m512 split(const Regs& R, __m512d a0, __m512d a1, const OctaveArgs& o, int axis, __m512i* cell)
+{
+    const __m512d F = _mm512_set1_pd(o.F[axis]), O = _mm512_set1_pd(o.O[axis]);
     const __m512i q0 = _mm512_cvtpd_epi64(_mm512_add_pd(_mm512_mul_pd(a0, F), O));
     const __m512i q1 = _mm512_cvtpd_epi64(_mm512_add_pd(_mm512_mul_pd(a1, F), O));
-    *cell = _mm512_permutex2var_epi8(q0, R.cell_bytes, q1);
+    if constexpr (kPer) {
+        const __m512d P = _mm512_set1_pd(o.P[axis]), inv_P = _mm512_set1_pd(o.inv_P[axis]);
+        *cell = _mm512_permutex2var_epi8(periodic_pair(q0, P, inv_P), R.pair_bytes, periodic_pair(q1, P, inv_P));
+    } else {
+        *cell = _mm512_permutex2var_epi8(q0, R.cell_bytes, q1);
+    }
     const __m512i f = _mm512_maskz_permutex2var_epi8(0x7777777777777777ull, q0, R.frac_bytes, q1);
     return _mm512_mul_ps(_mm512_cvtepi32_ps(f), _mm512_set1_ps(1.0f / 16777216.0f));
 }
@@ -141,25 +184,29 @@ PB_INLINE __m512 grad2(const Regs& R, __m512i h, __m512 x, __m512 y)
 
 // Improved noise of 16 points for S octaves at once (their instructions interleaved, so
 // the long dependency chains of one octave overlap the other's). c: x0, x1, y0, y1, z0,
-// z1 (8-lane halves); octave s at c·freq[s] + offset[s]. Range per octave: 3-D
-// [−1.04, 1.04], 2-D [−1, 1] (as perlin3/perlin2), within float rounding.
-template <int D, int S>
-PB_INLINE void octaves(const Regs& R, const __m512d* c, const double* freq24, const double (*off24)[3], __m512* out)
+// z1 (8-lane halves); octave s at c·freq[s] + offset[s] per axis. Range per octave: 3-D
+// [−1.04, 1.04], 2-D [−1, 1] (as perlin3/perlin2), within float rounding. kPer: the
+// periodic lattice (split's cell pairs take the place of X + {0, 1}, Y + {0, 1}, Z + 1).
+template <int D, int S, bool kPer>
+PB_INLINE void octaves(const Regs& R, const __m512d* c, const OctaveArgs* oa, __m512* out)
 {
     const __m512 one = _mm512_set1_ps(1.0f);
     __m512i X[S], Y[S], Z[S], h[S];
     __m512 x[S], y[S], z[S];
     PB_EACH
     {
-        const __m512d F = _mm512_set1_pd(freq24[s]);
-        x[s] = split(R, c[0], c[1], F, _mm512_set1_pd(off24[s][0]), &X[s]);
-        y[s] = split(R, c[2], c[3], F, _mm512_set1_pd(off24[s][1]), &Y[s]);
+        x[s] = split<kPer>(R, c[0], c[1], oa[s], 0, &X[s]);
+        y[s] = split<kPer>(R, c[2], c[3], oa[s], 1, &Y[s]);
         if constexpr (D == 3)
-            z[s] = split(R, c[4], c[5], F, _mm512_set1_pd(off24[s][2]), &Z[s]);
+            z[s] = split<kPer>(R, c[4], c[5], oa[s], 2, &Z[s]);
+    }
+    if constexpr (!kPer) {
+        PB_EACH X[s] = _mm512_add_epi8(X[s], R.inc01);  // [X, X+1, X, X+1]
+        PB_EACH Y[s] = _mm512_add_epi8(Y[s], R.inc01);
     }
     // [A, A+1, B, B+1] with A = p[X] + Y, B = p[X+1] + Y (mod 256), then their p[·].
-    PB_EACH h[s] = lookup(R, _mm512_add_epi8(X[s], R.inc01));
-    PB_EACH h[s] = _mm512_add_epi8(_mm512_shuffle_epi8(h[s], R.dup0011), _mm512_add_epi8(Y[s], R.inc01));
+    PB_EACH h[s] = lookup(R, X[s]);
+    PB_EACH h[s] = _mm512_add_epi8(_mm512_shuffle_epi8(h[s], R.dup0011), Y[s]);
     PB_EACH h[s] = lookup(R, h[s]);  // [p[A], p[A+1], p[B], p[B+1]]
     if constexpr (D == 2) {
         // z = 0: AA = p[A], AB = p[A+1], BA = p[B], BB = p[B+1]; corner hashes p[·].
@@ -175,9 +222,14 @@ PB_INLINE void octaves(const Regs& R, const __m512d* c, const double* freq24, co
         }
     } else {
         __m512i g0[S], g1[S];
-        PB_EACH h[s] = _mm512_add_epi8(h[s], Z[s]);  // [AA, AB, BA, BB]
-        PB_EACH g0[s] = lookup(R, h[s]);  // hashes of the z0 face
-        PB_EACH g1[s] = lookup(R, _mm512_add_epi8(h[s], R.ones));  // [AA+1, AB+1, BA+1, BB+1]
+        if constexpr (kPer) {
+            PB_EACH g0[s] = lookup(R, _mm512_add_epi8(h[s], _mm512_shuffle_epi8(Z[s], R.bcast0)));
+            PB_EACH g1[s] = lookup(R, _mm512_add_epi8(h[s], _mm512_shuffle_epi8(Z[s], R.bcast1)));
+        } else {
+            PB_EACH h[s] = _mm512_add_epi8(h[s], Z[s]);  // [AA, AB, BA, BB]
+            PB_EACH g0[s] = lookup(R, h[s]);  // hashes of the z0 face
+            PB_EACH g1[s] = lookup(R, _mm512_add_epi8(h[s], R.ones));  // [AA+1, AB+1, BA+1, BB+1]
+        }
         __m512 u[S], v[S], near[S];
         PB_EACH
         {
@@ -204,8 +256,7 @@ PB_INLINE void octaves(const Regs& R, const __m512d* c, const double* freq24, co
     }
 }
 
-template <int D>
-PB_TARGET void run_dims(const Kernel& k, const double* x, const double* y, const double* z, size_t n, double* out)
+PB_INLINE Regs load_regs(const Kernel& k)
 {
     Regs R;
     R.p0 = _mm512_loadu_si512(k.perm);
@@ -220,16 +271,59 @@ PB_TARGET void run_dims(const Kernel& k, const double* x, const double* y, const
     R.inc01 = _mm512_load_si512(kConsts.inc01);
     R.dup0011 = _mm512_load_si512(kConsts.dup0011);
     R.ones = _mm512_set1_epi8(1);
-    // Octave tables in 2^24 fixed point (exact: powers of two).
-    double freq24[kMaxOctaves + 1], off24[kMaxOctaves + 1][3];
-    for (int o = 0; o < k.count; ++o) {
-        freq24[o] = k.freq[o] * 16777216.0;
-        for (int a = 0; a < 3; ++a)
-            off24[o][a] = k.offset[o][a] * 16777216.0;
+    R.pair_bytes = _mm512_load_si512(kConsts.pair_bytes);
+    R.bcast0 = _mm512_load_si512(kConsts.bcast0);
+    R.bcast1 = _mm512_load_si512(kConsts.bcast1);
+    return R;
+}
+
+// The octave constants of k in 2^24 fixed point (see OctaveArgs).
+void octave_args(const Kernel& k, OctaveArgs* oa)
+{
+    for (int o = 0; o < k.count; ++o)
+        for (int a = 0; a < 3; ++a) {
+            oa[o].F[a] = k.freq[o][a] * 16777216.0;
+            oa[o].O[a] = k.offset[o][a] * 16777216.0;
+            const int64_t cells = k.periodic ? k.period[o][a] : 0;
+            oa[o].P[a] = cells > 0 ? static_cast<double>(cells) : 4503599627370496.0;
+            oa[o].inv_P[a] = 1.0 / oa[o].P[a];
+        }
+}
+
+// Σ weight_o · n_o (|n_o| with k.absolute) over every octave, two at a time.
+template <int D, bool kPer>
+PB_INLINE __m512 octave_sum(const Regs& R, const Kernel& k, const OctaveArgs* oa, const __m512d* c)
+{
+    __m512 sum = _mm512_setzero_ps();
+    int o = 0;
+    for (; o + 2 <= k.count; o += 2) {
+        __m512 v[2];
+        octaves<D, 2, kPer>(R, c, oa + o, v);
+        if (k.absolute) {
+            v[0] = _mm512_abs_ps(v[0]);
+            v[1] = _mm512_abs_ps(v[1]);
+        }
+        sum = _mm512_fmadd_ps(_mm512_set1_ps(k.weight[o]), v[0], sum);
+        sum = _mm512_fmadd_ps(_mm512_set1_ps(k.weight[o + 1]), v[1], sum);
     }
+    if (o < k.count) {
+        __m512 v[1];
+        octaves<D, 1, kPer>(R, c, oa + o, v);
+        if (k.absolute)
+            v[0] = _mm512_abs_ps(v[0]);
+        sum = _mm512_fmadd_ps(_mm512_set1_ps(k.weight[o]), v[0], sum);
+    }
+    return sum;
+}
+
+template <int D, bool kPer>
+PB_TARGET void run_dims(const Kernel& k, const double* x, const double* y, const double* z, size_t n, double* out)
+{
+    const Regs R = load_regs(k);
+    OctaveArgs oa[kMaxOctaves + 1];
+    octave_args(k, oa);
     const __m512d top = _mm512_set1_pd(k.top_freq), pad = _mm512_set1_pd(512.0);
     const __m512d limit = _mm512_set1_pd(274877906944.0);  // 2^38: q = p·2^24 stays below 2^62
-    const int count = k.count;
     for (size_t i = 0; i < n; i += 16) {
         const size_t m = std::min<size_t>(16, n - i);
         const __mmask16 lanes = static_cast<__mmask16>(m == 16 ? 0xffffu : (1u << m) - 1);
@@ -261,25 +355,7 @@ PB_TARGET void run_dims(const Kernel& k, const double* x, const double* y, const
             c[a] = _mm512_maskz_mov_pd(z0, c[a]);
             c[a + 1] = _mm512_maskz_mov_pd(z1, c[a + 1]);
         }
-        __m512 sum = _mm512_setzero_ps();
-        int o = 0;
-        for (; o + 2 <= count; o += 2) {
-            __m512 v[2];
-            octaves<D, 2>(R, c, freq24 + o, off24 + o, v);
-            if (k.absolute) {
-                v[0] = _mm512_abs_ps(v[0]);
-                v[1] = _mm512_abs_ps(v[1]);
-            }
-            sum = _mm512_fmadd_ps(_mm512_set1_ps(k.weight[o]), v[0], sum);
-            sum = _mm512_fmadd_ps(_mm512_set1_ps(k.weight[o + 1]), v[1], sum);
-        }
-        if (o < count) {
-            __m512 v[1];
-            octaves<D, 1>(R, c, freq24 + o, off24 + o, v);
-            if (k.absolute)
-                v[0] = _mm512_abs_ps(v[0]);
-            sum = _mm512_fmadd_ps(_mm512_set1_ps(k.weight[o]), v[0], sum);
-        }
+        const __m512 sum = octave_sum<D, kPer>(R, k, oa, c);
         _mm512_mask_storeu_pd(out + i, l0, _mm512_cvtps_pd(_mm512_castps512_ps256(sum)));
         _mm512_mask_storeu_pd(out + i + 8, l1, _mm512_cvtps_pd(_mm512_extractf32x8_ps(sum, 1)));
         unsigned bad = lanes & ~(static_cast<unsigned>(ok0) | static_cast<unsigned>(ok1) << 8);
@@ -311,9 +387,9 @@ void run(const Kernel& k, const double* x, const double* y, const double* z, siz
         return;
     }
     if (k.dims == 3)
-        run_dims<3>(k, x, y, z, n, out);
+        k.periodic ? run_dims<3, true>(k, x, y, z, n, out) : run_dims<3, false>(k, x, y, z, n, out);
     else
-        run_dims<2>(k, x, y, z, n, out);
+        k.periodic ? run_dims<2, true>(k, x, y, z, n, out) : run_dims<2, false>(k, x, y, z, n, out);
 }
 
 }  // namespace procbake::fastnoise

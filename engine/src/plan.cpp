@@ -30,6 +30,28 @@ std::string fmt(const char* f, double a, double b = 0)
     return buf;
 }
 
+// Which precision each function of a precision "fast" job runs in (report.json notes).
+std::string precision_note(const Job& job, const Plan& p)
+{
+    if (p.use_lut)
+        return "precision fast: a LUT bake samples tiles tabulated in exact precision, so it is exact";
+    const std::string target = fast_noise_target();
+    if (target.rfind("none", 0) == 0)
+        return "precision fast: no fast kernel on this machine (" + target + "); the bake is exact";
+    std::string s = "precision fast on " + target +
+                    " (within 1e-6 x the octave amplitudes of exact; the sparse "
+                    "pixels report.json accuracy measures are exact): ";
+    for (int m : p.materials_used)
+        s += "material " + std::to_string(m) + " (" + to_string(job.materials[m].function.kind) + ") " +
+             fast_coverage(job.materials[m].function) + "; ";
+    if (p.eval_f2)
+        s += "f2 (" + std::string(to_string(job.blend.f2.kind)) + ") " + fast_coverage(job.blend.f2) + "; ";
+    if (p.eval_r)
+        s += "R (fbm) fast; ";
+    s.resize(s.size() - 2);
+    return s;
+}
+
 }  // namespace
 
 Result<Plan> make_plan(const Job& job, const BakeInputs& in)
@@ -63,15 +85,6 @@ Result<Plan> make_plan(const Job& job, const BakeInputs& in)
     p.dims = in.heightfield ? 3 : 2;
     if (in.heightfield)
         p.notes.push_back("domain: P = (x, y, height·height_scale) on the heightfield (z aperiodic)");
-    if (job.precision == NoisePrecision::fast)
-        p.notes.push_back(
-            job.period.mode != PeriodMode::none
-                ? std::string("precision fast: the functions are periodic (period), and periodic noise has "
-                              "no fast kernel; the bake is exact (period \"none\" enables fast)")
-                : "precision fast: Perlin noise, fBm and turbulence on " + fast_noise_target() +
-                      ", within 1e-6 x the octave amplitudes of exact; the rest exact, and so are the "
-                      "sparse pixels report.json accuracy measures (they differ by at most that)");
-
     // A heightfield is per texel like a label map: the same rule for both, the texture's size.
     if (in.heightfield && (in.heightfield->width != tex.width || in.heightfield->height != tex.height))
         return invalid("heightfield", "heightfield: " + std::to_string(in.heightfield->width) + "x" +
@@ -188,6 +201,8 @@ Result<Plan> make_plan(const Job& job, const BakeInputs& in)
     if (p.interp == InterpMode::fractal && !p.eval_r)
         p.notes.push_back("R: amplitude 0 or r_min 1 makes fractal weights bilinear; R never evaluated");
     p.eval_height = job.outputs.height || job.outputs.normal;
+    if (job.precision == NoisePrecision::fast)
+        p.notes.push_back(precision_note(job, p));
 
     // The period (SPEC §5) and how often it repeats inside the texture's extent.
     p.period = resolved_period(job, tex.width, tex.height);

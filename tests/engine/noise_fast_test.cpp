@@ -3,7 +3,8 @@
 // sum, the bound of the fBm's range), over 10⁶ points with lattice-aligned, signed-zero,
 // tiny, negative, just-below-integer and huge coordinates. Also: determinism, batch
 // sizes that are not a multiple of 16, out-of-range points equal to exact, and the
-// fallback (no VBMI, SIMD off, target restricted) equal to exact bit for bit.
+// fallback (no VBMI, SIMD off, target restricted) equal to exact bit for bit. Periodic
+// tables (SPEC §5, per-axis periods): the same bound, and the tiling f(x + P) = f(x).
 #include <catch2/catch.hpp>
 
 #include <algorithm>
@@ -282,10 +283,6 @@ TEST_CASE("the fast path falls back to exact bit for bit", "[noise_fast]")
         fractal_batch(kind, t, p.x.data(), p.y.data(), p.z.data(), n, 3, got.data(), NoisePrecision::fast);
         CHECK(count_mismatches(got, exact) == 0);
     }
-    Octaves periodic = make_octaves(default_params(FunctionKind::fbm), 5, 0, 0.0, {8.0, 8.0});
-    fbm_batch(periodic, p.x.data(), p.y.data(), p.z.data(), n, 2, exact.data());
-    fbm_batch(periodic, p.x.data(), p.y.data(), p.z.data(), n, 2, got.data(), NoisePrecision::fast);
-    CHECK(count_mismatches(got, exact) == 0);
 }
 
 TEST_CASE("fast patterns stay within 1e-6 of exact", "[noise_fast]")
@@ -305,5 +302,114 @@ TEST_CASE("fast patterns stay within 1e-6 of exact", "[noise_fast]")
         INFO(to_string(kind));
         max_error(fast, exact, p, 1e-6, &beyond);
         CHECK(beyond == 0);
+    }
+}
+
+namespace {
+
+// Periodic tables of the kinds with a fast kernel: per-axis periods (non-square, a
+// 1 × 1 period, λ 2.1 so every octave's cells per period are rounded per axis).
+struct PeriodicCase {
+    const char* name;
+    FunctionKind kind;
+    double octaves, lacunarity;
+    std::array<double, 2> period;
+};
+const PeriodicCase kPeriodicCases[] = {
+    {"fbm 6 octaves, period 8 x 8", FunctionKind::fbm, 6, 2.0, {8.0, 8.0}},
+    {"fbm 5.5 octaves, λ 2.1, period 4 x 2.5", FunctionKind::fbm, 5.5, 2.1, {4.0, 2.5}},
+    {"turbulence 4 octaves, period 1 x 1", FunctionKind::turbulence, 4, 2.0, {1.0, 1.0}},
+    {"fbm 3 octaves, period 300 x 0.75", FunctionKind::fbm, 3, 2.0, {300.0, 0.75}},
+    {"perlin, period 2 x 3", FunctionKind::perlin, 1, 2.0, {2.0, 3.0}},
+};
+
+Octaves periodic_table(const PeriodicCase& c)
+{
+    FractalParams fp = default_params(c.kind);
+    fp.octaves = c.octaves;
+    fp.lacunarity = c.lacunarity;
+    return make_octaves(fp, 3, 2, 0.0, c.period);
+}
+
+}  // namespace
+
+TEST_CASE("fast periodic noise stays within 1e-6 of exact, at seams and lattice points too", "[noise_fast][period]")
+{
+    if (!fast_available()) {
+        WARN("this CPU has no AVX-512 VBMI: NoisePrecision::fast falls back to exact");
+        return;
+    }
+    const size_t n = 300007;
+    Points p = make_points(n, 21);
+    for (const PeriodicCase& c : kPeriodicCases) {
+        const Octaves t = periodic_table(c);
+        REQUIRE(is_periodic(t));
+        // Replace a third of the points by points on and next to the period's seams
+        // (k·P, k·P ± 1 ulp, negative multiples), where the cell pair wraps.
+        Points q = p;
+        std::mt19937_64 rng(5);
+        std::uniform_int_distribution<int> k(-40, 40), pick(0, 2);
+        for (size_t i = 0; i < n; i += 3) {
+            double* a[2] = {&q.x[i], &q.y[i]};
+            for (int ax = 0; ax < 2; ++ax) {
+                const double s = k(rng) * c.period[ax];
+                const int w = pick(rng);
+                *a[ax] = w == 0 ? s : std::nextafter(s, w == 1 ? -1e300 : 1e300);
+            }
+        }
+        for (int dims : {2, 3}) {
+            std::vector<double> exact(n), fast(n);
+            fractal_batch(c.kind, t, q.x.data(), q.y.data(), q.z.data(), n, dims, exact.data());
+            fractal_batch(c.kind, t, q.x.data(), q.y.data(), q.z.data(), n, dims, fast.data(), NoisePrecision::fast);
+            const double A = c.kind == FunctionKind::perlin ? t.fade[0] : amplitude(t);
+            size_t beyond = 0;
+            const double err = max_error(fast, exact, q, 1e-6 * A, &beyond);
+            std::printf("noise_fast: periodic %s, %dD: max |fast - exact| = %.3g (bound %.3g)\n", c.name, dims, err,
+                        1e-6 * A);
+            INFO(c.name << ", dims " << dims << ": max error " << err);
+            CHECK(beyond == 0);
+            CHECK(err > 0);  // the fast kernel ran (exact would be 0)
+            // One point alone (a batch of 1) gives the same bits as in the big batch.
+            double one = 0;
+            fractal_batch(c.kind, t, q.x.data() + 7, q.y.data() + 7, q.z.data() + 7, 1, dims, &one,
+                          NoisePrecision::fast);
+            CHECK(std::memcmp(&one, &fast[7], sizeof one) == 0);
+        }
+    }
+}
+
+TEST_CASE("fast periodic noise tiles: f(x + k·Px, y + j·Py) = f(x, y) bit for bit", "[noise_fast][period]")
+{
+    // Power-of-two periods and points on a 1/64 grid: freq = n/P, x·freq and
+    // x·freq + offset are exact in double (offsets are multiples of 1/4096), so a shift by
+    // whole periods moves every octave's point by exactly its period in cells, and the
+    // lattice wrap alone must make the values equal (both precisions).
+    const PeriodicCase cases[] = {
+        {"fbm 6 octaves, period 8 x 8", FunctionKind::fbm, 6, 2.0, {8.0, 8.0}},
+        {"fbm 5.5 octaves, λ 2.1, period 4 x 2", FunctionKind::fbm, 5.5, 2.1, {4.0, 2.0}},
+        {"turbulence 4 octaves, period 1 x 1", FunctionKind::turbulence, 4, 2.0, {1.0, 1.0}},
+        {"perlin, period 0.5 x 16", FunctionKind::perlin, 1, 2.0, {0.5, 16.0}},
+    };
+    for (const PeriodicCase& c : cases) {
+        const Octaves t = periodic_table(c);
+        std::vector<double> x, y, z, xs, ys;
+        for (int i = 0; i < 40; ++i)
+            for (int j = 0; j < 40; ++j) {
+                x.push_back(std::ldexp(i - 20, -6) * c.period[0] * 2);  // within ±0.6 periods
+                y.push_back(std::ldexp(j, -6) * c.period[1]);
+                z.push_back(0.25 * (i % 4));
+                const int kx = (i * 7 + j) % 9 - 4, ky = (i + 3 * j) % 7 - 3;  // −4…4, −3…3 periods
+                xs.push_back(x.back() + kx * c.period[0]);
+                ys.push_back(y.back() + ky * c.period[1]);
+            }
+        const size_t n = x.size();
+        for (int dims : {2, 3})
+            for (NoisePrecision prec : {NoisePrecision::exact, NoisePrecision::fast}) {
+                std::vector<double> a(n), b(n);
+                fractal_batch(c.kind, t, x.data(), y.data(), z.data(), n, dims, a.data(), prec);
+                fractal_batch(c.kind, t, xs.data(), ys.data(), z.data(), n, dims, b.data(), prec);
+                INFO(c.name << ", dims " << dims << (prec == NoisePrecision::fast ? ", fast" : ", exact"));
+                CHECK(count_mismatches(a, b) == 0);
+            }
     }
 }

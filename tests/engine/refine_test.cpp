@@ -334,34 +334,33 @@ TEST_CASE("precision fast: within 1e-6 of exact, the same evaluations, thread-in
     // is linear in the pattern values with coefficients ≤ 1, so the bake moves by at
     // most the patterns' bound (1e-6 × amplitude sum ≤ 2e-6, then halved by the
     // [-1, 1] → [0, 1] map) plus float rounding of the stored pixels.
-    // The float32 kernels have no periodic lattice, so this runs aperiodic (period
-    // "none"); a periodic job (every default job, SPEC §5) with precision fast bakes exact.
+    // Both the periodic job (every default job, SPEC §5) and an aperiodic one (period
+    // "none") run the fast kernels.
     Image tex = checker(16, 12);
     Job j = two_material_job();
-    {
-        BakeResult periodic_exact = run(j, tex, 1);
-        Job f = j;
-        f.precision = NoisePrecision::fast;
-        BakeResult periodic_fast = run(f, tex, 1);
-        CHECK(same_image(periodic_fast.refined, periodic_exact.refined));
+    const bool have_fast = fast_noise_target().rfind("none", 0) != 0;
+    for (PeriodMode mode : {PeriodMode::automatic, PeriodMode::none}) {
+        j.period.mode = mode;
+        j.precision = NoisePrecision::exact;
+        BakeResult exact = run(j, tex, 1);
+        j.precision = NoisePrecision::fast;
+        BakeResult fast = run(j, tex, 1), fast8 = run(j, tex, 8);
+        CHECK(same_image(fast.refined, fast8.refined));
+        CHECK(fast.counts.material == exact.counts.material);
+        CHECK(fast.counts.r == exact.counts.r);
+        double worst = 0;
+        for (size_t i = 0; i < exact.refined.pixels.size(); ++i)
+            worst = std::max(worst, std::fabs(static_cast<double>(fast.refined.pixels[i]) - exact.refined.pixels[i]));
+        std::printf("precision fast vs exact (%s): max |difference| %.3g over %zu values (fast kernel: %s)\n",
+                    mode == PeriodMode::none ? "period none" : "periodic", worst, exact.refined.pixels.size(),
+                    fast_noise_target().c_str());
+        INFO((mode == PeriodMode::none ? "period none" : "periodic"));
+        CHECK(worst <= 2e-6);
+        if (have_fast)
+            CHECK(worst > 0);  // the fast path really ran
+        else
+            CHECK(same_image(fast.refined, exact.refined));
     }
-    j.period.mode = PeriodMode::none;
-    BakeResult exact = run(j, tex, 1);
-    j.precision = NoisePrecision::fast;
-    BakeResult fast = run(j, tex, 1), fast8 = run(j, tex, 8);
-    CHECK(same_image(fast.refined, fast8.refined));
-    CHECK(fast.counts.material == exact.counts.material);
-    CHECK(fast.counts.r == exact.counts.r);
-    double worst = 0;
-    for (size_t i = 0; i < exact.refined.pixels.size(); ++i)
-        worst = std::max(worst, std::fabs(static_cast<double>(fast.refined.pixels[i]) - exact.refined.pixels[i]));
-    std::printf("precision fast vs exact: max |difference| %.3g over %zu values (fast kernel: %s)\n", worst,
-                exact.refined.pixels.size(), fast_noise_target().c_str());
-    CHECK(worst <= 2e-6);
-    if (fast_noise_target().rfind("none", 0) != 0)
-        CHECK(worst > 0);  // the fast path really ran
-    else
-        CHECK(same_image(fast.refined, exact.refined));
 }
 
 TEST_CASE("prebuilt LUT tiles are used as they are; a list that does not fit is ignored", "[refine][lut]")

@@ -37,9 +37,12 @@ namespace procbake {
 ///    — within SPEC §7's 1e-6 between instruction sets. Same range as the exact
 ///    function. Deterministic per point (the same bits on every run, thread, tile split
 ///    and batch size), but not equal to exact. Applies to plain Perlin noise, fBm and
-///    turbulence with the Perlin basis, not periodic, dims 2 or 3; points where
-///    |P|·freq_max + 512 ≥ 2^38 (≈ 2.7e11, or not finite) take the exact path per point.
-///    Everything else (Worley basis, periodic tables, multifractals, a CPU without
+///    turbulence with the Perlin basis, dims 2 or 3, aperiodic or periodic (per-axis
+///    periods as the exact periodic noise: the lattice cell pair is exact, so
+///    f(x + P) = f(x) wherever x·freq + offset shifts by exactly the period in cells);
+///    points where |P|·freq_max + 512 ≥ 2^38 (≈ 2.7e11, or not finite) take the exact
+///    path per point. fast_coverage() says which functions of a job that covers.
+///    Everything else (Worley basis, multifractals, a CPU without
 ///    AVX-512 VBMI, set_simd_enabled(false), a set_simd_target other than best/AVX3*)
 ///    runs the exact path.
 // NoisePrecision { exact, fast } is declared in engine/job.h (a job chooses it).
@@ -66,6 +69,11 @@ inline void fbm_batch(const Octaves& t, const double* x, const double* y, const 
 /// passed to the fractal sums it evaluates (kinds without a fast kernel use exact).
 void pattern_batch(const Pattern& p, const double* x, const double* y, const double* z, size_t n, int dims, double* out,
                    NoisePrecision precision = NoisePrecision::exact);
+
+/// What NoisePrecision::fast evaluates of pattern_batch for f, where fast_noise_target()
+/// has a kernel: "fast" (every noise sum on the float32 kernel), "partly fast (…)" or
+/// "exact (no fast kernel for …)". Periodic and aperiodic tables alike.
+std::string fast_coverage(const FunctionSpec& f);
 
 /// The kernel NoisePrecision::fast runs now: "AVX512-VBMI float32x16", or
 /// "none (exact fallback)" (CPU without it, SIMD off or restricted below AVX3).
