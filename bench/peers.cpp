@@ -5,6 +5,8 @@
 //    instruction set this CPU runs (best first), and the batch API's float32 kernel
 //    (NoisePrecision::fast, AVX-512 VBMI; where this CPU lacks it the row is the exact
 //    fallback and says so).
+//  - the same fBm with periodic tables (period 32 × 32, as every job's functions are,
+//    SPEC §5), exact and fast.
 //  - the floor: a plain streaming write of a size² RGBA float buffer.
 // Prints medians of several runs with the spread, and ratios ours/theirs.
 //   procbake_peers [--quick] [--size N] [--runs N]
@@ -71,7 +73,7 @@ int main(int argc, char** argv)
     // x coordinates are the same in every row, so they are computed once per run; each row
     // fills y, evaluates and adds its outputs to the checksum (row_sum: independent
     // accumulators, so the harness is not a serial chain of adds beside the kernel).
-    auto batch_rows = [&](NoisePrecision precision) {
+    auto batch_rows = [&](NoisePrecision precision, const Octaves& t) {
         std::vector<double> bx(static_cast<size_t>(size)), by(bx.size()), bz(bx.size(), 0.5), out(bx.size());
         return bench::time_runs(static_cast<int>(runs), [&] {
             for (long x = 0; x < size; ++x)
@@ -88,14 +90,19 @@ int main(int argc, char** argv)
         if (target == "SSSE3" || target == "SCALAR" || target == "EMU128")
             continue;  // superseded emulations; the test suite still checks them
         set_simd_target(target);
-        simd.push_back({target, batch_rows(NoisePrecision::exact)});
+        simd.push_back({target, batch_rows(NoisePrecision::exact, t)});
     }
     set_simd_target("best");
 
     // The fast float32 path (|fast − exact| ≤ 1e-6, noise_batch.h), same grid and loop.
     const bool fast_on = fast_noise_target().rfind("none", 0) != 0;
     const std::string fast_name = fast_on ? "fast float32 (AVX-512 VBMI)" : "fast float32 (exact fallback)";
-    const bench::Stats fast = batch_rows(NoisePrecision::fast);
+    const bench::Stats fast = batch_rows(NoisePrecision::fast, t);
+    // The same fBm periodic (SPEC §5: every job's functions are), period 32 x 32 = the
+    // grid's extent (size/64 at the default size), x and y lattices periodic, z not.
+    const Octaves tp = make_octaves(p, 0, 0, 0.0, {32.0, 32.0});
+    const bench::Stats per_exact = batch_rows(NoisePrecision::exact, tp);
+    const bench::Stats per_fast = batch_rows(NoisePrecision::fast, tp);
 
     std::vector<float> buf(static_cast<size_t>(n) * 4);
     auto floor = bench::time_runs(static_cast<int>(runs), [&] {
@@ -117,6 +124,9 @@ int main(int argc, char** argv)
     for (const auto& [name, st] : simd)
         row(("procbake fbm, 6 octaves, 3-D, " + name).c_str(), st);
     row(("procbake fbm, 6 octaves, 3-D, " + fast_name).c_str(), fast);
+    row(("procbake fbm, periodic 32x32, " + (simd.empty() ? std::string("exact") : simd.front().first)).c_str(),
+        per_exact);
+    row(("procbake fbm, periodic 32x32, " + fast_name).c_str(), per_fast);
     row("floor: streaming RGBA float write", floor);
     std::printf("\nthroughput ratio procbake/libnoise: scalar %.2fx", theirs.median / ours.median);
     for (const auto& [name, st] : simd)
@@ -129,6 +139,8 @@ int main(int argc, char** argv)
     std::printf("fast float32 ratio procbake/libnoise: %.2fx (%s, exact AVX-512 path %.2fx)\n",
                 theirs.median / fast.median, fast_name.c_str(),
                 simd.empty() ? 0.0 : theirs.median / simd.front().second.median);
+    std::printf("periodic fbm ratio procbake/libnoise: exact %.2fx, fast %.2fx\n", theirs.median / per_exact.median,
+                theirs.median / per_fast.median);
     std::printf("procbake fbm per sample as a multiple of the write floor: %.1fx\n", ours.median / floor.median);
     std::printf("(checksum %.6g)\n", sink);
     return 0;

@@ -122,6 +122,7 @@ class Bench:
                     "`build/bench/procbake_peers --size %d --runs %d` (grid %d², spacing 1/64):" % (size, self.runs, size),
                     ""]
         rows, ratio_best, best_name, floor_ns, lib_ns, best_ns, fast_ns = [], None, "", None, None, None, None
+        per_exact_ns, per_fast_ns = None, None
         for line in text.splitlines():
             if line.startswith("|"):
                 rows.append(line)
@@ -130,12 +131,17 @@ class Bench:
                     lib_ns = float(cells[1])
                 elif cells[0].startswith("floor"):
                     floor_ns = float(cells[1])
+                elif cells[0].startswith("procbake") and "periodic" in cells[0]:
+                    if "fast float32" in cells[0]:
+                        per_fast_ns = float(cells[1])
+                    else:
+                        per_exact_ns = float(cells[1])
                 elif cells[0].startswith("procbake") and "fast float32" in cells[0]:
                     fast_ns = float(cells[1])
                 elif cells[0].startswith("procbake") and "scalar" not in cells[0] and best_ns is None:
                     best_ns = float(cells[1])
                     best_name = cells[0].split(",")[-1].strip()
-            elif line.startswith(("throughput ratio", "best SIMD", "fast float32 ratio")):
+            elif line.startswith(("throughput ratio", "best SIMD", "fast float32 ratio", "periodic fbm ratio")):
                 rows.append("")
                 rows.append(line)
         self.md += rows + [""]
@@ -144,8 +150,10 @@ class Bench:
         ratio_fast = lib_ns / fast_ns if fast_ns else 0
         self.target("fBm 6 octaves 3-D one thread ≥ 25× libnoise", max(ratio_best, ratio_fast) >= 25,
                     "precision fast (float32, AVX-512 VBMI): %.1f× (%.1f ns vs libnoise %.1f ns per sample); "
-                    "precision exact (double, Perlin's reference bit for bit, %s): %.1f× (%.1f ns)" % (
-                        ratio_fast, fast_ns or 0, lib_ns or 0, best_name, ratio_best, best_ns or 0))
+                    "precision exact (double, Perlin's reference bit for bit, %s): %.1f× (%.1f ns); periodic as every "
+                    "job's functions are (32 × 32): fast %.1f×, exact %.1f×" % (
+                        ratio_fast, fast_ns or 0, lib_ns or 0, best_name, ratio_best, best_ns or 0,
+                        lib_ns / per_fast_ns if per_fast_ns else 0, lib_ns / per_exact_ns if per_exact_ns else 0))
         _, _, t2 = run([self.cli, "bench", "noise", "--function", "fbm", "--octaves", "6", "--dims", "3",
                         "--size", str(size), "--threads", "1", "--runs", str(self.runs)])
         _, _, t3 = run([self.cli, "bench", "noise", "--function", "fbm", "--octaves", "6", "--dims", "3",

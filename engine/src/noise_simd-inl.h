@@ -166,16 +166,13 @@ HWY_INLINE VU32 gather32(const std::vector<uint32_t>& t, VU32 i)
     return hn::GatherIndex(d, t.data(), hn::BitCast(hn::RebindToSigned<DU32>(), i));
 }
 
-template <bool kSmall>
-HWY_INLINE VF perlin3v(const batch::Tables& tb, VF x, VF y, VF z)
+// 3-D improved noise of the cell (X, Y, Z) (indices in [0, 255]) at fractions (x, y, z),
+// the cell's neighbours being X + 1, Y + 1, Z + 1 mod 256.
+HWY_INLINE VF perlin3v_cell(const batch::Tables& tb, VI X, VI Y, VI Z, VF x, VF y, VF z)
 {
     const DF df;
     const DU32 du;
     PROCBAKE_GRAD_SETUP;
-    VI X, Y, Z;
-    split<kSmall>(x, &X, &x);
-    split<kSmall>(y, &Y, &y);
-    split<kSmall>(z, &Z, &z);
     const VF u = fade(x), v = fade(y), w = fade(z);
     const VU32 z32 = narrow(Z), m = hn::Set(du, 255);
     const VU32 ab = gather32(tb.ab, hn::Or(hn::ShiftLeft<8>(narrow(X)), narrow(Y)));
@@ -192,13 +189,20 @@ HWY_INLINE VF perlin3v(const batch::Tables& tb, VF x, VF y, VF z)
 }
 
 template <bool kSmall>
-HWY_INLINE VF perlin2v(const batch::Tables& tb, VF x, VF y)
+HWY_INLINE VF perlin3v(const batch::Tables& tb, VF x, VF y, VF z)
+{
+    VI X, Y, Z;
+    split<kSmall>(x, &X, &x);
+    split<kSmall>(y, &Y, &y);
+    split<kSmall>(z, &Z, &z);
+    return perlin3v_cell(tb, X, Y, Z, x, y, z);
+}
+
+// 2-D improved noise (the z = 0 face) of the cell (X, Y) at fractions (x, y).
+HWY_INLINE VF perlin2v_cell(const batch::Tables& tb, VI X, VI Y, VF x, VF y)
 {
     const DF df;
     PROCBAKE_GRAD_SETUP;
-    VI X, Y;
-    split<kSmall>(x, &X, &x);
-    split<kSmall>(y, &Y, &y);
     const VF u = fade(x), v = fade(y);
     // Bytes 0…3: p[AA], p[BA], p[AB], p[BB] of the z = 0 face.
     const VI h = widen(gather32(tb.h2, hn::Or(hn::ShiftLeft<8>(narrow(X)), narrow(Y))));
@@ -206,6 +210,15 @@ HWY_INLINE VF perlin2v(const batch::Tables& tb, VF x, VF y)
     const VF x1 = hn::Sub(x, one), y1 = hn::Sub(y, one);
     return lerp(v, lerp(u, PROCBAKE_GRAD(0, h, x, y, zero), PROCBAKE_GRAD(1, h, x1, y, zero)),
                 lerp(u, PROCBAKE_GRAD(2, h, x, y1, zero), PROCBAKE_GRAD(3, h, x1, y1, zero)));
+}
+
+template <bool kSmall>
+HWY_INLINE VF perlin2v(const batch::Tables& tb, VF x, VF y)
+{
+    VI X, Y;
+    split<kSmall>(x, &X, &x);
+    split<kSmall>(y, &Y, &y);
+    return perlin2v_cell(tb, X, Y, x, y);
 }
 
 // positive_mod(c, period) for integral c with |c| < 2^51, exact: the quotient c·(1/P)
@@ -259,6 +272,16 @@ HWY_INLINE VI gqq(const batch::Tables& tb, VI a, VI b)
     return hn::GatherIndex(DI(), tb.qq, hn::Add(a, b));
 }
 
+// Whether every lane's pair is (c, c + 1 mod 256): true except where a lane sits in the
+// last cell of a period that is not a multiple of 256 (c1 = 0). Then the periodic hashes
+// p[p[p[X0] + Y0] + Z0] … are the aperiodic ones of cell (X0, Y0, Z0) (p[i + 256] = p[i]),
+// so the packed tables' 1 (2-D) or 3 (3-D) gathers replace 6 or 14.
+HWY_INLINE bool no_seam(VI c0, VI c1)
+{
+    const DI di;
+    return hn::AllTrue(di, hn::Eq(c1, hn::And(hn::Add(c0, hn::Set(di, 1)), hn::Set(di, 255))));
+}
+
 HWY_INLINE VF perlin3v_periodic(const batch::Tables& tb, VF x, VF y, VF z, const AxisPeriod& px, const AxisPeriod& py,
                                 const AxisPeriod& pz)
 {
@@ -267,6 +290,8 @@ HWY_INLINE VF perlin3v_periodic(const batch::Tables& tb, VF x, VF y, VF z, const
     split_periodic(x, px, &X0, &X1, &x);
     split_periodic(y, py, &Y0, &Y1, &y);
     split_periodic(z, pz, &Z0, &Z1, &z);
+    if (no_seam(X0, X1) && no_seam(Y0, Y1) && no_seam(Z0, Z1))
+        return perlin3v_cell(tb, X0, Y0, Z0, x, y, z);
     const VF u = fade(x), v = fade(y), w = fade(z);
     const VI a0 = gp(tb, X0), a1 = gp(tb, X1);
     const VI b00 = gp(tb, hn::Add(a0, Y0)), b10 = gp(tb, hn::Add(a1, Y0));
@@ -288,6 +313,8 @@ HWY_INLINE VF perlin2v_periodic(const batch::Tables& tb, VF x, VF y, const AxisP
     VI X0, X1, Y0, Y1;
     split_periodic(x, px, &X0, &X1, &x);
     split_periodic(y, py, &Y0, &Y1, &y);
+    if (no_seam(X0, X1) && no_seam(Y0, Y1))
+        return perlin2v_cell(tb, X0, Y0, x, y);
     const VF u = fade(x), v = fade(y);
     const VI a0 = gp(tb, X0), a1 = gp(tb, X1);
     // p[p[p[X] + Y]] = qq's low half at p[X] + Y.
