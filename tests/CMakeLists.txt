@@ -71,6 +71,11 @@ endforeach()
 add_test(NAME clients_batch
          COMMAND ${Python3_EXECUTABLE} ${CMAKE_CURRENT_SOURCE_DIR}/clients/batch_test.py
                  $<TARGET_FILE:procbake> $<TARGET_FILE:procbaked>)
+# Visible defaults (issue 16 item 3, docs/job.md): the detail a default material adds.
+add_test(NAME clients_detail_contrast
+         COMMAND ${Python3_EXECUTABLE} ${CMAKE_CURRENT_SOURCE_DIR}/clients/detail_contrast.py
+                 $<TARGET_FILE:procbake> ${PROJECT_SOURCE_DIR} --check)
+set_tests_properties(clients_detail_contrast PROPERTIES TIMEOUT 300 LABELS clients SKIP_RETURN_CODE 77)
 foreach(t blender page nginx archive)
   add_test(NAME clients_${t}
            COMMAND ${Python3_EXECUTABLE} ${CMAKE_CURRENT_SOURCE_DIR}/clients/${t}_test.py

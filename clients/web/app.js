@@ -8,6 +8,8 @@ const FUNCTIONS = ["water", "sand", "grass", "rock", "earth", "marble", "wood", 
   "turbulence", "ridged_multifractal", "hetero_terrain", "worley_f1"];
 const SAMPLE_MATERIALS = [["#3050a0", "water", 0.4], ["#c0a870", "sand", 0.5],
   ["#4a7a30", "grass", 0.45], ["#7a7068", "rock", 0.6]];
+// A material's coef when the job leaves it out (docs/job.md "Visible defaults").
+const DEFAULT_COEF = 0.8;
 
 const $ = (id) => document.getElementById(id);
 const state = { texture: null, textureUrl: null, inflight: null, timer: null, previews: 0, previewUrl: null };
@@ -236,7 +238,7 @@ function paletteFromImage() {
   const k = Math.min(8, Math.max(1, Math.floor(num("kcolours") || 4)));
   const clusters = kmeans(pts, k);
   $("materials").querySelector("tbody").innerHTML = "";
-  for (const c of clusters) addMaterial(labToHex(c.lab), guessFunction(c.lab), 0.5);
+  for (const c of clusters) addMaterial(labToHex(c.lab), guessFunction(c.lab), DEFAULT_COEF);
   schedulePreview();
 }
 // Eyedropper: the texel under the click becomes the selected material's colour.
@@ -253,7 +255,7 @@ function pickColour(ev) {
   const hex = "#" + [d[i], d[i + 1], d[i + 2]].map((v) => v.toString(16).padStart(2, "0")).join("");
   let row = document.querySelector("#materials tr.selected");
   if (!row) row = document.querySelector("#materials tbody tr:last-child");
-  if (!row) { addMaterial(hex, "rock", 0.5); } else { row.querySelector("input[type=color]").value = hex; }
+  if (!row) { addMaterial(hex, "rock", DEFAULT_COEF); } else { row.querySelector("input[type=color]").value = hex; }
   $("before").dataset.picked = hex;
   schedulePreview();
 }
@@ -295,7 +297,7 @@ async function loadJob(file) {
   setControl("maxrmse", job.quality ? job.quality.max_rmse : 0);
   if (Array.isArray(job.materials) && job.materials.length) {
     $("materials").querySelector("tbody").innerHTML = "";
-    for (const m of job.materials) addMaterial(m.match || "#808080", m.function || "rock", m.coef ?? 0.5);
+    for (const m of job.materials) addMaterial(m.match || "#808080", m.function || "rock", m.coef ?? DEFAULT_COEF);
   }
   $("loadjob").dataset.loaded = file.name;
   schedulePreview();
@@ -390,7 +392,7 @@ function init() {
   for (const id of ["mode", "blend", "seed"]) $(id).addEventListener("change", schedulePreview);
   $("file").onchange = () => { if ($("file").files[0]) setTexture($("file").files[0], $("file").files[0].name); };
   $("sample").onclick = loadSample;
-  $("addmat").onclick = () => { addMaterial("#808080", "rock", 0.5); schedulePreview(); };
+  $("addmat").onclick = () => { addMaterial("#808080", "rock", DEFAULT_COEF); schedulePreview(); };
   $("bake").onclick = () => submitBake().catch((e) => showError(String(e)));
   $("palette").onclick = paletteFromImage;
   $("before").addEventListener("click", pickColour);

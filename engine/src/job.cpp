@@ -196,10 +196,12 @@ FractalParams default_params(FunctionKind k)
         // multifractal. Their scale is chosen so one pattern cycle spans a few texels.
         case FunctionKind::water:
             return {2.5, 1.0, 2, 1, 2, 0.5, Basis::perlin};
+        // Sand and grass start at or below half the Nyquist rate of a 4x bake (2 cycles
+        // per texel), so the band limit keeps their first octaves (docs/job.md).
         case FunctionKind::sand:
-            return {4, 0.5, 2, 1, 2, 2, Basis::perlin};
+            return {3, 1.0, 2, 1, 2, 1, Basis::perlin};
         case FunctionKind::grass:
-            return {3, 0.7, 2, 1, 2, 1, Basis::perlin};
+            return {3, 0.7, 2, 1, 2, 0.5, Basis::perlin};
         case FunctionKind::rock:
             return {5, 1.0, 2, 1, 2, 0.5, Basis::perlin};
         case FunctionKind::earth:

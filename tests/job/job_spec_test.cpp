@@ -103,8 +103,8 @@ TEST_CASE("the issue's example job lands in every field of Job", "[job_spec]")
     CHECK((*water.match)[2] == w[2]);
     CHECK_FALSE(water.label.has_value());
     CHECK(water.ramp.tinted);
-    CHECK(water.ramp.lo == 0.7);
-    CHECK(water.ramp.hi == 1.3);
+    CHECK(water.ramp.lo == 0.4);
+    CHECK(water.ramp.hi == 1.6);
 
     const MaterialSpec& sand = job.materials[1];
     CHECK(sand.function.kind == FunctionKind::sand);
@@ -187,7 +187,7 @@ TEST_CASE("material keys override the function's defaults; ramps map to Ramp", "
     want.gain = 3;
     want.basis = Basis::worley;
     require_params_equal(m.function.params, want);
-    CHECK(m.coef == 0.5);
+    CHECK(m.coef == 0.8);
     CHECK_FALSE(m.match.has_value());
     CHECK_FALSE(m.label.has_value());
     CHECK_FALSE(m.ramp.tinted);

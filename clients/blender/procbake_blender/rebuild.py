@@ -274,7 +274,7 @@ def build_rebuild_group_steps(report, images, name=None):
             F = b.vmath("ADD", b.vmath("SCALE", span, scale=p), c0)
             mats.append((k + 1, "explicit", cf2, F))
         else:
-            lo, hi = float(ramp.get("lo", 0.7)), float(ramp.get("hi", 1.3))
+            lo, hi = float(ramp.get("lo", 0.4)), float(ramp.get("hi", 1.6))
             gain = b.mul(cf2, b.add(lo - 1.0, b.mul(hi - lo, p)))  # T = t·(1 + gain)
             mats.append((k + 1, "tinted", gain, None))
 

@@ -197,7 +197,7 @@ def insert_rebuild_steps(mat, node, loaded, snap=0.0, tag=None):
 
 class ProcbakeMaterial(bpy.types.PropertyGroup):
     function: bpy.props.EnumProperty(name="Function", items=[(f, f, "") for f in FUNCTIONS], default="water")
-    coef: bpy.props.FloatProperty(name="Coef", default=0.5, min=0.0, max=1.0)
+    coef: bpy.props.FloatProperty(name="Coef", default=0.8, min=0.0, max=1.0)
     match: bpy.props.FloatVectorProperty(name="Colour", subtype="COLOR", size=3, min=0.0, max=1.0,
                                          default=(0.03, 0.08, 0.35))
 

@@ -103,15 +103,15 @@ struct FunctionSpec {
 /// takes the texture's own local colour; explicit: colour = c0 + (c1 − c0)·p (linear RGB).
 struct Ramp {
     bool tinted = true;
-    double lo = 0.7;
-    double hi = 1.3;
+    double lo = 0.4;  ///< default spread 1.2: visible detail (docs/job.md "Visible defaults")
+    double hi = 1.6;
     Rgb c0{0, 0, 0};
     Rgb c1{1, 1, 1};
 };
 
 struct MaterialSpec {
     FunctionSpec function;
-    double coef = 0.5;  ///< eq. 3/4 blending coefficient, [0, 1]
+    double coef = 0.8;  ///< eq. 3/4 blending coefficient, [0, 1]
     std::optional<Rgb> match;  ///< reference colour (linear) for colour-table selection
     std::optional<int> label;  ///< label-map value [0, 255] for label selection
     Ramp ramp;
