@@ -1,13 +1,12 @@
-"""Minimal PNG reader/writer for 8/16-bit grey/RGB(A) files (zlib + struct + numpy), so
-reference computations in tests depend on nothing of procbake's. Reads every filter type."""
+"""Minimal PNG reader/writer for 8/16-bit grey/RGB(A) files (zlib + struct; numpy for the
+array forms), so reference computations in tests depend on nothing of procbake's. Reads
+every filter type."""
 import struct
 import zlib
 
-import numpy as np
 
-
-def read(path):
-    """Returns an array (h, w, channels) of integer codes (uint16 for 16-bit files)."""
+def read_codes(path):
+    """Without numpy: (w, h, channels, rows), rows[y] a list of w·channels integer codes."""
     data = open(path, "rb").read()
     assert data[:8] == b"\x89PNG\r\n\x1a\n", path + ": not a PNG"
     pos, idat = 8, b""
@@ -24,12 +23,12 @@ def read(path):
     bpp = ch * depth // 8
     raw = zlib.decompress(idat)
     stride = w * bpp
-    out = np.zeros((h, stride), dtype=np.int64)
-    prev = np.zeros(stride, dtype=np.int64)
+    rows = []
+    prev = [0] * stride
     for y in range(h):
         f = raw[y * (stride + 1)]
-        line = np.frombuffer(raw, dtype=np.uint8, count=stride, offset=y * (stride + 1) + 1).astype(np.int64)
-        cur = np.zeros(stride, dtype=np.int64)
+        line = raw[y * (stride + 1) + 1:(y + 1) * (stride + 1)]
+        cur = [0] * stride
         for i in range(stride):
             a = cur[i - bpp] if i >= bpp else 0
             b = prev[i]
@@ -46,15 +45,21 @@ def read(path):
                 pa, pb, pc = abs(b - c), abs(a - c), abs(a + b - 2 * c)
                 p = a if pa <= pb and pa <= pc else (b if pb <= pc else c)
             cur[i] = (line[i] + p) & 255
-        out[y] = cur
+        rows.append(cur if depth == 8 else [cur[i] * 256 + cur[i + 1] for i in range(0, stride, 2)])
         prev = cur
-    if depth == 16:
-        out = out[:, 0::2] * 256 + out[:, 1::2]
-    return out.reshape(h, w, ch)
+    return w, h, ch, rows
+
+
+def read(path):
+    """Returns an array (h, w, channels) of integer codes (uint16 for 16-bit files)."""
+    import numpy as np
+    w, h, ch, rows = read_codes(path)
+    return np.array(rows, dtype=np.int64).reshape(h, w, ch)
 
 
 def write16(path, img):
     """img: integer array (h, w, channels) of 16-bit codes; writes grey, RGB or RGBA."""
+    import numpy as np
     img = np.asarray(img, dtype=np.int64)
     if img.ndim == 2:
         img = img[:, :, None]
