@@ -3,6 +3,7 @@
 
 #include <unistd.h>
 
+#include <cmath>
 #include <cstdio>
 #include <filesystem>
 #include <fstream>
@@ -10,9 +11,10 @@
 
 #include <nlohmann/json.hpp>
 
-#include "job/run_job.h"
 #include "engine/image_io.h"
+#include "engine/quality.h"
 #include "job/job_spec.h"
+#include "job/run_job.h"
 
 using namespace procbake;
 namespace fs = std::filesystem;
@@ -63,6 +65,60 @@ Result<RunResult> run_budget(const fs::path& dir, double max_rmse)
     RunOptions opt;
     opt.parse_limits.max_lut_size = 1024;  // keeps the test quick
     return run_job(*job, (dir / "out").string(), opt);
+}
+
+// The reference quality.h names, built here field by field rather than by the code under
+// test: direct evaluation in double, 16 samples per pixel, band limit on, every octave
+// count at the engine's maximum. samples = 1: the floor no LUT or octave count removes.
+Job direct_reference(Job j, int samples)
+{
+    j.quality.reset();
+    j.lut.reset();
+    for (auto& m : j.materials)
+        m.function.params.octaves = kMaxOctaves;
+    j.interpolation.octaves = kMaxOctaves;
+    j.output.samples = samples;
+    j.output.band_limit = true;
+    j.precision = NoisePrecision::exact;
+    return j;
+}
+
+// RMSE over every pixel's R, G, B (linear), computed here.
+double full_rmse(const Image& a, const Image& b)
+{
+    REQUIRE(a.width == b.width);
+    REQUIRE(a.height == b.height);
+    double s = 0;
+    for (int y = 0; y < a.height; ++y)
+        for (int x = 0; x < a.width; ++x)
+            for (int c = 0; c < 3; ++c) {
+                const double d = static_cast<double>(a.at(x, y)[c]) - b.at(x, y)[c];
+                s += d * d;
+            }
+    return std::sqrt(s / (3.0 * a.width * a.height));
+}
+
+struct Independent {
+    Image texture, reference;
+    double floor = 0;  // full-image RMSE of the 1-sample direct bake against the reference
+};
+
+Independent independent_floor(const fs::path& dir)
+{
+    auto job = parse_job(budget_job(0.5), dir.string());
+    REQUIRE(job);
+    Independent ind;
+    auto tex = read_image(job->texture, "texture", Decode::linear);
+    REQUIRE(tex);
+    ind.texture = std::move(*tex);
+    const BakeInputs in{&ind.texture, nullptr, nullptr};
+    auto ref = bake(direct_reference(*job, 16), in, BakeOptions{});
+    auto one = bake(direct_reference(*job, 1), in, BakeOptions{});
+    REQUIRE(ref);
+    REQUIRE(one);
+    ind.reference = std::move(ref->refined);
+    ind.floor = full_rmse(one->refined, ind.reference);
+    return ind;
 }
 
 }  // namespace
@@ -132,8 +188,9 @@ TEST_CASE("a loose budget picks a cheap setting, a tight one a more accurate one
     CHECK(lq["measured_rmse"].get<double>() <= 0.02);
     CHECK(loose->report["accuracy"]["rmse"] == lq["measured_rmse"]);
 
-    // Tight: a little above what this job can reach at 1 sample per pixel.
-    const double floor = lq["floor_rmse"].get<double>();
+    // Tight: a little above what this job can reach at 1 sample per pixel, that floor
+    // measured here over every pixel (not the engine's own sparse floor_rmse).
+    const double floor = independent_floor(dir).floor;
     REQUIRE(floor > 0);
     const double tight = 1.5 * floor;
     REQUIRE(tight < 0.02);
@@ -152,6 +209,26 @@ TEST_CASE("a loose budget picks a cheap setting, a tight one a more accurate one
     // The report's job is the job as baked: the chosen octaves, the budget, no size.
     CHECK(strict->report["job"]["quality"]["max_rmse"].get<double>() == Approx(tight));
     CHECK(strict->report["job"]["materials"][0]["octaves"].get<double>() == tk);
+    fs::remove_all(dir);
+}
+
+TEST_CASE("a met budget holds over every pixel against direct evaluation computed here", "[quality][budget]")
+{
+    fs::path dir = make_folder("every_pixel");
+    const Independent ind = independent_floor(dir);
+    REQUIRE(ind.floor > 0);
+    for (double budget : {0.02, 1.5 * ind.floor}) {
+        auto job = parse_job(budget_job(budget), dir.string());
+        REQUIRE(job);
+        auto m = bake_measured(*job, BakeInputs{&ind.texture, nullptr, nullptr}, BakeOptions{}, 1024);
+        REQUIRE(m);
+        REQUIRE(m->quality);
+        const double got = full_rmse(m->result.refined, ind.reference);
+        INFO("budget " << budget << ", floor " << ind.floor << ", " << to_string(m->quality->chosen) << ", engine's "
+                       << m->quality->measured_rmse << ", every pixel " << got);
+        CHECK(got <= budget);
+        CHECK(m->job.lut);  // baked through tiles, so the LUT error is inside what was checked
+    }
     fs::remove_all(dir);
 }
 
