@@ -15,6 +15,13 @@ namespace procbake {
 
 namespace {
 
+// Wall and process CPU time of one stage of bake().
+struct StageClock {
+    Clock::time_point t0 = Clock::now();
+    double c0 = process_cpu_seconds();
+    StageTime stop(std::string name) const { return {std::move(name), seconds_since(t0), process_cpu_seconds() - c0}; }
+};
+
 // Runs `rows(y0, y1, counters)` over row blocks on `threads` threads; blocks map to
 // fixed rows, so the result does not depend on the thread count.
 template <typename F>
@@ -202,7 +209,7 @@ BakeFunctions functions_stage(const Job& job, const Plan& plan, const BakeOption
     f.lut = f.direct;
     f.lut.lut = f.tiles;
     if (f.tiles)
-        build_tiles(job, plan, f.direct, std::max(1, opt.threads), luts, f.lut, opt.prebuilt_luts);
+        build_tiles(job, plan, f.direct, std::max(1, opt.threads), luts, f.lut, opt.prebuilt_luts, opt.tile_cache);
     return f;
 }
 
@@ -421,56 +428,56 @@ std::array<double, 2> pattern_offset(uint64_t seed, int material)
 Result<BakeResult> bake(const Job& job, const BakeInputs& in, const BakeOptions& opt)
 {
     BakeResult res;
-    auto t0 = Clock::now();
+    StageClock t0;
     if (Status st = plan_stage(job, in, opt, res); !st)
         return st.error();
     const Plan& plan = res.plan;
     const Region reg = res.region;
-    res.stages.push_back({"plan", seconds_since(t0)});
+    res.stages.push_back(t0.stop("plan"));
 
-    t0 = Clock::now();
+    t0 = StageClock{};
     const BakeFunctions f = functions_stage(job, plan, opt, res.luts);
-    res.stages.push_back({f.tiles ? "luts" : "functions", seconds_since(t0)});
+    res.stages.push_back(t0.stop(f.tiles ? "luts" : "functions"));
 
     const Context cx = make_context(job, plan, in, &res.offsets);
     const Sources& src = f.used(plan);
 
-    t0 = Clock::now();
+    t0 = StageClock{};
     const int apron = plan.eval_normal ? 1 : 0;
     const Region hreg{std::max(0, reg.x0 - apron), std::max(0, reg.y0 - apron), std::min(plan.out_w, reg.x1 + apron),
                       std::min(plan.out_h, reg.y1 + apron)};
     Image heights;  // over hreg
     if (!refine_stage(cx, src, opt, hreg, heights, res))
         return Error{ErrorKind::canceled, "", "bake canceled"};
-    res.stages.push_back({"refine", seconds_since(t0)});
+    res.stages.push_back(t0.stop("refine"));
 
     if (plan.eval_normal) {
-        t0 = Clock::now();
+        t0 = StageClock{};
         const double sx = static_cast<double>(plan.tex_w) / plan.out_w;
         const double sy = static_cast<double>(plan.tex_h) / plan.out_h;
         // Height units → texels per pixel.
         const double kx = job.height_scale * job.normal_strength / sx;
         const double ky = job.height_scale * job.normal_strength / sy;
         res.normal = normal_map(heights, hreg, reg, plan.out_w, plan.out_h, kx, ky, std::max(1, opt.threads));
-        res.stages.push_back({"normal", seconds_since(t0)});
+        res.stages.push_back(t0.stop("normal"));
     }
     // The height map covers the region; the apron was only for the normals.
     if (plan.eval_height)
         res.height = crop(heights, hreg, reg);
 
     if (f.tiles && opt.measure_lut_error) {
-        t0 = Clock::now();
+        t0 = StageClock{};
         res.lut_errors = lut_error_stage(cx, f, opt.threads);
-        res.stages.push_back({"lut_error", seconds_since(t0)});
+        res.stages.push_back(t0.stop("lut_error"));
     }
 
     if (opt.accuracy_reference) {
-        t0 = Clock::now();
+        t0 = StageClock{};
         auto acc = estimate_against(cx, src, *opt.accuracy_reference, in, opt.accuracy_pixels);
         if (!acc)
             return acc.error();
         res.accuracy = std::move(*acc);
-        res.stages.push_back({"accuracy", seconds_since(t0)});
+        res.stages.push_back(t0.stop("accuracy"));
     }
     return res;
 }

@@ -154,7 +154,7 @@ void apply_test_mutation(Sources& s)
 
 void build_tiles(const Job& job, const Plan& plan, const Sources& periodic, int threads,
                  std::vector<std::shared_ptr<const LutTile>>& luts, Sources& lut,
-                 const std::vector<std::shared_ptr<const LutTile>>* prebuilt)
+                 const std::vector<std::shared_ptr<const LutTile>>* prebuilt, bool use_cache)
 {
     const int nm = static_cast<int>(job.materials.size());
     const int NX = plan.lut_nx, NY = plan.lut_ny;
@@ -176,6 +176,8 @@ void build_tiles(const Job& job, const Plan& plan, const Sources& periodic, int 
                       std::array<double, 2> period) -> std::shared_ptr<const LutTile> {
         if (reuse && (*prebuilt)[next]->name == name)
             return (*prebuilt)[next++];
+        if (!use_cache)
+            return std::make_shared<const LutTile>(bake_lut(name, p, NX, NY, period, threads));
         return tile_cache().get(TileCache::key(f, job.seed, salt, fp, NX, NY, period, name),
                                 [&] { return bake_lut(name, p, NX, NY, period, threads); });
     };

@@ -84,10 +84,10 @@ void apply_test_mutation(Sources& s);
 
 /// Tabulates the periodic patterns into `luts` and points `lut` at them (`lut` may be
 /// `periodic` itself). `luts` must not be resized afterwards. `prebuilt`: see
-/// BakeOptions::prebuilt_luts.
+/// BakeOptions::prebuilt_luts. `use_cache`: BakeOptions::tile_cache.
 void build_tiles(const Job& job, const Plan& plan, const Sources& periodic, int threads,
                  std::vector<std::shared_ptr<const LutTile>>& luts, Sources& lut,
-                 const std::vector<std::shared_ptr<const LutTile>>* prebuilt = nullptr);
+                 const std::vector<std::shared_ptr<const LutTile>>* prebuilt = nullptr, bool use_cache = true);
 
 /// The per-texel corner offsets o(U) of eq. 2 (fractal only); `offsets` (may be null)
 /// receives them as an image for the offset-map artifact.

@@ -75,6 +75,9 @@ struct BakeOptions {
     /// of one streamed bake share one set, whatever the tile cache holds. A list that
     /// does not match the plan's tiles (count, names, N_x, N_y, periods) is ignored.
     const std::vector<std::shared_ptr<const LutTile>>* prebuilt_luts = nullptr;
+    /// false: every tile is built afresh, not looked up in (or added to) the process-wide
+    /// tile cache, so the "luts" stage shows the full build cost (benchmarks).
+    bool tile_cache = true;
 };
 
 struct EvalCounts {
@@ -87,7 +90,8 @@ struct EvalCounts {
 
 struct StageTime {
     std::string name;
-    double seconds = 0;
+    double seconds = 0;  ///< wall time
+    double cpu_seconds = 0;  ///< process CPU time over the stage (every thread)
 };
 
 struct ErrorStats {

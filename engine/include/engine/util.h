@@ -3,6 +3,7 @@
 /// clocks, ISO 8601 times, ASCII case folding and the one name checker. Thread-safe,
 /// no global state.
 #include <chrono>
+#include <ctime>
 #include <string>
 
 namespace procbake {
@@ -13,6 +14,15 @@ using Clock = std::chrono::steady_clock;
 inline double seconds_since(Clock::time_point t0)
 {
     return std::chrono::duration<double>(Clock::now() - t0).count();
+}
+
+/// CPU time of the whole process (every thread), seconds (≥ 0): a stage's cost that the
+/// load of other processes on the machine disturbs less than its wall time.
+inline double process_cpu_seconds()
+{
+    timespec ts{};
+    clock_gettime(CLOCK_PROCESS_CPUTIME_ID, &ts);
+    return static_cast<double>(ts.tv_sec) + 1e-9 * static_cast<double>(ts.tv_nsec);
 }
 
 /// The wall clock as seconds since the Unix epoch (fractional).
