@@ -109,6 +109,58 @@ std::string find_executable(const std::string& name)
     return {};
 }
 
+namespace {
+
+/// Waits for the child `pid` (its own process group), reading its output from `fd` into
+/// the bounded `log_tail`; kills the group with SIGKILL once `deadline` passes (then
+/// `timed_out`). Closes `fd`; returns the waitpid status.
+int wait_collecting(pid_t pid, int fd,
+                    std::chrono::time_point<std::chrono::steady_clock, std::chrono::duration<double>> deadline,
+                    std::string& log_tail, bool& timed_out)
+{
+    using Clock = std::chrono::steady_clock;
+    bool eof = false;
+    int status = 0;
+    bool exited = false;
+    char buf[4096];
+    while (!exited) {
+        if (!eof) {
+            struct pollfd p {
+                fd, POLLIN, 0
+            };
+            if (::poll(&p, 1, 100) > 0) {
+                ssize_t k = ::read(fd, buf, sizeof buf);
+                if (k > 0)
+                    keep_tail(log_tail, buf, static_cast<size_t>(k));
+                else if (k == 0)
+                    eof = true;
+            }
+        } else {
+            ::usleep(20000);
+        }
+        pid_t w = ::waitpid(pid, &status, WNOHANG);
+        if (w == pid)
+            exited = true;
+        else if (Clock::now() > deadline && !timed_out) {
+            timed_out = true;
+            ::kill(-pid, SIGKILL);
+        }
+    }
+    // Drain what is left (bounded: the writers are gone).
+    for (int i = 0; i < 64 && !eof; ++i) {
+        ssize_t k = ::read(fd, buf, sizeof buf);
+        if (k <= 0)
+            break;
+        keep_tail(log_tail, buf, static_cast<size_t>(k));
+    }
+    ::close(fd);
+    if (log_tail.size() > 8192)
+        log_tail.erase(0, log_tail.size() - 8192);
+    return status;
+}
+
+}  // namespace
+
 SandboxResult run_sandboxed(const std::string& program, const std::vector<std::string>& args,
                             const std::string& work_dir, const SandboxLimits& limits)
 {
@@ -183,44 +235,9 @@ SandboxResult run_sandboxed(const std::string& program, const std::vector<std::s
     ::setpgid(pid, pid);  // both sides set it: no race with the kill below
     ::close(pipefd[1]);
 
-    const auto deadline = t0 + std::chrono::duration<double>(limits.wall_seconds);
-    bool timed_out = false, eof = false;
-    int status = 0;
-    bool exited = false;
-    char buf[4096];
-    while (!exited) {
-        if (!eof) {
-            struct pollfd p {
-                pipefd[0], POLLIN, 0
-            };
-            if (::poll(&p, 1, 100) > 0) {
-                ssize_t k = ::read(pipefd[0], buf, sizeof buf);
-                if (k > 0)
-                    keep_tail(res.log_tail, buf, static_cast<size_t>(k));
-                else if (k == 0)
-                    eof = true;
-            }
-        } else {
-            ::usleep(20000);
-        }
-        pid_t w = ::waitpid(pid, &status, WNOHANG);
-        if (w == pid)
-            exited = true;
-        else if (Clock::now() > deadline && !timed_out) {
-            timed_out = true;
-            ::kill(-pid, SIGKILL);
-        }
-    }
-    // Drain what is left (bounded: the writers are gone).
-    for (int i = 0; i < 64 && !eof; ++i) {
-        ssize_t k = ::read(pipefd[0], buf, sizeof buf);
-        if (k <= 0)
-            break;
-        keep_tail(res.log_tail, buf, static_cast<size_t>(k));
-    }
-    ::close(pipefd[0]);
-    if (res.log_tail.size() > 8192)
-        res.log_tail.erase(0, res.log_tail.size() - 8192);
+    bool timed_out = false;
+    const int status = wait_collecting(pid, pipefd[0], t0 + std::chrono::duration<double>(limits.wall_seconds),
+                                       res.log_tail, timed_out);
     res.seconds = std::chrono::duration<double>(Clock::now() - t0).count();
     res.exit_code = WIFEXITED(status) ? WEXITSTATUS(status) : 128 + (WIFSIGNALED(status) ? WTERMSIG(status) : 0);
     if (timed_out) {
