@@ -10,6 +10,8 @@ if [ "$what" != build ]; then
   pkgs+=(povray bubblewrap curl libnoise-dev)
   # The format check (scripts/format.sh --check, CTest `format`): Debian's clang-format 14.
   pkgs+=(clang-format)
+  # The profile in docs/performance.md (bench/profile.py, run by scripts/performance.sh).
+  pkgs+=(linux-perf)
   # Client tests (issue 7): the add-on in Blender (numpy for its image checks), the page in
   # Chromium (playwright-core from npm: scripts/clients_node.sh), nginx in front of procbaked.
   pkgs+=(blender python3-numpy chromium nginx)
