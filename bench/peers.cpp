@@ -73,9 +73,9 @@ int main(int argc, char** argv)
     // x coordinates are the same in every row, so they are computed once per run; each row
     // fills y, evaluates and adds its outputs to the checksum (row_sum: independent
     // accumulators, so the harness is not a serial chain of adds beside the kernel).
-    auto batch_rows = [&](NoisePrecision precision, const Octaves& t) {
+    auto batch_rows = [&](NoisePrecision precision, const Octaves& t, long rounds = 0) {
         std::vector<double> bx(static_cast<size_t>(size)), by(bx.size()), bz(bx.size(), 0.5), out(bx.size());
-        return bench::time_runs(static_cast<int>(runs), [&] {
+        return bench::time_runs(static_cast<int>(rounds > 0 ? rounds : runs), [&] {
             for (long x = 0; x < size; ++x)
                 bx[static_cast<size_t>(x)] = x / 64.0 + 0.3;
             for (long y = 0; y < size; ++y) {
@@ -112,6 +112,26 @@ int main(int argc, char** argv)
         sink += buf[buf.size() / 2];
     });
 
+    // Interleaved: each round times libnoise, then our four headline paths, once each, and
+    // the ratios are taken per round (median over rounds), so load that comes and goes on
+    // a shared machine hits both sides of a ratio alike.
+    std::vector<double> r_fast, r_exact, r_pfast, r_pexact;
+    for (long r = 0; r < runs; ++r) {
+        const double lib = bench::time_runs(1, [&] {
+                               for (long y = 0; y < size; ++y)
+                                   for (long x = 0; x < size; ++x)
+                                       sink += peer.GetValue(x / 64.0 + 0.3, y / 64.0 + 0.7, 0.5);
+                           }).median;
+        r_fast.push_back(lib / batch_rows(NoisePrecision::fast, t, 1).median);
+        r_exact.push_back(lib / batch_rows(NoisePrecision::exact, t, 1).median);
+        r_pfast.push_back(lib / batch_rows(NoisePrecision::fast, tp, 1).median);
+        r_pexact.push_back(lib / batch_rows(NoisePrecision::exact, tp, 1).median);
+    }
+    auto median = [](std::vector<double> v) {
+        std::sort(v.begin(), v.end());
+        return v[v.size() / 2];
+    };
+
     auto row = [&](const char* name, const bench::Stats& s) {
         std::printf("| %-34s | %9.2f | %9.2f | %9.2f |\n", name, s.median / n * 1e9, s.min / n * 1e9, s.max / n * 1e9);
     };
@@ -141,6 +161,10 @@ int main(int argc, char** argv)
                 simd.empty() ? 0.0 : theirs.median / simd.front().second.median);
     std::printf("periodic fbm ratio procbake/libnoise: exact %.2fx, fast %.2fx\n", theirs.median / per_exact.median,
                 theirs.median / per_fast.median);
+    std::printf(
+        "interleaved ratio procbake/libnoise (median of %ld rounds): fast %.2fx, exact %.2fx, periodic fast "
+        "%.2fx, periodic exact %.2fx\n",
+        runs, median(r_fast), median(r_exact), median(r_pfast), median(r_pexact));
     std::printf("procbake fbm per sample as a multiple of the write floor: %.1fx\n", ours.median / floor.median);
     std::printf("(checksum %.6g)\n", sink);
     return 0;

@@ -141,7 +141,8 @@ class Bench:
                 elif cells[0].startswith("procbake") and "scalar" not in cells[0] and best_ns is None:
                     best_ns = float(cells[1])
                     best_name = cells[0].split(",")[-1].strip()
-            elif line.startswith(("throughput ratio", "best SIMD", "fast float32 ratio", "periodic fbm ratio")):
+            elif line.startswith(("throughput ratio", "best SIMD", "fast float32 ratio", "periodic fbm ratio",
+                                  "interleaved ratio")):
                 rows.append("")
                 rows.append(line)
         self.md += rows + [""]
