@@ -122,7 +122,7 @@ class Bench:
                     "`build/bench/procbake_peers --size %d --runs %d` (grid %d², spacing 1/64):" % (size, self.runs, size),
                     ""]
         rows, ratio_best, best_name, floor_ns, lib_ns, best_ns, fast_ns = [], None, "", None, None, None, None
-        per_exact_ns, per_fast_ns = None, None
+        per_exact_ns, per_fast_ns, inter = None, None, None
         for line in text.splitlines():
             if line.startswith("|"):
                 rows.append(line)
@@ -143,12 +143,21 @@ class Bench:
                     best_name = cells[0].split(",")[-1].strip()
             elif line.startswith(("throughput ratio", "best SIMD", "fast float32 ratio", "periodic fbm ratio",
                                   "interleaved ratio")):
+                if line.startswith("interleaved ratio"):
+                    # fast Fx, exact Ex, periodic fast Px, periodic exact Qx: the target's figures
+                    inter = [float(w.rstrip("x,")) for w in line.split(":", 1)[1].split() if w.rstrip(",").endswith("x")]
                 rows.append("")
                 rows.append(line)
         self.md += rows + [""]
         ratio_best = lib_ns / best_ns if best_ns else 0
         self.noise_floor_ns = floor_ns
         ratio_fast = lib_ns / fast_ns if fast_ns else 0
+        if inter and len(inter) == 4:
+            # Ratios of rounds timed back to back (procbake_peers): what load does to one
+            # side it does to the other, so the target is judged on these.
+            self.target("fBm 6 octaves 3-D one thread ≥ 25× libnoise (interleaved rounds)", max(inter[:2]) >= 25,
+                        "precision fast %.1f×, exact %.1f×; periodic (as every job's functions are) fast %.1f×, "
+                        "exact %.1f×" % tuple(inter))
         self.target("fBm 6 octaves 3-D one thread ≥ 25× libnoise", max(ratio_best, ratio_fast) >= 25,
                     "precision fast (float32, AVX-512 VBMI): %.1f× (%.1f ns vs libnoise %.1f ns per sample); "
                     "precision exact (double, Perlin's reference bit for bit, %s): %.1f× (%.1f ns); periodic as every "
