@@ -25,27 +25,66 @@
 
 using namespace procbake;
 
-int main(int argc, char** argv)
+namespace {
+
+double median(std::vector<double> v)
 {
-    long size = 2048, runs = 5;
+    std::sort(v.begin(), v.end());
+    return v[v.size() / 2];
+}
+
+struct Interleaved {
+    double fast, exact, periodic_fast, periodic_exact;  // libnoise time / ours
+};
+
+// Each round times libnoise (lib()), then our four headline paths once each (rows(precision,
+// table, 1 run)); the ratios are taken per round and their median returned, so load that
+// comes and goes on a shared machine hits both sides of a ratio alike.
+template <typename Lib, typename Rows>
+Interleaved interleaved(long runs, Lib&& lib, Rows&& rows, const Octaves& t, const Octaves& tp)
+{
+    std::vector<double> r[4];
+    for (long i = 0; i < runs; ++i) {
+        const double l = bench::time_runs(1, lib).median;
+        r[0].push_back(l / rows(NoisePrecision::fast, t, 1).median);
+        r[1].push_back(l / rows(NoisePrecision::exact, t, 1).median);
+        r[2].push_back(l / rows(NoisePrecision::fast, tp, 1).median);
+        r[3].push_back(l / rows(NoisePrecision::exact, tp, 1).median);
+    }
+    return {median(r[0]), median(r[1]), median(r[2]), median(r[3])};
+}
+
+// --quick, --size N, --runs N; false (after a message) for anything else or out of range.
+bool parse_args(int argc, char** argv, long* size, long* runs)
+{
     for (int i = 1; i < argc; ++i) {
         std::string a = argv[i];
         if (a == "--quick") {
-            size = 128;
-            runs = 1;
+            *size = 128;
+            *runs = 1;
         } else if (a == "--size" && i + 1 < argc) {
-            size = std::strtol(argv[++i], nullptr, 10);
+            *size = std::strtol(argv[++i], nullptr, 10);
         } else if (a == "--runs" && i + 1 < argc) {
-            runs = std::strtol(argv[++i], nullptr, 10);
+            *runs = std::strtol(argv[++i], nullptr, 10);
         } else {
             std::fprintf(stderr, "usage: procbake_peers [--quick] [--size N] [--runs N]\n");
-            return 2;
+            return false;
         }
     }
-    if (size < 1 || size > 16384 || runs < 1 || runs > 100) {
+    if (*size < 1 || *size > 16384 || *runs < 1 || *runs > 100) {
         std::fprintf(stderr, "procbake_peers: --size must be in [1, 16384] and --runs in [1, 100]\n");
-        return 2;
+        return false;
     }
+    return true;
+}
+
+}  // namespace
+
+int main(int argc, char** argv)
+{
+    long size = 2048, runs = 5;
+    if (!parse_args(argc, argv, &size, &runs))
+        return 2;
     const double n = static_cast<double>(size) * size;
     double sink = 0;
 
@@ -55,11 +94,12 @@ int main(int argc, char** argv)
     peer.SetLacunarity(2.0);
     peer.SetPersistence(0.5);
     peer.SetNoiseQuality(noise::QUALITY_STD);
-    auto theirs = bench::time_runs(static_cast<int>(runs), [&] {
+    auto lib_grid = [&] {
         for (long y = 0; y < size; ++y)
             for (long x = 0; x < size; ++x)
                 sink += peer.GetValue(x / 64.0 + 0.3, y / 64.0 + 0.7, 0.5);
-    });
+    };
+    auto theirs = bench::time_runs(static_cast<int>(runs), lib_grid);
 
     FractalParams p{6, 1.0, 2.0, 1.0, 2.0, 1.0, Basis::perlin};
     Octaves t = make_octaves(p, 0, 0, 0.0, {0.0, 0.0});
@@ -112,25 +152,7 @@ int main(int argc, char** argv)
         sink += buf[buf.size() / 2];
     });
 
-    // Interleaved: each round times libnoise, then our four headline paths, once each, and
-    // the ratios are taken per round (median over rounds), so load that comes and goes on
-    // a shared machine hits both sides of a ratio alike.
-    std::vector<double> r_fast, r_exact, r_pfast, r_pexact;
-    for (long r = 0; r < runs; ++r) {
-        const double lib = bench::time_runs(1, [&] {
-                               for (long y = 0; y < size; ++y)
-                                   for (long x = 0; x < size; ++x)
-                                       sink += peer.GetValue(x / 64.0 + 0.3, y / 64.0 + 0.7, 0.5);
-                           }).median;
-        r_fast.push_back(lib / batch_rows(NoisePrecision::fast, t, 1).median);
-        r_exact.push_back(lib / batch_rows(NoisePrecision::exact, t, 1).median);
-        r_pfast.push_back(lib / batch_rows(NoisePrecision::fast, tp, 1).median);
-        r_pexact.push_back(lib / batch_rows(NoisePrecision::exact, tp, 1).median);
-    }
-    auto median = [](std::vector<double> v) {
-        std::sort(v.begin(), v.end());
-        return v[v.size() / 2];
-    };
+    const Interleaved il = interleaved(runs, lib_grid, batch_rows, t, tp);
 
     auto row = [&](const char* name, const bench::Stats& s) {
         std::printf("| %-34s | %9.2f | %9.2f | %9.2f |\n", name, s.median / n * 1e9, s.min / n * 1e9, s.max / n * 1e9);
@@ -164,7 +186,7 @@ int main(int argc, char** argv)
     std::printf(
         "interleaved ratio procbake/libnoise (median of %ld rounds): fast %.2fx, exact %.2fx, periodic fast "
         "%.2fx, periodic exact %.2fx\n",
-        runs, median(r_fast), median(r_exact), median(r_pfast), median(r_pexact));
+        runs, il.fast, il.exact, il.periodic_fast, il.periodic_exact);
     std::printf("procbake fbm per sample as a multiple of the write floor: %.1fx\n", ours.median / floor.median);
     std::printf("(checksum %.6g)\n", sink);
     return 0;
