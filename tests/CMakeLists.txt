@@ -25,6 +25,16 @@ target_link_libraries(job_tests PRIVATE procbake_job)
 add_test(NAME job COMMAND job_tests --reporter compact)
 
 find_package(Python3 REQUIRED COMPONENTS Interpreter)
+# Golden image from an independent Python + numpy implementation of SPEC's formulas
+# (issue 14). numpy comes from Debian's python3-numpy (scripts/deps.sh): use the system
+# interpreter when the configured one lacks it; without numpy the test fails.
+execute_process(COMMAND ${Python3_EXECUTABLE} -c "import numpy" RESULT_VARIABLE PROCBAKE_NUMPY_RC OUTPUT_QUIET ERROR_QUIET)
+set(PROCBAKE_PYTHON_NUMPY ${Python3_EXECUTABLE})
+if(NOT PROCBAKE_NUMPY_RC EQUAL 0 AND EXISTS /usr/bin/python3)
+  set(PROCBAKE_PYTHON_NUMPY /usr/bin/python3)
+endif()
+add_test(NAME golden_direct
+         COMMAND ${PROCBAKE_PYTHON_NUMPY} ${CMAKE_CURRENT_SOURCE_DIR}/reference/golden_direct_test.py $<TARGET_FILE:procbake>)
 add_test(NAME perlin_reference
          COMMAND ${Python3_EXECUTABLE} ${CMAKE_CURRENT_SOURCE_DIR}/e2e/perlin_reference_test.py $<TARGET_FILE:procbake>)
 add_test(NAME cli_e2e

@@ -13,7 +13,7 @@ add_custom_command(
 
 # POV-Ray verification (SPEC §8): the emitter's templates, embedded at build time.
 set(PROCBAKE_POV_TEMPLATE_DIR ${PROJECT_SOURCE_DIR}/pov_templates)
-set(PROCBAKE_POV_TEMPLATES verify.pov.in verify.ini.in verify_srgb.ini.in showcase.pov.in showcase.ini.in functions.inc.in)
+set(PROCBAKE_POV_TEMPLATES verify.pov.in verify.ini.in verify_windows.pov.in verify_windows.ini.in verify_srgb.ini.in showcase.pov.in showcase.ini.in functions.inc.in)
 set(PROCBAKE_POV_TEMPLATES_CPP ${CMAKE_CURRENT_BINARY_DIR}/pov_templates_text.cpp)
 list(JOIN PROCBAKE_POV_TEMPLATES "," PROCBAKE_POV_TEMPLATE_NAMES)
 list(TRANSFORM PROCBAKE_POV_TEMPLATES PREPEND ${PROCBAKE_POV_TEMPLATE_DIR}/ OUTPUT_VARIABLE PROCBAKE_POV_TEMPLATE_PATHS)

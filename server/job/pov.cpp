@@ -228,6 +228,7 @@ PovScope scene_scope(const EmitContext& c, std::vector<int>& code)
             const MaterialSpec& ms = job.materials[m];
             PovScope s = mats[k];
             s.slots["code_hi"] = num(static_cast<double>(k) + 1.5);
+            s.slots["code"] = integer(static_cast<int64_t>(k) + 1);
             s.slots["coef"] = num(ms.coef);
             s.flags["tinted"] = ms.ramp.tinted;
             // The engine's own subtractions, done here in the same double arithmetic.
@@ -250,6 +251,21 @@ PovScope scene_scope(const EmitContext& c, std::vector<int>& code)
         }
     root.slots["sample_count"] = integer(static_cast<int64_t>(n) * n);
     root.slots["sample_weight"] = num(n == 1 ? 1.0 : 1.0 / (n * n));
+    // The windows as one mosaic (verify_windows.pov).
+    const std::vector<PovWindow> wins =
+        in.windows ? *in.windows : std::vector<PovWindow>{{0, 0, plan.out_w, plan.out_h, "full"}};
+    const PovMosaic mosaic = pov_mosaic(wins);
+    root.slots["mosaic_w"] = integer(mosaic.width);
+    root.slots["mosaic_h"] = integer(mosaic.height);
+    for (size_t k = 0; k < wins.size(); ++k) {
+        PovScope s;
+        s.slots["mx0"] = integer(mosaic.x0[k]);
+        s.slots["mx1"] = integer(mosaic.x0[k] + wins[k].x1 - wins[k].x0);
+        s.slots["x0"] = integer(wins[k].x0);
+        s.slots["y0"] = integer(wins[k].y0);
+        s.slots["h"] = integer(wins[k].y1 - wins[k].y0);
+        root.lists["mosaic"].push_back(std::move(s));
+    }
     return root;
 }
 
@@ -355,6 +371,7 @@ Result<std::vector<PovFile>> emit_pov(const PovInputs& in, std::string* unsuppor
     std::set<std::string> names;
     for (const auto& f : files)
         names.insert(f.name);
+    names.insert("verify.pov");  // verify_windows.pov includes it
 
     PovScope show;
     show.flags["heightfield"] = hf;
@@ -367,6 +384,8 @@ Result<std::vector<PovFile>> emit_pov(const PovInputs& in, std::string* unsuppor
     };
     const Text texts[] = {{"verify.pov", "verify.pov.in", &root},
                           {"verify.ini", "verify.ini.in", &root},
+                          {"verify_windows.pov", "verify_windows.pov.in", &root},
+                          {"verify_windows.ini", "verify_windows.ini.in", &root},
                           {"verify_srgb.ini", "verify_srgb.ini.in", &root},
                           {"showcase.pov", "showcase.pov.in", &show},
                           {"showcase.ini", "showcase.ini.in", &show}};

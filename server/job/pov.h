@@ -112,14 +112,36 @@ struct PovInputs {
     const std::vector<PovWindow>* windows = nullptr;
 };
 
-/// The windows of a verification: `count` windows of at most side² pixels (side = 32)
-/// in this order — the top-left corner, a seam between texels of different materials
-/// (or of most different colour when the job has no materials), then spots hashed from
-/// the job seed; `count` ≤ 0 or full = true: the whole output as one window.
-/// Deterministic; windows never overlap the output's edge.
+/// Verification's time budget (issue 14: verify costs at most about the bake's own time),
+/// as a deterministic rule on the output size: the default four windows hold together
+/// about out_w·out_h / kVerifyPixelRatio pixels, i.e. side = floor(sqrt(out_w·out_h /
+/// (4·kVerifyPixelRatio))) clamped to [kVerifyMinSide, kVerifyMaxSide]. The ratio is the
+/// measured cost of one pixel in POV-Ray's function VM over the bake's own cost per output
+/// pixel (read, refine, write), docs/pov.md; the floor keeps every window a few texels wide
+/// at magnifications up to 4 (a corner, a seam with both sides, random spots).
+inline constexpr double kVerifyPixelRatio = 1000;
+inline constexpr int kVerifyMinSide = 8;
+inline constexpr int kVerifyMaxSide = 32;
+/// The window side for an out_w × out_h bake (the rule above), at most the output's size.
+int verify_window_side(int out_w, int out_h);
+
+/// The windows of a verification: `count` windows of verify_window_side² pixels in this
+/// order — the top-left corner, a seam between texels of different materials (or of most
+/// different colour when the job has no materials), then spots hashed from the job seed;
+/// `count` ≤ 0 or full = true: the whole output as one window. Deterministic; windows
+/// never overlap the output's edge.
 std::vector<PovWindow> verify_windows(const Job& job, const Plan& plan, const Image& texture, int count, bool full);
 
-/// Every file of pov/: verify.pov, verify.ini, verify_srgb.ini (the same render written
+/// All windows in one image (verify_windows.pov, one POV-Ray run): block k holds window k,
+/// side by side from the left, columns [x0[k], x0[k] + its width), rows from the top.
+struct PovMosaic {
+    int width = 0, height = 0;
+    std::vector<int> x0;
+};
+PovMosaic pov_mosaic(const std::vector<PovWindow>& windows);
+
+/// Every file of pov/: verify.pov, verify.ini, verify_windows.pov and .ini (the windows of
+/// PovInputs::windows as one mosaic), verify_srgb.ini (the same render written
 /// sRGB-encoded, to compare with refined.png), showcase.pov, showcase.ini, reference.png
 /// (the bake, floor(clamp(v)·65535 + 0.5), linear RGB), texture.png, materials.png,
 /// offsets.png, lut_*.png (LUT bakes), perm.png and functions.inc (direct bakes: the
@@ -134,7 +156,10 @@ Result<std::vector<PovFile>> emit_pov(const PovInputs& in, std::string* unsuppor
 /// window +SC… +EC… +SR… +ER… (1-based, inclusive) with its own output file.
 std::vector<std::string> povray_verify_args(int width, int height);
 std::vector<std::string> povray_verify_args(int width, int height, const PovWindow& w, const std::string& output);
+/// The mosaic's render: … +Iverify_windows.pov +Overify_windows.png +W… +H… (verify_windows.ini).
+std::vector<std::string> povray_windows_args(const PovMosaic& m);
 /// The same as one shell line, "LC_ALL=C povray …", for report.json.
+std::string povray_windows_command(const PovMosaic& m);
 std::string povray_verify_command(int width, int height);
 std::string povray_verify_command(int width, int height, const PovWindow& w, const std::string& output);
 
@@ -143,6 +168,11 @@ std::string povray_verify_command(int width, int height, const PovWindow& w, con
 /// with a window, only its pixels.
 Result<ImageDiff> compare_png16(const std::string& render_path, const std::string& reference_path);
 Result<ImageDiff> compare_png16(const std::string& render_path, const std::string& reference_path, const PovWindow& w);
+
+/// The mosaic render against the reference: one diff per window (max_x/max_y in output
+/// pixels). Errors: unreadable files, sizes that do not fit the mosaic or the windows.
+Result<std::vector<ImageDiff>> compare_mosaic_png16(const std::string& render_path, const std::string& reference_path,
+                                                    const std::vector<PovWindow>& windows, const PovMosaic& m);
 
 /// A working texture quantised to the 16-bit codes the scene's texture.png holds
 /// (k/65535 per channel, alpha included), so bake and render read the same numbers.

@@ -46,17 +46,17 @@ Result<PovFolderReport> write_pov_folder(const Job& job, const BakeInputs& in, c
         if (!st)
             return st.error();
     }
+    const PovMosaic mosaic = pov_mosaic(windows);
     nlohmann::json wins = nlohmann::json::array();
     for (size_t k = 0; k < windows.size(); ++k) {
         const PovWindow& win = windows[k];
-        const std::string out = "verify_w" + std::to_string(k) + ".png";
         wins.push_back({{"role", win.role},
                         {"x0", win.x0},
                         {"y0", win.y0},
                         {"x1", win.x1},
                         {"y1", win.y1},
-                        {"render", "pov/" + out},
-                        {"command", povray_verify_command(W, H, win, out)}});
+                        {"mosaic_x0", mosaic.x0[k]},
+                        {"command", povray_verify_command(W, H, win, "verify_w" + std::to_string(k) + ".png")}});
     }
     nlohmann::json tol = {{"max_lsb16", kVerifyToleranceLsb16},
                           {"basis",
@@ -72,6 +72,9 @@ Result<PovFolderReport> write_pov_folder(const Job& job, const BakeInputs& in, c
                    {"evaluation", direct ? "direct (every function recomputed in SDL: functions.inc)"
                                          : "lut (the scene reads the bake's tiles)"},
                    {"windows", wins},
+                   {"windows_command", povray_windows_command(mosaic)},
+                   {"windows_ini", "cd pov && LC_ALL=C povray verify_windows.ini"},
+                   {"windows_render", "pov/verify_windows.png"},
                    {"tolerance", tol}};
     if (!unsupported.empty())
         (*pov_report)["unsupported"] = unsupported;
@@ -83,7 +86,8 @@ Result<PovFolderReport> write_pov_folder(const Job& job, const BakeInputs& in, c
     if (!opt.verify)
         return res;
 
-    // The render itself, sandboxed, one run per window; never fails the job.
+    // The render itself, sandboxed: every window in one run (verify_windows.pov, one
+    // POV-Ray start); never fails the job.
     const auto t0 = Clock::now();
     nlohmann::json v = {{"tolerance_max_lsb16", kVerifyToleranceLsb16}, {"windows", nlohmann::json::array()}};
     const std::string pov_dir = (w.dir / "pov").string();
@@ -93,46 +97,41 @@ Result<PovFolderReport> write_pov_folder(const Job& job, const BakeInputs& in, c
     std::string status = "passed", message;
     int64_t max_lsb = 0, pixels = 0;
     double sq = 0;
-    double sandbox_s = 0;
-    for (size_t k = 0; k < windows.size() && status == "passed"; ++k) {
-        const PovWindow& win = windows[k];
-        const std::string out = "verify_w" + std::to_string(k) + ".png";
-        nlohmann::json wj = wins[k];
-        SandboxResult sr = povray.empty() ? SandboxResult{SandboxOutcome::unavailable, -1, 0,
-                                                          "povray (POV-Ray 3.7) is not installed", ""}
-                                          : run_sandboxed(povray, povray_verify_args(W, H, win, out), pov_dir, lim);
-        sandbox_s += sr.seconds;
-        wj["sandbox"] = {{"outcome", to_string(sr.outcome)}, {"seconds", sr.seconds}, {"exit_code", sr.exit_code}};
-        if (sr.outcome == SandboxOutcome::unavailable) {
-            status = "unavailable";
-            message = sr.message;
-        } else if (sr.outcome != SandboxOutcome::ok) {
-            status = "error";
-            message = sr.message;
-            v["log_tail"] = sr.log_tail;
-        } else {
-            auto d = compare_png16(pov_dir + "/" + out, (w.dir / "pov/reference.png").string(), win);
-            if (!d) {
-                status = "error";
-                message = d.error().message;
-            } else {
-                wj["diff"] = diff_json(*d);
-                wj["max_at"] = {d->max_x, d->max_y};
-                wj["passed"] = d->max_lsb <= kVerifyToleranceLsb16;
-                max_lsb = std::max(max_lsb, d->max_lsb);
-                sq += d->rmse_lsb * d->rmse_lsb * static_cast<double>(d->values);
-                pixels += d->values;
-                // POV-Ray wrote the file in place; it becomes an artifact only once it is
-                // durable (fsync of the file and its folder) — the job row commits after this.
-                if (Status st = fsync_path(pov_dir + "/" + out, false); !st)
-                    return st.error();
-                if (Status st = fsync_path(pov_dir, true); !st)
-                    return st.error();
-                if (Status st = w.record("pov/" + out, "linear"); !st)
-                    return st.error();
-            }
+    const std::string out = "verify_windows.png";
+    SandboxResult sr =
+        povray.empty() ? SandboxResult{SandboxOutcome::unavailable, -1, 0, "povray (POV-Ray 3.7) is not installed", ""}
+                       : run_sandboxed(povray, povray_windows_args(mosaic), pov_dir, lim);
+    v["sandbox"] = {{"outcome", to_string(sr.outcome)}, {"seconds", sr.seconds}, {"exit_code", sr.exit_code}};
+    if (sr.outcome == SandboxOutcome::unavailable) {
+        status = "unavailable";
+        message = sr.message;
+    } else if (sr.outcome != SandboxOutcome::ok) {
+        status = "error";
+        message = sr.message;
+        v["log_tail"] = sr.log_tail;
+    } else if (auto d = compare_mosaic_png16(pov_dir + "/" + out, pov_dir + "/reference.png", windows, mosaic); !d) {
+        status = "error";
+        message = d.error().message;
+    } else {
+        for (size_t k = 0; k < windows.size(); ++k) {
+            const ImageDiff& dk = (*d)[k];
+            nlohmann::json wj = wins[k];
+            wj["diff"] = diff_json(dk);
+            wj["max_at"] = {dk.max_x, dk.max_y};
+            wj["passed"] = dk.max_lsb <= kVerifyToleranceLsb16;
+            max_lsb = std::max(max_lsb, dk.max_lsb);
+            sq += dk.rmse_lsb * dk.rmse_lsb * static_cast<double>(dk.values);
+            pixels += dk.values;
+            v["windows"].push_back(wj);
         }
-        v["windows"].push_back(wj);
+        // POV-Ray wrote the file in place; it becomes an artifact only once it is durable
+        // (fsync of the file and its folder) — the job row commits after this.
+        if (Status st = fsync_path(pov_dir + "/" + out, false); !st)
+            return st.error();
+        if (Status st = fsync_path(pov_dir, true); !st)
+            return st.error();
+        if (Status st = w.record("pov/" + out, "linear"); !st)
+            return st.error();
     }
     if (status == "passed") {
         v["max_lsb16"] = max_lsb;
@@ -149,7 +148,7 @@ Result<PovFolderReport> write_pov_folder(const Job& job, const BakeInputs& in, c
     v["status"] = status;
     if (!message.empty())
         v["message"] = message;
-    v["sandbox_seconds"] = sandbox_s;
+    v["sandbox_seconds"] = sr.seconds;
     *verify_report = v;
     res.verify_s = std::chrono::duration<double>(Clock::now() - t0).count();
     return res;

@@ -26,7 +26,8 @@ struct PovFolderReport {
 };
 
 /// Writes pov/ through `w` for `job` baked as `r` from `in`; with opt.verify also the
-/// window renders (pov/verify_wK.png, listed once durable). A failed or impossible render never
+/// windows render (pov/verify_windows.png: every window in one mosaic, listed once durable;
+/// one sandboxed POV-Ray run). A failed or impossible render never
 /// fails: it is reported. Errors: writing or baking failed.
 Result<PovFolderReport> write_pov_folder(const Job& job, const BakeInputs& in, const BakeResult& r,
                                          const PovFolderOptions& opt, ArtifactWriter& w);

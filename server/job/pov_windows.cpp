@@ -50,13 +50,84 @@ std::string povray_verify_command(int width, int height, const PovWindow& w, con
     return s;
 }
 
+int verify_window_side(int out_w, int out_h)
+{
+    const double px = static_cast<double>(std::max(out_w, 1)) * std::max(out_h, 1);
+    const int side = static_cast<int>(std::floor(std::sqrt(px / (4.0 * kVerifyPixelRatio))));
+    return std::clamp(side, kVerifyMinSide, kVerifyMaxSide);
+}
+
+PovMosaic pov_mosaic(const std::vector<PovWindow>& windows)
+{
+    PovMosaic m;
+    for (const PovWindow& w : windows) {
+        m.x0.push_back(m.width);
+        m.width += w.x1 - w.x0;
+        m.height = std::max(m.height, w.y1 - w.y0);
+    }
+    return m;
+}
+
+std::vector<std::string> povray_windows_args(const PovMosaic& m)
+{
+    auto a = povray_verify_args(m.width, m.height);
+    a[6] = "+Iverify_windows.pov";
+    a[7] = "+Overify_windows.png";
+    return a;
+}
+
+std::string povray_windows_command(const PovMosaic& m)
+{
+    std::string s = "LC_ALL=C povray";
+    for (const auto& a : povray_windows_args(m))
+        s += " " + a;
+    return s;
+}
+
+Result<std::vector<ImageDiff>> compare_mosaic_png16(const std::string& render_path, const std::string& reference_path,
+                                                    const std::vector<PovWindow>& windows, const PovMosaic& m)
+{
+    auto a = read_image(render_path, "render", Decode::data);
+    if (!a)
+        return a.error();
+    auto b = read_image(reference_path, "reference", Decode::data);
+    if (!b)
+        return b.error();
+    if (a->width != m.width || a->height != m.height || windows.size() != m.x0.size())
+        return Error{ErrorKind::invalid_input, "render",
+                     render_path + ": " + std::to_string(a->width) + "x" + std::to_string(a->height) +
+                         ", the mosaic is " + std::to_string(m.width) + "x" + std::to_string(m.height)};
+    std::vector<ImageDiff> out;
+    for (size_t k = 0; k < windows.size(); ++k) {
+        const PovWindow& w = windows[k];
+        if (w.x0 < 0 || w.y0 < 0 || w.x1 > b->width || w.y1 > b->height || w.x0 >= w.x1 || w.y0 >= w.y1)
+            return Error{ErrorKind::invalid_input, "window", "window outside the reference"};
+        const int ww = w.x1 - w.x0, wh = w.y1 - w.y0;
+        Image ra(ww, wh, a->channels, a->colorspace), rb(ww, wh, b->channels, b->colorspace);
+        for (int y = 0; y < wh; ++y)
+            for (int x = 0; x < ww; ++x) {
+                for (int c = 0; c < a->channels; ++c)
+                    ra.at(x, y)[c] = a->at(m.x0[k] + x, y)[c];
+                for (int c = 0; c < b->channels; ++c)
+                    rb.at(x, y)[c] = b->at(w.x0 + x, w.y0 + y)[c];
+            }
+        auto d = compare_images(ra, rb, kVerifyToleranceLsb16, 3);
+        if (!d)
+            return d.error();
+        d->max_x += w.x0;
+        d->max_y += w.y0;
+        out.push_back(*d);
+    }
+    return out;
+}
+
 std::vector<PovWindow> verify_windows(const Job& job, const Plan& plan, const Image& texture, int count, bool full)
 {
     const int W = plan.out_w, H = plan.out_h;
     if (full || count <= 0)
         return {{0, 0, W, H, "full"}};
-    constexpr int kSide = 32;
-    const int ww = std::min(kSide, W), wh = std::min(kSide, H);
+    const int side = verify_window_side(W, H);
+    const int ww = std::min(side, W), wh = std::min(side, H);
     std::vector<PovWindow> out;
     auto add = [&](int cx, int cy, const char* role) {
         // A window of ww × wh around output pixel (cx, cy), kept inside the output.

@@ -462,9 +462,20 @@ TEST_CASE("verify renders deterministic windows, or everything when asked", "[te
     CHECK(w[0]["y0"] == 0);
     CHECK(w[1]["role"] == "seam");
     CHECK(w[2]["role"] == "random");
+    // The budget rule (pov.h): side = floor(sqrt(W'·H' / (4·1000))) in [8, 32], by hand:
+    // 128² → sqrt(4.1) → 8 (the floor); 1280×800 → sqrt(256) = 16; 1600×1000 → sqrt(400)
+    // = 20; 4096² → 64 → 32 (the cap).
+    CHECK(verify_window_side(128, 128) == 8);
+    CHECK(verify_window_side(1280, 800) == 16);
+    CHECK(verify_window_side(1600, 1000) == 20);
+    CHECK(verify_window_side(4096, 4096) == 32);
+    int mosaic_x = 0;
     for (const json& x : w) {
-        CHECK(x["x1"].get<int>() - x["x0"].get<int>() == 32);
-        CHECK(x["y1"].get<int>() - x["y0"].get<int>() == 32);
+        CHECK(x["x1"].get<int>() - x["x0"].get<int>() == 8);
+        CHECK(x["y1"].get<int>() - x["y0"].get<int>() == 8);
+        // Side by side in the mosaic that one run renders.
+        CHECK(x["mosaic_x0"] == mosaic_x);
+        mosaic_x += 8;
         CHECK(x["x0"].get<int>() >= 0);
         CHECK(x["y1"].get<int>() <= 128);
         // 1-based inclusive partial-render options.
@@ -472,6 +483,8 @@ TEST_CASE("verify renders deterministic windows, or everything when asked", "[te
         CHECK(cmd.find("+SC" + std::to_string(x["x0"].get<int>() + 1) + " ") != std::string::npos);
         CHECK(cmd.find("+ER" + std::to_string(x["y1"].get<int>())) != std::string::npos);
     }
+    CHECK(r->report["pov"]["windows_command"].get<std::string>().find(
+              "+Iverify_windows.pov +Overify_windows.png +W32 +H8") != std::string::npos);
     // Deterministic: the same job gives the same windows.
     auto r2 = bake_json(j, dir, dir / "out2");
     REQUIRE(r2.ok());

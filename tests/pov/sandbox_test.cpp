@@ -128,6 +128,14 @@ TEST_CASE("a hostile job's text never reaches the emitted scene", "[safety]")
         ++files;
         std::string text = read_text(e.path());
         INFO(e.path().filename().string());
+        // verify_windows.pov is the one scene that includes another: the fixed verify.pov.
+        if (e.path().filename() == "verify_windows.pov") {
+            const std::string inc = "\n#include \"verify.pov\"\n";
+            const size_t at = text.find(inc);
+            CHECK(at != std::string::npos);
+            if (at != std::string::npos)
+                text.erase(at, inc.size());
+        }
         for (const char* bad : {"#fopen", "#include", "#write", "#system", "passwd", "pwned", "evil", "$schema"})
             CHECK(text.find(bad) == std::string::npos);
         for (auto it = std::sregex_iterator(text.begin(), text.end(), quoted); it != std::sregex_iterator(); ++it) {
@@ -135,7 +143,7 @@ TEST_CASE("a hostile job's text never reaches the emitted scene", "[safety]")
             CHECK(std::regex_match((*it)[1].str(), fixed_name));
         }
     }
-    CHECK(files == 5);
+    CHECK(files == 7);  // verify.pov/.ini, verify_windows.pov/.ini, verify_srgb.ini, showcase.pov/.ini
     // The command line is fixed text and two integers.
     for (const auto& a : r->report["pov"]["argv"]) {
         const std::string s = a.get<std::string>();
