@@ -27,6 +27,7 @@ struct ServerConfig {
 
     // Request limits (SPEC §9: guard in-process against cpp-httplib 0.11.4's weaknesses).
     int64_t max_upload_bytes = int64_t(64) << 20;  ///< whole multipart body → 413
+    int64_t max_job_bytes = int64_t(1) << 20;  ///< the `job` part (JSON) → 413 before it is parsed
     int max_header_count = 64;  ///< → 431
     int64_t max_header_bytes = 16384;  ///< sum of names and values → 431
     int read_timeout_s = 5;  ///< per read on a connection
@@ -43,6 +44,9 @@ struct ServerConfig {
     int max_jobs_per_tenant = 32;  ///< queued + running jobs of one tenant → 429
     int retry_after_s = 5;
     int max_attempts = 3;  ///< restarts a job may survive while running
+    int64_t min_free_bytes = int64_t(128) << 20;  ///< free space on data_dir; below: no job starts, submits → 507
+    int retain_days = 0;  ///< finished jobs removed after this many days; 0: kept
+    int64_t max_tenant_bytes = 0;  ///< artifact bytes per tenant; beyond: submits → 507; 0: no quota
     ReadLimits read_limits{16384, 16384, int64_t(1) << 26};
     int64_t max_decode_pixels = int64_t(1) << 26;  ///< decoded upload pixels in flight, all requests → wait, 503
     ParseLimits parse_limits{int64_t(1) << 26, 4096, 12, 64};
