@@ -16,6 +16,23 @@ namespace procbake {
 
 namespace {
 using Clock = std::chrono::steady_clock;
+
+// report.json pov.windows: each window, its block in the mosaic, its own partial render.
+nlohmann::json windows_json(const std::vector<PovWindow>& windows, const PovMosaic& mosaic, int W, int H)
+{
+    nlohmann::json wins = nlohmann::json::array();
+    for (size_t k = 0; k < windows.size(); ++k) {
+        const PovWindow& win = windows[k];
+        wins.push_back({{"role", win.role},
+                        {"x0", win.x0},
+                        {"y0", win.y0},
+                        {"x1", win.x1},
+                        {"y1", win.y1},
+                        {"mosaic_x0", mosaic.x0[k]},
+                        {"command", povray_verify_command(W, H, win, "verify_w" + std::to_string(k) + ".png")}});
+    }
+    return wins;
+}
 }  // namespace
 
 // The pov/ folder (SPEC §8): the verification scene (a LUT bake's scene reads its tiles,
@@ -47,17 +64,7 @@ Result<PovFolderReport> write_pov_folder(const Job& job, const BakeInputs& in, c
             return st.error();
     }
     const PovMosaic mosaic = pov_mosaic(windows);
-    nlohmann::json wins = nlohmann::json::array();
-    for (size_t k = 0; k < windows.size(); ++k) {
-        const PovWindow& win = windows[k];
-        wins.push_back({{"role", win.role},
-                        {"x0", win.x0},
-                        {"y0", win.y0},
-                        {"x1", win.x1},
-                        {"y1", win.y1},
-                        {"mosaic_x0", mosaic.x0[k]},
-                        {"command", povray_verify_command(W, H, win, "verify_w" + std::to_string(k) + ".png")}});
-    }
+    const nlohmann::json wins = windows_json(windows, mosaic, W, H);
     nlohmann::json tol = {{"max_lsb16", kVerifyToleranceLsb16},
                           {"basis",
                            "constant (server/job/pov.h kVerifyToleranceLsb16): the scene computes in "

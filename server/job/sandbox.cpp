@@ -69,6 +69,30 @@ std::vector<std::string> bwrap_args(const std::string& bwrap, const std::string&
     return a;
 }
 
+// The forked child: its own process group, stdin from /dev/null, stdout and stderr into
+// the pipe, no other descriptors, the limits, then exec. Only exec-safe calls.
+[[noreturn]] void exec_child(int out_fd, rlim_t mem, rlim_t fsize, rlim_t cpu, char** argv, char** envp)
+{
+    ::setpgid(0, 0);
+    int devnull = ::open("/dev/null", O_RDONLY);
+    if (devnull >= 0)
+        ::dup2(devnull, 0);
+    ::dup2(out_fd, 1);
+    ::dup2(out_fd, 2);
+    ::close_range(3, ~0U, 0);
+    struct rlimit r;
+    r.rlim_cur = r.rlim_max = mem;
+    ::setrlimit(RLIMIT_AS, &r);
+    r.rlim_cur = r.rlim_max = fsize;
+    ::setrlimit(RLIMIT_FSIZE, &r);
+    r.rlim_cur = r.rlim_max = cpu;
+    ::setrlimit(RLIMIT_CPU, &r);
+    r.rlim_cur = r.rlim_max = 0;
+    ::setrlimit(RLIMIT_CORE, &r);
+    ::execve(argv[0], argv, envp);
+    ::_exit(127);
+}
+
 }  // namespace
 
 const char* to_string(SandboxOutcome o)
@@ -160,26 +184,8 @@ SandboxResult run_sandboxed(const std::string& program, const std::vector<std::s
         res.message = "cannot fork";
         return res;
     }
-    if (pid == 0) {
-        ::setpgid(0, 0);
-        int devnull = ::open("/dev/null", O_RDONLY);
-        if (devnull >= 0)
-            ::dup2(devnull, 0);
-        ::dup2(pipefd[1], 1);
-        ::dup2(pipefd[1], 2);
-        ::close_range(3, ~0U, 0);
-        struct rlimit r;
-        r.rlim_cur = r.rlim_max = mem;
-        ::setrlimit(RLIMIT_AS, &r);
-        r.rlim_cur = r.rlim_max = fsize;
-        ::setrlimit(RLIMIT_FSIZE, &r);
-        r.rlim_cur = r.rlim_max = cpu;
-        ::setrlimit(RLIMIT_CPU, &r);
-        r.rlim_cur = r.rlim_max = 0;
-        ::setrlimit(RLIMIT_CORE, &r);
-        ::execve(argv[0], argv.data(), envp);
-        ::_exit(127);
-    }
+    if (pid == 0)
+        exec_child(pipefd[1], mem, fsize, cpu, argv.data(), envp);
     ::setpgid(pid, pid);  // both sides set it: no race with the kill below
     ::close(pipefd[1]);
 
