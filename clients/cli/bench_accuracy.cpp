@@ -361,8 +361,19 @@ Status measure_job(BenchJob& bj, const Settings& st, JobData& d)
         if (auto w = run_once(configs[base], in, st, false, &scratch); !w)
             return w.error();
     }
-    for (int rep = 0; rep < st.runs; ++rep)
-        for (size_t i = 0; i < configs.size(); ++i) {
+    // Repetition 0 runs the settings in their order, every later one in its own shuffled
+    // order: a setting baked right after one that freed hundreds of MB of tiles pays fresh
+    // page faults (process CPU time counts them), and with a new neighbour each time the
+    // min is the setting's own cost.
+    std::vector<size_t> order(configs.size());
+    for (int rep = 0; rep < st.runs; ++rep) {
+        for (size_t i = 0; i < order.size(); ++i)
+            order[i] = i;
+        if (rep > 0)
+            std::sort(order.begin(), order.end(), [rep](size_t a, size_t b) {
+                return hash64(static_cast<uint64_t>(rep) << 32 | a) < hash64(static_cast<uint64_t>(rep) << 32 | b);
+            });
+        for (size_t i : order) {
             const Config& c = configs[i];
             const bool density = c.knob == "lut" && c.eval == LutEvaluation::tiles;
             if (rep == 0) {
@@ -386,6 +397,7 @@ Status measure_job(BenchJob& bj, const Settings& st, JobData& d)
                 last_lut_fixed = r->fixed_s;
             once[i] = rep == 0 && !st.quick && r->fixed_s + r->refine_s > kOnceSeconds;
         }
+    }
     for (size_t i = 0; i < configs.size(); ++i)
         if (!skip[i]) {
             finish_row(rows[i], runs[i]);

@@ -48,8 +48,8 @@ struct Settings {
     bool quick = false;
     int threads = 1;
     int size = 1024;  // output pixels per axis of every row but the 4 Mpx ones
-    int runs = 3;  // interleaved repetitions of every setting
-    int noise_runs = 6;  // back-to-back runs of the base setting (the noise row)
+    int runs = 5;  // interleaved repetitions of every setting
+    int noise_runs = 8;  // back-to-back runs of the base setting (the noise row)
     int error_pixels = 16384;  // sparse pixels of every error figure
     std::string out = "docs";
     std::string sample;

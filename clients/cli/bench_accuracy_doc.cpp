@@ -82,8 +82,10 @@ void method(std::ostringstream& o, const Settings& st)
          "megapixel. Writing `refined.png` + `refined.exr` is measured once per job (table Jobs). Every setting "
          "runs "
       << st.runs
-      << " times, interleaved (every setting of a job once, then all again, …); the tables give the min and the "
-         "spread (max − min). Settings whose first run takes over 6 s CPU run once. The *noise* row runs the base "
+      << " times, interleaved (every setting of a job once, then all again, …; from the second round on in a "
+         "shuffled order, because a bake right after one that freed hundreds of MB of tiles pays fresh page "
+         "faults); the tables give the min and the spread (max − min). Settings whose first run takes over 6 s CPU run "
+         "once. The *noise* row runs the base "
       << st.noise_runs
       << " times back to back: its relative spread is the noise level against which the ordering check below "
          "judges.\n"
