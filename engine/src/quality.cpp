@@ -104,9 +104,10 @@ int visible_octaves(const Job& job, const Plan& plan)
 
 QualityModel fitted_quality_model()
 {
-    // docs/accuracy.md, "Fitted model" (procbake bench accuracy, full run of 256² outputs):
-    // lut_a, lut_b from 12 LUT points of the three jobs, oct_c from 21 octave points.
-    return QualityModel{0.01164, 1.756, 0.04132};
+    // docs/accuracy.md, "Fitted model" (procbake bench accuracy, 1 Mpx outputs under the
+    // period rule, 2026-12-17): lut_a, lut_b from the LUT rows' error against direct
+    // evaluation, oct_c from the octave rows, upper envelopes over the three jobs.
+    return QualityModel{0.01855, 1.277, 0.0736};
 }
 
 double predicted_rmse(const QualityModel& m, const Job& job, const Plan& plan, double density, double octaves,

@@ -151,7 +151,9 @@ def shift_diff(img, k):
 with tempfile.TemporaryDirectory() as d:
     flat = os.path.join(d, "flat.png")
     tinypng.write(flat, 64, 64, lambda x, y: (140, 120, 100))
-    base = {"texture": flat, "output": {"scale": 4}, "materials": [{"function": "rock", "coef": 0.9}],
+    # 4 samples per pixel: with the shipped defaults (issue 16) the 1-sample floor of this
+    # job is about 0.0031, above the issue's budget, which the engine then refuses.
+    base = {"texture": flat, "output": {"scale": 4, "samples": 4}, "materials": [{"function": "rock", "coef": 0.9}],
             "outputs": ["refined"], "seed": 1}
     q = dict(base, quality={"max_rmse": 0.003})
     rq, _ = bake(d, "flat_budget", q)
