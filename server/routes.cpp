@@ -220,7 +220,7 @@ struct HttpService::Impl {
         send_json(res, 202, {{"id", row.id}, {"state", "queued"}, {"location", "/v1/jobs/" + row.id}});
     }
 
-    void preview(const httplib::Request&, httplib::Response& res, const httplib::ContentReader& reader)
+    void preview(const httplib::Request& req, httplib::Response& res, const httplib::ContentReader& reader)
     {
         std::string body;
         if (t_ctx.deferred) {
@@ -244,9 +244,15 @@ struct HttpService::Impl {
             return send_problem(res, p);
         }
         Slot slot{previews};
+        Submission sub;
+        bool png16 = false;
+        if (auto p = parse_preview_query(req.get_param_value("region"), req.get_param_value("depth"),
+                                         ctx.cfg.preview_max_side, sub.preview_region, png16)) {
+            p->close = !guard.drain_body(reader);
+            return send_problem(res, *p);
+        }
         if (auto p = guard.read_body(reader, body))
             return send_problem(res, *p);
-        Submission sub;
         if (auto p = parse_submission(std::move(body), t_ctx.content_type, true, ctx.cfg, decode_budget, sub))
             return send_problem(res, *p);
         Job job = sub.job;
@@ -256,6 +262,7 @@ struct HttpService::Impl {
         BakeOptions bo;
         bo.threads = 1;
         bo.measure_lut_error = false;
+        bo.region = sub.preview_region;  // each pixel equals the same pixel of the full bake
         auto deadline = Clock::now() + std::chrono::seconds(ctx.cfg.preview_timeout_s);
         bo.progress = [deadline](double) { return Clock::now() < deadline; };
         auto baked = bake(job, in, bo);
@@ -268,7 +275,7 @@ struct HttpService::Impl {
             return send_problem(res, from_error(baked.error()));
         }
         // Encoded in memory: no temporary file, nothing to clean up.
-        auto png = encode_image(baked->refined, FileFormat::png8, ColorSpace::srgb);
+        auto png = encode_image(baked->refined, png16 ? FileFormat::png16 : FileFormat::png8, ColorSpace::srgb);
         if (!png || png->empty())
             return send_problem(res, problem(500, "internal", "Internal error", "", "cannot encode the preview"));
         res.status = 200;

@@ -232,11 +232,17 @@ std::optional<Problem> read_image_part(const char* key, std::string& bytes, bool
             int w = 0, h = 0;
             output_size(sub.job, info->width, info->height, &w, &h);
             int side = cfg.preview_max_side;
-            if (w > side || h > side)
+            if (const auto& r = sub.preview_region; r && (r->x1 > w || r->y1 > h))
+                return problem(400, "invalid-input", "Invalid region", "region",
+                               "region " + std::to_string(r->x0) + "," + std::to_string(r->y0) + "," +
+                                   std::to_string(r->width()) + "," + std::to_string(r->height()) +
+                                   ": must lie inside the output " + std::to_string(w) + "x" + std::to_string(h) +
+                                   " (x + w <= " + std::to_string(w) + ", y + h <= " + std::to_string(h) + ")");
+            if (!sub.preview_region && (w > side || h > side))
                 return problem(413, "too-large", "Preview too large", "output",
                                "output " + std::to_string(w) + "x" + std::to_string(h) +
                                    ": a preview must be at most " + std::to_string(side) + "x" + std::to_string(side) +
-                                   "; use POST /v1/jobs for larger bakes");
+                                   "; preview a region of it (?region=x,y,w,h) or use POST /v1/jobs");
         }
     }
     // A header over a few bytes of data is refused here, before the decoder allocates
@@ -268,6 +274,46 @@ std::optional<Problem> read_image_part(const char* key, std::string& bytes, bool
 }
 
 }  // namespace
+
+std::optional<Problem> parse_preview_query(const std::string& region, const std::string& depth, int max_side,
+                                           std::optional<Region>& out_region, bool& png16)
+{
+    png16 = depth == "16";
+    if (!depth.empty() && depth != "8" && depth != "16")
+        return problem(400, "invalid-input", "Invalid depth", "depth",
+                       "depth " + quote_for_message(depth) + ": must be 8 or 16");
+    if (region.empty())
+        return std::nullopt;
+    int64_t v[4] = {0, 0, 0, 0};
+    size_t pos = 0;
+    for (int i = 0; i < 4; ++i) {
+        size_t end = region.find(',', pos);
+        std::string part = region.substr(pos, end == std::string::npos ? std::string::npos : end - pos);
+        bool digits = !part.empty() && part.size() <= 9 && part.find_first_not_of("0123456789") == std::string::npos;
+        if (!digits || (i < 3) == (end == std::string::npos))
+            return problem(400, "invalid-input", "Invalid region", "region",
+                           "region " + quote_for_message(region) +
+                               ": must be x,y,w,h (four non-negative integers, output pixels)");
+        v[i] = std::stoll(part);
+        pos = end + 1;
+    }
+    static const char* names[4] = {"x", "y", "w", "h"};
+    for (int i = 0; i < 4; ++i) {
+        int64_t lo = i < 2 ? 0 : 1, hi = i < 2 ? kMaxDimension - 1 : kMaxDimension;
+        if (v[i] < lo || v[i] > hi)
+            return problem(400, "invalid-input", "Invalid region", std::string("region.") + names[i],
+                           std::string("region.") + names[i] + " " + std::to_string(v[i]) + ": must be in [" +
+                               std::to_string(lo) + ", " + std::to_string(hi) + "]");
+    }
+    const int64_t limit = int64_t(max_side) * max_side;
+    if (v[2] * v[3] > limit)
+        return problem(413, "too-large", "Preview too large", "region",
+                       "region " + std::to_string(v[2]) + "x" + std::to_string(v[3]) + ": " +
+                           std::to_string(v[2] * v[3]) + " pixels exceed the preview limit of " +
+                           std::to_string(limit) + " (preview-max-side " + std::to_string(max_side) + ", squared)");
+    out_region = Region{int(v[0]), int(v[1]), int(v[0] + v[2]), int(v[1] + v[3])};
+    return std::nullopt;
+}
 
 std::optional<Problem> parse_submission(std::string body, const std::string& content_type, bool preview,
                                         const ServerConfig& cfg, DecodeBudget& budget, Submission& sub)

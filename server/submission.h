@@ -12,6 +12,7 @@
 
 #include "config.h"
 #include "engine/image.h"
+#include "engine/refine.h"
 #include "job/job_spec.h"
 #include "decode_guard.h"
 #include "problem.h"
@@ -36,7 +37,18 @@ struct Submission {
     nlohmann::json plan;
     std::string body_sha;  ///< over part names and contents, not the boundary
     std::vector<DecodeBudget::Ticket> decoded;  ///< the decode budget the images hold
+    /// In (previews): bake only these output pixels. The whole output may then be any
+    /// size the job limits allow; the region must lie inside it (its area is the caller's
+    /// check). Unset: the whole output, at most preview-max-side a side.
+    std::optional<Region> preview_region;
 };
+
+/// The query of POST /v1/preview (docs/api.md): `region` "x,y,w,h" in output pixels of the
+/// full-resolution output (x, y in [0, 65535], w, h in [1, 65536], w·h at most
+/// max_side², else 413), `depth` "8" (default) or "16" (the PNG's bits, 16 as refined.png).
+/// Empty strings: absent. Errors (400 naming region or depth) name the value and the range.
+std::optional<Problem> parse_preview_query(const std::string& region, const std::string& depth, int max_side,
+                                           std::optional<Region>& out_region, bool& png16);
 
 /// Parses and checks a submission (`body` is consumed: pass it with std::move, so that
 /// each upload is held once); nothing is written. `content_type` is the request's

@@ -1,5 +1,7 @@
 // procbake tuning page: builds a job from the controls, bakes a preview through
-// POST /v1/preview on every change (debounced; an older request is aborted), and submits
+// POST /v1/preview on every change (debounced; an older request is aborted) — a window of
+// the full-resolution output (?region=x,y,w,h), so it shows the real magnification and
+// equals the same window of the full bake (tests/clients/preview_region_test.py) — and submits
 // the full bake through POST /v1/jobs (docs/api.md). A palette from the texture (k-means
 // in CIELAB), an eyedropper, save/load of the job JSON. No build step, no dependencies.
 "use strict";
@@ -12,7 +14,8 @@ const SAMPLE_MATERIALS = [["#3050a0", "water", 0.4], ["#c0a870", "sand", 0.5],
 const DEFAULT_COEF = 0.8;
 
 const $ = (id) => document.getElementById(id);
-const state = { texture: null, textureUrl: null, inflight: null, timer: null, previews: 0, previewUrl: null };
+const state = { texture: null, textureUrl: null, inflight: null, timer: null, previews: 0, previewUrl: null,
+  cx: 0.5, cy: 0.5, drag: null, dragged: false };
 
 function token() {
   return $("token").value.trim();
@@ -38,7 +41,7 @@ function buildJob(forPreview) {
   const job = {
     texture: "texture.png",
     colorspace: "srgb",
-    output: { scale: forPreview ? previewScale() : num("bakescale") },
+    output: { scale: num("outscale") },  // the preview bakes a window of this output
     interpolation: { mode: $("mode").value, r_min: num("r_min"), H: num("H"), lacunarity: num("lacunarity"),
       octaves: num("octaves"), scale: num("rscale") },
     materials,
@@ -56,16 +59,60 @@ function buildJob(forPreview) {
   return job;
 }
 
-// The preview's magnification: the slider's, lowered so the preview fits the daemon's
-// preview limit (--preview-max-side, 512 by default); the full bake keeps its own.
+// The preview window: the whole output when it fits the daemon's preview limit
+// (--preview-max-side, 512 by default), else the largest window of the texture's aspect
+// that does, centred on (cx, cy) (texture fractions) and kept inside the output.
 const PREVIEW_MAX_SIDE = 512;
-function previewScale() {
+function previewRegion() {
   const mag = num("outscale");
-  if (!state.w || !state.h) return mag;
-  const fit = Math.floor(Math.min(PREVIEW_MAX_SIDE / state.w, PREVIEW_MAX_SIDE / state.h) * 100) / 100;
-  const s = Math.max(0.01, Math.min(mag, fit));
-  $("pnote").textContent = s < mag ? `preview at ${s}× (previews are at most ${PREVIEW_MAX_SIDE} pixels a side; the full bake uses its own magnification)` : "";
-  return s;
+  const W = Math.max(1, Math.round(state.w * mag)), H = Math.max(1, Math.round(state.h * mag));
+  const f = Math.min(1, PREVIEW_MAX_SIDE / W, PREVIEW_MAX_SIDE / H);
+  const w = Math.max(1, Math.floor(W * f)), h = Math.max(1, Math.floor(H * f));
+  const clamp = (v, hi) => Math.min(Math.max(v, 0), hi);
+  const x = clamp(Math.round(state.cx * W - w / 2), W - w), y = clamp(Math.round(state.cy * H - h / 2), H - h);
+  return { x, y, w, h, W, H, whole: w === W && h === H };
+}
+
+// The window as a rectangle over the original (object-fit: contain letterboxes it).
+function imageBox() {
+  const img = $("before"), s = Math.min(img.clientWidth / state.w, img.clientHeight / state.h);
+  return { s, left: img.offsetLeft + (img.clientWidth - state.w * s) / 2, top: img.offsetTop + (img.clientHeight - state.h * s) / 2 };
+}
+function drawRegion() {
+  if (!state.w) return;
+  const r = previewRegion(), b = imageBox(), box = $("window");
+  const sx = b.s * state.w / r.W, sy = b.s * state.h / r.H;
+  Object.assign(box.style, { left: `${b.left + r.x * sx}px`, top: `${b.top + r.y * sy}px`, width: `${r.w * sx}px`, height: `${r.h * sy}px` });
+  box.hidden = r.whole;
+  $("outsize").textContent = `full output ${r.W}×${r.H} px`;
+  $("pnote").textContent = r.whole ? `preview: the whole ${r.W}×${r.H} output` :
+    `preview: window ${r.w}×${r.h} at (${r.x}, ${r.y}) of the ${r.W}×${r.H} output, at its real magnification — drag on the original to move it, scroll to zoom`;
+  return r;
+}
+function panTo(ev) {
+  const img = $("before").getBoundingClientRect(), b = imageBox();
+  const ox = img.left + b.left - $("before").offsetLeft, oy = img.top + b.top - $("before").offsetTop;
+  state.cx = Math.min(1, Math.max(0, (ev.clientX - ox) / (b.s * state.w)));
+  state.cy = Math.min(1, Math.max(0, (ev.clientY - oy) / (b.s * state.h)));
+  drawRegion();
+  schedulePreview();
+}
+function initPan() {
+  const img = $("before");
+  img.addEventListener("pointerdown", (ev) => { state.drag = { x: ev.clientX, y: ev.clientY }; state.dragged = false; ev.preventDefault(); });
+  window.addEventListener("pointermove", (ev) => {
+    if (!state.drag) return;
+    if (Math.hypot(ev.clientX - state.drag.x, ev.clientY - state.drag.y) > 4) state.dragged = true;
+    if (state.dragged) panTo(ev);
+  });
+  window.addEventListener("pointerup", () => { state.drag = null; });
+  img.addEventListener("wheel", (ev) => {
+    ev.preventDefault();
+    const el = $("outscale"), step = parseFloat(el.step);
+    el.value = String(Math.min(parseFloat(el.max), Math.max(parseFloat(el.min), num("outscale") + (ev.deltaY < 0 ? step : -step))));
+    el.dispatchEvent(new Event("input"));
+  }, { passive: false });
+  window.addEventListener("resize", drawRegion);
 }
 
 function form(job) {
@@ -102,13 +149,15 @@ function schedulePreview() {
 }
 
 async function preview() {
-  if (!state.texture) return;
+  if (!state.texture || !state.w) return;
   if (state.inflight) state.inflight.abort();
   const ctl = new AbortController();
   state.inflight = ctl;
   const t0 = performance.now();
   try {
-    const res = await fetch("/v1/preview", { method: "POST", body: form(buildJob(true)), headers: authHeaders(), signal: ctl.signal });
+    const r = drawRegion();
+    const query = r.whole ? "" : `?region=${r.x},${r.y},${r.w},${r.h}`;
+    const res = await fetch("/v1/preview" + query, { method: "POST", body: form(buildJob(true)), headers: authHeaders(), signal: ctl.signal });
     if (!res.ok) {
       showError("preview: " + await problemText(res));
       markStale(true);
@@ -118,6 +167,7 @@ async function preview() {
     if (state.previewUrl) URL.revokeObjectURL(state.previewUrl);
     state.previewUrl = URL.createObjectURL(blob);
     $("after").src = state.previewUrl;
+    $("after").dataset.region = r.whole ? "" : `${r.x},${r.y},${r.w},${r.h}`;
     state.previews += 1;
     $("after").dataset.previews = String(state.previews);
     $("ptime").textContent = `(${Math.round(performance.now() - t0)} ms)`;
@@ -140,6 +190,7 @@ function setTexture(blob, label) {
     state.w = $("before").naturalWidth;
     state.h = $("before").naturalHeight;
     $("texinfo").textContent = `${label}: ${state.w}×${state.h}`;
+    state.cx = state.cy = 0.5;
     schedulePreview();
   };
 }
@@ -244,7 +295,7 @@ function paletteFromImage() {
 // Eyedropper: the texel under the click becomes the selected material's colour.
 function pickColour(ev) {
   const img = $("before");
-  if (!state.w) return;
+  if (!state.w || state.dragged) return;  // a drag moved the preview window
   const r = img.getBoundingClientRect();
   // object-fit: contain letterboxes the image inside its box.
   const s = Math.min(r.width / state.w, r.height / state.h);
@@ -293,7 +344,7 @@ async function loadJob(file) {
   setControl("rscale", ip.scale);
   setControl("blend", (job.blend || {}).mode);
   setControl("seed", job.seed);
-  if (job.output && job.output.scale) setControl("bakescale", job.output.scale);
+  if (job.output && job.output.scale) setControl("outscale", job.output.scale);
   setControl("maxrmse", job.quality ? job.quality.max_rmse : 0);
   if (Array.isArray(job.materials) && job.materials.length) {
     $("materials").querySelector("tbody").innerHTML = "";
@@ -395,6 +446,7 @@ function init() {
   $("addmat").onclick = () => { addMaterial("#808080", "rock", DEFAULT_COEF); schedulePreview(); };
   $("bake").onclick = () => submitBake().catch((e) => showError(String(e)));
   $("palette").onclick = paletteFromImage;
+  initPan();
   $("before").addEventListener("click", pickColour);
   $("savejob").onclick = saveJob;
   $("loadjob").onchange = () => { if ($("loadjob").files[0]) loadJob($("loadjob").files[0]); };

@@ -57,7 +57,7 @@ try {
   page.on("pageerror", (e) => errors.push(String(e)));
   page.on("response", (r) => { if (r.status() === 404) errors.push("404 " + r.url()); });
   const previewBodies = [];
-  page.on("request", (r) => { if (r.url().endsWith("/v1/preview")) previewBodies.push(r.postData() || ""); });
+  page.on("request", (r) => { if (r.url().includes("/v1/preview")) previewBodies.push(r.postData() || ""); });
   await page.setViewportSize({ width: 1400, height: 900 });
   page.on("request", (r) => { if (!r.url().startsWith(url) && !r.url().startsWith("blob:") && !r.url().startsWith("data:")) errors.push("external request " + r.url()); });
   await page.addInitScript((t) => sessionStorage.setItem("procbake-token", t), token);
@@ -160,6 +160,9 @@ try {
     err: document.getElementById("error").textContent, stale: document.getElementById("after").dataset.stale }));
   check(pv.w <= 512 && pv.h <= 512 && pv.w > 320 && Math.abs(pv.w / pv.h - 1.6) < 0.01 && pv.err === "" && pv.stale === "0",
     `320x200 texture previews within the limit at its aspect: ${pv.w}x${pv.h} ${pv.err}`);
+  const reg = await page.locator("#after").getAttribute("data-region");
+  check(reg === "384,240,512,320", `1280x800 output: the preview is the centre window 512x320 of it: ${reg}`);
+  const npal = Number(await page.locator("#after").getAttribute("data-previews"));
   await page.locator("#palette").click();
   const cols = await page.$$eval("#materials input[type=color]", (xs) => xs.map((x) => x.value));
   const rgb = (h) => [1, 3, 5].map((i) => parseInt(h.slice(i, i + 2), 16));
@@ -167,7 +170,36 @@ try {
   check(cols.length === 4 && matched, `palette = the four block colours: ${cols}`);
   const fns = await page.$$eval("#materials select", (xs) => xs.map((x) => x.value));
   console.log("page: palette " + cols.map((c, i) => c + " " + fns[i]).join(", "));
+  // The window's pixels are not a bilinear enlargement: inside the top-left block (5+
+  // texels from any edge) bilinear is exactly the block's colour; the refinement is not.
+  await page.waitForFunction((n) => Number(document.getElementById("after").dataset.previews) > n &&
+    document.getElementById("after").dataset.stale === "0", npal, { timeout: 30000 });
+  const dev = await page.evaluate(async (blk) => {
+    const img = document.getElementById("after");
+    const bm = await createImageBitmap(await (await fetch(img.src)).blob());
+    const c = document.createElement("canvas");
+    c.width = bm.width; c.height = bm.height;
+    const ctx = c.getContext("2d");
+    ctx.drawImage(bm, 0, 0);
+    const d = ctx.getImageData(0, 0, 236, 140).data;
+    let s = 0;
+    for (let i = 0; i < d.length; i += 4) for (let k = 0; k < 3; k++) s += Math.abs(d[i + k] - blk[k]);
+    return { mean: s / (d.length / 4 * 3), w: bm.width, h: bm.height };
+  }, blocks[0]);
+  check(dev.w === 512 && dev.mean > 2.0, `region preview differs from the bilinear enlargement (flat block): mean |d| ${dev.mean.toFixed(2)} of 255 > 2`);
   await shot("page_1400x900_blocks.png");
+  // Drag on the original: the window follows (to the bottom-right corner of the output).
+  const nb = Number(await page.locator("#after").getAttribute("data-previews"));
+  const bb = await page.locator("#before").boundingBox();
+  await page.mouse.move(bb.x + bb.width * 0.5, bb.y + bb.height * 0.5);
+  await page.mouse.down();
+  await page.mouse.move(bb.x + bb.width * 0.8, bb.y + bb.height * 0.8, { steps: 5 });
+  await page.mouse.move(bb.x + bb.width * 0.99, bb.y + bb.height * 0.99, { steps: 5 });
+  await page.mouse.up();
+  await page.waitForFunction((n) => Number(document.getElementById("after").dataset.previews) > n &&
+    document.getElementById("after").dataset.region === "768,480,512,320", nb, { timeout: 30000 });
+  check(await page.locator("#window").isVisible(), "the window is drawn over the original");
+  await shot("page_1400x900_region_dragged.png");
   // Eyedropper into a new row; that row then repeats a palette colour (the daemon refuses
   // two materials with one colour), so it is removed again afterwards.
   await page.locator("#addmat").click();
