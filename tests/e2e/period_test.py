@@ -151,7 +151,9 @@ def shift_diff(img, k):
 with tempfile.TemporaryDirectory() as d:
     flat = os.path.join(d, "flat.png")
     tinypng.write(flat, 64, 64, lambda x, y: (140, 120, 100))
-    base = {"texture": flat, "output": {"scale": 4}, "materials": [{"function": "rock", "coef": 0.9}],
+    # The ramp pinned to the pre-issue-16 default (0.7..1.3): the budget below is sized for it.
+    base = {"texture": flat, "output": {"scale": 4},
+            "materials": [{"function": "rock", "coef": 0.9, "ramp": {"lo": 0.7, "hi": 1.3}}],
             "outputs": ["refined"], "seed": 1}
     q = dict(base, quality={"max_rmse": 0.003})
     rq, _ = bake(d, "flat_budget", q)
