@@ -24,6 +24,13 @@
 namespace procbake {
 
 /// One asset of a manifest, resolved: its name and its job (paths absolute).
+namespace batch_detail {
+inline constexpr const char* kStampName = "batch_stamp.json";  ///< per-asset stamp file
+inline constexpr const char* kKeyFormat = "procbake-batch-key 1";
+inline constexpr const char* kImageKeys[] = {"texture", "heightfield", "labels"};
+inline constexpr size_t kMaxReportedErrors = 20;
+}  // namespace batch_detail
+
 struct BatchAsset {
     std::string name;  ///< [A-Za-z0-9_.-]{1,64}, not starting with '.'; unique in the manifest
     Job job;
