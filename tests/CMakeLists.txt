@@ -65,6 +65,8 @@ foreach(t roundtrip bad_input auth idempotency crash overload slow_clients decod
                    $<TARGET_FILE:procbaked> $<TARGET_FILE:procbake> ${PROJECT_SOURCE_DIR})
   set_tests_properties(service_${t} PROPERTIES TIMEOUT 180 LABELS service SKIP_RETURN_CODE 77)
 endforeach()
+# The crash test bakes every acknowledged job once more locally to compare (~40 bakes).
+set_tests_properties(service_crash PROPERTIES TIMEOUT 300)
 
 # Clients (issue 7): batch manifests (local and through procbaked), the Blender add-on in
 # Debian's Blender, the tuning page in headless Chromium, procbaked behind nginx with

@@ -1,16 +1,19 @@
 """Crash safety: a bounded loop kill -9s the daemon at random moments while clients submit
-and workers bake, then restarts it on the same data folder. Afterwards every acknowledged
-(202) job finishes, its artifacts' sha256 match its report.json and the artifact list, no
-temporary file is left, and every job folder belongs to a stored job."""
+and workers bake, then restarts it on the same data folder, all with the default
+--max-attempts. Afterwards every acknowledged (202) job has succeeded, its artifacts'
+sha256 match its report.json and the artifact list, and every artifact equals (sha256)
+the same job baked locally by `procbake bake` (exact-precision jobs are deterministic);
+no temporary file is left, and every job folder belongs to a stored job."""
 import hashlib
 import json
 import os
 import random
 import sqlite3
+import subprocess
 import threading
 import time
 
-from common import Checker, Daemon, TOKENS, cleanup, parse_args, png, request, small_job, submit, tmpdir, wait_state
+from common import Checker, Daemon, TOKENS, cleanup, files, parse_args, png, request, small_job, submit, tmpdir, wait_state
 
 procbaked, procbake, src = parse_args()
 c = Checker("crash")
@@ -58,6 +61,7 @@ try:
     # Restart for good: every acknowledged job must finish.
     d.start()
     deadline = time.time() + 120
+    compared = 0
     for jid in acked:
         j = wait_state(d, jid, token=tok, timeout=max(1, deadline - time.time()))
         if not c.check(j["state"] == "succeeded", "job %s finished %s: %s" % (jid, j["state"], j.get("error"))):
@@ -74,6 +78,22 @@ try:
             sha = hashlib.sha256(blob).hexdigest()
             c.check(st == 200 and sha == a["sha256"] == listed.get(a["name"]),
                     "%s %s: served sha256 %s, report %s" % (jid, a["name"], sha[:12], a["sha256"][:12]))
+        # The same job baked locally, from the same texture: every artifact equal.
+        local = os.path.join(root, "local", jid)
+        os.makedirs(local)
+        with open(os.path.join(local, "t.png"), "wb") as f:
+            f.write(tex)
+        with open(os.path.join(local, "job.json"), "w") as f:
+            json.dump(acked[jid], f)
+        r = subprocess.run([procbake, "bake", os.path.join(local, "job.json"), "--out", os.path.join(local, "out"),
+                            "--threads", "1"], capture_output=True, text=True, timeout=60)
+        if c.check(r.returncode == 0, "local bake of %s: %s" % (jid, r.stderr[-300:])):
+            mine = files(os.path.join(local, "out"))
+            mine.pop("report.json", None)
+            theirs = {k: v for k, v in listed.items() if k != "report.json"}
+            c.check(mine == theirs, "%s: artifacts differ from a local bake: %s" %
+                    (jid, sorted(k for k in set(mine) | set(theirs) if mine.get(k) != theirs.get(k))))
+            compared += 1
     rc = d.stop()
     c.check(rc == 0, "clean stop")
 
@@ -89,7 +109,10 @@ try:
     c.check(set(states) <= {"succeeded"}, "every stored job succeeded: %s" % states)
     folders = set(os.listdir(os.path.join(data, "jobs")))
     c.check(folders <= ids, "no job folder without a job: %s" % sorted(folders - ids)[:5])
-    print("crash: %d rounds, %d acknowledged jobs, %d stored" % (ROUNDS, len(acked), len(ids)))
+    c.check(compared == len(acked), "every acknowledged job compared with a local bake: %d of %d" %
+            (compared, len(acked)))
+    print("crash: %d rounds, %d acknowledged jobs, %d stored, %d equal to a local bake" %
+          (ROUNDS, len(acked), len(ids), compared))
 finally:
     if d.proc:
         d.kill9()
