@@ -20,7 +20,8 @@ procbake_test_exe(engine_tests ${CMAKE_CURRENT_SOURCE_DIR}/engine/*_test.cpp)
 add_test(NAME engine COMMAND engine_tests --reporter compact)
 
 # The job library (server/job/): job file, runner, report, accuracy.
-procbake_test_exe(job_tests ${CMAKE_CURRENT_SOURCE_DIR}/job/job_spec_test.cpp ${CMAKE_CURRENT_SOURCE_DIR}/job/accuracy_test.cpp)
+procbake_test_exe(job_tests ${CMAKE_CURRENT_SOURCE_DIR}/job/job_spec_test.cpp
+                  ${CMAKE_CURRENT_SOURCE_DIR}/job/job_spec_errors_test.cpp ${CMAKE_CURRENT_SOURCE_DIR}/job/accuracy_test.cpp)
 target_link_libraries(job_tests PRIVATE procbake_job)
 add_test(NAME job COMMAND job_tests --reporter compact)
 
@@ -74,6 +75,11 @@ set_tests_properties(service_crash PROPERTIES TIMEOUT 300)
 add_test(NAME clients_batch
          COMMAND ${Python3_EXECUTABLE} ${CMAKE_CURRENT_SOURCE_DIR}/clients/batch_test.py
                  $<TARGET_FILE:procbake> $<TARGET_FILE:procbaked>)
+# Visible defaults (issue 16 item 3, docs/job.md): the detail a default material adds.
+add_test(NAME clients_detail_contrast
+         COMMAND ${Python3_EXECUTABLE} ${CMAKE_CURRENT_SOURCE_DIR}/clients/detail_contrast.py
+                 $<TARGET_FILE:procbake> ${PROJECT_SOURCE_DIR} --check)
+set_tests_properties(clients_detail_contrast PROPERTIES TIMEOUT 300 LABELS clients SKIP_RETURN_CODE 77)
 foreach(t blender page nginx archive)
   add_test(NAME clients_${t}
            COMMAND ${Python3_EXECUTABLE} ${CMAKE_CURRENT_SOURCE_DIR}/clients/${t}_test.py
@@ -127,3 +133,10 @@ add_test(NAME artifact_hashes
 
 # Formatting (issue 12): every tracked C++ file matches the checked-in .clang-format.
 add_test(NAME format COMMAND bash ${PROJECT_SOURCE_DIR}/scripts/format.sh --check)
+# Size (issue 12): no tracked C++/Python/JS source over 700 lines, no function over 120
+# (scripts/code_size.py, allow-list for data tables only); code_size_checker tests the checker.
+add_test(NAME code_size COMMAND ${Python3_EXECUTABLE} ${PROJECT_SOURCE_DIR}/scripts/code_size.py
+                                --root ${PROJECT_SOURCE_DIR})
+add_test(NAME code_size_checker
+         COMMAND ${Python3_EXECUTABLE} ${CMAKE_CURRENT_SOURCE_DIR}/scripts/code_size_test.py ${PROJECT_SOURCE_DIR})
+set_tests_properties(format code_size code_size_checker PROPERTIES LABELS style TIMEOUT 120)
