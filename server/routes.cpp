@@ -381,6 +381,9 @@ void HttpService::Impl::setup()
 
     svr.set_pre_routing_handler([this](const httplib::Request& req, httplib::Response& res) {
         head_watchdog.request_started(req.remote_addr, req.remote_port);
+        // Range is ignored (RFC 9110 allows it): httplib 0.11.4 answered a range with 200
+        // and, for one past the end, a Content-Length of 2^64 - n. The whole file is sent.
+        const_cast<httplib::Request&>(req).ranges.clear();
         auto p = guard.gate(req);
         if (!p)
             return httplib::Server::HandlerResponse::Unhandled;

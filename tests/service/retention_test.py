@@ -42,6 +42,12 @@ try:
     folder = os.path.join(data, "jobs", a)
     c.check(os.path.isdir(os.path.join(folder, "input")) and os.path.isdir(os.path.join(folder, "out")),
             "the job folder holds input/ and out/")
+    # Range is ignored: httplib 0.11.4 sent a Content-Length near 2^64 for a range past the end.
+    st, h, whole = request(d, "GET", "/v1/jobs/%s/artifacts/refined.png" % a, token=alice)
+    st2, h2, part = request(d, "GET", "/v1/jobs/%s/artifacts/refined.png" % a, token=alice,
+                            headers={"Range": "bytes=99999999-"})
+    c.check(st2 == 200 and part == whole and int(h2.get("content-length", -1)) == len(whole),
+            "Range past the end: the whole artifact with 200: %s %s" % (st2, h2.get("content-length")))
     st, _, body = request(d, "DELETE", "/v1/jobs/" + a, token=bob)
     c.check(st == 404, "another tenant's DELETE → 404: %d" % st)
     st, _, body = request(d, "DELETE", "/v1/jobs/%s?keep=true" % a, token=alice)
