@@ -320,12 +320,14 @@ Image crop(const Image& img, const Region& from, const Region& reg)
 // of the function it tabulates (the periodic one: a tile cannot hold any other), and
 // whole pixels ("bake", one sample at each pixel centre) against a direct bake of those
 // functions.
-std::vector<ErrorStats> lut_error_stage(const Context& cx, const BakeFunctions& f, int threads)
+// False when canceled (opt.progress answered false while the whole-pixel comparison ran).
+bool lut_error_stage(const Context& cx, const BakeFunctions& f, const BakeOptions& opt, std::vector<ErrorStats>& out)
 {
+    const int threads = std::max(1, opt.threads);
     const Job& job = *cx.job;
     const Plan& plan = *cx.plan;
     constexpr int kSamples = 4096;
-    std::vector<ErrorStats> out;
+    out.clear();
     uint64_t li = 0;
     auto tile_error = [&](const LutTile& t, const Pattern& p, std::array<double, 2> off, bool r) {
         ErrorStats e;
@@ -362,17 +364,27 @@ std::vector<ErrorStats> lut_error_stage(const Context& cx, const BakeFunctions& 
     if (static_cast<int64_t>(plan.out_w) * plan.out_h <= kExhaustivePixels) {
         std::vector<ErrorStats> part(static_cast<size_t>(plan.out_h));
         const int ch = plan.has_alpha ? 4 : 3;
-        fan_out_rows(plan.out_h, std::max(1, threads), [&](int y) {
-            Counters cnt = zero_counters(job.materials.size());
-            const Region row{0, y, plan.out_w, y + 1};
-            Image a(plan.out_w, 1, ch, ColorSpace::linear), b(plan.out_w, 1, ch, ColorSpace::linear), none;
-            bake_row(cx, f.lut, cnt, y, row, row, a, none);
-            bake_row(cx, f.direct, cnt, y, row, row, b, none);
-            ErrorStats& pe = part[static_cast<size_t>(y)];
-            for (int x = 0; x < plan.out_w; ++x)
-                for (int c = 0; c < 3; ++c)
-                    accumulate(pe, static_cast<double>(a.at(x, 0)[c]) - b.at(x, 0)[c]);
-        });
+        // The stage is a second bake of every pixel: it answers a cancel as the refine
+        // stage does (the progress callback sees 1, the refinement being done).
+        std::function<bool(double)> still_wanted;
+        if (opt.progress)
+            still_wanted = [&](double) { return opt.progress(1.0); };
+        std::vector<Counters> per_thread(threads, zero_counters(job.materials.size()));
+        const bool finished =
+            parallel_rows(plan.out_h, threads, still_wanted, per_thread, [&](int r0, int r1, Counters& cnt) {
+                for (int y = r0; y < r1; ++y) {
+                    const Region row{0, y, plan.out_w, y + 1};
+                    Image a(plan.out_w, 1, ch, ColorSpace::linear), b(plan.out_w, 1, ch, ColorSpace::linear), none;
+                    bake_row(cx, f.lut, cnt, y, row, row, a, none);
+                    bake_row(cx, f.direct, cnt, y, row, row, b, none);
+                    ErrorStats& pe = part[static_cast<size_t>(y)];
+                    for (int x = 0; x < plan.out_w; ++x)
+                        for (int c = 0; c < 3; ++c)
+                            accumulate(pe, static_cast<double>(a.at(x, 0)[c]) - b.at(x, 0)[c]);
+                }
+            });
+        if (!finished)
+            return false;
         for (const auto& pe : part) {
             e.rmse += pe.rmse;  // sums of squares until finish()
             e.max = std::max(e.max, pe.max);
@@ -400,7 +412,7 @@ std::vector<ErrorStats> lut_error_stage(const Context& cx, const BakeFunctions& 
     }
     finish(e);
     out.push_back(e);
-    return out;
+    return true;
 }
 
 }  // namespace
@@ -467,7 +479,8 @@ Result<BakeResult> bake(const Job& job, const BakeInputs& in, const BakeOptions&
 
     if (f.tiles && opt.measure_lut_error) {
         t0 = StageClock{};
-        res.lut_errors = lut_error_stage(cx, f, opt.threads);
+        if (!lut_error_stage(cx, f, opt, res.lut_errors))
+            return Error{ErrorKind::canceled, "", "bake canceled"};
         res.stages.push_back(t0.stop("lut_error"));
     }
 

@@ -137,7 +137,9 @@ nlohmann::json quality_json(const MeasuredBake& m)
              {{"lut_a", q.model.lut_a},
               {"lut_b", q.model.lut_b},
               {"oct_c", q.model.oct_c},
-              {"source", "docs/accuracy.md, Fitted model (rescaled after a miss)"}}}};
+              // The constants are rescaled only after a measured miss, i.e. a second attempt.
+              {"source", q.attempts.size() > 1 ? "docs/accuracy.md, Fitted model (rescaled after a miss)"
+                                               : "docs/accuracy.md, Fitted model"}}}};
 }
 
 nlohmann::json run_report(const MeasuredBake& m, const RunReportParts& p)
