@@ -10,6 +10,7 @@
 // measured against direct evaluation in double, band-limited, 16 samples per pixel, on
 // sparse pixels (BakeOptions::accuracy_reference); bench_accuracy_report.cpp writes them.
 #include "bench_accuracy.h"
+#include <malloc.h>
 
 #include <algorithm>
 #include <cmath>
@@ -421,6 +422,12 @@ Status measure_job(BenchJob& bj, const Settings& st, JobData& d)
 
 int run_bench(Settings st)
 {
+    // Freed blocks stay in the heap (up to glibc's 32 MiB mmap ceiling, never trimmed):
+    // the settings' bakes then reuse pages the first one touched. Otherwise whether a
+    // 12 MB output buffer came from a fresh mmap (first-touch faults, ≈ 40 % of the
+    // per-pixel time on this VM) or from reused heap made the per-pixel figures bimodal.
+    mallopt(M_MMAP_THRESHOLD, 32 << 20);
+    mallopt(M_TRIM_THRESHOLD, 1 << 30);
     st.load_at_start = load_average();
     const double t_all = process_cpu_seconds();
     const auto w_all = Clock::now();

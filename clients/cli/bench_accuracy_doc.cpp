@@ -84,7 +84,10 @@ void method(std::ostringstream& o, const Settings& st)
       << st.runs
       << " times, interleaved (every setting of a job once, then all again, …; from the second round on in a "
          "shuffled order, because a bake right after one that freed hundreds of MB of tiles pays fresh page "
-         "faults); the tables give the min and the spread (max − min). Settings whose first run takes over 6 s CPU run "
+         "faults; and the bench keeps freed memory in its heap — `mallopt` M_MMAP_THRESHOLD 32 MiB, no trimming — "
+         "so a 1 Mpx bake reuses pages already touched instead of paying the kernel's first-touch zeroing, which "
+         "otherwise made per-pixel times bimodal); the tables give the min and the spread (max − min). Settings whose "
+         "first run takes over 6 s CPU run "
          "once. The *noise* row runs the base "
       << st.noise_runs
       << " times back to back: its relative spread is the noise level against which the ordering check below "
