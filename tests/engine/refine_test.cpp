@@ -144,32 +144,41 @@ TEST_CASE("a material no texel selects is never evaluated", "[refine][plan]")
     // Exact counts, from the checker's own layout and SPEC §1-2 (not from the plan): a
     // sample evaluates material m once if some corner with a non-zero bilinear weight is
     // an m texel (c > 0 for both), f2 once if any corner has a material, R at 4 corners.
-    uint64_t want_m[2] = {0, 0}, want_f2 = 0, want_samples = 0;
-    const int W = 32, H = 32;  // 8×8 at scale 4, 1 sample per pixel
-    for (int y = 0; y < H; ++y)
-        for (int x = 0; x < W; ++x) {
-            const double u = (x + 0.5) * 8 / W, v = (y + 0.5) * 8 / H;
-            const double sx = u - 0.5, sy = v - 0.5, fx = std::floor(sx), fy = std::floor(sy);
-            const double tx = sx - fx, ty = sy - fy;
-            const double w[4] = {(1 - tx) * (1 - ty), tx * (1 - ty), (1 - tx) * ty, tx * ty};
-            bool seen[2] = {false, false};
-            for (int k = 0; k < 4; ++k) {
-                if (w[k] == 0.0)
-                    continue;
-                const int cx = std::clamp(static_cast<int>(fx) + (k & 1), 0, 7);
-                const int cy = std::clamp(static_cast<int>(fy) + (k >> 1), 0, 7);
-                seen[((cx / 2 + cy / 3) % 2) == 0 ? 0 : 1] = true;  // checker(): water or sand
+    // Scale 3 puts every third sample on a texel centre, where two bilinear weights are
+    // exactly 0: those corners must not count (nor be evaluated).
+    for (int scale : {4, 3}) {
+        INFO("scale " << scale);
+        j.output.scale = scale;
+        if (scale != 4)
+            r = run(j, tex);
+        uint64_t want_m[2] = {0, 0}, want_f2 = 0, want_samples = 0;
+        const int W = 8 * scale, H = 8 * scale;  // 8×8 at `scale`, 1 sample per pixel
+        for (int y = 0; y < H; ++y)
+            for (int x = 0; x < W; ++x) {
+                const double u = (x + 0.5) * 8 / W, v = (y + 0.5) * 8 / H;
+                const double sx = u - 0.5, sy = v - 0.5, fx = std::floor(sx), fy = std::floor(sy);
+                const double tx = sx - fx, ty = sy - fy;
+                const double w[4] = {(1 - tx) * (1 - ty), tx * (1 - ty), (1 - tx) * ty, tx * ty};
+                bool seen[2] = {false, false};
+                for (int k = 0; k < 4; ++k) {
+                    if (w[k] == 0.0)
+                        continue;
+                    const int cx = std::clamp(static_cast<int>(fx) + (k & 1), 0, 7);
+                    const int cy = std::clamp(static_cast<int>(fy) + (k >> 1), 0, 7);
+                    seen[((cx / 2 + cy / 3) % 2) == 0 ? 0 : 1] = true;  // checker(): water or sand
+                }
+                want_m[0] += seen[0];
+                want_m[1] += seen[1];
+                want_f2 += seen[0] || seen[1];
+                ++want_samples;
             }
-            want_m[0] += seen[0];
-            want_m[1] += seen[1];
-            want_f2 += seen[0] || seen[1];
-            ++want_samples;
-        }
-    CHECK(r.counts.samples == want_samples);
-    CHECK(r.counts.material[0] == want_m[0]);
-    CHECK(r.counts.material[1] == want_m[1]);
-    CHECK(r.counts.f2 == want_f2);
-    CHECK(r.counts.r == 4 * want_samples);
+        CHECK(r.counts.samples == want_samples);
+        CHECK(r.counts.material[0] == want_m[0]);
+        CHECK(r.counts.material[1] == want_m[1]);
+        CHECK(r.counts.f2 == want_f2);
+        CHECK(r.counts.r == 4 * want_samples);
+    }
+    j.output.scale = 4;
     REQUIRE(r.plan.materials_used.size() == 2);
     // A uniform blend never evaluates f2.
     j.blend.mode = BlendMode::uniform;
