@@ -166,7 +166,8 @@ async function preview() {
     const blob = await res.blob();
     if (state.previewUrl) URL.revokeObjectURL(state.previewUrl);
     state.previewUrl = URL.createObjectURL(blob);
-    $("after").src = state.previewUrl;
+    state.shown = r;
+    showView();  // the A/B choice stays as the user set it
     $("after").dataset.region = r.whole ? "" : `${r.x},${r.y},${r.w},${r.h}`;
     state.previews += 1;
     $("after").dataset.previews = String(state.previews);
@@ -178,6 +179,26 @@ async function preview() {
   } finally {
     if (state.inflight === ctl) state.inflight = null;
   }
+}
+
+// A/B: the refined preview, or the same window of the original enlarged by the browser's
+// bilinear filter (canvas imageSmoothingEnabled, quality "low" = bilinear in Chromium), so
+// the detail the refinement adds can be seen in place.
+function originalWindow(r) {
+  const c = document.createElement("canvas");
+  c.width = r.w;
+  c.height = r.h;
+  const g = c.getContext("2d");
+  g.imageSmoothingEnabled = true;
+  g.imageSmoothingQuality = "low";
+  const fx = state.w / r.W, fy = state.h / r.H;
+  g.drawImage($("before"), r.x * fx, r.y * fy, r.w * fx, r.h * fy, 0, 0, r.w, r.h);
+  return c.toDataURL("image/png");
+}
+function showView() {
+  const a = $("after"), original = $("compare").checked && state.shown;
+  a.src = original ? originalWindow(state.shown) : state.previewUrl;
+  a.dataset.view = original ? "original" : "refined";
 }
 
 function setTexture(blob, label) {
@@ -406,6 +427,12 @@ async function submitBake() {
   const list = (await a.json()).artifacts;
   // One archive of every artifact (GET /v1/jobs/{id}/archive), then the single files.
   const all = { name: `${id}.tar`, url: `/v1/jobs/${id}/archive`, label: `all ${list.length} artifacts (${id}.tar)` };
+  // The archive and the top-level results first; the LUT tiles and the POV-Ray folder
+  // (names with a '/') folded into one <details>, so the list stays short.
+  const more = document.createElement("details"), moreList = document.createElement("ul");
+  const nested = list.filter((art) => art.name.includes("/"));
+  more.innerHTML = `<summary>${nested.length} more files (luts/, pov/)</summary>`;
+  more.appendChild(moreList);
   for (const art of [all, ...list]) {
     const li = document.createElement("li");
     const link = document.createElement("a");
@@ -426,6 +453,11 @@ async function submitBake() {
       setTimeout(() => URL.revokeObjectURL(url), 10000);
     };
     li.appendChild(link);
+    (art !== all && art.name.includes("/") ? moreList : $("artifacts")).appendChild(li);
+  }
+  if (nested.length) {
+    const li = document.createElement("li");
+    li.appendChild(more);
     $("artifacts").appendChild(li);
   }
   $("artifacts").dataset.count = String(list.length);
@@ -447,6 +479,7 @@ function init() {
   $("bake").onclick = () => submitBake().catch((e) => showError(String(e)));
   $("palette").onclick = paletteFromImage;
   initPan();
+  $("compare").addEventListener("change", showView);
   $("before").addEventListener("click", pickColour);
   $("savejob").onclick = saveJob;
   $("loadjob").onchange = () => { if ($("loadjob").files[0]) loadJob($("loadjob").files[0]); };

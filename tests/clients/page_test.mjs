@@ -98,7 +98,10 @@ try {
   check(state === "succeeded", `bake state ${state}`);
   const names = (await page.locator("#artifacts a").allTextContents()).filter((n) => !n.startsWith("all "));
   check(names.some((n) => n.startsWith("refined.png")) && names.some((n) => n.startsWith("report.json")), "artifacts listed: " + names.length);
-  const link = page.locator("#artifacts a", { hasText: "refined.png" });
+  const top = await page.evaluate(() => [...document.querySelectorAll("#artifacts > li > a")].map((a) => a.textContent));
+  check(top.length <= 10 && top.every((n) => !n.includes("/")) && names.some((n) => n.startsWith("pov/")),
+    `the list shows the archive and the top-level results (${top.length}); luts/ and pov/ fold into one details`);
+  const link = page.locator("#artifacts > li > a", { hasText: "refined.png" });
   const want = await link.getAttribute("data-sha256");
   const [dl] = await Promise.all([page.waitForEvent("download", { timeout: 30000 }), link.click()]);
   const path = await dl.path();
@@ -200,6 +203,35 @@ try {
     document.getElementById("after").dataset.region === "768,480,512,320", nb, { timeout: 30000 });
   check(await page.locator("#window").isVisible(), "the window is drawn over the original");
   await shot("page_1400x900_region_dragged.png");
+  // A/B toggle: the same window of the original, enlarged bilinearly, replaces the preview
+  // and differs from it (the refinement adds detail); unchecked, the preview is back.
+  // (after the drag's previews have settled: no request in flight, none scheduled)
+  await page.waitForFunction(() => !state.inflight && document.getElementById("after").dataset.stale === "0", null, { timeout: 30000 });
+  await page.waitForTimeout(400);
+  const refinedSrc = await page.locator("#after").getAttribute("src");
+  await page.locator("#compare").check();
+  await page.waitForFunction(() => document.getElementById("after").dataset.view === "original" &&
+    document.getElementById("after").complete, null, { timeout: 30000 });
+  const ab = await page.evaluate(async (ref) => {
+    // (the page's CSP allows fetch of blob: URLs only: the A/B view, a data: URL, is read
+    // from the loaded <img> itself)
+    const pix = async (src) => {
+      const bm = await createImageBitmap(typeof src === "string" ? await (await fetch(src)).blob() : src);
+      const c = new OffscreenCanvas(bm.width, bm.height), g = c.getContext("2d");
+      g.drawImage(bm, 0, 0);
+      return { d: g.getImageData(0, 0, bm.width, bm.height).data, w: bm.width, h: bm.height };
+    };
+    const o = await pix(document.getElementById("after")), r = await pix(ref);
+    let s = 0;
+    for (let i = 0; i < o.d.length; i += 4) for (let k = 0; k < 3; k++) s += Math.abs(o.d[i + k] - r.d[i + k]);
+    return { ow: o.w, oh: o.h, rw: r.w, rh: r.h, mean: s / (o.d.length / 4 * 3) };
+  }, refinedSrc);
+  check(ab.ow === ab.rw && ab.oh === ab.rh, `A/B original window has the preview's size (${ab.ow}x${ab.oh} vs ${ab.rw}x${ab.rh})`);
+  check(ab.mean > 2.0, `A/B: the refined preview differs from the original's bilinear window: mean |d| ${ab.mean.toFixed(2)} of 255 > 2`);
+  await shot("page_1400x900_ab_original.png");
+  await page.locator("#compare").uncheck();
+  check(await page.locator("#after").getAttribute("src") === refinedSrc &&
+    await page.locator("#after").getAttribute("data-view") === "refined", "A/B unchecked shows the refined preview again");
   // Eyedropper into a new row; that row then repeats a palette colour (the daemon refuses
   // two materials with one colour), so it is removed again afterwards.
   await page.locator("#addmat").click();
