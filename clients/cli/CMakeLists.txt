@@ -8,6 +8,6 @@ install(TARGETS procbake)
 target_sources(procbake PRIVATE remote.cpp)
 target_link_libraries(procbake PRIVATE PkgConfig::HTTPLIB)
 # Pipeline batches (procbake batch): local or through procbaked.
-target_sources(procbake PRIVATE batch.cpp batch_manifest.cpp)
+target_sources(procbake PRIVATE batch.cpp batch_manifest.cpp batch_server.cpp)
 # One tile of a split bake (issue 8): what a Slurm array task runs.
 target_sources(procbake PRIVATE bake_tile.cpp)

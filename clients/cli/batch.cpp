@@ -16,16 +16,14 @@
 #include <functional>
 #include <map>
 #include <mutex>
-#include <random>
 #include <set>
 #include <sstream>
 #include <thread>
 
-#include <httplib.h>
-
 #include "engine/util.h"
 #include "job/run_job.h"
 #include "job/job_spec.h"
+#include "batch_server.h"
 #include "remote.h"
 #include "job/schema_validate.h"
 
@@ -320,321 +318,227 @@ Status replace_folder(const fs::path& partial, const fs::path& final_dir)
 }
 
 // ---------------------------------------------------------------------------------------
-// Server mode: submit, poll, fetch, cancel through procbaked (docs/api.md).
+// The stages of cmd_batch: signals, planning, the output folder, the backend, the worker
+// pool and the summary.
 
-std::string random_suffix()
-{
-    std::random_device rd;
-    char buf[40];
-    std::snprintf(buf, sizeof buf, "%d-%08x%08x", int(::getpid()), rd(), rd());
-    return buf;
-}
-
-class BatchServer {
+// SIGINT/SIGTERM go to on_interrupt from before anything runs until the workers are done.
+class InterruptHandlers {
 public:
-    BatchServer(std::string url, std::string token, bool force) : m_force(force)
+    void install()
     {
-        while (!url.empty() && url.back() == '/')
-            url.pop_back();
-        m_ep = RemoteEndpoint{std::move(url), std::move(token)};
+        struct sigaction sa {};
+        sa.sa_handler = on_interrupt;
+        sigemptyset(&sa.sa_mask);
+        sigaction(SIGINT, &sa, &m_old_int);
+        sigaction(SIGTERM, &sa, &m_old_term);
     }
 
-    /// The key's engine version: the daemon bakes with its own engine, so a version it
-    /// reports at /healthz ("version") wins; otherwise this client's (the same build when
-    /// the daemon is too old to report one).
-    Result<std::string> engine_version()
+    void restore()
     {
-        // Any authenticated call proves the URL and token before the first asset.
-        auto probe = remote_job(m_ep, "batch-probe");
-        if (!probe && probe.error().message.find("HTTP 404") == std::string::npos)
-            return probe.error();
-        httplib::Client c(m_ep.server);
-        c.set_connection_timeout(5, 0);
-        c.set_read_timeout(10, 0);
-        if (auto res = c.Get("/healthz"); res && res->status == 200) {
-            std::string v = cli::json_string(json::parse(res->body, nullptr, false), "version");
-            if (!v.empty() && v.size() <= 64)
-                return v;
-        }
-        return std::string(PROCBAKE_VERSION);
-    }
-
-    /// Submit (idempotent on the content key), poll, fetch into `dir`; `stop` cancels the job.
-    Result<int> bake(const json& doc, const std::string& key, const std::string& dir,
-                     const std::function<void(double)>& progress, const std::atomic<bool>& stop, std::string& job_id)
-    {
-        json sent = doc;
-        std::vector<std::pair<std::string, std::string>> images;
-        for (const char* k : kImageKeys) {
-            if (!sent.contains(k) || !sent[k].is_string())
-                continue;
-            std::string bytes;
-            if (!cli::read_file(sent[k].get<std::string>(), bytes))
-                return Error{ErrorKind::io, k,
-                             std::string(k) + " \"" + fs::path(sent[k].get<std::string>()).filename().string() +
-                                 "\": cannot read"};
-            sent[k] = std::string(k) + ".png";
-            images.emplace_back(k, std::move(bytes));
-        }
-        // The same key for the same content: a re-run after a crash finds the job it
-        // submitted. A key whose job ended badly (failed or canceled: a replay would only
-        // return that job again) gets a fresh one; --force always uses a fresh one.
-        std::string idem = "batch-" + key.substr(0, 40);
-        bool fresh = m_force;
-        if (fresh)
-            idem += "-" + random_suffix();
-        for (int round = 0; round < 2; ++round) {
-            auto id = remote_submit(m_ep, sent.dump(), images, idem);
-            if (!id)
-                return id.error();
-            job_id = *id;
-            std::string last_error;
-            auto outcome = wait(*id, progress, stop, last_error);
-            if (!outcome)
-                return outcome.error();
-            if (*outcome == "succeeded")
-                return remote_fetch(m_ep, *id, dir);
-            if (stop.load())
-                return Error{ErrorKind::canceled, "", "canceled on the server (job " + *id + ")"};
-            // A failure of a job submitted under a fresh key is the job's own: reported, not
-            // baked again. One under the content key may be an old run's, replayed.
-            if (round == 0 && (*outcome == "canceled" || (*outcome == "failed" && !fresh))) {
-                idem = "batch-" + key.substr(0, 40) + "-" + random_suffix();
-                fresh = true;
-                continue;
-            }
-            return Error{ErrorKind::invalid_input, "",
-                         "job " + *id + " " + *outcome + (last_error.empty() ? "" : ": " + last_error)};
-        }
-        return Error{ErrorKind::internal, "", "job did not succeed"};
+        sigaction(SIGINT, &m_old_int, nullptr);
+        sigaction(SIGTERM, &m_old_term, nullptr);
     }
 
 private:
-    Result<std::string> wait(const std::string& id, const std::function<void(double)>& progress,
-                             const std::atomic<bool>& stop, std::string& last_error)
-    {
-        bool cancel_sent = false;
-        int failures = 0;
-        auto deadline_after_cancel = Clock::now();
-        for (;;) {
-            if (stop.load() && !cancel_sent) {
-                if (Status st = remote_cancel(m_ep, id); !st)
-                    return st.error();
-                cancel_sent = true;
-                deadline_after_cancel = Clock::now() + std::chrono::seconds(20);
-            }
-            auto j = remote_job(m_ep, id);
-            if (!j) {
-                // The daemon may be restarting: an acknowledged job is never lost.
-                if (j.error().kind != ErrorKind::io || ++failures > 60)
-                    return j.error();
-                std::this_thread::sleep_for(std::chrono::milliseconds(500));
-                continue;
-            }
-            failures = 0;
-            std::string state = cli::json_string(*j, "state");
-            if (j->contains("progress") && (*j)["progress"].is_number())
-                progress((*j)["progress"].get<double>());
-            if (state == "failed" && j->contains("error"))
-                last_error = cli::json_string((*j)["error"], "message");
-            if (state == "succeeded" || state == "failed" || state == "canceled")
-                return state;
-            if (cancel_sent && Clock::now() > deadline_after_cancel)
-                return Error{ErrorKind::canceled, "", "cancel requested; job " + id + " still " + state};
-            std::this_thread::sleep_for(std::chrono::milliseconds(200));
-        }
-    }
-
-    RemoteEndpoint m_ep;
-    bool m_force = false;
+    struct sigaction m_old_int {
+    }, m_old_term{};
 };
 
-}  // namespace
+struct Parallelism {
+    int parallel = 1;  ///< assets at once, in [1, assets]
+    int threads = 1;  ///< engine threads per local bake
+};
 
-int cmd_batch(const std::vector<std::string>& args)
+Parallelism plan_parallelism(const Options& opt, const Manifest& m)
 {
-    // Ctrl-C from the start: nothing is written before the workers run, and they cancel.
-    struct sigaction sa {};
-    sa.sa_handler = on_interrupt;
-    sigemptyset(&sa.sa_mask);
-    struct sigaction old_int {
-    }, old_term{};
-    sigaction(SIGINT, &sa, &old_int);
-    sigaction(SIGTERM, &sa, &old_term);
-    Options opt;
-    if (int rc = parse_options(args, opt); rc != kExitOk)
-        return rc;
-    auto manifest = load_manifest(opt.manifest);
-    if (!manifest) {
-        std::fprintf(stderr, "procbake: %s\n", manifest.error().message.c_str());
-        return kExitBadInput;
-    }
-    const Manifest& m = *manifest;
     const size_t n = m.assets.size();
     const int hw = int(std::max(1u, std::thread::hardware_concurrency()));
-    int parallel = opt.jobs > 0 ? opt.jobs : (m.jobs > 0 ? m.jobs : (opt.local ? hw : 4));
-    parallel = std::max(1, std::min<int>(parallel, int(n)));
-    const int threads = opt.threads > 0 ? opt.threads : std::max(1, hw / parallel);
+    Parallelism p;
+    p.parallel = opt.jobs > 0 ? opt.jobs : (m.jobs > 0 ? m.jobs : (opt.local ? hw : 4));
+    p.parallel = std::max(1, std::min<int>(p.parallel, int(n)));
+    p.threads = opt.threads > 0 ? opt.threads : std::max(1, hw / p.parallel);
+    return p;
+}
 
+// Creates --out and removes the leftovers of an interrupted run (partial folders are never
+// reused). Returns the absolute folder, or empty after printing why it cannot be used.
+fs::path prepare_out(const std::string& out_arg)
+{
     std::error_code ec;
-    fs::create_directories(opt.out, ec);
-    if (ec || !fs::is_directory(opt.out, ec)) {
-        std::fprintf(stderr, "procbake: --out \"%s\": cannot create the folder\n", opt.out.c_str());
-        return kExitBadInput;
+    fs::create_directories(out_arg, ec);
+    if (ec || !fs::is_directory(out_arg, ec)) {
+        std::fprintf(stderr, "procbake: --out \"%s\": cannot create the folder\n", out_arg.c_str());
+        return {};
     }
-    const fs::path out = fs::absolute(opt.out);
-    // Leftovers of an interrupted run: partial folders are never reused.
+    const fs::path out = fs::absolute(out_arg);
     for (const auto& e : fs::directory_iterator(out, ec)) {
         std::string f = e.path().filename().string();
         if (f.front() == '.' && (f.find(".partial-") != std::string::npos || f.find(".old-") != std::string::npos))
             fs::remove_all(e.path(), ec);
     }
+    return out;
+}
 
+Backend local_backend(int threads)
+{
     Backend backend;
-    std::string engine_version = PROCBAKE_VERSION;
-    std::unique_ptr<BatchServer> server;
-    if (opt.local) {
-        backend.bake = [threads](const std::string&, const BatchAsset& a, const std::string& dir,
-                                 const std::function<void(double)>& progress, const std::atomic<bool>& stop,
-                                 std::string&) -> Result<int> {
-            RunOptions ro;
-            ro.threads = threads;
-            ro.progress = [&](double p) {
-                progress(p);
-                return !stop.load();
-            };
-            auto r = run_job(a.job, dir, ro);
-            if (!r)
-                return r.error();
-            return int(r->artifacts.size()) + 1;
+    backend.bake = [threads](const std::string&, const BatchAsset& a, const std::string& dir,
+                             const std::function<void(double)>& progress, const std::atomic<bool>& stop,
+                             std::string&) -> Result<int> {
+        RunOptions ro;
+        ro.threads = threads;
+        ro.progress = [&](double p) {
+            progress(p);
+            return !stop.load();
         };
-    } else {
-        server = std::make_unique<BatchServer>(opt.server, opt.token, opt.force);
-        auto v = server->engine_version();
-        if (!v) {
-            std::fprintf(stderr, "procbake: --server %s: %s\n", opt.server.c_str(), v.error().message.c_str());
-            return kExitFailed;
-        }
-        engine_version = *v;
-        backend.bake = [&server](const std::string& key, const BatchAsset& a, const std::string& dir,
-                                 const std::function<void(double)>& progress, const std::atomic<bool>& stop,
-                                 std::string& job_id) -> Result<int> {
-            return server->bake(a.doc, key, dir, progress, stop, job_id);
-        };
-    }
-
-    std::vector<AssetRun> runs(n);
-    std::mutex mu;
-    Progress progress(m, runs, mu);
-    std::atomic<bool> stop{false};
-    std::atomic<size_t> next{0};
-    auto t0 = Clock::now();
-
-    auto work = [&] {
-        for (;;) {
-            size_t i = next.fetch_add(1);
-            if (i >= n)
-                return;
-            const BatchAsset& a = m.assets[i];
-            auto start = Clock::now();
-            auto finish = [&](AssetState s, std::string error) {
-                std::lock_guard lock(mu);
-                runs[i].state = s;
-                runs[i].error = std::move(error);
-                runs[i].seconds = std::chrono::duration<double>(Clock::now() - start).count();
-                progress.finished_locked(i);
-            };
-            if (stop.load()) {
-                finish(AssetState::canceled, "interrupted before it started");
-                continue;
-            }
-            {
-                std::lock_guard lock(mu);
-                runs[i].state = AssetState::checking;
-            }
-            auto key = asset_key(a, engine_version);
-            if (!key) {
-                finish(AssetState::failed, key.error().message);
-                continue;
-            }
-            fs::path final_dir = out / a.name;
-            std::string stale = opt.force ? "--force" : outputs_stale_reason(final_dir.string(), *key);
-            {
-                std::lock_guard lock(mu);
-                runs[i].key = *key;
-                runs[i].why_rebaked = stale;
-            }
-            if (stale.empty()) {
-                finish(AssetState::skipped, "");
-                continue;
-            }
-            {
-                std::lock_guard lock(mu);
-                runs[i].state = AssetState::running;
-            }
-            fs::path partial = out / ("." + a.name + ".partial-" + std::to_string(::getpid()));
-            std::error_code e2;
-            fs::remove_all(partial, e2);
-            fs::create_directories(partial, e2);
-            std::string job_id;
-            auto on_progress = [&](double p) {
-                std::lock_guard lock(mu);
-                runs[i].progress = p;
-            };
-            auto r = backend.bake(*key, a, partial.string(), on_progress, stop, job_id);
-            {
-                std::lock_guard lock(mu);
-                runs[i].job_id = job_id;
-            }
-            Status st;
-            if (r)
-                st = write_stamp(partial.string(), *key, engine_version, job_id);
-            if (r && st)
-                st = replace_folder(partial, final_dir);
-            if (!r || !st) {
-                fs::remove_all(partial, e2);
-                const Error& err = !r ? r.error() : st.error();
-                finish(err.kind == ErrorKind::canceled ? AssetState::canceled : AssetState::failed, err.message);
-                continue;
-            }
-            {
-                std::lock_guard lock(mu);
-                runs[i].artifacts = *r;
-            }
-            finish(AssetState::baked, "");
-        }
+        auto r = run_job(a.job, dir, ro);
+        if (!r)
+            return r.error();
+        return int(r->artifacts.size()) + 1;
     };
+    return backend;
+}
 
-    std::fprintf(stderr, "batch: %zu assets from %s → %s (%s, %d at once%s)\n", n, opt.manifest.c_str(),
-                 out.string().c_str(), opt.local ? "local" : opt.server.c_str(), parallel,
-                 opt.local ? (", " + std::to_string(threads) + " threads each").c_str() : "");
-    std::vector<std::thread> pool;
-    for (int k = 0; k < parallel; ++k)
-        pool.emplace_back(work);
-    for (;;) {
-        {
-            std::lock_guard lock(mu);
-            bool all = std::all_of(runs.begin(), runs.end(), [](const AssetRun& r) { return finished(r.state); });
-            if (all)
-                break;
-        }
-        if (g_interrupts.load() > 0 && !stop.exchange(true))
-            std::fprintf(stderr, "\nbatch: interrupted; canceling running jobs (Ctrl-C again to quit at once)\n");
-        progress.tick();
-        std::this_thread::sleep_for(std::chrono::milliseconds(100));
+// A backend baking through `server` (which must outlive it).
+Backend server_backend(BatchServer& server)
+{
+    Backend backend;
+    backend.bake = [&server](const std::string& key, const BatchAsset& a, const std::string& dir,
+                             const std::function<void(double)>& progress, const std::atomic<bool>& stop,
+                             std::string& job_id) -> Result<int> {
+        return server.bake(a.doc, key, dir, progress, stop, job_id);
+    };
+    return backend;
+}
+
+// Every asset of a manifest through a pool of workers; Ctrl-C (g_interrupts) sets `stop`.
+class BatchRun {
+public:
+    BatchRun(const Manifest& m, const Options& opt, fs::path out, std::string engine_version, Backend backend)
+        : m_manifest(m),
+          m_opt(opt),
+          m_out(std::move(out)),
+          m_engine_version(std::move(engine_version)),
+          m_backend(std::move(backend)),
+          m_runs(m.assets.size()),
+          m_progress(m, m_runs, m_mutex)
+    {
     }
-    for (auto& t : pool)
-        t.join();
-    progress.end();
-    sigaction(SIGINT, &old_int, nullptr);
-    sigaction(SIGTERM, &old_term, nullptr);
-    double total_s = std::chrono::duration<double>(Clock::now() - t0).count();
 
-    // Summary: a table on stdout and a JSON file.
-    std::map<std::string, int> counts;
+    /// Runs `parallel` workers until every asset has finished; returns when they are joined.
+    void run(int parallel)
+    {
+        std::vector<std::thread> pool;
+        for (int k = 0; k < parallel; ++k)
+            pool.emplace_back([this] { work(); });
+        for (;;) {
+            {
+                std::lock_guard lock(m_mutex);
+                bool all =
+                    std::all_of(m_runs.begin(), m_runs.end(), [](const AssetRun& r) { return finished(r.state); });
+                if (all)
+                    break;
+            }
+            if (g_interrupts.load() > 0 && !m_stop.exchange(true))
+                std::fprintf(stderr, "\nbatch: interrupted; canceling running jobs (Ctrl-C again to quit at once)\n");
+            m_progress.tick();
+            std::this_thread::sleep_for(std::chrono::milliseconds(100));
+        }
+        for (auto& t : pool)
+            t.join();
+        m_progress.end();
+    }
+
+    const std::vector<AssetRun>& runs() const { return m_runs; }
+
+private:
+    void work()
+    {
+        for (;;) {
+            size_t i = m_next.fetch_add(1);
+            if (i >= m_runs.size())
+                return;
+            bake_asset(i);
+        }
+    }
+
+    // Runs `f` on asset i's record with the lock held.
+    template <class F>
+    void update(size_t i, F&& f)
+    {
+        std::lock_guard lock(m_mutex);
+        f(m_runs[i]);
+    }
+
+    // One asset: check its key against its outputs, bake into a partial folder, stamp,
+    // move into place.
+    void bake_asset(size_t i)
+    {
+        const BatchAsset& a = m_manifest.assets[i];
+        auto start = Clock::now();
+        auto finish = [&](AssetState s, std::string error) {
+            std::lock_guard lock(m_mutex);
+            m_runs[i].state = s;
+            m_runs[i].error = std::move(error);
+            m_runs[i].seconds = std::chrono::duration<double>(Clock::now() - start).count();
+            m_progress.finished_locked(i);
+        };
+        if (m_stop.load())
+            return finish(AssetState::canceled, "interrupted before it started");
+        update(i, [](AssetRun& r) { r.state = AssetState::checking; });
+        auto key = asset_key(a, m_engine_version);
+        if (!key)
+            return finish(AssetState::failed, key.error().message);
+        fs::path final_dir = m_out / a.name;
+        std::string stale = m_opt.force ? "--force" : outputs_stale_reason(final_dir.string(), *key);
+        update(i, [&](AssetRun& r) {
+            r.key = *key;
+            r.why_rebaked = stale;
+        });
+        if (stale.empty())
+            return finish(AssetState::skipped, "");
+        update(i, [](AssetRun& r) { r.state = AssetState::running; });
+        fs::path partial = m_out / ("." + a.name + ".partial-" + std::to_string(::getpid()));
+        std::error_code e2;
+        fs::remove_all(partial, e2);
+        fs::create_directories(partial, e2);
+        std::string job_id;
+        auto on_progress = [&](double p) { update(i, [p](AssetRun& r) { r.progress = p; }); };
+        auto r = m_backend.bake(*key, a, partial.string(), on_progress, m_stop, job_id);
+        update(i, [&](AssetRun& run) { run.job_id = job_id; });
+        Status st;
+        if (r)
+            st = write_stamp(partial.string(), *key, m_engine_version, job_id);
+        if (r && st)
+            st = replace_folder(partial, final_dir);
+        if (!r || !st) {
+            fs::remove_all(partial, e2);
+            const Error& err = !r ? r.error() : st.error();
+            return finish(err.kind == ErrorKind::canceled ? AssetState::canceled : AssetState::failed, err.message);
+        }
+        update(i, [&](AssetRun& run) { run.artifacts = *r; });
+        finish(AssetState::baked, "");
+    }
+
+    const Manifest& m_manifest;
+    const Options& m_opt;
+    const fs::path m_out;
+    const std::string m_engine_version;
+    Backend m_backend;
+    std::vector<AssetRun> m_runs;
+    std::mutex m_mutex;
+    Progress m_progress;
+    std::atomic<bool> m_stop{false};
+    std::atomic<size_t> m_next{0};
+};
+
+// The per-asset table on stdout; returns the assets' JSON list and counts by state.
+json print_asset_table(const Manifest& m, const std::vector<AssetRun>& runs, const fs::path& out,
+                       std::map<std::string, int>& counts)
+{
     json list = json::array();
     std::printf("%-24s %-8s %8s %9s  %s\n", "asset", "state", "seconds", "artifacts", "note");
-    for (size_t i = 0; i < n; ++i) {
+    for (size_t i = 0; i < runs.size(); ++i) {
         const AssetRun& r = runs[i];
         counts[to_string(r.state)]++;
         std::string note = r.error;
@@ -659,6 +563,16 @@ int cmd_batch(const std::vector<std::string>& args)
             a["job_id"] = r.job_id;
         list.push_back(a);
     }
+    return list;
+}
+
+// Summary: the table and totals on stdout and a JSON file. Returns the exit code.
+int write_summary(const Options& opt, const Manifest& m, const std::vector<AssetRun>& runs, const fs::path& out,
+                  const std::string& engine_version, int parallel, double total_s)
+{
+    const size_t n = runs.size();
+    std::map<std::string, int> counts;
+    json list = print_asset_table(m, runs, out, counts);
     bool ok = counts["failed"] == 0 && counts["canceled"] == 0;
     int rc = g_interrupts.load() > 0 ? kExitInterrupted : (ok ? kExitOk : kExitFailed);
     std::printf("%zu assets: %d baked, %d skipped, %d failed, %d canceled in %.2f s\n", n, counts["baked"],
@@ -688,6 +602,54 @@ int cmd_batch(const std::vector<std::string>& args)
     }
     std::printf("summary: %s\n", summary_path.string().c_str());
     return rc;
+}
+
+}  // namespace
+
+int cmd_batch(const std::vector<std::string>& args)
+{
+    // Ctrl-C from the start: nothing is written before the workers run, and they cancel.
+    InterruptHandlers handlers;
+    handlers.install();
+    Options opt;
+    if (int rc = parse_options(args, opt); rc != kExitOk)
+        return rc;
+    auto manifest = load_manifest(opt.manifest);
+    if (!manifest) {
+        std::fprintf(stderr, "procbake: %s\n", manifest.error().message.c_str());
+        return kExitBadInput;
+    }
+    const Manifest& m = *manifest;
+    const Parallelism par = plan_parallelism(opt, m);
+    const fs::path out = prepare_out(opt.out);
+    if (out.empty())
+        return kExitBadInput;
+
+    std::string engine_version = PROCBAKE_VERSION;
+    std::unique_ptr<BatchServer> server;
+    Backend backend;
+    if (opt.local) {
+        backend = local_backend(par.threads);
+    } else {
+        server = std::make_unique<BatchServer>(opt.server, opt.token, opt.force);
+        auto v = server->engine_version();
+        if (!v) {
+            std::fprintf(stderr, "procbake: --server %s: %s\n", opt.server.c_str(), v.error().message.c_str());
+            return kExitFailed;
+        }
+        engine_version = *v;
+        backend = server_backend(*server);
+    }
+
+    BatchRun batch(m, opt, out, engine_version, std::move(backend));
+    auto t0 = Clock::now();
+    std::fprintf(stderr, "batch: %zu assets from %s → %s (%s, %d at once%s)\n", m.assets.size(), opt.manifest.c_str(),
+                 out.string().c_str(), opt.local ? "local" : opt.server.c_str(), par.parallel,
+                 opt.local ? (", " + std::to_string(par.threads) + " threads each").c_str() : "");
+    batch.run(par.parallel);
+    handlers.restore();
+    double total_s = std::chrono::duration<double>(Clock::now() - t0).count();
+    return write_summary(opt, m, batch.runs(), out, engine_version, par.parallel, total_s);
 }
 
 }  // namespace procbake
