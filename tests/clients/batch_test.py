@@ -86,11 +86,8 @@ def summary_of(out):
         return json.load(f)
 
 
-def local_tests(exe, tmp):
-    manifest_path, manifest = write_inputs(tmp)
-    out = os.path.join(tmp, "out")
-
-    # First run: everything bakes.
+def local_first_and_second_run(exe, manifest_path, manifest, out):
+    """First run: everything bakes. Second run: nothing to do, nothing touched."""
     r, t1 = run([exe, "batch", manifest_path, "--local", "--out", out, "--jobs", "2"])
     check(r.returncode == 0, "first run exit %d: %s %s" % (r.returncode, r.stdout[-2000:], r.stderr[-2000:]))
     s = summary_of(out)
@@ -105,7 +102,6 @@ def local_tests(exe, tmp):
     before = tree(out)
     del before["batch-summary.json"]
 
-    # Second run: nothing to do, nothing touched.
     r, t2 = run([exe, "batch", manifest_path, "--local", "--out", out, "--jobs", "2"])
     check(r.returncode == 0, "second run exit %d: %s" % (r.returncode, r.stderr[-2000:]))
     s = summary_of(out)
@@ -116,7 +112,9 @@ def local_tests(exe, tmp):
     print("batch: first run %.2f s (20 baked), second run %.2f s (20 skipped, verified by sha256)" % (t1, t2))
     check(t2 < t1, "second run (%.2f s) should be faster than the first (%.2f s)" % (t2, t1))
 
-    # Same bytes as `procbake bake` of the same job.
+
+def local_same_bytes_as_bake(exe, tmp, out):
+    """Same bytes as `procbake bake` of the same job."""
     job = dict(TEMPLATE, texture=os.path.join(tmp, "tex", "t07.png"), seed=7, output={"scale": 2 + 7 % 3})
     with open(os.path.join(tmp, "job07.json"), "w") as f:
         json.dump(job, f)
@@ -129,7 +127,10 @@ def local_tests(exe, tmp):
         got = {a["name"]: a["sha256"] for a in json.load(f)["artifacts"]}
     check(want == got, "batch artifacts differ from procbake bake of the same job")
 
-    # Damage: a flipped byte, a deleted file, an edited override; only those rebake.
+
+def local_repair_run(exe, manifest_path, manifest, out):
+    """Damage: a flipped byte, a deleted file, an edited override; only those rebake.
+    Edits the manifest (asset_15's seed) in memory and on disk."""
     p3 = os.path.join(out, "asset_03", "refined.png")
     good3 = sha256(p3)
     with open(p3, "r+b") as f:
@@ -153,7 +154,9 @@ def local_tests(exe, tmp):
     check(sha256(p3) == good3, "rebaked refined.png is bit-identical to the first bake")
     print("batch: repair run %.2f s (3 rebaked: corrupted byte, deleted LUT, edited seed)" % t3)
 
-    # --force rebakes all; a missing texture fails one asset (exit 1), the rest succeed.
+
+def local_failing_asset(exe, tmp, manifest):
+    """A missing texture fails one asset (exit 1), the rest succeed."""
     bad = dict(manifest)
     bad["assets"] = manifest["assets"][:3] + [{"name": "broken", "overrides": {"texture": "tex/nope.png"}}]
     bad_path = os.path.join(tmp, "bad_manifest.json")
@@ -168,7 +171,9 @@ def local_tests(exe, tmp):
     check("texture" in err, "failing asset names the field: %r" % err)
     check(not os.path.exists(os.path.join(out2, "broken")), "failed asset leaves no folder")
 
-    # A bad manifest: exit 2, every bad asset named, nothing baked.
+
+def local_bad_manifest(exe, tmp):
+    """A bad manifest: exit 2, every bad asset named, nothing baked; no mode: usage error."""
     worse = {"template": TEMPLATE, "assets": [
         {"name": "a", "overrides": {"materials": [{"function": "water", "coef": 1.5}]}},
         {"name": "a"},
@@ -187,7 +192,9 @@ def local_tests(exe, tmp):
     r, _ = run([exe, "batch", worse_path, "--out", out3])
     check(r.returncode == 2 and "--local" in r.stderr, "missing mode: usage error")
 
-    # Ctrl-C: running bakes stop, exit 130, no half-written asset folder.
+
+def local_ctrl_c(exe, tmp):
+    """Ctrl-C: running bakes stop, exit 130, no half-written asset folder."""
     # Each bake must outlast the 0.5 s before Ctrl-C by far, however fast the engine gets:
     # 2048² at 16 samples per pixel.
     big = {"template": dict(TEMPLATE, output={"width": 2048, "height": 2048, "samples": 16}),
@@ -214,6 +221,19 @@ def local_tests(exe, tmp):
     for a in s["assets"]:
         if a["state"] != "baked":
             check(not os.path.exists(os.path.join(out4, a["name"])), a["name"] + ": canceled asset has a folder")
+
+
+def local_tests(exe, tmp):
+    """Every local-mode case, in order (the repair run edits the manifest the later cases
+    and the server tests use). Returns the manifest's path."""
+    manifest_path, manifest = write_inputs(tmp)
+    out = os.path.join(tmp, "out")
+    local_first_and_second_run(exe, manifest_path, manifest, out)
+    local_same_bytes_as_bake(exe, tmp, out)
+    local_repair_run(exe, manifest_path, manifest, out)
+    local_failing_asset(exe, tmp, manifest)
+    local_bad_manifest(exe, tmp)
+    local_ctrl_c(exe, tmp)
     return manifest_path
 
 
