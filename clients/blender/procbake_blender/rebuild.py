@@ -175,6 +175,73 @@ def _period(report):
     return float(p[0]), float(p[1])
 
 
+def _corners(b, interp, u, v, W, H, wrap):
+    """The corners [(x, y, bilinear weight)] of texture point (u, v): one for nearest,
+    four for the others (eq. 1 with the SPEC's erratum); x, y wrapped texel indices."""
+    if interp == "nearest":
+        return [(_wrap(b, b.floor(u), W, wrap), _wrap(b, b.floor(v), H, wrap), 1.0)]
+    su, sv = b.sub(u, 0.5), b.sub(v, 0.5)
+    i0, j0 = b.floor(su), b.floor(sv)
+    tx, ty = b.sub(su, i0), b.sub(sv, j0)
+    ox, oy = b.sub(1.0, tx), b.sub(1.0, ty)
+    x0, x1 = _wrap(b, i0, W, wrap), _wrap(b, b.add(i0, 1.0), W, wrap)
+    y0, y1 = _wrap(b, j0, H, wrap), _wrap(b, b.add(j0, 1.0), H, wrap)
+    return [(x0, y0, b.mul(ox, oy)), (x1, y0, b.mul(tx, oy)), (x0, y1, b.mul(ox, ty)), (x1, y1, b.mul(tx, ty))]
+
+
+def _fractal_weights(b, ip, images, corners, texel_uv, u, v, Lx, Ly):
+    """Generator (yields once per corner) returning the fractal weights (eq. 2):
+    r = r_min + (1 − r_min)·(1 − a + a·R(P·s_r + o(U))), normalised over the four corners;
+    the bilinear weights unchanged when the amplitude a is 0. `ip`: the job's interpolation."""
+    r_min, a, s_r = float(ip["r_min"]), float(ip.get("amplitude", 1.0)), float(ip["scale"])
+    if a == 0.0:
+        return [c[2] for c in corners]
+    wr = []
+    for (cx, cy, w) in corners:
+        off = b.sep(b.image(images["offsets"], texel_uv(cx, cy), "Closest", "EXTEND"))
+        kx = b.floor(b.add(b.mul(off[0], 65535.0 / 4.0), 0.5))
+        ky = b.floor(b.add(b.mul(off[1], 65535.0 / 4.0), 0.5))
+        # R's tile covers its own period in q = P·s_r + o: (P_x·s_r, P_y·s_r).
+        LRx, LRy = Lx * s_r, Ly * s_r
+        qx = b.add(b.mul(u, s_r), b.math("MODULO", b.div(kx, 256.0), LRx))
+        qy = b.add(b.mul(v, s_r), b.math("MODULO", b.div(ky, 256.0), LRy))
+        R = b.scalar_of(b.image(images["lut_r"], b.vec(b.div(qx, LRx), b.sub(1.0, b.div(qy, LRy))),
+                                "Linear", "REPEAT"))
+        r = b.add(r_min, b.mul(1.0 - r_min, b.add(1.0 - a, b.mul(a, R))))
+        wr.append(b.mul(w, r))
+        yield
+    total = b.add(b.add(wr[0], wr[1]), b.add(wr[2], wr[3]))
+    return [b.div(x, total) for x in wr]
+
+
+def _material_terms(b, job, images, used, seed, blend, tile):
+    """Generator (yields once per material) returning the per-material terms shared by the
+    corners, T = t + c·f2·(F(p, t) − t): [(code, "explicit", c·f2, F) or
+    (code, "tinted", gain, None)] for the evaluated materials `used`; `tile(img, offset)`
+    samples a LUT tile at the texture point."""
+    f2 = 1.0
+    if blend == "nonuniform" and used:
+        f2 = tile(images["lut_f2"], pattern_offset(seed, -1))
+    mats = []
+    for k, m in enumerate(used):
+        yield
+        spec = job["materials"][m]
+        p = tile(images["lut_f_%d" % m], pattern_offset(seed, m))
+        c = float(spec["coef"])
+        cf2 = b.mul(c, f2) if not isinstance(f2, float) else c
+        ramp = spec.get("ramp", {})
+        if "colors" in ramp:
+            c0, c1 = srgb_hex_to_linear(ramp["colors"][0]), srgb_hex_to_linear(ramp["colors"][1])
+            span = [c1[i] - c0[i] for i in range(3)]
+            F = b.vmath("ADD", b.vmath("SCALE", span, scale=p), c0)
+            mats.append((k + 1, "explicit", cf2, F))
+        else:
+            lo, hi = float(ramp.get("lo", 0.4)), float(ramp.get("hi", 1.6))
+            gain = b.mul(cf2, b.add(lo - 1.0, b.mul(hi - lo, p)))  # T = t·(1 + gain)
+            mats.append((k + 1, "tinted", gain, None))
+    return mats
+
+
 def build_rebuild_group_steps(report, images, name=None):
     """Generator form of build_rebuild_group: yields between groups of nodes so that a
     timer can spread the work over several UI ticks; its return value is the group."""
@@ -214,41 +281,10 @@ def build_rebuild_group_steps(report, images, name=None):
     def texel_uv(i, j):
         return b.vec(b.div(b.add(i, 0.5), W), b.sub(1.0, b.div(b.add(j, 0.5), H)))
 
-    # Corners and bilinear weights (eq. 1 with the SPEC's erratum).
-    corners = []
-    if interp == "nearest":
-        corners.append((_wrap(b, b.floor(u), W, wrap), _wrap(b, b.floor(v), H, wrap), 1.0))
-    else:
-        su, sv = b.sub(u, 0.5), b.sub(v, 0.5)
-        i0, j0 = b.floor(su), b.floor(sv)
-        tx, ty = b.sub(su, i0), b.sub(sv, j0)
-        ox, oy = b.sub(1.0, tx), b.sub(1.0, ty)
-        x0, x1 = _wrap(b, i0, W, wrap), _wrap(b, b.add(i0, 1.0), W, wrap)
-        y0, y1 = _wrap(b, j0, H, wrap), _wrap(b, b.add(j0, 1.0), H, wrap)
-        corners = [(x0, y0, b.mul(ox, oy)), (x1, y0, b.mul(tx, oy)), (x0, y1, b.mul(ox, ty)), (x1, y1, b.mul(tx, ty))]
-
-    # Fractal weights (eq. 2): r = r_min + (1 − r_min)·(1 − a + a·R(P·s_r + o(U))).
+    corners = _corners(b, interp, u, v, W, H, wrap)
     weights = [c[2] for c in corners]
     if interp == "fractal" and plan.get("r"):
-        ip = job["interpolation"]
-        r_min, a, s_r = float(ip["r_min"]), float(ip.get("amplitude", 1.0)), float(ip["scale"])
-        if a != 0.0:
-            wr = []
-            for (cx, cy, w) in corners:
-                off = b.sep(b.image(images["offsets"], texel_uv(cx, cy), "Closest", "EXTEND"))
-                kx = b.floor(b.add(b.mul(off[0], 65535.0 / 4.0), 0.5))
-                ky = b.floor(b.add(b.mul(off[1], 65535.0 / 4.0), 0.5))
-                # R's tile covers its own period in q = P·s_r + o: (P_x·s_r, P_y·s_r).
-                LRx, LRy = Lx * s_r, Ly * s_r
-                qx = b.add(b.mul(u, s_r), b.math("MODULO", b.div(kx, 256.0), LRx))
-                qy = b.add(b.mul(v, s_r), b.math("MODULO", b.div(ky, 256.0), LRy))
-                R = b.scalar_of(b.image(images["lut_r"], b.vec(b.div(qx, LRx), b.sub(1.0, b.div(qy, LRy))),
-                                        "Linear", "REPEAT"))
-                r = b.add(r_min, b.mul(1.0 - r_min, b.add(1.0 - a, b.mul(a, R))))
-                wr.append(b.mul(w, r))
-                yield
-            total = b.add(b.add(wr[0], wr[1]), b.add(wr[2], wr[3]))
-            weights = [b.div(x, total) for x in wr]
+        weights = yield from _fractal_weights(b, job["interpolation"], images, corners, texel_uv, u, v, Lx, Ly)
 
     def tile(img, ofs):
         # Offsets are reduced modulo the period in double here, so the float sums stay small.
@@ -256,27 +292,7 @@ def build_rebuild_group_steps(report, images, name=None):
         vec = b.vec(b.div(b.add(u, ox), Lx), b.sub(1.0, b.div(b.add(v, oy), Ly)))
         return b.scalar_of(b.image(img, vec, "Linear", "REPEAT"))
 
-    # Per-material terms, shared by the corners: T = t + c·f2·(F(p, t) − t).
-    f2 = 1.0
-    if blend == "nonuniform" and used:
-        f2 = tile(images["lut_f2"], pattern_offset(seed, -1))
-    mats = []
-    for k, m in enumerate(used):
-        yield
-        spec = job["materials"][m]
-        p = tile(images["lut_f_%d" % m], pattern_offset(seed, m))
-        c = float(spec["coef"])
-        cf2 = b.mul(c, f2) if not isinstance(f2, float) else c
-        ramp = spec.get("ramp", {})
-        if "colors" in ramp:
-            c0, c1 = srgb_hex_to_linear(ramp["colors"][0]), srgb_hex_to_linear(ramp["colors"][1])
-            span = [c1[i] - c0[i] for i in range(3)]
-            F = b.vmath("ADD", b.vmath("SCALE", span, scale=p), c0)
-            mats.append((k + 1, "explicit", cf2, F))
-        else:
-            lo, hi = float(ramp.get("lo", 0.4)), float(ramp.get("hi", 1.6))
-            gain = b.mul(cf2, b.add(lo - 1.0, b.mul(hi - lo, p)))  # T = t·(1 + gain)
-            mats.append((k + 1, "tinted", gain, None))
+    mats = yield from _material_terms(b, job, images, used, seed, blend, tile)
 
     acc = None
     for (cx, cy, _), w in zip(corners, weights):
