@@ -10,6 +10,7 @@ import os
 import sys
 import time
 import traceback
+import types
 
 import bpy
 import numpy as np
@@ -35,15 +36,20 @@ def srgb_to_linear(a):
     return np.where(a <= 0.04045, a / 12.92, ((a + 0.055) / 1.055) ** 2.4)
 
 
-def main():
+def install_addon(ctx):
+    """Installs and enables the add-on from its zip; points its preferences at the daemon."""
     bpy.ops.preferences.addon_install(filepath=args["zip"], overwrite=True)
     bpy.ops.preferences.addon_enable(module="procbake_blender")
     import procbake_blender
     from procbake_blender import jobs, ui
     p = procbake_blender.prefs()
     p.server_url, p.token, p.download_dir = args["server"], args["token"], args["downloads"]
+    ctx.jobs, ctx.ui, ctx.p = jobs, ui, p
 
-    # Scene: a 1×1 plane with UVs = xy, a material with the sample texture.
+
+def build_scene(ctx):
+    """A 1×1 plane with UVs = xy and a material whose Base Color is the sample texture."""
+    ui = ctx.ui
     for o in list(bpy.data.objects):
         bpy.data.objects.remove(o)
     scene = bpy.context.scene
@@ -66,8 +72,12 @@ def main():
     bsdf = nt.nodes["Principled BSDF"]
     nt.links.new(tex.outputs["Color"], bsdf.inputs["Base Color"])
     nt.nodes.active = tex
+    ctx.scene, ctx.nt, ctx.tex, ctx.bsdf = scene, nt, tex, bsdf
 
-    # The panel's settings, from the sample job.
+
+def panel_settings(ctx):
+    """The panel's settings from the sample job; the job the panel builds from them."""
+    ui, scene = ctx.ui, ctx.scene
     job = json.load(open(args["job"]))
     s = scene.procbake
     for m in job["materials"]:
@@ -98,15 +108,23 @@ def main():
     check(sent["interpolation"]["wrap"] == ip["wrap"] and sent["interpolation"]["scale"] == ip["scale"]
           and sent.get("period") == 8.0 and "period" not in sent["lut"],
           "wrap, s_r and the top-level period sent: %s %s" % (sent["interpolation"], sent.get("period")))
+    ctx.s = s
 
-    # ETA: extrapolated from the progress since running began (closed form: 10 s for 25 %).
+
+def eta(ctx):
+    """ETA: extrapolated from the progress since running began (closed form: 10 s for 25 %)."""
+    jobs, ui = ctx.jobs, ctx.ui
     probe = jobs.Job("probe", "", "", {}, {}, "", None)
     probe.state, probe.progress, probe.running_since = "running", 0.25, time.monotonic() - 10.0
     eta = probe.eta_s()
     check(eta is not None and 30.0 <= eta < 31.0 and "ETA 3" in ui.describe(probe),
           "ETA after 10 s at 25 %%: %s (%s)" % (eta, ui.describe(probe)))
 
-    # Submit through the operator: it must return at once (the work is on a thread).
+
+def first_bake(ctx):
+    """Submit through the operator: it must return at once (the work is on a thread).
+    Returns whether the bake succeeded (the later steps need its results)."""
+    jobs, ui, s = ctx.jobs, ctx.ui, ctx.s
     t0 = time.monotonic()
     r = bpy.ops.procbake.submit()
     t_submit = time.monotonic() - t0
@@ -118,7 +136,7 @@ def main():
     result["bake_wall_s"] = time.monotonic() - t0
     check(state == "succeeded", "job state %s: %s" % (state, job_obj.error))
     if state != "succeeded":
-        return
+        return False
     check(bool(job_obj.job_id), "job id recorded")
     check(s.status.startswith("succeeded"), "panel status shows the outcome: %r" % s.status)
     folder = job_obj.folder
@@ -134,8 +152,13 @@ def main():
     result["apply_steps_ms"] = [round(x * 1000, 1) for x in job_obj.apply_steps]
     check(job_obj.apply_ticks >= 5, "applying took %d drain ticks (split, not one freeze)" % job_obj.apply_ticks)
     check(not [f for f in os.listdir(os.path.dirname(folder)) if ".partial-" in f], "no partial download folders")
+    ctx.job_obj, ctx.folder = job_obj, folder
+    return True
 
-    # Images and colour spaces.
+
+def images_and_tree(ctx):
+    """Images and colour spaces; the rebuild tree replaced the texture's Color link."""
+    ui, job_obj, nt, bsdf = ctx.ui, ctx.job_obj, ctx.nt, ctx.bsdf
     imgs = {i.name: i for i in bpy.data.images}
     tag = job_obj.job_id
     refined = imgs.get("%s refined" % tag)
@@ -159,9 +182,13 @@ def main():
     lut_nodes = [n for n in g.nodes if n.bl_idname == "ShaderNodeTexImage" and n.image and "lut_" in n.image.name]
     check(lut_nodes and all(n.interpolation == "Linear" and n.extension == "REPEAT" for n in lut_nodes),
           "LUT tiles sampled Linear + Repeat")
+    ctx.refined, ctx.gnode = refined, gnode
 
-    # Render the rebuilt colour (Emission) on an orthographic plane, one sample per pixel
-    # centre, Standard view, into a float EXR, and compare with the bake.
+
+def render_and_compare(ctx):
+    """Render the rebuilt colour (Emission) on an orthographic plane, one sample per pixel
+    centre, Standard view, into a float EXR, and compare with the bake."""
+    ui, scene, nt, gnode, folder, refined = ctx.ui, ctx.scene, ctx.nt, ctx.gnode, ctx.folder, ctx.refined
     gnode[0].inputs["Snap"].default_value = 1.0
     for link in list(nt.links):
         if link.to_node.type == "OUTPUT_MATERIAL":
@@ -221,8 +248,11 @@ def main():
     check(result["max_vs_png16"] <= 1e-3, "render vs bake (16-bit PNG) max %.3g on interior pixels (target 1e-3)"
           % result["max_vs_png16"])
 
-    # Saved .blend, rebake: results beside the file with relative paths, in a new folder;
-    # the first bake's files and group stay as they were.
+
+def rebake_in_saved_file(ctx):
+    """Saved .blend, rebake: results beside the file with relative paths, in a new folder;
+    the first bake's files and group stay as they were."""
+    jobs, ui, nt, tex, folder = ctx.jobs, ctx.ui, ctx.nt, ctx.tex, ctx.folder
     import hashlib
     first_files = {}
     for base_, _, fs in os.walk(folder):
@@ -253,7 +283,10 @@ def main():
         groups = sorted(g.name for g in bpy.data.node_groups if g.name.startswith("procbake rebuild"))
         check(len(groups) == 2, "two rebuild groups after the rebake: %s" % groups)
 
-    # Batch: two selected image nodes, one job each, as one batch.
+
+def batch_of_two(ctx):
+    """Batch: two selected image nodes, one job each, as one batch."""
+    jobs, ui, s, nt, tex = ctx.jobs, ctx.ui, ctx.s, ctx.nt, ctx.tex
     tex2 = nt.nodes.new("ShaderNodeTexImage")
     tex2.image = bpy.data.images.load(args["texture"], check_existing=False)
     for n in nt.nodes:
@@ -267,8 +300,12 @@ def main():
     check(len({j.folder for j in batch}) == 2, "batch: one folder per job")
     check(s.status.startswith("batch 2/2 done"), "panel shows the batch: %r" % s.status)
     check(tex2.image.name.endswith("refined") and tex.image.name.endswith("refined"), "both images swapped")
+    ctx.batch = batch
 
-    # Cancel: a larger job is canceled through the worker; the main thread stays free.
+
+def cancel_from_blender(ctx):
+    """Cancel: a larger job is canceled through the worker; the main thread stays free."""
+    jobs, ui, s, p = ctx.jobs, ctx.ui, ctx.s, ctx.p
     big = ui.build_job(s)
     big["output"] = {"width": 2048, "height": 2048}
     folder2 = os.path.join(args["downloads"], "cancel")
@@ -282,6 +319,21 @@ def main():
     st2 = jobs.wait(j2, timeout=30)
     check(st2 == "canceled", "cancel from Blender: state %s (%s)" % (st2, j2.error))
     check(not os.path.exists(folder2), "a canceled job downloads nothing")
+
+
+def main():
+    ctx = types.SimpleNamespace()
+    install_addon(ctx)
+    build_scene(ctx)
+    panel_settings(ctx)
+    eta(ctx)
+    if not first_bake(ctx):
+        return
+    images_and_tree(ctx)
+    render_and_compare(ctx)
+    rebake_in_saved_file(ctx)
+    batch_of_two(ctx)
+    cancel_from_blender(ctx)
 
 
 try:
