@@ -321,6 +321,17 @@ def cancel_from_blender(ctx):
     check(not os.path.exists(folder2), "a canceled job downloads nothing")
 
 
+def cancel_keeps_finished_job(ctx):
+    """The add-on's cancel only stops (DELETE ?keep=true, docs/api.md): sent for a job that
+    has finished, it finds nothing to stop, and the job and its artifacts stay."""
+    from procbake_blender.client import Client
+    done = ctx.batch[0].job_id
+    c = Client(ctx.p.server_url, ctx.p.token)
+    check(c.cancel(done) is None, "cancel of a finished job: nothing to stop")
+    check(c.status(done)["state"] == "succeeded", "a finished job outlives a cancel")
+    check(len(c.artifacts(done)) > 0, "a finished job keeps its artifacts after a cancel")
+
+
 def main():
     ctx = types.SimpleNamespace()
     install_addon(ctx)
@@ -334,6 +345,7 @@ def main():
     rebake_in_saved_file(ctx)
     batch_of_two(ctx)
     cancel_from_blender(ctx)
+    cancel_keeps_finished_job(ctx)
 
 
 try:

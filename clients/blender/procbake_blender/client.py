@@ -77,7 +77,15 @@ class Client:
         return self._json("GET", "/v1/jobs/" + job_id)
 
     def cancel(self, job_id):
-        return self._json("DELETE", "/v1/jobs/" + job_id)
+        """Stops an active job; never removes one (DELETE ?keep=true, docs/api.md: a plain
+        DELETE deletes a finished job). A job that finished before the cancel arrived
+        answers 409: nothing to stop, None is returned and polling sees its final state."""
+        try:
+            return self._json("DELETE", "/v1/jobs/%s?keep=true" % job_id)
+        except ProcbakeError as e:
+            if e.status == 409:
+                return None
+            raise
 
     def artifacts(self, job_id):
         return self._json("GET", "/v1/jobs/%s/artifacts" % job_id)["artifacts"]
