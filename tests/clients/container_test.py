@@ -157,6 +157,96 @@ def local_hashes(cli, job, out_dir):
     return got
 
 
+def start_front(docker, src, tmp, image, nginx_image, names):
+    """Runs procbaked and nginx in front of it (host network, 127.0.0.1) with the options
+    docker/README.md documents; waits for /healthz through nginx and returns the front
+    (ends the test when it never answers)."""
+    tokens = os.path.join(tmp, "tokens.txt")
+    with open(tokens, "w") as f:
+        f.write("%s alice\n" % common.TOKENS["alice"])
+    os.chmod(tokens, 0o644)
+    port_d, port_n = common.free_port(), common.free_port()
+    seccomp = os.path.join(src, "docker", "seccomp-bwrap.json")
+    # The options docker/README.md documents; no --privileged, every capability dropped.
+    run([docker, "run", "-d", "--pull=never", "--name", names[0], "--network", "host", "--read-only", "--tmpfs", "/tmp",
+         "--cap-drop", "ALL", "--security-opt", "no-new-privileges:true",
+         "--security-opt", "seccomp=" + seccomp, "--security-opt", "systempaths=unconfined",
+         "-v", tokens + ":/run/secrets/procbake_tokens:ro", image,
+         "procbaked", "--listen", "127.0.0.1:%d" % port_d, "--data", "/data",
+         "--tokens", "/run/secrets/procbake_tokens"])
+    conf = os.path.join(tmp, "nginx.conf")
+    with open(conf, "w") as f:
+        f.write(nginx_conf(src, port_n, port_d))
+    os.chmod(conf, 0o644)
+    run([docker, "run", "-d", "--pull=never", "--name", names[1], "--network", "host",
+         "-v", conf + ":/etc/nginx/nginx.conf:ro", nginx_image])
+
+    front = type("Front", (), {"port": port_n})()
+    deadline, st = time.time() + 60, None
+    while time.time() < deadline:
+        try:
+            st, _, _ = common.request(front, "GET", "/healthz", timeout=2)
+            if st == 200:
+                break
+        except OSError:
+            pass
+        time.sleep(0.3)
+    c.check(st == 200, "procbaked answers /healthz through nginx (127.0.0.1:%d): %s" % (port_n, st))
+    if st != 200:
+        for n in names:
+            print(run([docker, "logs", n], check=False).stderr[-2000:])
+        c.done()
+    return front
+
+
+def sample_matches_local(cli, src, tmp, front):
+    """The sample job through nginx, as a client would send it: every artifact downloads
+    with its listed sha256 and equals the local bake's; POV-Ray verification passes."""
+    sample = os.path.join(src, "scripts", "sample")
+    with open(os.path.join(sample, "job.json"), "rb") as f:
+        job = f.read()
+    images = {}
+    for part in ("texture", "heightfield", "labels"):  # the images the job names
+        name = json.loads(job).get(part)
+        if name:
+            with open(os.path.join(sample, name), "rb") as f:
+                images[part] = f.read()
+    tok = common.TOKENS["alice"]
+    t2 = time.monotonic()
+    st, _, body = common.submit(front, job, images, token=tok)
+    c.check(st == 202, "sample job accepted through nginx: %s %s" % (st, body))
+    if st != 202:
+        c.done()
+    j = common.wait_state(front, body["id"], token=tok, timeout=600)
+    c.check(j["state"] == "succeeded", "sample job succeeded in the container: %s %s" % (j["state"], j.get("error")))
+    print("sample job in the container: %.1f s" % (time.monotonic() - t2))
+    st, _, lst = common.request(front, "GET", "/v1/jobs/%s/artifacts" % body["id"], token=tok)
+    arts = json.loads(lst)["artifacts"]
+
+    want = local_hashes(cli, os.path.join(sample, "job.json"), os.path.join(tmp, "local"))
+    compared = 0
+    report = None
+    for a in arts:
+        st, hd, data = common.request(front, "GET", a["url"], token=tok, timeout=60)
+        h = hashlib.sha256(data).hexdigest()
+        c.check(st == 200 and h == a["sha256"], "%s downloads with its listed sha256" % a["name"])
+        if a["name"] == "report.json":
+            report = json.loads(data)
+        if a["name"] in SKIP or re.match(r"(.*/)?verify.*\.png$", a["name"]):
+            continue
+        c.check(a["name"] in want, "%s is also an artifact of the local bake" % a["name"])
+        if a["name"] in want:
+            c.check(h == want[a["name"]], "%s: sha256 in the container %s = local bake %s"
+                    % (a["name"], h[:16], want[a["name"]][:16]))
+            compared += 1
+    local_only = sorted(set(want) - {a["name"] for a in arts} - SKIP)
+    c.check(not local_only, "every artifact of the local bake came from the container too: %s" % local_only)
+    c.check(compared >= 10, "%d artifacts compared by sha256 (the sample has more than 10)" % compared)
+    v = (report or {}).get("verify", {})
+    c.check(v.get("status") == "passed", "POV-Ray verification inside the container: %s" % json.dumps(v)[:600])
+    print("container: %d artifacts equal to the local bake, verify %s" % (compared, v.get("status")))
+
+
 def main():
     cli, src = os.path.abspath(sys.argv[1]), os.path.abspath(sys.argv[2])
     docker = docker_cli()
@@ -183,86 +273,8 @@ def main():
         build(docker, ctx, "docker/nginx.Dockerfile", nginx_image)
         print("image build: procbake %.0f s, nginx %.0f s" % (t_build, time.monotonic() - t1))
 
-        tokens = os.path.join(tmp, "tokens.txt")
-        with open(tokens, "w") as f:
-            f.write("%s alice\n" % common.TOKENS["alice"])
-        os.chmod(tokens, 0o644)
-        port_d, port_n = common.free_port(), common.free_port()
-        seccomp = os.path.join(src, "docker", "seccomp-bwrap.json")
-        # The options docker/README.md documents; no --privileged, every capability dropped.
-        run([docker, "run", "-d", "--pull=never", "--name", names[0], "--network", "host", "--read-only", "--tmpfs", "/tmp",
-             "--cap-drop", "ALL", "--security-opt", "no-new-privileges:true",
-             "--security-opt", "seccomp=" + seccomp, "--security-opt", "systempaths=unconfined",
-             "-v", tokens + ":/run/secrets/procbake_tokens:ro", image,
-             "procbaked", "--listen", "127.0.0.1:%d" % port_d, "--data", "/data",
-             "--tokens", "/run/secrets/procbake_tokens"])
-        conf = os.path.join(tmp, "nginx.conf")
-        with open(conf, "w") as f:
-            f.write(nginx_conf(src, port_n, port_d))
-        os.chmod(conf, 0o644)
-        run([docker, "run", "-d", "--pull=never", "--name", names[1], "--network", "host",
-             "-v", conf + ":/etc/nginx/nginx.conf:ro", nginx_image])
-
-        front = type("Front", (), {"port": port_n})()
-        deadline, st = time.time() + 60, None
-        while time.time() < deadline:
-            try:
-                st, _, _ = common.request(front, "GET", "/healthz", timeout=2)
-                if st == 200:
-                    break
-            except OSError:
-                pass
-            time.sleep(0.3)
-        c.check(st == 200, "procbaked answers /healthz through nginx (127.0.0.1:%d): %s" % (port_n, st))
-        if st != 200:
-            for n in names:
-                print(run([docker, "logs", n], check=False).stderr[-2000:])
-            c.done()
-
-        # The sample job through nginx, as a client would send it.
-        sample = os.path.join(src, "scripts", "sample")
-        with open(os.path.join(sample, "job.json"), "rb") as f:
-            job = f.read()
-        images = {}
-        for part in ("texture", "heightfield", "labels"):  # the images the job names
-            name = json.loads(job).get(part)
-            if name:
-                with open(os.path.join(sample, name), "rb") as f:
-                    images[part] = f.read()
-        tok = common.TOKENS["alice"]
-        t2 = time.monotonic()
-        st, _, body = common.submit(front, job, images, token=tok)
-        c.check(st == 202, "sample job accepted through nginx: %s %s" % (st, body))
-        if st != 202:
-            c.done()
-        j = common.wait_state(front, body["id"], token=tok, timeout=600)
-        c.check(j["state"] == "succeeded", "sample job succeeded in the container: %s %s" % (j["state"], j.get("error")))
-        print("sample job in the container: %.1f s" % (time.monotonic() - t2))
-        st, _, lst = common.request(front, "GET", "/v1/jobs/%s/artifacts" % body["id"], token=tok)
-        arts = json.loads(lst)["artifacts"]
-
-        want = local_hashes(cli, os.path.join(sample, "job.json"), os.path.join(tmp, "local"))
-        compared = 0
-        report = None
-        for a in arts:
-            st, hd, data = common.request(front, "GET", a["url"], token=tok, timeout=60)
-            h = hashlib.sha256(data).hexdigest()
-            c.check(st == 200 and h == a["sha256"], "%s downloads with its listed sha256" % a["name"])
-            if a["name"] == "report.json":
-                report = json.loads(data)
-            if a["name"] in SKIP or re.match(r"(.*/)?verify.*\.png$", a["name"]):
-                continue
-            c.check(a["name"] in want, "%s is also an artifact of the local bake" % a["name"])
-            if a["name"] in want:
-                c.check(h == want[a["name"]], "%s: sha256 in the container %s = local bake %s"
-                        % (a["name"], h[:16], want[a["name"]][:16]))
-                compared += 1
-        local_only = sorted(set(want) - {a["name"] for a in arts} - SKIP)
-        c.check(not local_only, "every artifact of the local bake came from the container too: %s" % local_only)
-        c.check(compared >= 10, "%d artifacts compared by sha256 (the sample has more than 10)" % compared)
-        v = (report or {}).get("verify", {})
-        c.check(v.get("status") == "passed", "POV-Ray verification inside the container: %s" % json.dumps(v)[:600])
-        print("container: %d artifacts equal to the local bake, verify %s" % (compared, v.get("status")))
+        front = start_front(docker, src, tmp, image, nginx_image, names)
+        sample_matches_local(cli, src, tmp, front)
     finally:
         for n in names:
             subprocess.run([docker, "rm", "-f", "-v", n], capture_output=True, timeout=120)
