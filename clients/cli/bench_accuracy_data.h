@@ -48,7 +48,7 @@ struct Settings {
     bool quick = false;
     int threads = 1;
     int size = 1024;  // output pixels per axis of every row but the 4 Mpx ones
-    int runs = 5;  // interleaved repetitions of every setting
+    int runs = 7;  // interleaved repetitions of every setting
     int noise_runs = 8;  // back-to-back runs of the base setting (the noise row)
     int error_pixels = 16384;  // sparse pixels of every error figure
     std::string out = "docs";
@@ -77,7 +77,9 @@ struct Fit {
 /// whose cheaper setting took more CPU than the dearer one by more than `noise` (relative).
 std::vector<std::string> inversions(const JobData& d, double noise);
 
-/// The noise row's relative spread (max − min) / min, 0 when the job has none.
+/// The job's noise level, relative: the larger of the noise row's spread (max − min) / min
+/// (back to back) and the spread between the rows that measure the base setting itself
+/// under different knobs (the same bake, interleaved among the others); 0 when neither.
 double noise_of(const JobData& d);
 
 Fit fit_model(const std::vector<JobData>& data);

@@ -90,8 +90,10 @@ void method(std::ostringstream& o, const Settings& st)
          "first run takes over 6 s CPU run "
          "once. The *noise* row runs the base "
       << st.noise_runs
-      << " times back to back: its relative spread is the noise level against which the ordering check below "
-         "judges.\n"
+      << " times back to back. The noise level against which the ordering check below judges is the larger of "
+         "that row's relative spread and the spread between the rows that bake the base setting itself under "
+         "different knobs (marked *base*: the same bake, measured interleaved among the others — interleaving "
+         "moves a bake's CPU time more than repeating it does).\n"
       << "- **Interpolation mode** changes the look, not only the accuracy: its error is the distance from the "
          "job's intended mode.\n\n";
 }

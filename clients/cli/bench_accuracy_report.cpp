@@ -36,10 +36,19 @@ Spread spread_of(const std::vector<double>& v)
 
 double noise_of(const JobData& d)
 {
-    for (const Row& r : d.rows)
-        if (r.knob == "noise" && r.cpu_ms_mp.min > 0)
-            return r.cpu_ms_mp.spread / r.cpu_ms_mp.min;
-    return 0;
+    double noise = 0, lo = 0, hi = 0;
+    for (const Row& r : d.rows) {
+        if (!(r.cpu_ms_mp.min > 0))
+            continue;
+        if (r.knob == "noise")
+            noise = std::max(noise, r.cpu_ms_mp.spread / r.cpu_ms_mp.min);
+        else if (r.base && swept(r)) {
+            // The base measured under each knob: equal work, so their mins differ by noise only.
+            lo = lo > 0 ? std::min(lo, r.cpu_ms_mp.min) : r.cpu_ms_mp.min;
+            hi = std::max(hi, r.cpu_ms_mp.min);
+        }
+    }
+    return lo > 0 ? std::max(noise, (hi - lo) / lo) : noise;
 }
 
 std::vector<std::string> inversions(const JobData& d, double noise)
