@@ -158,7 +158,9 @@ try {
   const buf = png(W, Hh, (x, y) => blocks[(x < W / 2 ? 0 : 1) + (y < Hh / 2 ? 0 : 2)]);
   const n0 = Number(await page.locator("#after").getAttribute("data-previews"));
   await page.locator("#file").setInputFiles({ name: "blocks.png", mimeType: "image/png", buffer: buf });
-  await page.waitForFunction((n) => Number(document.getElementById("after").dataset.previews) > n, n0, { timeout: 30000 });
+  // (and the new preview decoded: the counter moves when its src is set, before the load)
+  await page.waitForFunction((n) => Number(document.getElementById("after").dataset.previews) > n &&
+    document.getElementById("after").complete && document.getElementById("after").naturalWidth > 0, n0, { timeout: 30000 });
   const pv = await page.evaluate(() => ({ w: document.getElementById("after").naturalWidth, h: document.getElementById("after").naturalHeight,
     err: document.getElementById("error").textContent, stale: document.getElementById("after").dataset.stale }));
   check(pv.w <= 512 && pv.h <= 512 && pv.w > 320 && Math.abs(pv.w / pv.h - 1.6) < 0.01 && pv.err === "" && pv.stale === "0",
