@@ -49,14 +49,26 @@ std::optional<Problem> HttpService::Impl::finished_job(const JobRow& row)
                        ": artifacts exist only once the job has succeeded");
 }
 
+std::optional<JobRow> HttpService::Impl::succeeded_own_job(const std::string& id, httplib::Response& res)
+{
+    auto row = own_job(id);
+    if (!row) {
+        send_problem(res, not_found(id));
+        return std::nullopt;
+    }
+    if (auto p = finished_job(*row)) {
+        send_problem(res, *p);
+        return std::nullopt;
+    }
+    return row;
+}
+
 void HttpService::Impl::list_artifacts(const httplib::Request& req, httplib::Response& res)
 {
     std::string id = req.matches[1];
-    auto row = own_job(id);
+    auto row = succeeded_own_job(id, res);
     if (!row)
-        return send_problem(res, not_found(id));
-    if (auto p = finished_job(*row))
-        return send_problem(res, *p);
+        return;
     json list = json::array();
     for (const auto& a : ctx.store.artifacts(id))
         list.push_back({{"name", a.name},
@@ -190,11 +202,9 @@ std::string HttpService::Impl::tar_header(const std::string& name, uint64_t size
 void HttpService::Impl::get_archive(const httplib::Request& req, httplib::Response& res)
 {
     std::string id = req.matches[1];
-    auto row = own_job(id);
+    auto row = succeeded_own_job(id, res);
     if (!row)
-        return send_problem(res, not_found(id));
-    if (auto p = finished_job(*row))
-        return send_problem(res, *p);
+        return;
     // Every file opened now, as get_artifact does (no symlink at any step, a regular
     // file of the stored size); the descriptors live as long as the response.
     struct Entry {

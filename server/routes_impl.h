@@ -54,6 +54,8 @@ struct HttpService::Impl {
 
     // routes_artifacts.cpp.
     std::optional<Problem> finished_job(const JobRow& row);
+    /// The caller's succeeded job `id`; otherwise the 404/409 is sent and nullopt returned.
+    std::optional<JobRow> succeeded_own_job(const std::string& id, httplib::Response& res);
     void list_artifacts(const httplib::Request& req, httplib::Response& res);
     static bool is_safe_artifact_name(const std::string& name);
     void get_artifact(const httplib::Request& req, httplib::Response& res);

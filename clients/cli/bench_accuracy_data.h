@@ -59,6 +59,9 @@ struct Settings {
 /// /proc/loadavg's 1, 5 and 15 minute figures, "unknown" where it cannot be read.
 std::string load_average();
 
+/// printf-style formatting of one number (the tables' cells).
+std::string fmt(const char* f, double v);
+
 struct JobData {
     BenchJob* bj = nullptr;
     Plan plan;  // of the base at Settings::size

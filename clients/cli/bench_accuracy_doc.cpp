@@ -11,12 +11,6 @@ namespace procbake::bench_accuracy {
 
 namespace {
 
-std::string fmt(const char* f, double v)
-{
-    char buf[64];
-    std::snprintf(buf, sizeof buf, f, v);
-    return buf;
-}
 
 std::string first_line(const char* path, const char* prefix)
 {

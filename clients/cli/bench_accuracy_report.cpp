@@ -9,14 +9,14 @@
 
 namespace procbake::bench_accuracy {
 
-namespace {
-
 std::string fmt(const char* f, double v)
 {
     char buf[64];
     std::snprintf(buf, sizeof buf, f, v);
     return buf;
 }
+
+namespace {
 
 // Rows of the knobs the plot and the recommendations compare (one output size).
 bool swept(const Row& r)
