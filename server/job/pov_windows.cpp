@@ -1,3 +1,4 @@
+#include <utility>
 #include <algorithm>
 #include <cmath>
 
@@ -84,8 +85,9 @@ std::string povray_windows_command(const PovMosaic& m)
     return s;
 }
 
-Result<std::vector<ImageDiff>> compare_mosaic_png16(const std::string& render_path, const std::string& reference_path,
-                                                    const std::vector<PovWindow>& windows, const PovMosaic& m)
+// The render and the reference, decoded as data (no colour conversion), for the compares below.
+static Result<std::pair<Image, Image>> read_render_and_reference(const std::string& render_path,
+                                                                 const std::string& reference_path)
 {
     auto a = read_image(render_path, "render", Decode::data);
     if (!a)
@@ -93,6 +95,16 @@ Result<std::vector<ImageDiff>> compare_mosaic_png16(const std::string& render_pa
     auto b = read_image(reference_path, "reference", Decode::data);
     if (!b)
         return b.error();
+    return std::pair<Image, Image>{std::move(*a), std::move(*b)};
+}
+
+Result<std::vector<ImageDiff>> compare_mosaic_png16(const std::string& render_path, const std::string& reference_path,
+                                                    const std::vector<PovWindow>& windows, const PovMosaic& m)
+{
+    auto ab = read_render_and_reference(render_path, reference_path);
+    if (!ab)
+        return ab.error();
+    const Image *a = &ab->first, *b = &ab->second;
     if (a->width != m.width || a->height != m.height || windows.size() != m.x0.size())
         return Error{ErrorKind::invalid_input, "render",
                      render_path + ": " + std::to_string(a->width) + "x" + std::to_string(a->height) +
@@ -184,23 +196,19 @@ Image quantize_texture16(const Image& texture, bool* exact)
 
 Result<ImageDiff> compare_png16(const std::string& render_path, const std::string& reference_path)
 {
-    auto a = read_image(render_path, "render", Decode::data);
-    if (!a)
-        return a.error();
-    auto b = read_image(reference_path, "reference", Decode::data);
-    if (!b)
-        return b.error();
+    auto ab = read_render_and_reference(render_path, reference_path);
+    if (!ab)
+        return ab.error();
+    const Image *a = &ab->first, *b = &ab->second;
     return compare_images(*a, *b, kVerifyToleranceLsb16, 3);
 }
 
 Result<ImageDiff> compare_png16(const std::string& render_path, const std::string& reference_path, const PovWindow& w)
 {
-    auto a = read_image(render_path, "render", Decode::data);
-    if (!a)
-        return a.error();
-    auto b = read_image(reference_path, "reference", Decode::data);
-    if (!b)
-        return b.error();
+    auto ab = read_render_and_reference(render_path, reference_path);
+    if (!ab)
+        return ab.error();
+    const Image *a = &ab->first, *b = &ab->second;
     if (a->width != b->width || a->height != b->height || w.x0 < 0 || w.y0 < 0 || w.x1 > a->width || w.y1 > a->height ||
         w.x0 >= w.x1 || w.y0 >= w.y1)
         return Error{ErrorKind::invalid_input, "window", "window outside the images compared"};
