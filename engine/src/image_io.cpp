@@ -347,15 +347,6 @@ Result<Image> read(const Source& src, const std::string& field, Decode decode, c
     return img;
 }
 
-/// SPEC §8 quantisation to `max_code` = 2^bits − 1; NaN becomes 0.
-double quantize(double v, double max_code)
-{
-    if (std::isnan(v))
-        return 0.0;
-    v = std::clamp(v, 0.0, 1.0);
-    return std::floor(v * max_code + 0.5);
-}
-
 const char* oiio_colorspace_name(ColorSpace cs)
 {
     switch (cs) {
@@ -407,10 +398,19 @@ Result<Image> read_image_memory(std::string_view bytes, const std::string& field
     return read(Source{nullptr, bytes}, field, decode, limits);
 }
 
+double quantize(double v, double max_code)
+{
+    if (std::isnan(v))
+        return 0.0;
+    v = std::clamp(v, 0.0, 1.0);
+    return std::floor(v * max_code + 0.5);
+}
+
 uint16_t quantize16(double v)
 {
     return static_cast<uint16_t>(quantize(v, 65535.0));
 }
+
 
 struct ImageStreamWriter::Impl {
     std::unique_ptr<ImageOutput> out;
@@ -453,11 +453,11 @@ Error write_error(const std::string& plugin, const std::string& msg, const std::
 Status ImageStreamWriter::open(const std::string& path, int width, int height, int channels, FileFormat format,
                                ColorSpace colorspace)
 {
-    return open_impl(path, nullptr, width, height, channels, format, colorspace);
+    return open_impl(path, nullptr, width, height, channels, format, colorspace, kPngCompressionLevel);
 }
 
 Status ImageStreamWriter::open_impl(const std::string& path, void* proxy, int width, int height, int channels,
-                                    FileFormat format, ColorSpace colorspace)
+                                    FileFormat format, ColorSpace colorspace, int png_level)
 {
     abandon();
     if (width < 1 || height < 1 || channels < 1 || channels > 4)
@@ -507,7 +507,7 @@ Status ImageStreamWriter::open_impl(const std::string& path, void* proxy, int wi
     spec.attribute("oiio:ColorSpace", oiio_colorspace_name(colorspace));
     if (png) {
         spec.attribute("oiio:UnassociatedAlpha", 1);  // values are straight alpha: no division
-        spec.attribute("png:compressionLevel", kPngCompressionLevel);
+        spec.attribute("png:compressionLevel", std::clamp(png_level, 0, 9));
         spec.attribute("png:filter", kPngFilterUp);
     } else {
         spec.attribute("compression", "zip");
@@ -577,7 +577,8 @@ Status ImageStreamWriter::write_rows(int y0, int y1, const float* rows)
             if (m->format == FileFormat::png8) {
                 m->buf8.resize(n);
                 for (size_t i = 0; i < n; ++i)
-                    m->buf8[i] = static_cast<uint8_t>(code_of(i));
+                    m->buf8[i] =
+                        srgb && i % nc < colour_channels ? srgb8_code(src[i]) : static_cast<uint8_t>(code_of(i));
                 ok = m->out->write_scanlines(a, b, 0, TypeDesc::UINT8, m->buf8.data());
             } else {
                 m->buf16.resize(n);
@@ -659,14 +660,15 @@ Status write_image(const std::string& path, const Image& img, FileFormat format,
     return w.close();
 }
 
-Result<std::string> encode_image(const Image& img, FileFormat format, ColorSpace colorspace)
+Result<std::string> encode_image(const Image& img, FileFormat format, ColorSpace colorspace, int png_level)
 {
     if (Status s = check_image(img); !s)
         return s.error();
     std::vector<unsigned char> bytes;
     OIIO::Filesystem::IOVecOutput proxy(bytes);
     ImageStreamWriter w;
-    if (Status s = w.open_impl("memory", &proxy, img.width, img.height, img.channels, format, colorspace); !s)
+    if (Status s = w.open_impl("memory", &proxy, img.width, img.height, img.channels, format, colorspace, png_level);
+        !s)
         return s.error();
     if (Status s = w.write_rows(0, img.height, img.pixels.data()); !s)
         return s.error();
