@@ -380,10 +380,8 @@ class Bench:
                     ", ".join("%s %.2f×" % (r[0], r[3]) for r in rows) + " (shared 2-core machine)")
 
     # --- 7. preview latency -------------------------------------------------------------
-    def preview(self):
-        self.md += ["## POST /v1/preview, 512², 4 clients", ""]
-        side = 128 if self.q else 512
-        per_client = 3 if self.q else 25
+    def _daemon(self):
+        """Starts procbaked on 127.0.0.1 (fresh data dir); returns (process, port)."""
         data = os.path.join(self.work, "daemon")
         shutil.rmtree(data, ignore_errors=True)
         os.makedirs(data)
@@ -393,75 +391,124 @@ class Bench:
         log = open(os.path.join(self.work, "procbaked.log"), "wb")
         proc = subprocess.Popen([self.daemon, "--listen", "127.0.0.1:%d" % port, "--data", data,
                                  "--insecure-no-auth", "--max-previews", "4"], stdout=log, stderr=log)
+        deadline = time.time() + 20
+        while True:
+            try:
+                c = http.client.HTTPConnection("127.0.0.1", port, timeout=1)
+                c.request("GET", "/healthz")
+                if c.getresponse().status == 200:
+                    return proc, port
+            except OSError:
+                pass
+            if time.time() > deadline or proc.poll() is not None:
+                proc.kill()
+                raise RuntimeError("procbaked did not start")
+            time.sleep(0.1)
+
+    @staticmethod
+    def _multipart(job, texture):
+        boundary = "pb" + uuid.uuid4().hex
+        body = b""
+        for name, fn, blob, ct in (("job", "job.json", json.dumps(job).encode(), "application/json"),
+                                   ("texture", "texture.png", texture, "image/png")):
+            body += b"--" + boundary.encode() + b"\r\n"
+            body += ('Content-Disposition: form-data; name="%s"; filename="%s"\r\n' % (name, fn)).encode()
+            body += ("Content-Type: %s\r\n\r\n" % ct).encode() + blob + b"\r\n"
+        body += b"--" + boundary.encode() + b"--\r\n"
+        return body, {"Content-Type": "multipart/form-data; boundary=" + boundary}
+
+    @staticmethod
+    def _cpu_s(pid):
+        """utime + stime of a process (every thread), seconds."""
+        with open("/proc/%d/stat" % pid) as f:
+            fields = f.read().rsplit(")", 1)[1].split()
+        return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
+
+    def _preview_round(self, proc, port, bodies, clients):
+        """`clients` threads post their share of `bodies` (fresh connection each). Returns
+        sorted latencies, wall span and the daemon's CPU seconds over the round."""
+        lat, errors = [], []
+        lock = threading.Lock()
+
+        def client(mine):
+            for body, headers in mine:
+                t0 = time.perf_counter()
+                c = http.client.HTTPConnection("127.0.0.1", port, timeout=30)
+                c.request("POST", "/v1/preview", body=body, headers=headers)
+                r = c.getresponse()
+                payload = r.read()
+                dt = time.perf_counter() - t0
+                c.close()
+                with lock:
+                    (lat if r.status == 200 and payload[:4] == b"\x89PNG" else errors).append(
+                        dt if r.status == 200 else r.status)
+
+        ts = [threading.Thread(target=client, args=(bodies[k::clients],)) for k in range(clients)]
+        cpu0, t0 = self._cpu_s(proc.pid), time.perf_counter()
+        for t in ts:
+            t.start()
+        for t in ts:
+            t.join()
+        span, cpu = time.perf_counter() - t0, self._cpu_s(proc.pid) - cpu0
+        if errors or not lat:
+            raise RuntimeError("preview errors: %s" % errors)
+        return sorted(lat), span, cpu
+
+    def preview(self):
+        """4 clients post previews of the sample job (LUT). "slider moves": every request
+        changes one material coef or the blend's f2 H to a value no other request uses, as
+        a tuning page does (inputs and tiles unchanged, nothing repeats exactly);
+        "identical": the same request every time. CPU ms per preview = the daemon's CPU
+        time over the round / requests, which load on the machine hardly changes."""
+        self.md += ["## POST /v1/preview, 512², 4 clients", ""]
+        side = 128 if self.q else 512
+        per_client = 3 if self.q else 25
+        clients = 4
+        base = self.sample_job(side, lut=True)
+        base["texture"] = "texture.png"  # LUT tiles are 2-D: the sample has no heightfield (SPEC §5)
+        with open(os.path.join(self.work, "texture.png"), "rb") as f:
+            texture = f.read()
+        n = clients * per_client
+
+        def moved(k):  # request k: a value of one slider no other request has
+            j = copy.deepcopy(base)
+            x = 0.2 + 0.6 * (k + 0.5) / n
+            if k % 5 == 4:
+                j["blend"]["f2"]["H"] = round(0.5 + x, 6)
+            else:
+                j["materials"][k % 4]["coef"] = round(x, 6)
+            return j
+
+        rounds = [("slider moves (every request different)", [self._multipart(moved(k), texture) for k in range(n)]),
+                  ("identical requests", [self._multipart(base, texture)] * n)]
+        proc, port = self._daemon()
+        rows = []
         try:
-            deadline = time.time() + 20
-            while True:
-                try:
-                    c = http.client.HTTPConnection("127.0.0.1", port, timeout=1)
-                    c.request("GET", "/healthz")
-                    if c.getresponse().status == 200:
-                        break
-                except OSError:
-                    pass
-                if time.time() > deadline or proc.poll() is not None:
-                    raise RuntimeError("procbaked did not start")
-                time.sleep(0.1)
-            job = self.sample_job(side, lut=True)
-            job["texture"] = "texture.png"  # LUT tiles are 2-D: the sample has no heightfield (SPEC §5)
-            boundary = "pb" + uuid.uuid4().hex
-            body = b""
-            for name, fn, blob, ct in (("job", "job.json", json.dumps(job).encode(), "application/json"),
-                                       ("texture", "texture.png", open(os.path.join(self.work, "texture.png"), "rb").read(), "image/png")):
-                body += b"--" + boundary.encode() + b"\r\n"
-                body += ('Content-Disposition: form-data; name="%s"; filename="%s"\r\n' % (name, fn)).encode()
-                body += ("Content-Type: %s\r\n\r\n" % ct).encode() + blob + b"\r\n"
-            body += b"--" + boundary.encode() + b"--\r\n"
-            headers = {"Content-Type": "multipart/form-data; boundary=" + boundary}
-            lat, errors = [], []
-            lock = threading.Lock()
-
-            def client():
-                for _ in range(per_client):
-                    t0 = time.perf_counter()
-                    c = http.client.HTTPConnection("127.0.0.1", port, timeout=30)
-                    c.request("POST", "/v1/preview", body=body, headers=headers)
-                    r = c.getresponse()
-                    payload = r.read()
-                    dt = time.perf_counter() - t0
-                    c.close()
-                    with lock:
-                        if r.status == 200 and payload[:4] == b"\x89PNG":
-                            lat.append(dt)
-                        else:
-                            errors.append(r.status)
-
-            # One warm-up request, then 4 clients at once.
-            c = http.client.HTTPConnection("127.0.0.1", port, timeout=30)
-            c.request("POST", "/v1/preview", body=body, headers=headers)
-            c.getresponse().read()
-            ts = [threading.Thread(target=client) for _ in range(4)]
-            t0 = time.perf_counter()
-            for t in ts:
-                t.start()
-            for t in ts:
-                t.join()
-            span = time.perf_counter() - t0
+            self._preview_round(proc, port, [self._multipart(base, texture)], 1)  # warm-up: tiles built once
+            for name, bodies in rounds:
+                lat, span, cpu = self._preview_round(proc, port, bodies, clients)
+                p50 = lat[len(lat) // 2]
+                p99 = lat[min(len(lat) - 1, int(round(0.99 * (len(lat) - 1))))]
+                rows.append((name, lat, span, cpu, p50, p99))
         finally:
             proc.terminate()
             proc.wait(timeout=10)
-        if errors or not lat:
-            raise RuntimeError("preview errors: %s" % errors)
-        lat.sort()
-        p50 = lat[len(lat) // 2]
-        p99 = lat[min(len(lat) - 1, int(round(0.99 * (len(lat) - 1))))]
-        self.md += ["The sample job (LUT tiles, fractal interpolation) at %d², refined PNG returned; "
-                    "procbaked on 127.0.0.1 (`--insecure-no-auth --max-previews 4`), 4 client threads × %d requests, "
-                    "a fresh connection each." % (side, per_client), "",
-                    "| requests | p50 | p99 | max | throughput |", "|---|---|---|---|---|",
-                    "| %d | %.1f ms | %.1f ms | %.1f ms | %.1f previews/s |" % (len(lat), p50 * 1e3, p99 * 1e3, lat[-1] * 1e3, len(lat) / span), ""]
+        self.md += ["The sample job (LUT tiles, fractal interpolation) at %d², refined 8-bit PNG returned; "
+                    "procbaked on 127.0.0.1 (`--insecure-no-auth --max-previews 4`), %d client threads × %d requests, "
+                    "a fresh connection each, after one warm-up request. Slider moves: each request sets one material "
+                    "coef or `blend.f2.H` to a value no other request uses. CPU per preview: the daemon's CPU time "
+                    "over the round / requests (load on the shared machine stretches latency, hardly this)."
+                    % (side, clients, per_client), "",
+                    "| requests | kind | p50 | p99 | max | throughput | CPU per preview |", "|---|---|---|---|---|---|---|"]
+        for name, lat, span, cpu, p50, p99 in rows:
+            self.md.append("| %d | %s | %.1f ms | %.1f ms | %.1f ms | %.1f previews/s | %.1f ms |" % (
+                len(lat), name, p50 * 1e3, p99 * 1e3, lat[-1] * 1e3, len(lat) / span, cpu * 1e3 / len(lat)))
+        self.md.append("")
         if not self.q:
+            _, _, _, cpu, p50, p99 = rows[0]
             self.target("preview 512² p50 < 50 ms and p99 < 150 ms with 4 clients", p50 < 0.05 and p99 < 0.15,
-                        "p50 %.1f ms, p99 %.1f ms" % (p50 * 1e3, p99 * 1e3))
+                        "slider moves: p50 %.1f ms, p99 %.1f ms, %.1f ms CPU per preview" % (
+                            p50 * 1e3, p99 * 1e3, cpu * 1e3 / n))
 
     def write(self):
         head = ["# Performance", "",

@@ -109,6 +109,10 @@ std::vector<Option> options(ServerConfig& c)
     num("preview-max-side", "preview output side", i32(c.preview_max_side), 16, 512);
     num("max-previews", "previews at once (503)", i32(c.max_previews), 1, 64);
     num("preview-timeout", "seconds a preview may bake", i32(c.preview_timeout_s), 1, 600);
+    num("preview-cache-mb", "MiB of decoded preview inputs kept for the next preview (0: off)", i32(c.preview_cache_mb),
+        0, 65536);
+    num("preview-cache-entries", "decoded preview inputs kept at most (least recently used go first)",
+        i32(c.preview_cache_entries), 1, 4096);
     return o;
 }
 

@@ -69,6 +69,10 @@ struct ServerConfig {
     int preview_max_side = 512;
     int max_previews = 2;  ///< at once → 503
     int preview_timeout_s = 20;
+    /// Decoded preview inputs kept between previews (server/preview_cache.h): pixel
+    /// bytes (MiB; 0: off) and images, least recently used first out.
+    int preview_cache_mb = 256;
+    int preview_cache_entries = 32;
 };
 
 enum class ParseOutcome {

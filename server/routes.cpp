@@ -220,7 +220,8 @@ void HttpService::Impl::preview(const httplib::Request& req, httplib::Response& 
     }
     if (auto p = guard.read_body(reader, body))
         return send_problem(res, *p);
-    if (auto p = parse_submission(std::move(body), t_ctx.content_type, true, ctx.cfg, decode_budget, sub))
+    PreviewCache* cache = preview_cache.max_bytes() > 0 ? &preview_cache : nullptr;
+    if (auto p = parse_submission(std::move(body), t_ctx.content_type, true, ctx.cfg, decode_budget, sub, cache))
         return send_problem(res, *p);
     Job job = sub.job;
     job.outputs = OutputSet{};  // refined only

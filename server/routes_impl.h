@@ -15,6 +15,7 @@
 
 #include "decode_guard.h"
 #include "http_guard.h"
+#include "preview_cache.h"
 #include "problem.h"
 #include "routes.h"
 
@@ -26,13 +27,20 @@ struct HttpService::Impl {
     HeadWatchdog head_watchdog;
     RequestGuard guard;
     DecodeBudget decode_budget;
+    PreviewCache preview_cache;  ///< decoded preview inputs, by their bytes' hash
     int bound_port = 0;
     int listen_fd = -1;
     std::atomic<int> previews{0};
     std::atomic<uint64_t> requests_by_class[6] = {};
     std::atomic<uint64_t> rejected_overload{0};
 
-    explicit Impl(ServiceContext c) : ctx(c), guard(c.cfg, c.tokens), decode_budget(c.cfg.max_decode_pixels) {}
+    explicit Impl(ServiceContext c)
+        : ctx(c),
+          guard(c.cfg, c.tokens),
+          decode_budget(c.cfg.max_decode_pixels),
+          preview_cache(int64_t(c.cfg.preview_cache_mb) << 20, c.cfg.preview_cache_entries)
+    {
+    }
 
     using json = nlohmann::json;
 

@@ -47,6 +47,13 @@ void HttpService::Impl::metrics(const httplib::Request&, httplib::Response& res)
     m << "# HELP procbake_rejected_decode_budget_total Decodes refused by max-decode-pixels (413 or 503).\n"
       << "# TYPE procbake_rejected_decode_budget_total counter\n"
       << "procbake_rejected_decode_budget_total " << decode_budget.refused() << "\n";
+    m << "# HELP procbake_preview_cache_total Preview input decodes skipped (hit) or done (miss).\n"
+      << "# TYPE procbake_preview_cache_total counter\n"
+      << "procbake_preview_cache_total{result=\"hit\"} " << preview_cache.hits() << "\n"
+      << "procbake_preview_cache_total{result=\"miss\"} " << preview_cache.misses() << "\n";
+    m << "# HELP procbake_preview_cache Decoded preview inputs held now.\n# TYPE procbake_preview_cache gauge\n"
+      << "procbake_preview_cache{of=\"bytes\"} " << preview_cache.bytes() << "\n"
+      << "procbake_preview_cache{of=\"entries\"} " << preview_cache.entries() << "\n";
     m << "# HELP procbake_storage_low 1 while no job starts for lack of space on the data folder.\n"
       << "# TYPE procbake_storage_low gauge\n"
       << "procbake_storage_low " << (ctx.storage.low() ? 1 : 0) << "\n";

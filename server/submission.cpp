@@ -202,8 +202,9 @@ std::optional<Problem> parse_job_part(const std::string& text, bool preview, con
 
 // One image part the job names: header checks (size limits, the output size that follows
 // from the texture) before anything is decoded, then the decode.
-std::optional<Problem> read_image_part(const char* key, std::string& bytes, bool preview, const ServerConfig& cfg,
-                                       const ParseLimits& limits, DecodeBudget& budget, Submission& sub)
+std::optional<Problem> read_image_part(const char* key, std::string& bytes, const std::string& sha, bool preview,
+                                       const ServerConfig& cfg, const ParseLimits& limits, DecodeBudget& budget,
+                                       PreviewCache* cache, Submission& sub)
 {
     auto info = probe_image_memory(bytes, key);
     if (!info)
@@ -249,23 +250,30 @@ std::optional<Problem> read_image_part(const char* key, std::string& bytes, bool
     // width × height; then the decode waits for its pixels in the process-wide budget.
     if (auto truncated = check_png_data(bytes, key))
         return problem(422, "invalid-input", "Invalid input", key, *truncated);
-    Problem refused;
-    auto ticket = budget.acquire(int64_t(info->width) * info->height, key, kDecodeWait, refused);
-    if (!ticket)
-        return refused;
-    sub.decoded.push_back(std::move(ticket));
     Decode decode = Decode::data;
     if (std::string(key) == "texture")
         parse_decode(sub.job.colorspace, &decode);
-    auto img = read_image_memory(bytes, key, decode, rl);
-    if (!img)
-        return from_error(img.error());
+    const std::string cache_key = PreviewCache::key(key, static_cast<int>(decode), sha);
+    std::shared_ptr<const Image> img = cache ? cache->find(cache_key) : nullptr;
+    if (!img) {
+        Problem refused;
+        auto ticket = budget.acquire(int64_t(info->width) * info->height, key, kDecodeWait, refused);
+        if (!ticket)
+            return refused;
+        sub.decoded.push_back(std::move(ticket));
+        auto decoded = read_image_memory(bytes, key, decode, rl);
+        if (!decoded)
+            return from_error(decoded.error());
+        img = std::make_shared<const Image>(std::move(*decoded));
+        if (cache)
+            cache->insert(cache_key, img);
+    }
     if (std::string(key) == "texture") {
-        sub.texture = std::move(*img);
+        sub.texture = std::move(img);
     } else if (std::string(key) == "heightfield") {
-        sub.heightfield = std::move(*img);
+        sub.heightfield = std::move(img);
     } else {
-        sub.labels = std::move(*img);
+        sub.labels = std::move(img);
     }
     std::string file = std::string(key) + ext;
     sub.doc[key] = file;
@@ -316,7 +324,8 @@ std::optional<Problem> parse_preview_query(const std::string& region, const std:
 }
 
 std::optional<Problem> parse_submission(std::string body, const std::string& content_type, bool preview,
-                                        const ServerConfig& cfg, DecodeBudget& budget, Submission& sub)
+                                        const ServerConfig& cfg, DecodeBudget& budget, Submission& sub,
+                                        PreviewCache* cache)
 {
     std::string boundary;
     if (auto p = parse_boundary(content_type, boundary))
@@ -361,8 +370,9 @@ std::optional<Problem> parse_submission(std::string body, const std::string& con
         if (!named)
             continue;
         std::string& bytes = it->second->data;
-        hash_input += std::string(key) + "\n" + sha256_hex(bytes) + "\n";
-        if (auto p = read_image_part(key, bytes, preview, cfg, limits, budget, sub))
+        const std::string sha = sha256_hex(bytes);
+        hash_input += std::string(key) + "\n" + sha + "\n";
+        if (auto p = read_image_part(key, bytes, sha, preview, cfg, limits, budget, cache, sub))
             return p;
     }
     if (!sub.texture)

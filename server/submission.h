@@ -4,6 +4,7 @@
 /// body has already been read under the byte cap (httplib's own streaming multipart
 /// parser buffers part headers without bound).
 #include <map>
+#include <memory>
 #include <optional>
 #include <string>
 #include <vector>
@@ -15,6 +16,7 @@
 #include "engine/refine.h"
 #include "job/job_spec.h"
 #include "decode_guard.h"
+#include "preview_cache.h"
 #include "problem.h"
 
 namespace procbake {
@@ -33,7 +35,8 @@ struct Submission {
     Job job;  ///< image paths empty or the client's names (never opened)
     nlohmann::json doc;  ///< the job as sent, image keys rewritten to server files
     std::map<std::string, std::string> files;  ///< server file name → bytes
-    std::optional<Image> texture, heightfield, labels;
+    /// Decoded, immutable; shared with the preview cache when a preview found them there.
+    std::shared_ptr<const Image> texture, heightfield, labels;
     nlohmann::json plan;
     std::string body_sha;  ///< over part names and contents, not the boundary
     std::vector<DecodeBudget::Ticket> decoded;  ///< the decode budget the images hold
@@ -55,8 +58,11 @@ std::optional<Problem> parse_preview_query(const std::string& region, const std:
 /// original Content-Type; `preview` applies the preview's output limits instead of the
 /// job limits. Images are checked from their headers (and a PNG's data for truncation)
 /// before each decode takes its pixels from `budget`; `sub` holds them until destroyed.
-/// Threads: any; reads `cfg` only.
+/// `cache` (previews): decoded images are looked up there by their bytes' hash before any
+/// decode (a hit takes nothing from `budget`) and kept there after one; the header
+/// checks run either way. Threads: any; reads `cfg` only.
 std::optional<Problem> parse_submission(std::string body, const std::string& content_type, bool preview,
-                                        const ServerConfig& cfg, DecodeBudget& budget, Submission& sub);
+                                        const ServerConfig& cfg, DecodeBudget& budget, Submission& sub,
+                                        PreviewCache* cache = nullptr);
 
 }  // namespace procbake

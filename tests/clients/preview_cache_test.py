@@ -1,0 +1,123 @@
+#!/usr/bin/env python3
+"""The decoded-input cache of POST /v1/preview (issue 17 item 4), over real loopback HTTP.
+
+Two daemons: one with the cache (at most 2 entries), one with it off (--preview-cache-mb 0,
+every preview decoded cold). Each preview from the cached daemon must be byte for byte the
+PNG the uncached daemon returns for the same request (both encode the same way), a repeat
+must hit (procbake_preview_cache_total in /metrics), and a changed input must never be
+served from a stale entry: one texel of the texture, one material coef and the job's
+colour space (another decode of the same bytes) each change the preview. The bounds hold:
+entries never exceed --preview-cache-entries (least recently used out first) and an image
+over --preview-cache-mb is not kept.
+usage: preview_cache_test.py PROCBAKED SOURCE_DIR"""
+import json
+import os
+import re
+import sys
+
+here = os.path.dirname(os.path.abspath(__file__))
+sys.path.insert(0, os.path.join(here, "..", "service"))
+import common  # noqa: E402
+
+c = common.Checker("preview_cache_test")
+COLOURS = [(0x30, 0x50, 0xa0), (0xc0, 0xa8, 0x70), (0x4a, 0x7a, 0x30), (0x7a, 0x70, 0x68)]
+
+
+def texture(changed=None, side=24):
+    """side² texels in four bands of the sample's material colours; `changed` = (x, y): that
+    texel one code brighter in red."""
+    def pixel(x, y):
+        r, g, b = COLOURS[(x + 2 * y) * 4 // (3 * side) % 4]
+        return (r + 1, g, b) if (x, y) == changed else (r, g, b)
+    return common.png(side, side, pixel)
+
+
+def preview(d, job, tex):
+    body, ctype = common.multipart([("job", "job.json", json.dumps(job).encode(), "application/json"),
+                                    ("texture", "texture.png", tex, "image/png")])
+    st, _, png = common.request(d, "POST", "/v1/preview", body, {"Content-Type": ctype}, timeout=120)
+    c.check(st == 200 and png[:4] == b"\x89PNG", "preview 200: %s %s" % (st, png[:300]))
+    return png
+
+
+def cache_metrics(d):
+    st, _, text = common.request(d, "GET", "/metrics")
+    text = text.decode()
+    out = {}
+    for key in ("result=\"hit\"", "result=\"miss\"", "of=\"bytes\"", "of=\"entries\""):
+        m = re.search(r"^procbake_preview_cache(?:_total)?\{%s\} (\d+)$" % re.escape(key), text, re.M)
+        out[key.split("=")[1].strip('"')] = int(m.group(1)) if m else None
+    return out
+
+
+def main():
+    procbaked, src = os.path.abspath(sys.argv[1]), sys.argv[2]
+    with open(os.path.join(src, "scripts", "sample", "job.json")) as f:
+        job = json.load(f)
+    job.update({"texture": "texture.png", "output": {"scale": 4}, "outputs": ["refined"]})
+    tmp = common.tmpdir("procbake-preview-cache-")
+    warm = common.Daemon(procbaked, os.path.join(tmp, "warm"), auth=False, args=["--preview-cache-entries", "2"])
+    cold = common.Daemon(procbaked, os.path.join(tmp, "cold"), auth=False, args=["--preview-cache-mb", "0"])
+    small = common.Daemon(procbaked, os.path.join(tmp, "small"), auth=False, args=["--preview-cache-mb", "1"])
+    try:
+        for d in (warm, cold, small):
+            os.makedirs(d.data)
+            d.start()
+        tex, tex_texel = texture(), texture(changed=(5, 7))
+        coef = json.loads(json.dumps(job))
+        coef["materials"][3]["coef"] = job["materials"][3]["coef"] + 0.05
+        linear = dict(job, colorspace="linear")
+
+        first = preview(warm, job, tex)
+        again = preview(warm, job, tex)
+        m = cache_metrics(warm)
+        c.check(m["miss"] == 1 and m["hit"] == 1, "first preview decodes, the repeat hits: %s" % m)
+        c.check(first == again, "a cache hit gives the bytes of the cold preview")
+        c.check(first == preview(cold, job, tex), "cached daemon = uncached daemon, same request")
+
+        cases = [("one texel of the texture", job, tex_texel, "miss"), ("one material coef", coef, tex, "hit"),
+                 ("the job's colour space", linear, tex, "miss")]
+        for name, j, t, expect in cases:
+            before = cache_metrics(warm)
+            got = preview(warm, j, t)
+            after = cache_metrics(warm)
+            c.check(after[expect] == before[expect] + 1, "%s: the texture lookup is a %s: %s -> %s" %
+                    (name, expect, before, after))
+            c.check(got != first, "%s changed: the preview changes (no stale entry)" % name)
+            c.check(got == preview(cold, j, t), "%s changed: cached daemon = uncached daemon" % name)
+
+        # Three images went in (tex, tex_texel, tex as linear): at most 2 stay. The coef case
+        # used tex after tex_texel, so tex_texel was the least recently used: decoded again.
+        m = cache_metrics(warm)
+        c.check(m["entries"] == 2, "entries bounded by --preview-cache-entries 2: %s" % m)
+        texel_cold = preview(cold, job, tex_texel)
+        before = cache_metrics(warm)
+        c.check(preview(warm, job, tex_texel) == texel_cold, "evicted and decoded again: the cold bytes")
+        after = cache_metrics(warm)
+        c.check(after["miss"] == before["miss"] + 1, "the least recently used entry was evicted: %s -> %s" %
+                (before, after))
+        # tex_texel pushed out tex (then the least recently used); tex as linear stayed.
+        c.check(preview(warm, linear, tex) == preview(cold, linear, tex) and
+                cache_metrics(warm)["hit"] == after["hit"] + 1, "the more recently used entry stayed")
+
+        # 300² texels x 4 floats = 1.44 MB > 1 MiB: never kept.
+        big = texture(side=300)
+        small_job = dict(job, output={"width": 64, "height": 64})
+        small_job.pop("lut")  # a 300² period makes tiles over the preview's LUT cap
+        a, b = preview(small, small_job, big), preview(small, small_job, big)
+        m = cache_metrics(small)
+        c.check(a == b and m["miss"] == 2 and m["hit"] == 0 and m["bytes"] == 0 and m["entries"] == 0,
+                "an image over --preview-cache-mb is not kept: %s" % m)
+        # The cache's footprint is what its gauge says: the tiny textures' pixels.
+        c.check(0 < cache_metrics(warm)["bytes"] <= 2 * 24 * 24 * 4 * 4, "bytes gauge: %s" % cache_metrics(warm))
+    finally:
+        for d in (warm, cold, small):
+            d.stop()
+        if c.failed:
+            print(warm.tail())
+        common.cleanup(tmp)
+    c.done()
+
+
+if __name__ == "__main__":
+    main()
