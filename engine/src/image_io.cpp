@@ -203,7 +203,7 @@ std::vector<float> code_table(size_t codes, bool srgb)
 }
 
 /// Expands texels that hold `k` channels at the start of each 4-float slot to RGBA.
-void expand_to_rgba(std::vector<float>& px, int k)
+void expand_to_rgba(FloatBuffer& px, int k)
 {
     for (size_t i = 0; i < px.size(); i += 4) {
         float* p = &px[i];
@@ -226,8 +226,7 @@ void expand_to_rgba(std::vector<float>& px, int k)
 }
 
 /// Finds the first non-finite value among the first `k` channels of each 4-float slot.
-bool find_non_finite(const std::vector<float>& px, int width, int k, const std::string& field, const char* what,
-                     Error* err)
+bool find_non_finite(const FloatBuffer& px, int width, int k, const std::string& field, const char* what, Error* err)
 {
     for (size_t i = 0; i < px.size(); i += 4) {
         for (int c = 0; c < k; ++c) {

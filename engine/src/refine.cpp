@@ -262,9 +262,11 @@ bool refine_stage(const Context& cx, const Sources& src, const BakeOptions& opt,
     const Plan& plan = res.plan;
     const Region reg = res.region;
     const size_t nm = cx.job->materials.size();
-    res.refined = Image(reg.width(), reg.height(), plan.has_alpha ? 4 : 3, ColorSpace::linear);
+    // Unset, not zero-filled: bake_row writes every pixel of both (refine_test's poison
+    // test checks), and the rows' threads first-touch the pages.
+    res.refined = Image(reg.width(), reg.height(), plan.has_alpha ? 4 : 3, ColorSpace::linear, Image::uninitialized);
     if (plan.eval_height)
-        heights = Image(hreg.width(), hreg.height(), 1, ColorSpace::data);
+        heights = Image(hreg.width(), hreg.height(), 1, ColorSpace::data, Image::uninitialized);
     const int threads = std::max(1, opt.threads);
     std::vector<Counters> per_thread(threads, zero_counters(nm));
     bool finished = parallel_rows(hreg.height(), threads, opt.progress, per_thread, [&](int r0, int r1, Counters& cnt) {
@@ -285,7 +287,7 @@ bool refine_stage(const Context& cx, const Sources& src, const BakeOptions& opt,
 Image normal_map(const Image& heights, const Region& hreg, const Region& reg, int out_w, int out_h, double kx,
                  double ky, int threads)
 {
-    Image normal(reg.width(), reg.height(), 3, ColorSpace::data);
+    Image normal(reg.width(), reg.height(), 3, ColorSpace::data, Image::uninitialized);
     auto h = [&](int x, int y) { return static_cast<double>(heights.at(x - hreg.x0, y - hreg.y0)[0]); };
     fan_out_rows(reg.height(), std::min(threads, reg.height() / 16), [&](int row) {
         const int y = reg.y0 + row;
@@ -308,7 +310,7 @@ Image normal_map(const Image& heights, const Region& hreg, const Region& reg, in
 // The part `reg` of `img`, which covers `from` ⊇ reg.
 Image crop(const Image& img, const Region& from, const Region& reg)
 {
-    Image out(reg.width(), reg.height(), img.channels, img.colorspace);
+    Image out(reg.width(), reg.height(), img.channels, img.colorspace, Image::uninitialized);
     for (int y = 0; y < reg.height(); ++y)
         for (int x = 0; x < reg.width(); ++x)
             for (int c = 0; c < img.channels; ++c)

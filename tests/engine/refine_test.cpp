@@ -408,3 +408,60 @@ TEST_CASE("prebuilt LUT tiles are used as they are; a list that does not fit is 
     CHECK(std::memcmp(again->refined.pixels.data(), strip->refined.pixels.data(),
                       strip->refined.pixels.size() * sizeof(float)) == 0);
 }
+
+TEST_CASE("every pixel of a bake is written: buffers poisoned at allocation keep no poison", "[refine][buffer]")
+{
+    // The output, height and normal images are allocated without zero fill
+    // (Image::uninitialized); with poisoning on, a pixel the bake forgot holds the poison
+    // NaN instead of a plausible 0.
+    set_buffer_poison(true);
+    struct Off {
+        ~Off() { set_buffer_poison(false); }
+    } off;
+    auto poisoned = [](const Image& img) {
+        size_t n = 0;
+        for (float v : img.pixels) {
+            uint32_t b;
+            std::memcpy(&b, &v, 4);
+            n += b == kBufferPoison;
+        }
+        return n;
+    };
+    Image tex = checker(10, 7);
+    Job j = two_material_job();
+    j.output.scale = 3;
+    j.outputs.height = j.outputs.normal = true;
+    BakeInputs in{&tex, nullptr, nullptr};
+    for (bool lut : {false, true}) {
+        j.lut = lut ? std::optional<LutSpec>(LutSpec::with_size(32, 32)) : std::nullopt;
+        for (Region reg : {Region{0, 0, 30, 21}, Region{0, 0, 1, 1}, Region{29, 20, 30, 21}, Region{3, 5, 17, 6},
+                           Region{7, 0, 8, 21}}) {
+            for (int threads : {1, 3}) {
+                INFO("lut " << lut << " region x [" << reg.x0 << ", " << reg.x1 << ") y [" << reg.y0 << ", " << reg.y1
+                            << ") threads " << threads);
+                BakeOptions o;
+                o.threads = threads;
+                o.region = reg;
+                auto r = bake(j, in, o);
+                REQUIRE(r.ok());
+                REQUIRE(r->refined.width == reg.width());
+                CHECK(poisoned(r->refined) == 0);
+                CHECK(poisoned(r->height) == 0);
+                CHECK(poisoned(r->normal) == 0);
+            }
+        }
+    }
+    // Above kHugeBufferBytes (the huge-page mapping): 1024 x 1032 RGB floats are 12 MiB.
+    Job big = two_material_job();
+    big.interpolation.mode = InterpMode::bilinear;
+    big.output = {};
+    big.output.width = 1024;
+    big.output.height = 1032;
+    big.output.stretch = true;
+    big.outputs.height = true;
+    auto r = bake(big, in, BakeOptions{});
+    REQUIRE(r.ok());
+    REQUIRE(r->refined.pixels.size() * sizeof(float) >= kHugeBufferBytes);
+    CHECK(poisoned(r->refined) == 0);
+    CHECK(poisoned(r->height) == 0);
+}

@@ -2,10 +2,12 @@
 /// Image: a W×H grid of float texels, interleaved channels, row 0 at the top.
 /// Texel (i, j) holds the value at texture-space point (i + 0.5, j + 0.5) (SPEC §1).
 /// Values are linear light unless `colorspace` says otherwise; they are not clamped.
+#include <algorithm>
 #include <cstddef>
 #include <cstdint>
 #include <string>
-#include <vector>
+
+#include "engine/buffer.h"
 
 namespace procbake {
 
@@ -22,15 +24,26 @@ struct Image {
     int height = 0;
     int channels = 0;
     ColorSpace colorspace = ColorSpace::linear;
-    std::vector<float> pixels;  ///< width*height*channels floats
+    FloatBuffer pixels;  ///< width*height*channels floats
+
+    /// Tag of the constructor that leaves the pixels unset (see engine/buffer.h).
+    struct Uninitialized {};
+    static constexpr Uninitialized uninitialized{};
 
     Image() = default;
-    Image(int w, int h, int c, ColorSpace cs = ColorSpace::linear)
+    /// Every pixel 0.
+    Image(int w, int h, int c, ColorSpace cs = ColorSpace::linear) : Image(w, h, c, cs, uninitialized)
+    {
+        std::fill(pixels.begin(), pixels.end(), 0.0f);
+    }
+    /// Pixels unset: for writers that set every value (the bake's output, heights,
+    /// normals), so no thread zero-fills and the writers first-touch the pages.
+    Image(int w, int h, int c, ColorSpace cs, Uninitialized)
         : width(w),
           height(h),
           channels(c),
           colorspace(cs),
-          pixels(static_cast<size_t>(w) * static_cast<size_t>(h) * static_cast<size_t>(c), 0.0f)
+          pixels(static_cast<size_t>(w) * static_cast<size_t>(h) * static_cast<size_t>(c))
     {
     }
     bool empty() const { return width <= 0 || height <= 0 || channels <= 0; }

@@ -1,0 +1,63 @@
+#pragma once
+/// Storage for large float buffers (images, heights, normals): an allocator that does not
+/// zero-fill, so the threads that write a buffer are the first to touch its pages.
+/// Allocations of kHugeBufferBytes or more are 2 MiB-aligned anonymous mappings with
+/// madvise(MADV_HUGEPAGE): on a system with transparent huge pages in `madvise` mode a
+/// 64 MiB output then takes ~32 page faults instead of ~16384. Smaller ones use operator new.
+/// Threads: allocate/deallocate are thread-safe. Contents after allocation are unspecified
+/// (zero or, with set_buffer_poison(true), the poison NaN): the writer must set every value.
+#include <cstddef>
+#include <cstdint>
+#include <new>
+#include <utility>
+#include <vector>
+
+namespace procbake {
+
+/// Buffers of at least this many bytes get their own huge-page mapping.
+inline constexpr size_t kHugeBufferBytes = size_t(4) << 20;
+
+/// The bit pattern new buffers are filled with while poisoning is on: a NaN no
+/// arithmetic produces (quiet NaNs from arithmetic carry payload 0).
+inline constexpr uint32_t kBufferPoison = 0x7fa0deadu;
+
+/// Test hook: while on, every buffer allocated is filled with kBufferPoison words (so a
+/// value nobody wrote shows as a NaN with that payload). Off by default; costs one
+/// relaxed load per allocation.
+void set_buffer_poison(bool on);
+
+/// Raw storage behind BufferAllocator; `bytes` > 0. Throws std::bad_alloc when the system
+/// has no memory, as operator new does.
+void* buffer_allocate(size_t bytes);
+void buffer_deallocate(void* p, size_t bytes) noexcept;
+
+/// A std::allocator replacement whose value-less construct() default-initialises: for a
+/// float, vector(n) and resize(n) leave the values unset instead of writing zeros.
+/// construct with a value (vector(n, 0.0f), assign, push_back) behaves as usual.
+template <typename T>
+struct BufferAllocator {
+    using value_type = T;
+    BufferAllocator() = default;
+    template <typename U>
+    BufferAllocator(const BufferAllocator<U>&) noexcept
+    {
+    }
+    T* allocate(size_t n) { return static_cast<T*>(buffer_allocate(n * sizeof(T))); }
+    void deallocate(T* p, size_t n) noexcept { buffer_deallocate(p, n * sizeof(T)); }
+    template <typename U>
+    void construct(U* p) noexcept
+    {
+        ::new (static_cast<void*>(p)) U;
+    }
+    template <typename U, typename... A>
+    void construct(U* p, A&&... a)
+    {
+        ::new (static_cast<void*>(p)) U(std::forward<A>(a)...);
+    }
+    friend bool operator==(const BufferAllocator&, const BufferAllocator&) { return true; }
+};
+
+/// The pixels of an Image.
+using FloatBuffer = std::vector<float, BufferAllocator<float>>;
+
+}  // namespace procbake

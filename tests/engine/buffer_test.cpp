@@ -1,0 +1,75 @@
+// The float buffer allocator (engine/buffer.h): no zero fill, huge-page mappings above
+// the threshold, the poison fill the bake tests use to find values nobody wrote.
+#include <catch2/catch.hpp>
+
+#include <cmath>
+#include <cstdint>
+#include <cstring>
+
+#include "engine/buffer.h"
+#include "engine/image.h"
+
+using namespace procbake;
+
+namespace {
+
+uint32_t bits(float v)
+{
+    uint32_t b;
+    std::memcpy(&b, &v, 4);
+    return b;
+}
+
+struct Poison {
+    Poison() { set_buffer_poison(true); }
+    ~Poison() { set_buffer_poison(false); }
+};
+
+}  // namespace
+
+TEST_CASE("the poison pattern is a NaN that arithmetic does not produce", "[buffer]")
+{
+    float p;
+    std::memcpy(&p, &kBufferPoison, 4);
+    CHECK(std::isnan(p));
+    const float zero = 0.0f;
+    CHECK(bits(zero / zero) != kBufferPoison);
+    CHECK(bits(std::nanf("")) != kBufferPoison);
+}
+
+TEST_CASE("a poisoned new buffer holds the poison in every value, small and huge", "[buffer]")
+{
+    Poison on;
+    for (size_t n : {size_t(1), size_t(1000), kHugeBufferBytes / 4 - 1, kHugeBufferBytes / 4 + 12345}) {
+        INFO("floats " << n);
+        FloatBuffer b(n);
+        size_t poisoned = 0;
+        for (float v : b)
+            poisoned += bits(v) == kBufferPoison;
+        CHECK(poisoned == n);
+    }
+    // An Image built with the zero-filling constructor is all zeros all the same.
+    Image z(700, 600, 4, ColorSpace::linear);
+    size_t zeros = 0;
+    for (float v : z.pixels)
+        zeros += bits(v) == 0;
+    CHECK(zeros == z.pixels.size());
+}
+
+TEST_CASE("huge buffers are 2 MiB-aligned and hold what is written to them", "[buffer]")
+{
+    const size_t n = kHugeBufferBytes / 4 * 3 + 7;  // 12 MiB and a bit: not a whole number of huge pages
+    FloatBuffer b(n);
+    CHECK(reinterpret_cast<uintptr_t>(b.data()) % (size_t(2) << 20) == 0);
+    for (size_t i = 0; i < n; ++i)
+        b[i] = static_cast<float>(i % 4099);
+    size_t same = 0;
+    for (size_t i = 0; i < n; ++i)
+        same += b[i] == static_cast<float>(i % 4099);
+    CHECK(same == n);
+    // Copies and moves keep the values (the allocator is stateless).
+    FloatBuffer c = b;
+    CHECK(c == b);
+    FloatBuffer d = std::move(c);
+    CHECK(d == b);
+}
