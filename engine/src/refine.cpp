@@ -130,9 +130,10 @@ void pixel_rgb(const Context& cx, const Sources& src, Counters& cnt, RowScratch&
 
 // The error of the job behind (cx, src) against `reference` (evaluated directly) on
 // sparse pixels. Positions depend on the reference's seed only, so every setting of a
-// job is measured on the same pixels.
+// job is measured on the same pixels. Pixels split by stride across `threads`; their
+// differences are accumulated in pixel order, so the figure does not depend on it.
 Result<ErrorStats> estimate_against(const Context& cx, const Sources& src, const Job& reference, const BakeInputs& in,
-                                    int pixels)
+                                    int pixels, int threads)
 {
     if (pixels < 1 || pixels > 1000000)
         return invalid("accuracy_pixels", "accuracy_pixels " + std::to_string(pixels) + ": must be in [1, 1000000]");
@@ -146,20 +147,30 @@ Result<ErrorStats> estimate_against(const Context& cx, const Sources& src, const
                                         std::to_string(plan.out_w) + "x" + std::to_string(plan.out_h));
     Sources rsrc = make_sources(reference, *rplan);
     Context rcx = make_context(reference, *rplan, in, nullptr);
-    Counters scratch = zero_counters(cx.job->materials.size());
-    Counters rscratch = zero_counters(reference.materials.size());
-    RowScratch rs;
+    std::vector<std::array<double, 3>> diff(static_cast<size_t>(pixels));
+    // At least 64 pixels a thread: below, starting a thread costs more than it saves.
+    const int nt = std::min(std::max(1, threads), std::max(1, pixels / 64));
+    fan_out(nt, [&](int id) {
+        // Evaluation counts of an estimate are not reported: scratch.
+        Counters scratch = zero_counters(cx.job->materials.size());
+        Counters rscratch = zero_counters(reference.materials.size());
+        RowScratch rs;
+        for (int i = id; i < pixels; i += nt) {
+            auto q = sample_point(reference.seed ^ 0xacc0ull, i, plan.out_w, plan.out_h);
+            int x = std::min(plan.out_w - 1, static_cast<int>(q[0]));
+            int y = std::min(plan.out_h - 1, static_cast<int>(q[1]));
+            float a[3], b[3];
+            pixel_rgb(cx, src, scratch, rs, x, y, a);
+            pixel_rgb(rcx, rsrc, rscratch, rs, x, y, b);
+            for (int c = 0; c < 3; ++c)
+                diff[static_cast<size_t>(i)][static_cast<size_t>(c)] = static_cast<double>(a[c]) - b[c];
+        }
+    });
     ErrorStats e;
     e.name = "accuracy";
-    for (int i = 0; i < pixels; ++i) {
-        auto q = sample_point(reference.seed ^ 0xacc0ull, i, plan.out_w, plan.out_h);
-        int x = std::min(plan.out_w - 1, static_cast<int>(q[0])), y = std::min(plan.out_h - 1, static_cast<int>(q[1]));
-        float a[3], b[3];
-        pixel_rgb(cx, src, scratch, rs, x, y, a);
-        pixel_rgb(rcx, rsrc, rscratch, rs, x, y, b);
-        for (int c = 0; c < 3; ++c)
-            accumulate(e, static_cast<double>(a[c]) - b[c]);
-    }
+    for (const auto& d : diff)
+        for (double v : d)
+            accumulate(e, v);
     finish(e);
     return e;
 }
@@ -330,29 +341,34 @@ bool lut_error_stage(const Context& cx, const BakeFunctions& f, const BakeOption
     const Plan& plan = *cx.plan;
     constexpr int kSamples = 4096;
     out.clear();
-    uint64_t li = 0;
-    auto tile_error = [&](const LutTile& t, const Pattern& p, std::array<double, 2> off, bool r) {
-        ErrorStats e;
-        e.name = t.name;
+    // Each tile against its function: one tile per thread at a time, each tile's sum in
+    // its own sample order, so the figures do not depend on the thread count.
+    struct TileCheck {
+        const LutTile* tile;
+        const Pattern* pattern;
+        std::array<double, 2> off;
+        bool r;
+    };
+    std::vector<TileCheck> checks;
+    for (int m : plan.materials_used)
+        checks.push_back({f.lut.material_lut[m], &f.direct.material[m], f.direct.material_offset[m], false});
+    if (plan.eval_f2)
+        checks.push_back({f.lut.f2_lut, &f.direct.f2, f.direct.f2_offset, false});
+    if (plan.eval_r)
+        checks.push_back({f.lut.r_lut, &f.direct.r, {0.5, 0.5}, true});
+    out.resize(checks.size());
+    fan_out_rows(static_cast<int>(checks.size()), threads, [&](int k) {
+        const TileCheck& t = checks[static_cast<size_t>(k)];
+        ErrorStats& e = out[static_cast<size_t>(k)];
+        e.name = t.tile->name;
         for (int i = 0; i < kSamples; ++i) {
-            auto q = sample_point(job.seed + li, i, plan.tex_w, plan.tex_h);
-            double qx = q[0] + off[0], qy = q[1] + off[1];
-            if (r) {
-                qx = q[0] * job.interpolation.scale + off[0];
-                qy = q[1] * job.interpolation.scale + off[1];
-            }
-            accumulate(e, sample_lut(t, qx, qy) - pattern_value(p, qx, qy, 0.0, 2));
+            auto q = sample_point(job.seed + static_cast<uint64_t>(k), i, plan.tex_w, plan.tex_h);
+            const double sc = t.r ? job.interpolation.scale : 1.0;
+            const double qx = q[0] * sc + t.off[0], qy = q[1] * sc + t.off[1];
+            accumulate(e, sample_lut(*t.tile, qx, qy) - pattern_value(*t.pattern, qx, qy, 0.0, 2));
         }
         finish(e);
-        ++li;
-        return e;
-    };
-    for (int m : plan.materials_used)
-        out.push_back(tile_error(*f.lut.material_lut[m], f.direct.material[m], f.direct.material_offset[m], false));
-    if (plan.eval_f2)
-        out.push_back(tile_error(*f.lut.f2_lut, f.direct.f2, f.direct.f2_offset, false));
-    if (plan.eval_r)
-        out.push_back(tile_error(*f.lut.r_lut, f.direct.r, {0.5, 0.5}, true));
+    });
 
     // Whole pixels against the direct bake of the same job: every pixel of the whole
     // output (whatever the region: a streamed bake measures once) up to
@@ -374,9 +390,11 @@ bool lut_error_stage(const Context& cx, const BakeFunctions& f, const BakeOption
         std::vector<Counters> per_thread(threads, zero_counters(job.materials.size()));
         const bool finished =
             parallel_rows(plan.out_h, threads, still_wanted, per_thread, [&](int r0, int r1, Counters& cnt) {
+                // One row of each bake, reused across the block's rows (bake_row sets every pixel).
+                Image a(plan.out_w, 1, ch, ColorSpace::linear, Image::uninitialized), none;
+                Image b(plan.out_w, 1, ch, ColorSpace::linear, Image::uninitialized);
                 for (int y = r0; y < r1; ++y) {
                     const Region row{0, y, plan.out_w, y + 1};
-                    Image a(plan.out_w, 1, ch, ColorSpace::linear), b(plan.out_w, 1, ch, ColorSpace::linear), none;
                     bake_row(cx, f.lut, cnt, y, row, row, a, none);
                     bake_row(cx, f.direct, cnt, y, row, row, b, none);
                     ErrorStats& pe = part[static_cast<size_t>(y)];
@@ -488,7 +506,8 @@ Result<BakeResult> bake(const Job& job, const BakeInputs& in, const BakeOptions&
 
     if (opt.accuracy_reference) {
         t0 = StageClock{};
-        auto acc = estimate_against(cx, src, *opt.accuracy_reference, in, opt.accuracy_pixels);
+        auto acc =
+            estimate_against(cx, src, *opt.accuracy_reference, in, opt.accuracy_pixels, std::max(1, opt.threads));
         if (!acc)
             return acc.error();
         res.accuracy = std::move(*acc);
@@ -509,7 +528,7 @@ Result<ErrorStats> estimate_error(const Job& job, const BakeInputs& in, const Jo
     if (tiles)
         build_tiles(job, *plan, src, std::max(1, threads), luts, src);
     Context cx = make_context(job, *plan, in, nullptr);
-    return estimate_against(cx, src, reference, in, pixels);
+    return estimate_against(cx, src, reference, in, pixels, std::max(1, threads));
 }
 
 }  // namespace procbake

@@ -465,3 +465,55 @@ TEST_CASE("every pixel of a bake is written: buffers poisoned at allocation keep
     CHECK(poisoned(r->refined) == 0);
     CHECK(poisoned(r->height) == 0);
 }
+
+TEST_CASE("error figures (each LUT tile, whole pixels, the accuracy estimate) are the same for 1, 2 and 7 threads",
+          "[refine][determinism][lut]")
+{
+    Image tex = checker(16, 12);
+    Job j = two_material_job();
+    j.lut = LutSpec::with_size(64, 64);
+    j.period = {PeriodMode::given, 4, 4};
+    const Job ref = [&] {
+        Job r = j;
+        r.lut.reset();
+        return r;
+    }();
+    BakeInputs in{&tex, nullptr, nullptr};
+    std::vector<BakeResult> rs;
+    for (int threads : {1, 2, 7}) {
+        BakeOptions o;
+        o.threads = threads;
+        o.accuracy_reference = &ref;
+        o.accuracy_pixels = 999;
+        auto r = bake(j, in, o);
+        REQUIRE(r.ok());
+        REQUIRE(r->accuracy);
+        rs.push_back(std::move(*r));
+    }
+    const BakeResult& one = rs[0];
+    // One figure per tile, in the tiles' order, then "bake".
+    REQUIRE(one.lut_errors.size() == one.luts.size() + 1);
+    for (size_t k = 0; k < one.luts.size(); ++k) {
+        CHECK(one.lut_errors[k].name == one.luts[k]->name);
+        CHECK(one.lut_errors[k].samples == 4096);
+        CHECK(one.lut_errors[k].rmse > 0);
+    }
+    CHECK(one.lut_errors.back().name == "bake");
+    CHECK(one.accuracy->samples == 3 * 999);
+    for (const BakeResult& r : rs) {
+        REQUIRE(r.lut_errors.size() == one.lut_errors.size());
+        for (size_t k = 0; k < r.lut_errors.size(); ++k) {
+            INFO(r.lut_errors[k].name);
+            CHECK(r.lut_errors[k].rmse == one.lut_errors[k].rmse);
+            CHECK(r.lut_errors[k].max == one.lut_errors[k].max);
+            CHECK(r.lut_errors[k].samples == one.lut_errors[k].samples);
+        }
+        CHECK(r.accuracy->rmse == one.accuracy->rmse);
+        CHECK(r.accuracy->max == one.accuracy->max);
+    }
+    // The standalone estimate on 3 threads: the same numbers as the bake's.
+    auto alone = estimate_error(j, in, ref, 999, LutEvaluation::tiles, 3);
+    REQUIRE(alone);
+    CHECK(alone->rmse == one.accuracy->rmse);
+    CHECK(alone->max == one.accuracy->max);
+}
