@@ -440,6 +440,14 @@ int run_bench(Settings st)
     jobs.push_back(std::move(*s));
     jobs.push_back(smooth_job());
     jobs.push_back(labels_job());
+    if (!st.only.empty()) {
+        std::erase_if(jobs, [&](const BenchJob& j) { return j.name != st.only; });
+        if (jobs.empty()) {
+            std::fprintf(stderr, "procbake: bench accuracy: --job \"%s\": must be sample, smooth or labels\n",
+                         st.only.c_str());
+            return 2;
+        }
+    }
     std::vector<JobData> data(jobs.size());
     for (size_t i = 0; i < jobs.size(); ++i)
         if (Status m = measure_job(jobs[i], st, data[i]); !m) {
@@ -505,6 +513,8 @@ int cmd_bench(const std::vector<std::string>& args)
             st.out = args[++i];
         else if (a == "--sample" && has_value)
             st.sample = args[++i];
+        else if (a == "--job" && has_value)
+            st.only = args[++i];
         else if (a == "--threads" && has_value) {
             if (!int_arg(a, args[++i], 1, 256, &st.threads))
                 return 2;

@@ -53,6 +53,7 @@ struct Settings {
     int error_pixels = 16384;  // sparse pixels of every error figure
     std::string out = "docs";
     std::string sample;
+    std::string only;  // --job NAME: measure that job alone (experiments; the doc wants all three)
     std::string load_at_start;  // load_average() when the run began
 };
 

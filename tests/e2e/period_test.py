@@ -1,7 +1,8 @@
 #!/usr/bin/env python3
 """Issue 13 end to end through the CLI: a LUT bake stands for the direct bake of the same
 job (`procbake compare` of their refined.exr stays within the max report.json states, plus
-two half-float roundings of the EXRs), on the sample and on a texture generated here; the
+two half-float roundings of the EXRs), on the sample, on a texture generated here and on one
+the project did not make (Blender's fabric_diffuse.png, from Debian's blender-data); the
 default period reports one repeat and no warning; a small period warns (report and CLI);
 with wrap repeat and the default period the refined output tiles (seams, below).
 
@@ -34,6 +35,11 @@ def bake(d, name, job):
     return json.load(open(os.path.join(d, name, "report.json"))), p.stderr
 
 
+OUTSIDE_SRC = "/usr/share/blender/scripts/addons/archimesh/images/fabric_diffuse.png"
+if not os.path.isfile(OUTSIDE_SRC):
+    raise SystemExit("FAIL " + OUTSIDE_SRC + " is missing: the outside texture comes with blender-data "
+                     "(scripts/deps.sh test installs blender)")
+
 with tempfile.TemporaryDirectory() as d:
     gen = os.path.join(d, "gen.png")
     tinypng.write(gen, 80, 50, lambda x, y: (int(127 + 100 * math.sin(x / 7.0)), int(127 + 100 * math.cos(y / 5.0 + x / 11.0)),
@@ -44,7 +50,12 @@ with tempfile.TemporaryDirectory() as d:
     gen_job = {"texture": gen, "output": {"scale": 4}, "interpolation": {"mode": "fractal"},
                "materials": [{"function": "rock", "coef": 0.7}], "blend": {"mode": "nonuniform"},
                "lut": {"density": 6}, "outputs": ["refined"], "seed": 5}
-    for name, job in (("sample", sample), ("generated", gen_job)):
+    # A texture the project did not make: Blender's own fabric texture (package blender-data,
+    # installed with blender by scripts/deps.sh), a 96x64 crop of its 512x512 photograph.
+    outside = os.path.join(d, "outside.png")
+    subprocess.run(["oiiotool", OUTSIDE_SRC, "--cut", "96x64+200+150", "-o", outside], check=True)
+    outside_job = dict(sample, texture=outside, output={"scale": 4})
+    for name, job in (("sample", sample), ("generated", gen_job), ("outside", outside_job)):
         rl, _ = bake(d, name + "_lut", job)
         dj = dict(job)
         del dj["lut"]
