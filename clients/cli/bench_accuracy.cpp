@@ -11,6 +11,7 @@
 // sparse pixels (BakeOptions::accuracy_reference); bench_accuracy_report.cpp writes them.
 #include "bench_accuracy.h"
 #include <malloc.h>
+#include <sched.h>
 
 #include <algorithm>
 #include <cmath>
@@ -420,8 +421,31 @@ Status measure_job(BenchJob& bj, const Settings& st, JobData& d)
     return {};
 }
 
+// With one bake thread, the bench pins itself (and the threads it starts) to the last CPU
+// it may run on: unpinned, the scheduler moved the bake between the two CPUs of this VM and
+// the same bake's per-pixel time was bimodal (65 or 88 ns on the smooth job, for all 7
+// runs of a setting); pinned, every setting came out unimodal. Returns that CPU, or -1.
+int pin_to_one_cpu(int threads)
+{
+    cpu_set_t allowed;
+    CPU_ZERO(&allowed);
+    if (threads != 1 || sched_getaffinity(0, sizeof allowed, &allowed) != 0)
+        return -1;
+    int last = -1;
+    for (int c = 0; c < CPU_SETSIZE; ++c)
+        if (CPU_ISSET(c, &allowed))
+            last = c;
+    if (last < 0)
+        return -1;
+    cpu_set_t one;
+    CPU_ZERO(&one);
+    CPU_SET(last, &one);
+    return sched_setaffinity(0, sizeof one, &one) == 0 ? last : -1;
+}
+
 int run_bench(Settings st)
 {
+    st.pinned_cpu = pin_to_one_cpu(st.threads);
     // Freed blocks stay in the heap (up to glibc's 32 MiB mmap ceiling, never trimmed):
     // the settings' bakes then reuse pages the first one touched. Otherwise whether a
     // 12 MB output buffer came from a fresh mmap (first-touch faults, ≈ 40 % of the

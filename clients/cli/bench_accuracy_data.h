@@ -55,6 +55,7 @@ struct Settings {
     std::string sample;
     std::string only;  // --job NAME: measure that job alone (experiments; the doc wants all three)
     std::string load_at_start;  // load_average() when the run began
+    int pinned_cpu = -1;  // the CPU the bench pinned itself to (1 bake thread), -1: not pinned
 };
 
 /// /proc/loadavg's 1, 5 and 15 minute figures, "unknown" where it cannot be read.

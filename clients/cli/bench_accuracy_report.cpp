@@ -42,8 +42,9 @@ double noise_of(const JobData& d)
             continue;
         if (r.knob == "noise")
             noise = std::max(noise, r.cpu_ms_mp.spread / r.cpu_ms_mp.min);
-        else if (r.base && swept(r)) {
-            // The base measured under each knob: equal work, so their mins differ by noise only.
+        if (r.knob == "noise" || (r.base && swept(r))) {
+            // The base measured under each knob and back to back (the noise row): equal work,
+            // so their mins differ by noise only.
             lo = lo > 0 ? std::min(lo, r.cpu_ms_mp.min) : r.cpu_ms_mp.min;
             hi = std::max(hi, r.cpu_ms_mp.min);
         }
