@@ -290,29 +290,34 @@ void octave_args(const Kernel& k, OctaveArgs* oa)
         }
 }
 
-// Σ weight_o · n_o (|n_o| with k.absolute) over every octave, two at a time.
+// sum + Σ weight_o · n_o (|n_o| with k.absolute) for the S octaves from o, in octave order.
+template <int D, int S, bool kPer>
+PB_INLINE __m512 add_octaves(const Regs& R, const Kernel& k, const OctaveArgs* oa, const __m512d* c, int o, __m512 sum)
+{
+    __m512 v[S];
+    octaves<D, S, kPer>(R, c, oa + o, v);
+    PB_EACH
+    {
+        if (k.absolute)
+            v[s] = _mm512_abs_ps(v[s]);
+        sum = _mm512_fmadd_ps(_mm512_set1_ps(k.weight[o + s]), v[s], sum);
+    }
+    return sum;
+}
+
+// Σ weight_o · n_o over every octave, three at a time (measured 10 % faster than two at a
+// time for 6 octaves; four at a time spills), the rest two or one at a time.
 template <int D, bool kPer>
 PB_INLINE __m512 octave_sum(const Regs& R, const Kernel& k, const OctaveArgs* oa, const __m512d* c)
 {
     __m512 sum = _mm512_setzero_ps();
     int o = 0;
-    for (; o + 2 <= k.count; o += 2) {
-        __m512 v[2];
-        octaves<D, 2, kPer>(R, c, oa + o, v);
-        if (k.absolute) {
-            v[0] = _mm512_abs_ps(v[0]);
-            v[1] = _mm512_abs_ps(v[1]);
-        }
-        sum = _mm512_fmadd_ps(_mm512_set1_ps(k.weight[o]), v[0], sum);
-        sum = _mm512_fmadd_ps(_mm512_set1_ps(k.weight[o + 1]), v[1], sum);
-    }
-    if (o < k.count) {
-        __m512 v[1];
-        octaves<D, 1, kPer>(R, c, oa + o, v);
-        if (k.absolute)
-            v[0] = _mm512_abs_ps(v[0]);
-        sum = _mm512_fmadd_ps(_mm512_set1_ps(k.weight[o]), v[0], sum);
-    }
+    for (; o + 3 <= k.count; o += 3)
+        sum = add_octaves<D, 3, kPer>(R, k, oa, c, o, sum);
+    if (k.count - o == 2)
+        sum = add_octaves<D, 2, kPer>(R, k, oa, c, o, sum);
+    else if (k.count - o == 1)
+        sum = add_octaves<D, 1, kPer>(R, k, oa, c, o, sum);
     return sum;
 }
 
