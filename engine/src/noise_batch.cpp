@@ -30,29 +30,70 @@
 #include "noise_dispatch.h"
 #include "noise_simd-inl.h"
 
+#ifndef PROCBAKE_GROUP
+#define PROCBAKE_GROUP 3
+#endif
+
 HWY_BEFORE_NAMESPACE();
 namespace procbake::HWY_NAMESPACE {
+
+// Octave i's point P·freq_i + offset_i on axis c.
+HWY_INLINE VF octave_point(const Octaves& t, int i, int c, VF p)
+{
+    const DF df;
+    return hn::Add(hn::Mul(p, hn::Set(df, t.freq[i][c])), hn::Set(df, t.offset[i][c]));
+}
 
 // Octave i's noise at P·freq_i + offset_i.
 template <bool kPeriodic, bool kThree, bool kSmall>
 HWY_INLINE VF octave(const batch::FractalArgs& a, int i, VF x, VF y, VF z)
 {
-    const DF df;
     const Octaves& t = *a.t;
-    const auto& o = t.offset[i];
-    const auto& f = t.freq[i];
-    const VF px = hn::Add(hn::Mul(x, hn::Set(df, f[0])), hn::Set(df, o[0]));
-    const VF py = hn::Add(hn::Mul(y, hn::Set(df, f[1])), hn::Set(df, o[1]));
+    const VF px = octave_point(t, i, 0, x), py = octave_point(t, i, 1, y);
     if (kPeriodic) {
         const auto& c = t.period[i];
         if (kThree)
-            return perlin3v_periodic(*a.tables, px, py, hn::Add(hn::Mul(z, hn::Set(df, f[2])), hn::Set(df, o[2])),
-                                     axis_period(c[0]), axis_period(c[1]), axis_period(c[2]));
+            return perlin3v_periodic(*a.tables, px, py, octave_point(t, i, 2, z), axis_period(c[0]), axis_period(c[1]),
+                                     axis_period(c[2]));
         return perlin2v_periodic(*a.tables, px, py, axis_period(c[0]), axis_period(c[1]));
     }
     if (kThree)
-        return perlin3v<kSmall>(*a.tables, px, py, hn::Add(hn::Mul(z, hn::Set(df, f[2])), hn::Set(df, o[2])));
+        return perlin3v<kSmall>(*a.tables, px, py, octave_point(t, i, 2, z));
     return perlin2v<kSmall>(*a.tables, px, py);
+}
+
+// The aperiodic noise of octaves i … i + S − 1 into n[i …], evaluated together
+// (perlin3v_cells / perlin2v_cells: bit-identical to S calls of octave()).
+template <bool kThree, bool kSmall, int S>
+HWY_INLINE void octave_group(const batch::FractalArgs& a, int i, VF x, VF y, VF z, VF* n)
+{
+    const Octaves& t = *a.t;
+    Cell c[S];
+    PROCBAKE_EACH
+    {
+        const VF pz = kThree ? octave_point(t, i + s, 2, z) : hn::Zero(DF());
+        c[s] = cell_of<kSmall>(octave_point(t, i + s, 0, x), octave_point(t, i + s, 1, y), pz);
+    }
+    if (kThree)
+        perlin3v_cells<S>(*a.tables, c, n + i);
+    else
+        perlin2v_cells<S>(*a.tables, c, n + i);
+}
+
+// Every octave's noise n[0 … count − 1]. Aperiodic octaves go PROCBAKE_GROUP at a time
+// (independent, so their gathers and chains overlap); periodic ones one by one (each
+// vector picks its seam or no-seam kernel).
+template <bool kPeriodic, bool kThree, bool kSmall>
+HWY_INLINE void octave_values(const batch::FractalArgs& a, VF x, VF y, VF z, VF* n)
+{
+    const int count = a.t->count;
+    int i = 0;
+    if (!kPeriodic) {
+        for (; i + PROCBAKE_GROUP <= count; i += PROCBAKE_GROUP)
+            octave_group<kThree, kSmall, PROCBAKE_GROUP>(a, i, x, y, z, n);
+    }
+    for (; i < count; ++i)
+        n[i] = octave<kPeriodic, kThree, kSmall>(a, i, x, y, z);
 }
 
 // One vector of eval_fractal(kind, …) for the kinds vector_kind() accepts, Perlin basis.
@@ -61,7 +102,9 @@ HWY_INLINE VF fractal_vec(const batch::FractalArgs& a, VF x, VF y, VF z)
 {
     const DF df;
     const Octaves& t = *a.t;
-#define PROCBAKE_N(i) octave<kPeriodic, kThree, kSmall>(a, (i), x, y, z)
+    VF n[kMaxOctaves + 1];
+    octave_values<kPeriodic, kThree, kSmall>(a, x, y, z, n);
+#define PROCBAKE_N(i) n[i]
     const VF zero = hn::Zero(df), one = hn::Set(df, 1.0);
     const VF off = hn::Set(df, t.offset_param);
     switch (a.kind) {

@@ -166,59 +166,119 @@ HWY_INLINE VU32 gather32(const std::vector<uint32_t>& t, VU32 i)
     return hn::GatherIndex(d, t.data(), hn::BitCast(hn::RebindToSigned<DU32>(), i));
 }
 
-// 3-D improved noise of the cell (X, Y, Z) (indices in [0, 255]) at fractions (x, y, z),
-// the cell's neighbours being X + 1, Y + 1, Z + 1 mod 256.
-HWY_INLINE VF perlin3v_cell(const batch::Tables& tb, VI X, VI Y, VI Z, VF x, VF y, VF z)
+// One point's lattice cell (indices in [0, 255]) and fractions, as split() gives them.
+struct Cell {
+    VI X, Y, Z;
+    VF x, y, z;
+};
+
+template <bool kSmall>
+HWY_INLINE Cell cell_of(VF x, VF y, VF z)
+{
+    Cell c;
+    split<kSmall>(x, &c.X, &c.x);
+    split<kSmall>(y, &c.Y, &c.y);
+    split<kSmall>(z, &c.Z, &c.z);
+    return c;
+}
+
+#define PROCBAKE_EACH _Pragma("GCC unroll 4") for (int s = 0; s < S; ++s)
+
+// 3-D improved noise of S independent cells (c[s].X, Y, Z) at fractions (c[s].x, y, z),
+// the cells' neighbours being X + 1, Y + 1, Z + 1 mod 256. Stage by stage over the S
+// cells, so one cell's gathers and dependency chains overlap the others' (the lanes'
+// operations are the same as for S = 1, so the results are bit-identical).
+template <int S>
+HWY_INLINE void perlin3v_cells(const batch::Tables& tb, const Cell* c, VF* out)
 {
     const DF df;
     const DU32 du;
     PROCBAKE_GRAD_SETUP;
-    const VF u = fade(x), v = fade(y), w = fade(z);
-    const VU32 z32 = narrow(Z), m = hn::Set(du, 255);
-    const VU32 ab = gather32(tb.ab, hn::Or(hn::ShiftLeft<8>(narrow(X)), narrow(Y)));
+    const VU32 m = hn::Set(du, 255);
+    VU32 z32[S], ab[S];
+    VI hA[S], hB[S];
+    PROCBAKE_EACH
+    {
+        z32[s] = narrow(c[s].Z);
+        ab[s] = gather32(tb.ab, hn::Or(hn::ShiftLeft<8>(narrow(c[s].X)), narrow(c[s].Y)));
+    }
     // Bytes 0…3: p[AA], p[AA+1], p[AB], p[AB+1] (hA) and the same for B (hB).
-    const VI hA = widen(gather32(tb.h3, hn::Or(hn::ShiftLeft<8>(hn::And(ab, m)), z32)));
-    const VI hB = widen(gather32(tb.h3, hn::Or(hn::And(ab, hn::Set(du, 0xff00)), z32)));
+    PROCBAKE_EACH
+    {
+        hA[s] = widen(gather32(tb.h3, hn::Or(hn::ShiftLeft<8>(hn::And(ab[s], m)), z32[s])));
+        hB[s] = widen(gather32(tb.h3, hn::Or(hn::And(ab[s], hn::Set(du, 0xff00)), z32[s])));
+    }
     const VF one = hn::Set(df, 1.0);
-    const VF x1 = hn::Sub(x, one), y1 = hn::Sub(y, one), z1 = hn::Sub(z, one);
-    const VF near = lerp(v, lerp(u, PROCBAKE_GRAD(0, hA, x, y, z), PROCBAKE_GRAD(0, hB, x1, y, z)),
-                         lerp(u, PROCBAKE_GRAD(2, hA, x, y1, z), PROCBAKE_GRAD(2, hB, x1, y1, z)));
-    const VF far = lerp(v, lerp(u, PROCBAKE_GRAD(1, hA, x, y, z1), PROCBAKE_GRAD(1, hB, x1, y, z1)),
-                        lerp(u, PROCBAKE_GRAD(3, hA, x, y1, z1), PROCBAKE_GRAD(3, hB, x1, y1, z1)));
-    return lerp(w, near, far);
+    PROCBAKE_EACH
+    {
+        const VF x = c[s].x, y = c[s].y, z = c[s].z;
+        const VF u = fade(x), v = fade(y), w = fade(z);
+        const VF x1 = hn::Sub(x, one), y1 = hn::Sub(y, one), z1 = hn::Sub(z, one);
+        const VF near = lerp(v, lerp(u, PROCBAKE_GRAD(0, hA[s], x, y, z), PROCBAKE_GRAD(0, hB[s], x1, y, z)),
+                             lerp(u, PROCBAKE_GRAD(2, hA[s], x, y1, z), PROCBAKE_GRAD(2, hB[s], x1, y1, z)));
+        const VF far = lerp(v, lerp(u, PROCBAKE_GRAD(1, hA[s], x, y, z1), PROCBAKE_GRAD(1, hB[s], x1, y, z1)),
+                            lerp(u, PROCBAKE_GRAD(3, hA[s], x, y1, z1), PROCBAKE_GRAD(3, hB[s], x1, y1, z1)));
+        out[s] = lerp(w, near, far);
+    }
+}
+
+HWY_INLINE VF perlin3v_cell(const batch::Tables& tb, VI X, VI Y, VI Z, VF x, VF y, VF z)
+{
+    const Cell c{X, Y, Z, x, y, z};
+    VF r;
+    perlin3v_cells<1>(tb, &c, &r);
+    return r;
 }
 
 template <bool kSmall>
 HWY_INLINE VF perlin3v(const batch::Tables& tb, VF x, VF y, VF z)
 {
-    VI X, Y, Z;
-    split<kSmall>(x, &X, &x);
-    split<kSmall>(y, &Y, &y);
-    split<kSmall>(z, &Z, &z);
-    return perlin3v_cell(tb, X, Y, Z, x, y, z);
+    const Cell c = cell_of<kSmall>(x, y, z);
+    VF r;
+    perlin3v_cells<1>(tb, &c, &r);
+    return r;
 }
 
-// 2-D improved noise (the z = 0 face) of the cell (X, Y) at fractions (x, y).
-HWY_INLINE VF perlin2v_cell(const batch::Tables& tb, VI X, VI Y, VF x, VF y)
+// 2-D improved noise (the z = 0 face) of S independent cells (c[s].X, Y) at fractions
+// (c[s].x, y); Z and z are not read. Stage by stage as perlin3v_cells.
+template <int S>
+HWY_INLINE void perlin2v_cells(const batch::Tables& tb, const Cell* c, VF* out)
 {
     const DF df;
     PROCBAKE_GRAD_SETUP;
-    const VF u = fade(x), v = fade(y);
+    VI h[S];
     // Bytes 0…3: p[AA], p[BA], p[AB], p[BB] of the z = 0 face.
-    const VI h = widen(gather32(tb.h2, hn::Or(hn::ShiftLeft<8>(narrow(X)), narrow(Y))));
+    PROCBAKE_EACH h[s] = widen(gather32(tb.h2, hn::Or(hn::ShiftLeft<8>(narrow(c[s].X)), narrow(c[s].Y))));
     const VF one = hn::Set(df, 1.0), zero = hn::Zero(df);
-    const VF x1 = hn::Sub(x, one), y1 = hn::Sub(y, one);
-    return lerp(v, lerp(u, PROCBAKE_GRAD(0, h, x, y, zero), PROCBAKE_GRAD(1, h, x1, y, zero)),
-                lerp(u, PROCBAKE_GRAD(2, h, x, y1, zero), PROCBAKE_GRAD(3, h, x1, y1, zero)));
+    PROCBAKE_EACH
+    {
+        const VF x = c[s].x, y = c[s].y;
+        const VF u = fade(x), v = fade(y);
+        const VF x1 = hn::Sub(x, one), y1 = hn::Sub(y, one);
+        out[s] = lerp(v, lerp(u, PROCBAKE_GRAD(0, h[s], x, y, zero), PROCBAKE_GRAD(1, h[s], x1, y, zero)),
+                      lerp(u, PROCBAKE_GRAD(2, h[s], x, y1, zero), PROCBAKE_GRAD(3, h[s], x1, y1, zero)));
+    }
+}
+
+HWY_INLINE VF perlin2v_cell(const batch::Tables& tb, VI X, VI Y, VF x, VF y)
+{
+    const Cell c{X, Y, X, x, y, x};
+    VF r;
+    perlin2v_cells<1>(tb, &c, &r);
+    return r;
 }
 
 template <bool kSmall>
 HWY_INLINE VF perlin2v(const batch::Tables& tb, VF x, VF y)
 {
-    VI X, Y;
-    split<kSmall>(x, &X, &x);
-    split<kSmall>(y, &Y, &y);
-    return perlin2v_cell(tb, X, Y, x, y);
+    Cell c;
+    split<kSmall>(x, &c.X, &c.x);
+    split<kSmall>(y, &c.Y, &c.y);
+    c.Z = c.X;
+    c.z = c.x;
+    VF r;
+    perlin2v_cells<1>(tb, &c, &r);
+    return r;
 }
 
 // positive_mod(c, period) for integral c with |c| < 2^51, exact: the quotient c·(1/P)
