@@ -62,17 +62,44 @@ HWY_INLINE VF octave(const batch::FractalArgs& a, int i, VF x, VF y, VF z)
     return perlin2v<kSmall>(*a.tables, px, py);
 }
 
-// The aperiodic noise of octaves i … i + S − 1 into n[i …], evaluated together
-// (perlin3v_cells / perlin2v_cells: bit-identical to S calls of octave()).
-template <bool kThree, bool kSmall, int S>
+// The split of one octave's point on one axis, periodic or not; false where the
+// periodic pair is not (c, c + 1 mod 256) in every lane (a seam: see no_seam). An
+// aperiodic axis of a periodic table, or a period that is a multiple of 256, has no
+// seam and its index (⌊p⌋ mod P) & 255 is ⌊p⌋ & 255: the plain split gives the same
+// bits (|p| < 2^51 below the periodic kernels' bound, split's kSmall condition).
+template <bool kPeriodic, bool kSmall>
+HWY_INLINE bool split_axis(const Octaves& t, int i, int axis, VF p, VI* cell, VF* frac)
+{
+    const int64_t cells = kPeriodic ? t.period[i][axis] : 0;
+    if (!kPeriodic || cells <= 0 || cells % 256 == 0) {
+        split<kPeriodic || kSmall>(p, cell, frac);
+        return true;
+    }
+    VI c1;
+    split_periodic(p, axis_period(t.period[i][axis]), cell, &c1, frac);
+    return no_seam(*cell, c1);
+}
+
+// The noise of octaves i … i + S − 1 into n[i …], evaluated together (perlin3v_cells /
+// perlin2v_cells), bit-identical to S calls of octave(): the same splits, and where a
+// periodic vector meets a seam in any of the S octaves, octave() for each of them.
+template <bool kPeriodic, bool kThree, bool kSmall, int S>
 HWY_INLINE void octave_group(const batch::FractalArgs& a, int i, VF x, VF y, VF z, VF* n)
 {
     const Octaves& t = *a.t;
     Cell c[S];
+    bool plain = true;
     PROCBAKE_EACH
     {
-        const VF pz = kThree ? octave_point(t, i + s, 2, z) : hn::Zero(DF());
-        c[s] = cell_of<kSmall>(octave_point(t, i + s, 0, x), octave_point(t, i + s, 1, y), pz);
+        const int o = i + s;
+        plain &= split_axis<kPeriodic, kSmall>(t, o, 0, octave_point(t, o, 0, x), &c[s].X, &c[s].x);
+        plain &= split_axis<kPeriodic, kSmall>(t, o, 1, octave_point(t, o, 1, y), &c[s].Y, &c[s].y);
+        if (kThree)
+            plain &= split_axis<kPeriodic, kSmall>(t, o, 2, octave_point(t, o, 2, z), &c[s].Z, &c[s].z);
+    }
+    if (kPeriodic && !plain) {
+        PROCBAKE_EACH n[i + s] = octave<kPeriodic, kThree, kSmall>(a, i + s, x, y, z);
+        return;
     }
     if (kThree)
         perlin3v_cells<S>(*a.tables, c, n + i);
@@ -80,18 +107,15 @@ HWY_INLINE void octave_group(const batch::FractalArgs& a, int i, VF x, VF y, VF 
         perlin2v_cells<S>(*a.tables, c, n + i);
 }
 
-// Every octave's noise n[0 … count − 1]. Aperiodic octaves go PROCBAKE_GROUP at a time
-// (independent, so their gathers and chains overlap); periodic ones one by one (each
-// vector picks its seam or no-seam kernel).
+// Every octave's noise n[0 … count − 1], PROCBAKE_GROUP octaves at a time (independent,
+// so their gathers and chains overlap), the rest one by one.
 template <bool kPeriodic, bool kThree, bool kSmall>
 HWY_INLINE void octave_values(const batch::FractalArgs& a, VF x, VF y, VF z, VF* n)
 {
     const int count = a.t->count;
     int i = 0;
-    if (!kPeriodic) {
-        for (; i + PROCBAKE_GROUP <= count; i += PROCBAKE_GROUP)
-            octave_group<kThree, kSmall, PROCBAKE_GROUP>(a, i, x, y, z, n);
-    }
+    for (; i + PROCBAKE_GROUP <= count; i += PROCBAKE_GROUP)
+        octave_group<kPeriodic, kThree, kSmall, PROCBAKE_GROUP>(a, i, x, y, z, n);
     for (; i < count; ++i)
         n[i] = octave<kPeriodic, kThree, kSmall>(a, i, x, y, z);
 }

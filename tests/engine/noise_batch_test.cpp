@@ -159,8 +159,8 @@ TEST_CASE("every SIMD target reproduces the fractal sums and patterns", "[noise_
 
 TEST_CASE("every octave count, grouped or not, reproduces the scalar fractal sums", "[noise_batch]")
 {
-    // The vector kernels evaluate aperiodic octaves three at a time, the rest one by one:
-    // counts 1…8 cover every split (no group, groups with 0, 1 and 2 left over), at
+    // The vector kernels evaluate octaves three at a time, the rest one by one: counts
+    // 1…8 cover every split (no group, groups with 0, 1 and 2 left over), at
     // ordinary, lattice-aligned and huge coordinates (the 2^51 split bound per vector).
     const size_t n = 4099;
     Points p = make_points(n, 4);
@@ -168,21 +168,25 @@ TEST_CASE("every octave count, grouped or not, reproduces the scalar fractal sum
     TargetGuard guard;
     for (int octaves = 1; octaves <= 8; ++octaves)
         for (FunctionKind kind : {FunctionKind::fbm, FunctionKind::ridged_multifractal})
-            for (int dims : {2, 3}) {
-                FractalParams fp = default_params(kind);
-                fp.octaves = octaves;
-                const Octaves t = make_octaves(fp, 0, 0, 0.0, {0.0, 0.0});
-                REQUIRE(t.count == octaves);
-                for (size_t i = 0; i < n; ++i)
-                    ref[i] = eval_fractal(kind, t, p.x[i], p.y[i], p.z[i], dims);
-                for (const std::string& target : simd_targets()) {
-                    INFO("target " << target << ", " << to_string(kind) << ", octaves " << octaves << ", dims "
-                                   << dims);
-                    REQUIRE(set_simd_target(target));
-                    fractal_batch(kind, t, p.x.data(), p.y.data(), p.z.data(), n, dims, got.data());
-                    CHECK(count_mismatches(got, ref) == 0);
+            for (int dims : {2, 3})
+                // Aperiodic; periods of 32·2^i cells (multiples of 256 from octave 3 on,
+                // with an aperiodic z); periods of 12·2^i and 5·2^i cells (seams).
+                for (std::array<double, 2> period : {std::array<double, 2>{0.0, 0.0}, {32.0, 32.0}, {12.0, 5.0}}) {
+                    FractalParams fp = default_params(kind);
+                    fp.octaves = octaves;
+                    fp.lacunarity = 2.0;
+                    const Octaves t = make_octaves(fp, 0, 0, 0.0, period);
+                    REQUIRE(t.count == octaves);
+                    for (size_t i = 0; i < n; ++i)
+                        ref[i] = eval_fractal(kind, t, p.x[i], p.y[i], p.z[i], dims);
+                    for (const std::string& target : simd_targets()) {
+                        INFO("target " << target << ", " << to_string(kind) << ", octaves " << octaves << ", dims "
+                                       << dims << ", period " << period[0] << " x " << period[1]);
+                        REQUIRE(set_simd_target(target));
+                        fractal_batch(kind, t, p.x.data(), p.y.data(), p.z.data(), n, dims, got.data());
+                        CHECK(count_mismatches(got, ref) == 0);
+                    }
                 }
-            }
 }
 
 TEST_CASE("the scalar switch gives the same numbers", "[noise_batch]")
