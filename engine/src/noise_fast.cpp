@@ -89,8 +89,11 @@ struct Regs {
 // One octave's constants per axis: F = freq·2^24, O = offset·2^24 (exact: powers of two),
 // and the period in cells as a double with its reciprocal (2^52 on an aperiodic axis:
 // a multiple of 256 beyond every |⌊p⌋| < 2^38, so the pair is ⌊p⌋ & 255, (⌊p⌋ + 1) & 255).
+// plain: the axis is aperiodic or its period a multiple of 256 cells, where the pair is
+// (⌊p⌋ & 255, (⌊p⌋ + 1) & 255) in every lane, so periodic kernels take the aperiodic cell.
 struct OctaveArgs {
     double F[3], O[3], P[3], inv_P[3];
+    bool plain[3];
 };
 
 // p[idx] for 64 byte indices, any byte value (the full 0…255 range).
@@ -137,7 +140,9 @@ PB_INLINE __m512 split(const Regs& R, __m512d a0, __m512d a1, const OctaveArgs& 
     const __m512d F = _mm512_set1_pd(o.F[axis]), O = _mm512_set1_pd(o.O[axis]);
     const __m512i q0 = _mm512_cvtpd_epi64(_mm512_add_pd(_mm512_mul_pd(a0, F), O));
     const __m512i q1 = _mm512_cvtpd_epi64(_mm512_add_pd(_mm512_mul_pd(a1, F), O));
-    if constexpr (kPer) {
+    if (kPer && o.plain[axis]) {
+        *cell = _mm512_add_epi8(_mm512_permutex2var_epi8(q0, R.cell_bytes, q1), R.inc01);  // [c, c+1, c, c+1]
+    } else if constexpr (kPer) {
         const __m512d P = _mm512_set1_pd(o.P[axis]), inv_P = _mm512_set1_pd(o.inv_P[axis]);
         *cell = _mm512_permutex2var_epi8(periodic_pair(q0, P, inv_P), R.pair_bytes, periodic_pair(q1, P, inv_P));
     } else {
@@ -287,6 +292,7 @@ void octave_args(const Kernel& k, OctaveArgs* oa)
             const int64_t cells = k.periodic ? k.period[o][a] : 0;
             oa[o].P[a] = cells > 0 ? static_cast<double>(cells) : 4503599627370496.0;
             oa[o].inv_P[a] = 1.0 / oa[o].P[a];
+            oa[o].plain[a] = cells <= 0 || cells % 256 == 0;
         }
 }
 
