@@ -30,29 +30,94 @@
 #include "noise_dispatch.h"
 #include "noise_simd-inl.h"
 
+#ifndef PROCBAKE_GROUP
+#define PROCBAKE_GROUP 3
+#endif
+
 HWY_BEFORE_NAMESPACE();
 namespace procbake::HWY_NAMESPACE {
+
+// Octave i's point P·freq_i + offset_i on axis c.
+HWY_INLINE VF octave_point(const Octaves& t, int i, int c, VF p)
+{
+    const DF df;
+    return hn::Add(hn::Mul(p, hn::Set(df, t.freq[i][c])), hn::Set(df, t.offset[i][c]));
+}
 
 // Octave i's noise at P·freq_i + offset_i.
 template <bool kPeriodic, bool kThree, bool kSmall>
 HWY_INLINE VF octave(const batch::FractalArgs& a, int i, VF x, VF y, VF z)
 {
-    const DF df;
     const Octaves& t = *a.t;
-    const auto& o = t.offset[i];
-    const auto& f = t.freq[i];
-    const VF px = hn::Add(hn::Mul(x, hn::Set(df, f[0])), hn::Set(df, o[0]));
-    const VF py = hn::Add(hn::Mul(y, hn::Set(df, f[1])), hn::Set(df, o[1]));
+    const VF px = octave_point(t, i, 0, x), py = octave_point(t, i, 1, y);
     if (kPeriodic) {
         const auto& c = t.period[i];
         if (kThree)
-            return perlin3v_periodic(*a.tables, px, py, hn::Add(hn::Mul(z, hn::Set(df, f[2])), hn::Set(df, o[2])),
-                                     axis_period(c[0]), axis_period(c[1]), axis_period(c[2]));
+            return perlin3v_periodic(*a.tables, px, py, octave_point(t, i, 2, z), axis_period(c[0]), axis_period(c[1]),
+                                     axis_period(c[2]));
         return perlin2v_periodic(*a.tables, px, py, axis_period(c[0]), axis_period(c[1]));
     }
     if (kThree)
-        return perlin3v<kSmall>(*a.tables, px, py, hn::Add(hn::Mul(z, hn::Set(df, f[2])), hn::Set(df, o[2])));
+        return perlin3v<kSmall>(*a.tables, px, py, octave_point(t, i, 2, z));
     return perlin2v<kSmall>(*a.tables, px, py);
+}
+
+// The split of one octave's point on one axis, periodic or not; false where the
+// periodic pair is not (c, c + 1 mod 256) in every lane (a seam: see no_seam). An
+// aperiodic axis of a periodic table, or a period that is a multiple of 256, has no
+// seam and its index (⌊p⌋ mod P) & 255 is ⌊p⌋ & 255: the plain split gives the same
+// bits (|p| < 2^51 below the periodic kernels' bound, split's kSmall condition).
+template <bool kPeriodic, bool kSmall>
+HWY_INLINE bool split_axis(const Octaves& t, int i, int axis, VF p, VI* cell, VF* frac)
+{
+    const int64_t cells = kPeriodic ? t.period[i][axis] : 0;
+    if (!kPeriodic || cells <= 0 || cells % 256 == 0) {
+        split<kPeriodic || kSmall>(p, cell, frac);
+        return true;
+    }
+    VI c1;
+    split_periodic(p, axis_period(t.period[i][axis]), cell, &c1, frac);
+    return no_seam(*cell, c1);
+}
+
+// The noise of octaves i … i + S − 1 into n[i …], evaluated together (perlin3v_cells /
+// perlin2v_cells), bit-identical to S calls of octave(): the same splits, and where a
+// periodic vector meets a seam in any of the S octaves, octave() for each of them.
+template <bool kPeriodic, bool kThree, bool kSmall, int S>
+HWY_INLINE void octave_group(const batch::FractalArgs& a, int i, VF x, VF y, VF z, VF* n)
+{
+    const Octaves& t = *a.t;
+    Cell c[S];
+    bool plain = true;
+    PROCBAKE_EACH
+    {
+        const int o = i + s;
+        plain &= split_axis<kPeriodic, kSmall>(t, o, 0, octave_point(t, o, 0, x), &c[s].X, &c[s].x);
+        plain &= split_axis<kPeriodic, kSmall>(t, o, 1, octave_point(t, o, 1, y), &c[s].Y, &c[s].y);
+        if (kThree)
+            plain &= split_axis<kPeriodic, kSmall>(t, o, 2, octave_point(t, o, 2, z), &c[s].Z, &c[s].z);
+    }
+    if (kPeriodic && !plain) {
+        PROCBAKE_EACH n[i + s] = octave<kPeriodic, kThree, kSmall>(a, i + s, x, y, z);
+        return;
+    }
+    if (kThree)
+        perlin3v_cells<S>(*a.tables, c, n + i);
+    else
+        perlin2v_cells<S>(*a.tables, c, n + i);
+}
+
+// Every octave's noise n[0 … count − 1], PROCBAKE_GROUP octaves at a time (independent,
+// so their gathers and chains overlap), the rest one by one.
+template <bool kPeriodic, bool kThree, bool kSmall>
+HWY_INLINE void octave_values(const batch::FractalArgs& a, VF x, VF y, VF z, VF* n)
+{
+    const int count = a.t->count;
+    int i = 0;
+    for (; i + PROCBAKE_GROUP <= count; i += PROCBAKE_GROUP)
+        octave_group<kPeriodic, kThree, kSmall, PROCBAKE_GROUP>(a, i, x, y, z, n);
+    for (; i < count; ++i)
+        n[i] = octave<kPeriodic, kThree, kSmall>(a, i, x, y, z);
 }
 
 // One vector of eval_fractal(kind, …) for the kinds vector_kind() accepts, Perlin basis.
@@ -61,7 +126,9 @@ HWY_INLINE VF fractal_vec(const batch::FractalArgs& a, VF x, VF y, VF z)
 {
     const DF df;
     const Octaves& t = *a.t;
-#define PROCBAKE_N(i) octave<kPeriodic, kThree, kSmall>(a, (i), x, y, z)
+    VF n[kMaxOctaves + 1];
+    octave_values<kPeriodic, kThree, kSmall>(a, x, y, z, n);
+#define PROCBAKE_N(i) n[i]
     const VF zero = hn::Zero(df), one = hn::Set(df, 1.0);
     const VF off = hn::Set(df, t.offset_param);
     switch (a.kind) {
