@@ -6,6 +6,7 @@
 #include <algorithm>
 #include <cmath>
 #include <cstring>
+#include <limits>
 #include <random>
 
 #include "engine/noise.h"
@@ -247,6 +248,60 @@ TEST_CASE("3-D worley equals a brute-force search; the F1-only search gives F1 b
         REQUIRE(worley3_f1(5, x, y, z, period, period + 2, period) ==
                 worley3(5, x, y, z, period, period + 2, period).f1);
         REQUIRE(worley2_f1(5, x, y, period, period) == worley2(5, x, y, period, period).f1);
+    }
+}
+
+namespace {
+
+// d² from the query's cell fraction to the feature point of the cell at offset (dx, dy, dz),
+// in the search's own arithmetic (offset + point − fraction per axis), from the documented
+// point bits (worley_cell_bits) of the wrapped cell: a full 5×5(×5) search built without
+// the engine's search code, for a bit-for-bit comparison.
+double brute_worley_f1(int dims, uint64_t seed, double x, double y, double z, int64_t px, int64_t py, int64_t pz)
+{
+    auto wrap = [](int64_t c, int64_t p) { return p > 0 ? ((c % p) + p) % p : c; };
+    const double f[3] = {x - std::floor(x), y - std::floor(y), dims == 3 ? z - std::floor(z) : 0.0};
+    const int64_t c[3] = {static_cast<int64_t>(std::floor(x)), static_cast<int64_t>(std::floor(y)),
+                          dims == 3 ? static_cast<int64_t>(std::floor(z)) : 0};
+    double best = std::numeric_limits<double>::infinity();
+    for (int dz = (dims == 3 ? -2 : 0); dz <= (dims == 3 ? 2 : 0); ++dz)
+        for (int dy = -2; dy <= 2; ++dy)
+            for (int dx = -2; dx <= 2; ++dx) {
+                auto b = worley_cell_bits(seed, wrap(c[0] + dx, px), wrap(c[1] + dy, py),
+                                          dims == 3 ? wrap(c[2] + dz, pz) : 0);
+                const int d[3] = {dx, dy, dz};
+                double d2 = 0;
+                for (int a = 0; a < dims; ++a) {
+                    double q = d[a] + static_cast<double>(b[a]) * (1.0 / 9007199254740992.0) - f[a];
+                    d2 += q * q;
+                }
+                best = std::min(best, d2);
+            }
+    return std::sqrt(best);
+}
+
+}  // namespace
+
+TEST_CASE("worley F1 equals a full search bit for bit, periodic or not, at huge and negative cells", "[noise][worley]")
+{
+    // Guards the search's cached cell hashes (seed term, columns, wrapped spans): any
+    // different hash or wrap moves a feature point and changes the bits.
+    std::mt19937_64 rng(17);
+    const double ranges[3] = {30.0, 1e6, 1e12};
+    const int64_t periods[4] = {0, 1, 3, 7};
+    for (int i = 0; i < 60000; ++i) {
+        std::uniform_real_distribution<double> d(-ranges[i % 3], ranges[i % 3]);
+        double x = d(rng), y = d(rng), z = d(rng);
+        if (i % 5 == 1)
+            x = std::floor(x);  // on a lattice line: fraction 0, gaps exactly 0 or 1
+        if (i % 5 == 2)
+            y = std::nextafter(std::floor(y), -2e12);
+        const int64_t px = periods[i % 4], py = periods[(i / 4) % 4], pz = periods[(i / 16) % 4];
+        const uint64_t seed = static_cast<uint64_t>(i % 11);
+        REQUIRE(worley2_f1(seed, x, y, px, py) == brute_worley_f1(2, seed, x, y, 0, px, py, 0));
+        REQUIRE(worley2(seed, x, y, px, py).f1 == brute_worley_f1(2, seed, x, y, 0, px, py, 0));
+        if (i % 4 == 0)
+            REQUIRE(worley3_f1(seed, x, y, z, px, py, pz) == brute_worley_f1(3, seed, x, y, z, px, py, pz));
     }
 }
 
