@@ -50,10 +50,10 @@ struct RowScratch {
     struct Sample {
         int nc;
         std::array<int64_t, 4> kx, ky;
-        std::array<double, 4> w;
         double u, v, z;
     };
     std::vector<Sample> s;
+    std::vector<double> w;  // ŵ_i, corner k of sample i at 4i + k (fractal_weights_row)
     std::vector<double> qx, qy, qz, val;  // batch inputs and outputs
     std::vector<double> R;  // 4 per sample (fractal)
     std::vector<double> f2;  // per sample (1 where not needed)

@@ -34,7 +34,9 @@ void place_samples(const Context& cx, const double* us, const double* vs, size_t
 {
     const Plan& plan = *cx.plan;
     rs.s.resize(count);
+    rs.w.resize(4 * count);
     for (size_t i = 0; i < count; ++i) {
+        double* w = &rs.w[4 * i];
         auto& S = rs.s[i];
         S.u = us[i];
         S.v = vs[i];
@@ -43,13 +45,15 @@ void place_samples(const Context& cx, const double* us, const double* vs, size_t
             S.nc = 1;
             S.kx[0] = t[0];
             S.ky[0] = t[1];
-            S.w = {1.0, 0, 0, 0};
+            w[0] = 1.0;
+            w[1] = w[2] = w[3] = 0.0;
         } else {
             Corners c = bilinear_corners(S.u, S.v, plan.tex_w, plan.tex_h, plan.wrap);
             S.nc = 4;
             S.kx = c.x;
             S.ky = c.y;
-            S.w = c.w;
+            for (int k = 0; k < 4; ++k)
+                w[k] = c.w[k];
         }
         S.z = 0;
         if (plan.dims == 3 && cx.height)
@@ -81,11 +85,7 @@ void fractal_reweight(const Context& cx, const Sources& src, Counters& cnt, size
         pattern_batch(src.r, rs.qx.data(), rs.qy.data(), nullptr, 4 * count, 2, rs.R.data(), precision);
     }
     cnt.r += 4 * count;
-    for (size_t i = 0; i < count; ++i) {
-        auto& S = rs.s[i];
-        std::array<double, 4> R{rs.R[4 * i], rs.R[4 * i + 1], rs.R[4 * i + 2], rs.R[4 * i + 3]};
-        S.w = fractal_weights(S.w, R, is.r_min, is.amplitude);
-    }
+    fractal_weights_row(rs.w.data(), rs.R.data(), count, is.r_min, is.amplitude);
 }
 
 // Which functions each sample needs: a material where one of its weighted corners
@@ -100,11 +100,12 @@ void list_needs(const Plan& plan, size_t materials, size_t count, RowScratch& rs
     const bool uniform = plan.blend == BlendMode::uniform;
     for (size_t i = 0; i < count; ++i) {
         const auto& S = rs.s[i];
+        const double* w = &rs.w[4 * i];
         bool f2_needed = false;
         int seen[4];
         int nseen = 0;
         for (int k = 0; k < S.nc; ++k) {
-            if (S.w[k] == 0.0)
+            if (w[k] == 0.0)
                 continue;
             const size_t ti = texel_index(plan, S.kx[k], S.ky[k]);
             const int m = plan.texel_material[ti];
@@ -166,10 +167,11 @@ void compose(const Context& cx, size_t count, bool want_height, const RowScratch
     for (size_t i = 0; i < count; ++i) {
         const auto& S = rs.s[i];
         const double f2 = rs.f2[i];
+        const double* w = &rs.w[4 * i];
         double acc[4] = {0, 0, 0, 0};
         double bump = 0;
         for (int k = 0; k < S.nc; ++k) {
-            if (S.w[k] == 0.0)
+            if (w[k] == 0.0)
                 continue;
             const size_t ti = texel_index(plan, S.kx[k], S.ky[k]);
             const float* t = tex.at(static_cast<int>(S.kx[k]), static_cast<int>(S.ky[k]));
@@ -182,11 +184,11 @@ void compose(const Context& cx, size_t count, bool want_height, const RowScratch
                 for (int ch = 0; ch < 3; ++ch)
                     T[ch] = uniform ? blend_uniform(t[ch], F[ch], c) : blend_nonuniform(t[ch], F[ch], c, f2);
                 if (want_height)
-                    bump += S.w[k] * c * f2 * (p - 0.5);
+                    bump += w[k] * c * f2 * (p - 0.5);
             }
             for (int ch = 0; ch < 3; ++ch)
-                acc[ch] += S.w[k] * T[ch];
-            acc[3] += S.w[k] * t[3];
+                acc[ch] += w[k] * T[ch];
+            acc[3] += w[k] * t[3];
         }
         for (int ch = 0; ch < 4; ++ch)
             out[i].rgba[ch] = acc[ch];

@@ -4,7 +4,10 @@
 #include <array>
 
 #include <cmath>
+#include <cstring>
+#include <limits>
 #include <random>
+#include <vector>
 
 #include "engine/sample.h"
 
@@ -143,4 +146,45 @@ TEST_CASE("r_min sets the floor of every fractal weight: hand-computed eq. 2 at 
         sum += w[i] * (rr[i] = 0.1 + 0.9 * (0.5 + 0.5 * R[i]));
     for (int i = 0; i < 4; ++i)
         CHECK(c[i] == Approx(w[i] * rr[i] / sum).epsilon(1e-13));
+}
+
+TEST_CASE("fractal_weights_row equals fractal_weights bit for bit at every row length, NaN, Inf and 0/0 included",
+          "[sample][fractal]")
+{
+    // Rows of 0..41 samples cover the vector body and the scalar tail of every lane
+    // count; the special values land in both. Compared as bits (memcmp), so NaN = NaN and
+    // −0 ≠ +0.
+    std::mt19937_64 rng(23);
+    std::uniform_real_distribution<double> d(0, 1);
+    const double inf = std::numeric_limits<double>::infinity(), nan = std::nan("");
+    const double specials[] = {0.0, -0.0, 1.0, inf, -inf, nan, 1e-300, 1e300};
+    const double params[][2] = {{0.1, 1.0}, {0.0, 1.0}, {0.9, 0.5}, {0.0, 0.0}, {0.1, 0.0}, {0.3, -2.0}};
+    for (size_t count = 0; count <= 41; ++count)
+        for (const auto& p : params)
+            for (int round = 0; round < 4; ++round) {
+                std::vector<double> w(4 * count), R(4 * count);
+                for (size_t i = 0; i < count; ++i) {
+                    double tx = d(rng), ty = d(rng);
+                    if (rng() % 5 == 0)
+                        tx = 0.0;  // on a lattice line: two weights exactly 0
+                    const double bw[4] = {(1 - tx) * (1 - ty), tx * (1 - ty), (1 - tx) * ty, tx * ty};
+                    for (int k = 0; k < 4; ++k) {
+                        w[4 * i + k] = bw[k];
+                        R[4 * i + k] = round == 1 ? 0.0 : d(rng);  // round 1: the 0/0 guard with r_min 0
+                        if (round == 3 && rng() % 7 == 0)
+                            R[4 * i + k] = specials[rng() % 8];
+                        if (round == 3 && rng() % 11 == 0)
+                            w[4 * i + k] = specials[rng() % 8];
+                    }
+                }
+                std::vector<double> row = w;
+                fractal_weights_row(row.data(), R.data(), count, p[0], p[1]);
+                for (size_t i = 0; i < count; ++i) {
+                    std::array<double, 4> wi{w[4 * i], w[4 * i + 1], w[4 * i + 2], w[4 * i + 3]};
+                    std::array<double, 4> Ri{R[4 * i], R[4 * i + 1], R[4 * i + 2], R[4 * i + 3]};
+                    const auto ref = fractal_weights(wi, Ri, p[0], p[1]);
+                    INFO("count " << count << " sample " << i << " r_min " << p[0] << " amplitude " << p[1]);
+                    REQUIRE(std::memcmp(&row[4 * i], ref.data(), sizeof(double) * 4) == 0);
+                }
+            }
 }

@@ -3,6 +3,7 @@
 /// has texel (i, j) at (i + 0.5, j + 0.5); lattice s = u − 0.5, i0 = ⌊s⌋, tx = s − i0,
 /// computed in double and int64; corners outside the grid follow the wrap mode.
 #include <array>
+#include <cstddef>
 #include <cstdint>
 
 #include "engine/job.h"
@@ -77,5 +78,11 @@ void corner_offset(uint64_t seed, int64_t cx, int64_t cy, int* kx, int* ky);
 /// the bilinear weights are returned. amplitude = 0 returns the bilinear weights exactly.
 std::array<double, 4> fractal_weights(const std::array<double, 4>& w, const std::array<double, 4>& R, double r_min,
                                       double amplitude);
+
+/// fractal_weights over a row of `count` samples in place, across SIMD lanes:
+/// {w[4i..4i+3]} ← fractal_weights({w[4i..]}, {R[4i..]}, r_min, amplitude) for i < count
+/// (corner k of sample i at 4i + k), bit for bit on every instruction set (the same
+/// operations in the same order per lane, no FMA), NaN and Inf propagated as there.
+void fractal_weights_row(double* w, const double* R, size_t count, double r_min, double amplitude);
 
 }  // namespace procbake
