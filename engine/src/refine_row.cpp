@@ -98,28 +98,42 @@ void list_needs(const Plan& plan, size_t materials, size_t count, RowScratch& rs
         w.clear();
     rs.f2_who.clear();
     const bool uniform = plan.blend == BlendMode::uniform;
+    // A magnified bake has several samples per cell: where a sample's corners and the
+    // zero pattern of its weights are the previous sample's, so are its needs, and they
+    // are replayed instead of looked up again (the same lists either way).
+    int seen[4];
+    int nseen = 0;
+    bool f2_needed = false;
+    const RowScratch::Sample* prev = nullptr;
+    unsigned prev_zero = 0;
     for (size_t i = 0; i < count; ++i) {
         const auto& S = rs.s[i];
         const double* w = &rs.w[4 * i];
-        bool f2_needed = false;
-        int seen[4];
-        int nseen = 0;
-        for (int k = 0; k < S.nc; ++k) {
-            if (w[k] == 0.0)
-                continue;
-            const size_t ti = texel_index(plan, S.kx[k], S.ky[k]);
-            const int m = plan.texel_material[ti];
-            if (m < 0 || !(plan.texel_coef[ti] > 0))
-                continue;
-            f2_needed = true;
-            bool dup = false;
-            for (int j = 0; j < nseen; ++j)
-                dup = dup || seen[j] == m;
-            if (!dup) {
-                seen[nseen++] = m;
-                rs.who[static_cast<size_t>(m)].push_back(static_cast<uint32_t>(i));
+        unsigned zero = 0;
+        for (int k = 0; k < S.nc; ++k)
+            zero |= static_cast<unsigned>(w[k] == 0.0) << k;
+        if (!prev || S.nc != prev->nc || zero != prev_zero || S.kx != prev->kx || S.ky != prev->ky) {
+            f2_needed = false;
+            nseen = 0;
+            for (int k = 0; k < S.nc; ++k) {
+                if (zero >> k & 1)
+                    continue;
+                const size_t ti = texel_index(plan, S.kx[k], S.ky[k]);
+                const int m = plan.texel_material[ti];
+                if (m < 0 || !(plan.texel_coef[ti] > 0))
+                    continue;
+                f2_needed = true;
+                bool dup = false;
+                for (int j = 0; j < nseen; ++j)
+                    dup = dup || seen[j] == m;
+                if (!dup)
+                    seen[nseen++] = m;
             }
+            prev = &S;
+            prev_zero = zero;
         }
+        for (int j = 0; j < nseen; ++j)
+            rs.who[static_cast<size_t>(seen[j])].push_back(static_cast<uint32_t>(i));
         if (f2_needed && !uniform)
             rs.f2_who.push_back(static_cast<uint32_t>(i));
     }
