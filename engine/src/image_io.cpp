@@ -356,6 +356,46 @@ double quantize(double v, double max_code)
     return std::floor(v * max_code + 0.5);
 }
 
+// The 8-bit sRGB codes of SPEC §8 without a pow per value: the 255 linear values where
+// quantize(linear_to_srgb(v), 255) steps up, found once from that very function by
+// bisection over the bit patterns of non-negative floats (ordered like the floats).
+// The function is nondecreasing in v, so a value's code is the count of thresholds ≤ v:
+// the same byte for every float, NaN (0) and ±Inf included (tests/engine/image_test.cpp
+// checks every float around every threshold and a sweep of all others).
+struct Srgb8Thresholds {
+    std::array<float, 255> t{};
+    Srgb8Thresholds()
+    {
+        auto code = [](uint32_t bits) {
+            float v;
+            std::memcpy(&v, &bits, sizeof v);
+            return quantize(linear_to_srgb(v), 255.0);
+        };
+        for (int k = 1; k <= 255; ++k) {
+            uint32_t lo = 0, hi = 0x3f800000u;  // code(0) = 0 < k <= 255 = code(1)
+            while (hi - lo > 1) {
+                const uint32_t mid = lo + (hi - lo) / 2;
+                (code(mid) >= k ? hi : lo) = mid;
+            }
+            std::memcpy(&t[static_cast<size_t>(k - 1)], &hi, sizeof hi);
+        }
+    }
+    uint8_t code(float v) const
+    {
+        size_t i = 0;  // thresholds ≤ v; NaN compares false everywhere: 0
+        for (size_t step = 128; step; step >>= 1)
+            if (v >= t[i + step - 1])
+                i += step;
+        return static_cast<uint8_t>(i);
+    }
+};
+
+const Srgb8Thresholds& srgb8_thresholds()
+{
+    static const Srgb8Thresholds table;  // built once, thread-safe (C++11 statics)
+    return table;
+}
+
 const char* oiio_colorspace_name(ColorSpace cs)
 {
     switch (cs) {
@@ -412,6 +452,11 @@ uint16_t quantize16(double v)
     return static_cast<uint16_t>(quantize(v, 65535.0));
 }
 
+uint8_t srgb8_code(float v)
+{
+    return srgb8_thresholds().code(v);
+}
+
 struct ImageStreamWriter::Impl {
     std::unique_ptr<ImageOutput> out;
     std::string path;
@@ -453,11 +498,11 @@ Error write_error(const std::string& plugin, const std::string& msg, const std::
 Status ImageStreamWriter::open(const std::string& path, int width, int height, int channels, FileFormat format,
                                ColorSpace colorspace)
 {
-    return open_impl(path, nullptr, width, height, channels, format, colorspace);
+    return open_impl(path, nullptr, width, height, channels, format, colorspace, kPngCompressionLevel);
 }
 
 Status ImageStreamWriter::open_impl(const std::string& path, void* proxy, int width, int height, int channels,
-                                    FileFormat format, ColorSpace colorspace)
+                                    FileFormat format, ColorSpace colorspace, int png_level)
 {
     abandon();
     if (width < 1 || height < 1 || channels < 1 || channels > 4)
@@ -507,7 +552,7 @@ Status ImageStreamWriter::open_impl(const std::string& path, void* proxy, int wi
     spec.attribute("oiio:ColorSpace", oiio_colorspace_name(colorspace));
     if (png) {
         spec.attribute("oiio:UnassociatedAlpha", 1);  // values are straight alpha: no division
-        spec.attribute("png:compressionLevel", kPngCompressionLevel);
+        spec.attribute("png:compressionLevel", std::clamp(png_level, 0, 9));
         spec.attribute("png:filter", kPngFilterUp);
     } else {
         spec.attribute("compression", "zip");
@@ -576,8 +621,9 @@ Status ImageStreamWriter::write_rows(int y0, int y1, const float* rows)
             };
             if (m->format == FileFormat::png8) {
                 m->buf8.resize(n);
+                const Srgb8Thresholds& t8 = srgb8_thresholds();
                 for (size_t i = 0; i < n; ++i)
-                    m->buf8[i] = static_cast<uint8_t>(code_of(i));
+                    m->buf8[i] = srgb && i % nc < colour_channels ? t8.code(src[i]) : static_cast<uint8_t>(code_of(i));
                 ok = m->out->write_scanlines(a, b, 0, TypeDesc::UINT8, m->buf8.data());
             } else {
                 m->buf16.resize(n);
@@ -659,14 +705,15 @@ Status write_image(const std::string& path, const Image& img, FileFormat format,
     return w.close();
 }
 
-Result<std::string> encode_image(const Image& img, FileFormat format, ColorSpace colorspace)
+Result<std::string> encode_image(const Image& img, FileFormat format, ColorSpace colorspace, int png_level)
 {
     if (Status s = check_image(img); !s)
         return s.error();
     std::vector<unsigned char> bytes;
     OIIO::Filesystem::IOVecOutput proxy(bytes);
     ImageStreamWriter w;
-    if (Status s = w.open_impl("memory", &proxy, img.width, img.height, img.channels, format, colorspace); !s)
+    if (Status s = w.open_impl("memory", &proxy, img.width, img.height, img.channels, format, colorspace, png_level);
+        !s)
         return s.error();
     if (Status s = w.write_rows(0, img.height, img.pixels.data()); !s)
         return s.error();

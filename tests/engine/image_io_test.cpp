@@ -9,7 +9,9 @@
 #include <atomic>
 #include <chrono>
 #include <cmath>
+#include <algorithm>
 #include <cstdint>
+#include <cstring>
 #include <filesystem>
 #include <fstream>
 #include <limits>
@@ -171,6 +173,59 @@ TEST_CASE("sRGB PNG write encodes linear values back to the same codes", "[image
     for (int k = 0; k < 256; ++k)
         for (int c = 0; c < 4; ++c)
             bad += codes[static_cast<size_t>(k * 4 + c)] != k;
+    CHECK(bad == 0);
+}
+
+namespace {
+// SPEC §8's 8-bit sRGB code written out from IEC 61966-2-1 (not through the engine's
+// colour functions): floor(clamp(encode(v), 0, 1) * 255 + 0.5), NaN: 0.
+int srgb8_reference(float f)
+{
+    double v = f;
+    if (std::isnan(v))
+        return 0;
+    const double a = std::fabs(v);
+    double e = a <= 0.0031308 ? 12.92 * a : 1.055 * std::pow(a, 1 / 2.4) - 0.055;
+    e = std::clamp(std::copysign(e, v), 0.0, 1.0);
+    return static_cast<int>(std::floor(e * 255 + 0.5));
+}
+float float_of(uint32_t bits)
+{
+    float f;
+    std::memcpy(&f, &bits, sizeof f);
+    return f;
+}
+uint32_t bits_of(float f)
+{
+    uint32_t b;
+    std::memcpy(&b, &f, sizeof b);
+    return b;
+}
+}  // namespace
+
+TEST_CASE("srgb8_code equals the pow formula on every float near every code step and on a sweep", "[image_io]")
+{
+    int bad = 0;
+    auto check = [&](float f) {
+        if (srgb8_code(f) != srgb8_reference(f) && ++bad <= 5)
+            WARN("float " << f << ": srgb8_code " << int(srgb8_code(f)) << ", formula " << srgb8_reference(f));
+    };
+    // Around each step: the linear value where the code turns from k-1 to k, ±4096 floats.
+    for (int k = 1; k <= 255; ++k) {
+        const double s = (k - 0.5) / 255;
+        const double x = s <= 0.04045 ? s / 12.92 : std::pow((s + 0.055) / 1.055, 2.4);
+        const uint32_t b = bits_of(static_cast<float>(x));
+        for (uint32_t d = b - 4096; d <= b + 4096; ++d)
+            check(float_of(d));
+    }
+    // Every 211th float of [0, 2] (about 5 million), denormals included.
+    for (uint32_t b = 0; b <= bits_of(2.0f); b += 211)
+        check(float_of(b));
+    for (float f :
+         {0.0f, -0.0f, -1e-30f, -1.0f, 1.0f, std::nextafter(1.0f, 0.0f), 1e30f, std::numeric_limits<float>::infinity(),
+          -std::numeric_limits<float>::infinity(), std::numeric_limits<float>::quiet_NaN(),
+          -std::numeric_limits<float>::quiet_NaN(), std::numeric_limits<float>::denorm_min()})
+        check(f);
     CHECK(bad == 0);
 }
 

@@ -76,8 +76,11 @@ inline constexpr int kPngFilterUp = 32;  ///< PNG_FILTER_UP
 /// that temporary names work. On error the file at `path` is removed.
 Status write_image(const std::string& path, const Image& img, FileFormat format, ColorSpace colorspace);
 
-/// The bytes write_image would write, in memory (no file at all): previews.
-Result<std::string> encode_image(const Image& img, FileFormat format, ColorSpace colorspace);
+/// The bytes write_image would write, in memory (no file at all): previews. `png_level`
+/// (zlib level, clamped to [0, 9]) other than kPngCompressionLevel gives the same pixels
+/// in other bytes: previews, which are not artifacts, use a faster level.
+Result<std::string> encode_image(const Image& img, FileFormat format, ColorSpace colorspace,
+                                 int png_level = kPngCompressionLevel);
 
 /// The same file written strip by strip, rows in order: open, write_rows for
 /// consecutive [y0, y1) ranges until every row is written, close. The bytes equal
@@ -100,14 +103,18 @@ public:
     size_t buffer_bytes() const;  ///< conversion buffers held now
 
 private:
-    friend Result<std::string> encode_image(const Image&, FileFormat, ColorSpace);
+    friend Result<std::string> encode_image(const Image&, FileFormat, ColorSpace, int);
     Status open_impl(const std::string& path, void* proxy, int width, int height, int channels, FileFormat format,
-                     ColorSpace colorspace);
+                     ColorSpace colorspace, int png_level);
     struct Impl;
     std::unique_ptr<Impl> m;
 };
 
 /// The 16-bit quantisation of SPEC §8, for comparisons: floor(clamp(v, 0, 1)·65535 + 0.5).
 uint16_t quantize16(double v);
+
+/// The 8-bit sRGB code of SPEC §8 of a linear value, quantize(linear_to_srgb(v), 255)
+/// exactly (NaN: 0), from a table of the 255 steps (no pow per value). Threads: any.
+uint8_t srgb8_code(float v);
 
 }  // namespace procbake
