@@ -318,14 +318,16 @@ Image normal_map(const Image& heights, const Region& hreg, const Region& reg, in
     return normal;
 }
 
-// The part `reg` of `img`, which covers `from` ⊇ reg.
-Image crop(const Image& img, const Region& from, const Region& reg)
+// The part `reg` of `img`, which covers `from` ⊇ reg: row by row, rows split across
+// threads (a copy: the same for any split).
+Image crop(const Image& img, const Region& from, const Region& reg, int threads)
 {
     Image out(reg.width(), reg.height(), img.channels, img.colorspace, Image::uninitialized);
-    for (int y = 0; y < reg.height(); ++y)
-        for (int x = 0; x < reg.width(); ++x)
-            for (int c = 0; c < img.channels; ++c)
-                out.at(x, y)[c] = img.at(x + reg.x0 - from.x0, y + reg.y0 - from.y0)[c];
+    const size_t row_values = static_cast<size_t>(reg.width()) * static_cast<size_t>(img.channels);
+    fan_out_rows(reg.height(), std::min(threads, reg.height() / 64), [&](int y) {
+        const float* src = img.at(reg.x0 - from.x0, y + reg.y0 - from.y0);
+        std::copy(src, src + row_values, out.at(0, y));
+    });
     return out;
 }
 
@@ -495,7 +497,9 @@ Result<BakeResult> bake(const Job& job, const BakeInputs& in, const BakeOptions&
     }
     // The height map covers the region; the apron was only for the normals.
     if (plan.eval_height)
-        res.height = crop(heights, hreg, reg);
+        res.height = (hreg.x0 == reg.x0 && hreg.y0 == reg.y0 && hreg.x1 == reg.x1 && hreg.y1 == reg.y1)
+                         ? std::move(heights)
+                         : crop(heights, hreg, reg, std::max(1, opt.threads));
 
     if (f.tiles && opt.measure_lut_error) {
         t0 = StageClock{};
