@@ -197,10 +197,17 @@ HWY_INLINE void perlin3v_cells(const batch::Tables& tb, const Cell* c, VF* out)
     const VU32 m = hn::Set(du, 255);
     VU32 z32[S], ab[S];
     VI hA[S], hB[S];
+    VF u[S], v[S], w[S];  // fades, issued while the gathers are in flight
     PROCBAKE_EACH
     {
         z32[s] = narrow(c[s].Z);
         ab[s] = gather32(tb.ab, hn::Or(hn::ShiftLeft<8>(narrow(c[s].X)), narrow(c[s].Y)));
+    }
+    PROCBAKE_EACH
+    {
+        u[s] = fade(c[s].x);
+        v[s] = fade(c[s].y);
+        w[s] = fade(c[s].z);
     }
     // Bytes 0…3: p[AA], p[AA+1], p[AB], p[AB+1] (hA) and the same for B (hB).
     PROCBAKE_EACH
@@ -212,13 +219,12 @@ HWY_INLINE void perlin3v_cells(const batch::Tables& tb, const Cell* c, VF* out)
     PROCBAKE_EACH
     {
         const VF x = c[s].x, y = c[s].y, z = c[s].z;
-        const VF u = fade(x), v = fade(y), w = fade(z);
         const VF x1 = hn::Sub(x, one), y1 = hn::Sub(y, one), z1 = hn::Sub(z, one);
-        const VF near = lerp(v, lerp(u, PROCBAKE_GRAD(0, hA[s], x, y, z), PROCBAKE_GRAD(0, hB[s], x1, y, z)),
-                             lerp(u, PROCBAKE_GRAD(2, hA[s], x, y1, z), PROCBAKE_GRAD(2, hB[s], x1, y1, z)));
-        const VF far = lerp(v, lerp(u, PROCBAKE_GRAD(1, hA[s], x, y, z1), PROCBAKE_GRAD(1, hB[s], x1, y, z1)),
-                            lerp(u, PROCBAKE_GRAD(3, hA[s], x, y1, z1), PROCBAKE_GRAD(3, hB[s], x1, y1, z1)));
-        out[s] = lerp(w, near, far);
+        const VF near = lerp(v[s], lerp(u[s], PROCBAKE_GRAD(0, hA[s], x, y, z), PROCBAKE_GRAD(0, hB[s], x1, y, z)),
+                             lerp(u[s], PROCBAKE_GRAD(2, hA[s], x, y1, z), PROCBAKE_GRAD(2, hB[s], x1, y1, z)));
+        const VF far = lerp(v[s], lerp(u[s], PROCBAKE_GRAD(1, hA[s], x, y, z1), PROCBAKE_GRAD(1, hB[s], x1, y, z1)),
+                            lerp(u[s], PROCBAKE_GRAD(3, hA[s], x, y1, z1), PROCBAKE_GRAD(3, hB[s], x1, y1, z1)));
+        out[s] = lerp(w[s], near, far);
     }
 }
 
