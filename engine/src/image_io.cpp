@@ -346,55 +346,6 @@ Result<Image> read(const Source& src, const std::string& field, Decode decode, c
     return img;
 }
 
-/// SPEC §8 quantisation to `max_code` = 2^bits − 1; NaN becomes 0.
-double quantize(double v, double max_code)
-{
-    if (std::isnan(v))
-        return 0.0;
-    v = std::clamp(v, 0.0, 1.0);
-    return std::floor(v * max_code + 0.5);
-}
-
-// The 8-bit sRGB codes of SPEC §8 without a pow per value: the 255 linear values where
-// quantize(linear_to_srgb(v), 255) steps up, found once from that very function by
-// bisection over the bit patterns of non-negative floats (ordered like the floats).
-// The function is nondecreasing in v, so a value's code is the count of thresholds ≤ v:
-// the same byte for every float, NaN (0) and ±Inf included (tests/engine/image_test.cpp
-// checks every float around every threshold and a sweep of all others).
-struct Srgb8Thresholds {
-    std::array<float, 255> t{};
-    Srgb8Thresholds()
-    {
-        auto code = [](uint32_t bits) {
-            float v;
-            std::memcpy(&v, &bits, sizeof v);
-            return quantize(linear_to_srgb(v), 255.0);
-        };
-        for (int k = 1; k <= 255; ++k) {
-            uint32_t lo = 0, hi = 0x3f800000u;  // code(0) = 0 < k <= 255 = code(1)
-            while (hi - lo > 1) {
-                const uint32_t mid = lo + (hi - lo) / 2;
-                (code(mid) >= k ? hi : lo) = mid;
-            }
-            std::memcpy(&t[static_cast<size_t>(k - 1)], &hi, sizeof hi);
-        }
-    }
-    uint8_t code(float v) const
-    {
-        size_t i = 0;  // thresholds ≤ v; NaN compares false everywhere: 0
-        for (size_t step = 128; step; step >>= 1)
-            if (v >= t[i + step - 1])
-                i += step;
-        return static_cast<uint8_t>(i);
-    }
-};
-
-const Srgb8Thresholds& srgb8_thresholds()
-{
-    static const Srgb8Thresholds table;  // built once, thread-safe (C++11 statics)
-    return table;
-}
-
 const char* oiio_colorspace_name(ColorSpace cs)
 {
     switch (cs) {
@@ -446,15 +397,19 @@ Result<Image> read_image_memory(std::string_view bytes, const std::string& field
     return read(Source{nullptr, bytes}, field, decode, limits);
 }
 
+double quantize(double v, double max_code)
+{
+    if (std::isnan(v))
+        return 0.0;
+    v = std::clamp(v, 0.0, 1.0);
+    return std::floor(v * max_code + 0.5);
+}
+
 uint16_t quantize16(double v)
 {
     return static_cast<uint16_t>(quantize(v, 65535.0));
 }
 
-uint8_t srgb8_code(float v)
-{
-    return srgb8_thresholds().code(v);
-}
 
 struct ImageStreamWriter::Impl {
     std::unique_ptr<ImageOutput> out;
@@ -620,9 +575,9 @@ Status ImageStreamWriter::write_rows(int y0, int y1, const float* rows)
             };
             if (m->format == FileFormat::png8) {
                 m->buf8.resize(n);
-                const Srgb8Thresholds& t8 = srgb8_thresholds();
                 for (size_t i = 0; i < n; ++i)
-                    m->buf8[i] = srgb && i % nc < colour_channels ? t8.code(src[i]) : static_cast<uint8_t>(code_of(i));
+                    m->buf8[i] =
+                        srgb && i % nc < colour_channels ? srgb8_code(src[i]) : static_cast<uint8_t>(code_of(i));
                 ok = m->out->write_scanlines(a, b, 0, TypeDesc::UINT8, m->buf8.data());
             } else {
                 m->buf16.resize(n);

@@ -110,11 +110,16 @@ private:
     std::unique_ptr<Impl> m;
 };
 
+/// The quantisation of SPEC §8 to `max_code` = 2^bits − 1: floor(clamp(v, 0, 1)·max_code
+/// + 0.5); NaN becomes 0. Range: [0, max_code], integral.
+double quantize(double v, double max_code);
+
 /// The 16-bit quantisation of SPEC §8, for comparisons: floor(clamp(v, 0, 1)·65535 + 0.5).
 uint16_t quantize16(double v);
 
 /// The 8-bit sRGB code of SPEC §8 of a linear value, quantize(linear_to_srgb(v), 255)
-/// exactly (NaN: 0), from a table of the 255 steps (no pow per value). Threads: any.
+/// exactly (NaN: 0), from a table of the 255 steps (no pow per value; engine/src/srgb8.cpp).
+/// Threads: any.
 uint8_t srgb8_code(float v);
 
 }  // namespace procbake
