@@ -60,6 +60,7 @@ struct RowScratch {
     std::vector<std::vector<double>> mat;  // per material, per sample
     std::vector<std::vector<uint32_t>> who;  // per material: samples that need it
     std::vector<uint32_t> f2_who;
+    std::vector<double> rgba, bump;  // compose_run's outputs, 4 and 1 per sample of a run
 };
 
 /// Eq. 5 at the `count` texture-space points (us[i], vs[i]) into out[i]: the one

@@ -8,6 +8,7 @@
 #include "engine/noise_batch.h"
 #include "engine/sample.h"
 #include "refine_internal.h"
+#include "refine_row_simd.h"
 
 namespace procbake {
 
@@ -22,6 +23,13 @@ double sample_height(const Image& h, double u, double v, int tw, int th, WrapMod
     for (int k = 0; k < 4; ++k)
         s += c.w[k] * h.at(static_cast<int>(c.x[k]), static_cast<int>(c.y[k]))[0];
     return s;
+}
+
+// The bump map's base: the heightfield at the sample, or 0.5 without one.
+double base_height(const Context& cx, const RowScratch::Sample& S)
+{
+    const Plan& plan = *cx.plan;
+    return cx.height ? sample_height(*cx.height, S.u, S.v, plan.tex_w, plan.tex_h, plan.wrap) : 0.5;
 }
 
 size_t texel_index(const Plan& plan, int64_t x, int64_t y)
@@ -169,47 +177,104 @@ void evaluate_for(const Context& cx, Counters& cnt, const Pattern& p, const LutT
         dst[who[j]] = rs.val[j];
 }
 
-// Eq. 5 from the evaluated functions: each corner's texel blended with its material's
-// ramp colour (uniform or non-uniform, eq. 3/4), weighted by ŵ_i; the bump height
-// (when asked) from the same pattern values.
-void compose(const Context& cx, size_t count, bool want_height, const RowScratch& rs, SampleOut* out)
+// Eq. 5 at sample i from the evaluated functions: each corner's texel blended with its
+// material's ramp colour (uniform or non-uniform, eq. 3/4), weighted by ŵ_i; the bump
+// height (when asked) from the same pattern values. The reference compose_run reproduces.
+void compose_sample(const Context& cx, size_t i, bool want_height, const RowScratch& rs, SampleOut* out)
 {
     const Plan& plan = *cx.plan;
     const Job& job = *cx.job;
     const Image& tex = *cx.tex;
     const bool uniform = plan.blend == BlendMode::uniform;
-    for (size_t i = 0; i < count; ++i) {
-        const auto& S = rs.s[i];
-        const double f2 = rs.f2[i];
-        const double* w = &rs.w[4 * i];
-        double acc[4] = {0, 0, 0, 0};
-        double bump = 0;
-        for (int k = 0; k < S.nc; ++k) {
-            if (w[k] == 0.0)
-                continue;
-            const size_t ti = texel_index(plan, S.kx[k], S.ky[k]);
-            const float* t = tex.at(static_cast<int>(S.kx[k]), static_cast<int>(S.ky[k]));
-            const int m = plan.texel_material[ti];
-            const double c = plan.texel_coef[ti];
-            double T[3] = {t[0], t[1], t[2]};
-            if (m >= 0 && c > 0) {
-                double p = rs.mat[static_cast<size_t>(m)][i];
-                Rgb F = ramp_color(job.materials[m].ramp, p, t);
-                for (int ch = 0; ch < 3; ++ch)
-                    T[ch] = uniform ? blend_uniform(t[ch], F[ch], c) : blend_nonuniform(t[ch], F[ch], c, f2);
-                if (want_height)
-                    bump += w[k] * c * f2 * (p - 0.5);
-            }
+    const auto& S = rs.s[i];
+    const double f2 = rs.f2[i];
+    const double* w = &rs.w[4 * i];
+    double acc[4] = {0, 0, 0, 0};
+    double bump = 0;
+    for (int k = 0; k < S.nc; ++k) {
+        if (w[k] == 0.0)
+            continue;
+        const size_t ti = texel_index(plan, S.kx[k], S.ky[k]);
+        const float* t = tex.at(static_cast<int>(S.kx[k]), static_cast<int>(S.ky[k]));
+        const int m = plan.texel_material[ti];
+        const double c = plan.texel_coef[ti];
+        double T[3] = {t[0], t[1], t[2]};
+        if (m >= 0 && c > 0) {
+            double p = rs.mat[static_cast<size_t>(m)][i];
+            Rgb F = ramp_color(job.materials[m].ramp, p, t);
             for (int ch = 0; ch < 3; ++ch)
-                acc[ch] += w[k] * T[ch];
-            acc[3] += w[k] * t[3];
+                T[ch] = uniform ? blend_uniform(t[ch], F[ch], c) : blend_nonuniform(t[ch], F[ch], c, f2);
+            if (want_height)
+                bump += w[k] * c * f2 * (p - 0.5);
         }
+        for (int ch = 0; ch < 3; ++ch)
+            acc[ch] += w[k] * T[ch];
+        acc[3] += w[k] * t[3];
+    }
+    for (int ch = 0; ch < 4; ++ch)
+        out[i].rgba[ch] = acc[ch];
+    if (want_height)
+        out[i].height = base_height(cx, S) + 0.05 * bump;
+}
+
+// Samples [i, end) with sample i's 4 corners and no zero weight, as compose_run takes
+// them: corner constants in `corner`; false where the run has to go sample by sample.
+bool corner_run(const Context& cx, const RowScratch& rs, size_t i, size_t end, RunCorner corner[4])
+{
+    const Plan& plan = *cx.plan;
+    const auto& S = rs.s[i];
+    if (S.nc != 4)
+        return false;
+    for (size_t j = 4 * i; j < 4 * end; ++j)
+        if (rs.w[j] == 0.0)
+            return false;
+    for (int k = 0; k < 4; ++k) {
+        const size_t ti = texel_index(plan, S.kx[k], S.ky[k]);
+        const float* t = cx.tex->at(static_cast<int>(S.kx[k]), static_cast<int>(S.ky[k]));
+        const int m = plan.texel_material[ti];
+        RunCorner& q = corner[k];
         for (int ch = 0; ch < 4; ++ch)
-            out[i].rgba[ch] = acc[ch];
-        if (want_height) {
-            double base = cx.height ? sample_height(*cx.height, S.u, S.v, plan.tex_w, plan.tex_h, plan.wrap) : 0.5;
-            out[i].height = base + 0.05 * bump;
+            q.t[ch] = t[ch];
+        q.c = plan.texel_coef[ti];
+        q.blends = m >= 0 && q.c > 0;
+        q.ramp = q.blends ? &cx.job->materials[static_cast<size_t>(m)].ramp : nullptr;
+        q.p = q.blends ? rs.mat[static_cast<size_t>(m)].data() + i : nullptr;
+        // Every sample of the run needs m (a non-zero weight on an m corner), so its
+        // values were evaluated; the size check only guards that reasoning.
+        if (q.blends && rs.mat[static_cast<size_t>(m)].size() < end)
+            return false;
+    }
+    return true;
+}
+
+// Eq. 5 over the row: runs of samples that share their cell (a magnified bake has
+// several per texel) across SIMD lanes (compose_run), the rest sample by sample; the
+// same bits either way.
+void compose(const Context& cx, size_t count, bool want_height, RowScratch& rs, SampleOut* out)
+{
+    const bool uniform = cx.plan->blend == BlendMode::uniform;
+    rs.rgba.resize(4 * count);
+    rs.bump.resize(count);
+    for (size_t i = 0; i < count;) {
+        const auto& S = rs.s[i];
+        size_t end = i + 1;
+        while (end < count && rs.s[end].nc == S.nc && rs.s[end].kx == S.kx && rs.s[end].ky == S.ky)
+            ++end;
+        RunCorner corner[4];
+        if (end - i < 2 || !corner_run(cx, rs, i, end, corner)) {
+            for (; i < end; ++i)
+                compose_sample(cx, i, want_height, rs, out);
+            continue;
         }
+        compose_run(corner, &rs.w[4 * i], &rs.f2[i], end - i, uniform, rs.rgba.data(),
+                    want_height ? rs.bump.data() : nullptr);
+        for (size_t j = 0; j < end - i; ++j) {
+            for (int ch = 0; ch < 4; ++ch)
+                out[i + j].rgba[ch] = rs.rgba[4 * j + ch];
+            if (want_height)
+                out[i + j].height = base_height(cx, rs.s[i + j]) + 0.05 * rs.bump[j];
+        }
+        i = end;
     }
 }
 

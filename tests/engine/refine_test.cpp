@@ -517,3 +517,51 @@ TEST_CASE("error figures (each LUT tile, whole pixels, the accuracy estimate) ar
     CHECK(alone->rmse == one.accuracy->rmse);
     CHECK(alone->max == one.accuracy->max);
 }
+
+TEST_CASE("rows composed across SIMD lanes equal the sample-by-sample composition bit for bit", "[refine][determinism]")
+{
+    // A whole bake composes each run of samples that share a cell across lanes
+    // (refine_row_simd.cpp): runs of 8 at scale 8, of 64 (several vectors and a padded
+    // tail) at scale 64, whole rows for a 1×1 texture. A bake of a 1-pixel-wide region
+    // has rows of one sample, which go sample by sample: every column of it must match.
+    // Blends uniform and non-uniform, tinted and explicit ramps, with the bump height.
+    auto check = [](const Image& tex, Job j) {
+        j.outputs.height = true;
+        BakeInputs in{&tex, nullptr, nullptr};
+        auto whole = bake(j, in, BakeOptions{});
+        REQUIRE(whole.ok());
+        const int W = whole->refined.width, H = whole->refined.height;
+        for (int x = 0; x < W; x += std::max(1, W / 23)) {
+            BakeOptions o;
+            o.region = Region{x, 0, x + 1, H};
+            auto col = bake(j, in, o);
+            REQUIRE(col.ok());
+            for (int y = 0; y < H; ++y) {
+                INFO("x " << x << " y " << y << " of " << W << "x" << H);
+                for (int c = 0; c < whole->refined.channels; ++c)
+                    REQUIRE(col->refined.at(0, y)[c] == whole->refined.at(x, y)[c]);
+                REQUIRE(col->height.at(0, y)[0] == whole->height.at(x, y)[0]);
+            }
+        }
+    };
+    Job j = two_material_job();
+    Job explicit_ramps = j;
+    for (auto& m : explicit_ramps.materials) {
+        m.ramp.tinted = false;
+        m.ramp.c0 = Rgb{0.1, 0.2, 0.05};
+        m.ramp.c1 = Rgb{0.9, 0.7, 0.3};
+    }
+    for (int scale : {8, 64}) {
+        INFO("scale " << scale);
+        Image tex = checker(scale == 8 ? 7 : 3, 3);
+        j.output.scale = explicit_ramps.output.scale = scale;
+        j.blend.mode = BlendMode::nonuniform;
+        check(tex, j);
+        j.blend.mode = BlendMode::uniform;
+        check(tex, j);
+        check(tex, explicit_ramps);
+    }
+    Image one = checker(1, 1);
+    j.output.scale = 40;
+    check(one, j);
+}
