@@ -100,6 +100,11 @@ def leaf(frames):
 class Profiler:
     def __init__(self, a):
         self.a = a
+        try:
+            with open("/proc/loadavg") as f:
+                self.load = ", ".join(f.read().split()[:3])
+        except OSError:
+            self.load = "unknown"
         self.cli = os.path.join(os.path.abspath(a.build), "clients", "cli", "procbake")
         self.work = a.work or tempfile.mkdtemp(prefix="procbake-profile-")
         os.makedirs(self.work, exist_ok=True)
@@ -140,9 +145,9 @@ class Profiler:
               "`bench/profile.py` (run by `scripts/performance.sh`) on %s: the sample job at %d², one thread, "
               "`--strip-pixels 0`, under `perf record -e cpu-clock -F %d --call-graph dwarf` (CPU-time samples; "
               "this VM has no hardware counters and valgrind cannot run the binary, see the script). Shares are of "
-              "the process's CPU time; ms are samples / %d Hz. The machine was shared with other builds while this "
-              "ran, which stretches wall time but hardly CPU-time shares." % (
-                  datetime.date.today().isoformat(), self.a.size, HZ, HZ), ""]
+              "the process's CPU time; ms are samples / %d Hz. Load average (1, 5, 15 min) when it began: %s (other "
+              "load stretches wall time, hardly CPU-time shares)." % (
+                  datetime.date.today().isoformat(), self.a.size, HZ, HZ, self.load), ""]
         # Per stage.
         names = [r["name"] for r in runs]
         per = {}
