@@ -14,9 +14,10 @@ PreviewCache::PreviewCache(int64_t max_bytes, int max_entries)
 {
 }
 
-std::string PreviewCache::key(const std::string& part, int decode, const std::string& bytes_sha256)
+std::string PreviewCache::key(const std::string& tenant, const std::string& part, int decode,
+                              const std::string& bytes_sha256)
 {
-    return part + "\n" + std::to_string(decode) + "\n" + bytes_sha256;
+    return tenant + "\n" + part + "\n" + std::to_string(decode) + "\n" + bytes_sha256;
 }
 
 std::shared_ptr<const Image> PreviewCache::find(const std::string& key)

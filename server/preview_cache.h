@@ -31,8 +31,11 @@ public:
     /// recently used entries until both bounds hold. No-op when it alone exceeds them.
     void insert(const std::string& key, std::shared_ptr<const Image> img);
 
-    /// The key of a decoded part: name, decode mode (a small integer) and bytes' SHA-256.
-    static std::string key(const std::string& part, int decode, const std::string& bytes_sha256);
+    /// The key of a decoded part: tenant, name, decode mode (a small integer) and bytes' SHA-256.
+    /// Scoped by tenant: one tenant cannot learn from a fast preview that another sent the
+    /// same bytes.
+    static std::string key(const std::string& tenant, const std::string& part, int decode,
+                           const std::string& bytes_sha256);
 
     uint64_t hits() const;
     uint64_t misses() const;

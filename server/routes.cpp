@@ -212,6 +212,7 @@ void HttpService::Impl::preview(const httplib::Request& req, httplib::Response& 
     }
     Slot slot{previews};
     Submission sub;
+    sub.tenant = t_ctx.tenant;
     bool png16 = false;
     if (auto p = parse_preview_query(req.get_param_value("region"), req.get_param_value("depth"),
                                      ctx.cfg.preview_max_side, sub.preview_region, png16)) {

@@ -253,7 +253,7 @@ std::optional<Problem> read_image_part(const char* key, std::string& bytes, cons
     Decode decode = Decode::data;
     if (std::string(key) == "texture")
         parse_decode(sub.job.colorspace, &decode);
-    const std::string cache_key = PreviewCache::key(key, static_cast<int>(decode), sha);
+    const std::string cache_key = PreviewCache::key(sub.tenant, key, static_cast<int>(decode), sha);
     std::shared_ptr<const Image> img = cache ? cache->find(cache_key) : nullptr;
     if (!img) {
         Problem refused;

@@ -40,6 +40,7 @@ struct Submission {
     nlohmann::json plan;
     std::string body_sha;  ///< over part names and contents, not the boundary
     std::vector<DecodeBudget::Ticket> decoded;  ///< the decode budget the images hold
+    std::string tenant;  ///< in (previews): the caller, the scope of its decode-cache entries
     /// In (previews): bake only these output pixels. The whole output may then be any
     /// size the job limits allow; the region must lie inside it (its area is the caller's
     /// check). Unset: the whole output, at most preview-max-side a side.

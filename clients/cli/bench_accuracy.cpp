@@ -446,10 +446,13 @@ int pin_to_one_cpu(int threads)
 int run_bench(Settings st)
 {
     st.pinned_cpu = pin_to_one_cpu(st.threads);
-    // Freed blocks stay in the heap (up to glibc's 32 MiB mmap ceiling, never trimmed):
-    // the settings' bakes then reuse pages the first one touched. Otherwise whether a
-    // 12 MB output buffer came from a fresh mmap (first-touch faults, ≈ 40 % of the
-    // per-pixel time on this VM) or from reused heap made the per-pixel figures bimodal.
+    // Freed blocks below 32 MiB stay in the heap (glibc's mmap ceiling raised, never
+    // trimmed): the settings' bakes then reuse pages the first one touched. Before the
+    // engine's image buffers had their own allocator, whether a 12 MB output came from a
+    // fresh mmap (first-touch faults, ≈ 40 % of the per-pixel time on this VM) or from
+    // reused heap made the per-pixel figures bimodal. Image buffers of 4 MiB and more now
+    // bypass malloc (engine/buffer.h: huge-page mappings, a few 2 MiB faults per bake);
+    // tiles and the smaller buffers still come from this heap.
     mallopt(M_MMAP_THRESHOLD, 32 << 20);
     mallopt(M_TRIM_THRESHOLD, 1 << 30);
     st.load_at_start = load_average();
@@ -527,15 +530,16 @@ int cmd_bench(const std::vector<std::string>& args)
         std::fprintf(stderr, "procbake: bench: the only benchmark is \"accuracy\"\n");
         return 2;
     }
-    bool size_given = false;
+    bool size_given = false, out_given = false;
     for (size_t i = 1; i < args.size(); ++i) {
         const std::string& a = args[i];
         const bool has_value = i + 1 < args.size();
         if (a == "--quick")
             st.quick = true;
-        else if (a == "--out" && has_value)
+        else if (a == "--out" && has_value) {
             st.out = args[++i];
-        else if (a == "--sample" && has_value)
+            out_given = true;
+        } else if (a == "--sample" && has_value)
             st.sample = args[++i];
         else if (a == "--job" && has_value)
             st.only = args[++i];
@@ -553,6 +557,13 @@ int cmd_bench(const std::vector<std::string>& args)
             std::fprintf(stderr, "procbake: bench accuracy: unexpected argument \"%s\"\n", a.c_str());
             return 2;
         }
+    }
+    if (!st.only.empty() && !out_given) {
+        std::fprintf(stderr,
+                     "procbake: bench accuracy: --job \"%s\" needs --out DIR: a one-job run must not "
+                     "replace docs/accuracy.md, which wants all three jobs\n",
+                     st.only.c_str());
+        return 2;
     }
     if (st.quick) {
         // Tiny outputs: the quick run checks the pipeline, not timings.

@@ -80,9 +80,10 @@ void method(std::ostringstream& o, const Settings& st)
       << st.runs
       << " times, interleaved (every setting of a job once, then all again, …; from the second round on in a "
          "shuffled order, because a bake right after one that freed hundreds of MB of tiles pays fresh page "
-         "faults; and the bench keeps freed memory in its heap — `mallopt` M_MMAP_THRESHOLD 32 MiB, no trimming — "
-         "so a 1 Mpx bake reuses pages already touched instead of paying the kernel's first-touch zeroing, which "
-         "otherwise made per-pixel times bimodal); the tables give the min and the spread (max − min). Settings whose "
+         "faults; and the bench keeps freed blocks below 32 MiB in its heap — `mallopt` M_MMAP_THRESHOLD 32 MiB, "
+         "no trimming — so tiles and small buffers reuse pages already touched, while image buffers of 4 MiB and "
+         "more are the engine's own huge-page mappings, a few 2 MiB faults per bake); the tables give the min and the "
+         "spread (max − min). Settings whose "
          "first run takes over 6 s CPU run "
          "once. The *noise* row runs the base "
       << st.noise_runs

@@ -17,7 +17,7 @@ using DF = hn::ScalableTag<double>;
 using VF = hn::Vec<DF>;
 
 // One vector of samples; each line mirrors ramp_color, blend_uniform / blend_nonuniform
-// and the accumulation of compose_rows operation for operation.
+// and the accumulation of compose_sample operation for operation.
 HWY_INLINE void compose_vec(const RunCorner* corner, VF wk[4], VF f2, bool uniform, const double* const p[4], VF* acc,
                             VF* bump)
 {

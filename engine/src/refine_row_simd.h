@@ -23,7 +23,7 @@ struct RunCorner {
 /// ramp_color(p) by eq. 3 (`uniform`) or eq. 4 (f2[j]), and bump[j] = Σ_k ŵ_k·c_k·f2·(p −
 /// 0.5) over blending corners (only when bump is not null). w: 4 per sample (corner k of
 /// sample j at 4j + k). The scalar composition's operations in its order on every lane,
-/// no FMA: bit-identical to it (refine_row.cpp compose_rows) on every instruction set.
+/// no FMA: bit-identical to it (refine_row.cpp compose_sample) on every instruction set.
 void compose_run(const RunCorner corner[4], const double* w, const double* f2, size_t n, bool uniform, double* rgba,
                  double* bump);
 

@@ -8,7 +8,7 @@ must hit (procbake_preview_cache_total in /metrics), and a changed input must ne
 served from a stale entry: one texel of the texture, one material coef and the job's
 colour space (another decode of the same bytes) each change the preview. The bounds hold:
 entries never exceed --preview-cache-entries (least recently used out first) and an image
-over --preview-cache-mb is not kept.
+over --preview-cache-mb is not kept. Entries are per tenant.
 usage: preview_cache_test.py PROCBAKED SOURCE_DIR"""
 import json
 import os
@@ -32,16 +32,16 @@ def texture(changed=None, side=24):
     return common.png(side, side, pixel)
 
 
-def preview(d, job, tex):
+def preview(d, job, tex, token=None):
     body, ctype = common.multipart([("job", "job.json", json.dumps(job).encode(), "application/json"),
                                     ("texture", "texture.png", tex, "image/png")])
-    st, _, png = common.request(d, "POST", "/v1/preview", body, {"Content-Type": ctype}, timeout=120)
+    st, _, png = common.request(d, "POST", "/v1/preview", body, {"Content-Type": ctype}, token=token, timeout=120)
     c.check(st == 200 and png[:4] == b"\x89PNG", "preview 200: %s %s" % (st, png[:300]))
     return png
 
 
-def cache_metrics(d):
-    st, _, text = common.request(d, "GET", "/metrics")
+def cache_metrics(d, token=None):
+    st, _, text = common.request(d, "GET", "/metrics", token=token)
     text = text.decode()
     out = {}
     for key in ("result=\"hit\"", "result=\"miss\"", "of=\"bytes\"", "of=\"entries\""):
@@ -59,8 +59,9 @@ def main():
     warm = common.Daemon(procbaked, os.path.join(tmp, "warm"), auth=False, args=["--preview-cache-entries", "2"])
     cold = common.Daemon(procbaked, os.path.join(tmp, "cold"), auth=False, args=["--preview-cache-mb", "0"])
     small = common.Daemon(procbaked, os.path.join(tmp, "small"), auth=False, args=["--preview-cache-mb", "1"])
+    scoped = common.Daemon(procbaked, os.path.join(tmp, "scoped"))  # with tokens: two tenants
     try:
-        for d in (warm, cold, small):
+        for d in (warm, cold, small, scoped):
             os.makedirs(d.data)
             d.start()
         tex, tex_texel = texture(), texture(changed=(5, 7))
@@ -108,10 +109,21 @@ def main():
         m = cache_metrics(small)
         c.check(a == b and m["miss"] == 2 and m["hit"] == 0 and m["bytes"] == 0 and m["entries"] == 0,
                 "an image over --preview-cache-mb is not kept: %s" % m)
+        # Entries are the tenant's own: bob's preview of alice's bytes decodes afresh (no
+        # timing tells him alice sent them), alice's repeat hits.
+        alice, bob = common.TOKENS["alice"], common.TOKENS["bob"]
+        preview(scoped, job, tex, alice)
+        m0 = cache_metrics(scoped, alice)
+        preview(scoped, job, tex, bob)
+        m1 = cache_metrics(scoped, alice)
+        preview(scoped, job, tex, alice)
+        m2 = cache_metrics(scoped, alice)
+        c.check(m1["miss"] == m0["miss"] + 1 and m1["hit"] == m0["hit"] and m2["hit"] == m1["hit"] + 1,
+                "cache entries are per tenant: %s -> %s -> %s" % (m0, m1, m2))
         # The cache's footprint is what its gauge says: the tiny textures' pixels.
         c.check(0 < cache_metrics(warm)["bytes"] <= 2 * 24 * 24 * 4 * 4, "bytes gauge: %s" % cache_metrics(warm))
     finally:
-        for d in (warm, cold, small):
+        for d in (warm, cold, small, scoped):
             d.stop()
         if c.failed:
             print(warm.tail())

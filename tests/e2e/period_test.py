@@ -36,9 +36,6 @@ def bake(d, name, job):
 
 
 OUTSIDE_SRC = "/usr/share/blender/scripts/addons/archimesh/images/fabric_diffuse.png"
-if not os.path.isfile(OUTSIDE_SRC):
-    raise SystemExit("FAIL " + OUTSIDE_SRC + " is missing: the outside texture comes with blender-data "
-                     "(scripts/deps.sh test installs blender)")
 
 with tempfile.TemporaryDirectory() as d:
     gen = os.path.join(d, "gen.png")
@@ -52,10 +49,16 @@ with tempfile.TemporaryDirectory() as d:
                "lut": {"density": 6}, "outputs": ["refined"], "seed": 5}
     # A texture the project did not make: Blender's own fabric texture (package blender-data,
     # installed with blender by scripts/deps.sh), a 96x64 crop of its 512x512 photograph.
+    # Missing, it is a failure (not a skip), and the other cases still run.
+    cases = [("sample", sample), ("generated", gen_job)]
     outside = os.path.join(d, "outside.png")
-    subprocess.run(["oiiotool", OUTSIDE_SRC, "--cut", "96x64+200+150", "-o", outside], check=True)
-    outside_job = dict(sample, texture=outside, output={"scale": 4})
-    for name, job in (("sample", sample), ("generated", gen_job), ("outside", outside_job)):
+    have = os.path.isfile(OUTSIDE_SRC) and subprocess.run(
+        ["oiiotool", OUTSIDE_SRC, "--cut", "96x64+200+150", "-o", outside]).returncode == 0
+    check(have, "outside texture " + OUTSIDE_SRC + " read and cropped (blender-data and oiiotool come with "
+          "scripts/deps.sh test)")
+    if have:
+        cases.append(("outside", dict(sample, texture=outside, output={"scale": 4})))
+    for name, job in cases:
         rl, _ = bake(d, name + "_lut", job)
         dj = dict(job)
         del dj["lut"]

@@ -13,10 +13,15 @@
 #include "../../engine/src/refine_row_simd.h"
 #include "engine/material.h"
 #include "engine/refine.h"
+#include "simd_targets_test_util.h"
 
 using namespace procbake;
+using procbake::test::on_every_simd_target;
 
-TEST_CASE("compose_run equals the scalar eq. 5 composition bit for bit for every run length", "[refine][simd]")
+namespace {
+
+
+void check_compose_run()
 {
     std::mt19937_64 rng(31);
     std::uniform_real_distribution<double> d(0, 1);
@@ -79,4 +84,12 @@ TEST_CASE("compose_run equals the scalar eq. 5 composition bit for bit for every
                     REQUIRE(bump[j] == -1.0);
             }
         }
+}
+
+}  // namespace
+
+TEST_CASE("compose_run equals the scalar eq. 5 composition bit for bit for every run length, on every SIMD target",
+          "[refine][simd]")
+{
+    on_every_simd_target(check_compose_run);
 }

@@ -10,8 +10,10 @@
 #include <vector>
 
 #include "engine/sample.h"
+#include "simd_targets_test_util.h"
 
 using namespace procbake;
+using procbake::test::on_every_simd_target;
 
 TEST_CASE("wrap modes map indices into the grid", "[sample]")
 {
@@ -148,8 +150,10 @@ TEST_CASE("r_min sets the floor of every fractal weight: hand-computed eq. 2 at 
         CHECK(c[i] == Approx(w[i] * rr[i] / sum).epsilon(1e-13));
 }
 
-TEST_CASE("fractal_weights_row equals fractal_weights bit for bit at every row length, NaN, Inf and 0/0 included",
-          "[sample][fractal]")
+namespace {
+
+
+void check_fractal_weights_row()
 {
     // Rows of 0..41 samples cover the vector body and the scalar tail of every lane
     // count; the special values land in both. Compared as bits (memcmp), so NaN = NaN and
@@ -187,4 +191,14 @@ TEST_CASE("fractal_weights_row equals fractal_weights bit for bit at every row l
                     REQUIRE(std::memcmp(&row[4 * i], ref.data(), sizeof(double) * 4) == 0);
                 }
             }
+}
+
+}  // namespace
+
+TEST_CASE(
+    "fractal_weights_row equals fractal_weights bit for bit at every row length, NaN, Inf and 0/0 included, "
+    "on every SIMD target",
+    "[sample][fractal]")
+{
+    on_every_simd_target(check_fractal_weights_row);
 }

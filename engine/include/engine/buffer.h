@@ -4,8 +4,10 @@
 /// Allocations of kHugeBufferBytes or more are 2 MiB-aligned anonymous mappings with
 /// madvise(MADV_HUGEPAGE): on a system with transparent huge pages in `madvise` mode a
 /// 64 MiB output then takes ~32 page faults instead of ~16384. Smaller ones use operator new.
-/// Threads: allocate/deallocate are thread-safe. Contents after allocation are unspecified
-/// (zero or, with set_buffer_poison(true), the poison NaN): the writer must set every value.
+/// Threads: allocate/deallocate are thread-safe. Contents after allocation are unspecified:
+/// zeros from kHugeBufferBytes up, whatever the heap held before below it (in the daemon,
+/// possibly another request's pixels), the poison NaN while set_buffer_poison(true): the
+/// writer must set every value.
 #include <cstddef>
 #include <cstdint>
 #include <new>
