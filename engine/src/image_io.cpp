@@ -410,7 +410,6 @@ uint16_t quantize16(double v)
     return static_cast<uint16_t>(quantize(v, 65535.0));
 }
 
-
 struct ImageStreamWriter::Impl {
     std::unique_ptr<ImageOutput> out;
     std::string path;

@@ -497,9 +497,7 @@ Result<BakeResult> bake(const Job& job, const BakeInputs& in, const BakeOptions&
     }
     // The height map covers the region; the apron was only for the normals.
     if (plan.eval_height)
-        res.height = (hreg.x0 == reg.x0 && hreg.y0 == reg.y0 && hreg.x1 == reg.x1 && hreg.y1 == reg.y1)
-                         ? std::move(heights)
-                         : crop(heights, hreg, reg, std::max(1, opt.threads));
+        res.height = hreg == reg ? std::move(heights) : crop(heights, hreg, reg, std::max(1, opt.threads));
 
     if (f.tiles && opt.measure_lut_error) {
         t0 = StageClock{};

@@ -32,6 +32,13 @@ double base_height(const Context& cx, const RowScratch::Sample& S)
     return cx.height ? sample_height(*cx.height, S.u, S.v, plan.tex_w, plan.tex_h, plan.wrap) : 0.5;
 }
 
+// Whether two samples sit in the same cell: the same corner texels (so the same
+// materials, texels and coefficients; their weights may differ).
+bool same_corners(const RowScratch::Sample& a, const RowScratch::Sample& b)
+{
+    return a.nc == b.nc && a.kx == b.kx && a.ky == b.ky;
+}
+
 size_t texel_index(const Plan& plan, int64_t x, int64_t y)
 {
     return static_cast<size_t>(y) * plan.tex_w + x;
@@ -120,7 +127,7 @@ void list_needs(const Plan& plan, size_t materials, size_t count, RowScratch& rs
         unsigned zero = 0;
         for (int k = 0; k < S.nc; ++k)
             zero |= static_cast<unsigned>(w[k] == 0.0) << k;
-        if (!prev || S.nc != prev->nc || zero != prev_zero || S.kx != prev->kx || S.ky != prev->ky) {
+        if (!prev || zero != prev_zero || !same_corners(S, *prev)) {
             f2_needed = false;
             nseen = 0;
             for (int k = 0; k < S.nc; ++k) {
@@ -258,7 +265,7 @@ void compose(const Context& cx, size_t count, bool want_height, RowScratch& rs, 
     for (size_t i = 0; i < count;) {
         const auto& S = rs.s[i];
         size_t end = i + 1;
-        while (end < count && rs.s[end].nc == S.nc && rs.s[end].kx == S.kx && rs.s[end].ky == S.ky)
+        while (end < count && same_corners(rs.s[end], S))
             ++end;
         RunCorner corner[4];
         if (end - i < 2 || !corner_run(cx, rs, i, end, corner)) {

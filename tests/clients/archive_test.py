@@ -52,9 +52,7 @@ def main():
         c.check(st == 404, "another tenant's job: 404 (%s)" % st)
         print("archive: %d members, %d bytes" % (len(got), len(tar)))
     finally:
-        if d:
-            d.stop()
-        common.cleanup(tmp)
+        common.finish(d, c, tmp)
     c.done()
 
 

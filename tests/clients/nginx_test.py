@@ -192,9 +192,7 @@ def main():
                 ng.wait(10)
             except subprocess.TimeoutExpired:
                 ng.kill()
-        if d:
-            d.stop()
-        common.cleanup(tmp)
+        common.finish(d, c, tmp)
     c.done()
 
 

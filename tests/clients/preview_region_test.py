@@ -134,9 +134,7 @@ def main():
         direct.pop("lut")
         same_window(d, direct, tex, tok, tmp, "direct", 700, 5, 68, 300)
     finally:
-        if d:
-            d.stop()
-        common.cleanup(tmp)
+        common.finish(d, c, tmp)
     c.done()
 
 

@@ -269,10 +269,10 @@ def cleanup(path):
 def finish(d, c, root, clean_exit=False):
     """The end of a service test (in its finally): stops the daemon (with clean_exit,
     checks that SIGTERM made it exit 0), prints the tail of its log when a check failed,
-    removes the test's folder."""
-    rc = d.stop()
+    removes the test's folder. `d` None: the daemon never started; only the folder goes."""
+    rc = d.stop() if d else None
     if clean_exit:
         c.check(rc == 0, "SIGTERM → exit 0, got %s" % rc)
-    if c.failed:
+    if c.failed and d:
         print(d.tail())
     cleanup(root)

@@ -52,6 +52,7 @@ struct Region {
     int x0 = 0, y0 = 0, x1 = 0, y1 = 0;
     int width() const { return x1 - x0; }
     int height() const { return y1 - y0; }
+    bool operator==(const Region&) const = default;
 };
 
 struct BakeOptions {
