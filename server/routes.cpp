@@ -19,6 +19,7 @@
 #include "engine/image_io.h"
 #include "engine/refine.h"
 #include "http_guard.h"
+#include "preview_png.h"
 #include "job/job_spec.h"
 #include "job/schema_validate.h"
 #include "static_files.h"
@@ -31,10 +32,6 @@ namespace fs = std::filesystem;
 using json = nlohmann::json;
 
 namespace {
-
-// zlib level of preview PNGs: on a 512² 8-bit sample preview level 1 deflates in about
-// half of level 3's CPU time for a file about 10% larger (issue 17 item 4).
-constexpr int kPreviewPngLevel = 1;
 
 std::string new_job_id()
 {
@@ -241,10 +238,11 @@ void HttpService::Impl::preview(const httplib::Request& req, httplib::Response& 
                                                  " s (preview-timeout); make the output smaller"));
         return send_problem(res, from_error(baked.error()));
     }
-    // Encoded in memory: no temporary file, nothing to clean up. zlib level 1: a preview
-    // is no artifact, so its bytes may differ from refined.png's (the pixels do not).
-    auto png =
-        encode_image(baked->refined, png16 ? FileFormat::png16 : FileFormat::png8, ColorSpace::srgb, kPreviewPngLevel);
+    // Encoded in memory by our own writer (preview_png.h): a preview is no artifact, so its
+    // bytes may differ from refined.png's (the pixels do not).
+    PreviewPngOptions po;
+    po.sixteen_bit = png16;
+    auto png = encode_preview_png(baked->refined, ColorSpace::srgb, po);
     if (!png || png->empty())
         return send_problem(res, problem(500, "internal", "Internal error", "", "cannot encode the preview"));
     res.status = 200;

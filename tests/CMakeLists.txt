@@ -25,6 +25,11 @@ procbake_test_exe(job_tests ${CMAKE_CURRENT_SOURCE_DIR}/job/job_spec_test.cpp
 target_link_libraries(job_tests PRIVATE procbake_job)
 add_test(NAME job COMMAND job_tests --reporter compact)
 
+# The daemon's own helpers (server/): the preview PNG writer.
+procbake_test_exe(service_tests ${CMAKE_CURRENT_SOURCE_DIR}/service/*_test.cpp)
+target_link_libraries(service_tests PRIVATE procbake_service)
+add_test(NAME service_units COMMAND service_tests --reporter compact)
+
 find_package(Python3 REQUIRED COMPONENTS Interpreter)
 # Golden image from an independent Python + numpy implementation of SPEC's formulas
 # (issue 14). numpy comes from Debian's python3-numpy (scripts/deps.sh): use the system

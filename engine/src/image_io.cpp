@@ -410,6 +410,35 @@ uint16_t quantize16(double v)
     return static_cast<uint16_t>(quantize(v, 65535.0));
 }
 
+namespace {
+// The colour channels of an interleaved PNG pixel: alpha (channel 1 of 2, 3 of 4) is never
+// sRGB-encoded.
+size_t colour_channels(int channels)
+{
+    return channels == 2 ? 1 : static_cast<size_t>(std::min(channels, 3));
+}
+}  // namespace
+
+void png_codes8(const float* src, size_t n, int channels, ColorSpace colorspace, uint8_t* out)
+{
+    const size_t nc = static_cast<size_t>(channels), cc = colour_channels(channels);
+    const bool srgb = colorspace == ColorSpace::srgb;
+    for (size_t i = 0; i < n; ++i)
+        out[i] = srgb && i % nc < cc ? srgb8_code(src[i]) : static_cast<uint8_t>(quantize(src[i], 255.0));
+}
+
+void png_codes16(const float* src, size_t n, int channels, ColorSpace colorspace, uint16_t* out)
+{
+    const size_t nc = static_cast<size_t>(channels), cc = colour_channels(channels);
+    const bool srgb = colorspace == ColorSpace::srgb;
+    for (size_t i = 0; i < n; ++i) {
+        double v = src[i];
+        if (srgb && i % nc < cc)
+            v = linear_to_srgb(v);
+        out[i] = static_cast<uint16_t>(quantize(v, 65535.0));
+    }
+}
+
 struct ImageStreamWriter::Impl {
     std::unique_ptr<ImageOutput> out;
     std::string path;
@@ -562,26 +591,13 @@ Status ImageStreamWriter::write_rows(int y0, int y1, const float* rows)
         const size_t n = static_cast<size_t>(b - a) * row_values;
         bool ok;
         if (m->png) {
-            const size_t nc = static_cast<size_t>(m->channels);
-            const size_t colour_channels = nc == 2 ? 1 : std::min<size_t>(nc, 3);
-            const bool srgb = m->cs == ColorSpace::srgb;
-            const double max_code = m->format == FileFormat::png8 ? 255.0 : 65535.0;
-            auto code_of = [&](size_t i) {
-                double v = src[i];
-                if (srgb && i % nc < colour_channels)
-                    v = linear_to_srgb(v);
-                return quantize(v, max_code);
-            };
             if (m->format == FileFormat::png8) {
                 m->buf8.resize(n);
-                for (size_t i = 0; i < n; ++i)
-                    m->buf8[i] =
-                        srgb && i % nc < colour_channels ? srgb8_code(src[i]) : static_cast<uint8_t>(code_of(i));
+                png_codes8(src, n, m->channels, m->cs, m->buf8.data());
                 ok = m->out->write_scanlines(a, b, 0, TypeDesc::UINT8, m->buf8.data());
             } else {
                 m->buf16.resize(n);
-                for (size_t i = 0; i < n; ++i)
-                    m->buf16[i] = static_cast<uint16_t>(code_of(i));
+                png_codes16(src, n, m->channels, m->cs, m->buf16.data());
                 ok = m->out->write_scanlines(a, b, 0, TypeDesc::UINT16, m->buf16.data());
             }
         } else {

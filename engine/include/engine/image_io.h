@@ -76,9 +76,9 @@ inline constexpr int kPngFilterUp = 32;  ///< PNG_FILTER_UP
 /// that temporary names work. On error the file at `path` is removed.
 Status write_image(const std::string& path, const Image& img, FileFormat format, ColorSpace colorspace);
 
-/// The bytes write_image would write, in memory (no file at all): previews. `png_level`
+/// The bytes write_image would write, in memory (no file at all). `png_level`
 /// (zlib level, clamped to [0, 9]) other than kPngCompressionLevel gives the same pixels
-/// in other bytes: previews, which are not artifacts, use a faster level.
+/// in other bytes. (Previews have a writer of their own: server/preview_png.h.)
 Result<std::string> encode_image(const Image& img, FileFormat format, ColorSpace colorspace,
                                  int png_level = kPngCompressionLevel);
 
@@ -116,6 +116,13 @@ double quantize(double v, double max_code);
 
 /// The 16-bit quantisation of SPEC §8, for comparisons: floor(clamp(v, 0, 1)·65535 + 0.5).
 uint16_t quantize16(double v);
+
+/// The PNG sample codes write_image writes for `n` interleaved values of `channels`-channel
+/// pixels (1–4): colour channels sRGB-encoded when `colorspace` is srgb (alpha never),
+/// then quantize to 255 / 65535 (SPEC §8). For writers of their own (previews).
+/// Threads: any. Deterministic.
+void png_codes8(const float* src, size_t n, int channels, ColorSpace colorspace, uint8_t* out);
+void png_codes16(const float* src, size_t n, int channels, ColorSpace colorspace, uint16_t* out);
 
 /// The 8-bit sRGB code of SPEC §8 of a linear value, quantize(linear_to_srgb(v), 255)
 /// exactly (NaN: 0), from a table of the 255 steps (no pow per value; engine/src/srgb8.cpp).
