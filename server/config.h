@@ -73,6 +73,10 @@ struct ServerConfig {
     /// bytes (MiB; 0: off) and images, least recently used first out.
     int preview_cache_mb = 256;
     int preview_cache_entries = 32;
+    /// Whole preview answers kept for an identical request (server/preview_cache.h): PNG
+    /// bytes and entries.
+    int preview_response_cache_mb = 64;
+    int preview_response_cache_entries = 64;
 };
 
 enum class ParseOutcome {

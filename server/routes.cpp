@@ -221,6 +221,17 @@ void HttpService::Impl::preview(const httplib::Request& req, httplib::Response& 
     PreviewCache* cache = preview_cache.max_bytes() > 0 ? &preview_cache : nullptr;
     if (auto p = parse_submission(std::move(body), t_ctx.content_type, true, ctx.cfg, decode_budget, sub, cache))
         return send_problem(res, *p);
+    // An identical request (after every check above) is answered with the bytes it got.
+    std::string answer_key;
+    if (preview_responses.max_bytes() > 0) {
+        const auto& r = sub.preview_region;
+        const std::string region = r ? std::to_string(r->x0) + "," + std::to_string(r->y0) + "," +
+                                           std::to_string(r->x1) + "," + std::to_string(r->y1)
+                                     : "";
+        answer_key = PreviewResponseCache::key(sub.tenant, sub.doc.dump(), sub.images_sha, region, png16);
+        if (auto hit = preview_responses.find(answer_key))
+            return send_preview(res, *hit);
+    }
     Job job = sub.job;
     job.outputs = OutputSet{};  // refined only
     BakeInputs in{&*sub.texture, sub.heightfield ? &*sub.heightfield : nullptr, sub.labels ? &*sub.labels : nullptr};
@@ -245,9 +256,16 @@ void HttpService::Impl::preview(const httplib::Request& req, httplib::Response& 
     auto png = encode_preview_png(baked->refined, ColorSpace::srgb, po);
     if (!png || png->empty())
         return send_problem(res, problem(500, "internal", "Internal error", "", "cannot encode the preview"));
+    if (!answer_key.empty())
+        preview_responses.insert(answer_key, std::make_shared<const std::string>(*png));
+    send_preview(res, *png);
+}
+
+void HttpService::Impl::send_preview(httplib::Response& res, const std::string& png)
+{
     res.status = 200;
     res.set_header("Cache-Control", "no-store");
-    res.set_content(std::move(*png), "image/png");
+    res.set_content(png, "image/png");
 }
 
 void HttpService::Impl::get_job(const httplib::Request& req, httplib::Response& res)

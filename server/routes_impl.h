@@ -28,6 +28,7 @@ struct HttpService::Impl {
     RequestGuard guard;
     DecodeBudget decode_budget;
     PreviewCache preview_cache;  ///< decoded preview inputs, by their bytes' hash
+    PreviewResponseCache preview_responses;  ///< preview PNGs, by the whole request
     int bound_port = 0;
     int listen_fd = -1;
     std::atomic<int> previews{0};
@@ -38,7 +39,8 @@ struct HttpService::Impl {
         : ctx(c),
           guard(c.cfg, c.tokens),
           decode_budget(c.cfg.max_decode_pixels),
-          preview_cache(int64_t(c.cfg.preview_cache_mb) << 20, c.cfg.preview_cache_entries)
+          preview_cache(int64_t(c.cfg.preview_cache_mb) << 20, c.cfg.preview_cache_entries),
+          preview_responses(int64_t(c.cfg.preview_response_cache_mb) << 20, c.cfg.preview_response_cache_entries)
     {
     }
 
@@ -50,6 +52,7 @@ struct HttpService::Impl {
     json job_view(const JobRow& r);
     void submit(const httplib::Request& req, httplib::Response& res, const httplib::ContentReader& reader);
     void preview(const httplib::Request&, httplib::Response& res, const httplib::ContentReader& reader);
+    static void send_preview(httplib::Response& res, const std::string& png);
     void get_job(const httplib::Request& req, httplib::Response& res);
     void list_jobs(const httplib::Request& req, httplib::Response& res);
     void cancel_job(const httplib::Request& req, httplib::Response& res);

@@ -54,6 +54,15 @@ void HttpService::Impl::metrics(const httplib::Request&, httplib::Response& res)
     m << "# HELP procbake_preview_cache Decoded preview inputs held now.\n# TYPE procbake_preview_cache gauge\n"
       << "procbake_preview_cache{of=\"bytes\"} " << preview_cache.bytes() << "\n"
       << "procbake_preview_cache{of=\"entries\"} " << preview_cache.entries() << "\n";
+    m << "# HELP procbake_preview_response_cache_total Previews answered from the response cache (hit) or baked "
+         "(miss).\n"
+      << "# TYPE procbake_preview_response_cache_total counter\n"
+      << "procbake_preview_response_cache_total{result=\"hit\"} " << preview_responses.hits() << "\n"
+      << "procbake_preview_response_cache_total{result=\"miss\"} " << preview_responses.misses() << "\n";
+    m << "# HELP procbake_preview_response_cache Preview PNGs held now.\n"
+         "# TYPE procbake_preview_response_cache gauge\n"
+      << "procbake_preview_response_cache{of=\"bytes\"} " << preview_responses.bytes() << "\n"
+      << "procbake_preview_response_cache{of=\"entries\"} " << preview_responses.entries() << "\n";
     m << "# HELP procbake_storage_low 1 while no job starts for lack of space on the data folder.\n"
       << "# TYPE procbake_storage_low gauge\n"
       << "procbake_storage_low " << (ctx.storage.low() ? 1 : 0) << "\n";

@@ -354,7 +354,7 @@ std::optional<Problem> parse_submission(std::string body, const std::string& con
 
     // Images: exactly the parts the job names; the client's file names are never opened.
     const json& doc = sub.doc;
-    std::string hash_input = "job\n" + job_sha + "\n";
+    std::string hash_input = "job\n" + job_sha + "\n", images;
     for (const char* key : kImageParts) {
         bool named = doc.contains(key) && doc[key].is_string() && !doc[key].get<std::string>().empty();
         auto it = by_name.find(key);
@@ -372,6 +372,7 @@ std::optional<Problem> parse_submission(std::string body, const std::string& con
         std::string& bytes = it->second->data;
         const std::string sha = sha256_hex(bytes);
         hash_input += std::string(key) + "\n" + sha + "\n";
+        images += std::string(key) + "\n" + sha + "\n";
         if (auto p = read_image_part(key, bytes, sha, preview, cfg, limits, budget, cache, sub))
             return p;
     }
@@ -383,6 +384,7 @@ std::optional<Problem> parse_submission(std::string body, const std::string& con
         return from_error(plan.error());
     sub.plan = plan_to_json(*plan, sub.job);
     sub.body_sha = sha256_hex(hash_input);
+    sub.images_sha = sha256_hex(images);
     return std::nullopt;
 }
 

@@ -39,6 +39,7 @@ struct Submission {
     std::shared_ptr<const Image> texture, heightfield, labels;
     nlohmann::json plan;
     std::string body_sha;  ///< over part names and contents, not the boundary
+    std::string images_sha;  ///< over the image parts' names and contents only
     std::vector<DecodeBudget::Ticket> decoded;  ///< the decode budget the images hold
     std::string tenant;  ///< in (previews): the caller, the scope of its decode-cache entries
     /// In (previews): bake only these output pixels. The whole output may then be any

@@ -9,6 +9,11 @@ served from a stale entry: one texel of the texture, one material coef and the j
 colour space (another decode of the same bytes) each change the preview. The bounds hold:
 entries never exceed --preview-cache-entries (least recently used out first) and an image
 over --preview-cache-mb is not kept. Entries are per tenant.
+
+The response cache (whole PNGs of identical requests): a repeat is a hit with the bytes the
+cold daemon gives; a request that differs in any part of the key (one coef, one texel, the
+region, the depth, the tenant) is a miss and gets its own cold bytes; entries are bounded
+by --preview-response-cache-entries and the bytes gauge is the sum of the PNGs kept.
 usage: preview_cache_test.py PROCBAKED SOURCE_DIR"""
 import json
 import os
@@ -32,22 +37,58 @@ def texture(changed=None, side=24):
     return common.png(side, side, pixel)
 
 
-def preview(d, job, tex, token=None):
+def preview(d, job, tex, token=None, query=""):
     body, ctype = common.multipart([("job", "job.json", json.dumps(job).encode(), "application/json"),
                                     ("texture", "texture.png", tex, "image/png")])
-    st, _, png = common.request(d, "POST", "/v1/preview", body, {"Content-Type": ctype}, token=token, timeout=120)
+    st, _, png = common.request(d, "POST", "/v1/preview" + query, body, {"Content-Type": ctype}, token=token,
+                                timeout=120)
     c.check(st == 200 and png[:4] == b"\x89PNG", "preview 200: %s %s" % (st, png[:300]))
     return png
 
 
-def cache_metrics(d, token=None):
+def cache_metrics(d, token=None, name="preview_cache"):
     st, _, text = common.request(d, "GET", "/metrics", token=token)
     text = text.decode()
     out = {}
     for key in ("result=\"hit\"", "result=\"miss\"", "of=\"bytes\"", "of=\"entries\""):
-        m = re.search(r"^procbake_preview_cache(?:_total)?\{%s\} (\d+)$" % re.escape(key), text, re.M)
+        m = re.search(r"^procbake_%s(?:_total)?\{%s\} (\d+)$" % (name, re.escape(key)), text, re.M)
         out[key.split("=")[1].strip('"')] = int(m.group(1)) if m else None
     return out
+
+
+def responses(d, cold, job, coef, tex, tex_texel):
+    """The response cache of daemon `d` (2 entries, two tenants) against the uncached `cold`."""
+    alice, bob = common.TOKENS["alice"], common.TOKENS["bob"]
+
+    def answer(name, j, t, query, expect, token=alice):
+        before = cache_metrics(d, alice, "preview_response_cache")
+        got = preview(d, j, t, token, query)
+        after = cache_metrics(d, alice, "preview_response_cache")
+        c.check(after[expect] == before[expect] + 1, "response cache, %s: a %s: %s -> %s" %
+                (name, expect, before, after))
+        c.check(got == preview(cold, j, t, query=query), "response cache, %s: the cold daemon's bytes" % name)
+        return got
+
+    base = answer("a first request", job, tex, "", "miss")
+    c.check(answer("the same request again", job, tex, "", "hit") == base, "a hit gives the first answer's bytes")
+    # The same job in another text (indented, keys in another order): the same key.
+    shuffled = json.loads(json.dumps(job, indent=3, sort_keys=True))
+    answer("the same job, keys reordered", dict(reversed(list(shuffled.items()))), tex, "", "hit")
+    for name, j, t, query in [("one material coef", coef, tex, ""), ("one texel", job, tex_texel, ""),
+                              ("a region", job, tex, "?region=8,4,40,30"), ("16-bit depth", job, tex, "?depth=16"),
+                              ("another region", job, tex, "?region=8,4,40,31")]:
+        preview(d, job, tex, alice)  # the base answer most recently used: kept in the 2 entries
+        c.check(answer(name, j, t, query, "miss") != base, "response cache, %s: another answer" % name)
+    preview(d, job, tex, alice)
+    before = cache_metrics(d, alice, "preview_response_cache")
+    preview(d, job, tex, bob)
+    after = cache_metrics(d, alice, "preview_response_cache")
+    c.check(after["miss"] == before["miss"] + 1, "response cache: another tenant's identical request is a miss")
+    # Kept now (2 entries, least recently used out): alice's and bob's answers to the base request.
+    kept = [base, base]
+    m = cache_metrics(d, alice, "preview_response_cache")
+    c.check(m["entries"] == 2 and m["bytes"] == sum(len(p) for p in kept),
+            "response cache bounded by 2 entries, bytes = the PNGs kept (%d): %s" % (sum(len(p) for p in kept), m))
 
 
 def main():
@@ -57,11 +98,13 @@ def main():
     job.update({"texture": "texture.png", "output": {"scale": 4}, "outputs": ["refined"]})
     tmp = common.tmpdir("procbake-preview-cache-")
     warm = common.Daemon(procbaked, os.path.join(tmp, "warm"), auth=False, args=["--preview-cache-entries", "2"])
-    cold = common.Daemon(procbaked, os.path.join(tmp, "cold"), auth=False, args=["--preview-cache-mb", "0"])
+    cold = common.Daemon(procbaked, os.path.join(tmp, "cold"), auth=False,
+                         args=["--preview-cache-mb", "0", "--preview-response-cache-mb", "0"])
     small = common.Daemon(procbaked, os.path.join(tmp, "small"), auth=False, args=["--preview-cache-mb", "1"])
     scoped = common.Daemon(procbaked, os.path.join(tmp, "scoped"))  # with tokens: two tenants
+    answers = common.Daemon(procbaked, os.path.join(tmp, "answers"), args=["--preview-response-cache-entries", "2"])
     try:
-        for d in (warm, cold, small, scoped):
+        for d in (warm, cold, small, scoped, answers):
             os.makedirs(d.data)
             d.start()
         tex, tex_texel = texture(), texture(changed=(5, 7))
@@ -122,8 +165,9 @@ def main():
                 "cache entries are per tenant: %s -> %s -> %s" % (m0, m1, m2))
         # The cache's footprint is what its gauge says: the tiny textures' pixels.
         c.check(0 < cache_metrics(warm)["bytes"] <= 2 * 24 * 24 * 4 * 4, "bytes gauge: %s" % cache_metrics(warm))
+        responses(answers, cold, job, coef, tex, tex_texel)
     finally:
-        for d in (warm, cold, small, scoped):
+        for d in (warm, cold, small, scoped, answers):
             d.stop()
         if c.failed:
             print(warm.tail())
