@@ -204,6 +204,10 @@ class Bench:
         b = stats(bake_s)
         bt = stats(total_s)
         ours = self.bake("peer_blender", self.peer_job(side))
+        # Cycles evaluates its noise in float32: the fast job is the like-for-like comparison.
+        pj = self.peer_job(side)
+        pj["precision"] = "fast"
+        ours_fast = self.bake("peer_blender_fast", pj)
         px = side * side
         bl_pps = px / b["median"]
         ours_pps = px / ours["compute"]["median"]
@@ -226,6 +230,9 @@ class Bench:
             "| Blender EMIT bake call, %d² | %s | %.3g | |" % (side, fmt_s(b), bl_pps),
             "| Blender process end to end (start, bake, save PNG) | %s | %.3g | |" % (fmt_s(bt), px / bt["median"]),
             "| procbake, equivalent job, %d², bake stages | %s | %.3g | **%.1f×** |" % (side, fmt_s(ours["compute"]), ours_pps, ours_pps / bl_pps),
+            "| procbake, equivalent job, %d², precision fast (float32, as Cycles), bake stages | %s | %.3g | **%.1f×** |" % (
+                side, fmt_s(ours_fast["compute"]), px / ours_fast["compute"]["median"],
+                px / ours_fast["compute"]["median"] / bl_pps),
             "| procbake, equivalent job, %d², end to end (read, bake, write EXR+PNG16) | %s | %.3g | %.1f× |" % (
                 side, fmt_s(ours["wall"]), px / ours["wall"]["median"], (px / ours["wall"]["median"]) / (px / bt["median"])),
             "| procbake sample job (4 materials, fractal interpolation), %d², direct | %s | %.3g | **%.1f×** |" % (
