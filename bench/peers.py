@@ -465,8 +465,10 @@ class Bench:
         """4 clients post previews of the sample job (LUT). "slider moves": every request
         changes one material coef or the blend's f2 H to a value no other request uses, as
         a tuning page does (inputs and tiles unchanged, nothing repeats exactly);
-        "identical": the same request every time. CPU ms per preview = the daemon's CPU
-        time over the round / requests, which load on the machine hardly changes."""
+        "identical": the same request every time, which the daemon's response cache answers
+        after the first (preview-response-cache-mb; no bake, no encode). CPU ms per preview =
+        the daemon's CPU time over the round / requests, which load on the machine changes
+        less than latency."""
         self.md += ["## POST /v1/preview, 512², 4 clients", ""]
         side = 128 if self.q else 512
         per_client = 3 if self.q else 25
@@ -503,8 +505,10 @@ class Bench:
         self.md += ["The sample job (LUT tiles, fractal interpolation) at %d², refined 8-bit PNG returned; "
                     "procbaked on 127.0.0.1 (`--insecure-no-auth --max-previews 4`), %d client threads × %d requests, "
                     "a fresh connection each, after one warm-up request. Slider moves: each request sets one material "
-                    "coef or `blend.f2.H` to a value no other request uses. CPU per preview: the daemon's CPU time "
-                    "over the round / requests (load on the shared machine stretches latency, hardly this)."
+                    "coef or `blend.f2.H` to a value no other request uses (each is baked and encoded). Identical "
+                    "requests: the same request every time, answered from the daemon's response cache after the "
+                    "warm-up (the bytes of that first answer). CPU per preview: the daemon's CPU time over the "
+                    "round / requests (load on the shared machine stretches latency more than this)."
                     % (side, clients, per_client), "",
                     "| requests | kind | p50 | p99 | max | throughput | CPU per preview |", "|---|---|---|---|---|---|---|"]
         for name, lat, span, cpu, p50, p99 in rows:
