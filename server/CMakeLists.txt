@@ -6,7 +6,7 @@ find_package(ZLIB REQUIRED)  # decode_guard.cpp inflates PNG data early; preview
 # cpp-httplib (submission.cpp parses uploads without it),
 # store.cpp the only one that sees SQLite.
 add_library(procbake_service STATIC config.cpp auth.cpp store.cpp queue.cpp problem.cpp submission.cpp
-            decode_guard.cpp http_guard.cpp preview_cache.cpp preview_png.cpp routes.cpp routes_artifacts.cpp routes_metrics.cpp storage.cpp)
+            decode_guard.cpp http_guard.cpp preview_cache.cpp preview_png.cpp huffman_deflate.cpp routes.cpp routes_artifacts.cpp routes_metrics.cpp storage.cpp)
 target_include_directories(procbake_service PUBLIC ${CMAKE_CURRENT_SOURCE_DIR})
 target_link_libraries(procbake_service PUBLIC procbake_job spdlog::spdlog PkgConfig::SQLITE3 Threads::Threads
                       PRIVATE PkgConfig::HTTPLIB ZLIB::ZLIB)

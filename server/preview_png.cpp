@@ -8,6 +8,7 @@
 #include <vector>
 
 #include "engine/image_io.h"
+#include "huffman_deflate.h"
 
 namespace procbake {
 
@@ -17,9 +18,11 @@ namespace procbake {
 // level 1 with filter none / sub / up / paeth 11.0 / 11.2 / 10.8 / 14.0 ms (328 / 287 /
 // 268 / 263 KB); Z_RLE 8.3 / 10.6 / 9.8 / 13.1 ms (577 / 264 / 250 / 212 KB); Z_HUFFMAN_ONLY
 // 8.0 / 8.1 / 7.5 / 10.9 ms (577 / 266 / 262 / 204 KB); stored (level 0) 2.4 ms, 787 KB.
-// So "up" with Huffman coding only: the former file size at two thirds of the time (the
-// noise leaves LZ77 matches little to find). libdeflate 1.14 level 1 (sub) took 6.4 ms for
-// 261 KB: not worth a dependency.
+// So Huffman coding only (the noise leaves LZ77 matches little to find), and zlib's own
+// Huffman-only pass still costs ~5 ms of bookkeeping per symbol: huffman_deflate.h codes
+// the whole image with one table, "up" 4.6 ms for 268 KB (none / sub / paeth: 3.9 / 4.6 /
+// 8.2 ms, 606 / 267 / 204 KB), of which ~2.2 ms are the sRGB codes and the filter.
+// libdeflate 1.14 level 1 (sub) took 6.4 ms for 261 KB: not worth a dependency.
 // The file layout is the PNG specification's (W3C PNG, 2nd edition: signature, IHDR, sRGB,
 // IDAT, IEND; each chunk length, type, data, CRC-32 of type and data), reimplemented from it.
 static_assert(Z_HUFFMAN_ONLY == 2 && Z_RLE == 3 && Z_FILTERED == 1 && Z_DEFAULT_STRATEGY == 0);
@@ -102,6 +105,26 @@ void row_bytes(const Image& img, int y, ColorSpace cs, bool sixteen, std::vector
     }
 }
 
+// Appends the zlib stream of `data` (zlib's deflate, opt.level and opt.strategy) to `out`.
+Status zlib_deflate(const std::vector<uint8_t>& data, const PreviewPngOptions& opt, std::string& out)
+{
+    z_stream z{};
+    if (deflateInit2(&z, std::clamp(opt.level, 0, 9), Z_DEFLATED, 15, 8, opt.strategy) != Z_OK)
+        return Error{ErrorKind::internal, "", "preview PNG: deflateInit2 failed"};
+    const size_t at = out.size();
+    out.resize(at + deflateBound(&z, static_cast<uLong>(data.size())));
+    z.next_in = const_cast<Bytef*>(data.data());
+    z.avail_in = static_cast<uInt>(data.size());
+    z.next_out = reinterpret_cast<Bytef*>(out.data() + at);
+    z.avail_out = static_cast<uInt>(out.size() - at);
+    const int rc = deflate(&z, Z_FINISH);
+    out.resize(out.size() - z.avail_out);
+    deflateEnd(&z);
+    if (rc != Z_STREAM_END)
+        return Error{ErrorKind::internal, "", "preview PNG: deflate failed (" + std::to_string(rc) + ")"};
+    return {};
+}
+
 }  // namespace
 
 Result<std::string> encode_preview_png(const Image& img, ColorSpace colorspace, const PreviewPngOptions& opt)
@@ -114,12 +137,20 @@ Result<std::string> encode_preview_png(const Image& img, ColorSpace colorspace, 
     const size_t bpp = static_cast<size_t>(img.channels) * (opt.sixteen_bit ? 2 : 1);
     const size_t row = static_cast<size_t>(img.width) * bpp;
 
-    z_stream z{};
-    if (deflateInit2(&z, std::clamp(opt.level, 0, 9), Z_DEFLATED, 15, 8, opt.strategy) != Z_OK)
-        return Error{ErrorKind::internal, "", "preview PNG: deflateInit2 failed"};
-    const uLong raw = static_cast<uLong>((row + 1) * static_cast<size_t>(img.height));
+    // Every row filtered into one buffer (raw rows alternate between two: the filters look
+    // at the previous raw row), then deflated at once.
+    const size_t raw = (row + 1) * static_cast<size_t>(img.height);
+    std::vector<uint8_t> rows(2 * row, 0), filtered(raw);
+    std::vector<uint16_t> codes16;
+    for (int y = 0; y < img.height; ++y) {
+        uint8_t* cur = rows.data() + (y % 2) * row;
+        const uint8_t* prev = rows.data() + ((y + 1) % 2) * row;  // zeros for row 0
+        row_bytes(img, y, colorspace, opt.sixteen_bit, codes16, cur);
+        filter_row(opt.filter, cur, prev, row, bpp, filtered.data() + static_cast<size_t>(y) * (row + 1));
+    }
+
     std::string out;
-    out.reserve(deflateBound(&z, raw) + 128);
+    out.reserve(raw + raw / 8 + 1024);
     out.append("\x89PNG\r\n\x1a\n", 8);
     size_t at = open_chunk(out, "IHDR");
     put32(out, static_cast<uint32_t>(img.width));
@@ -134,31 +165,11 @@ Result<std::string> encode_preview_png(const Image& img, ColorSpace colorspace, 
         close_chunk(out, at);
     }
     at = open_chunk(out, "IDAT");
-    const size_t idat = out.size();
-    out.resize(idat + deflateBound(&z, raw));
-    z.next_out = reinterpret_cast<Bytef*>(out.data() + idat);
-    z.avail_out = static_cast<uInt>(out.size() - idat);
-
-    // Raw rows alternate between two buffers (the filters look at the previous raw row).
-    std::vector<uint8_t> rows(2 * row, 0), filtered(row + 1);
-    std::vector<uint16_t> codes16;
-    int rc = Z_OK;
-    for (int y = 0; y < img.height && rc == Z_OK; ++y) {
-        uint8_t* cur = rows.data() + (y % 2) * row;
-        const uint8_t* prev = y == 0 ? rows.data() + row : rows.data() + ((y + 1) % 2) * row;
-        row_bytes(img, y, colorspace, opt.sixteen_bit, codes16, cur);
-        filter_row(opt.filter, cur, prev, row, bpp, filtered.data());
-        z.next_in = filtered.data();
-        z.avail_in = static_cast<uInt>(row + 1);
-        rc = deflate(&z, y + 1 == img.height ? Z_FINISH : Z_NO_FLUSH);
-        if (rc == Z_OK && z.avail_in != 0)
-            rc = Z_BUF_ERROR;  // deflateBound is an upper bound: cannot happen
+    if (opt.deflate == PngDeflate::huffman) {
+        huffman_zlib(filtered.data(), raw, out);
+    } else if (auto st = zlib_deflate(filtered, opt, out); !st) {
+        return st.error();
     }
-    const bool done = rc == Z_STREAM_END;
-    out.resize(idat + (out.size() - idat - z.avail_out));
-    deflateEnd(&z);
-    if (!done)
-        return Error{ErrorKind::internal, "", "preview PNG: deflate failed (" + std::to_string(rc) + ")"};
     close_chunk(out, at);
     at = open_chunk(out, "IEND");
     close_chunk(out, at);

@@ -22,9 +22,16 @@ enum class PngRowFilter {
     paeth = 4
 };
 
+/// Who deflates: zlib (with `level` and `strategy`) or huffman_deflate.h (literals only).
+enum class PngDeflate {
+    zlib,
+    huffman
+};
+
 struct PreviewPngOptions {
     bool sixteen_bit = false;  ///< 16-bit samples, else 8-bit
     PngRowFilter filter = PngRowFilter::up;
+    PngDeflate deflate = PngDeflate::huffman;
     int level = 1;  ///< zlib level, [0, 9]
     /// zlib strategy: Z_DEFAULT_STRATEGY (0), Z_FILTERED (1), Z_HUFFMAN_ONLY (2), Z_RLE (3).
     int strategy = 2;

@@ -16,6 +16,7 @@
 
 #include "engine/color.h"
 #include "engine/image_io.h"
+#include "huffman_deflate.h"
 #include "preview_png.h"
 
 using namespace procbake;
@@ -57,7 +58,7 @@ TEST_CASE("a preview PNG decodes to the pixels of the artifacts' PNG writer, for
           "[preview_png]")
 {
     const PngRowFilter filters[] = {PngRowFilter::none, PngRowFilter::sub, PngRowFilter::up, PngRowFilter::paeth};
-    const int strategies[] = {Z_DEFAULT_STRATEGY, Z_HUFFMAN_ONLY, Z_RLE};
+    const int strategies[] = {-1, Z_DEFAULT_STRATEGY, Z_HUFFMAN_ONLY, Z_RLE};  // -1: huffman_deflate.h
     const int sizes[][2] = {{1, 1}, {1, 5}, {7, 1}, {37, 19}};
     uint32_t seed = 1;
     for (int channels = 1; channels <= 4; ++channels)
@@ -75,7 +76,8 @@ TEST_CASE("a preview PNG decodes to the pixels of the artifacts' PNG writer, for
                             PreviewPngOptions o;
                             o.sixteen_bit = sixteen;
                             o.filter = f;
-                            o.strategy = strategy;
+                            o.deflate = strategy < 0 ? PngDeflate::huffman : PngDeflate::zlib;
+                            o.strategy = std::max(strategy, 0);
                             auto png = encode_preview_png(img, cs, o);
                             REQUIRE(png.ok());
                             CHECK(decoded(*png) == want);
@@ -110,6 +112,43 @@ TEST_CASE("preview PNG codes follow SPEC §8: sRGB-encoded colour, alpha as it i
     auto data = encode_preview_png(img, ColorSpace::data, {});
     REQUIRE(data.ok());
     CHECK(data->find("sRGB") == std::string::npos);
+}
+
+TEST_CASE("the Huffman-only zlib stream inflates to its input, also when the code must be length-limited",
+          "[preview_png]")
+{
+    std::vector<std::vector<uint8_t>> inputs;
+    inputs.push_back({});  // nothing: the end-of-block code alone
+    inputs.push_back({42});  // one symbol
+    inputs.push_back(std::vector<uint8_t>(1000, 7));  // one symbol, many times
+    std::vector<uint8_t> all;
+    for (int k = 0; k < 3 * 256; ++k)
+        all.push_back(static_cast<uint8_t>(k));
+    inputs.push_back(all);  // every byte value, equally often
+    // Symbol k occurring 2^k times (k < 20): an unlimited Huffman tree is 20 deep, over
+    // deflate's 15 bits.
+    std::vector<uint8_t> deep;
+    for (int k = 0; k < 20; ++k)
+        deep.insert(deep.end(), size_t(1) << k, static_cast<uint8_t>(k));
+    inputs.push_back(deep);
+    std::mt19937 rng(5);
+    std::vector<uint8_t> noise(100000);
+    for (auto& v : noise)
+        v = static_cast<uint8_t>(rng() % 64 + rng() % 64);  // a skewed, noisy histogram
+    inputs.push_back(noise);
+    for (const auto& in : inputs) {
+        INFO(in.size() << " bytes");
+        std::string z;
+        huffman_zlib(in.data(), in.size(), z);
+        std::vector<uint8_t> back(in.size() + 1);
+        uLongf back_len = static_cast<uLongf>(back.size());
+        REQUIRE(uncompress(back.data(), &back_len, reinterpret_cast<const Bytef*>(z.data()),
+                           static_cast<uLong>(z.size())) == Z_OK);
+        back.resize(back_len);
+        CHECK(back == in);
+        if (in.size() >= 1000)
+            CHECK(z.size() < in.size());  // every one of these histograms is skewed or small
+    }
 }
 
 TEST_CASE("a preview PNG of an empty or 5-channel image is refused, naming the image", "[preview_png]")

@@ -1,0 +1,172 @@
+#include "huffman_deflate.h"
+
+#include <zlib.h>
+
+#include <algorithm>
+#include <functional>
+#include <queue>
+#include <utility>
+#include <vector>
+
+namespace procbake {
+
+// Reimplemented from RFC 1951 (deflate: §3.2.2 canonical codes, §3.2.7 the dynamic block
+// header) and RFC 1950 (the zlib wrapper); no code taken from zlib or elsewhere.
+
+namespace {
+
+// Huffman code lengths of `freq` (0 for unused symbols), none over `limit` bits. At least
+// two symbols get a code (inflaters want a complete code). Over the limit, the counts
+// are halved (rounding up, so used symbols stay used) until the tree fits: all-equal
+// counts give a balanced tree, ⌈log2(symbols)⌉ ≤ limit for both alphabets here.
+std::vector<int> code_lengths(std::vector<uint64_t> freq, int limit)
+{
+    const int n = static_cast<int>(freq.size());
+    for (int s = 0, used = static_cast<int>(std::count_if(freq.begin(), freq.end(), [](uint64_t f) { return f; }));
+         used < 2 && s < n; ++s)
+        if (!freq[s]) {
+            freq[s] = 1;
+            ++used;
+        }
+    for (;;) {
+        // Nodes 0..n-1 are the symbols; pairs (weight, node) ordered, so ties break the same
+        // way every time.
+        using Item = std::pair<uint64_t, int>;
+        std::priority_queue<Item, std::vector<Item>, std::greater<Item>> heap;
+        std::vector<int> parent(n, -1);
+        for (int s = 0; s < n; ++s)
+            if (freq[s])
+                heap.push({freq[s], s});
+        while (heap.size() > 1) {
+            auto [wa, a] = heap.top();
+            heap.pop();
+            auto [wb, b] = heap.top();
+            heap.pop();
+            const int node = static_cast<int>(parent.size());
+            parent.push_back(-1);
+            parent[a] = parent[b] = node;
+            heap.push({wa + wb, node});
+        }
+        std::vector<int> len(n, 0);
+        int longest = 0;
+        for (int s = 0; s < n; ++s) {
+            if (!freq[s])
+                continue;
+            for (int p = parent[s]; p >= 0; p = parent[p])
+                ++len[s];
+            longest = std::max(longest, len[s]);
+        }
+        if (longest <= limit)
+            return len;
+        for (auto& f : freq)
+            f = (f + 1) / 2;
+    }
+}
+
+// Canonical codes of `len` (§3.2.2), bit-reversed: deflate sends Huffman codes from the
+// most significant bit, into a stream packed from the least significant.
+std::vector<uint32_t> canonical_codes(const std::vector<int>& len)
+{
+    int count[16] = {}, next[16] = {};
+    for (int l : len)
+        if (l)
+            ++count[l];
+    for (int bits = 1, code = 0; bits < 16; ++bits) {
+        code = (code + count[bits - 1]) << 1;
+        next[bits] = code;
+    }
+    std::vector<uint32_t> codes(len.size(), 0);
+    for (size_t s = 0; s < len.size(); ++s) {
+        if (!len[s])
+            continue;
+        uint32_t c = static_cast<uint32_t>(next[len[s]]++), r = 0;
+        for (int b = 0; b < len[s]; ++b, c >>= 1)
+            r = (r << 1) | (c & 1);
+        codes[s] = r;
+    }
+    return codes;
+}
+
+// LSB-first bit packing into a buffer sized in advance.
+struct BitWriter {
+    uint8_t* p;
+    uint64_t acc = 0;
+    int n = 0;
+    void put(uint32_t v, int bits)
+    {
+        acc |= static_cast<uint64_t>(v) << n;
+        n += bits;
+        if (n >= 32) {
+            for (int k = 0; k < 4; ++k)
+                *p++ = static_cast<uint8_t>(acc >> (8 * k));
+            acc >>= 32;
+            n -= 32;
+        }
+    }
+    void flush()
+    {
+        for (; n > 0; n -= 8, acc >>= 8)
+            *p++ = static_cast<uint8_t>(acc);
+        n = 0;
+    }
+};
+
+}  // namespace
+
+void huffman_zlib(const uint8_t* data, size_t n, std::string& out)
+{
+    // Literal/length alphabet 0..256 (256: end of block); HLIT = 257, one distance code.
+    std::vector<uint64_t> freq(257, 0);
+    for (size_t i = 0; i < n; ++i)
+        ++freq[data[i]];
+    freq[256] = 1;
+    const std::vector<int> len = code_lengths(freq, 15);
+    const std::vector<uint32_t> code = canonical_codes(len);
+    // The code lengths sent: the 257 literal/length ones, then the distance code's (one
+    // code of one bit: §3.2.7 allows it, and no distance is ever used).
+    std::vector<int> seq(len);
+    seq.push_back(1);
+    std::vector<uint64_t> cl_freq(19, 0);
+    for (int l : seq)
+        ++cl_freq[l];
+    const std::vector<int> cl_len = code_lengths(cl_freq, 7);
+    const std::vector<uint32_t> cl_code = canonical_codes(cl_len);
+    static constexpr int kOrder[19] = {16, 17, 18, 0, 8, 7, 9, 6, 10, 5, 11, 4, 12, 3, 13, 2, 14, 1, 15};
+    int hclen = 19;
+    while (hclen > 4 && cl_len[kOrder[hclen - 1]] == 0)
+        --hclen;
+
+    // The stream's exact size: header, block header, code lengths, symbols, adler.
+    uint64_t bits = 3 + 5 + 5 + 4 + 3 * static_cast<uint64_t>(hclen);
+    for (int l : seq)
+        bits += static_cast<uint64_t>(cl_len[l]);
+    for (int s = 0; s < 257; ++s)
+        bits += freq[s] * static_cast<uint64_t>(len[s]);
+    const size_t start = out.size();
+    out.resize(start + 2 + static_cast<size_t>((bits + 7) / 8) + 4);
+    auto* base = reinterpret_cast<uint8_t*>(out.data() + start);
+    base[0] = 0x78;  // CMF: deflate, 32 KiB window
+    base[1] = 0x01;  // FLG: fastest, (0x7801 % 31 == 0)
+    BitWriter w{base + 2};
+    w.put(1, 1);  // BFINAL
+    w.put(2, 2);  // BTYPE 10: dynamic Huffman
+    w.put(257 - 257, 5);  // HLIT
+    w.put(1 - 1, 5);  // HDIST
+    w.put(static_cast<uint32_t>(hclen - 4), 4);
+    for (int i = 0; i < hclen; ++i)
+        w.put(static_cast<uint32_t>(cl_len[kOrder[i]]), 3);
+    for (int l : seq)
+        w.put(cl_code[l], cl_len[l]);
+    for (size_t i = 0; i < n; ++i)
+        w.put(code[data[i]], len[data[i]]);
+    w.put(code[256], len[256]);
+    w.flush();
+    uLong adler = adler32(0L, Z_NULL, 0);
+    for (size_t i = 0; i < n; i += size_t(1) << 30)
+        adler = adler32(adler, data + i, static_cast<uInt>(std::min(n - i, size_t(1) << 30)));
+    for (int k = 3; k >= 0; --k)
+        *w.p++ = static_cast<uint8_t>(static_cast<uint32_t>(adler) >> (8 * k));
+    out.resize(static_cast<size_t>(w.p - reinterpret_cast<uint8_t*>(out.data())));  // the computed size
+}
+
+}  // namespace procbake
