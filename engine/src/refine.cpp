@@ -331,20 +331,13 @@ Image crop(const Image& img, const Region& from, const Region& reg, int threads)
     return out;
 }
 
-// Stage "lut_error": what the LUTs cost in accuracy. Each tile against direct evaluation
-// of the function it tabulates (the periodic one: a tile cannot hold any other), and
-// whole pixels ("bake", one sample at each pixel centre) against a direct bake of those
-// functions.
-// False when canceled (opt.progress answered false while the whole-pixel comparison ran).
-bool lut_error_stage(const Context& cx, const BakeFunctions& f, const BakeOptions& opt, std::vector<ErrorStats>& out)
+// Each tile against direct evaluation of the function it tabulates (the periodic one: a
+// tile cannot hold any other) at kErrorSamples points: one tile per thread at a time,
+// each tile's sum in its own sample order, so the figures do not depend on the thread
+// count.
+constexpr int kErrorSamples = 4096;
+std::vector<ErrorStats> tile_errors(const BakeFunctions& f, const Job& job, const Plan& plan, int threads)
 {
-    const int threads = std::max(1, opt.threads);
-    const Job& job = *cx.job;
-    const Plan& plan = *cx.plan;
-    constexpr int kSamples = 4096;
-    out.clear();
-    // Each tile against its function: one tile per thread at a time, each tile's sum in
-    // its own sample order, so the figures do not depend on the thread count.
     struct TileCheck {
         const LutTile* tile;
         const Pattern* pattern;
@@ -358,12 +351,12 @@ bool lut_error_stage(const Context& cx, const BakeFunctions& f, const BakeOption
         checks.push_back({f.lut.f2_lut, &f.direct.f2, f.direct.f2_offset, false});
     if (plan.eval_r)
         checks.push_back({f.lut.r_lut, &f.direct.r, {0.5, 0.5}, true});
-    out.resize(checks.size());
+    std::vector<ErrorStats> out(checks.size());
     fan_out_rows(static_cast<int>(checks.size()), threads, [&](int k) {
         const TileCheck& t = checks[static_cast<size_t>(k)];
         ErrorStats& e = out[static_cast<size_t>(k)];
         e.name = t.tile->name;
-        for (int i = 0; i < kSamples; ++i) {
+        for (int i = 0; i < kErrorSamples; ++i) {
             auto q = sample_point(job.seed + static_cast<uint64_t>(k), i, plan.tex_w, plan.tex_h);
             const double sc = t.r ? job.interpolation.scale : 1.0;
             const double qx = q[0] * sc + t.off[0], qy = q[1] * sc + t.off[1];
@@ -371,52 +364,84 @@ bool lut_error_stage(const Context& cx, const BakeFunctions& f, const BakeOption
         }
         finish(e);
     });
+    return out;
+}
 
-    // Whole pixels against the direct bake of the same job: every pixel of the whole
-    // output (whatever the region: a streamed bake measures once) up to
-    // kExhaustivePixels, so `procbake compare` of the two bakes stays within the stated
-    // max; above, kSamples sparse pixel centres. Both sides come from bake_row, so they
-    // are the two bakes' pixels bit for bit. One partial sum per row, added in row
-    // order: the same figure for every thread count.
+// Every pixel of the whole output (whatever the region: a streamed bake measures once)
+// against the direct bake, into e (sums of squares, unfinished). Both sides come from
+// bake_row, so they are the two bakes' pixels bit for bit; the LUT side of a row that
+// res.refined holds whole (the region spans the output's width) is read from it, not
+// baked again: the refine stage computed that row with the same samples in the same
+// batch (bake_row over x in [0, out_w) both times; want_height only adds the height),
+// so the same bits. One partial sum per row, added in row order: the same figure for
+// every thread count. False when canceled.
+bool whole_pixel_error(const Context& cx, const BakeFunctions& f, const BakeOptions& opt, const BakeResult& res,
+                       ErrorStats& e)
+{
+    const Plan& plan = *cx.plan;
+    const int threads = std::max(1, opt.threads);
+    const Region& reg = res.region;
+    const bool whole_rows = reg.x0 == 0 && reg.x1 == plan.out_w;
+    std::vector<ErrorStats> part(static_cast<size_t>(plan.out_h));
+    const int ch = plan.has_alpha ? 4 : 3;
+    // The stage is a second bake of every pixel: it answers a cancel as the refine
+    // stage does (the progress callback sees 1, the refinement being done).
+    std::function<bool(double)> still_wanted;
+    if (opt.progress)
+        still_wanted = [&](double) { return opt.progress(1.0); };
+    std::vector<Counters> per_thread(threads, zero_counters(cx.job->materials.size()));
+    const bool finished =
+        parallel_rows(plan.out_h, threads, still_wanted, per_thread, [&](int r0, int r1, Counters& cnt) {
+            // One row of each bake, reused across the block's rows (bake_row sets every pixel).
+            Image a(plan.out_w, 1, ch, ColorSpace::linear, Image::uninitialized), none;
+            Image b(plan.out_w, 1, ch, ColorSpace::linear, Image::uninitialized);
+            for (int y = r0; y < r1; ++y) {
+                const Region row{0, y, plan.out_w, y + 1};
+                const bool refined = whole_rows && y >= reg.y0 && y < reg.y1;
+                if (!refined)
+                    bake_row(cx, f.lut, cnt, y, row, row, a, none);
+                bake_row(cx, f.direct, cnt, y, row, row, b, none);
+                const Image& lut = refined ? res.refined : a;
+                const int ly = refined ? y - reg.y0 : 0;
+                ErrorStats& pe = part[static_cast<size_t>(y)];
+                for (int x = 0; x < plan.out_w; ++x)
+                    for (int c = 0; c < 3; ++c)
+                        accumulate(pe, static_cast<double>(lut.at(x, ly)[c]) - b.at(x, 0)[c]);
+            }
+        });
+    if (!finished)
+        return false;
+    for (const auto& pe : part) {
+        e.rmse += pe.rmse;  // sums of squares until finish()
+        e.max = std::max(e.max, pe.max);
+        e.samples += pe.samples;
+    }
+    return true;
+}
+
+// Stage "lut_error": what the LUTs cost in accuracy. Each tile against its function
+// (tile_errors), and whole pixels ("bake") against a direct bake of those functions:
+// every pixel up to kExhaustivePixels (whole_pixel_error), so `procbake compare` of the
+// two bakes stays within the stated max; above, kErrorSamples sparse pixel centres
+// (one sample each). False when canceled (opt.progress answered false while the
+// whole-pixel comparison ran).
+bool lut_error_stage(const Context& cx, const BakeFunctions& f, const BakeOptions& opt, const BakeResult& res,
+                     std::vector<ErrorStats>& out)
+{
+    const Job& job = *cx.job;
+    const Plan& plan = *cx.plan;
+    out = tile_errors(f, job, plan, std::max(1, opt.threads));
     constexpr int64_t kExhaustivePixels = int64_t(4) << 20;
     ErrorStats e;
     e.name = "bake";
     if (static_cast<int64_t>(plan.out_w) * plan.out_h <= kExhaustivePixels) {
-        std::vector<ErrorStats> part(static_cast<size_t>(plan.out_h));
-        const int ch = plan.has_alpha ? 4 : 3;
-        // The stage is a second bake of every pixel: it answers a cancel as the refine
-        // stage does (the progress callback sees 1, the refinement being done).
-        std::function<bool(double)> still_wanted;
-        if (opt.progress)
-            still_wanted = [&](double) { return opt.progress(1.0); };
-        std::vector<Counters> per_thread(threads, zero_counters(job.materials.size()));
-        const bool finished =
-            parallel_rows(plan.out_h, threads, still_wanted, per_thread, [&](int r0, int r1, Counters& cnt) {
-                // One row of each bake, reused across the block's rows (bake_row sets every pixel).
-                Image a(plan.out_w, 1, ch, ColorSpace::linear, Image::uninitialized), none;
-                Image b(plan.out_w, 1, ch, ColorSpace::linear, Image::uninitialized);
-                for (int y = r0; y < r1; ++y) {
-                    const Region row{0, y, plan.out_w, y + 1};
-                    bake_row(cx, f.lut, cnt, y, row, row, a, none);
-                    bake_row(cx, f.direct, cnt, y, row, row, b, none);
-                    ErrorStats& pe = part[static_cast<size_t>(y)];
-                    for (int x = 0; x < plan.out_w; ++x)
-                        for (int c = 0; c < 3; ++c)
-                            accumulate(pe, static_cast<double>(a.at(x, 0)[c]) - b.at(x, 0)[c]);
-                }
-            });
-        if (!finished)
+        if (!whole_pixel_error(cx, f, opt, res, e))
             return false;
-        for (const auto& pe : part) {
-            e.rmse += pe.rmse;  // sums of squares until finish()
-            e.max = std::max(e.max, pe.max);
-            e.samples += pe.samples;
-        }
     } else {
         const double sx = static_cast<double>(plan.tex_w) / plan.out_w,
                      sy = static_cast<double>(plan.tex_h) / plan.out_h;
-        std::vector<double> us(kSamples), vs(kSamples);
-        for (int i = 0; i < kSamples; ++i) {
+        std::vector<double> us(kErrorSamples), vs(kErrorSamples);
+        for (int i = 0; i < kErrorSamples; ++i) {
             auto q = sample_point(job.seed, i, plan.out_w, plan.out_h);
             int x = std::min(plan.out_w - 1, static_cast<int>(q[0])),
                 y = std::min(plan.out_h - 1, static_cast<int>(q[1]));
@@ -425,10 +450,11 @@ bool lut_error_stage(const Context& cx, const BakeFunctions& f, const BakeOption
         }
         Counters scratch = zero_counters(job.materials.size());
         RowScratch rs;
-        std::vector<SampleOut> a(kSamples), b(kSamples);
-        refine_row(cx, f.lut, scratch, us.data(), vs.data(), kSamples, false, NoisePrecision::exact, rs, a.data());
-        refine_row(cx, f.direct, scratch, us.data(), vs.data(), kSamples, false, NoisePrecision::exact, rs, b.data());
-        for (int i = 0; i < kSamples; ++i)
+        std::vector<SampleOut> a(kErrorSamples), b(kErrorSamples);
+        refine_row(cx, f.lut, scratch, us.data(), vs.data(), kErrorSamples, false, NoisePrecision::exact, rs, a.data());
+        refine_row(cx, f.direct, scratch, us.data(), vs.data(), kErrorSamples, false, NoisePrecision::exact, rs,
+                   b.data());
+        for (int i = 0; i < kErrorSamples; ++i)
             for (int c = 0; c < 3; ++c)
                 accumulate(e, a[i].rgba[c] - b[i].rgba[c]);
     }
@@ -501,7 +527,7 @@ Result<BakeResult> bake(const Job& job, const BakeInputs& in, const BakeOptions&
 
     if (f.tiles && opt.measure_lut_error) {
         t0 = StageClock{};
-        if (!lut_error_stage(cx, f, opt, res.lut_errors))
+        if (!lut_error_stage(cx, f, opt, res, res.lut_errors))
             return Error{ErrorKind::canceled, "", "bake canceled"};
         res.stages.push_back(t0.stop("lut_error"));
     }

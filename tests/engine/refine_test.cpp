@@ -442,12 +442,25 @@ TEST_CASE("every pixel of a bake is written: buffers poisoned at allocation keep
                 BakeOptions o;
                 o.threads = threads;
                 o.region = reg;
+                o.tile_cache = false;  // fresh tiles, allocated while poisoning is on
                 auto r = bake(j, in, o);
                 REQUIRE(r.ok());
                 REQUIRE(r->refined.width == reg.width());
                 CHECK(poisoned(r->refined) == 0);
                 CHECK(poisoned(r->height) == 0);
                 CHECK(poisoned(r->normal) == 0);
+                // The tiles' values are unset buffers too (lut.h): every texel written,
+                // and each value its code's (so the codes were written as well).
+                for (const auto& t : r->luts) {
+                    size_t bad = 0;
+                    for (size_t i = 0; i < t->values.size(); ++i) {
+                        uint32_t w[2];
+                        std::memcpy(w, &t->values[i], 8);
+                        bad += w[0] == kBufferPoison || w[1] == kBufferPoison || t->values[i] != t->codes[i] / 65535.0;
+                    }
+                    INFO(t->name);
+                    CHECK(bad == 0);
+                }
             }
         }
     }
@@ -564,4 +577,60 @@ TEST_CASE("rows composed across SIMD lanes equal the sample-by-sample compositio
     Image one = checker(1, 1);
     j.output.scale = 40;
     check(one, j);
+}
+
+TEST_CASE("the whole-pixel LUT error is the difference of the LUT bake and the direct bake, for any region",
+          "[refine][lut]")
+{
+    // The reference: both bakes of the whole output, their channel differences summed as
+    // the stage sums them (squares per row, rows in order). The stage reads the LUT side
+    // from the refine stage's rows where the region holds them whole: a whole bake, a
+    // strip of rows, a single pixel (nothing reused) and a bake with heights (its refine
+    // rows also computed heights) must all give these figures.
+    Image tex = checker(9, 7);
+    Job j = two_material_job();
+    j.output.scale = 3;
+    j.lut = LutSpec::with_size(16, 16);
+    j.period = {PeriodMode::given, 3, 7};
+    BakeInputs in{&tex, nullptr, nullptr};
+    auto whole_lut = bake(j, in, BakeOptions{});
+    BakeOptions d;
+    d.lut_evaluation = LutEvaluation::direct;
+    auto whole_direct = bake(j, in, d);
+    REQUIRE(whole_lut.ok());
+    REQUIRE(whole_direct.ok());
+    const Image &a = whole_lut->refined, &b = whole_direct->refined;
+    double sum2 = 0, max = 0;
+    for (int y = 0; y < a.height; ++y) {
+        double row = 0;
+        for (int x = 0; x < a.width; ++x)
+            for (int c = 0; c < 3; ++c) {
+                const double e = std::fabs(static_cast<double>(a.at(x, y)[c]) - b.at(x, y)[c]);
+                row += e * e;
+                max = std::max(max, e);
+            }
+        sum2 += row;
+    }
+    const double n = 3.0 * a.width * a.height, rmse = std::sqrt(sum2 / n);
+    REQUIRE(max > 0);  // the tiles are coarse: the two bakes differ
+    const int W = a.width, H = a.height;
+    for (Region reg : {Region{0, 0, W, H}, Region{0, 4, W, 9}, Region{5, 6, 6, 7}, Region{0, H - 1, W, H}}) {
+        for (bool heights : {false, true}) {
+            INFO("region x [" << reg.x0 << ", " << reg.x1 << ") y [" << reg.y0 << ", " << reg.y1 << ") heights "
+                              << heights);
+            Job jr = j;
+            jr.outputs.height = jr.outputs.normal = heights;
+            BakeOptions o;
+            o.threads = 2;
+            o.region = reg;
+            auto r = bake(jr, in, o);
+            REQUIRE(r.ok());
+            REQUIRE_FALSE(r->lut_errors.empty());
+            const ErrorStats& e = r->lut_errors.back();
+            REQUIRE(e.name == "bake");
+            CHECK(e.samples == static_cast<int64_t>(n));
+            CHECK(e.max == max);
+            CHECK(e.rmse == rmse);
+        }
+    }
 }

@@ -13,6 +13,7 @@
 #include <string>
 #include <vector>
 
+#include "engine/buffer.h"
 #include "engine/image.h"
 #include "engine/material.h"
 #include "engine/noise.h"
@@ -25,8 +26,11 @@ struct LutTile {
     int size_y = 0;  ///< N_y, rows
     double period_x = 0;  ///< P_x, domain units the tile covers along x (> 0)
     double period_y = 0;  ///< P_y
-    std::vector<uint16_t> codes;  ///< N_x·N_y, row-major, the 16-bit codes
-    std::vector<double> values;  ///< codes[i] / 65535
+    // Buffers that resize() leaves unset (engine/buffer.h): bake_lut's threads write every
+    // texel, so they, not a serial zero-fill, first-touch the pages (that fill and its
+    // page faults were ~45% of the "luts" stage, all serial). Whoever fills a tile sets every value.
+    std::vector<uint16_t, BufferAllocator<uint16_t>> codes;  ///< N_x·N_y, row-major, the 16-bit codes
+    std::vector<double, BufferAllocator<double>> values;  ///< codes[i] / 65535
 };
 
 /// Evaluates a pattern that is periodic with `period` (built with it) at the N_x × N_y
