@@ -305,10 +305,25 @@ void Perlin2Batch(const batch::Tables& tb, const double* x, const double* y, siz
     }
 }
 
+// floor(c) mod n for a lattice coordinate c (integral, |c| < 2^51) and an integer
+// 1 ≤ n < 2^31, exact: lut_wrap's value. The quotient p = c·fl(1/n) is c/n times
+// (1 + ε), |ε| < 2^-52 + 2^-106, so |p − c/n| < |c/n|·2^-51.99 < 1/n. Where c/n is not
+// an integer its distance to the next integer is at least 1/n, so floor(p) = floor(c/n);
+// where c = k·n, p may fall just below k, and r = c − n·floor(p) = n instead of 0. So one
+// correction (r == n → 0), not wrap()'s two (r < 0 cannot happen here).
+HWY_INLINE VF lut_cell(VF c, VF n, VF inv_n)
+{
+    const VF r = hn::Sub(c, hn::Mul(n, floor_exact(hn::Mul(c, inv_n))));
+    return hn::IfThenZeroElse(hn::Eq(r, n), r);
+}
+
 // sample_lut over n points, any N_x × N_y: the same operations in the same order (floor,
 // fraction, the wrap as an exact remainder, the four products summed left to right, no
 // FMA), so every lane equals sample_lut bit for bit. Vectors holding a coordinate with
-// |s| ≥ 2^51 (where sample_lut's lattice_floor may reduce) go scalar.
+// |s| ≥ 2^51 (where sample_lut's lattice_floor may reduce) or NaN go scalar.
+// Per vector: one index j0·N_x + i0 converted once; the other three corners are integer
+// offsets from it (+1 or 1 − N_x across the last column, +N_x or −(N_y − 1)·N_x across
+// the last row).
 void SampleLutBatch(const LutTile& t, const double* x, const double* y, size_t n, double* out)
 {
     const DF df;
@@ -316,10 +331,14 @@ void SampleLutBatch(const LutTile& t, const double* x, const double* y, size_t n
     const size_t N = hn::Lanes(df);
     const double scale_x = t.size_x / t.period_x, scale_y = t.size_y / t.period_y;
     const double* vals = t.values.data();
+    const int64_t nx = t.size_x, ny = t.size_y;
     const VF vsx = hn::Set(df, scale_x), vsy = hn::Set(df, scale_y), half = hn::Set(df, 0.5), one = hn::Set(df, 1.0),
-             zero = hn::Zero(df), big = hn::Set(df, 2251799813685248.0);  // 2^51
-    const VF nxv = hn::Set(df, static_cast<double>(t.size_x)), nyv = hn::Set(df, static_cast<double>(t.size_y));
-    const VF inx = hn::Set(df, 1.0 / t.size_x), iny = hn::Set(df, 1.0 / t.size_y);
+             big = hn::Set(df, 2251799813685248.0);  // 2^51
+    const VF nxv = hn::Set(df, static_cast<double>(nx)), nyv = hn::Set(df, static_cast<double>(ny));
+    const VF inx = hn::Set(df, 1.0 / nx), iny = hn::Set(df, 1.0 / ny);
+    const VF last_x = hn::Set(df, static_cast<double>(nx - 1)), last_y = hn::Set(df, static_cast<double>(ny - 1));
+    const VI step_x = hn::Set(di, 1), wrap_x = hn::Set(di, 1 - nx);
+    const VI step_y = hn::Set(di, nx), wrap_y = hn::Set(di, -(ny - 1) * nx);
     size_t i = 0;
     for (; i + N <= n; i += N) {
         const VF sx = hn::Sub(hn::Mul(hn::LoadU(df, x + i), vsx), half);
@@ -331,16 +350,16 @@ void SampleLutBatch(const LutTile& t, const double* x, const double* y, size_t n
         }
         const VF fx = hn::Floor(sx), fy = hn::Floor(sy);
         const VF tx = hn::Sub(sx, fx), ty = hn::Sub(sy, fy);
-        // Indices as exact integers in double lanes (< 2^51, products < 2^53).
-        const VF i0 = wrap(fx, nxv, inx), j0 = wrap(fy, nyv, iny);
-        VF i1 = hn::Add(i0, one), j1 = hn::Add(j0, one);
-        i1 = hn::IfThenElse(hn::Eq(i1, nxv), zero, i1);
-        j1 = hn::IfThenElse(hn::Eq(j1, nyv), zero, j1);
-        const VF r0 = hn::Mul(j0, nxv), r1 = hn::Mul(j1, nxv);
-        const VF a = hn::GatherIndex(df, vals, hn::ConvertTo(di, hn::Add(r0, i0)));
-        const VF b = hn::GatherIndex(df, vals, hn::ConvertTo(di, hn::Add(r0, i1)));
-        const VF c = hn::GatherIndex(df, vals, hn::ConvertTo(di, hn::Add(r1, i0)));
-        const VF d = hn::GatherIndex(df, vals, hn::ConvertTo(di, hn::Add(r1, i1)));
+        const VF i0 = lut_cell(fx, nxv, inx), j0 = lut_cell(fy, nyv, iny);
+        // Exact: j0·N_x + i0 < N_x·N_y.
+        const VI ia = hn::ConvertTo(di, hn::Add(hn::Mul(j0, nxv), i0));
+        const VI dx = hn::IfThenElse(hn::RebindMask(di, hn::Eq(i0, last_x)), wrap_x, step_x);
+        const VI dy = hn::IfThenElse(hn::RebindMask(di, hn::Eq(j0, last_y)), wrap_y, step_y);
+        const VI ic = hn::Add(ia, dy);
+        const VF a = hn::GatherIndex(df, vals, ia);
+        const VF b = hn::GatherIndex(df, vals, hn::Add(ia, dx));
+        const VF c = hn::GatherIndex(df, vals, ic);
+        const VF d = hn::GatherIndex(df, vals, hn::Add(ic, dx));
         const VF ux = hn::Sub(one, tx), uy = hn::Sub(one, ty);
         VF r = hn::Mul(hn::Mul(ux, uy), a);
         r = hn::Add(r, hn::Mul(hn::Mul(tx, uy), b));

@@ -206,15 +206,24 @@ TEST_CASE("the scalar switch gives the same numbers", "[noise_batch]")
 TEST_CASE("sample_lut_batch equals sample_lut bit for bit", "[noise_batch][lut]")
 {
     // A tile of codes k/65535 with structure, sampled at random, lattice-aligned (texel
-    // centres and edges), negative, huge (≥ 2^51 after scaling: the scalar fallback) and
-    // non-finite-free points; square, non-square and non-power-of-two tiles (N_x × N_y over
-    // P_x × P_y); counts that are not multiples of the lane count.
+    // centres and edges), negative, on and next to multiples of the tile size up to ~2^50
+    // texels (the vector wrap's one correction), huge (≥ 2^51 after scaling: the scalar
+    // fallback) and non-finite-free points; square, non-square and non-power-of-two tiles
+    // (N_x × N_y over P_x × P_y); counts that are not multiples of the lane count.
     std::mt19937_64 rng(11);
     std::uniform_real_distribution<double> d(-500, 500);
     const struct {
         int nx, ny;
         double px, py;
-    } shapes[] = {{1, 1, 4, 4}, {8, 8, 4, 4}, {64, 64, 4, 4}, {48, 48, 3, 3}, {48, 7, 3, 64}, {5, 64, 37.5, 4}};
+    } shapes[] = {{1, 1, 4, 4},
+                  {8, 8, 4, 4},
+                  {64, 64, 4, 4},
+                  {48, 48, 3, 3},
+                  {48, 7, 3, 64},
+                  {5, 64, 37.5, 4},
+                  // 49 and 75: sizes whose reciprocal times a multiple k·N rounds below k
+                  // (49·fl(1/49) < 1; k = −7 for 75), the case the vector wrap corrects.
+                  {49, 75, 3, 5}};
     for (const auto& sh : shapes) {
         const int size = sh.nx;
         LutTile t;
@@ -242,6 +251,14 @@ TEST_CASE("sample_lut_batch equals sample_lut bit for bit", "[noise_batch][lut]"
                     x[i] = 1e17 + i;  // beyond 2^51 once scaled
                 if (i % 89 == 4)
                     y[i] = -0.0;
+                if (i % 7 == 5) {
+                    // On or next to a multiple of N (k·N + {-1, 0, 1} texels, k up to ~2^50 / N
+                    // either sign): where the vector wrap's quotient can fall just below k.
+                    const int64_t k = static_cast<int64_t>(rng() >> (14 + rng() % 40)) * (rng() % 2 ? 1 : -1);
+                    const double m = static_cast<double>(k * sh.nx + static_cast<int64_t>(rng() % 3) - 1);
+                    x[i] = (m + 0.5) * (t.period_x / sh.nx);
+                    y[i] = (static_cast<double>(k * sh.ny) + 0.5) * (t.period_y / sh.ny);
+                }
             }
             std::vector<double> want(n);
             for (size_t i = 0; i < n; ++i)
