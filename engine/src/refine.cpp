@@ -384,7 +384,7 @@ bool whole_pixel_error(const Context& cx, const BakeFunctions& f, const BakeOpti
     const bool whole_rows = reg.x0 == 0 && reg.x1 == plan.out_w;
     std::vector<ErrorStats> part(static_cast<size_t>(plan.out_h));
     const int ch = plan.has_alpha ? 4 : 3;
-    // The stage is a second bake of every pixel: it answers a cancel as the refine
+    // The stage bakes every pixel again (directly): it answers a cancel as the refine
     // stage does (the progress callback sees 1, the refinement being done).
     std::function<bool(double)> still_wanted;
     if (opt.progress)
