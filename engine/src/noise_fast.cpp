@@ -17,8 +17,19 @@
 //    the period in double (exact below 2^51), the pair (r, r + 1 mod P) & 255 packed into
 //    the bytes the hashing below adds (instead of X + {0, 1}; same look-up count).
 // Everything after that is float32 with FMA: fade, gradient dot products, lerps, the sum.
-// Measured |fast − exact| ≤ 1.8e-7 over 10⁶ points (tests/engine/noise_fast_test.cpp;
-// contract 1e-6 × the octave amplitudes' sum).
+// Measured |fast − exact| ≤ 1.6e-7 over 10⁶ scattered points and 10⁶ row points
+// (tests/engine/noise_fast_test.cpp, noise_fast_row_test.cpp; contract 1e-6 × the octave
+// amplitudes' sum).
+//
+// Per point, each octave is evaluated in the coefficient form (see Coef): the cell's 8
+// corner gradients and the fades of y and z give four coefficients (a0, a1, b0, b1), a
+// function of (cell, y, z) alone, and n = lerp(fade(x), a0·x + a1, b0·(x − 1) + b1).
+// Row path: where a 16-lane vector's y and z are the same bits in every lane (a row of a
+// grid or a bake), consecutive points share cells, so an octave's coefficients are
+// computed once for a window of 16 consecutive cells (the same op sequence, so the same
+// bits as per lane) and each lane pulls its cell's by a vpermps. The bench grid (spacing
+// 1/64) fills one window per 16 cells: about one lane-path octave per vector for all six
+// octaves together, plus ~30 instructions per octave for the x part.
 //
 // Hashing without gathers: the 256-byte permutation lives in 4 zmm registers, and one
 // 256-entry byte lookup of 64 indices is two vpermt2b (entries 0–127 and 128–255) and a
@@ -84,6 +95,8 @@ struct Regs {
     __m512i p0, p1, p2, p3;  // permutation bytes 0–63, 64–127, 128–191, 192–255
     __m512 gx, gy, gz;
     __m512i cell_bytes, frac_bytes, inc01, dup0011, ones, pair_bytes, bcast0, bcast1;
+    __m512i iota0, iota8;  // int64 lanes 0…7 and 8…15 (a row window's cells)
+    __m512i low_dwords;  // vpermt2d: the low dwords of the 16 qwords of (a, b)
 };
 
 // One octave's constants per axis: F = freq·2^24, O = offset·2^24 (exact: powers of two),
@@ -134,22 +147,43 @@ PB_INLINE __m512i periodic_pair(__m512i q, __m512d P, __m512d inv_P)
     return _mm512_or_si512(c0, _mm512_slli_epi64(c1, 8));
 }
 
+// The fixed-point quantisation of one coordinate of 16 points (see split below):
+// q[h] = round(a_h·F + O) as int64 for the two 8-lane halves.
+PB_INLINE void quantize(__m512d a0, __m512d a1, const OctaveArgs& o, int axis, __m512i* q)
+{
+    const __m512d F = _mm512_set1_pd(o.F[axis]), O = _mm512_set1_pd(o.O[axis]);
+    q[0] = _mm512_cvtpd_epi64(_mm512_add_pd(_mm512_mul_pd(a0, F), O));
+    q[1] = _mm512_cvtpd_epi64(_mm512_add_pd(_mm512_mul_pd(a1, F), O));
+}
+
+// The lattice bytes of q's cells ⌊p⌋ = q >> 24 (only those bits are read): [c, c, c, c]
+// per dword, periodic [c0, c1, c0, c1] (split below).
+template <bool kPer>
+PB_INLINE __m512i cells(const Regs& R, const __m512i* q, const OctaveArgs& o, int axis)
+{
+    if (kPer && o.plain[axis])
+        return _mm512_add_epi8(_mm512_permutex2var_epi8(q[0], R.cell_bytes, q[1]), R.inc01);  // [c, c+1, c, c+1]
+    if constexpr (kPer) {
+        const __m512d P = _mm512_set1_pd(o.P[axis]), inv_P = _mm512_set1_pd(o.inv_P[axis]);
+        return _mm512_permutex2var_epi8(periodic_pair(q[0], P, inv_P), R.pair_bytes, periodic_pair(q[1], P, inv_P));
+    }
+    return _mm512_permutex2var_epi8(q[0], R.cell_bytes, q[1]);
+}
+
+// q's fraction bits 0–23 as a float in [0, 1) (exact: a 24-bit integer times 2^−24).
+PB_INLINE __m512 fraction(const Regs& R, const __m512i* q)
+{
+    const __m512i f = _mm512_maskz_permutex2var_epi8(0x7777777777777777ull, q[0], R.frac_bytes, q[1]);
+    return _mm512_mul_ps(_mm512_cvtepi32_ps(f), _mm512_set1_ps(1.0f / 16777216.0f));
+}
+
 template <bool kPer>
 PB_INLINE __m512 split(const Regs& R, __m512d a0, __m512d a1, const OctaveArgs& o, int axis, __m512i* cell)
 {
-    const __m512d F = _mm512_set1_pd(o.F[axis]), O = _mm512_set1_pd(o.O[axis]);
-    const __m512i q0 = _mm512_cvtpd_epi64(_mm512_add_pd(_mm512_mul_pd(a0, F), O));
-    const __m512i q1 = _mm512_cvtpd_epi64(_mm512_add_pd(_mm512_mul_pd(a1, F), O));
-    if (kPer && o.plain[axis]) {
-        *cell = _mm512_add_epi8(_mm512_permutex2var_epi8(q0, R.cell_bytes, q1), R.inc01);  // [c, c+1, c, c+1]
-    } else if constexpr (kPer) {
-        const __m512d P = _mm512_set1_pd(o.P[axis]), inv_P = _mm512_set1_pd(o.inv_P[axis]);
-        *cell = _mm512_permutex2var_epi8(periodic_pair(q0, P, inv_P), R.pair_bytes, periodic_pair(q1, P, inv_P));
-    } else {
-        *cell = _mm512_permutex2var_epi8(q0, R.cell_bytes, q1);
-    }
-    const __m512i f = _mm512_maskz_permutex2var_epi8(0x7777777777777777ull, q0, R.frac_bytes, q1);
-    return _mm512_mul_ps(_mm512_cvtepi32_ps(f), _mm512_set1_ps(1.0f / 16777216.0f));
+    __m512i q[2];
+    quantize(a0, a1, o, axis, q);
+    *cell = cells<kPer>(R, q, o, axis);
+    return fraction(R, q);
 }
 
 // 6t⁵ − 15t⁴ + 10t³ for t ∈ [0, 1] → [0, 1], in the form centred on t = 1/2:
@@ -172,93 +206,180 @@ PB_INLINE __m512 lerp(__m512 t, __m512 a, __m512 b)
     return _mm512_fmadd_ps(t, b, _mm512_fnmadd_ps(t, a, a));
 }
 
-// Gradient of hash byte (low 4 bits of each dword of h) dotted with (x, y, z).
-PB_INLINE __m512 grad3(const Regs& R, __m512i h, __m512 x, __m512 y, __m512 z)
+// One gradient component (table t: R.gx, R.gy or R.gz) of hash byte k (0–3) of each
+// dword of h (vpermps reads only the index's low 4 bits: h & 15).
+PB_INLINE __m512 grad(__m512 t, __m512i h, int k)
 {
-    return _mm512_fmadd_ps(
-        _mm512_permutexvar_ps(h, R.gx), x,
-        _mm512_fmadd_ps(_mm512_permutexvar_ps(h, R.gy), y, _mm512_mul_ps(_mm512_permutexvar_ps(h, R.gz), z)));
+    return _mm512_permutexvar_ps(_mm512_srli_epi32(h, 8 * k), t);
 }
 
-PB_INLINE __m512 grad2(const Regs& R, __m512i h, __m512 x, __m512 y)
+// g.y·yy + g.z·zz of hash byte k: the part of a corner's dot product that is fixed along x.
+PB_INLINE __m512 grad_yz(const Regs& R, __m512i h, int k, __m512 yy, __m512 zz)
 {
-    return _mm512_fmadd_ps(_mm512_permutexvar_ps(h, R.gx), x, _mm512_mul_ps(_mm512_permutexvar_ps(h, R.gy), y));
+    return _mm512_fmadd_ps(grad(R.gy, h, k), yy, _mm512_mul_ps(grad(R.gz, h, k), zz));
+}
+
+// The (v, w) bilinear blend of corner terms n_jk (j: y offset, k: z offset).
+PB_INLINE __m512 blend(__m512 v, __m512 w, __m512 n00, __m512 n10, __m512 n01, __m512 n11)
+{
+    return lerp(w, lerp(v, n00, n10), lerp(v, n01, n11));
+}
+
+// The noise of one cell along x, with y and z fixed (the coefficient form). With the
+// cell's 8 corner gradients g_ijk (i along x) and v = fade(y), w = fade(z), trilinear
+// interpolation is linear in each corner's dot product, so
+//   n(x) = lerp(fade(x), A, B),  A = a0·x + a1,  B = b0·(x − 1) + b1,
+// a0 = the (v, w) bilinear blend of g_0jk.x, a1 that of g_0jk.y·(y − j) + g_0jk.z·(z − k),
+// b0, b1 the same of the g_1jk (2-D: the v blend of 4 corners). The coefficients are a
+// function of (cell, y, z) alone, computed by one fixed op sequence wherever they are
+// needed — per lane, or once per cell of a row's window (row_octave) — so a point's value
+// has the same bits whichever way it was evaluated (NoisePrecision::fast's determinism).
+struct Coef {
+    __m512 a0, a1, b0, b1;
+};
+
+// Coefficients of 16 cells: X, Y, Z the lattice bytes as cells() gives them (Z unused in
+// 2-D), y, z the fractions in [0, 1]. Hash bytes of a face: [0] corner (0, 0), [1] (0, 1),
+// [2] (1, 0), [3] (1, 1) as (x, y) offsets.
+template <int D, bool kPer>
+PB_INLINE Coef coefficients(const Regs& R, __m512i X, __m512i Y, __m512i Z, __m512 y, __m512 z)
+{
+    const __m512 one = _mm512_set1_ps(1.0f);
+    if constexpr (!kPer) {
+        X = _mm512_add_epi8(X, R.inc01);  // [X, X+1, X, X+1]
+        Y = _mm512_add_epi8(Y, R.inc01);
+    }
+    // [A, A+1, B, B+1] with A = p[X] + Y, B = p[X+1] + Y (mod 256), then their p[·].
+    __m512i h = lookup(R, X);
+    h = lookup(R, _mm512_add_epi8(_mm512_shuffle_epi8(h, R.dup0011), Y));  // [p[A], p[A+1], p[B], p[B+1]]
+    const __m512 v = fade(y), y1 = _mm512_sub_ps(y, one);
+    if constexpr (D == 2) {
+        // z = 0: AA = p[A], AB = p[A+1], BA = p[B], BB = p[B+1]; corner hashes p[·].
+        const __m512i g = lookup(R, h);
+        return {lerp(v, grad(R.gx, g, 0), grad(R.gx, g, 1)),
+                lerp(v, _mm512_mul_ps(grad(R.gy, g, 0), y), _mm512_mul_ps(grad(R.gy, g, 1), y1)),
+                lerp(v, grad(R.gx, g, 2), grad(R.gx, g, 3)),
+                lerp(v, _mm512_mul_ps(grad(R.gy, g, 2), y), _mm512_mul_ps(grad(R.gy, g, 3), y1))};
+    } else {
+        __m512i g0, g1;
+        if constexpr (kPer) {
+            g0 = lookup(R, _mm512_add_epi8(h, _mm512_shuffle_epi8(Z, R.bcast0)));
+            g1 = lookup(R, _mm512_add_epi8(h, _mm512_shuffle_epi8(Z, R.bcast1)));
+        } else {
+            h = _mm512_add_epi8(h, Z);  // [AA, AB, BA, BB]
+            g0 = lookup(R, h);  // hashes of the z0 face
+            g1 = lookup(R, _mm512_add_epi8(h, R.ones));  // [AA+1, AB+1, BA+1, BB+1]: the z1 face
+        }
+        const __m512 w = fade(z), z1 = _mm512_sub_ps(z, one);
+        return {blend(v, w, grad(R.gx, g0, 0), grad(R.gx, g0, 1), grad(R.gx, g1, 0), grad(R.gx, g1, 1)),
+                blend(v, w, grad_yz(R, g0, 0, y, z), grad_yz(R, g0, 1, y1, z), grad_yz(R, g1, 0, y, z1),
+                      grad_yz(R, g1, 1, y1, z1)),
+                blend(v, w, grad(R.gx, g0, 2), grad(R.gx, g0, 3), grad(R.gx, g1, 2), grad(R.gx, g1, 3)),
+                blend(v, w, grad_yz(R, g0, 2, y, z), grad_yz(R, g0, 3, y1, z), grad_yz(R, g1, 2, y, z1),
+                      grad_yz(R, g1, 3, y1, z1))};
+    }
+}
+
+// n(x) = lerp(fade(x), a0·x + a1, b0·(x − 1) + b1) for x ∈ [0, 1].
+PB_INLINE __m512 along_x(const Coef& c, __m512 x)
+{
+    const __m512 a = _mm512_fmadd_ps(c.a0, x, c.a1);
+    const __m512 b = _mm512_fmadd_ps(c.b0, _mm512_sub_ps(x, _mm512_set1_ps(1.0f)), c.b1);
+    return lerp(fade(x), a, b);
+}
+
+// Coefficients of each lane's own cell: x's lattice bytes from q (quantize), y and z split
+// here. c: x0, x1, y0, y1, z0, z1 (8-lane halves).
+template <int D, bool kPer>
+PB_INLINE Coef lane_coefficients(const Regs& R, const __m512d* c, const OctaveArgs& o, const __m512i* q)
+{
+    __m512i Y, Z = _mm512_setzero_si512();
+    const __m512 y = split<kPer>(R, c[2], c[3], o, 1, &Y);
+    const __m512 z = D == 3 ? split<kPer>(R, c[4], c[5], o, 2, &Z) : _mm512_setzero_ps();
+    return coefficients<D, kPer>(R, cells<kPer>(R, q, o, 0), Y, Z, y, z);
 }
 
 #define PB_EACH _Pragma("GCC unroll 4") for (int s = 0; s < S; ++s)
 
 // Improved noise of 16 points for S octaves at once (their instructions interleaved, so
-// the long dependency chains of one octave overlap the other's). c: x0, x1, y0, y1, z0,
-// z1 (8-lane halves); octave s at c·freq[s] + offset[s] per axis. Range per octave: 3-D
-// [−1.04, 1.04], 2-D [−1, 1] (as perlin3/perlin2), within float rounding. kPer: the
-// periodic lattice (split's cell pairs take the place of X + {0, 1}, Y + {0, 1}, Z + 1).
+// the long dependency chains of one octave overlap the other's), each lane with its own
+// cell's coefficients. c: x0, x1, y0, y1, z0, z1 (8-lane halves); octave s at
+// c·freq[s] + offset[s] per axis. Range per octave: 3-D [−1.04, 1.04], 2-D [−1, 1] (as
+// perlin3/perlin2), within float rounding. kPer: the periodic lattice (cells' pairs take
+// the place of X + {0, 1}, Y + {0, 1}, Z + 1).
 template <int D, int S, bool kPer>
 PB_INLINE void octaves(const Regs& R, const __m512d* c, const OctaveArgs* oa, __m512* out)
 {
-    const __m512 one = _mm512_set1_ps(1.0f);
-    __m512i X[S], Y[S], Z[S], h[S];
-    __m512 x[S], y[S], z[S];
-    PB_EACH
-    {
-        x[s] = split<kPer>(R, c[0], c[1], oa[s], 0, &X[s]);
-        y[s] = split<kPer>(R, c[2], c[3], oa[s], 1, &Y[s]);
-        if constexpr (D == 3)
-            z[s] = split<kPer>(R, c[4], c[5], oa[s], 2, &Z[s]);
+    __m512i q[S][2];
+    PB_EACH quantize(c[0], c[1], oa[s], 0, q[s]);
+    PB_EACH out[s] = along_x(lane_coefficients<D, kPer>(R, c, oa[s], q[s]), fraction(R, q[s]));
+}
+
+// Row path: one octave's coefficients for the 16 consecutive cells w … w + 15 of a row
+// (y and z the same bits in every lane), kept while later vectors of the row fall inside,
+// and the row's y and z split for the octave (the same in every lane, so split once).
+struct alignas(64) Window {
+    float c[4][16];  // a0, a1, b0, b1 of cell w + j in lane j
+    __m512i Y, Z;  // y's and z's lattice bytes (split)
+    __m512 y, z;  // y's and z's fractions
+    int64_t w = 0;
+    bool valid = false;  // c holds cells w … w + 15 of this row
+    bool split = false;  // Y, Z, y, z hold this row's
+};
+
+// The window's cells are consecutive unwrapped cells ⌊p⌋ = w + j; cells() wraps them for
+// hashing exactly as it wraps a lane's own ⌊p⌋ (q = (w + j)·2^24 has the same bits 24 and
+// up), so every coefficient has the bits lane_coefficients gives that cell.
+template <int D, bool kPer>
+PB_INLINE void fill_window(const Regs& R, const __m512d* c, const OctaveArgs& o, int64_t w, Window* win)
+{
+    if (!win->split) {
+        win->Z = _mm512_setzero_si512();
+        win->y = split<kPer>(R, c[2], c[3], o, 1, &win->Y);
+        win->z = D == 3 ? split<kPer>(R, c[4], c[5], o, 2, &win->Z) : _mm512_setzero_ps();
+        win->split = true;
     }
-    if constexpr (!kPer) {
-        PB_EACH X[s] = _mm512_add_epi8(X[s], R.inc01);  // [X, X+1, X, X+1]
-        PB_EACH Y[s] = _mm512_add_epi8(Y[s], R.inc01);
+    const __m512i base = _mm512_set1_epi64(w);
+    const __m512i q[2] = {_mm512_slli_epi64(_mm512_add_epi64(base, R.iota0), 24),
+                          _mm512_slli_epi64(_mm512_add_epi64(base, R.iota8), 24)};
+    const Coef cf = coefficients<D, kPer>(R, cells<kPer>(R, q, o, 0), win->Y, win->Z, win->y, win->z);
+    _mm512_store_ps(win->c[0], cf.a0);
+    _mm512_store_ps(win->c[1], cf.a1);
+    _mm512_store_ps(win->c[2], cf.b0);
+    _mm512_store_ps(win->c[3], cf.b1);
+    win->w = w;
+    win->valid = true;
+}
+
+// One octave of 16 points of a row (the caller checked y and z are the same in every lane
+// and the window holds this y and z): each lane's coefficients are pulled from the window
+// by its cell − w (vpermps); a vector whose cells leave the window starts a new one at its
+// lowest cell, and one whose cells span 16 or more takes the lane path.
+template <int D, bool kPer>
+PB_INLINE __m512 row_octave(const Regs& R, const __m512d* c, const OctaveArgs& o, Window* win)
+{
+    __m512i q[2];
+    quantize(c[0], c[1], o, 0, q);
+    const __m512 x = fraction(R, q);
+    const __m512i k0 = _mm512_srai_epi64(q[0], 24), k1 = _mm512_srai_epi64(q[1], 24);
+    const __m512i sixteen = _mm512_set1_epi64(16);
+    __m512i d0 = _mm512_sub_epi64(k0, _mm512_set1_epi64(win->w));
+    __m512i d1 = _mm512_sub_epi64(k1, _mm512_set1_epi64(win->w));
+    const unsigned inside = _mm512_cmplt_epu64_mask(d0, sixteen) & _mm512_cmplt_epu64_mask(d1, sixteen);
+    if (!win->valid || inside != 0xffu) {
+        const int64_t lo = _mm512_reduce_min_epi64(_mm512_min_epi64(k0, k1));
+        const int64_t hi = _mm512_reduce_max_epi64(_mm512_max_epi64(k0, k1));
+        if (hi - lo >= 16)
+            return along_x(lane_coefficients<D, kPer>(R, c, o, q), x);
+        fill_window<D, kPer>(R, c, o, lo, win);
+        d0 = _mm512_sub_epi64(k0, _mm512_set1_epi64(lo));
+        d1 = _mm512_sub_epi64(k1, _mm512_set1_epi64(lo));
     }
-    // [A, A+1, B, B+1] with A = p[X] + Y, B = p[X+1] + Y (mod 256), then their p[·].
-    PB_EACH h[s] = lookup(R, X[s]);
-    PB_EACH h[s] = _mm512_add_epi8(_mm512_shuffle_epi8(h[s], R.dup0011), Y[s]);
-    PB_EACH h[s] = lookup(R, h[s]);  // [p[A], p[A+1], p[B], p[B+1]]
-    if constexpr (D == 2) {
-        // z = 0: AA = p[A], AB = p[A+1], BA = p[B], BB = p[B+1]; corner hashes p[·].
-        PB_EACH h[s] = lookup(R, h[s]);
-        PB_EACH
-        {
-            const __m512 u = fade(x[s]), v = fade(y[s]);
-            const __m512 x1 = _mm512_sub_ps(x[s], one), y1 = _mm512_sub_ps(y[s], one);
-            const __m512i g = h[s];
-            out[s] =
-                lerp(v, lerp(u, grad2(R, g, x[s], y[s]), grad2(R, _mm512_srli_epi32(g, 16), x1, y[s])),
-                     lerp(u, grad2(R, _mm512_srli_epi32(g, 8), x[s], y1), grad2(R, _mm512_srli_epi32(g, 24), x1, y1)));
-        }
-    } else {
-        __m512i g0[S], g1[S];
-        if constexpr (kPer) {
-            PB_EACH g0[s] = lookup(R, _mm512_add_epi8(h[s], _mm512_shuffle_epi8(Z[s], R.bcast0)));
-            PB_EACH g1[s] = lookup(R, _mm512_add_epi8(h[s], _mm512_shuffle_epi8(Z[s], R.bcast1)));
-        } else {
-            PB_EACH h[s] = _mm512_add_epi8(h[s], Z[s]);  // [AA, AB, BA, BB]
-            PB_EACH g0[s] = lookup(R, h[s]);  // hashes of the z0 face
-            PB_EACH g1[s] = lookup(R, _mm512_add_epi8(h[s], R.ones));  // [AA+1, AB+1, BA+1, BB+1]
-        }
-        __m512 u[S], v[S], near[S];
-        PB_EACH
-        {
-            u[s] = fade(x[s]);
-            v[s] = fade(y[s]);
-            const __m512 x1 = _mm512_sub_ps(x[s], one), y1 = _mm512_sub_ps(y[s], one);
-            const __m512i g = g0[s];
-            near[s] = lerp(
-                v[s], lerp(u[s], grad3(R, g, x[s], y[s], z[s]), grad3(R, _mm512_srli_epi32(g, 16), x1, y[s], z[s])),
-                lerp(u[s], grad3(R, _mm512_srli_epi32(g, 8), x[s], y1, z[s]),
-                     grad3(R, _mm512_srli_epi32(g, 24), x1, y1, z[s])));
-        }
-        PB_EACH
-        {
-            const __m512 x1 = _mm512_sub_ps(x[s], one), y1 = _mm512_sub_ps(y[s], one);
-            const __m512 z1 = _mm512_sub_ps(z[s], one);
-            const __m512i g = g1[s];
-            const __m512 far =
-                lerp(v[s], lerp(u[s], grad3(R, g, x[s], y[s], z1), grad3(R, _mm512_srli_epi32(g, 16), x1, y[s], z1)),
-                     lerp(u[s], grad3(R, _mm512_srli_epi32(g, 8), x[s], y1, z1),
-                          grad3(R, _mm512_srli_epi32(g, 24), x1, y1, z1)));
-            out[s] = lerp(fade(z[s]), near[s], far);
-        }
-    }
+    const __m512i idx = _mm512_permutex2var_epi32(d0, R.low_dwords, d1);  // cell − w of lanes 0–15
+    const Coef cf{
+        _mm512_permutexvar_ps(idx, _mm512_load_ps(win->c[0])), _mm512_permutexvar_ps(idx, _mm512_load_ps(win->c[1])),
+        _mm512_permutexvar_ps(idx, _mm512_load_ps(win->c[2])), _mm512_permutexvar_ps(idx, _mm512_load_ps(win->c[3]))};
+    return along_x(cf, x);
 }
 
 PB_INLINE Regs load_regs(const Kernel& k)
@@ -279,6 +400,9 @@ PB_INLINE Regs load_regs(const Kernel& k)
     R.pair_bytes = _mm512_load_si512(kConsts.pair_bytes);
     R.bcast0 = _mm512_load_si512(kConsts.bcast0);
     R.bcast1 = _mm512_load_si512(kConsts.bcast1);
+    R.iota0 = _mm512_set_epi64(7, 6, 5, 4, 3, 2, 1, 0);
+    R.iota8 = _mm512_set_epi64(15, 14, 13, 12, 11, 10, 9, 8);
+    R.low_dwords = _mm512_set_epi32(30, 28, 26, 24, 22, 20, 18, 16, 14, 12, 10, 8, 6, 4, 2, 0);
     return R;
 }
 
@@ -327,6 +451,52 @@ PB_INLINE __m512 octave_sum(const Regs& R, const Kernel& k, const OctaveArgs* oa
     return sum;
 }
 
+// Whether y (and z in 3-D) have the same bits in all 16 lanes: a vector of a row.
+template <int D>
+PB_INLINE bool same_yz(const __m512d* c)
+{
+    const int last = D == 3 ? 6 : 4;
+    unsigned eq = 0xffu;
+    for (int a = 2; a < last; a += 2) {
+        const __m512i first = _mm512_broadcastq_epi64(_mm512_castsi512_si128(_mm512_castpd_si512(c[a])));
+        eq &= _mm512_cmpeq_epi64_mask(_mm512_castpd_si512(c[a]), first) &
+              _mm512_cmpeq_epi64_mask(_mm512_castpd_si512(c[a + 1]), first);
+    }
+    return eq == 0xffu;
+}
+
+// The row's state: one window per octave, valid for the y and z bits in `key`.
+struct Row {
+    Window win[kMaxOctaves + 1];
+    uint64_t key[2] = {};
+    bool keyed = false;
+};
+
+// octave_sum for a vector of a row (same_yz): the same sum, in octave order, of the same
+// per-point values, with the coefficients taken from the row's windows.
+template <int D, bool kPer>
+PB_INLINE __m512 row_octave_sum(const Regs& R, const Kernel& k, const OctaveArgs* oa, const __m512d* c, Row* row)
+{
+    uint64_t key[2];
+    std::memcpy(&key[0], &c[2], sizeof key[0]);  // lane 0 of y and of z
+    std::memcpy(&key[1], &c[4], sizeof key[1]);
+    if (!row->keyed || key[0] != row->key[0] || key[1] != row->key[1]) {
+        for (int o = 0; o < k.count; ++o)
+            row->win[o].valid = row->win[o].split = false;
+        row->key[0] = key[0];
+        row->key[1] = key[1];
+        row->keyed = true;
+    }
+    __m512 sum = _mm512_setzero_ps();
+    for (int o = 0; o < k.count; ++o) {
+        __m512 v = row_octave<D, kPer>(R, c, oa[o], &row->win[o]);
+        if (k.absolute)
+            v = _mm512_abs_ps(v);
+        sum = _mm512_fmadd_ps(_mm512_set1_ps(k.weight[o]), v, sum);
+    }
+    return sum;
+}
+
 template <int D, bool kPer>
 PB_TARGET void run_dims(const Kernel& k, const double* x, const double* y, const double* z, size_t n, double* out)
 {
@@ -335,6 +505,7 @@ PB_TARGET void run_dims(const Kernel& k, const double* x, const double* y, const
     octave_args(k, oa);
     const __m512d top = _mm512_set1_pd(k.top_freq), pad = _mm512_set1_pd(512.0);
     const __m512d limit = _mm512_set1_pd(274877906944.0);  // 2^38: q = p·2^24 stays below 2^62
+    Row row;
     for (size_t i = 0; i < n; i += 16) {
         const size_t m = std::min<size_t>(16, n - i);
         const __mmask16 lanes = static_cast<__mmask16>(m == 16 ? 0xffffu : (1u << m) - 1);
@@ -366,7 +537,8 @@ PB_TARGET void run_dims(const Kernel& k, const double* x, const double* y, const
             c[a] = _mm512_maskz_mov_pd(z0, c[a]);
             c[a + 1] = _mm512_maskz_mov_pd(z1, c[a + 1]);
         }
-        const __m512 sum = octave_sum<D, kPer>(R, k, oa, c);
+        const __m512 sum =
+            same_yz<D>(c) ? row_octave_sum<D, kPer>(R, k, oa, c, &row) : octave_sum<D, kPer>(R, k, oa, c);
         _mm512_mask_storeu_pd(out + i, l0, _mm512_cvtps_pd(_mm512_castps512_ps256(sum)));
         _mm512_mask_storeu_pd(out + i + 8, l1, _mm512_cvtps_pd(_mm512_extractf32x8_ps(sum, 1)));
         unsigned bad = lanes & ~(static_cast<unsigned>(ok0) | static_cast<unsigned>(ok1) << 8);

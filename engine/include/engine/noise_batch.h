@@ -33,10 +33,12 @@ namespace procbake {
 ///    (cell exact, fraction to 2^−25); fade, gradients, lerps and the octave sum are
 ///    float32 with FMA. Accuracy: |fast − exact|
 ///    ≤ 1e-6 · A, A = Σ|weight_i|/norm (the sum of the octave amplitudes, 1 without band
-///    limit; 1 for plain noise), measured max ≈ 1.8e-7 over 10⁶ points (tests/engine/noise_fast_test.cpp)
+///    limit; 1 for plain noise), measured max ≈ 1.6e-7 over 10⁶ scattered points and 10⁶
+///    points on rows (tests/engine/noise_fast_test.cpp, noise_fast_row_test.cpp)
 ///    — within SPEC §7's 1e-6 between instruction sets. Same range as the exact
 ///    function. Deterministic per point (the same bits on every run, thread, tile split
-///    and batch size), but not equal to exact. Applies to plain Perlin noise, fBm and
+///    and batch size: rows of equal y and z share per-cell coefficients, computed by the
+///    same operations as a lone point's), but not equal to exact. Applies to plain Perlin noise, fBm and
 ///    turbulence with the Perlin basis, dims 2 or 3, aperiodic or periodic (per-axis
 ///    periods as the exact periodic noise: the lattice cell pair is exact, so
 ///    f(x + P) = f(x) wherever x·freq + offset shifts by exactly the period in cells);
