@@ -4,7 +4,8 @@
 //    scalar reference per point and the batch API (noise_batch.h) row by row on every
 //    instruction set this CPU runs (best first), and the batch API's float32 kernel
 //    (NoisePrecision::fast, AVX-512 VBMI; where this CPU lacks it the row is the exact
-//    fallback and says so).
+//    fallback and says so) — rows of equal y and z, as a bake evaluates, and the same
+//    points in columns (y varying per point: what a caller without rows gets).
 //  - the same fBm with periodic tables (period 32 × 32, as every job's functions are,
 //    SPEC §5), exact and fast.
 //  - the floor: a plain streaming write of a size² RGBA float buffer.
@@ -21,6 +22,7 @@
 
 #include "engine/fractal.h"
 #include "engine/noise_batch.h"
+#include "grid.h"
 #include "timing.h"
 
 using namespace procbake;
@@ -97,7 +99,7 @@ int main(int argc, char** argv)
     auto lib_grid = [&] {
         for (long y = 0; y < size; ++y)
             for (long x = 0; x < size; ++x)
-                sink += peer.GetValue(x / 64.0 + 0.3, y / 64.0 + 0.7, 0.5);
+                sink += peer.GetValue(bench::grid_x(x), bench::grid_y(y), bench::kGridZ);
     };
     auto theirs = bench::time_runs(static_cast<int>(runs), lib_grid);
 
@@ -106,23 +108,20 @@ int main(int argc, char** argv)
     auto ours = bench::time_runs(static_cast<int>(runs), [&] {
         for (long y = 0; y < size; ++y)
             for (long x = 0; x < size; ++x)
-                sink += fbm(t, x / 64.0 + 0.3, y / 64.0 + 0.7, 0.5, 3);
+                sink += fbm(t, bench::grid_x(x), bench::grid_y(y), bench::kGridZ, 3);
     });
 
-    // The batch API row by row, the same harness for every batch row (exact and fast): the
-    // x coordinates are the same in every row, so they are computed once per run; each row
-    // fills y, evaluates and adds its outputs to the checksum (row_sum: independent
-    // accumulators, so the harness is not a serial chain of adds beside the kernel).
+    // The batch API row by row, the same harness for every batch row (exact and fast) and
+    // for `procbake bench noise` (bench/grid.h): each row fills y, evaluates and adds its
+    // outputs to the checksum (row_sum: independent accumulators, so the harness is not a
+    // serial chain of adds beside the kernel).
+    bench::GridBuffers grid(size);
     auto batch_rows = [&](NoisePrecision precision, const Octaves& t, long rounds = 0) {
-        std::vector<double> bx(static_cast<size_t>(size)), by(bx.size()), bz(bx.size(), 0.5), out(bx.size());
         return bench::time_runs(static_cast<int>(rounds > 0 ? rounds : runs), [&] {
-            for (long x = 0; x < size; ++x)
-                bx[static_cast<size_t>(x)] = x / 64.0 + 0.3;
-            for (long y = 0; y < size; ++y) {
-                std::fill(by.begin(), by.end(), y / 64.0 + 0.7);
-                fbm_batch(t, bx.data(), by.data(), bz.data(), bx.size(), 3, out.data(), precision);
-                sink += bench::row_sum(out);
-            }
+            sink += bench::grid_rows(size, 0, 1, grid,
+                                     [&](const double* x, const double* y, const double* z, size_t m, double* out) {
+                                         fbm_batch(t, x, y, z, m, 3, out, precision);
+                                     });
         });
     };
     std::vector<std::pair<std::string, bench::Stats>> simd;
@@ -138,6 +137,14 @@ int main(int argc, char** argv)
     const bool fast_on = fast_noise_target().rfind("none", 0) != 0;
     const std::string fast_name = fast_on ? "fast float32 (AVX-512 VBMI)" : "fast float32 (exact fallback)";
     const bench::Stats fast = batch_rows(NoisePrecision::fast, t);
+    // The same points column by column (y varies per point): what a caller without rows
+    // of equal y and z gets from the fast kernel (no shared per-cell coefficients).
+    const bench::Stats fast_scattered = bench::time_runs(static_cast<int>(runs), [&] {
+        sink += bench::grid_columns(size, grid,
+                                    [&](const double* x, const double* y, const double* z, size_t m, double* out) {
+                                        fbm_batch(t, x, y, z, m, 3, out, NoisePrecision::fast);
+                                    });
+    });
     // The same fBm periodic (SPEC §5: every job's functions are), period 32 x 32 = the
     // grid's extent (size/64 at the default size), x and y lattices periodic, z not.
     const Octaves tp = make_octaves(p, 0, 0, 0.0, {32.0, 32.0});
@@ -166,6 +173,7 @@ int main(int argc, char** argv)
     for (const auto& [name, st] : simd)
         row(("procbake fbm, 6 octaves, 3-D, " + name).c_str(), st);
     row(("procbake fbm, 6 octaves, 3-D, " + fast_name).c_str(), fast);
+    row(("procbake fbm, 6 octaves, 3-D, scattered (columns), " + fast_name).c_str(), fast_scattered);
     row(("procbake fbm, periodic 32x32, " + (simd.empty() ? std::string("exact") : simd.front().first)).c_str(),
         per_exact);
     row(("procbake fbm, periodic 32x32, " + fast_name).c_str(), per_fast);
@@ -183,6 +191,8 @@ int main(int argc, char** argv)
                 simd.empty() ? 0.0 : theirs.median / simd.front().second.median);
     std::printf("periodic fbm ratio procbake/libnoise: exact %.2fx, fast %.2fx\n", theirs.median / per_exact.median,
                 theirs.median / per_fast.median);
+    std::printf("scattered fast ratio procbake/libnoise: %.2fx (points in columns, y varying: no row path)\n",
+                theirs.median / fast_scattered.median);
     std::printf(
         "interleaved ratio procbake/libnoise (median of %ld rounds): fast %.2fx, exact %.2fx, periodic fast "
         "%.2fx, periodic exact %.2fx\n",

@@ -136,13 +136,15 @@ class Bench:
                         per_fast_ns = float(cells[1])
                     else:
                         per_exact_ns = float(cells[1])
+                elif cells[0].startswith("procbake") and "scattered" in cells[0]:
+                    pass  # the lane path's row (y varying per point), shown in the table only
                 elif cells[0].startswith("procbake") and "fast float32" in cells[0]:
                     fast_ns = float(cells[1])
                 elif cells[0].startswith("procbake") and "scalar" not in cells[0] and best_ns is None:
                     best_ns = float(cells[1])
                     best_name = cells[0].split(",")[-1].strip()
             elif line.startswith(("throughput ratio", "best SIMD", "fast float32 ratio", "periodic fbm ratio",
-                                  "interleaved ratio")):
+                                  "scattered fast ratio", "interleaved ratio")):
                 if line.startswith("interleaved ratio"):
                     # fast Fx, exact Ex, periodic fast Px, periodic exact Qx: the target's figures
                     inter = [float(w.rstrip("x,")) for w in line.split(":", 1)[1].split() if w.rstrip(",").endswith("x")]

@@ -15,7 +15,7 @@
 #include <thread>
 #include <vector>
 
-#include "../../bench/timing.h"
+#include "../../bench/grid.h"
 #include "engine/fractal.h"
 #include "engine/material.h"
 #include "engine/noise_batch.h"
@@ -105,29 +105,27 @@ int bench_noise_command(const std::vector<std::string>& args)
     Pattern p = make_pattern(f, 0, 0, 0.0, {0.0, 0.0});
     const bool material = is_material(f.kind);
     std::vector<double> sums(static_cast<size_t>(threads), 0.0);
+    // One set of row buffers per thread, made before timing (bench/grid.h: the grid and
+    // the row loop procbake_peers times too, so both measure the same harness).
+    std::vector<bench::GridBuffers> buffers(static_cast<size_t>(threads), bench::GridBuffers(size));
+    const int d = static_cast<int>(dims);
     auto rows = [&](int t) {
         double s = 0;
-        std::vector<double> bx(static_cast<size_t>(size)), by(bx.size()), bz(bx.size(), 0.5), out(bx.size());
-        // x is the same in every row: computed once per run and thread.
-        for (long x = 0; x < size; ++x)
-            bx[static_cast<size_t>(x)] = x / 64.0 + 0.3;
-        for (long y = t; y < size; y += threads) {
-            if (simd) {
-                std::fill(by.begin(), by.end(), y / 64.0 + 0.7);
-                if (material)
-                    pattern_batch(p, bx.data(), by.data(), bz.data(), bx.size(), static_cast<int>(dims), out.data(),
-                                  precision);
-                else
-                    fractal_batch(f.kind, p.main, bx.data(), by.data(), bz.data(), bx.size(), static_cast<int>(dims),
-                                  out.data(), precision);
-                s += bench::row_sum(out);
-                continue;
-            }
-            for (long x = 0; x < size; ++x) {
-                double px = x / 64.0 + 0.3, py = y / 64.0 + 0.7;
-                s += material ? pattern_value(p, px, py, 0.5, static_cast<int>(dims))
-                              : eval_fractal(f.kind, p.main, px, py, 0.5, static_cast<int>(dims));
-            }
+        if (simd) {
+            s = bench::grid_rows(size, t, threads, buffers[static_cast<size_t>(t)],
+                                 [&](const double* x, const double* y, const double* z, size_t n, double* out) {
+                                     if (material)
+                                         pattern_batch(p, x, y, z, n, d, out, precision);
+                                     else
+                                         fractal_batch(f.kind, p.main, x, y, z, n, d, out, precision);
+                                 });
+        } else {
+            for (long y = t; y < size; y += threads)
+                for (long x = 0; x < size; ++x) {
+                    const double px = bench::grid_x(x), py = bench::grid_y(y);
+                    s += material ? pattern_value(p, px, py, bench::kGridZ, d)
+                                  : eval_fractal(f.kind, p.main, px, py, bench::kGridZ, d);
+                }
         }
         sums[static_cast<size_t>(t)] += s;
     };
