@@ -238,11 +238,39 @@ struct Coef {
     __m512 a0, a1, b0, b1;
 };
 
+// The part of a corner's dot product fixed along x, g.y·(y − j) + g.z·(z − k) (2-D:
+// g.y·(y − j)), of hash byte b (j = b & 1) on face k. kTab: from tab[j + 2k], a table of
+// this term for the 16 hashes (lane h), for a row whose y and z are the same in every
+// lane: lane h holds the same operation on the same gy[h], gz[h], y, z, so the same bits.
+template <int D, bool kTab>
+PB_INLINE __m512 yz_term(const Regs& R, const __m512* tab, __m512i g, int b, int k, __m512 yy, __m512 zz)
+{
+    if constexpr (kTab)
+        return grad(tab[(b & 1) + 2 * k], g, b);
+    else if constexpr (D == 3)
+        return grad_yz(R, g, b, yy, zz);
+    else
+        return _mm512_mul_ps(grad(R.gy, g, b), yy);
+}
+
+// The four tables yz_term<kTab> reads (tab[j + 2k]); y and z the same in every lane.
+template <int D>
+PB_INLINE void yz_tables(const Regs& R, __m512 y, __m512 z, __m512* tab)
+{
+    const __m512 one = _mm512_set1_ps(1.0f);
+    const __m512 yj[2] = {y, _mm512_sub_ps(y, one)}, zk[2] = {z, _mm512_sub_ps(z, one)};
+    for (int k = 0; k < 2; ++k)
+        for (int j = 0; j < 2; ++j)
+            tab[j + 2 * k] =
+                D == 3 ? _mm512_fmadd_ps(R.gy, yj[j], _mm512_mul_ps(R.gz, zk[k])) : _mm512_mul_ps(R.gy, yj[j]);
+}
+
 // Coefficients of 16 cells: X, Y, Z the lattice bytes as cells() gives them (Z unused in
-// 2-D), y, z the fractions in [0, 1]. Hash bytes of a face: [0] corner (0, 0), [1] (0, 1),
-// [2] (1, 0), [3] (1, 1) as (x, y) offsets.
-template <int D, bool kPer>
-PB_INLINE Coef coefficients(const Regs& R, __m512i X, __m512i Y, __m512i Z, __m512 y, __m512 z)
+// 2-D), y, z the fractions in [0, 1] (tab: see yz_term). Hash bytes of a face: [0] corner
+// (0, 0), [1] (0, 1), [2] (1, 0), [3] (1, 1) as (x, y) offsets.
+template <int D, bool kPer, bool kTab = false>
+PB_INLINE Coef coefficients(const Regs& R, __m512i X, __m512i Y, __m512i Z, __m512 y, __m512 z,
+                            const __m512* tab = nullptr)
 {
     const __m512 one = _mm512_set1_ps(1.0f);
     if constexpr (!kPer) {
@@ -256,10 +284,9 @@ PB_INLINE Coef coefficients(const Regs& R, __m512i X, __m512i Y, __m512i Z, __m5
     if constexpr (D == 2) {
         // z = 0: AA = p[A], AB = p[A+1], BA = p[B], BB = p[B+1]; corner hashes p[·].
         const __m512i g = lookup(R, h);
-        return {lerp(v, grad(R.gx, g, 0), grad(R.gx, g, 1)),
-                lerp(v, _mm512_mul_ps(grad(R.gy, g, 0), y), _mm512_mul_ps(grad(R.gy, g, 1), y1)),
-                lerp(v, grad(R.gx, g, 2), grad(R.gx, g, 3)),
-                lerp(v, _mm512_mul_ps(grad(R.gy, g, 2), y), _mm512_mul_ps(grad(R.gy, g, 3), y1))};
+        auto t = [&](int b) PB_TARGET { return yz_term<2, kTab>(R, tab, g, b, 0, (b & 1) ? y1 : y, z); };
+        return {lerp(v, grad(R.gx, g, 0), grad(R.gx, g, 1)), lerp(v, t(0), t(1)),
+                lerp(v, grad(R.gx, g, 2), grad(R.gx, g, 3)), lerp(v, t(2), t(3))};
     } else {
         __m512i g0, g1;
         if constexpr (kPer) {
@@ -271,12 +298,12 @@ PB_INLINE Coef coefficients(const Regs& R, __m512i X, __m512i Y, __m512i Z, __m5
             g1 = lookup(R, _mm512_add_epi8(h, R.ones));  // [AA+1, AB+1, BA+1, BB+1]: the z1 face
         }
         const __m512 w = fade(z), z1 = _mm512_sub_ps(z, one);
+        auto t0 = [&](int b) PB_TARGET { return yz_term<3, kTab>(R, tab, g0, b, 0, (b & 1) ? y1 : y, z); };
+        auto t1 = [&](int b) PB_TARGET { return yz_term<3, kTab>(R, tab, g1, b, 1, (b & 1) ? y1 : y, z1); };
         return {blend(v, w, grad(R.gx, g0, 0), grad(R.gx, g0, 1), grad(R.gx, g1, 0), grad(R.gx, g1, 1)),
-                blend(v, w, grad_yz(R, g0, 0, y, z), grad_yz(R, g0, 1, y1, z), grad_yz(R, g1, 0, y, z1),
-                      grad_yz(R, g1, 1, y1, z1)),
+                blend(v, w, t0(0), t0(1), t1(0), t1(1)),
                 blend(v, w, grad(R.gx, g0, 2), grad(R.gx, g0, 3), grad(R.gx, g1, 2), grad(R.gx, g1, 3)),
-                blend(v, w, grad_yz(R, g0, 2, y, z), grad_yz(R, g0, 3, y1, z), grad_yz(R, g1, 2, y, z1),
-                      grad_yz(R, g1, 3, y1, z1))};
+                blend(v, w, t0(2), t0(3), t1(2), t1(3))};
     }
 }
 
@@ -322,6 +349,7 @@ struct alignas(64) Window {
     float c[4][16];  // a0, a1, b0, b1 of cell w + j in lane j
     __m512i Y, Z;  // y's and z's lattice bytes (split)
     __m512 y, z;  // y's and z's fractions
+    __m512 tab[4];  // yz_tables of y, z
     int64_t w = 0;
     bool valid = false;  // c holds cells w … w + 15 of this row
     bool split = false;  // Y, Z, y, z hold this row's
@@ -337,12 +365,13 @@ PB_INLINE void fill_window(const Regs& R, const __m512d* c, const OctaveArgs& o,
         win->Z = _mm512_setzero_si512();
         win->y = split<kPer>(R, c[2], c[3], o, 1, &win->Y);
         win->z = D == 3 ? split<kPer>(R, c[4], c[5], o, 2, &win->Z) : _mm512_setzero_ps();
+        yz_tables<D>(R, win->y, win->z, win->tab);
         win->split = true;
     }
     const __m512i base = _mm512_set1_epi64(w);
     const __m512i q[2] = {_mm512_slli_epi64(_mm512_add_epi64(base, R.iota0), 24),
                           _mm512_slli_epi64(_mm512_add_epi64(base, R.iota8), 24)};
-    const Coef cf = coefficients<D, kPer>(R, cells<kPer>(R, q, o, 0), win->Y, win->Z, win->y, win->z);
+    const Coef cf = coefficients<D, kPer, true>(R, cells<kPer>(R, q, o, 0), win->Y, win->Z, win->y, win->z, win->tab);
     _mm512_store_ps(win->c[0], cf.a0);
     _mm512_store_ps(win->c[1], cf.a1);
     _mm512_store_ps(win->c[2], cf.b0);
