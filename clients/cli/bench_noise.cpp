@@ -3,6 +3,7 @@
 // z = 0.5 in 3-D), evaluated on `threads` threads with rows split evenly. `--simd on`
 // (default) evaluates each row through the batch API (noise_batch.h, best instruction set
 // or `--target NAME`); `--simd off` calls the scalar reference once per sample.
+// One untimed warm-up run precedes the timed ones.
 // `--precision fast` asks the batch API for its float32 kernel (NoisePrecision::fast;
 // where it does not apply, the exact path runs, and the header line says so).
 #include "bench_noise.h"
@@ -129,14 +130,20 @@ int bench_noise_command(const std::vector<std::string>& args)
         }
         sums[static_cast<size_t>(t)] += s;
     };
-    bench::Stats st = bench::time_runs(static_cast<int>(runs), [&] {
+    auto all_rows = [&] {
         std::vector<std::thread> pool;
         for (long t = 1; t < threads; ++t)
             pool.emplace_back(rows, static_cast<int>(t));
         rows(0);
         for (auto& th : pool)
             th.join();
-    });
+    };
+    // One untimed run first (the process has just started: first touch of the buffers and
+    // tables, lazy binding), as procbake_peers' rows run after other work; the checksum
+    // counts the timed runs only.
+    all_rows();
+    std::fill(sums.begin(), sums.end(), 0.0);
+    bench::Stats st = bench::time_runs(static_cast<int>(runs), all_rows);
     const double n = static_cast<double>(size) * static_cast<double>(size);
     double checksum = 0;
     for (double s : sums)
