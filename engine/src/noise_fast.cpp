@@ -265,38 +265,51 @@ PB_INLINE void yz_tables(const Regs& R, __m512 y, __m512 z, __m512* tab)
                 D == 3 ? _mm512_fmadd_ps(R.gy, yj[j], _mm512_mul_ps(R.gz, zk[k])) : _mm512_mul_ps(R.gy, yj[j]);
 }
 
-// Coefficients of 16 cells: X, Y, Z the lattice bytes as cells() gives them (Z unused in
-// 2-D), y, z the fractions in [0, 1] (tab: see yz_term). Hash bytes of a face: [0] corner
-// (0, 0), [1] (0, 1), [2] (1, 0), [3] (1, 1) as (x, y) offsets.
-template <int D, bool kPer, bool kTab = false>
-PB_INLINE Coef coefficients(const Regs& R, __m512i X, __m512i Y, __m512i Z, __m512 y, __m512 z,
-                            const __m512* tab = nullptr)
+#define PB_EACH _Pragma("GCC unroll 4") for (int s = 0; s < S; ++s)
+
+// The corner hashes of S groups of 16 cells, stage by stage across the groups (each
+// group's look-ups are a dependent chain; interleaving S chains in program order keeps
+// the permute units busy). X, Y, Z: the lattice bytes as cells() gives them (Z unused in
+// 2-D). g0: the z0 face's 4 corner hashes per dword (2-D: the only face), g1 the z1 face's.
+template <int D, int S, bool kPer>
+PB_INLINE void corner_hashes(const Regs& R, const __m512i* X, const __m512i* Y, const __m512i* Z, __m512i* g0,
+                             __m512i* g1)
+{
+    __m512i h[S], y[S];
+    // [A, A+1, B, B+1] with A = p[X] + Y, B = p[X+1] + Y (mod 256), then their p[·].
+    if constexpr (!kPer) {
+        PB_EACH h[s] = lookup(R, _mm512_add_epi8(X[s], R.inc01));  // [X, X+1, X, X+1]
+        PB_EACH y[s] = _mm512_add_epi8(Y[s], R.inc01);
+    } else {
+        PB_EACH h[s] = lookup(R, X[s]);
+        PB_EACH y[s] = Y[s];
+    }
+    PB_EACH h[s] = lookup(R, _mm512_add_epi8(_mm512_shuffle_epi8(h[s], R.dup0011), y[s]));  // [p[A], …, p[B+1]]
+    if constexpr (D == 2) {
+        PB_EACH g0[s] = lookup(R, h[s]);  // z = 0: AA = p[A], AB = p[A+1], BA = p[B], BB = p[B+1]; p[·]
+    } else if constexpr (kPer) {
+        PB_EACH g0[s] = lookup(R, _mm512_add_epi8(h[s], _mm512_shuffle_epi8(Z[s], R.bcast0)));
+        PB_EACH g1[s] = lookup(R, _mm512_add_epi8(h[s], _mm512_shuffle_epi8(Z[s], R.bcast1)));
+    } else {
+        PB_EACH h[s] = _mm512_add_epi8(h[s], Z[s]);  // [AA, AB, BA, BB]
+        PB_EACH g0[s] = lookup(R, h[s]);  // hashes of the z0 face
+        PB_EACH g1[s] = lookup(R, _mm512_add_epi8(h[s], R.ones));  // [AA+1, AB+1, BA+1, BB+1]: the z1 face
+    }
+}
+
+// Coefficients of 16 cells from their corner hashes (corner_hashes), y, z the fractions
+// in [0, 1] (tab: see yz_term). Hash bytes of a face: [0] corner (0, 0), [1] (0, 1),
+// [2] (1, 0), [3] (1, 1) as (x, y) offsets.
+template <int D, bool kTab = false>
+PB_INLINE Coef coefficients_of(const Regs& R, __m512i g0, __m512i g1, __m512 y, __m512 z, const __m512* tab = nullptr)
 {
     const __m512 one = _mm512_set1_ps(1.0f);
-    if constexpr (!kPer) {
-        X = _mm512_add_epi8(X, R.inc01);  // [X, X+1, X, X+1]
-        Y = _mm512_add_epi8(Y, R.inc01);
-    }
-    // [A, A+1, B, B+1] with A = p[X] + Y, B = p[X+1] + Y (mod 256), then their p[·].
-    __m512i h = lookup(R, X);
-    h = lookup(R, _mm512_add_epi8(_mm512_shuffle_epi8(h, R.dup0011), Y));  // [p[A], p[A+1], p[B], p[B+1]]
     const __m512 v = fade(y), y1 = _mm512_sub_ps(y, one);
     if constexpr (D == 2) {
-        // z = 0: AA = p[A], AB = p[A+1], BA = p[B], BB = p[B+1]; corner hashes p[·].
-        const __m512i g = lookup(R, h);
-        auto t = [&](int b) PB_TARGET { return yz_term<2, kTab>(R, tab, g, b, 0, (b & 1) ? y1 : y, z); };
-        return {lerp(v, grad(R.gx, g, 0), grad(R.gx, g, 1)), lerp(v, t(0), t(1)),
-                lerp(v, grad(R.gx, g, 2), grad(R.gx, g, 3)), lerp(v, t(2), t(3))};
+        auto t = [&](int b) PB_TARGET { return yz_term<2, kTab>(R, tab, g0, b, 0, (b & 1) ? y1 : y, z); };
+        return {lerp(v, grad(R.gx, g0, 0), grad(R.gx, g0, 1)), lerp(v, t(0), t(1)),
+                lerp(v, grad(R.gx, g0, 2), grad(R.gx, g0, 3)), lerp(v, t(2), t(3))};
     } else {
-        __m512i g0, g1;
-        if constexpr (kPer) {
-            g0 = lookup(R, _mm512_add_epi8(h, _mm512_shuffle_epi8(Z, R.bcast0)));
-            g1 = lookup(R, _mm512_add_epi8(h, _mm512_shuffle_epi8(Z, R.bcast1)));
-        } else {
-            h = _mm512_add_epi8(h, Z);  // [AA, AB, BA, BB]
-            g0 = lookup(R, h);  // hashes of the z0 face
-            g1 = lookup(R, _mm512_add_epi8(h, R.ones));  // [AA+1, AB+1, BA+1, BB+1]: the z1 face
-        }
         const __m512 w = fade(z), z1 = _mm512_sub_ps(z, one);
         auto t0 = [&](int b) PB_TARGET { return yz_term<3, kTab>(R, tab, g0, b, 0, (b & 1) ? y1 : y, z); };
         auto t1 = [&](int b) PB_TARGET { return yz_term<3, kTab>(R, tab, g1, b, 1, (b & 1) ? y1 : y, z1); };
@@ -305,6 +318,17 @@ PB_INLINE Coef coefficients(const Regs& R, __m512i X, __m512i Y, __m512i Z, __m5
                 blend(v, w, grad(R.gx, g0, 2), grad(R.gx, g0, 3), grad(R.gx, g1, 2), grad(R.gx, g1, 3)),
                 blend(v, w, t0(2), t0(3), t1(2), t1(3))};
     }
+}
+
+// Coefficients of 16 cells: X, Y, Z the lattice bytes as cells() gives them, y, z the
+// fractions (the same operations, stage for stage, as the lane path's).
+template <int D, bool kPer, bool kTab = false>
+PB_INLINE Coef coefficients(const Regs& R, __m512i X, __m512i Y, __m512i Z, __m512 y, __m512 z,
+                            const __m512* tab = nullptr)
+{
+    __m512i g0, g1 = _mm512_setzero_si512();
+    corner_hashes<D, 1, kPer>(R, &X, &Y, &Z, &g0, &g1);
+    return coefficients_of<D, kTab>(R, g0, g1, y, z, tab);
 }
 
 // n(x) = lerp(fade(x), a0·x + a1, b0·(x − 1) + b1) for x ∈ [0, 1].
@@ -326,8 +350,6 @@ PB_INLINE Coef lane_coefficients(const Regs& R, const __m512d* c, const OctaveAr
     return coefficients<D, kPer>(R, cells<kPer>(R, q, o, 0), Y, Z, y, z);
 }
 
-#define PB_EACH _Pragma("GCC unroll 4") for (int s = 0; s < S; ++s)
-
 // Improved noise of 16 points for S octaves at once (their instructions interleaved, so
 // the long dependency chains of one octave overlap the other's), each lane with its own
 // cell's coefficients. c: x0, x1, y0, y1, z0, z1 (8-lane halves); octave s at
@@ -337,9 +359,18 @@ PB_INLINE Coef lane_coefficients(const Regs& R, const __m512d* c, const OctaveAr
 template <int D, int S, bool kPer>
 PB_INLINE void octaves(const Regs& R, const __m512d* c, const OctaveArgs* oa, __m512* out)
 {
-    __m512i q[S][2];
-    PB_EACH quantize(c[0], c[1], oa[s], 0, q[s]);
-    PB_EACH out[s] = along_x(lane_coefficients<D, kPer>(R, c, oa[s], q[s]), fraction(R, q[s]));
+    __m512i q[S][2], X[S], Y[S], Z[S], g0[S], g1[S];
+    __m512 y[S], z[S];
+    PB_EACH
+    {
+        quantize(c[0], c[1], oa[s], 0, q[s]);
+        X[s] = cells<kPer>(R, q[s], oa[s], 0);
+        Z[s] = g1[s] = _mm512_setzero_si512();
+        y[s] = split<kPer>(R, c[2], c[3], oa[s], 1, &Y[s]);
+        z[s] = D == 3 ? split<kPer>(R, c[4], c[5], oa[s], 2, &Z[s]) : _mm512_setzero_ps();
+    }
+    corner_hashes<D, S, kPer>(R, X, Y, Z, g0, g1);
+    PB_EACH out[s] = along_x(coefficients_of<D>(R, g0[s], g1[s], y[s], z[s]), fraction(R, q[s]));
 }
 
 // Row path: one octave's coefficients for the 16 consecutive cells w … w + 15 of a row
