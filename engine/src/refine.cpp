@@ -375,14 +375,19 @@ std::vector<ErrorStats> tile_errors(const BakeFunctions& f, const Job& job, cons
 // batch (bake_row over x in [0, out_w) both times; want_height only adds the height),
 // so the same bits. One partial sum per row, added in row order: the same figure for
 // every thread count. False when canceled.
-bool whole_pixel_error(const Context& cx, const BakeFunctions& f, const BakeOptions& opt, const BakeResult& res,
-                       ErrorStats& e)
+// The whole-pixel error's per-row sums of rows [ya, yb): the LUT side read from the
+// bake's own refined image where it holds the row whole (same samples, same batch x in
+// [0, out_w); want_height only adds the height), baked only for the other rows; the
+// direct side baked. One partial sum per row: the same figure for every thread count
+// and every split into row ranges. False when canceled.
+bool whole_pixel_rows(const Context& cx, const BakeFunctions& f, const BakeOptions& opt, const BakeResult& res, int ya,
+                      int yb, std::vector<ErrorStats>& part)
 {
     const Plan& plan = *cx.plan;
     const int threads = std::max(1, opt.threads);
     const Region& reg = res.region;
     const bool whole_rows = reg.x0 == 0 && reg.x1 == plan.out_w;
-    std::vector<ErrorStats> part(static_cast<size_t>(plan.out_h));
+    part.assign(static_cast<size_t>(yb - ya), ErrorStats{});
     const int ch = plan.has_alpha ? 4 : 3;
     // The stage bakes every pixel again (directly): it answers a cancel as the refine
     // stage does (the progress callback sees 1, the refinement being done).
@@ -390,80 +395,98 @@ bool whole_pixel_error(const Context& cx, const BakeFunctions& f, const BakeOpti
     if (opt.progress)
         still_wanted = [&](double) { return opt.progress(1.0); };
     std::vector<Counters> per_thread(threads, zero_counters(cx.job->materials.size()));
-    const bool finished =
-        parallel_rows(plan.out_h, threads, still_wanted, per_thread, [&](int r0, int r1, Counters& cnt) {
-            // One row of each bake, reused across the block's rows (bake_row sets every pixel).
-            Image a(plan.out_w, 1, ch, ColorSpace::linear, Image::uninitialized), none;
-            Image b(plan.out_w, 1, ch, ColorSpace::linear, Image::uninitialized);
-            for (int y = r0; y < r1; ++y) {
-                const Region row{0, y, plan.out_w, y + 1};
-                const bool refined = whole_rows && y >= reg.y0 && y < reg.y1;
-                if (!refined)
-                    bake_row(cx, f.lut, cnt, y, row, row, a, none);
-                bake_row(cx, f.direct, cnt, y, row, row, b, none);
-                const Image& lut = refined ? res.refined : a;
-                const int ly = refined ? y - reg.y0 : 0;
-                ErrorStats& pe = part[static_cast<size_t>(y)];
-                for (int x = 0; x < plan.out_w; ++x)
-                    for (int c = 0; c < 3; ++c)
-                        accumulate(pe, static_cast<double>(lut.at(x, ly)[c]) - b.at(x, 0)[c]);
-            }
-        });
-    if (!finished)
-        return false;
-    for (const auto& pe : part) {
-        e.rmse += pe.rmse;  // sums of squares until finish()
-        e.max = std::max(e.max, pe.max);
-        e.samples += pe.samples;
-    }
-    return true;
+    return parallel_rows(yb - ya, threads, still_wanted, per_thread, [&](int r0, int r1, Counters& cnt) {
+        // One row of each bake, reused across the block's rows (bake_row sets every pixel).
+        Image a(plan.out_w, 1, ch, ColorSpace::linear, Image::uninitialized), none;
+        Image b(plan.out_w, 1, ch, ColorSpace::linear, Image::uninitialized);
+        for (int y = ya + r0; y < ya + r1; ++y) {
+            const Region row{0, y, plan.out_w, y + 1};
+            const bool refined = whole_rows && y >= reg.y0 && y < reg.y1;
+            if (!refined)
+                bake_row(cx, f.lut, cnt, y, row, row, a, none);
+            bake_row(cx, f.direct, cnt, y, row, row, b, none);
+            const Image& lut = refined ? res.refined : a;
+            const int ly = refined ? y - reg.y0 : 0;
+            ErrorStats& pe = part[static_cast<size_t>(y - ya)];
+            for (int x = 0; x < plan.out_w; ++x)
+                for (int c = 0; c < 3; ++c)
+                    accumulate(pe, static_cast<double>(lut.at(x, ly)[c]) - b.at(x, 0)[c]);
+        }
+    });
 }
 
-// Stage "lut_error": what the LUTs cost in accuracy. Each tile against its function
-// (tile_errors), and whole pixels ("bake") against a direct bake of those functions:
-// every pixel up to kExhaustivePixels (whole_pixel_error), so `procbake compare` of the
-// two bakes stays within the stated max; above, kErrorSamples sparse pixel centres
-// (one sample each). False when canceled (opt.progress answered false while the
-// whole-pixel comparison ran).
-bool lut_error_stage(const Context& cx, const BakeFunctions& f, const BakeOptions& opt, const BakeResult& res,
-                     std::vector<ErrorStats>& out)
+// Above kExhaustiveErrorPixels: kErrorSamples sparse pixel centres (one sample each),
+// the LUT bake against the direct one.
+ErrorStats sparse_pixel_error(const Context& cx, const BakeFunctions& f)
 {
     const Job& job = *cx.job;
     const Plan& plan = *cx.plan;
-    out = tile_errors(f, job, plan, std::max(1, opt.threads));
-    constexpr int64_t kExhaustivePixels = int64_t(4) << 20;
+    const double sx = static_cast<double>(plan.tex_w) / plan.out_w, sy = static_cast<double>(plan.tex_h) / plan.out_h;
+    std::vector<double> us(kErrorSamples), vs(kErrorSamples);
+    for (int i = 0; i < kErrorSamples; ++i) {
+        auto q = sample_point(job.seed, i, plan.out_w, plan.out_h);
+        int x = std::min(plan.out_w - 1, static_cast<int>(q[0])), y = std::min(plan.out_h - 1, static_cast<int>(q[1]));
+        us[i] = (x + 0.5) * sx;
+        vs[i] = (y + 0.5) * sy;
+    }
+    Counters scratch = zero_counters(job.materials.size());
+    RowScratch rs;
+    std::vector<SampleOut> a(kErrorSamples), b(kErrorSamples);
+    refine_row(cx, f.lut, scratch, us.data(), vs.data(), kErrorSamples, false, NoisePrecision::exact, rs, a.data());
+    refine_row(cx, f.direct, scratch, us.data(), vs.data(), kErrorSamples, false, NoisePrecision::exact, rs, b.data());
     ErrorStats e;
     e.name = "bake";
-    if (static_cast<int64_t>(plan.out_w) * plan.out_h <= kExhaustivePixels) {
-        if (!whole_pixel_error(cx, f, opt, res, e))
-            return false;
-    } else {
-        const double sx = static_cast<double>(plan.tex_w) / plan.out_w,
-                     sy = static_cast<double>(plan.tex_h) / plan.out_h;
-        std::vector<double> us(kErrorSamples), vs(kErrorSamples);
-        for (int i = 0; i < kErrorSamples; ++i) {
-            auto q = sample_point(job.seed, i, plan.out_w, plan.out_h);
-            int x = std::min(plan.out_w - 1, static_cast<int>(q[0])),
-                y = std::min(plan.out_h - 1, static_cast<int>(q[1]));
-            us[i] = (x + 0.5) * sx;
-            vs[i] = (y + 0.5) * sy;
-        }
-        Counters scratch = zero_counters(job.materials.size());
-        RowScratch rs;
-        std::vector<SampleOut> a(kErrorSamples), b(kErrorSamples);
-        refine_row(cx, f.lut, scratch, us.data(), vs.data(), kErrorSamples, false, NoisePrecision::exact, rs, a.data());
-        refine_row(cx, f.direct, scratch, us.data(), vs.data(), kErrorSamples, false, NoisePrecision::exact, rs,
-                   b.data());
-        for (int i = 0; i < kErrorSamples; ++i)
-            for (int c = 0; c < 3; ++c)
-                accumulate(e, a[i].rgba[c] - b[i].rgba[c]);
-    }
+    for (int i = 0; i < kErrorSamples; ++i)
+        for (int c = 0; c < 3; ++c)
+            accumulate(e, a[i].rgba[c] - b[i].rgba[c]);
     finish(e);
-    out.push_back(e);
+    return e;
+}
+
+// Stage "lut_error": what the LUTs cost in accuracy, into res.lut_errors (and
+// res.lut_error_rows). Each tile against its function (tile_errors), and whole pixels
+// ("bake") against a direct bake of those functions: every pixel up to
+// kExhaustiveErrorPixels (whole_pixel_rows, as opt.whole_pixel_error says), so
+// `procbake compare` of the two bakes stays within the stated max; above, sparse
+// (sparse_pixel_error). False when canceled (opt.progress answered false while the
+// whole-pixel comparison ran).
+bool lut_error_stage(const Context& cx, const BakeFunctions& f, const BakeOptions& opt, BakeResult& res)
+{
+    using Mode = BakeOptions::WholePixelError;
+    const Plan& plan = *cx.plan;
+    const bool exhaustive = static_cast<int64_t>(plan.out_w) * plan.out_h <= kExhaustiveErrorPixels;
+    res.lut_errors.clear();
+    if (opt.whole_pixel_error == Mode::region_rows)
+        return !exhaustive || res.region.x0 != 0 || res.region.x1 != plan.out_w ||
+               whole_pixel_rows(cx, f, opt, res, res.region.y0, res.region.y1, res.lut_error_rows);
+    res.lut_errors = tile_errors(f, *cx.job, plan, std::max(1, opt.threads));
+    if (!exhaustive) {
+        res.lut_errors.push_back(sparse_pixel_error(cx, f));
+        return true;
+    }
+    if (opt.whole_pixel_error == Mode::deferred)
+        return true;
+    std::vector<ErrorStats> rows;
+    if (!whole_pixel_rows(cx, f, opt, res, 0, plan.out_h, rows))
+        return false;
+    res.lut_errors.push_back(whole_pixel_error_of(rows));
     return true;
 }
 
 }  // namespace
+
+ErrorStats whole_pixel_error_of(const std::vector<ErrorStats>& rows)
+{
+    ErrorStats e;
+    e.name = "bake";
+    for (const auto& pe : rows) {
+        e.rmse += pe.rmse;  // sums of squares until finish()
+        e.max = std::max(e.max, pe.max);
+        e.samples += pe.samples;
+    }
+    finish(e);
+    return e;
+}
 
 void add_counts(EvalCounts& into, const EvalCounts& c)
 {
@@ -527,7 +550,7 @@ Result<BakeResult> bake(const Job& job, const BakeInputs& in, const BakeOptions&
 
     if (f.tiles && opt.measure_lut_error) {
         t0 = StageClock{};
-        if (!lut_error_stage(cx, f, opt, res, res.lut_errors))
+        if (!lut_error_stage(cx, f, opt, res))
             return Error{ErrorKind::canceled, "", "bake canceled"};
         res.stages.push_back(t0.stop("lut_error"));
     }

@@ -44,6 +44,7 @@ struct StripTotals {
     EvalCounts counts;
     std::map<std::string, double> stage_s;  // every stage of every strip
     double wait_s = 0;  // the baking thread waiting for the writer
+    std::vector<ErrorStats> error_rows;  // the whole-pixel LUT error's rows, top to bottom
     std::atomic<double> writer_busy_s{0};
 };
 
@@ -81,7 +82,11 @@ Status stream_strips(const PreparedRun& p, const RunOptions& opt, int rows, int 
         BakeOptions so;
         so.threads = opt.threads;
         so.region = Region{0, y0, out_w, y1};
-        so.measure_lut_error = false;
+        // The one-pixel bake left the whole-pixel LUT error to the strips: each compares
+        // its own rows (its refined rows are the LUT side), so no pixel is baked twice
+        // with the tiles.
+        so.measure_lut_error = p.deferred_lut_error;
+        so.whole_pixel_error = BakeOptions::WholePixelError::region_rows;
         so.prebuilt_luts = &r.luts;  // the one-pixel bake's tiles, never rebuilt per strip
         if (opt.progress)
             so.progress = [&, y0, y1](double q) { return opt.progress((y0 + q * (y1 - y0)) / out_h); };
@@ -92,6 +97,7 @@ Status stream_strips(const PreparedRun& p, const RunOptions& opt, int rows, int 
         if (!write_status)
             return write_status;
         add_counts(t.counts, strip->counts);
+        t.error_rows.insert(t.error_rows.end(), strip->lut_error_rows.begin(), strip->lut_error_rows.end());
         for (const auto& st : strip->stages)
             t.stage_s[st.name] += st.seconds;
         writing = std::move(*strip);
@@ -112,6 +118,35 @@ Status stream_strips(const PreparedRun& p, const RunOptions& opt, int rows, int 
     }
     join_writer();
     return write_status;
+}
+
+// The whole-pixel LUT error the one-pixel bake deferred (PreparedRun::deferred_lut_error):
+// the strips' rows summed in row order (the figure a whole bake gives, bit for bit), or,
+// where no strip was baked (nothing to write but the LUTs), one bake that measures.
+Status finish_lut_error(PreparedRun& p, const RunOptions& opt, int strips, const std::vector<ErrorStats>& rows)
+{
+    if (!p.deferred_lut_error)
+        return {};
+    BakeResult& r = p.measured.result;
+    if (strips > 0) {
+        r.lut_errors.push_back(whole_pixel_error_of(rows));
+        return {};
+    }
+    BakeOptions bo;
+    bo.threads = std::max(1, opt.threads);
+    bo.region = Region{0, 0, 1, 1};
+    bo.prebuilt_luts = &r.luts;
+    if (opt.progress)
+        bo.progress = [&](double) { return opt.progress(0.0); };
+    auto once = bake(p.measured.job, p.inputs.view(), bo);
+    if (!once)
+        return once.error();
+    r.lut_errors = std::move(once->lut_errors);
+    for (const StageTime& st : once->stages)
+        for (StageTime& mine : r.stages)
+            if (st.name == "lut_error" && mine.name == st.name)
+                mine.seconds += st.seconds;
+    return {};
 }
 
 }  // namespace
@@ -157,7 +192,7 @@ int stream_strip_rows(int out_w, int64_t strip_pixels)
     return static_cast<int>(std::min<int64_t>(rows, 65536));
 }
 
-Result<PreparedRun> prepare_run(const Job& job, const RunOptions& opt)
+Result<PreparedRun> prepare_run(const Job& job, const RunOptions& opt, bool defer_lut_error)
 {
     auto ji = read_job_inputs(job, opt);
     if (!ji)
@@ -169,10 +204,15 @@ Result<PreparedRun> prepare_run(const Job& job, const RunOptions& opt)
     if (opt.progress)
         bo.progress = [&](double) { return opt.progress(0.0); };
     bo.region = Region{0, 0, 1, 1};
+    if (defer_lut_error)
+        bo.whole_pixel_error = BakeOptions::WholePixelError::deferred;
     auto measured = bake_measured(job, ji->view(), bo, opt.parse_limits.max_lut_size);
     if (!measured)
         return measured.error();
-    return PreparedRun{std::move(*ji), std::move(*measured)};
+    const Plan& plan = measured->result.plan;
+    const bool deferred = defer_lut_error && !measured->result.luts.empty() &&
+                          static_cast<int64_t>(plan.out_w) * plan.out_h <= kExhaustiveErrorPixels;
+    return PreparedRun{std::move(*ji), std::move(*measured), deferred};
 }
 
 Status open_image_stream(const PreparedRun& p, const std::string& out_dir, std::array<int, 3> channels,
@@ -199,7 +239,7 @@ Result<RunResult> finish_run(PreparedRun& p, ArtifactStream& images, const EvalC
 
 Result<RunResult> run_job(const Job& job_in, const std::string& out_dir, const RunOptions& opt)
 {
-    auto p = prepare_run(job_in, opt);
+    auto p = prepare_run(job_in, opt, true);
     if (!p)
         return p.error();
     const Job& job = p->measured.job;
@@ -222,6 +262,8 @@ Result<RunResult> run_job(const Job& job_in, const std::string& out_dir, const R
     t.counts = strips == 0 ? r.counts : EvalCounts{};
     t.counts.material.resize(job.materials.size(), 0);
     if (Status s = stream_strips(*p, opt, rows, strips, images, t); !s)
+        return s.error();
+    if (Status s = finish_lut_error(*p, opt, strips, t.error_rows); !s)
         return s.error();
     auto t0 = Clock::now();
     Status committed = images.commit_all();

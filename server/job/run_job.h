@@ -82,12 +82,17 @@ int stream_strip_rows(int out_w, int64_t strip_pixels);
 struct PreparedRun {
     JobInputs inputs;
     MeasuredBake measured;
+    /// The one-pixel bake left the whole-pixel LUT error ("bake" in lut_errors) to the
+    /// strips (run_job: each strip measures its own rows, BakeOptions::WholePixelError).
+    bool deferred_lut_error = false;
 };
 
 /// Reads the job's inputs and bakes its first pixel, measured (engine/quality.h: the
 /// same call everywhere, so an error budget resolves the same lut.size and octaves).
-/// opt.progress may cancel it but sees no progress.
-Result<PreparedRun> prepare_run(const Job& job, const RunOptions& opt);
+/// opt.progress may cancel it but sees no progress. defer_lut_error: a LUT job's
+/// whole-pixel error is left to the strips (only run_job's strips measure it; the tile
+/// assembly's lut_errors come whole from this bake).
+Result<PreparedRun> prepare_run(const Job& job, const RunOptions& opt, bool defer_lut_error = false);
 
 /// Opens the stream of every image artifact of the prepared job, with `channels` per
 /// plane; a `pov` job keeps its refined image whole.

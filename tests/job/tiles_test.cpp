@@ -298,6 +298,25 @@ TEST_CASE(
     REQUIRE(ji);
     auto whole = bake(job, ji->view(), BakeOptions{});
     REQUIRE(whole);
+    // The LUT error: the strips measure their own rows (no pixel baked twice with the
+    // tiles); summed in row order it is the whole bake's figure, bit for bit, whatever
+    // the strips.
+    auto same_errors = [&](const nlohmann::json& report) {
+        const auto& errs = report["lut_errors"];
+        REQUIRE(errs.size() == whole->lut_errors.size());
+        REQUIRE(whole->lut_errors.back().name == "bake");
+        CHECK(whole->lut_errors.back().samples == int64_t(150) * 97 * 3);
+        for (size_t k = 0; k < errs.size(); ++k) {
+            const ErrorStats& e = whole->lut_errors[k];
+            INFO(e.name);
+            CHECK(errs[k]["name"] == e.name);
+            CHECK(errs[k]["samples"] == e.samples);
+            CHECK(errs[k]["rmse"].get<double>() == e.rmse);
+            CHECK(errs[k]["max"].get<double>() == e.max);
+        }
+    };
+    same_errors(a->report);
+    same_errors(b->report);
     struct Want {
         const char* name;
         const Image* img;
@@ -351,6 +370,7 @@ TEST_CASE(
         REQUIRE(l);
         CHECK(l->report["streaming"]["strips"] == 0);
         CHECK(l->report["evaluations"]["samples"] == 1);
+        same_errors(l->report);  // measured by one more one-pixel bake
         CHECK(fs::exists(root / "luts_only" / "luts" / "lut_r.png"));
         CHECK_FALSE(fs::exists(root / "luts_only" / "refined.exr"));
     }

@@ -65,6 +65,24 @@ struct BakeOptions {
     /// to cancel: the bake stops at the next row block and returns ErrorKind::canceled.
     std::function<bool(double)> progress;
     bool measure_lut_error = true;  ///< LUT bakes: compare with direct evaluation
+    /// LUT bakes with measure_lut_error, outputs up to kExhaustiveErrorPixels: how the
+    /// whole-pixel error ("bake" in BakeResult::lut_errors, every pixel of the output
+    /// against its direct bake) is made.
+    ///  - whole (default): by this bake, for every row of the output (the region's rows
+    ///    read from its own refined image, the other rows baked both ways).
+    ///  - region_rows: only the region's rows (a region as wide as the output), left
+    ///    unsummed in BakeResult::lut_error_rows, one per row; lut_errors stays empty.
+    ///    The strips of a streamed bake each pass this, and whole_pixel_error_of() of all
+    ///    their rows in row order is the `whole` figure bit for bit: no pixel is baked
+    ///    with the tiles twice.
+    ///  - deferred: none here (the tiles' figures only); the caller's strips measure.
+    /// Above kExhaustiveErrorPixels the sparse check runs under whole and deferred alike.
+    enum class WholePixelError {
+        whole,
+        region_rows,
+        deferred
+    };
+    WholePixelError whole_pixel_error = WholePixelError::whole;
     LutEvaluation lut_evaluation = LutEvaluation::tiles;
     /// When set: after the bake, estimate its error against this reference job on
     /// `accuracy_pixels` sparse pixels (see estimate_error), reusing the bake's own
@@ -115,8 +133,19 @@ struct BakeResult {
     EvalCounts counts;
     std::vector<StageTime> stages;
     std::vector<ErrorStats> lut_errors;  ///< per tile vs direct, and "bake" for whole pixels
+    /// BakeOptions::WholePixelError::region_rows: the region's rows' unfinished sums
+    /// (rmse holds the sum of squares), top to bottom.
+    std::vector<ErrorStats> lut_error_rows;
     std::optional<ErrorStats> accuracy;  ///< "accuracy": vs BakeOptions::accuracy_reference
 };
+
+/// Outputs up to this many pixels get the exhaustive whole-pixel LUT error; larger ones
+/// a sparse one (BakeOptions::whole_pixel_error).
+constexpr int64_t kExhaustiveErrorPixels = int64_t(4) << 20;
+
+/// The "bake" figure from per-row sums (BakeResult::lut_error_rows of every strip, in
+/// row order): sums added top to bottom, then the root mean square.
+ErrorStats whole_pixel_error_of(const std::vector<ErrorStats>& rows);
 
 /// into += c, field by field and material by material (into grows to c's materials).
 void add_counts(EvalCounts& into, const EvalCounts& c);
