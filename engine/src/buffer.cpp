@@ -6,6 +6,8 @@
 #include <atomic>
 #include <cstdint>
 #include <cstring>
+#include <mutex>
+#include <vector>
 
 namespace procbake {
 
@@ -41,7 +43,84 @@ void* map_huge(size_t bytes)
     return p;
 }
 
+// Freed huge mappings kept for the next allocation of the same mapped length (the next
+// strip's planes, the next job's image). On this kind of VM a fresh page costs a guest
+// fault, the kernel's zeroing and, once the guest has reported the freed memory back to
+// the host (free page reporting), a host fault per 4 KiB: ~2-3.5 ms per 2 MiB measured.
+// A reused mapping costs none of it. Bounded by kBufferCacheBytes; oldest out first.
+struct MappingCache {
+    std::mutex mutex;
+    std::vector<std::pair<void*, size_t>> free;  // (mapping, length), oldest first
+    size_t bytes = 0;
+};
+
+MappingCache& cache()
+{
+    static MappingCache* c = new MappingCache;  // never destroyed: threads may free late
+    return *c;
+}
+
+void* take_cached(size_t len)
+{
+    MappingCache& c = cache();
+    std::lock_guard<std::mutex> lock(c.mutex);
+    for (size_t i = c.free.size(); i-- > 0;)
+        if (c.free[i].second == len) {
+            void* p = c.free[i].first;
+            c.free.erase(c.free.begin() + static_cast<std::ptrdiff_t>(i));
+            c.bytes -= len;
+            return p;
+        }
+    return nullptr;
+}
+
+void release_mapping(void* p, size_t len) noexcept
+{
+    std::vector<std::pair<void*, size_t>> out;
+    {
+        MappingCache& c = cache();
+        std::lock_guard<std::mutex> lock(c.mutex);
+        if (len <= kBufferCacheBytes) {
+            try {
+                c.free.emplace_back(p, len);
+                c.bytes += len;
+                p = nullptr;
+            } catch (...) {  // no memory for the list: unmap it instead
+            }
+        }
+        while (c.bytes > kBufferCacheBytes) {
+            out.push_back(c.free.front());
+            c.bytes -= c.free.front().second;
+            c.free.erase(c.free.begin());
+        }
+    }
+    if (p)
+        munmap(p, len);
+    for (const auto& m : out)
+        munmap(m.first, m.second);
+}
+
 }  // namespace
+
+size_t buffer_cached_bytes()
+{
+    MappingCache& c = cache();
+    std::lock_guard<std::mutex> lock(c.mutex);
+    return c.bytes;
+}
+
+void buffer_cache_clear()
+{
+    std::vector<std::pair<void*, size_t>> out;
+    {
+        MappingCache& c = cache();
+        std::lock_guard<std::mutex> lock(c.mutex);
+        out.swap(c.free);
+        c.bytes = 0;
+    }
+    for (const auto& m : out)
+        munmap(m.first, m.second);
+}
 
 void set_buffer_poison(bool on)
 {
@@ -51,7 +130,14 @@ void set_buffer_poison(bool on)
 void* buffer_allocate(size_t bytes)
 {
     bytes = std::max<size_t>(bytes, 1);
-    void* p = bytes >= kHugeBufferBytes ? map_huge(bytes) : ::operator new(bytes);
+    void* p = nullptr;
+    if (bytes >= kHugeBufferBytes) {
+        p = take_cached(round_up(bytes, kHugePage));
+        if (!p)
+            p = map_huge(bytes);
+    } else {
+        p = ::operator new(bytes);
+    }
     if (g_poison.load(std::memory_order_relaxed)) {
         auto* w = static_cast<unsigned char*>(p);
         for (size_t i = 0; i + 4 <= bytes; i += 4)
@@ -66,7 +152,7 @@ void buffer_deallocate(void* p, size_t bytes) noexcept
         return;
     bytes = std::max<size_t>(bytes, 1);
     if (bytes >= kHugeBufferBytes)
-        munmap(p, round_up(bytes, kHugePage));
+        release_mapping(p, round_up(bytes, kHugePage));
     else
         ::operator delete(p);
 }

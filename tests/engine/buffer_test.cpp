@@ -5,6 +5,9 @@
 #include <cmath>
 #include <cstdint>
 #include <cstring>
+#include <vector>
+
+#include <sys/resource.h>
 
 #include "engine/buffer.h"
 #include "engine/image.h"
@@ -18,6 +21,22 @@ uint32_t bits(float v)
     uint32_t b;
     std::memcpy(&b, &v, 4);
     return b;
+}
+
+long minor_faults()
+{
+    rusage u{};
+    getrusage(RUSAGE_THREAD, &u);
+    return u.ru_minflt;
+}
+
+// Writes one float per 4 KiB page of b; returns the minor page faults that took.
+long faults_writing(FloatBuffer& b)
+{
+    const long f0 = minor_faults();
+    for (size_t i = 0; i < b.size(); i += 1024)
+        b[i] = 1.0f;
+    return minor_faults() - f0;
 }
 
 struct Poison {
@@ -72,4 +91,53 @@ TEST_CASE("huge buffers are 2 MiB-aligned and hold what is written to them", "[b
     CHECK(c == b);
     FloatBuffer d = std::move(c);
     CHECK(d == b);
+}
+
+TEST_CASE("a freed huge buffer's pages serve the next buffer of that size without a page fault", "[buffer]")
+{
+    buffer_cache_clear();
+    const size_t n = (size_t(12) << 20) / 4;  // 12 MiB: six huge pages, 3072 small ones
+    const float* first = nullptr;
+    long fresh = 0;
+    {
+        FloatBuffer a(n);
+        first = a.data();
+        fresh = faults_writing(a);
+    }
+    CHECK(buffer_cached_bytes() == n * 4);
+    FloatBuffer b(n);
+    CHECK(b.data() == first);
+    CHECK(buffer_cached_bytes() == 0);
+    const long reused = faults_writing(b);
+    INFO("faults: fresh " << fresh << ", reused " << reused);
+    CHECK(fresh >= 6);  // a fresh mapping faults at least once per huge page
+    CHECK(reused == 0);
+    // Another length does not take it: 14 MiB is seven huge pages, not six.
+    FloatBuffer c((size_t(14) << 20) / 4);
+    CHECK(c.data() != b.data());
+}
+
+TEST_CASE("the mapping cache holds at most kBufferCacheBytes, and a reused buffer is poisoned too", "[buffer]")
+{
+    buffer_cache_clear();
+    {
+        std::vector<FloatBuffer> live;
+        for (size_t mib = 4; mib <= 40; mib += 2)  // 418 MiB in 19 lengths
+            live.emplace_back((mib << 20) / 4);
+    }
+    CHECK(buffer_cached_bytes() > 0);
+    CHECK(buffer_cached_bytes() <= kBufferCacheBytes);
+    {
+        FloatBuffer a((size_t(40) << 20) / 4);  // the newest freed length is still held
+        for (float& v : a)
+            v = 2.0f;
+    }
+    Poison on;
+    FloatBuffer b((size_t(40) << 20) / 4);
+    size_t poisoned = 0;
+    for (float v : b)
+        poisoned += bits(v) == kBufferPoison;
+    CHECK(poisoned == b.size());
+    buffer_cache_clear();
+    CHECK(buffer_cached_bytes() == 0);
 }

@@ -3,11 +3,14 @@
 /// zero-fill, so the threads that write a buffer are the first to touch its pages.
 /// Allocations of kHugeBufferBytes or more are 2 MiB-aligned anonymous mappings with
 /// madvise(MADV_HUGEPAGE): on a system with transparent huge pages in `madvise` mode a
-/// 64 MiB output then takes ~32 page faults instead of ~16384. Smaller ones use operator new.
+/// 64 MiB output then takes ~32 page faults instead of ~16384. Freed mappings are kept (up
+/// to kBufferCacheBytes, oldest unmapped first) and handed to the next allocation of the
+/// same length in 2 MiB pages, so strip after strip and job after job reuse pages that
+/// are already there instead of faulting fresh ones. Smaller ones use operator new.
 /// Threads: allocate/deallocate are thread-safe. Contents after allocation are unspecified:
-/// zeros from kHugeBufferBytes up, whatever the heap held before below it (in the daemon,
-/// possibly another request's pixels), the poison NaN while set_buffer_poison(true): the
-/// writer must set every value.
+/// zeros or a freed buffer's values from kHugeBufferBytes up, whatever the heap held before
+/// below it (in the daemon, possibly another request's pixels either way), the poison NaN
+/// while set_buffer_poison(true): the writer must set every value.
 #include <cstddef>
 #include <cstdint>
 #include <new>
@@ -18,6 +21,14 @@ namespace procbake {
 
 /// Buffers of at least this many bytes get their own huge-page mapping.
 inline constexpr size_t kHugeBufferBytes = size_t(4) << 20;
+
+/// At most this many bytes of freed huge mappings are kept for reuse.
+inline constexpr size_t kBufferCacheBytes = size_t(128) << 20;
+
+/// Bytes of freed huge mappings held for reuse now (≤ kBufferCacheBytes).
+size_t buffer_cached_bytes();
+/// Unmaps every held mapping (tests; a daemon that wants its memory back).
+void buffer_cache_clear();
 
 /// The bit pattern new buffers are filled with while poisoning is on: a NaN no
 /// arithmetic produces (quiet NaNs from arithmetic carry payload 0).
