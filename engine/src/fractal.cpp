@@ -1,5 +1,6 @@
 #include "engine/fractal.h"
 
+#include "fractal_impl.h"
 #include "noise_impl.h"
 
 #include <algorithm>
@@ -118,85 +119,147 @@ inline double with_octaves(const Octaves& t, double x, double y, double z, int d
 
 }  // namespace
 
+namespace {
+
+// The fractal sums over octave values n(i) (the reference's operation order). One copy
+// serves the scalar functions below (n evaluates the noise) and fractal_of_values (n
+// reads values a batch already computed).
+template <typename N>
+double fbm_sum(const Octaves& t, N&& n)
+{
+    if (t.count == 0 || !(t.norm > 0))
+        return 0.0;
+    double sum = 0;
+    for (int i = 0; i < t.count; ++i)
+        sum += t.weight[i] * n(i);
+    return sum / t.norm;
+}
+
+template <typename N>
+double turbulence_sum(const Octaves& t, N&& n)
+{
+    if (t.count == 0 || !(t.norm > 0))
+        return 0.0;
+    double sum = 0;
+    for (int i = 0; i < t.count; ++i)
+        sum += t.weight[i] * std::fabs(n(i));
+    return sum / t.norm;
+}
+
+template <typename N>
+double multifractal_sum(const Octaves& t, N&& n)
+{
+    double v = 1.0;
+    for (int i = 0; i < t.count; ++i)
+        v *= t.offset_param + t.weight[i] * n(i);
+    return v;
+}
+
+template <typename N>
+double hetero_terrain_sum(const Octaves& t, N&& n)
+{
+    if (t.count == 0)
+        return 0.0;
+    double v = (t.offset_param + n(0)) * t.fade[0];
+    for (int i = 1; i < t.count; ++i)
+        v += (n(i) + t.offset_param) * t.weight[i] * v;
+    return v;
+}
+
+template <typename N>
+double hybrid_multifractal_sum(const Octaves& t, N&& n)
+{
+    if (t.count == 0)
+        return 0.0;
+    double r = (n(0) + t.offset_param) * t.weight[0];
+    double weight = r;
+    for (int i = 1; i < t.count; ++i) {
+        weight = std::min(weight, 1.0);
+        double s = (n(i) + t.offset_param) * t.weight[i];
+        r += weight * s;
+        weight *= s;
+    }
+    return r;
+}
+
+template <typename N>
+double ridged_multifractal_sum(const Octaves& t, N&& n)
+{
+    if (t.count == 0)
+        return 0.0;
+    double s = t.offset_param - std::fabs(n(0));
+    s *= s;
+    double r = s * t.weight[0];
+    for (int i = 1; i < t.count; ++i) {
+        double weight = std::clamp(s * t.gain, 0.0, 1.0);
+        s = t.offset_param - std::fabs(n(i));
+        s = s * s * weight;
+        r += s * t.weight[i];
+    }
+    return r;
+}
+
+}  // namespace
+
 double fbm(const Octaves& t, double x, double y, double z, int dims)
 {
     if (t.count == 0 || !(t.norm > 0))
         return 0.0;
-    return with_octaves(t, x, y, z, dims, [&](auto&& n) {
-        double sum = 0;
-        for (int i = 0; i < t.count; ++i)
-            sum += t.weight[i] * n(i);
-        return sum / t.norm;
-    });
+    return with_octaves(t, x, y, z, dims, [&](auto&& n) { return fbm_sum(t, n); });
 }
 
 double turbulence(const Octaves& t, double x, double y, double z, int dims)
 {
     if (t.count == 0 || !(t.norm > 0))
         return 0.0;
-    return with_octaves(t, x, y, z, dims, [&](auto&& n) {
-        double sum = 0;
-        for (int i = 0; i < t.count; ++i)
-            sum += t.weight[i] * std::fabs(n(i));
-        return sum / t.norm;
-    });
+    return with_octaves(t, x, y, z, dims, [&](auto&& n) { return turbulence_sum(t, n); });
 }
 
 double multifractal(const Octaves& t, double x, double y, double z, int dims)
 {
-    return with_octaves(t, x, y, z, dims, [&](auto&& n) {
-        double v = 1.0;
-        for (int i = 0; i < t.count; ++i)
-            v *= t.offset_param + t.weight[i] * n(i);
-        return v;
-    });
+    return with_octaves(t, x, y, z, dims, [&](auto&& n) { return multifractal_sum(t, n); });
 }
 
 double hetero_terrain(const Octaves& t, double x, double y, double z, int dims)
 {
     if (t.count == 0)
         return 0.0;
-    return with_octaves(t, x, y, z, dims, [&](auto&& n) {
-        double v = (t.offset_param + n(0)) * t.fade[0];
-        for (int i = 1; i < t.count; ++i)
-            v += (n(i) + t.offset_param) * t.weight[i] * v;
-        return v;
-    });
+    return with_octaves(t, x, y, z, dims, [&](auto&& n) { return hetero_terrain_sum(t, n); });
 }
 
 double hybrid_multifractal(const Octaves& t, double x, double y, double z, int dims)
 {
     if (t.count == 0)
         return 0.0;
-    return with_octaves(t, x, y, z, dims, [&](auto&& n) {
-        double r = (n(0) + t.offset_param) * t.weight[0];
-        double weight = r;
-        for (int i = 1; i < t.count; ++i) {
-            weight = std::min(weight, 1.0);
-            double s = (n(i) + t.offset_param) * t.weight[i];
-            r += weight * s;
-            weight *= s;
-        }
-        return r;
-    });
+    return with_octaves(t, x, y, z, dims, [&](auto&& n) { return hybrid_multifractal_sum(t, n); });
 }
 
 double ridged_multifractal(const Octaves& t, double x, double y, double z, int dims)
 {
     if (t.count == 0)
         return 0.0;
-    return with_octaves(t, x, y, z, dims, [&](auto&& n) {
-        double s = t.offset_param - std::fabs(n(0));
-        s *= s;
-        double r = s * t.weight[0];
-        for (int i = 1; i < t.count; ++i) {
-            double weight = std::clamp(s * t.gain, 0.0, 1.0);
-            s = t.offset_param - std::fabs(n(i));
-            s = s * s * weight;
-            r += s * t.weight[i];
-        }
-        return r;
-    });
+    return with_octaves(t, x, y, z, dims, [&](auto&& n) { return ridged_multifractal_sum(t, n); });
+}
+
+double fractal_of_values(FunctionKind kind, const Octaves& t, const double* v, size_t stride)
+{
+    auto n = [&](int i) { return v[static_cast<size_t>(i) * stride]; };
+    switch (kind) {
+        case FunctionKind::fbm:
+            return fbm_sum(t, n);
+        case FunctionKind::turbulence:
+            return turbulence_sum(t, n);
+        case FunctionKind::multifractal:
+            return multifractal_sum(t, n);
+        case FunctionKind::hetero_terrain:
+            return hetero_terrain_sum(t, n);
+        case FunctionKind::hybrid_multifractal:
+            return hybrid_multifractal_sum(t, n);
+        case FunctionKind::ridged_multifractal:
+            return ridged_multifractal_sum(t, n);
+        default:
+            return 0.0;
+    }
 }
 
 std::array<double, 2> fractal_range(FunctionKind kind, const Octaves& t)

@@ -3,6 +3,7 @@
 #include <algorithm>
 
 #include "noise_impl.h"
+#include "worley_search.h"
 
 #include <cmath>
 #include <limits>
@@ -37,12 +38,6 @@ NoisePerm build_reference()
     for (int i = 0; i < 256; ++i)
         perm.p[i] = perm.p[i + 256] = kPerlinPermutation[i];
     return perm;
-}
-
-inline int64_t positive_mod(int64_t a, int64_t m)
-{
-    int64_t r = a % m;
-    return r < 0 ? r + m : r;
 }
 
 }  // namespace
@@ -118,7 +113,7 @@ inline void periodic_cells(double x, int64_t period, int* c0, int* c1)
         *c1 = static_cast<int>((c + 1) & 255);
         return;
     }
-    int64_t r = positive_mod(c, period);
+    int64_t r = detail::positive_mod(c, period);
     *c0 = static_cast<int>(r & 255);
     *c1 = static_cast<int>((r + 1 == period ? 0 : r + 1) & 255);
 }
@@ -158,98 +153,11 @@ double perlin2_periodic(const NoisePerm& perm, double x, double y, int64_t px, i
                 lerp(u, grad(h(X0, Y1), x, y - 1, 0.0), grad(h(X1, Y1), x - 1, y - 1, 0.0)));
 }
 
-namespace {
-
-inline uint64_t cell_hash(uint64_t seed, int64_t cx, int64_t cy, int64_t cz)
-{
-    uint64_t h = hash64(seed ^ 0x5bd1e9955bd1e995ull);
-    h = hash_combine(h, static_cast<uint64_t>(cx));
-    h = hash_combine(h, static_cast<uint64_t>(cy));
-    return hash_combine(h, static_cast<uint64_t>(cz));
-}
-
-inline void keep_two(double d2, double* f1, double* f2)
-{
-    if (d2 < *f1) {
-        *f2 = *f1;
-        *f1 = d2;
-    } else if (d2 < *f2) {
-        *f2 = d2;
-    }
-}
-
-}  // namespace
-
 std::array<double, 2> worley_point2(uint64_t seed, int64_t cx, int64_t cy)
 {
-    uint64_t h = cell_hash(seed, cx, cy, 0);
+    uint64_t h = worley::cell_hash(worley::seed_hash(seed), cx, cy, 0);
     return {static_cast<double>(cx) + hash_to_unit(h), static_cast<double>(cy) + hash_to_unit(hash64(h))};
 }
-
-namespace {
-
-// Cells of the 5×5(×5) neighbourhood in the order a search should visit them
-// (worley_cell_order): by the least distance any point of the cell can have (its gap),
-// known only per point, so by its lower bound Σ max(|d| − 1, 0)² and then by the number
-// of non-zero offsets (centre, faces, edges, corners, then the outer ring). Near cells
-// first make the current best small early, so the gap test skips most far cells.
-template <int D>
-struct CellOrder {
-    std::vector<std::array<int, 3>> d = worley_cell_order(D);
-};
-
-inline double gap(int d, double f)
-{
-    return d < 0 ? f + (-d - 1) : (d > 0 ? (d - 1) + (1 - f) : 0.0);
-}
-
-// The exact F1 (and F2 when kF2) of a point: every cell that can hold a nearer point is
-// visited. A cell is skipped only when its gap² exceeds the bound by a relative 1e-12,
-// far more than the rounding of either, so the result is the minimum over all 25 (125)
-// cells whatever the visiting order: the same bits as a full search.
-template <int D, bool kF2>
-Worley worley_search(uint64_t seed, double x, double y, double z, int64_t px, int64_t py, int64_t pz)
-{
-    static const CellOrder<D> order;
-    int64_t cx = lattice_floor(x), cy = lattice_floor(y), cz = D == 3 ? lattice_floor(z) : 0;
-    double fx = x - fast_floor(x), fy = y - fast_floor(y), fz = D == 3 ? z - fast_floor(z) : 0.0;
-    double f1 = std::numeric_limits<double>::infinity(), f2 = f1;
-    for (const auto& c : order.d) {
-        const int dx = c[0], dy = c[1], dz = c[2];
-        double gx = gap(dx, fx), gy = gap(dy, fy), gz = D == 3 ? gap(dz, fz) : 0.0;
-        const double bound = kF2 ? f2 : f1;
-        if (gx * gx + gy * gy + gz * gz > bound * (1 + 1e-12))
-            continue;
-        int64_t hx = cx + dx, hy = cy + dy, hz = cz + dz;
-        if (px > 0)
-            hx = positive_mod(hx, px);
-        if (py > 0)
-            hy = positive_mod(hy, py);
-        if (D == 3 && pz > 0)
-            hz = positive_mod(hz, pz);
-        double d2;
-        if (D == 3) {
-            uint64_t h = cell_hash(seed, hx, hy, hz);
-            uint64_t h2 = hash64(h);
-            double px = dx + hash_to_unit(h) - fx;
-            double py = dy + hash_to_unit(h2) - fy;
-            double pz = dz + hash_to_unit(hash64(h2)) - fz;
-            d2 = px * px + py * py + pz * pz;
-        } else {
-            uint64_t h = cell_hash(seed, hx, hy, 0);
-            double px = dx + hash_to_unit(h) - fx;  // same placement as worley_point2
-            double py = dy + hash_to_unit(hash64(h)) - fy;
-            d2 = px * px + py * py;
-        }
-        if (kF2)
-            keep_two(d2, &f1, &f2);
-        else
-            f1 = d2 < f1 ? d2 : f1;
-    }
-    return {std::sqrt(f1), kF2 ? std::sqrt(f2) : std::numeric_limits<double>::infinity()};
-}
-
-}  // namespace
 
 std::vector<std::array<int, 3>> worley_cell_order(int dims)
 {
@@ -273,14 +181,14 @@ std::vector<std::array<int, 3>> worley_cell_order(int dims)
 
 std::array<uint64_t, 3> worley_cell_bits(uint64_t seed, int64_t cx, int64_t cy, int64_t cz)
 {
-    uint64_t h = cell_hash(seed, cx, cy, cz);
+    uint64_t h = worley::cell_hash(worley::seed_hash(seed), cx, cy, cz);
     uint64_t h2 = hash64(h);
     return {h >> 11, h2 >> 11, hash64(h2) >> 11};
 }
 
 std::array<double, 3> worley_point3(uint64_t seed, int64_t cx, int64_t cy, int64_t cz)
 {
-    uint64_t h = cell_hash(seed, cx, cy, cz);
+    uint64_t h = worley::cell_hash(worley::seed_hash(seed), cx, cy, cz);
     uint64_t h2 = hash64(h);
     return {static_cast<double>(cx) + hash_to_unit(h), static_cast<double>(cy) + hash_to_unit(h2),
             static_cast<double>(cz) + hash_to_unit(hash64(h2))};
@@ -288,22 +196,26 @@ std::array<double, 3> worley_point3(uint64_t seed, int64_t cx, int64_t cy, int64
 
 Worley worley2(uint64_t seed, double x, double y, int64_t px, int64_t py)
 {
-    return worley_search<2, true>(seed, x, y, 0.0, px, py, 0);
+    worley::DirectCells<2> cells(seed, px, py, 0);
+    return worley::worley_search<2, true>(cells, x, y, 0.0);
 }
 
 Worley worley3(uint64_t seed, double x, double y, double z, int64_t px, int64_t py, int64_t pz)
 {
-    return worley_search<3, true>(seed, x, y, z, px, py, pz);
+    worley::DirectCells<3> cells(seed, px, py, pz);
+    return worley::worley_search<3, true>(cells, x, y, z);
 }
 
 double worley2_f1(uint64_t seed, double x, double y, int64_t px, int64_t py)
 {
-    return worley_search<2, false>(seed, x, y, 0.0, px, py, 0).f1;
+    worley::DirectCells<2> cells(seed, px, py, 0);
+    return worley::worley_search<2, false>(cells, x, y, 0.0).f1;
 }
 
 double worley3_f1(uint64_t seed, double x, double y, double z, int64_t px, int64_t py, int64_t pz)
 {
-    return worley_search<3, false>(seed, x, y, z, px, py, pz).f1;
+    worley::DirectCells<3> cells(seed, px, py, pz);
+    return worley::worley_search<3, false>(cells, x, y, z).f1;
 }
 
 }  // namespace procbake

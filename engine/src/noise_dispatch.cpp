@@ -16,6 +16,7 @@
 #include "engine/noise_batch.h"
 #include "noise_dispatch.h"
 #include "noise_fast.h"
+#include "worley_batch.h"
 
 namespace procbake {
 
@@ -242,6 +243,8 @@ void fractal_batch(FunctionKind kind, const Octaves& t, const double* x, const d
             return;
         }
     }
+    if (g_simd && worley_batch_kind(kind, t))
+        return worley_fractal_batch(kind, t, x, y, z, n, dims, out);
     if (!g_simd || t.basis != Basis::perlin || !vector_kind(kind)) {
         for (size_t i = 0; i < n; ++i)
             out[i] = eval_fractal(kind, t, x[i], y[i], z ? z[i] : 0.0, dims);
@@ -295,6 +298,13 @@ void pattern_batch(const Pattern& p, const double* x, const double* y, const dou
                 out[i] = hi > 0 ? unit(out[i] / hi) : 0.0;
             return;
         }
+        case FunctionKind::worley_f1:
+        case FunctionKind::worley_f2_f1:
+        case FunctionKind::worley_f2:
+            fractal_batch(p.kind, t, x, y, z, n, dims, out, precision);
+            for (size_t i = 0; i < n; ++i)
+                out[i] = p.kind == FunctionKind::worley_f2 ? unit(out[i] / 1.5) : unit(out[i]);
+            return;
         case FunctionKind::sand:
         case FunctionKind::grass: {
             std::vector<double> aux(n);

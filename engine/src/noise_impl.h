@@ -10,6 +10,13 @@
 
 namespace procbake::detail {
 
+// a mod m in [0, m), m > 0.
+inline int64_t positive_mod(int64_t a, int64_t m)
+{
+    int64_t r = a % m;
+    return r < 0 ? r + m : r;
+}
+
 // Quintic fade 6t^5 - 15t^4 + 10t^3, in the reference's operation order.
 inline double fade(double t)
 {

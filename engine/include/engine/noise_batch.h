@@ -11,8 +11,10 @@
 ///    relative between instruction sets; these paths use none of that allowance.
 ///  - Arrays hold n points (x[i], y[i], z[i]); z may be null (z = 0). `out` receives n
 ///    values and may not alias the inputs. Thread-safe; nothing is allocated per point.
-///  - Cases without a vector kernel (Worley basis, coordinates ≥ 2^51 in periodic noise)
-///    run the scalar reference for those points, so every input is accepted.
+///  - Cases without a vector kernel (coordinates ≥ 2^51 in periodic noise) run the scalar
+///    reference for those points, so every input is accepted. Worley noise (the worley_*
+///    kinds and the Worley basis) runs the reference search per point with the feature
+///    points of the cells the batch has met kept (worley2_batch below): the same bits.
 ///  - Precision: NoisePrecision::exact (the default) is everything above. ::fast is an
 ///    opt-in float32 path (see NoisePrecision); where it does not apply the exact path runs.
 #include <cstddef>
@@ -53,6 +55,19 @@ void perlin3_batch(const NoisePerm& perm, const double* x, const double* y, cons
 /// perlin2(perm, x[i], y[i]) for i < n.
 void perlin2_batch(const NoisePerm& perm, const double* x, const double* y, size_t n, double* out,
                    NoisePrecision precision = NoisePrecision::exact);
+
+/// worley2(seed, x[i], y[i], px, py) for i < n, F1 and F2, bit for bit: the reference's
+/// search per point, its cells' feature points computed once per batch and reused while
+/// later points' neighbourhoods contain them (no hash per visited cell on a hit). Any
+/// input, NaN, Inf and huge coordinates included. Allocates one small cache per call.
+void worley2_batch(uint64_t seed, const double* x, const double* y, size_t n, int64_t px, int64_t py, Worley* out);
+/// worley3(seed, x[i], y[i], z[i], px, py, pz) for i < n, as worley2_batch.
+void worley3_batch(uint64_t seed, const double* x, const double* y, const double* z, size_t n, int64_t px, int64_t py,
+                   int64_t pz, Worley* out);
+/// worley2_f1 / worley3_f1 for i < n, as worley2_batch.
+void worley2_f1_batch(uint64_t seed, const double* x, const double* y, size_t n, int64_t px, int64_t py, double* out);
+void worley3_f1_batch(uint64_t seed, const double* x, const double* y, const double* z, size_t n, int64_t px,
+                      int64_t py, int64_t pz, double* out);
 
 /// eval_fractal(kind, t, x[i], y[i], z[i], dims) for i < n, any FunctionKind that
 /// eval_fractal accepts.
