@@ -140,12 +140,20 @@ Worley worley_search(Cells& cells, double x, double y, double z)
     static const CellOrder<D> order;
     int64_t cx = lattice_floor(x), cy = lattice_floor(y), cz = D == 3 ? lattice_floor(z) : 0;
     double fx = x - fast_floor(x), fy = y - fast_floor(y), fz = D == 3 ? z - fast_floor(z) : 0.0;
+    // gap(d, f)² per axis and offset, once per point (the same products a per-cell
+    // gap(d, f) · gap(d, f) gives).
+    double sx[5], sy[5], sz[5];
+    for (int d = -2; d <= 2; ++d) {
+        const double gx = gap(d, fx), gy = gap(d, fy), gz = D == 3 ? gap(d, fz) : 0.0;
+        sx[d + 2] = gx * gx;
+        sy[d + 2] = gy * gy;
+        sz[d + 2] = gz * gz;
+    }
     double f1 = std::numeric_limits<double>::infinity(), f2 = f1;
     for (const auto& c : order.d) {
         const int dx = c[0], dy = c[1], dz = c[2];
-        double gx = gap(dx, fx), gy = gap(dy, fy), gz = D == 3 ? gap(dz, fz) : 0.0;
         const double bound = kF2 ? f2 : f1;
-        if (gx * gx + gy * gy + gz * gz > bound * (1 + 1e-12))
+        if (sx[dx + 2] + sy[dy + 2] + sz[dz + 2] > bound * (1 + 1e-12))
             continue;
         const double* u = cells.units(cx + dx, cy + dy, cz + dz);
         double d2;
