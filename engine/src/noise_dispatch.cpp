@@ -307,7 +307,10 @@ void pattern_batch(const Pattern& p, const double* x, const double* y, const dou
             return;
         case FunctionKind::sand:
         case FunctionKind::grass: {
-            std::vector<double> aux(n);
+            // Per thread and kept: a fresh vector per row is an allocation per call (at
+            // 8192² rows, above malloc's mmap threshold: page faults every row).
+            thread_local std::vector<double> aux;
+            aux.resize(n);
             fractal_batch(FunctionKind::fbm, t, x, y, z, n, dims, out, precision);
             fractal_batch(FunctionKind::fbm, p.aux, x, y, z, n, dims, aux.data(), precision);
             for (size_t i = 0; i < n; ++i)
