@@ -19,6 +19,7 @@
 #include "engine/image_io.h"
 #include "engine/refine.h"
 #include "http_guard.h"
+#include "preview_png.h"
 #include "job/job_spec.h"
 #include "job/schema_validate.h"
 #include "static_files.h"
@@ -31,10 +32,6 @@ namespace fs = std::filesystem;
 using json = nlohmann::json;
 
 namespace {
-
-// zlib level of preview PNGs: on a 512² 8-bit sample preview level 1 deflates in about
-// half of level 3's CPU time for a file about 10% larger (issue 17 item 4).
-constexpr int kPreviewPngLevel = 1;
 
 std::string new_job_id()
 {
@@ -224,6 +221,17 @@ void HttpService::Impl::preview(const httplib::Request& req, httplib::Response& 
     PreviewCache* cache = preview_cache.max_bytes() > 0 ? &preview_cache : nullptr;
     if (auto p = parse_submission(std::move(body), t_ctx.content_type, true, ctx.cfg, decode_budget, sub, cache))
         return send_problem(res, *p);
+    // An identical request (after every check above) is answered with the bytes it got.
+    std::string answer_key;
+    if (preview_responses.max_bytes() > 0) {
+        const auto& r = sub.preview_region;
+        const std::string region = r ? std::to_string(r->x0) + "," + std::to_string(r->y0) + "," +
+                                           std::to_string(r->x1) + "," + std::to_string(r->y1)
+                                     : "";
+        answer_key = PreviewResponseCache::key(sub.tenant, sub.doc.dump(), sub.images_sha, region, png16);
+        if (auto hit = preview_responses.find(answer_key))
+            return send_preview(res, *hit);
+    }
     Job job = sub.job;
     job.outputs = OutputSet{};  // refined only
     BakeInputs in{&*sub.texture, sub.heightfield ? &*sub.heightfield : nullptr, sub.labels ? &*sub.labels : nullptr};
@@ -241,15 +249,23 @@ void HttpService::Impl::preview(const httplib::Request& req, httplib::Response& 
                                                  " s (preview-timeout); make the output smaller"));
         return send_problem(res, from_error(baked.error()));
     }
-    // Encoded in memory: no temporary file, nothing to clean up. zlib level 1: a preview
-    // is no artifact, so its bytes may differ from refined.png's (the pixels do not).
-    auto png =
-        encode_image(baked->refined, png16 ? FileFormat::png16 : FileFormat::png8, ColorSpace::srgb, kPreviewPngLevel);
+    // Encoded in memory by our own writer (preview_png.h): a preview is no artifact, so its
+    // bytes may differ from refined.png's (the pixels do not).
+    PreviewPngOptions po;
+    po.sixteen_bit = png16;
+    auto png = encode_preview_png(baked->refined, ColorSpace::srgb, po);
     if (!png || png->empty())
         return send_problem(res, problem(500, "internal", "Internal error", "", "cannot encode the preview"));
+    if (!answer_key.empty())
+        preview_responses.insert(answer_key, std::make_shared<const std::string>(*png));
+    send_preview(res, *png);
+}
+
+void HttpService::Impl::send_preview(httplib::Response& res, const std::string& png)
+{
     res.status = 200;
     res.set_header("Cache-Control", "no-store");
-    res.set_content(std::move(*png), "image/png");
+    res.set_content(png, "image/png");
 }
 
 void HttpService::Impl::get_job(const httplib::Request& req, httplib::Response& res)
