@@ -64,7 +64,9 @@ Status ArtifactStream::open(const Job& job, const std::string& out_dir, int out_
             return named(f, s);
         }
     }
-    m_refined = keep_refined ? Image(out_w, out_h, channels[0], ColorSpace::linear) : Image();
+    // Not zero-filled: write_rows copies every row in before take_refined() is called
+    // (a stream is committed only after all its rows; huge buffers skip the memset).
+    m_refined = keep_refined ? Image(out_w, out_h, channels[0], ColorSpace::linear, Image::uninitialized) : Image();
     return {};
 }
 

@@ -271,6 +271,24 @@ TEST_CASE("the streamed assembly does not hold the image in memory", "[.memory]"
     fs::remove_all(root);
 }
 
+// The report's lut_errors are `whole`'s, bit for bit, ending in the whole-pixel "bake"
+// figure over `channel_values` values.
+void check_lut_errors(const nlohmann::json& report, const BakeResult& whole, int64_t channel_values)
+{
+    const auto& errs = report["lut_errors"];
+    REQUIRE(errs.size() == whole.lut_errors.size());
+    REQUIRE(whole.lut_errors.back().name == "bake");
+    CHECK(whole.lut_errors.back().samples == channel_values);
+    for (size_t k = 0; k < errs.size(); ++k) {
+        const ErrorStats& e = whole.lut_errors[k];
+        INFO(e.name);
+        CHECK(errs[k]["name"] == e.name);
+        CHECK(errs[k]["samples"] == e.samples);
+        CHECK(errs[k]["rmse"].get<double>() == e.rmse);
+        CHECK(errs[k]["max"].get<double>() == e.max);
+    }
+}
+
 TEST_CASE(
     "run_job streams strips: the same bytes for any strip size, and "
     "those of one whole bake written by write_image",
@@ -301,20 +319,7 @@ TEST_CASE(
     // The LUT error: the strips measure their own rows (no pixel baked twice with the
     // tiles); summed in row order it is the whole bake's figure, bit for bit, whatever
     // the strips.
-    auto same_errors = [&](const nlohmann::json& report) {
-        const auto& errs = report["lut_errors"];
-        REQUIRE(errs.size() == whole->lut_errors.size());
-        REQUIRE(whole->lut_errors.back().name == "bake");
-        CHECK(whole->lut_errors.back().samples == int64_t(150) * 97 * 3);
-        for (size_t k = 0; k < errs.size(); ++k) {
-            const ErrorStats& e = whole->lut_errors[k];
-            INFO(e.name);
-            CHECK(errs[k]["name"] == e.name);
-            CHECK(errs[k]["samples"] == e.samples);
-            CHECK(errs[k]["rmse"].get<double>() == e.rmse);
-            CHECK(errs[k]["max"].get<double>() == e.max);
-        }
-    };
+    auto same_errors = [&](const nlohmann::json& report) { check_lut_errors(report, *whole, 150 * 97 * 3); };
     same_errors(a->report);
     same_errors(b->report);
     struct Want {
