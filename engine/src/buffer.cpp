@@ -16,6 +16,7 @@ namespace {
 std::atomic<bool> g_poison{false};
 
 constexpr size_t kHugePage = size_t(2) << 20;
+constexpr size_t kSmallPage = size_t(4) << 10;
 
 size_t round_up(size_t bytes, size_t to)
 {
@@ -43,7 +44,25 @@ void* map_huge(size_t bytes)
     return p;
 }
 
-// Freed huge mappings kept for the next allocation of the same mapped length (the next
+// A plain anonymous mapping of `len` bytes (a multiple of kSmallPage).
+void* map_plain(size_t len)
+{
+    void* m = mmap(nullptr, len, PROT_READ | PROT_WRITE, MAP_PRIVATE | MAP_ANONYMOUS, -1, 0);
+    if (m == MAP_FAILED)
+        throw std::bad_alloc();
+    return m;
+}
+
+// The mapped length of a buffer of `bytes` (≥ kMappedBufferBytes): whole huge pages from
+// kHugeBufferBytes up, whole 4 KiB pages below. The ranges meet at exactly 4 MiB: a
+// plain 4 MiB mapping taken from the cache for a huge buffer only lacks the alignment
+// (fewer huge pages), and the reverse is harmless.
+size_t mapped_length(size_t bytes)
+{
+    return bytes >= kHugeBufferBytes ? round_up(bytes, kHugePage) : round_up(bytes, kSmallPage);
+}
+
+// Freed mappings kept for the next allocation of the same mapped length (the next
 // strip's planes, the next job's image). On this kind of VM a fresh page costs a guest
 // fault, the kernel's zeroing and, once the guest has reported the freed memory back to
 // the host (free page reporting), a host fault per 4 KiB: ~2-3.5 ms per 2 MiB measured.
@@ -131,10 +150,11 @@ void* buffer_allocate(size_t bytes)
 {
     bytes = std::max<size_t>(bytes, 1);
     void* p = nullptr;
-    if (bytes >= kHugeBufferBytes) {
-        p = take_cached(round_up(bytes, kHugePage));
+    if (bytes >= kMappedBufferBytes) {
+        const size_t len = mapped_length(bytes);
+        p = take_cached(len);
         if (!p)
-            p = map_huge(bytes);
+            p = bytes >= kHugeBufferBytes ? map_huge(bytes) : map_plain(len);
     } else {
         p = ::operator new(bytes);
     }
@@ -151,8 +171,8 @@ void buffer_deallocate(void* p, size_t bytes) noexcept
     if (!p)
         return;
     bytes = std::max<size_t>(bytes, 1);
-    if (bytes >= kHugeBufferBytes)
-        release_mapping(p, round_up(bytes, kHugePage));
+    if (bytes >= kMappedBufferBytes)
+        release_mapping(p, mapped_length(bytes));
     else
         ::operator delete(p);
 }

@@ -117,6 +117,31 @@ TEST_CASE("a freed huge buffer's pages serve the next buffer of that size withou
     CHECK(c.data() != b.data());
 }
 
+TEST_CASE("a freed 3 MiB buffer (a 512² RGB preview) serves the next one of that size without a page fault", "[buffer]")
+{
+    buffer_cache_clear();
+    const size_t n = size_t(512) * 512 * 3;  // 3 MiB: 768 small pages
+    const float* first = nullptr;
+    long fresh = 0;
+    {
+        FloatBuffer a(n);
+        first = a.data();
+        fresh = faults_writing(a);
+    }
+    CHECK(buffer_cached_bytes() == n * 4);
+    FloatBuffer b(n);
+    CHECK(b.data() == first);
+    const long reused = faults_writing(b);
+    INFO("faults: fresh " << fresh << ", reused " << reused);
+    CHECK(fresh >= 100);  // a fresh plain mapping faults per 4 KiB page (or per fault-around block)
+    CHECK(reused == 0);
+    // Below kMappedBufferBytes: operator new, nothing cached.
+    {
+        FloatBuffer small((kMappedBufferBytes - 4096) / 4);
+    }
+    CHECK(buffer_cached_bytes() == 0);
+}
+
 TEST_CASE("the mapping cache holds at most kBufferCacheBytes, and a reused buffer is poisoned too", "[buffer]")
 {
     buffer_cache_clear();

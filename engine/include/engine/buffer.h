@@ -6,9 +6,12 @@
 /// 64 MiB output then takes ~32 page faults instead of ~16384. Freed mappings are kept (up
 /// to kBufferCacheBytes, oldest unmapped first) and handed to the next allocation of the
 /// same length in 2 MiB pages, so strip after strip and job after job reuse pages that
-/// are already there instead of faulting fresh ones. Smaller ones use operator new.
+/// are already there instead of faulting fresh ones. Buffers from kMappedBufferBytes up
+/// to kHugeBufferBytes are plain (4 KiB-page) mappings kept the same way (a preview's
+/// 3 MiB output reuses the last preview's pages: the daemon's malloc would map and
+/// unmap it afresh each time, issue 15). Smaller ones use operator new.
 /// Threads: allocate/deallocate are thread-safe. Contents after allocation are unspecified:
-/// zeros or a freed buffer's values from kHugeBufferBytes up, whatever the heap held before
+/// zeros or a freed buffer's values from kMappedBufferBytes up, whatever the heap held before
 /// below it (in the daemon, possibly another request's pixels either way), the poison NaN
 /// while set_buffer_poison(true): the writer must set every value.
 #include <cstddef>
@@ -21,11 +24,14 @@ namespace procbake {
 
 /// Buffers of at least this many bytes get their own huge-page mapping.
 inline constexpr size_t kHugeBufferBytes = size_t(4) << 20;
+/// Buffers of at least this many bytes (and below kHugeBufferBytes) get their own
+/// 4 KiB-page mapping, kept for reuse like the huge ones.
+inline constexpr size_t kMappedBufferBytes = size_t(1) << 20;
 
-/// At most this many bytes of freed huge mappings are kept for reuse.
+/// At most this many bytes of freed mappings (huge and plain) are kept for reuse.
 inline constexpr size_t kBufferCacheBytes = size_t(128) << 20;
 
-/// Bytes of freed huge mappings held for reuse now (≤ kBufferCacheBytes).
+/// Bytes of freed mappings held for reuse now (≤ kBufferCacheBytes).
 size_t buffer_cached_bytes();
 /// Unmaps every held mapping (tests; a daemon that wants its memory back).
 void buffer_cache_clear();
