@@ -375,16 +375,28 @@ class Bench:
         jobs = [("sample, direct", self.sample_job(side, lut=False))]
         if not self.q:
             jobs.append(("sample, LUT tiles", self.sample_job(side, lut=True)))
+        pairs = 1 if self.q else max(self.runs, 5)
         for name, job in jobs:
             # One strip (--strip-pixels 0): the bake stage alone, no writer thread beside it.
-            r1 = self.bake("thr1", job, threads=1, extra=("--strip-pixels", "0"))
-            r2 = self.bake("thr2", job, threads=2, extra=("--strip-pixels", "0"))
-            sp = r1["compute"]["median"] / r2["compute"]["median"]
-            rows.append((name, r1, r2, sp))
-        self.md += ["| job (%d²) | 1 thread | 2 threads | speed-up |" % side, "|---|---|---|---|"]
-        for name, r1, r2, sp in rows:
-            self.md.append("| %s | %s | %s | **%.2f×** |" % (name, fmt_s(r1["compute"]), fmt_s(r2["compute"]), sp))
+            # 1 and 2 threads interleaved, a ratio per pair: this VM's speed drifts between
+            # runs by more than the thread count changes (a fresh process faults its pages
+            # in at a cost that varies), so only back-to-back pairs compare.
+            t1, t2, ratios = [], [], []
+            for _ in range(pairs):
+                r1 = self.bake("thr1", job, threads=1, runs=1, extra=("--strip-pixels", "0"))
+                r2 = self.bake("thr2", job, threads=2, runs=1, extra=("--strip-pixels", "0"))
+                t1.append(r1["compute"]["median"])
+                t2.append(r2["compute"]["median"])
+                ratios.append(t1[-1] / t2[-1])
+            rows.append((name, stats(t1), stats(t2), stats(ratios)))
+        self.md += ["%d interleaved pairs (1 thread, then 2) per job; the speed-up is the median of the pairs' "
+                    "ratios, their range in parentheses." % pairs, "",
+                    "| job (%d²) | 1 thread | 2 threads | speed-up |" % side, "|---|---|---|---|"]
+        for name, s1, s2, sp in rows:
+            self.md.append("| %s | %s | %s | **%.2f×** (%.2f–%.2f) |" % (name, fmt_s(s1), fmt_s(s2), sp["median"],
+                                                                       sp["min"], sp["max"]))
         self.md += [""]
+        rows = [(r[0], r[1], r[2], r[3]["median"]) for r in rows]
         self.target("2 threads ≥ 1.8× one thread on the bake stage", min(r[3] for r in rows) >= 1.8,
                     ", ".join("%s %.2f×" % (r[0], r[3]) for r in rows) + " (shared 2-core machine)")
 
