@@ -5,7 +5,9 @@
 /// artifacts). One IDAT chunk, an sRGB chunk when the codes are sRGB, no text chunks.
 ///  - Filter and zlib settings: PreviewPngOptions; the defaults were chosen by measuring
 ///    the sample preview (512², 8-bit RGB, see preview_png.cpp).
-///  - Input: 1–4 channels (grey, grey+alpha, RGB, RGBA), width and height in [1, 2^31).
+///  - Input: 1–4 channels (grey, grey+alpha, RGB, RGBA), width and height ≥ 1, the
+///    filtered image below 2^31 − 1 bytes (one IDAT chunk; previews are at most
+///    preview-max-side² pixels, far below).
 ///  - Threads: any (no shared state). Deterministic: same image and options, same bytes.
 #include <string>
 

@@ -256,9 +256,10 @@ void HttpService::Impl::preview(const httplib::Request& req, httplib::Response& 
     auto png = encode_preview_png(baked->refined, ColorSpace::srgb, po);
     if (!png || png->empty())
         return send_problem(res, problem(500, "internal", "Internal error", "", "cannot encode the preview"));
+    auto answer = std::make_shared<const std::string>(std::move(*png));  // one copy: into the response
     if (!answer_key.empty())
-        preview_responses.insert(answer_key, std::make_shared<const std::string>(*png));
-    send_preview(res, *png);
+        preview_responses.insert(answer_key, answer);
+    send_preview(res, *answer);
 }
 
 void HttpService::Impl::send_preview(httplib::Response& res, const std::string& png)

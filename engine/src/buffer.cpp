@@ -53,13 +53,14 @@ void* map_plain(size_t len)
     return m;
 }
 
-// The mapped length of a buffer of `bytes` (≥ kMappedBufferBytes): whole huge pages from
-// kHugeBufferBytes up, whole 4 KiB pages below. The ranges meet at exactly 4 MiB: a
-// plain 4 MiB mapping taken from the cache for a huge buffer only lacks the alignment
-// (fewer huge pages), and the reverse is harmless.
+// The mapped length of a buffer of `bytes` (≥ kMappedBufferBytes): whole 4 KiB pages
+// while that stays below kHugeBufferBytes (a plain mapping), else whole huge pages (a
+// huge one). Plain lengths are below kHugeBufferBytes and huge ones at or above it, so a
+// length in the cache names its kind: a huge buffer never gets a plain mapping.
 size_t mapped_length(size_t bytes)
 {
-    return bytes >= kHugeBufferBytes ? round_up(bytes, kHugePage) : round_up(bytes, kSmallPage);
+    const size_t plain = round_up(bytes, kSmallPage);
+    return plain < kHugeBufferBytes ? plain : round_up(bytes, kHugePage);
 }
 
 // Freed mappings kept for the next allocation of the same mapped length (the next
@@ -154,7 +155,7 @@ void* buffer_allocate(size_t bytes)
         const size_t len = mapped_length(bytes);
         p = take_cached(len);
         if (!p)
-            p = bytes >= kHugeBufferBytes ? map_huge(bytes) : map_plain(len);
+            p = len >= kHugeBufferBytes ? map_huge(len) : map_plain(len);
     } else {
         p = ::operator new(bytes);
     }

@@ -557,6 +557,12 @@ PB_INLINE __m512 row_octave_sum(const Regs& R, const Kernel& k, const OctaveArgs
     return sum;
 }
 
+// Lanes where |c|·top + pad < limit: false for NaN and ±Inf (ordered compare).
+PB_INLINE __mmask8 in_fast_range(__m512d c, __m512d top, __m512d pad, __m512d limit)
+{
+    return _mm512_cmp_pd_mask(_mm512_add_pd(_mm512_mul_pd(_mm512_abs_pd(c), top), pad), limit, _CMP_LT_OQ);
+}
+
 template <int D, bool kPer>
 PB_TARGET void run_dims(const Kernel& k, const double* x, const double* y, const double* z, size_t n, double* out)
 {
@@ -582,14 +588,14 @@ PB_TARGET void run_dims(const Kernel& k, const double* x, const double* y, const
             c[4] = c[5] = _mm512_setzero_pd();
         }
         // Lanes whose scaled point could reach 2^38 (or are not finite): exact path below.
-        __m512d m0 = _mm512_max_pd(_mm512_abs_pd(c[0]), _mm512_abs_pd(c[2]));
-        __m512d m1 = _mm512_max_pd(_mm512_abs_pd(c[1]), _mm512_abs_pd(c[3]));
+        // One ordered compare per axis (a max of the axes would drop a NaN: max_pd
+        // returns its second operand when the first is NaN).
+        __mmask8 ok0 = in_fast_range(c[0], top, pad, limit) & in_fast_range(c[2], top, pad, limit);
+        __mmask8 ok1 = in_fast_range(c[1], top, pad, limit) & in_fast_range(c[3], top, pad, limit);
         if (D == 3) {
-            m0 = _mm512_max_pd(m0, _mm512_abs_pd(c[4]));
-            m1 = _mm512_max_pd(m1, _mm512_abs_pd(c[5]));
+            ok0 &= in_fast_range(c[4], top, pad, limit);
+            ok1 &= in_fast_range(c[5], top, pad, limit);
         }
-        const __mmask8 ok0 = _mm512_cmp_pd_mask(_mm512_add_pd(_mm512_mul_pd(m0, top), pad), limit, _CMP_LT_OQ);
-        const __mmask8 ok1 = _mm512_cmp_pd_mask(_mm512_add_pd(_mm512_mul_pd(m1, top), pad), limit, _CMP_LT_OQ);
         // Out-of-range lanes compute garbage harmlessly (every index is a byte); zero them
         // so nothing overflows.
         const __mmask8 z0 = ok0 & l0, z1 = ok1 & l1;

@@ -367,19 +367,13 @@ std::vector<ErrorStats> tile_errors(const BakeFunctions& f, const Job& job, cons
     return out;
 }
 
-// Every pixel of the whole output (whatever the region: a streamed bake measures once)
-// against the direct bake, into e (sums of squares, unfinished). Both sides come from
-// bake_row, so they are the two bakes' pixels bit for bit; the LUT side of a row that
-// res.refined holds whole (the region spans the output's width) is read from it, not
-// baked again: the refine stage computed that row with the same samples in the same
-// batch (bake_row over x in [0, out_w) both times; want_height only adds the height),
-// so the same bits. One partial sum per row, added in row order: the same figure for
-// every thread count. False when canceled.
-// The whole-pixel error's per-row sums of rows [ya, yb): the LUT side read from the
-// bake's own refined image where it holds the row whole (same samples, same batch x in
-// [0, out_w); want_height only adds the height), baked only for the other rows; the
-// direct side baked. One partial sum per row: the same figure for every thread count
-// and every split into row ranges. False when canceled.
+// The whole-pixel error's per-row sums (unfinished) of rows [ya, yb), the LUT bake
+// against the direct one. Both sides are bake_row's pixels bit for bit: the LUT side of a
+// row that res.refined holds whole (the region spans the output's width) is read from it,
+// not baked again (the refine stage computed it with the same samples in the same batch,
+// x in [0, out_w); want_height only adds the height); other rows are baked both ways.
+// One partial sum per row: the same figure for every thread count and every split into
+// row ranges. False when canceled.
 bool whole_pixel_rows(const Context& cx, const BakeFunctions& f, const BakeOptions& opt, const BakeResult& res, int ya,
                       int yb, std::vector<ErrorStats>& part)
 {

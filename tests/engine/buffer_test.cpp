@@ -93,10 +93,14 @@ TEST_CASE("huge buffers are 2 MiB-aligned and hold what is written to them", "[b
     CHECK(d == b);
 }
 
-TEST_CASE("a freed huge buffer's pages serve the next buffer of that size without a page fault", "[buffer]")
+namespace {
+
+// Frees a buffer of n floats after writing it, then allocates n again: the second one
+// must get the first's mapping (same address, taken out of the cache) and write without
+// a fault, the first having faulted at least min_fresh times. Returns the second.
+FloatBuffer check_reused(size_t n, long min_fresh)
 {
     buffer_cache_clear();
-    const size_t n = (size_t(12) << 20) / 4;  // 12 MiB: six huge pages, 3072 small ones
     const float* first = nullptr;
     long fresh = 0;
     {
@@ -110,8 +114,17 @@ TEST_CASE("a freed huge buffer's pages serve the next buffer of that size withou
     CHECK(buffer_cached_bytes() == 0);
     const long reused = faults_writing(b);
     INFO("faults: fresh " << fresh << ", reused " << reused);
-    CHECK(fresh >= 6);  // a fresh mapping faults at least once per huge page
+    CHECK(fresh >= min_fresh);
     CHECK(reused == 0);
+    return b;
+}
+
+}  // namespace
+
+TEST_CASE("a freed huge buffer's pages serve the next buffer of that size without a page fault", "[buffer]")
+{
+    // 12 MiB: six huge pages (a fresh mapping faults at least once per huge page).
+    FloatBuffer b = check_reused((size_t(12) << 20) / 4, 6);
     // Another length does not take it: 14 MiB is seven huge pages, not six.
     FloatBuffer c((size_t(14) << 20) / 4);
     CHECK(c.data() != b.data());
@@ -119,22 +132,8 @@ TEST_CASE("a freed huge buffer's pages serve the next buffer of that size withou
 
 TEST_CASE("a freed 3 MiB buffer (a 512² RGB preview) serves the next one of that size without a page fault", "[buffer]")
 {
-    buffer_cache_clear();
-    const size_t n = size_t(512) * 512 * 3;  // 3 MiB: 768 small pages
-    const float* first = nullptr;
-    long fresh = 0;
-    {
-        FloatBuffer a(n);
-        first = a.data();
-        fresh = faults_writing(a);
-    }
-    CHECK(buffer_cached_bytes() == n * 4);
-    FloatBuffer b(n);
-    CHECK(b.data() == first);
-    const long reused = faults_writing(b);
-    INFO("faults: fresh " << fresh << ", reused " << reused);
-    CHECK(fresh >= 100);  // a fresh plain mapping faults per 4 KiB page (or per fault-around block)
-    CHECK(reused == 0);
+    // 3 MiB: 768 small pages (faulted one by one, or per fault-around block).
+    FloatBuffer b = check_reused(size_t(512) * 512 * 3, 100);
     // Below kMappedBufferBytes: operator new, nothing cached.
     {
         FloatBuffer small((kMappedBufferBytes - 4096) / 4);

@@ -221,9 +221,12 @@ TEST_CASE("fast fBm: out-of-range points equal the exact result", "[noise_fast]"
     Octaves t = make_octaves(fp, 0, 0, 0.0, {0.0, 0.0});
     // Beyond the fixed-point range (|P·freq| ≥ 2^38) and beyond int64 (≥ 2^62): the exact
     // path, per point, whatever the other points of the batch are.
-    std::vector<double> x = {1e12, -3e13, 1e15, 4503599627370496.0, 9.3e18, -1e300, 0.25, 1e300, 3.5};
-    std::vector<double> y = {0.5, 2.0, -1e15, 0.75, 1.5, 2.5, 1e20, 0.5, 0.5};
-    std::vector<double> z = {1.25, 1e16, 0.5, 3.0, 0.0, -0.0, 0.5, 7.0, 1e14};
+    // Not finite (NaN or ±Inf on any one axis, the others in range) likewise.
+    const double nan = std::nan(""), inf = HUGE_VAL;
+    std::vector<double> x = {1e12, -3e13, 1e15, 4503599627370496.0, 9.3e18, -1e300, 0.25, 1e300, 3.5, nan, 0.3, 0.3,
+                             inf,  0.3,   -inf};
+    std::vector<double> y = {0.5, 2.0, -1e15, 0.75, 1.5, 2.5, 1e20, 0.5, 0.5, 0.4, nan, 0.4, 0.4, -inf, 0.4};
+    std::vector<double> z = {1.25, 1e16, 0.5, 3.0, 0.0, -0.0, 0.5, 7.0, 1e14, 0.5, 0.5, nan, 0.5, 0.5, 0.5};
     const size_t n = x.size();
     std::vector<double> fast(n), exact(n);
     for (int dims : {2, 3}) {

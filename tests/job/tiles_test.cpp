@@ -271,6 +271,8 @@ TEST_CASE("the streamed assembly does not hold the image in memory", "[.memory]"
     fs::remove_all(root);
 }
 
+namespace {
+
 // The report's lut_errors are `whole`'s, bit for bit, ending in the whole-pixel "bake"
 // figure over `channel_values` values.
 void check_lut_errors(const nlohmann::json& report, const BakeResult& whole, int64_t channel_values)
@@ -288,6 +290,8 @@ void check_lut_errors(const nlohmann::json& report, const BakeResult& whole, int
         CHECK(errs[k]["max"].get<double>() == e.max);
     }
 }
+
+}  // namespace
 
 TEST_CASE(
     "run_job streams strips: the same bytes for any strip size, and "

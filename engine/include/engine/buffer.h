@@ -22,10 +22,11 @@
 
 namespace procbake {
 
-/// Buffers of at least this many bytes get their own huge-page mapping.
+/// Buffers of at least this many bytes (or within 4 KiB below it) get their own
+/// huge-page mapping.
 inline constexpr size_t kHugeBufferBytes = size_t(4) << 20;
-/// Buffers of at least this many bytes (and below kHugeBufferBytes) get their own
-/// 4 KiB-page mapping, kept for reuse like the huge ones.
+/// Buffers of at least this many bytes whose length in 4 KiB pages stays below
+/// kHugeBufferBytes get their own 4 KiB-page mapping, kept for reuse like the huge ones.
 inline constexpr size_t kMappedBufferBytes = size_t(1) << 20;
 
 /// At most this many bytes of freed mappings (huge and plain) are kept for reuse.
