@@ -135,15 +135,11 @@ double fbm_sum(const Octaves& t, N&& n)
     return sum / t.norm;
 }
 
+// fBm of |n(i)|: the same loop, the same operations.
 template <typename N>
 double turbulence_sum(const Octaves& t, N&& n)
 {
-    if (t.count == 0 || !(t.norm > 0))
-        return 0.0;
-    double sum = 0;
-    for (int i = 0; i < t.count; ++i)
-        sum += t.weight[i] * std::fabs(n(i));
-    return sum / t.norm;
+    return fbm_sum(t, [&](int i) { return std::fabs(n(i)); });
 }
 
 template <typename N>

@@ -120,7 +120,7 @@ HWY_INLINE void octave_values(const batch::FractalArgs& a, VF x, VF y, VF z, VF*
         n[i] = octave<kPeriodic, kThree, kSmall>(a, i, x, y, z);
 }
 
-// One vector of eval_fractal(kind, …) for the kinds vector_kind() accepts, Perlin basis.
+// One vector of eval_fractal(kind, …) for the kinds is_octave_sum() accepts (fractal_impl.h), Perlin basis.
 template <bool kPeriodic, bool kThree, bool kSmall>
 HWY_INLINE VF fractal_vec(const batch::FractalArgs& a, VF x, VF y, VF z)
 {

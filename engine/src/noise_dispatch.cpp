@@ -14,6 +14,7 @@
 
 #include "engine/lut.h"
 #include "engine/noise_batch.h"
+#include "fractal_impl.h"
 #include "noise_dispatch.h"
 #include "noise_fast.h"
 #include "worley_batch.h"
@@ -70,21 +71,6 @@ std::shared_ptr<const Tables> tables_for(const NoisePerm& perm)
 namespace {
 
 std::atomic<bool> g_simd{true};
-
-bool vector_kind(FunctionKind k)
-{
-    switch (k) {
-        case FunctionKind::fbm:
-        case FunctionKind::turbulence:
-        case FunctionKind::multifractal:
-        case FunctionKind::hetero_terrain:
-        case FunctionKind::hybrid_multifractal:
-        case FunctionKind::ridged_multifractal:
-            return true;
-        default:
-            return false;
-    }
-}
 
 inline double unit(double v)
 {
@@ -245,7 +231,7 @@ void fractal_batch(FunctionKind kind, const Octaves& t, const double* x, const d
     }
     if (g_simd && worley_batch_kind(kind, t))
         return worley_fractal_batch(kind, t, x, y, z, n, dims, out);
-    if (!g_simd || t.basis != Basis::perlin || !vector_kind(kind)) {
+    if (!g_simd || t.basis != Basis::perlin || !is_octave_sum(kind)) {
         for (size_t i = 0; i < n; ++i)
             out[i] = eval_fractal(kind, t, x[i], y[i], z ? z[i] : 0.0, dims);
         return;

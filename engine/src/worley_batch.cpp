@@ -57,21 +57,7 @@ void worley3_f1_batch(uint64_t seed, const double* x, const double* y, const dou
 
 bool worley_batch_kind(FunctionKind kind, const Octaves& t)
 {
-    switch (kind) {
-        case FunctionKind::worley_f1:
-        case FunctionKind::worley_f2:
-        case FunctionKind::worley_f2_f1:
-            return true;
-        case FunctionKind::fbm:
-        case FunctionKind::turbulence:
-        case FunctionKind::multifractal:
-        case FunctionKind::hetero_terrain:
-        case FunctionKind::hybrid_multifractal:
-        case FunctionKind::ridged_multifractal:
-            return t.basis == Basis::worley;
-        default:
-            return false;
-    }
+    return is_worley_kind(kind) || (is_octave_sum(kind) && t.basis == Basis::worley);
 }
 
 void worley_fractal_batch(FunctionKind kind, const Octaves& t, const double* x, const double* y, const double* z,
@@ -83,7 +69,7 @@ void worley_fractal_batch(FunctionKind kind, const Octaves& t, const double* x, 
     s.z.resize(n);
     const bool d3 = dims == 3;
     auto zi = [&](size_t i) { return z ? z[i] : 0.0; };
-    if (kind == FunctionKind::worley_f1 || kind == FunctionKind::worley_f2 || kind == FunctionKind::worley_f2_f1) {
+    if (is_worley_kind(kind)) {
         // eval_fractal's worley_* case: F at P·freq_0 (no offset), times fade_0.
         if (t.count == 0) {
             std::fill(out, out + n, 0.0);

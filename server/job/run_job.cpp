@@ -120,6 +120,19 @@ Status stream_strips(const PreparedRun& p, const RunOptions& opt, int rows, int 
     return write_status;
 }
 
+// A bake of the output's first pixel only (the measured bake, the deferred LUT error's
+// fallback). Cancel still works during it, but it reports no progress: the strips do
+// (0 → 1 once). opt must outlive the bake.
+BakeOptions one_pixel_options(const RunOptions& opt)
+{
+    BakeOptions bo;
+    bo.threads = std::max(1, opt.threads);
+    if (opt.progress)
+        bo.progress = [&opt](double) { return opt.progress(0.0); };
+    bo.region = Region{0, 0, 1, 1};
+    return bo;
+}
+
 // The whole-pixel LUT error the one-pixel bake deferred (PreparedRun::deferred_lut_error):
 // the strips' rows summed in row order (the figure a whole bake gives, bit for bit), or,
 // where no strip was baked (nothing to write but the LUTs), one bake that measures.
@@ -132,12 +145,8 @@ Status finish_lut_error(PreparedRun& p, const RunOptions& opt, int strips, const
         r.lut_errors.push_back(whole_pixel_error_of(rows));
         return {};
     }
-    BakeOptions bo;
-    bo.threads = std::max(1, opt.threads);
-    bo.region = Region{0, 0, 1, 1};
+    BakeOptions bo = one_pixel_options(opt);
     bo.prebuilt_luts = &r.luts;
-    if (opt.progress)
-        bo.progress = [&](double) { return opt.progress(0.0); };
     auto once = bake(p.measured.job, p.inputs.view(), bo);
     if (!once)
         return once.error();
@@ -197,13 +206,7 @@ Result<PreparedRun> prepare_run(const Job& job, const RunOptions& opt, bool defe
     auto ji = read_job_inputs(job, opt);
     if (!ji)
         return ji.error();
-    BakeOptions bo;
-    bo.threads = std::max(1, opt.threads);
-    // Cancel still works during the one-pixel bake(s), but they report no progress: the
-    // strips do (0 → 1 once).
-    if (opt.progress)
-        bo.progress = [&](double) { return opt.progress(0.0); };
-    bo.region = Region{0, 0, 1, 1};
+    BakeOptions bo = one_pixel_options(opt);
     if (defer_lut_error)
         bo.whole_pixel_error = BakeOptions::WholePixelError::deferred;
     auto measured = bake_measured(job, ji->view(), bo, opt.parse_limits.max_lut_size);

@@ -12,8 +12,10 @@
 #include "engine/material.h"
 #include "engine/lut.h"
 #include "engine/noise_batch.h"
+#include "noise_test_util.h"
 
 using namespace procbake;
+using procbake::test::count_mismatches;
 
 namespace {
 
@@ -56,14 +58,6 @@ Points make_points(size_t n, uint64_t seed)
         p.z[i] = one();
     }
     return p;
-}
-
-size_t count_mismatches(const std::vector<double>& a, const std::vector<double>& b)
-{
-    size_t bad = 0;
-    for (size_t i = 0; i < a.size(); ++i)
-        bad += std::memcmp(&a[i], &b[i], sizeof(double)) != 0;
-    return bad;
 }
 
 struct TargetGuard {

@@ -15,8 +15,11 @@
 #include <vector>
 
 #include "engine/noise_batch.h"
+#include "noise_test_util.h"
 
 using namespace procbake;
+using procbake::test::amplitude;
+using procbake::test::count_mismatches;
 
 namespace {
 
@@ -69,22 +72,6 @@ Rows make_rows(size_t len, size_t count, uint64_t seed)
         }
     }
     return r;
-}
-
-double amplitude(const Octaves& t)
-{
-    double a = 0;
-    for (int i = 0; i < t.count; ++i)
-        a += std::fabs(t.weight[i]);
-    return t.norm > 0 ? a / t.norm : 0.0;
-}
-
-size_t count_mismatches(const std::vector<double>& a, const std::vector<double>& b)
-{
-    size_t bad = 0;
-    for (size_t i = 0; i < a.size(); ++i)
-        bad += std::memcmp(&a[i], &b[i], sizeof(double)) != 0;
-    return bad;
 }
 
 // The tables: aperiodic fBm (λ 2, and λ 1.97 band-limited), turbulence, periodic fBm

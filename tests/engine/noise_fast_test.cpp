@@ -16,8 +16,11 @@
 
 #include "engine/material.h"
 #include "engine/noise_batch.h"
+#include "noise_test_util.h"
 
 using namespace procbake;
+using procbake::test::amplitude;
+using procbake::test::count_mismatches;
 
 namespace {
 
@@ -68,22 +71,6 @@ Points make_points(size_t n, uint64_t seed)
 bool fast_available()
 {
     return fast_noise_target().rfind("none", 0) != 0;
-}
-
-size_t count_mismatches(const std::vector<double>& a, const std::vector<double>& b)
-{
-    size_t bad = 0;
-    for (size_t i = 0; i < a.size(); ++i)
-        bad += std::memcmp(&a[i], &b[i], sizeof(double)) != 0;
-    return bad;
-}
-
-double amplitude(const Octaves& t)
-{
-    double a = 0;
-    for (int i = 0; i < t.count; ++i)
-        a += std::fabs(t.weight[i]);
-    return t.norm > 0 ? a / t.norm : 0.0;
 }
 
 struct Guard {
