@@ -480,11 +480,11 @@ Error write_error(const std::string& plugin, const std::string& msg, const std::
 Status ImageStreamWriter::open(const std::string& path, int width, int height, int channels, FileFormat format,
                                ColorSpace colorspace)
 {
-    return open_impl(path, nullptr, width, height, channels, format, colorspace, kPngCompressionLevel);
+    return open_impl(path, nullptr, width, height, channels, format, colorspace);
 }
 
 Status ImageStreamWriter::open_impl(const std::string& path, void* proxy, int width, int height, int channels,
-                                    FileFormat format, ColorSpace colorspace, int png_level)
+                                    FileFormat format, ColorSpace colorspace)
 {
     abandon();
     if (width < 1 || height < 1 || channels < 1 || channels > 4)
@@ -534,7 +534,7 @@ Status ImageStreamWriter::open_impl(const std::string& path, void* proxy, int wi
     spec.attribute("oiio:ColorSpace", oiio_colorspace_name(colorspace));
     if (png) {
         spec.attribute("oiio:UnassociatedAlpha", 1);  // values are straight alpha: no division
-        spec.attribute("png:compressionLevel", std::clamp(png_level, 0, 9));
+        spec.attribute("png:compressionLevel", kPngCompressionLevel);
         spec.attribute("png:filter", kPngFilterUp);
     } else {
         spec.attribute("compression", "zip");
@@ -674,15 +674,14 @@ Status write_image(const std::string& path, const Image& img, FileFormat format,
     return w.close();
 }
 
-Result<std::string> encode_image(const Image& img, FileFormat format, ColorSpace colorspace, int png_level)
+Result<std::string> encode_image(const Image& img, FileFormat format, ColorSpace colorspace)
 {
     if (Status s = check_image(img); !s)
         return s.error();
     std::vector<unsigned char> bytes;
     OIIO::Filesystem::IOVecOutput proxy(bytes);
     ImageStreamWriter w;
-    if (Status s = w.open_impl("memory", &proxy, img.width, img.height, img.channels, format, colorspace, png_level);
-        !s)
+    if (Status s = w.open_impl("memory", &proxy, img.width, img.height, img.channels, format, colorspace); !s)
         return s.error();
     if (Status s = w.write_rows(0, img.height, img.pixels.data()); !s)
         return s.error();

@@ -76,11 +76,9 @@ inline constexpr int kPngFilterUp = 32;  ///< PNG_FILTER_UP
 /// that temporary names work. On error the file at `path` is removed.
 Status write_image(const std::string& path, const Image& img, FileFormat format, ColorSpace colorspace);
 
-/// The bytes write_image would write, in memory (no file at all). `png_level`
-/// (zlib level, clamped to [0, 9]) other than kPngCompressionLevel gives the same pixels
-/// in other bytes. (Previews have a writer of their own: server/preview_png.h.)
-Result<std::string> encode_image(const Image& img, FileFormat format, ColorSpace colorspace,
-                                 int png_level = kPngCompressionLevel);
+/// The bytes write_image would write, in memory (no file at all). (Previews have a
+/// writer of their own: server/preview_png.h.)
+Result<std::string> encode_image(const Image& img, FileFormat format, ColorSpace colorspace);
 
 /// The same file written strip by strip, rows in order: open, write_rows for
 /// consecutive [y0, y1) ranges until every row is written, close. The bytes equal
@@ -103,9 +101,9 @@ public:
     size_t buffer_bytes() const;  ///< conversion buffers held now
 
 private:
-    friend Result<std::string> encode_image(const Image&, FileFormat, ColorSpace, int);
+    friend Result<std::string> encode_image(const Image&, FileFormat, ColorSpace);
     Status open_impl(const std::string& path, void* proxy, int width, int height, int channels, FileFormat format,
-                     ColorSpace colorspace, int png_level);
+                     ColorSpace colorspace);
     struct Impl;
     std::unique_ptr<Impl> m;
 };
