@@ -113,6 +113,10 @@ std::vector<Option> options(ServerConfig& c)
         0, 65536);
     num("preview-cache-entries", "decoded preview inputs kept at most (least recently used go first)",
         i32(c.preview_cache_entries), 1, 4096);
+    num("preview-value-cache-mb", "MiB of function values at preview rows kept for the next slider move (0: off)",
+        i32(c.preview_value_cache_mb), 0, 65536);
+    num("preview-value-cache-entries", "rows and function values kept at most (least recently used go first)",
+        i32(c.preview_value_cache_entries), 1, 1 << 20);
     num("preview-response-cache-mb", "MiB of preview PNGs kept for an identical request (0: off)",
         i32(c.preview_response_cache_mb), 0, 65536);
     num("preview-response-cache-entries", "preview PNGs kept at most (least recently used go first)",

@@ -76,6 +76,10 @@ struct ServerConfig {
     /// Whole preview answers kept for an identical request (server/preview_cache.h): PNG
     /// bytes and entries.
     int preview_response_cache_mb = 64;
+    /// Function values at preview rows kept for the next slider move (engine/value_memo.h):
+    /// payload MiB (0: off) and entries (a 512² preview of the sample job holds ~3600).
+    int preview_value_cache_mb = 256;
+    int preview_value_cache_entries = 65536;
     int preview_response_cache_entries = 64;
 };
 

@@ -239,6 +239,10 @@ void HttpService::Impl::preview(const httplib::Request& req, httplib::Response& 
     bo.threads = 1;
     bo.measure_lut_error = false;
     bo.region = sub.preview_region;  // each pixel equals the same pixel of the full bake
+    if (preview_values.max_bytes() > 0) {
+        bo.value_memo = &preview_values;  // bit-identical with or without (engine/value_memo.h)
+        bo.value_memo_scope = sub.tenant;
+    }
     auto deadline = Clock::now() + std::chrono::seconds(ctx.cfg.preview_timeout_s);
     bo.progress = [deadline](double) { return Clock::now() < deadline; };
     auto baked = bake(job, in, bo);

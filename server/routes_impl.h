@@ -29,6 +29,7 @@ struct HttpService::Impl {
     DecodeBudget decode_budget;
     PreviewCache preview_cache;  ///< decoded preview inputs, by their bytes' hash
     PreviewResponseCache preview_responses;  ///< preview PNGs, by the whole request
+    ValueMemo preview_values;  ///< function values at preview rows (engine/value_memo.h)
     int bound_port = 0;
     int listen_fd = -1;
     std::atomic<int> previews{0};
@@ -40,7 +41,8 @@ struct HttpService::Impl {
           guard(c.cfg, c.tokens),
           decode_budget(c.cfg.max_decode_pixels),
           preview_cache(int64_t(c.cfg.preview_cache_mb) << 20, c.cfg.preview_cache_entries),
-          preview_responses(int64_t(c.cfg.preview_response_cache_mb) << 20, c.cfg.preview_response_cache_entries)
+          preview_responses(int64_t(c.cfg.preview_response_cache_mb) << 20, c.cfg.preview_response_cache_entries),
+          preview_values(int64_t(c.cfg.preview_value_cache_mb) << 20, c.cfg.preview_value_cache_entries)
     {
     }
 

@@ -54,6 +54,15 @@ void HttpService::Impl::metrics(const httplib::Request&, httplib::Response& res)
     m << "# HELP procbake_preview_cache Decoded preview inputs held now.\n# TYPE procbake_preview_cache gauge\n"
       << "procbake_preview_cache{of=\"bytes\"} " << preview_cache.bytes() << "\n"
       << "procbake_preview_cache{of=\"entries\"} " << preview_cache.entries() << "\n";
+    m << "# HELP procbake_preview_value_cache_total Function values at preview rows looked up (hit) or "
+         "evaluated (miss).\n"
+      << "# TYPE procbake_preview_value_cache_total counter\n"
+      << "procbake_preview_value_cache_total{result=\"hit\"} " << preview_values.hits() << "\n"
+      << "procbake_preview_value_cache_total{result=\"miss\"} " << preview_values.misses() << "\n";
+    m << "# HELP procbake_preview_value_cache Preview rows and function values held now.\n"
+         "# TYPE procbake_preview_value_cache gauge\n"
+      << "procbake_preview_value_cache{of=\"bytes\"} " << preview_values.bytes() << "\n"
+      << "procbake_preview_value_cache{of=\"entries\"} " << preview_values.entries() << "\n";
     m << "# HELP procbake_preview_response_cache_total Previews answered from the response cache (hit) or baked "
          "(miss).\n"
       << "# TYPE procbake_preview_response_cache_total counter\n"

@@ -95,14 +95,14 @@ add_test(NAME clients_detail_contrast
          COMMAND ${Python3_EXECUTABLE} ${CMAKE_CURRENT_SOURCE_DIR}/clients/detail_contrast.py
                  $<TARGET_FILE:procbake> ${PROJECT_SOURCE_DIR} --check)
 set_tests_properties(clients_detail_contrast PROPERTIES TIMEOUT 300 LABELS clients SKIP_RETURN_CODE 77)
-foreach(t blender page nginx archive preview_region preview_cache)
+foreach(t blender page nginx archive preview_region preview_cache preview_value_memo)
   add_test(NAME clients_${t}
            COMMAND ${Python3_EXECUTABLE} ${CMAKE_CURRENT_SOURCE_DIR}/clients/${t}_test.py
                    $<TARGET_FILE:procbaked> ${PROJECT_SOURCE_DIR})
   set_tests_properties(clients_${t} PROPERTIES SKIP_RETURN_CODE 77)
 endforeach()
 set_tests_properties(clients_batch clients_blender clients_page clients_nginx clients_archive clients_preview_region
-                     clients_preview_cache
+                     clients_preview_cache clients_preview_value_memo
                      PROPERTIES TIMEOUT 300 LABELS clients)
 set_tests_properties(clients_blender PROPERTIES TIMEOUT 600)
 

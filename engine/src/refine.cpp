@@ -10,6 +10,7 @@
 #include "engine/util.h"
 #include "parallel.h"
 #include "refine_internal.h"
+#include "value_memo_keys.h"
 
 namespace procbake {
 
@@ -518,13 +519,22 @@ Result<BakeResult> bake(const Job& job, const BakeInputs& in, const BakeOptions&
 
     const Context cx = make_context(job, plan, in, &res.offsets);
     const Sources& src = f.used(plan);
+    // The value memo serves the refine stage's functions only (the error stages evaluate
+    // other sources); tiles handed in are not fingerprinted, so they go without it.
+    MemoUse memo;
+    Context memo_cx{};
+    if (opt.value_memo && !opt.prebuilt_luts) {
+        memo = {opt.value_memo, opt.value_memo_scope, make_memo_keys(job, plan, src, job.precision, *opt.value_memo)};
+        memo_cx = cx;
+        memo_cx.memo = &memo;
+    }
 
     t0 = StageClock{};
     const int apron = plan.eval_normal ? 1 : 0;
     const Region hreg{std::max(0, reg.x0 - apron), std::max(0, reg.y0 - apron), std::min(plan.out_w, reg.x1 + apron),
                       std::min(plan.out_h, reg.y1 + apron)};
     Image heights;  // over hreg
-    if (!refine_stage(cx, src, opt, hreg, heights, res))
+    if (!refine_stage(memo.memo ? memo_cx : cx, src, opt, hreg, heights, res))
         return Error{ErrorKind::canceled, "", "bake canceled"};
     res.stages.push_back(t0.stop("refine"));
 

@@ -31,12 +31,15 @@ struct Sources {
 /// Evaluation counts of one thread (summed with add_counts at the end of a bake).
 using Counters = EvalCounts;
 
+struct MemoUse;  // value_memo_keys.h
+
 struct Context {
     const Job* job;
     const Plan* plan;
     const Image* tex;
     const Image* height;  // may be null
     std::vector<std::array<int, 2>> texel_offset;  // o(U) integers per texel (fractal)
+    const MemoUse* memo = nullptr;  // BakeOptions::value_memo's (the bake's rows only)
 };
 
 struct SampleOut {

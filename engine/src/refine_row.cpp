@@ -9,6 +9,7 @@
 #include "engine/sample.h"
 #include "refine_internal.h"
 #include "refine_row_simd.h"
+#include "value_memo_keys.h"
 
 namespace procbake {
 
@@ -78,13 +79,16 @@ void place_samples(const Context& cx, const double* us, const double* vs, size_t
 
 // R at the 4 corners of every sample in one batch, and the fractal weights (eq. 2).
 void fractal_reweight(const Context& cx, const Sources& src, Counters& cnt, size_t count, NoisePrecision precision,
-                      RowScratch& rs)
+                      RowScratch& rs, uint64_t row)
 {
     const Plan& plan = *cx.plan;
     const InterpSpec& is = cx.job->interpolation;
+    rs.R.resize(4 * count);
+    const MemoFunction* key = row ? &cx.memo->keys.r : nullptr;  // engine/value_memo.h
+    if (key && cx.memo->memo->find(row, *key, nullptr, 4 * count, rs.R.data()))
+        return fractal_weights_row(rs.w.data(), rs.R.data(), count, is.r_min, is.amplitude);
     rs.qx.resize(4 * count);
     rs.qy.resize(4 * count);
-    rs.R.resize(4 * count);
     for (size_t i = 0; i < count; ++i) {
         const auto& S = rs.s[i];
         for (int k = 0; k < 4; ++k) {
@@ -100,6 +104,8 @@ void fractal_reweight(const Context& cx, const Sources& src, Counters& cnt, size
         pattern_batch(src.r, rs.qx.data(), rs.qy.data(), nullptr, 4 * count, 2, rs.R.data(), precision);
     }
     cnt.r += 4 * count;
+    if (key)
+        cx.memo->memo->insert(row, *key, nullptr, 4 * count, rs.R.data());
     fractal_weights_row(rs.w.data(), rs.R.data(), count, is.r_min, is.amplitude);
 }
 
@@ -155,18 +161,25 @@ void list_needs(const Plan& plan, size_t materials, size_t count, RowScratch& rs
 }
 
 // Pattern p (or its LUT tile, when `tile`) at (u, v) + off of the samples listed in
-// `who`, into dst (indexed by sample; dst is sized to `count`).
+// `who`, into dst (indexed by sample; dst is sized to `count`); looked up in the value
+// memo first where `key` (row: the memo's id of this row of points).
 void evaluate_for(const Context& cx, Counters& cnt, const Pattern& p, const LutTile* tile, std::array<double, 2> off,
                   const std::vector<uint32_t>& who, size_t count, NoisePrecision precision, RowScratch& rs,
-                  std::vector<double>& dst)
+                  std::vector<double>& dst, uint64_t row, const MemoFunction* key)
 {
     const size_t k = who.size();
     if (k == 0)
         return;
+    rs.val.resize(k);
+    dst.resize(count);
+    if (key && cx.memo->memo->find(row, *key, who.data(), k, rs.val.data())) {
+        for (size_t j = 0; j < k; ++j)
+            dst[who[j]] = rs.val[j];
+        return;
+    }
     rs.qx.resize(k);
     rs.qy.resize(k);
     rs.qz.resize(k);
-    rs.val.resize(k);
     for (size_t j = 0; j < k; ++j) {
         const auto& S = rs.s[who[j]];
         rs.qx[j] = S.u + off[0];
@@ -179,7 +192,8 @@ void evaluate_for(const Context& cx, Counters& cnt, const Pattern& p, const LutT
     } else {
         pattern_batch(p, rs.qx.data(), rs.qy.data(), rs.qz.data(), k, cx.plan->dims, rs.val.data(), precision);
     }
-    dst.resize(count);
+    if (key)
+        cx.memo->memo->insert(row, *key, who.data(), k, rs.val.data());
     for (size_t j = 0; j < k; ++j)
         dst[who[j]] = rs.val[j];
 }
@@ -294,17 +308,18 @@ void refine_row(const Context& cx, const Sources& src, Counters& cnt, const doub
     const size_t nm = cx.job->materials.size();
     cnt.samples += count;
     place_samples(cx, us, vs, count, rs);
+    const uint64_t row = memo_row(cx.memo, plan, cx.height != nullptr, us, vs, count);  // 0: no memo
     if (plan.interp != InterpMode::nearest && plan.eval_r)
-        fractal_reweight(cx, src, cnt, count, precision, rs);
+        fractal_reweight(cx, src, cnt, count, precision, rs, row);
     list_needs(plan, nm, count, rs);
     for (size_t m = 0; m < nm; ++m) {
         evaluate_for(cx, cnt, src.material[m], src.lut ? src.material_lut[m] : nullptr, src.material_offset[m],
-                     rs.who[m], count, precision, rs, rs.mat[m]);
+                     rs.who[m], count, precision, rs, rs.mat[m], row, row ? &cx.memo->keys.material[m] : nullptr);
         cnt.material[m] += rs.who[m].size();
     }
     rs.f2.assign(count, 1.0);
-    evaluate_for(cx, cnt, src.f2, src.lut ? src.f2_lut : nullptr, src.f2_offset, rs.f2_who, count, precision, rs,
-                 rs.f2);
+    evaluate_for(cx, cnt, src.f2, src.lut ? src.f2_lut : nullptr, src.f2_offset, rs.f2_who, count, precision, rs, rs.f2,
+                 row, row ? &cx.memo->keys.f2 : nullptr);
     cnt.f2 += rs.f2_who.size();
     compose(cx, count, want_height, rs, out);
 }

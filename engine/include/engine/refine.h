@@ -23,6 +23,7 @@
 #include "engine/material.h"
 #include "engine/plan.h"
 #include "engine/status.h"
+#include "engine/value_memo.h"
 
 namespace procbake {
 
@@ -97,6 +98,13 @@ struct BakeOptions {
     /// false: every tile is built afresh, not looked up in (or added to) the process-wide
     /// tile cache, so the "luts" stage shows the full build cost (benchmarks).
     bool tile_cache = true;
+    /// Previews (server/routes.cpp): the refine stage looks each function's values at a
+    /// row's points up here and keeps what it evaluates (engine/value_memo.h), so what a
+    /// slider move leaves unchanged is not evaluated again; the pixels are bit-identical
+    /// to a bake without it. Scoped by value_memo_scope (the tenant). Null: not used.
+    /// Ignored with prebuilt_luts.
+    ValueMemo* value_memo = nullptr;
+    std::string value_memo_scope;
 };
 
 struct EvalCounts {

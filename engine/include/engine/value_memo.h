@@ -1,0 +1,92 @@
+#pragma once
+/// A bounded memo of procedural function values at the sample points of refinement rows
+/// (issue 17 item 4): a tuning page's slider move changes a coef (no function) or one
+/// function's parameters, so a preview that hands the same memo to bake() (BakeOptions::
+/// value_memo) looks up, instead of evaluating again, every function whose values at the
+/// row's points an earlier bake already computed; only what changed is evaluated.
+///
+/// Keys, compared in full on every hit (a hash only finds the candidate):
+///  - a row: the caller's scope (the tenant) and the exact texture-space points of the
+///    row's samples (us, vs), given a serial id on first sight (never reused);
+///  - a function at a row: that id, the function's fingerprint (every byte its values
+///    depend on besides the points: kind and every octave table field, range, precision,
+///    dims, domain offset, LUT tile geometry; for R also the texture size, wrap, scale and
+///    seed that place its corner points) and the list of the row's samples evaluated.
+/// So a hit returns the very doubles an evaluation gives (evaluation is deterministic):
+/// a preview with the memo is bit-identical to one without.
+///
+/// Bounds: at most `max_bytes` of payload (points, sample lists, values) and `max_entries`
+/// entries; least recently used first out; an entry over the byte bound is not kept;
+/// max_bytes 0 turns the memo off (every look-up misses, nothing is stored).
+/// Threads: any; one mutex held for the index only (entries are immutable and shared).
+#include <cstddef>
+#include <cstdint>
+#include <list>
+#include <memory>
+#include <mutex>
+#include <string>
+#include <unordered_map>
+#include <vector>
+
+namespace procbake {
+
+/// One function's memo key part (built once per bake by ValueMemo::function): its
+/// interned fingerprint bytes and their hash.
+struct MemoFunction {
+    std::shared_ptr<const std::string> bytes;
+    uint64_t hash = 0;
+};
+
+class ValueMemo {
+public:
+    ValueMemo(int64_t max_bytes, int max_entries);
+
+    /// The key part of a function with these fingerprint bytes: equal bytes give the same
+    /// shared string while any holder keeps it (interned), so a hit compares pointers.
+    MemoFunction function(std::string fingerprint);
+
+    /// The id (≥ 1) of the row of `count` points (us[i], vs[i]) in `scope`: the id an
+    /// earlier call gave the same scope and points while it is still held, else a new one.
+    /// 0 when the memo is off or the row alone exceeds the byte bound.
+    uint64_t row_id(const std::string& scope, const double* us, const double* vs, size_t count);
+
+    /// The values of `f` at row `row`'s samples `who[0..k)` (who null: every sample, k values
+    /// in the caller's order) into out[0..k): true on a hit. row 0 always misses.
+    bool find(uint64_t row, const MemoFunction& f, const uint32_t* who, size_t k, double* out);
+    /// Keeps values[0..k) as find's answer for (row, f, who). No-op for row 0.
+    void insert(uint64_t row, const MemoFunction& f, const uint32_t* who, size_t k, const double* values);
+
+    uint64_t hits() const;  ///< function look-ups answered
+    uint64_t misses() const;  ///< function look-ups not answered (rows are not counted)
+    int64_t bytes() const;  ///< payload held now
+    int entries() const;  ///< rows and function values held now
+    int64_t max_bytes() const { return max_bytes_; }
+    int max_entries() const { return max_entries_; }
+
+private:
+    struct Entry {
+        uint64_t hash = 0;
+        uint64_t row = 0;  ///< a row entry: its id; a function entry: its row's id
+        bool is_row = false;
+        std::string scope;  ///< rows
+        std::shared_ptr<const std::string> function;  ///< function entries
+        std::vector<double> points;  ///< rows: us then vs
+        std::vector<uint32_t> who;  ///< function entries (empty: every sample)
+        std::vector<double> values;  ///< function entries
+        int64_t bytes = 0;
+    };
+    using Lru = std::list<std::shared_ptr<const Entry>>;
+    std::shared_ptr<const Entry> lookup(uint64_t hash, bool count);
+    void keep(std::shared_ptr<Entry> e);
+
+    const int64_t max_bytes_;
+    const int max_entries_;
+    mutable std::mutex mu_;
+    Lru lru_;  ///< front: most recently used
+    std::unordered_map<uint64_t, Lru::iterator> index_;
+    std::unordered_map<uint64_t, std::vector<std::weak_ptr<const std::string>>> functions_;  ///< interned
+    int64_t bytes_ = 0;
+    uint64_t hits_ = 0, misses_ = 0, next_row_ = 1;
+};
+
+}  // namespace procbake

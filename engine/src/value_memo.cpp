@@ -1,0 +1,307 @@
+// The value memo of previews (engine/value_memo.h) and the function fingerprints that key it.
+#include "engine/value_memo.h"
+
+#include <cstring>
+#include <iterator>
+
+#include "engine/noise.h"
+#include "value_memo_keys.h"
+
+namespace procbake {
+
+namespace {
+
+// Hashes only find candidates: every hit is compared in full, so a collision costs a
+// miss, never a wrong value. One multiply-rotate step per 64-bit word.
+inline uint64_t mix(uint64_t h, uint64_t w)
+{
+    h ^= w * 0x9e3779b97f4a7c15ull;
+    return (h << 31 | h >> 33) * 0xbf58476d1ce4e5b9ull;
+}
+
+uint64_t hash_bytes(uint64_t h, const void* p, size_t n)
+{
+    const auto* b = static_cast<const unsigned char*>(p);
+    for (; n >= 8; n -= 8, b += 8) {
+        uint64_t w;
+        std::memcpy(&w, b, 8);
+        h = mix(h, w);
+    }
+    uint64_t w = 0;
+    std::memcpy(&w, b, n);
+    return mix(h, w ^ (uint64_t{n} << 56));
+}
+
+// Up to 17 evenly spaced elements of a[0..n) and n: rows and sample lists are told apart by
+// these (rows by their v, lists by their ends), and hashing them all would cost more
+// than the look-up saves.
+template <typename T>
+uint64_t hash_spaced(uint64_t h, const T* a, size_t n)
+{
+    h = mix(h, n);
+    if (n == 0)
+        return h;
+    const size_t step = n / 16 + 1;
+    for (size_t i = 0; i < n; i += step)
+        h = hash_bytes(h, a + i, sizeof(T));
+    return hash_bytes(h, a + n - 1, sizeof(T));
+}
+
+int64_t payload_bytes(size_t doubles, size_t words, size_t chars)
+{
+    return static_cast<int64_t>(doubles * sizeof(double) + words * sizeof(uint32_t) + chars);
+}
+
+uint64_t function_hash(uint64_t row, const MemoFunction& f, const uint32_t* who, size_t k)
+{
+    uint64_t h = mix(mix(0xf0, row), f.hash);
+    return who ? hash_spaced(h, who, k) : mix(h, k);
+}
+
+// Serialises values field by field (never raw structs: padding bytes are unspecified).
+struct Fingerprint {
+    std::string s;
+    template <typename T>
+    void put(const T& v)
+    {
+        s.append(reinterpret_cast<const char*>(&v), sizeof v);
+    }
+    template <typename T, size_t N>
+    void put(const std::array<T, N>& a)
+    {
+        for (const auto& v : a)
+            put(v);
+    }
+    void put(const Octaves& t)
+    {
+        // A field added to Octaves must be added here (and to this size): a value it
+        // changes would otherwise be answered from another function's memo.
+        static_assert(sizeof(Octaves) == 4 + 4 + 17 * 8 * 2 + 17 * 3 * 8 * 3 + 16 + 8 * 3 + 8 + 8 + 1024,
+                      "Octaves changed: fingerprint every field");
+        put(t.count);
+        put(t.weight);
+        put(t.fade);
+        put(t.freq);
+        put(t.period);
+        put(t.offset);
+        put(t.tile);
+        put(t.norm);
+        put(t.offset_param);
+        put(t.gain);
+        put(static_cast<int>(t.basis));
+        put(t.worley_seed);
+        s.append(reinterpret_cast<const char*>(t.perm.p), sizeof t.perm.p);
+    }
+    void put(const Pattern& p)
+    {
+        static_assert(sizeof(Pattern) == 8 + 2 * sizeof(Octaves) + 16, "Pattern changed: fingerprint every field");
+        put(static_cast<int>(p.kind));
+        put(p.main);
+        put(p.aux);
+        put(p.range);
+    }
+};
+
+std::string fingerprint(char role, const Pattern& p, const LutTile* tile, std::array<double, 2> offset, int dims,
+                        NoisePrecision precision)
+{
+    Fingerprint f;
+    f.put(role);
+    f.put(p);
+    f.put(offset);
+    f.put(dims);
+    f.put(static_cast<int>(precision));
+    f.put(tile != nullptr);
+    if (tile) {
+        // The tile is bake_lut(p, N_x, N_y, period) (refine_functions.cpp), so these and p
+        // determine its values.
+        f.put(tile->size_x);
+        f.put(tile->size_y);
+        f.put(tile->period_x);
+        f.put(tile->period_y);
+    }
+    return std::move(f.s);
+}
+
+}  // namespace
+
+MemoKeys make_memo_keys(const Job& job, const Plan& plan, const Sources& src, NoisePrecision precision, ValueMemo& memo)
+{
+    MemoKeys k;
+    k.material.resize(src.material.size());
+    for (int m : plan.materials_used)
+        k.material[m] = memo.function(fingerprint('m', src.material[m], src.lut ? src.material_lut[m] : nullptr,
+                                                  src.material_offset[m], plan.dims, precision));
+    if (plan.eval_f2)
+        k.f2 = memo.function(
+            fingerprint('2', src.f2, src.lut ? src.f2_lut : nullptr, src.f2_offset, plan.dims, precision));
+    if (plan.eval_r) {
+        // R's points are P·s_r + o(U) at the corners bilinear_corners places: the corner
+        // texels follow from the texture size and wrap, o(U) from the seed.
+        Fingerprint f;
+        f.s = fingerprint('r', src.r, src.lut ? src.r_lut : nullptr, {0, 0}, 2, precision);
+        f.put(plan.tex_w);
+        f.put(plan.tex_h);
+        f.put(static_cast<int>(plan.wrap));
+        f.put(static_cast<int>(plan.interp));
+        f.put(job.interpolation.scale);
+        f.put(job.seed);
+        k.r = memo.function(std::move(f.s));
+    }
+    return k;
+}
+
+uint64_t memo_row(const MemoUse* use, const Plan& plan, bool has_height, const double* us, const double* vs,
+                  size_t count)
+{
+    if (!use || !use->memo || (plan.dims == 3 && has_height))
+        return 0;
+    return use->memo->row_id(use->scope, us, vs, count);
+}
+
+ValueMemo::ValueMemo(int64_t max_bytes, int max_entries)
+    : max_bytes_(max_bytes < 0 ? 0 : max_bytes), max_entries_(max_entries < 1 ? 1 : max_entries)
+{
+}
+
+std::shared_ptr<const ValueMemo::Entry> ValueMemo::lookup(uint64_t hash, bool count)
+{
+    std::lock_guard<std::mutex> lock(mu_);
+    auto it = index_.find(hash);
+    if (it == index_.end()) {
+        misses_ += count;
+        return nullptr;
+    }
+    lru_.splice(lru_.begin(), lru_, it->second);
+    return *it->second;
+}
+
+void ValueMemo::keep(std::shared_ptr<Entry> e)
+{
+    if (e->bytes > max_bytes_)
+        return;
+    std::lock_guard<std::mutex> lock(mu_);
+    if (auto it = index_.find(e->hash); it != index_.end()) {
+        bytes_ -= (*it->second)->bytes;
+        lru_.erase(it->second);
+        index_.erase(it);
+    }
+    while (!lru_.empty() && (bytes_ + e->bytes > max_bytes_ || static_cast<int>(lru_.size()) >= max_entries_)) {
+        bytes_ -= lru_.back()->bytes;
+        index_.erase(lru_.back()->hash);
+        lru_.pop_back();
+    }
+    bytes_ += e->bytes;
+    const uint64_t h = e->hash;
+    lru_.push_front(std::move(e));
+    index_[h] = lru_.begin();
+}
+
+MemoFunction ValueMemo::function(std::string fingerprint)
+{
+    MemoFunction f;
+    f.hash = hash_bytes(0x6d656d6f, fingerprint.data(), fingerprint.size());
+    std::lock_guard<std::mutex> lock(mu_);
+    auto& same_hash = functions_[f.hash];
+    for (const auto& w : same_hash)
+        if (auto s = w.lock(); s && *s == fingerprint) {
+            f.bytes = std::move(s);
+            return f;
+        }
+    f.bytes = std::make_shared<const std::string>(std::move(fingerprint));
+    same_hash.push_back(f.bytes);
+    // Fingerprints no entry or bake holds any more are dropped now and then.
+    if (functions_.size() > 4096)
+        for (auto it = functions_.begin(); it != functions_.end();) {
+            std::erase_if(it->second, [](const auto& w) { return w.expired(); });
+            it = it->second.empty() ? functions_.erase(it) : std::next(it);
+        }
+    return f;
+}
+
+uint64_t ValueMemo::row_id(const std::string& scope, const double* us, const double* vs, size_t count)
+{
+    const int64_t b = payload_bytes(2 * count, 0, scope.size());
+    if (max_bytes_ == 0 || b > max_bytes_)
+        return 0;
+    uint64_t h = hash_bytes(0x726f77, scope.data(), scope.size());
+    h = hash_spaced(h, us, count);
+    h = hash_spaced(h, vs, count);
+    if (auto e = lookup(h, false); e && e->is_row && e->scope == scope && e->points.size() == 2 * count &&
+                                   std::memcmp(e->points.data(), us, count * sizeof(double)) == 0 &&
+                                   std::memcmp(e->points.data() + count, vs, count * sizeof(double)) == 0)
+        return e->row;
+    auto e = std::make_shared<Entry>();
+    e->hash = h;
+    e->is_row = true;
+    e->scope = scope;
+    e->points.assign(us, us + count);
+    e->points.insert(e->points.end(), vs, vs + count);
+    e->bytes = b;
+    {
+        std::lock_guard<std::mutex> lock(mu_);
+        e->row = next_row_++;
+    }
+    const uint64_t id = e->row;
+    keep(std::move(e));
+    return id;
+}
+
+bool ValueMemo::find(uint64_t row, const MemoFunction& f, const uint32_t* who, size_t k, double* out)
+{
+    if (row == 0 || !f.bytes)
+        return false;
+    auto e = lookup(function_hash(row, f, who, k), true);
+    const bool hit =
+        e && !e->is_row && e->row == row && e->values.size() == k && e->function == f.bytes &&
+        (who ? e->who.size() == k && std::memcmp(e->who.data(), who, k * sizeof(uint32_t)) == 0 : e->who.empty());
+    if (!hit) {
+        if (e) {
+            std::lock_guard<std::mutex> lock(mu_);
+            ++misses_;
+        }
+        return false;
+    }
+    std::memcpy(out, e->values.data(), k * sizeof(double));
+    std::lock_guard<std::mutex> lock(mu_);
+    ++hits_;
+    return true;
+}
+
+void ValueMemo::insert(uint64_t row, const MemoFunction& f, const uint32_t* who, size_t k, const double* values)
+{
+    if (row == 0 || !f.bytes)
+        return;
+    auto e = std::make_shared<Entry>();
+    e->hash = function_hash(row, f, who, k);
+    e->row = row;
+    e->function = f.bytes;
+    if (who)
+        e->who.assign(who, who + k);
+    e->values.assign(values, values + k);
+    e->bytes = payload_bytes(k, who ? k : 0, 0);
+    keep(std::move(e));
+}
+
+uint64_t ValueMemo::hits() const
+{
+    std::lock_guard<std::mutex> lock(mu_);
+    return hits_;
+}
+uint64_t ValueMemo::misses() const
+{
+    std::lock_guard<std::mutex> lock(mu_);
+    return misses_;
+}
+int64_t ValueMemo::bytes() const
+{
+    std::lock_guard<std::mutex> lock(mu_);
+    return bytes_;
+}
+int ValueMemo::entries() const
+{
+    std::lock_guard<std::mutex> lock(mu_);
+    return static_cast<int>(lru_.size());
+}
+
+}  // namespace procbake

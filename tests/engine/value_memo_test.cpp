@@ -1,0 +1,208 @@
+// The value memo of previews (engine/value_memo.h): a bake that looks function values up
+// in it is bit-identical to one without, across the moves of a tuning session; the memo
+// evaluates only what a move changes, keeps its bounds and its scopes apart, and a hit
+// needs the very points (not only their hash).
+#include <catch2/catch.hpp>
+
+#include <cstring>
+#include <functional>
+#include <vector>
+
+#include "engine/refine.h"
+#include "engine/value_memo.h"
+
+using namespace procbake;
+
+namespace {
+
+Image bands(int w, int h, int odd_texel = -1)
+{
+    const float colours[3][3] = {{0.03f, 0.08f, 0.35f}, {0.5f, 0.4f, 0.16f}, {0.1f, 0.3f, 0.05f}};
+    Image img(w, h, 4, ColorSpace::linear);
+    for (int y = 0; y < h; ++y)
+        for (int x = 0; x < w; ++x) {
+            const int i = y * w + x;
+            const float* c = colours[i == odd_texel ? 2 : (x / 3 + y / 2) % 2];
+            float* p = img.at(x, y);
+            for (int ch = 0; ch < 3; ++ch)
+                p[ch] = c[ch];
+            p[3] = 1.0f;
+        }
+    return img;
+}
+
+Job session_job()
+{
+    Job j;
+    j.output.scale = 4;
+    j.interpolation.mode = InterpMode::fractal;
+    const FunctionKind kinds[3] = {FunctionKind::water, FunctionKind::sand, FunctionKind::grass};
+    const Rgb matches[3] = {{0.03, 0.08, 0.35}, {0.5, 0.4, 0.16}, {0.1, 0.3, 0.05}};
+    for (int m = 0; m < 3; ++m) {
+        MaterialSpec s;
+        s.function = {kinds[m], default_params(kinds[m])};
+        s.coef = 0.3 + 0.1 * m;
+        s.match = matches[m];
+        j.materials.push_back(s);
+    }
+    j.blend.mode = BlendMode::nonuniform;
+    j.outputs.height = true;  // the bump height reads the same values
+    j.seed = 7;
+    return j;
+}
+
+struct Baked {
+    BakeResult r;
+    uint64_t hits = 0, misses = 0;  // this bake's look-ups
+};
+
+Baked run(const Job& j, const Image& tex, ValueMemo* memo, std::optional<Region> region = {}, int threads = 1,
+          const std::string& scope = "alice")
+{
+    BakeInputs in{&tex, nullptr, nullptr};
+    BakeOptions o;
+    o.threads = threads;
+    o.measure_lut_error = false;
+    o.region = region;
+    o.value_memo = memo;
+    o.value_memo_scope = scope;
+    const uint64_t h0 = memo ? memo->hits() : 0, m0 = memo ? memo->misses() : 0;
+    auto r = bake(j, in, o);
+    REQUIRE(r.ok());
+    return {std::move(*r), memo ? memo->hits() - h0 : 0, memo ? memo->misses() - m0 : 0};
+}
+
+bool same_pixels(const Image& a, const Image& b)
+{
+    return a.width == b.width && a.height == b.height && a.channels == b.channels &&
+           std::memcmp(a.pixels.data(), b.pixels.data(), a.pixels.size() * sizeof(float)) == 0;
+}
+
+enum class Expect {
+    cold,  // nothing to reuse
+    all_hits,  // nothing evaluated again
+    some_misses  // one function evaluated again, the others looked up
+};
+
+struct Move {
+    const char* name;
+    std::function<void(Job&)> change;
+    Expect expect;
+    bool odd_texel = false;
+    std::optional<Region> region;
+};
+
+}  // namespace
+
+TEST_CASE("a bake with the value memo equals the bake without it, move after move of a tuning session",
+          "[refine][memo]")
+{
+    const std::vector<Move> moves = {
+        {"the first bake", [](Job&) {}, Expect::cold},
+        {"a coef", [](Job& j) { j.materials[1].coef = 0.71; }, Expect::all_hits},
+        {"f2's H", [](Job& j) { j.blend.f2.params.H = 0.6; }, Expect::some_misses},
+        {"a material's H", [](Job& j) { j.materials[0].function.params.H = 0.3; }, Expect::some_misses},
+        {"a material's scale", [](Job& j) { j.materials[1].function.params.scale = 1.7; }, Expect::some_misses},
+        {"R's H", [](Job& j) { j.interpolation.H = 0.5; }, Expect::some_misses},
+        {"R's scale", [](Job& j) { j.interpolation.scale = 1.5; }, Expect::some_misses},
+        {"r_min", [](Job& j) { j.interpolation.r_min = 0.3; }, Expect::all_hits},
+        {"the seed", [](Job& j) { j.seed = 8; }, Expect::cold},
+        {"a texel of another material", [](Job&) {}, Expect::some_misses, true},
+        {"a region", [](Job&) {}, Expect::cold, false, Region{3, 2, 17, 9}},
+        {"back to the first", [](Job&) {}, Expect::all_hits},
+    };
+    for (bool lut : {false, true})
+        for (NoisePrecision precision : {NoisePrecision::exact, NoisePrecision::fast})
+            for (int threads : {1, 3}) {
+                ValueMemo memo(64 << 20, 1 << 16);
+                for (const Move& mv : moves) {
+                    Job j = session_job();
+                    j.precision = precision;
+                    if (lut)
+                        j.lut = LutSpec::with_density(8);
+                    mv.change(j);
+                    const Image tex = bands(12, 9, mv.odd_texel ? 4 * 12 + 5 : -1);
+                    INFO(mv.name << (lut ? ", LUT tiles" : ", direct") << ", precision "
+                                 << (precision == NoisePrecision::fast ? "fast" : "exact") << ", threads " << threads);
+                    const Baked off = run(j, tex, nullptr, mv.region, threads);
+                    const Baked on = run(j, tex, &memo, mv.region, threads);
+                    CHECK(same_pixels(on.r.refined, off.r.refined));
+                    CHECK(same_pixels(on.r.height, off.r.height));
+                    INFO("hits " << on.hits << ", misses " << on.misses);
+                    if (mv.expect == Expect::cold)
+                        CHECK((on.hits == 0 && on.misses > 0));
+                    else if (mv.expect == Expect::all_hits)
+                        CHECK((on.hits > 0 && on.misses == 0));
+                    else
+                        CHECK((on.hits > 0 && on.misses > 0));
+                }
+            }
+}
+
+TEST_CASE("the value memo keeps its bounds: 0 MiB is off, 1 entry holds one, and the answers stay right",
+          "[refine][memo]")
+{
+    Job j = session_job();
+    Job moved = j;
+    moved.materials[0].coef = 0.9;
+    const Image tex = bands(12, 9);
+    const Baked ref = run(j, tex, nullptr), ref_moved = run(moved, tex, nullptr);
+
+    ValueMemo off(0, 100);
+    CHECK(same_pixels(run(j, tex, &off).r.refined, ref.r.refined));
+    CHECK(same_pixels(run(moved, tex, &off).r.refined, ref_moved.r.refined));
+    CHECK((off.hits() == 0 && off.misses() == 0 && off.entries() == 0 && off.bytes() == 0));
+
+    ValueMemo one(64 << 20, 1);
+    for (int k = 0; k < 2; ++k) {
+        CHECK(same_pixels(run(j, tex, &one).r.refined, ref.r.refined));
+        CHECK(same_pixels(run(moved, tex, &one).r.refined, ref_moved.r.refined));
+        CHECK(one.entries() <= 1);
+    }
+
+    // Room for a few rows: least recently used out, bytes never over the bound.
+    ValueMemo small(20000, 1 << 16);
+    CHECK(same_pixels(run(j, tex, &small).r.refined, ref.r.refined));
+    CHECK(same_pixels(run(moved, tex, &small).r.refined, ref_moved.r.refined));
+    CHECK((small.bytes() > 0 && small.bytes() <= 20000));
+}
+
+TEST_CASE("value memo entries are per scope", "[refine][memo]")
+{
+    const Job j = session_job();
+    const Image tex = bands(12, 9);
+    ValueMemo memo(64 << 20, 1 << 16);
+    run(j, tex, &memo, {}, 1, "alice");
+    CHECK(run(j, tex, &memo, {}, 1, "bob").hits == 0);
+    CHECK(run(j, tex, &memo, {}, 1, "alice").misses == 0);
+}
+
+TEST_CASE("a row's id needs the very points: a change the hash does not see is another row", "[refine][memo]")
+{
+    ValueMemo memo(1 << 20, 64);
+    std::vector<double> us(100), vs(100, 0.25);
+    for (size_t i = 0; i < us.size(); ++i)
+        us[i] = 0.5 + static_cast<double>(i);
+    const uint64_t a = memo.row_id("s", us.data(), vs.data(), us.size());
+    CHECK(a != 0);
+    CHECK(memo.row_id("s", us.data(), vs.data(), us.size()) == a);
+    // Element 5 is not among the evenly spaced ones the hash reads (every 7th of 100).
+    us[5] = std::nextafter(us[5], 10.0);
+    const uint64_t b = memo.row_id("s", us.data(), vs.data(), us.size());
+    CHECK((b != 0 && b != a));
+    CHECK(memo.row_id("t", us.data(), vs.data(), us.size()) != b);
+    // Values of a function at a row: the sample list is compared in full too.
+    const MemoFunction f = memo.function("fingerprint");
+    std::vector<uint32_t> who(40);
+    for (size_t i = 0; i < who.size(); ++i)
+        who[i] = static_cast<uint32_t>(2 * i);
+    std::vector<double> values(40, 0.125), out(40);
+    memo.insert(b, f, who.data(), who.size(), values.data());
+    CHECK(memo.find(b, f, who.data(), who.size(), out.data()));
+    CHECK(out == values);
+    who[3] += 1;  // not among the spaced elements either
+    CHECK_FALSE(memo.find(b, f, who.data(), who.size(), out.data()));
+    who[3] -= 1;
+    CHECK_FALSE(memo.find(b, memo.function("another"), who.data(), who.size(), out.data()));
+    CHECK_FALSE(memo.find(a, f, who.data(), who.size(), out.data()));
+}
