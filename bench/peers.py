@@ -111,6 +111,22 @@ class Bench:
         return {"wall": stats(walls), "rss": max(rss), "stages": st, "compute": stats(compute),
                 "out": os.path.join(self.work, "out_" + name)}
 
+    def bake_alone(self, name, job, threads=2, runs=None):
+        """The bake stages alone: `procbake bench bake` in a fresh process per run (the same
+        strips as `procbake bake`, each dropped once baked: no writer thread beside the bake,
+        as Blender's bake call has none). Returns dict of stats: compute, stages."""
+        path = self.job_file(name, job)
+        out = os.path.join(self.work, name + ".bench.json")
+        compute, stages = [], {}
+        for _ in range(runs or self.runs):
+            run([self.cli, "bench", "bake", path, "--threads", str(threads), "--runs", "1", "--json", out])
+            with open(out) as f:
+                r = json.load(f)["runs"][0]
+            compute.append(r["bake_stages_seconds"])
+            for k, v in r["stages"].items():
+                stages.setdefault(k, []).append(v)
+        return {"compute": stats(compute), "stages": {k: stats(v) for k, v in stages.items()}}
+
     def target(self, name, ok, text):
         self.targets.append((name, "**met**" if ok else "**missed**", text))
 
@@ -205,21 +221,23 @@ class Bench:
             total_s.append(w)
         b = stats(bake_s)
         bt = stats(total_s)
-        ours = self.bake("peer_blender", self.peer_job(side))
+        # End to end: `procbake bake` (read, bake with the writer's threads beside it, write).
+        ours_run = self.bake("peer_blender", self.peer_job(side))
+        # Bake stages: alone (bench bake), as Blender's bake call has no writer beside it.
+        ours = self.bake_alone("peer_blender_alone", self.peer_job(side))
         # Cycles evaluates its noise in float32: the fast job is the like-for-like comparison.
         pj = self.peer_job(side)
         pj["precision"] = "fast"
-        ours_fast = self.bake("peer_blender_fast", pj)
+        ours_fast = self.bake_alone("peer_blender_fast", pj)
         px = side * side
         bl_pps = px / b["median"]
         ours_pps = px / ours["compute"]["median"]
-        sd = self.bake("sample_direct_%d" % big, self.sample_job(big, lut=False), runs=1 if big > 4096 else None)
-        sl = self.bake("sample_lut_%d" % big, self.sample_job(big, lut=True), runs=1 if big > 4096 else None)
+        big_runs = 1 if big > 4096 else None
+        sd = self.bake_alone("sample_direct_%d" % big, self.sample_job(big, lut=False), runs=big_runs)
+        sl = self.bake_alone("sample_lut_%d" % big, self.sample_job(big, lut=True), runs=big_runs)
         fj = self.sample_job(big, lut=False)
         fj["precision"] = "fast"
-        sf = self.bake("sample_fast_%d" % big, fj, runs=1 if big > 4096 else None)
-        self.sample_direct = sd
-        self.sample_direct_side = big
+        sf = self.bake_alone("sample_fast_%d" % big, fj, runs=big_runs)
         bpx = big * big
         d_pps, l_pps = bpx / sd["compute"]["median"], bpx / sl["compute"]["median"]
         f_pps = bpx / sf["compute"]["median"]
@@ -227,7 +245,10 @@ class Bench:
             "Blender: `bench/blender_bake.py` (plane, UV image texture, Musgrave fBm detail 5, Noise texture, "
             "Emission, EMIT bake, 1 sample, 2 threads) to %d². procbake: the same recipe as a job "
             "(bilinear texture, fbm material 6 octaves coef 0.5, non-uniform blend with an fbm f2), "
-            "`procbake bake --threads 2`." % side, "",
+            "Bake stages: `procbake bench bake --threads 2` (a fresh process per run: the strips `procbake bake` "
+            "bakes, each dropped once baked, so no writer thread runs beside the bake, as none runs beside "
+            "Blender's bake call); end to end: `procbake bake --threads 2`, whose EXR and PNG writers run beside "
+            "the bake on the same 2 cores (its stages are in the row below)." % side, "",
             "| work | time | pixels/s | ours/theirs |", "|---|---|---|---|",
             "| Blender EMIT bake call, %d² | %s | %.3g | |" % (side, fmt_s(b), bl_pps),
             "| Blender process end to end (start, bake, save PNG) | %s | %.3g | |" % (fmt_s(bt), px / bt["median"]),
@@ -235,13 +256,17 @@ class Bench:
             "| procbake, equivalent job, %d², precision fast (float32, as Cycles), bake stages | %s | %.3g | **%.1f×** |" % (
                 side, fmt_s(ours_fast["compute"]), px / ours_fast["compute"]["median"],
                 px / ours_fast["compute"]["median"] / bl_pps),
+            "| procbake, equivalent job, %d², bake stages inside `procbake bake` (writers beside them) | %s | %.3g | %.1f× |" % (
+                side, fmt_s(ours_run["compute"]), px / ours_run["compute"]["median"],
+                px / ours_run["compute"]["median"] / bl_pps),
             "| procbake, equivalent job, %d², end to end (read, bake, write EXR+PNG16) | %s | %.3g | %.1f× |" % (
-                side, fmt_s(ours["wall"]), px / ours["wall"]["median"], (px / ours["wall"]["median"]) / (px / bt["median"])),
-            "| procbake sample job (4 materials, fractal interpolation), %d², direct | %s | %.3g | **%.1f×** |" % (
+                side, fmt_s(ours_run["wall"]), px / ours_run["wall"]["median"],
+                (px / ours_run["wall"]["median"]) / (px / bt["median"])),
+            "| procbake sample job (4 materials, fractal interpolation), %d², direct, bake stages alone | %s | %.3g | **%.1f×** |" % (
                 big, fmt_s(sd["compute"]), d_pps, d_pps / bl_pps),
-            "| procbake sample job, %d², direct, precision fast | %s | %.3g | **%.1f×** |" % (
+            "| procbake sample job, %d², direct, precision fast, bake stages alone | %s | %.3g | **%.1f×** |" % (
                 big, fmt_s(sf["compute"]), f_pps, f_pps / bl_pps),
-            "| procbake sample job, %d², LUT tiles (512², L = 8) | %s | %.3g | **%.1f×** |" % (
+            "| procbake sample job, %d², LUT tiles (512², L = 8), bake stages alone | %s | %.3g | **%.1f×** |" % (
                 big, fmt_s(sl["compute"]), l_pps, l_pps / bl_pps),
             ""]
         self.target("sample job at %d² direct ≥ 30× Blender's bake throughput" % big, max(d_pps, f_pps) / bl_pps >= 30,
@@ -369,22 +394,22 @@ class Bench:
     def threads(self):
         side = 128 if self.q else 2048
         self.md += ["## Threads: the bake stage, 1 against 2 threads", "",
-                    "`procbake bake --strip-pixels 0`: the whole output in one strip, so the bake stages run "
-                    "with no writer thread beside them.", ""]
+                    "`procbake bench bake` in a fresh process per run: the strips `procbake bake` bakes, each "
+                    "dropped once baked, so the bake stages run with no writer thread beside them.", ""]
         rows = []
         jobs = [("sample, direct", self.sample_job(side, lut=False))]
         if not self.q:
             jobs.append(("sample, LUT tiles", self.sample_job(side, lut=True)))
         pairs = 1 if self.q else max(self.runs, 5)
         for name, job in jobs:
-            # One strip (--strip-pixels 0): the bake stage alone, no writer thread beside it.
-            # 1 and 2 threads interleaved, a ratio per pair: this VM's speed drifts between
-            # runs by more than the thread count changes (a fresh process faults its pages
-            # in at a cost that varies), so only back-to-back pairs compare.
+            # The bake stages alone (bench bake: no writer thread beside them). 1 and 2
+            # threads interleaved, a ratio per pair: this VM's speed drifts between runs by
+            # more than the thread count changes (a fresh process faults its pages in at a
+            # cost that varies), so only back-to-back pairs compare.
             t1, t2, ratios = [], [], []
             for _ in range(pairs):
-                r1 = self.bake("thr1", job, threads=1, runs=1, extra=("--strip-pixels", "0"))
-                r2 = self.bake("thr2", job, threads=2, runs=1, extra=("--strip-pixels", "0"))
+                r1 = self.bake_alone("thr1", job, threads=1, runs=1)
+                r2 = self.bake_alone("thr2", job, threads=2, runs=1)
                 t1.append(r1["compute"]["median"])
                 t2.append(r2["compute"]["median"])
                 ratios.append(t1[-1] / t2[-1])

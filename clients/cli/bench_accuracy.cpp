@@ -527,7 +527,7 @@ int cmd_bench(const std::vector<std::string>& args)
     st.sample = std::string(PROCBAKE_SOURCE_DIR) + "/scripts/sample/job.json";
 #endif
     if (args.empty() || args[0] != "accuracy") {
-        std::fprintf(stderr, "procbake: bench: the only benchmark is \"accuracy\"\n");
+        std::fprintf(stderr, "procbake: bench: the benchmarks are \"bake\", \"noise\" and \"accuracy\"\n");
         return 2;
     }
     bool size_given = false, out_given = false;

@@ -56,6 +56,8 @@ std::string usage_text()
         "  procbake batch MANIFEST.json (--local | --server URL [--token T]) --out DIR [--jobs N] [--force]\n"
         "  procbake compare A.png B.png [--tolerance LSB16]   (exit 1 when max exceeds it)\n"
         "  procbake bench noise [--function fbm] [--octaves 6] [--dims 3] [--size 2048] [--threads 1]\n"
+        "  procbake bench bake JOB.json [--threads N] [--runs K] [--strip-pixels N] [--json FILE]\n"
+        "      (the bake stages alone: the same strips as bake, each dropped once baked, no file written)\n"
         "  procbake bench accuracy [--quick] [--out DIR] [--threads N] [--size PIXELS] [--sample JOB.json] [--job "
         "sample|smooth|labels]\n"
         "  procbake eval FUNCTION X Y [Z] [--param KEY=VALUE ...] [--seed N]\n"
@@ -271,6 +273,74 @@ int cmd_bake(const std::vector<std::string>& args)
         else if (v.contains("message"))
             std::printf(": %s", v["message"].get<std::string>().c_str());
         std::printf("\n");
+    }
+    return kExitOk;
+}
+
+// procbake bench bake: run_job's bake stages alone (bake_strips_only), `runs` times in
+// this process (run 1 on fresh pages, later runs on the buffers earlier strips freed, as
+// a daemon's next job), one line of stage times per run; --json FILE keeps them.
+int cmd_bench_bake(const std::vector<std::string>& args)
+{
+    std::string job_path, json_out;
+    long long threads = std::max(1u, std::thread::hardware_concurrency()), runs = 1;
+    long long strip_pixels = RunOptions{}.stream_strip_pixels;
+    for (size_t i = 0; i < args.size(); ++i) {
+        const bool has_value = i + 1 < args.size();
+        if (args[i] == "--threads" && has_value) {
+            if (!parse_int(args[++i], 1, 256, &threads))
+                return bad_usage("--threads \"" + args[i] + "\": must be an integer in [1, 256]");
+        } else if (args[i] == "--runs" && has_value) {
+            if (!parse_int(args[++i], 1, 100, &runs))
+                return bad_usage("--runs \"" + args[i] + "\": must be an integer in [1, 100]");
+        } else if (args[i] == "--strip-pixels" && has_value) {
+            if (!parse_int(args[++i], 0, int64_t(1) << 32, &strip_pixels))
+                return bad_usage("--strip-pixels \"" + args[i] + "\": must be an integer in [0, 4294967296]");
+        } else if (args[i] == "--json" && has_value)
+            json_out = args[++i];
+        else if (job_path.empty() && args[i].rfind("--", 0) != 0)
+            job_path = args[i];
+        else
+            return bad_usage("bench bake: unexpected argument \"" + args[i] + "\"");
+    }
+    if (job_path.empty())
+        return bad_usage("bench bake: JOB.json is required");
+    auto job = load_job(job_path);
+    if (!job)
+        return fail(job.error());
+    if (Status s = check_job_files(*job); !s)
+        return fail(s.error());
+    RunOptions opt;
+    opt.threads = static_cast<int>(threads);
+    opt.stream_strip_pixels = strip_pixels == 0 ? (int64_t(1) << 40) : strip_pixels;
+    nlohmann::json doc = {{"job", job_path}, {"threads", threads}, {"runs", nlohmann::json::array()}};
+    for (long long k = 0; k < runs; ++k) {
+        auto r = bake_strips_only(*job, opt);
+        if (!r)
+            return fail(r.error());
+        double total = 0;
+        nlohmann::json stages = nlohmann::json::object();
+        std::printf("run %lld:", k + 1);
+        for (const auto& st : r->stages) {
+            stages[st.name] = st.seconds;
+            std::printf(" %s %.3f s", st.name.c_str(), st.seconds);
+            if (st.name != "plan")
+                total += st.seconds;
+        }
+        std::printf("; bake stages %.3f s (%d strips of %d rows, no file written)\n", total, r->strips, r->rows);
+        const EvalCounts& c = r->counts;
+        doc["runs"].push_back(
+            {{"stages", stages},
+             {"bake_stages_seconds", total},
+             {"strips", r->strips},
+             {"strip_rows", r->rows},
+             {"evaluations", {{"samples", c.samples}, {"f2", c.f2}, {"r", c.r}, {"lut_samples", c.lut_samples}}}});
+    }
+    if (!json_out.empty()) {
+        std::ofstream f(json_out, std::ios::binary);
+        f << doc.dump(2) << "\n";
+        if (!f)
+            return fail(Error{ErrorKind::io, "--json", "--json: cannot write " + resolved(json_out)});
     }
     return kExitOk;
 }
@@ -508,6 +578,8 @@ int main(int argc, char** argv)
         return cmd_batch(args);
     if (cmd == "compare")
         return cmd_compare(args);
+    if (cmd == "bench" && !args.empty() && args[0] == "bake")
+        return cmd_bench_bake(std::vector<std::string>(args.begin() + 1, args.end()));
     if (cmd == "bench" && !args.empty() && args[0] == "noise")
         return bench_noise_command(std::vector<std::string>(args.begin() + 1, args.end()));
     if (cmd == "bench")

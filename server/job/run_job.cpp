@@ -49,8 +49,9 @@ struct StripTotals {
 };
 
 // Bakes the output in `strips` strips of `rows` rows into `images`: strip k+1 bakes
-// while a writer thread writes strip k (each file on its own thread).
-Status stream_strips(const PreparedRun& p, const RunOptions& opt, int rows, int strips, ArtifactStream& images,
+// while a writer thread writes strip k (each file on its own thread). With no `images`
+// (bake_strips_only) each strip is dropped once baked and nothing runs beside the bake.
+Status stream_strips(const PreparedRun& p, const RunOptions& opt, int rows, int strips, ArtifactStream* images,
                      StripTotals& t)
 {
     const Job& job = p.measured.job;
@@ -100,16 +101,18 @@ Status stream_strips(const PreparedRun& p, const RunOptions& opt, int rows, int 
         t.error_rows.insert(t.error_rows.end(), strip->lut_error_rows.begin(), strip->lut_error_rows.end());
         for (const auto& st : strip->stages)
             t.stage_s[st.name] += st.seconds;
+        if (!images)
+            continue;  // the strip's buffers are freed here, for the next strip to reuse
         writing = std::move(*strip);
         writer = std::thread([&, y0, y1] {
             // Nothing escapes this thread: an exception becomes write_status.
             auto t0 = Clock::now();
             try {
                 write_status =
-                    images.write_rows(y0, y1,
-                                      {plane_of(writing, 0).pixels.data(), plane_of(writing, 1).pixels.data(),
-                                       plane_of(writing, 2).pixels.data()},
-                                      true);
+                    images->write_rows(y0, y1,
+                                       {plane_of(writing, 0).pixels.data(), plane_of(writing, 1).pixels.data(),
+                                        plane_of(writing, 2).pixels.data()},
+                                       true);
             } catch (const std::exception& e) {
                 write_status = Error{ErrorKind::internal, "out", std::string("writing strip: ") + e.what()};
             }
@@ -118,6 +121,34 @@ Status stream_strips(const PreparedRun& p, const RunOptions& opt, int rows, int 
     }
     join_writer();
     return write_status;
+}
+
+// Rows per strip of the job's streamed bake. Normals re-evaluate one row of heights on
+// each side of a strip boundary: at least 64 rows a strip keeps that under 3% of the
+// work (unless a test asks for less).
+int strip_rows_of(const Plan& plan, const RunOptions& opt)
+{
+    int rows = stream_strip_rows(plan.out_w, opt.stream_strip_pixels);
+    if (plan.eval_normal && opt.stream_strip_pixels >= (int64_t(1) << 20))
+        rows = std::max(rows, 64);
+    return rows;
+}
+
+// Stage times of a streamed bake: the strips' added to the one-pixel bake's (whose tiles
+// the strips reused), then the stages only the strips ran.
+std::vector<StageTime> strip_stages(const std::vector<StageTime>& measured, StripTotals& t)
+{
+    std::vector<StageTime> stages = measured;
+    for (auto& st : stages) {
+        auto it = t.stage_s.find(st.name);
+        if (it != t.stage_s.end()) {
+            st.seconds += it->second;
+            t.stage_s.erase(it);
+        }
+    }
+    for (const auto& [name, seconds] : t.stage_s)
+        stages.push_back({name, seconds});
+    return stages;
 }
 
 // A bake of the output's first pixel only (the measured bake, the deferred LUT error's
@@ -253,18 +284,14 @@ Result<RunResult> run_job(const Job& job_in, const std::string& out_dir, const R
     if (Status s = open_image_stream(*p, out_dir, {r.plan.has_alpha ? 4 : 3, 1, 3}, images); !s)
         return s.error();
     const bool keep_refined = job.outputs.pov;
-    // Normals re-evaluate one row of heights on each side of a strip boundary: at least
-    // 64 rows a strip keeps that under 3% of the work (unless a test asks for less).
-    int rows = stream_strip_rows(out_w, opt.stream_strip_pixels);
-    if (r.plan.eval_normal && opt.stream_strip_pixels >= (int64_t(1) << 20))
-        rows = std::max(rows, 64);
+    const int rows = strip_rows_of(r.plan, opt);
     // A job with no image to write (e.g. only `luts`) bakes no strip at all: the LUTs,
     // offsets and accuracy came from the one-pixel bake.
     const int strips = images.size() == 0 && !keep_refined ? 0 : (out_h + rows - 1) / rows;
     StripTotals t;
     t.counts = strips == 0 ? r.counts : EvalCounts{};
     t.counts.material.resize(job.materials.size(), 0);
-    if (Status s = stream_strips(*p, opt, rows, strips, images, t); !s)
+    if (Status s = stream_strips(*p, opt, rows, strips, &images, t); !s)
         return s.error();
     if (Status s = finish_lut_error(*p, opt, strips, t.error_rows); !s)
         return s.error();
@@ -275,18 +302,8 @@ Result<RunResult> run_job(const Job& job_in, const std::string& out_dir, const R
         return committed.error();
 
     // Counts are the strips' (with normals they include the one-row height apron each
-    // strip boundary re-evaluates); stage times add the strips' to the one-pixel bake's
-    // (whose tiles the strips reused).
-    std::vector<StageTime> stages = r.stages;
-    for (auto& st : stages) {
-        auto it = t.stage_s.find(st.name);
-        if (it != t.stage_s.end()) {
-            st.seconds += it->second;
-            t.stage_s.erase(it);
-        }
-    }
-    for (const auto& [name, seconds] : t.stage_s)
-        stages.push_back({name, seconds});
+    // strip boundary re-evaluates).
+    std::vector<StageTime> stages = strip_stages(r.stages, t);
     RunOptions wo = opt;
     const unsigned formats = resolved_formats(job.output, out_w, out_h);
     wo.report_extra["streaming"] = {{"strips", strips},
@@ -300,6 +317,25 @@ Result<RunResult> run_job(const Job& job_in, const std::string& out_dir, const R
         wo.report_extra["streaming"]["formats"].push_back("png");
     const EvalCounts counts = t.counts;
     return finish_run(*p, images, counts, std::move(stages), out_dir, wo, t.wait_s);
+}
+
+Result<StripBake> bake_strips_only(const Job& job_in, const RunOptions& opt)
+{
+    auto p = prepare_run(job_in, opt, true);
+    if (!p)
+        return p.error();
+    const BakeResult& r = p->measured.result;
+    StripBake out;
+    out.rows = strip_rows_of(r.plan, opt);
+    out.strips = (r.plan.out_h + out.rows - 1) / out.rows;
+    out.read_s = p->inputs.read_s;
+    StripTotals t;
+    t.counts.material.resize(p->measured.job.materials.size(), 0);
+    if (Status s = stream_strips(*p, opt, out.rows, out.strips, nullptr, t); !s)
+        return s.error();
+    out.counts = t.counts;
+    out.stages = strip_stages(r.stages, t);
+    return out;
 }
 
 Result<RunResult> write_run_artifacts(const MeasuredBake& m, const JobInputs& ji, const std::string& out_dir,

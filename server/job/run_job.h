@@ -67,6 +67,22 @@ struct RunResult {
 /// report.json "streaming" says how (strips, rows, formats, writer time).
 Result<RunResult> run_job(const Job& job, const std::string& out_dir, const RunOptions& opt);
 
+/// What bake_strips_only measured: run_job's stage times (report.json "stages", without
+/// "write") and evaluation counts, and how the output was split.
+struct StripBake {
+    std::vector<StageTime> stages;
+    EvalCounts counts;
+    int strips = 0, rows = 0;
+    double read_s = 0;
+};
+
+/// The bake stages of run_job alone (`procbake bench bake`): prepare_run and the same
+/// strips with the same options, each strip dropped once baked, so no file is opened and
+/// no writer runs beside the bake; a strip's freed buffers serve the next (buffer.h).
+/// Every strip is baked, even for a job whose outputs need none. The pixels are those
+/// run_job writes; the deferred whole-pixel LUT error is measured but not kept.
+Result<StripBake> bake_strips_only(const Job& job, const RunOptions& opt);
+
 /// Rows per strip of a streamed bake of an out_w-wide output: about strip_pixels pixels,
 /// a multiple of 16 rows (EXR ZIP line blocks), at least 16.
 int stream_strip_rows(int out_w, int64_t strip_pixels);

@@ -51,6 +51,30 @@ def main():
             check(report["job"]["texture"] == "texture.png", "report must not reveal folders")
         check(digests[1] == digests[2] == digests[8], "artifacts differ between thread counts")
 
+        # bench bake: the strips `bake` bakes (the same evaluations as t1's report), timed,
+        # and no artifact written anywhere.
+        bench_dir = os.path.join(tmp, "bench")
+        os.makedirs(bench_dir)
+        bj = os.path.join(bench_dir, "bench.json")
+        r = subprocess.run([exe, "bench", "bake", job, "--threads", "2", "--runs", "2", "--json", bj],
+                           capture_output=True, text=True, timeout=300, cwd=bench_dir)
+        check(r.returncode == 0, f"bench bake exit {r.returncode}: {r.stderr}")
+        check(os.listdir(bench_dir) == ["bench.json"], f"bench bake wrote files: {os.listdir(bench_dir)}")
+        with open(os.path.join(tmp, "t1", "report.json")) as f:
+            ev = json.load(f)["evaluations"]
+        with open(bj) as f:
+            runs = json.load(f)["runs"]
+        check(len(runs) == 2 and r.stdout.count("bake stages") == 2, f"bench bake runs: {r.stdout!r}")
+        for run in runs:
+            got = run["evaluations"]
+            check(all(got[k] == ev[k] for k in ("samples", "f2", "r", "lut_samples")),
+                  f"bench bake evaluated {got}, bake {ev}")
+            check("refine" in run["stages"] and "write" not in run["stages"], f"bench bake stages {run['stages']}")
+            check(abs(run["bake_stages_seconds"] - sum(v for k, v in run["stages"].items() if k != "plan")) < 1e-9,
+                  "bake stages must be the sum of the stages but plan")
+        r = subprocess.run([exe, "bench", "bake", job, "--runs", "0"], capture_output=True, text=True)
+        check(r.returncode == 2 and '--runs "0": must be an integer in [1, 100]' in r.stderr, f"--runs 0: {r.stderr!r}")
+
         # Bad input: exit code 2 and a message naming the field, value and allowed values.
         bad = os.path.join(tmp, "bad.json")
         cases = [
