@@ -269,11 +269,51 @@ class Bench:
             "| procbake sample job, %d², LUT tiles (512², L = 8), bake stages alone | %s | %.3g | **%.1f×** |" % (
                 big, fmt_s(sl["compute"]), l_pps, l_pps / bl_pps),
             ""]
+        self.end_to_end_floor(side, bt, ours)
         self.target("sample job at %d² direct ≥ 30× Blender's bake throughput" % big, max(d_pps, f_pps) / bl_pps >= 30,
                     "%.1f× exact, %.1f× precision fast (%.3g and %.3g vs %.3g pixels/s)" % (
                         d_pps / bl_pps, f_pps / bl_pps, d_pps, f_pps, bl_pps))
         self.target("sample job at %d² with LUTs ≥ 200× Blender" % big, l_pps / bl_pps >= 200,
                     "%.1f× (%.3g pixels/s)" % (l_pps / bl_pps, l_pps))
+
+    def end_to_end_floor(self, side, blender_total, ours):
+        """What `procbake bake` of the Blender-equivalent job cannot go below on this machine:
+        the process start, and the writing, whose bytes are artifacts (fixed compression
+        levels): the 16-bit PNG is one zlib stream (one thread), the EXR's ZIP blocks run on
+        OpenEXR's pool. Measured here: `procbake --version` (start and exit), and the
+        writer's busy time of bakes asking for one format each (report.json "streaming")."""
+        starts = [run([self.cli, "--version"])[0] for _ in range(max(3, self.runs))]
+        libs = len([l for l in run(["ldd", self.cli])[2].splitlines() if "=>" in l])
+        busy = {}
+        for fmt in ("png", "exr"):
+            j = self.peer_job(side)
+            j["output"]["formats"] = [fmt]
+            vals = []
+            for _ in range(self.runs):
+                r = self.bake("peer_floor_" + fmt, j, runs=1)
+                with open(os.path.join(r["out"], "report.json")) as f:
+                    vals.append(json.load(f)["streaming"]["writer_busy_seconds"])
+            busy[fmt] = stats(vals)
+        start = stats(starts)
+        bake_cpu = 2 * ours["compute"]["median"]  # 2 threads busy for the bake stages' wall time
+        png, exr = busy["png"]["median"], busy["exr"]["median"]
+        floor = start["median"] + max(png, (bake_cpu + png + exr) / 2)
+        budget = blender_total["median"] / 10
+        self.md += [
+            "What end to end cannot go below here (issue 17's ≥ 10× asks for ≤ %.3f s): the process start, and "
+            "the writing, whose bytes are artifacts (their compression levels stay): the 16-bit PNG is one zlib "
+            "stream, so one thread; the EXR's ZIP blocks run on OpenEXR's pool. Floor = start + max(PNG, "
+            "(bake CPU + PNG + EXR) / 2 cores), every overlap assumed perfect." % budget, "",
+            "| part | time |", "|---|---|",
+            "| process start and exit (`procbake --version`: %d shared libraries, most of them OpenImageIO's "
+            "dependencies, bound at load) | %s |" % (libs, fmt_s(start)),
+            "| 16-bit PNG, written alone (writer busy, `output.formats` [\"png\"]) | %s |" % fmt_s(busy["png"]),
+            "| EXR half, written alone (writer busy, [\"exr\"]) | %s |" % fmt_s(busy["exr"]),
+            "| bake stages, CPU (2 × their time alone on 2 threads) | %.3f s |" % bake_cpu,
+            "| **floor of end to end** | **%.3f s**: at most %.1f× Blender's end to end |" % (
+                floor, blender_total["median"] / floor),
+            ""]
+        self.e2e_floor = (floor, blender_total["median"] / floor)
 
     # --- 3. POV-Ray: our verify.pov at 2048² against our bake of the same job ---------
     def povray(self):

@@ -327,7 +327,7 @@ int cmd_bench_bake(const std::vector<std::string>& args)
             if (st.name != "plan")
                 total += st.seconds;
         }
-        std::printf("; bake stages %.3f s (%d strips of %d rows, no file written)\n", total, r->strips, r->rows);
+        std::printf("; bake stages %.3f s (%d strip(s) of %d rows, no file written)\n", total, r->strips, r->rows);
         const EvalCounts& c = r->counts;
         doc["runs"].push_back(
             {{"stages", stages},

@@ -247,6 +247,22 @@ def sample_matches_local(cli, src, tmp, front):
     print("container: %d artifacts equal to the local bake, verify %s" % (compared, v.get("status")))
 
 
+def clear_leftovers(docker):
+    """What an earlier run that was killed before its `finally` left behind (its containers,
+    images and their layers: vfs copies every layer whole, so a long-lived machine's disk
+    fills), and the build cache beyond its bound. Only this test's own names."""
+    q = subprocess.run([docker, "ps", "-aq", "--filter", "name=procbake-test-"], capture_output=True, text=True,
+                       timeout=120)
+    for cid in q.stdout.split():
+        subprocess.run([docker, "rm", "-f", "-v", cid], capture_output=True, timeout=120)
+    for ref in ("procbake-test", "procbake-nginx-test"):
+        q = subprocess.run([docker, "images", "-q", ref], capture_output=True, text=True, timeout=120)
+        for iid in sorted(set(q.stdout.split())):
+            subprocess.run([docker, "rmi", "-f", iid], capture_output=True, timeout=300)
+    subprocess.run([docker, "image", "prune", "-f"], capture_output=True, timeout=300)
+    subprocess.run([docker, "builder", "prune", "-f", "--keep-storage", "12GB"], capture_output=True, timeout=300)
+
+
 def main():
     cli, src = os.path.abspath(sys.argv[1]), os.path.abspath(sys.argv[2])
     docker = docker_cli()
@@ -262,6 +278,7 @@ def main():
         if not daemon_up(docker):
             dockerd = start_dockerd(docker, tmp)
             print("dockerd started by the test")
+        clear_leftovers(docker)
         ensure_base(docker, tmp)
 
         ctx = os.path.join(tmp, "context.tar")
