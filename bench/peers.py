@@ -58,6 +58,16 @@ def fmt_s(st):
     return "%.3f s (%.3f–%.3f)" % (st["median"], st["min"], st["max"])
 
 
+def blender_equivalent_job(side):
+    """bench/blender_bake.py's recipe as a job (also profiled by bench/profile.py)."""
+    return {"texture": "texture.png", "colorspace": "srgb", "output": {"width": side, "height": side},
+            "interpolation": {"mode": "bilinear", "wrap": "clamp"},
+            "materials": [{"function": "fbm", "octaves": 6, "H": 1.0, "lacunarity": 2.0, "scale": 0.25,
+                           "coef": 0.5}],
+            "blend": {"mode": "nonuniform", "f2": {"function": "fbm", "octaves": 3, "H": 1.0, "scale": 0.0625}},
+            "outputs": ["refined"], "seed": 7}
+
+
 class Bench:
     def __init__(self, args):
         self.a = args
@@ -194,12 +204,7 @@ class Bench:
 
     # --- 2. Blender: equivalent material, Cycles EMIT bake --------------------------
     def peer_job(self, side):
-        return {"texture": "texture.png", "colorspace": "srgb", "output": {"width": side, "height": side},
-                "interpolation": {"mode": "bilinear", "wrap": "clamp"},
-                "materials": [{"function": "fbm", "octaves": 6, "H": 1.0, "lacunarity": 2.0, "scale": 0.25,
-                               "coef": 0.5}],
-                "blend": {"mode": "nonuniform", "f2": {"function": "fbm", "octaves": 3, "H": 1.0, "scale": 0.0625}},
-                "outputs": ["refined"], "seed": 7}
+        return blender_equivalent_job(side)
 
     def blender(self):
         self.md += ["## Blender 3.4.1 (headless Cycles, CPU): texture × Musgrave fBm × Noise", ""]

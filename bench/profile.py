@@ -1,7 +1,7 @@
 #!/usr/bin/env python3
 """Where the time goes (issue 17, item 1): the sample job at 2048², direct (exact and
-precision fast) and with LUT tiles, one thread, profiled with Linux perf, into a section of
-docs/performance.md.
+precision fast) and with LUT tiles, and the Blender-equivalent job (bench/peers.py), one
+thread, profiled with Linux perf, into a section of docs/performance.md.
 
   bench/profile.py --build BUILD [--out docs/performance.md] [--size 2048] [--work DIR]
 
@@ -24,6 +24,8 @@ import shutil
 import subprocess
 import sys
 import tempfile
+
+from peers import blender_equivalent_job  # noqa: E402 (bench/, beside this script)
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 SAMPLE = os.path.join(ROOT, "scripts", "sample")
@@ -113,8 +115,8 @@ class Profiler:
         with open(os.path.join(SAMPLE, "job.json")) as f:
             self.sample = json.load(f)
 
-    def job(self, name, lut, precision):
-        j = copy.deepcopy(self.sample)
+    def job(self, name, lut, precision, base=None):
+        j = copy.deepcopy(base or self.sample)
         j["output"] = {"width": self.a.size, "height": self.a.size}
         if not lut:
             j.pop("lut", None)
@@ -125,8 +127,8 @@ class Profiler:
             json.dump(j, f)
         return path
 
-    def profile(self, title, name, lut, precision):
-        job = self.job(name, lut, precision)
+    def profile(self, title, name, lut, precision, base=None):
+        job = self.job(name, lut, precision, base)
         out = os.path.join(self.work, "out-" + name)
         data = os.path.join(self.work, name + ".perf")
         cmd = ["perf", "record", "-q", "-e", "cpu-clock", "-F", str(HZ), "--call-graph", "dwarf,16384", "-o", data,
@@ -142,7 +144,8 @@ class Profiler:
     def section(self, runs):
         px = self.a.size * self.a.size
         md = [BEGIN, "## Where the time goes (profile)", "",
-              "`bench/profile.py` (run by `scripts/performance.sh`) on %s: the sample job at %d², one thread, "
+              "`bench/profile.py` (run by `scripts/performance.sh`) on %s: the sample job and the "
+              "Blender-equivalent job (bench/peers.py) at %d², one thread, "
               "`--strip-pixels 0`, under `perf record -e cpu-clock -F %d --call-graph dwarf` (CPU-time samples; "
               "this VM has no hardware counters and valgrind cannot run the binary, see the script). Shares are of "
               "the process's CPU time; ms are samples / %d Hz. Load average (1, 5, 15 min) when it began: %s (other "
@@ -216,8 +219,11 @@ def main():
         print("profile: perf is not installed (scripts/deps.sh installs linux-perf)", file=sys.stderr)
         return 1
     p = Profiler(a)
+    blender = blender_equivalent_job(a.size)
     runs = [p.profile("direct, exact", "direct", False, "exact"), p.profile("direct, fast", "fast", False, "fast"),
-            p.profile("LUT tiles", "lut", True, "exact")]
+            p.profile("LUT tiles", "lut", True, "exact"),
+            p.profile("Blender-equivalent, exact", "blender", False, "exact", blender),
+            p.profile("Blender-equivalent, fast", "blender_fast", False, "fast", blender)]
     section = p.section(runs)
     splice(a.out, section)
     print("\n".join(section))
