@@ -116,9 +116,17 @@ struct BitWriter {
 void huffman_zlib(const uint8_t* data, size_t n, std::string& out)
 {
     // Literal/length alphabet 0..256 (256: end of block); HLIT = 257, one distance code.
-    std::vector<uint64_t> freq(257, 0);
-    for (size_t i = 0; i < n; ++i)
-        ++freq[data[i]];
+    // Four counts per byte value, summed after: a run of equal bytes would otherwise wait on
+    // its own previous increment.
+    std::vector<uint64_t> freq(257, 0), part(4 * 256, 0);
+    size_t i4 = 0;
+    for (; i4 + 4 <= n; i4 += 4)
+        for (size_t k = 0; k < 4; ++k)
+            ++part[256 * k + data[i4 + k]];
+    for (; i4 < n; ++i4)
+        ++part[data[i4]];
+    for (size_t s = 0; s < 256; ++s)
+        freq[s] = part[s] + part[256 + s] + part[512 + s] + part[768 + s];
     freq[256] = 1;
     const std::vector<int> len = code_lengths(freq, 15);
     const std::vector<uint32_t> code = canonical_codes(len);
@@ -157,7 +165,20 @@ void huffman_zlib(const uint8_t* data, size_t n, std::string& out)
         w.put(static_cast<uint32_t>(cl_len[kOrder[i]]), 3);
     for (int l : seq)
         w.put(cl_code[l], cl_len[l]);
-    for (size_t i = 0; i < n; ++i)
+    // The literals two at a time (≤ 30 bits) between flushes: the writer holds < 32 bits.
+    uint32_t sym[256];
+    for (int s = 0; s < 256; ++s)
+        sym[s] = code[s] | static_cast<uint32_t>(len[s]) << 16;
+    size_t i = 0;
+    for (; i + 2 <= n; i += 2) {
+        const uint32_t a = sym[data[i]], b = sym[data[i + 1]];
+        w.acc |= static_cast<uint64_t>(a & 0xffff) << w.n;
+        w.n += static_cast<int>(a >> 16);
+        w.acc |= static_cast<uint64_t>(b & 0xffff) << w.n;
+        w.n += static_cast<int>(b >> 16);
+        w.put(0, 0);  // writes 4 bytes when 32 bits are held
+    }
+    for (; i < n; ++i)
         w.put(code[data[i]], len[data[i]]);
     w.put(code[256], len[256]);
     w.flush();

@@ -422,9 +422,14 @@ size_t colour_channels(int channels)
 void png_codes8(const float* src, size_t n, int channels, ColorSpace colorspace, uint8_t* out)
 {
     const size_t nc = static_cast<size_t>(channels), cc = colour_channels(channels);
-    const bool srgb = colorspace == ColorSpace::srgb;
-    for (size_t i = 0; i < n; ++i)
-        out[i] = srgb && i % nc < cc ? srgb8_code(src[i]) : static_cast<uint8_t>(quantize(src[i], 255.0));
+    if (colorspace != ColorSpace::srgb) {
+        for (size_t i = 0; i < n; ++i)
+            out[i] = static_cast<uint8_t>(quantize(src[i], 255.0));
+        return;
+    }
+    srgb8_codes(src, n, out);
+    for (size_t i = cc; cc < nc && i < n; i += nc)  // alpha stays linear
+        out[i] = static_cast<uint8_t>(quantize(src[i], 255.0));
 }
 
 void png_codes16(const float* src, size_t n, int channels, ColorSpace colorspace, uint16_t* out)

@@ -89,4 +89,11 @@ uint8_t srgb8_code(float v)
     return srgb8_thresholds().code(v);
 }
 
+void srgb8_codes(const float* src, size_t n, uint8_t* out)
+{
+    const Srgb8Thresholds& t = srgb8_thresholds();  // once, not per value
+    for (size_t i = 0; i < n; ++i)
+        out[i] = t.code(src[i]);
+}
+
 }  // namespace procbake

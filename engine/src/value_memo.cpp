@@ -1,6 +1,7 @@
 // The value memo of previews (engine/value_memo.h) and the function fingerprints that key it.
 #include "engine/value_memo.h"
 
+#include <algorithm>
 #include <cstring>
 #include <iterator>
 
@@ -162,16 +163,16 @@ uint64_t memo_row(const MemoUse* use, const Plan& plan, bool has_height, const d
 ValueMemo::ValueMemo(int64_t max_bytes, int max_entries)
     : max_bytes_(max_bytes < 0 ? 0 : max_bytes), max_entries_(max_entries < 1 ? 1 : max_entries)
 {
+    if (max_bytes_ > 0)
+        index_.reserve(static_cast<size_t>(std::min(max_entries_, 1 << 16)));
 }
 
-std::shared_ptr<const ValueMemo::Entry> ValueMemo::lookup(uint64_t hash, bool count)
+std::shared_ptr<const ValueMemo::Entry> ValueMemo::lookup(uint64_t hash)
 {
     std::lock_guard<std::mutex> lock(mu_);
     auto it = index_.find(hash);
-    if (it == index_.end()) {
-        misses_ += count;
+    if (it == index_.end())
         return nullptr;
-    }
     lru_.splice(lru_.begin(), lru_, it->second);
     return *it->second;
 }
@@ -227,9 +228,9 @@ uint64_t ValueMemo::row_id(const std::string& scope, const double* us, const dou
     uint64_t h = hash_bytes(0x726f77, scope.data(), scope.size());
     h = hash_spaced(h, us, count);
     h = hash_spaced(h, vs, count);
-    if (auto e = lookup(h, false); e && e->is_row && e->scope == scope && e->points.size() == 2 * count &&
-                                   std::memcmp(e->points.data(), us, count * sizeof(double)) == 0 &&
-                                   std::memcmp(e->points.data() + count, vs, count * sizeof(double)) == 0)
+    if (auto e = lookup(h); e && e->is_row && e->scope == scope && e->points.size() == 2 * count &&
+                            std::memcmp(e->points.data(), us, count * sizeof(double)) == 0 &&
+                            std::memcmp(e->points.data() + count, vs, count * sizeof(double)) == 0)
         return e->row;
     auto e = std::make_shared<Entry>();
     e->hash = h;
@@ -251,19 +252,21 @@ bool ValueMemo::find(uint64_t row, const MemoFunction& f, const uint32_t* who, s
 {
     if (row == 0 || !f.bytes)
         return false;
-    auto e = lookup(function_hash(row, f, who, k), true);
+    const uint64_t h = function_hash(row, f, who, k);
+    // One lock for the whole look-up (compare and copy included): previews run at once,
+    // and a shared_ptr copy per look-up would bounce its count between their cores.
+    std::lock_guard<std::mutex> lock(mu_);
+    auto it = index_.find(h);
+    const Entry* e = it == index_.end() ? nullptr : it->second->get();
     const bool hit =
         e && !e->is_row && e->row == row && e->values.size() == k && e->function == f.bytes &&
         (who ? e->who.size() == k && std::memcmp(e->who.data(), who, k * sizeof(uint32_t)) == 0 : e->who.empty());
     if (!hit) {
-        if (e) {
-            std::lock_guard<std::mutex> lock(mu_);
-            ++misses_;
-        }
+        ++misses_;
         return false;
     }
+    lru_.splice(lru_.begin(), lru_, it->second);
     std::memcpy(out, e->values.data(), k * sizeof(double));
-    std::lock_guard<std::mutex> lock(mu_);
     ++hits_;
     return true;
 }

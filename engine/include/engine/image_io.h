@@ -126,5 +126,7 @@ void png_codes16(const float* src, size_t n, int channels, ColorSpace colorspace
 /// exactly (NaN: 0), from a table of the 255 steps (no pow per value; engine/src/srgb8.cpp).
 /// Threads: any.
 uint8_t srgb8_code(float v);
+/// srgb8_code of src[0..n) into out[0..n) (a row at a time: previews convert 0.8 M values).
+void srgb8_codes(const float* src, size_t n, uint8_t* out);
 
 }  // namespace procbake

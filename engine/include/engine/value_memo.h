@@ -76,7 +76,7 @@ private:
         int64_t bytes = 0;
     };
     using Lru = std::list<std::shared_ptr<const Entry>>;
-    std::shared_ptr<const Entry> lookup(uint64_t hash, bool count);
+    std::shared_ptr<const Entry> lookup(uint64_t hash);  ///< rows
     void keep(std::shared_ptr<Entry> e);
 
     const int64_t max_bytes_;
