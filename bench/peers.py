@@ -576,13 +576,25 @@ class Bench:
                   ("identical requests", [self._multipart(base, texture)] * n)]
         proc, port = self._daemon()
         rows = []
+
+        def memo_counts():  # the value memo's function look-ups so far (/metrics)
+            c = http.client.HTTPConnection("127.0.0.1", port, timeout=10)
+            c.request("GET", "/metrics")
+            text = c.getresponse().read().decode()
+            c.close()
+            got = {l.split("} ")[0]: int(l.split("} ")[1]) for l in text.splitlines()
+                   if l.startswith("procbake_preview_value_cache_total{")}
+            return [got.get('procbake_preview_value_cache_total{result="%s"' % r, 0) for r in ("hit", "miss")]
+
         try:
             self._preview_round(proc, port, [self._multipart(base, texture)], 1)  # warm-up: tiles built once
             for name, bodies in rounds:
+                m0 = memo_counts()
                 lat, span, cpu = self._preview_round(proc, port, bodies, clients)
+                m1 = memo_counts()
                 p50 = lat[len(lat) // 2]
                 p99 = lat[min(len(lat) - 1, int(round(0.99 * (len(lat) - 1))))]
-                rows.append((name, lat, span, cpu, p50, p99))
+                rows.append((name, lat, span, cpu, p50, p99, m1[0] - m0[0], m1[1] - m0[1]))
         finally:
             proc.terminate()
             proc.wait(timeout=10)
@@ -592,15 +604,20 @@ class Bench:
                     "coef or `blend.f2.H` to a value no other request uses (each is baked and encoded). Identical "
                     "requests: the same request every time, answered from the daemon's response cache after the "
                     "warm-up (the bytes of that first answer). CPU per preview: the daemon's CPU time over the "
-                    "round / requests (load on the shared machine stretches latency more than this)."
+                    "round / requests (load on the shared machine stretches latency more than this). Value memo: "
+                    "the function look-ups of the round answered from the daemon's memo of function values at "
+                    "preview rows / evaluated (`procbake_preview_value_cache_total`, preview-value-cache-mb): a coef "
+                    "move evaluates no function, an f2.H move f2 only."
                     % (side, clients, per_client), "",
-                    "| requests | kind | p50 | p99 | max | throughput | CPU per preview |", "|---|---|---|---|---|---|---|"]
-        for name, lat, span, cpu, p50, p99 in rows:
-            self.md.append("| %d | %s | %.1f ms | %.1f ms | %.1f ms | %.1f previews/s | %.1f ms |" % (
-                len(lat), name, p50 * 1e3, p99 * 1e3, lat[-1] * 1e3, len(lat) / span, cpu * 1e3 / len(lat)))
+                    "| requests | kind | p50 | p99 | max | throughput | CPU per preview | value memo hits / misses |",
+                    "|---|---|---|---|---|---|---|---|"]
+        for name, lat, span, cpu, p50, p99, hits, misses in rows:
+            self.md.append("| %d | %s | %.1f ms | %.1f ms | %.1f ms | %.1f previews/s | %.1f ms | %d / %d |" % (
+                len(lat), name, p50 * 1e3, p99 * 1e3, lat[-1] * 1e3, len(lat) / span, cpu * 1e3 / len(lat), hits,
+                misses))
         self.md.append("")
         if not self.q:
-            _, _, _, cpu, p50, p99 = rows[0]
+            _, _, _, cpu, p50, p99, _, _ = rows[0]
             self.target("preview 512² p50 < 50 ms and p99 < 150 ms with 4 clients", p50 < 0.05 and p99 < 0.15,
                         "slider moves: p50 %.1f ms, p99 %.1f ms, %.1f ms CPU per preview" % (
                             p50 * 1e3, p99 * 1e3, cpu * 1e3 / n))
