@@ -48,9 +48,14 @@ uint64_t hash_spaced(uint64_t h, const T* a, size_t n)
     return hash_bytes(h, a + n - 1, sizeof(T));
 }
 
+// What an entry counts against the byte bound: its arrays and a fixed 256 bytes for the
+// entry, its list and index nodes and allocator headers (so many small entries are bounded
+// too). The interned fingerprints (~4 KB per function) are shared and not counted.
+constexpr size_t kEntryOverhead = 256;
+
 int64_t payload_bytes(size_t doubles, size_t words, size_t chars)
 {
-    return static_cast<int64_t>(doubles * sizeof(double) + words * sizeof(uint32_t) + chars);
+    return static_cast<int64_t>(doubles * sizeof(double) + words * sizeof(uint32_t) + chars + kEntryOverhead);
 }
 
 uint64_t function_hash(uint64_t row, const MemoFunction& f, const uint32_t* who, size_t k)
