@@ -83,10 +83,10 @@ void fractal_reweight(const Context& cx, const Sources& src, Counters& cnt, size
 {
     const Plan& plan = *cx.plan;
     const InterpSpec& is = cx.job->interpolation;
-    rs.R.resize(4 * count);
     const MemoFunction* key = row ? &cx.memo->keys.r : nullptr;  // engine/value_memo.h
-    if (key && cx.memo->memo->find(row, *key, nullptr, 4 * count, rs.R.data()))
-        return fractal_weights_row(rs.w.data(), rs.R.data(), count, is.r_min, is.amplitude);
+    if (auto hit = key ? cx.memo->memo->find(row, *key, nullptr, 4 * count) : nullptr)
+        return fractal_weights_row(rs.w.data(), hit->data(), count, is.r_min, is.amplitude);
+    rs.R.resize(4 * count);
     rs.qx.resize(4 * count);
     rs.qy.resize(4 * count);
     for (size_t i = 0; i < count; ++i) {
@@ -170,13 +170,13 @@ void evaluate_for(const Context& cx, Counters& cnt, const Pattern& p, const LutT
     const size_t k = who.size();
     if (k == 0)
         return;
-    rs.val.resize(k);
     dst.resize(count);
-    if (key && cx.memo->memo->find(row, *key, who.data(), k, rs.val.data())) {
+    if (auto hit = key ? cx.memo->memo->find(row, *key, who.data(), k) : nullptr) {
         for (size_t j = 0; j < k; ++j)
-            dst[who[j]] = rs.val[j];
+            dst[who[j]] = (*hit)[j];
         return;
     }
+    rs.val.resize(k);
     rs.qx.resize(k);
     rs.qy.resize(k);
     rs.qz.resize(k);

@@ -253,14 +253,13 @@ uint64_t ValueMemo::row_id(const std::string& scope, const double* us, const dou
     return id;
 }
 
-bool ValueMemo::find(uint64_t row, const MemoFunction& f, const uint32_t* who, size_t k, double* out)
+std::shared_ptr<const std::vector<double>> ValueMemo::find(uint64_t row, const MemoFunction& f, const uint32_t* who,
+                                                           size_t k)
 {
     if (row == 0 || !f.bytes)
-        return false;
+        return nullptr;
     const uint64_t h = function_hash(row, f, who, k);
-    // One lock for the whole look-up (compare and copy included): previews run at once,
-    // and a shared_ptr copy per look-up would bounce its count between their cores.
-    std::lock_guard<std::mutex> lock(mu_);
+    std::lock_guard<std::mutex> lock(mu_);  // for the compare too: entries leave only under it
     auto it = index_.find(h);
     const Entry* e = it == index_.end() ? nullptr : it->second->get();
     const bool hit =
@@ -268,12 +267,13 @@ bool ValueMemo::find(uint64_t row, const MemoFunction& f, const uint32_t* who, s
         (who ? e->who.size() == k && std::memcmp(e->who.data(), who, k * sizeof(uint32_t)) == 0 : e->who.empty());
     if (!hit) {
         ++misses_;
-        return false;
+        return nullptr;
     }
     lru_.splice(lru_.begin(), lru_, it->second);
-    std::memcpy(out, e->values.data(), k * sizeof(double));
     ++hits_;
-    return true;
+    // The values, not copied: the caller reads them where they are (a row's R values are
+    // 16 KB), the entry kept alive by the pointer even if it is evicted meanwhile.
+    return std::shared_ptr<const std::vector<double>>(*it->second, &e->values);
 }
 
 void ValueMemo::insert(uint64_t row, const MemoFunction& f, const uint32_t* who, size_t k, const double* values)

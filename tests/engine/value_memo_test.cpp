@@ -196,13 +196,23 @@ TEST_CASE("a row's id needs the very points: a change the hash does not see is a
     std::vector<uint32_t> who(40);
     for (size_t i = 0; i < who.size(); ++i)
         who[i] = static_cast<uint32_t>(2 * i);
-    std::vector<double> values(40, 0.125), out(40);
+    std::vector<double> values(40, 0.125);
     memo.insert(b, f, who.data(), who.size(), values.data());
-    CHECK(memo.find(b, f, who.data(), who.size(), out.data()));
-    CHECK(out == values);
+    auto hit = memo.find(b, f, who.data(), who.size());
+    REQUIRE(hit);
+    CHECK(*hit == values);
     who[3] += 1;  // not among the spaced elements either
-    CHECK_FALSE(memo.find(b, f, who.data(), who.size(), out.data()));
+    CHECK_FALSE(memo.find(b, f, who.data(), who.size()));
     who[3] -= 1;
-    CHECK_FALSE(memo.find(b, memo.function("another"), who.data(), who.size(), out.data()));
-    CHECK_FALSE(memo.find(a, f, who.data(), who.size(), out.data()));
+    CHECK_FALSE(memo.find(b, memo.function("another"), who.data(), who.size()));
+    CHECK_FALSE(memo.find(a, f, who.data(), who.size()));
+    // A held answer outlives its entry's eviction.
+    ValueMemo one(1 << 20, 1);
+    const uint64_t r = one.row_id("s", us.data(), vs.data(), us.size());
+    one.insert(r, f, who.data(), who.size(), values.data());
+    auto held = one.find(r, f, who.data(), who.size());
+    REQUIRE(held);
+    one.row_id("s", vs.data(), us.data(), us.size());  // another row: the single entry is replaced
+    CHECK(one.entries() == 1);
+    CHECK(*held == values);
 }

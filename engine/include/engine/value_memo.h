@@ -51,9 +51,10 @@ public:
     /// 0 when the memo is off or the row alone exceeds the byte bound.
     uint64_t row_id(const std::string& scope, const double* us, const double* vs, size_t count);
 
-    /// The values of `f` at row `row`'s samples `who[0..k)` (who null: every sample, k values
-    /// in the caller's order) into out[0..k): true on a hit. row 0 always misses.
-    bool find(uint64_t row, const MemoFunction& f, const uint32_t* who, size_t k, double* out);
+    /// The k values of `f` at row `row`'s samples `who[0..k)` (who null: every sample, k
+    /// values in the caller's order), or null on a miss; row 0 always misses. The values
+    /// stay valid while the pointer is held (immutable, evicted or not).
+    std::shared_ptr<const std::vector<double>> find(uint64_t row, const MemoFunction& f, const uint32_t* who, size_t k);
     /// Keeps values[0..k) as find's answer for (row, f, who). No-op for row 0.
     void insert(uint64_t row, const MemoFunction& f, const uint32_t* who, size_t k, const double* values);
 
