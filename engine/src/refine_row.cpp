@@ -83,6 +83,7 @@ void fractal_reweight(const Context& cx, const Sources& src, Counters& cnt, size
 {
     const Plan& plan = *cx.plan;
     const InterpSpec& is = cx.job->interpolation;
+    cnt.r += 4 * count;  // needed (as cnt.material), memoised or not
     const MemoFunction* key = row ? &cx.memo->keys.r : nullptr;  // engine/value_memo.h
     if (auto hit = key ? cx.memo->memo->find(row, *key, nullptr, 4 * count) : nullptr)
         return fractal_weights_row(rs.w.data(), hit->data(), count, is.r_min, is.amplitude);
@@ -103,7 +104,6 @@ void fractal_reweight(const Context& cx, const Sources& src, Counters& cnt, size
     } else {
         pattern_batch(src.r, rs.qx.data(), rs.qy.data(), nullptr, 4 * count, 2, rs.R.data(), precision);
     }
-    cnt.r += 4 * count;
     if (key)
         cx.memo->memo->insert(row, *key, nullptr, 4 * count, rs.R.data());
     fractal_weights_row(rs.w.data(), rs.R.data(), count, is.r_min, is.amplitude);

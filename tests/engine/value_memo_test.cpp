@@ -128,6 +128,10 @@ TEST_CASE("a bake with the value memo equals the bake without it, move after mov
                     const Baked on = run(j, tex, &memo, mv.region, threads);
                     CHECK(same_pixels(on.r.refined, off.r.refined));
                     CHECK(same_pixels(on.r.height, off.r.height));
+                    // What the samples need is counted either way (the tile look-ups made are not).
+                    CHECK(on.r.counts.material == off.r.counts.material);
+                    CHECK((on.r.counts.f2 == off.r.counts.f2 && on.r.counts.r == off.r.counts.r &&
+                           on.r.counts.samples == off.r.counts.samples));
                     INFO("hits " << on.hits << ", misses " << on.misses);
                     if (mv.expect == Expect::cold)
                         CHECK((on.hits == 0 && on.misses > 0));

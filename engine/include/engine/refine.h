@@ -102,7 +102,8 @@ struct BakeOptions {
     /// row's points up here and keeps what it evaluates (engine/value_memo.h), so what a
     /// slider move leaves unchanged is not evaluated again; the pixels are bit-identical
     /// to a bake without it. Scoped by value_memo_scope (the tenant). Null: not used.
-    /// Ignored with prebuilt_luts.
+    /// Ignored with prebuilt_luts. EvalCounts stay what the samples need (material, f2,
+    /// r), except lut_samples: the tile look-ups actually made.
     ValueMemo* value_memo = nullptr;
     std::string value_memo_scope;
 };
