@@ -287,7 +287,10 @@ void ValueMemo::insert(uint64_t row, const MemoFunction& f, const uint32_t* who,
     if (who)
         e->who.assign(who, who + k);
     e->values.assign(values, values + k);
-    e->bytes = payload_bytes(k, who ? k : 0, 0);
+    // The fingerprint (~5 KB with its permutation) is charged to every entry that holds
+    // it: entries can share one, so this over-counts, never under-counts, what the memo
+    // keeps alive (a caller changing a parameter on every 1×1 preview stays bounded).
+    e->bytes = payload_bytes(k, who ? k : 0, f.bytes->size());
     keep(std::move(e));
 }
 

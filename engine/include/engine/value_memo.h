@@ -15,8 +15,9 @@
 /// So a hit returns the very doubles an evaluation gives (evaluation is deterministic):
 /// a preview with the memo is bit-identical to one without.
 ///
-/// Bounds: at most `max_bytes` (points, sample lists, values, 256 bytes of bookkeeping per
-/// entry) and `max_entries` entries; least recently used first out; an entry over the byte
+/// Bounds: at most `max_bytes` (points, sample lists, values, the function's fingerprint
+/// and 256 bytes of bookkeeping per entry, so fingerprints entries share are counted once
+/// each) and `max_entries` entries; least recently used first out; an entry over the byte
 /// bound is not kept; max_bytes 0 turns the memo off (every look-up misses, nothing is
 /// stored). Threads: any; one mutex, held for a look-up (its compare and copy included) or
 /// an insertion; entries are immutable once kept.
