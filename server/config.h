@@ -77,7 +77,7 @@ struct ServerConfig {
     /// bytes and entries.
     int preview_response_cache_mb = 64;
     /// Function values at preview rows kept for the next slider move (engine/value_memo.h):
-    /// payload MiB (0: off) and entries (a 512² preview of the sample job holds ~3,400, ~20 MiB).
+    /// payload MiB (0: off) and entries (a 512² preview of the sample job holds ~3,400, ~34 MiB).
     int preview_value_cache_mb = 256;
     int preview_value_cache_entries = 65536;
     int preview_response_cache_entries = 64;
