@@ -89,16 +89,23 @@ Counters zero_counters(size_t materials)
     return c;
 }
 
-// The texture-space positions of the sub-samples of output pixel (x, y), in (b, a)
-// order, appended to (us, vs): every path accumulates a pixel's samples in this order.
-void pixel_samples(const Plan& plan, int x, int y, std::vector<double>& us, std::vector<double>& vs)
+// The texture-space positions of the sub-samples of output pixels [x0, x1) of row y,
+// pixel by pixel in (b, a) order, into (us, vs) (n² per pixel): every path accumulates
+// a pixel's samples in this order.
+void pixel_samples(const Plan& plan, int x0, int x1, int y, double* us, double* vs)
 {
     const int n = plan.sample_grid;
     const double sx = static_cast<double>(plan.tex_w) / plan.out_w, sy = static_cast<double>(plan.tex_h) / plan.out_h;
-    for (int b = 0; b < n; ++b)
-        for (int a = 0; a < n; ++a) {
-            us.push_back((x + (a + 0.5) / n) * sx);
-            vs.push_back((y + (b + 0.5) / n) * sy);
+    double off[4];  // (a + 0.5) / n once per a: sample_grid is 1, 2 or 4 (plan.h)
+    for (int a = 0; a < n; ++a)
+        off[a] = (a + 0.5) / n;
+    for (int x = x0; x < x1; ++x)
+        for (int b = 0; b < n; ++b) {
+            const double v = (y + off[b]) * sy;
+            for (int a = 0; a < n; ++a) {
+                *us++ = (x + off[a]) * sx;
+                *vs++ = v;
+            }
         }
 }
 
@@ -116,8 +123,8 @@ float pixel_mean(double sum, int n)
 void pixel_rgb(const Context& cx, const Sources& src, Counters& cnt, RowScratch& rs, int x, int y, float out[3])
 {
     const int n = cx.plan->sample_grid;
-    std::vector<double> us, vs;
-    pixel_samples(*cx.plan, x, y, us, vs);
+    std::vector<double> us(static_cast<size_t>(n * n)), vs(us.size());
+    pixel_samples(*cx.plan, x, x + 1, y, us.data(), vs.data());
     std::vector<SampleOut> s(us.size());
     refine_row(cx, src, cnt, us.data(), vs.data(), us.size(), false, NoisePrecision::exact, rs, s.data());
     double acc[3] = {0, 0, 0};
@@ -238,15 +245,24 @@ void bake_row(const Context& cx, const Sources& src, Counters& cnt, int y, const
     thread_local RowScratch rs;
     thread_local std::vector<double> us, vs;
     thread_local std::vector<SampleOut> outs;
-    us.clear();
-    vs.clear();
-    for (int x = hreg.x0; x < hreg.x1; ++x)
-        pixel_samples(plan, x, y, us, vs);
-    outs.resize(us.size());
-    refine_row(cx, src, cnt, us.data(), vs.data(), us.size(), want_height, cx.job->precision, rs, outs.data());
+    const size_t count = static_cast<size_t>(hreg.width()) * static_cast<size_t>(n * n);
+    us.resize(count);
+    vs.resize(count);
+    pixel_samples(plan, hreg.x0, hreg.x1, y, us.data(), vs.data());
+    outs.resize(count);
+    refine_row(cx, src, cnt, us.data(), vs.data(), count, want_height, cx.job->precision, rs, outs.data());
+    const bool row_inside = y >= reg.y0 && y < reg.y1;
+    if (n == 1 && !want_height && row_inside && hreg.x0 == reg.x0 && hreg.x1 == reg.x1) {
+        // One sample a pixel: its value is the pixel's sum (0 + s, as below: −0 → +0).
+        float* o = refined.at(0, y - reg.y0);
+        for (size_t i = 0; i < count; ++i, o += out_ch)
+            for (int c = 0; c < out_ch; ++c)
+                o[c] = pixel_mean(0.0 + outs[i].rgba[c], 1);
+        return;
+    }
     size_t i = 0;
     for (int x = hreg.x0; x < hreg.x1; ++x) {
-        const bool inside = x >= reg.x0 && x < reg.x1 && y >= reg.y0 && y < reg.y1;
+        const bool inside = x >= reg.x0 && x < reg.x1 && row_inside;
         double acc[5] = {0, 0, 0, 0, 0};
         for (int k = 0; k < n * n; ++k, ++i) {
             for (int c = 0; c < 4; ++c)

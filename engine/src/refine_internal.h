@@ -48,11 +48,18 @@ struct SampleOut {
 /// thread) so that a row does not allocate.
 struct RowScratch {
     struct Sample {
-        int nc;
-        std::array<int64_t, 4> kx, ky;
         double u, v, z;
     };
+    /// A run of consecutive samples [begin, next run's begin) in one cell: the same
+    /// corner texels (so the same materials, texels and coefficients; their weights
+    /// differ). Found once per row as the samples are placed.
+    struct Run {
+        size_t begin;
+        int nc;
+        std::array<int64_t, 4> kx, ky;
+    };
     std::vector<Sample> s;
+    std::vector<Run> runs;  // in sample order, covering every sample
     std::vector<double> w;  // ŵ_i, corner k of sample i at 4i + k (fractal_weights_row)
     std::vector<double> qx, qy, qz, val;  // batch inputs and outputs
     std::vector<double> R;  // 4 per sample (fractal)

@@ -32,51 +32,80 @@ double base_height(const Context& cx, const RowScratch::Sample& S)
     return cx.height ? sample_height(*cx.height, S.u, S.v, plan.tex_w, plan.tex_h, plan.wrap) : 0.5;
 }
 
-// Whether two samples sit in the same cell: the same corner texels (so the same
-// materials, texels and coefficients; their weights may differ).
-bool same_corners(const RowScratch::Sample& a, const RowScratch::Sample& b)
-{
-    return a.nc == b.nc && a.kx == b.kx && a.ky == b.ky;
-}
-
 size_t texel_index(const Plan& plan, int64_t x, int64_t y)
 {
     return static_cast<size_t>(y) * plan.tex_w + x;
 }
 
-// Corners and their bilinear (or nearest) weights ŵ_i, and the height coordinate z.
+// Sample i joins the current run, or starts one where its corners differ (a clamped
+// edge puts several cells on the same texels: they stay one run).
+void add_to_run(RowScratch& rs, size_t i, int nc, const std::array<int64_t, 4>& kx, const std::array<int64_t, 4>& ky)
+{
+    if (!rs.runs.empty()) {
+        const auto& r = rs.runs.back();
+        if (r.nc == nc && r.kx == kx && r.ky == ky)
+            return;
+    }
+    rs.runs.push_back({i, nc, kx, ky});
+}
+
+// The end of run r: the next run's first sample, or `count`.
+size_t run_end(const RowScratch& rs, size_t r, size_t count)
+{
+    return r + 1 < rs.runs.size() ? rs.runs[r + 1].begin : count;
+}
+
+// Bilinear corners and weights of every sample, as bilinear_corners gives them; the
+// wrapped corners only where the lattice cell changes (samples of a row arrive cell by
+// cell, so most share the previous sample's).
+void place_bilinear(const Plan& plan, size_t count, RowScratch& rs)
+{
+    int64_t pi = 0, pj = 0;
+    for (size_t i = 0; i < count; ++i) {
+        const auto& S = rs.s[i];
+        const LatticeCoord lx = lattice_coord(S.u), ly = lattice_coord(S.v);
+        if (i == 0 || lx.i0 != pi || ly.i0 != pj) {
+            const Corners c = bilinear_corners(S.u, S.v, plan.tex_w, plan.tex_h, plan.wrap);
+            add_to_run(rs, i, 4, c.x, c.y);
+            pi = lx.i0;
+            pj = ly.i0;
+        }
+        const auto w = bilinear_weights(lx.t, ly.t);
+        for (int k = 0; k < 4; ++k)
+            rs.w[4 * i + k] = w[k];
+    }
+}
+
+// Corners and their bilinear (or nearest) weights ŵ_i, the runs of samples sharing
+// their corners, and the height coordinate z.
 void place_samples(const Context& cx, const double* us, const double* vs, size_t count, RowScratch& rs)
 {
     const Plan& plan = *cx.plan;
     rs.s.resize(count);
     rs.w.resize(4 * count);
+    rs.runs.clear();
+    const bool z = plan.dims == 3 && cx.height;
     for (size_t i = 0; i < count; ++i) {
-        double* w = &rs.w[4 * i];
         auto& S = rs.s[i];
         S.u = us[i];
         S.v = vs[i];
-        if (plan.interp == InterpMode::nearest) {
-            auto t = nearest_texel(S.u, S.v, plan.tex_w, plan.tex_h, plan.wrap);
-            S.nc = 1;
-            S.kx[0] = t[0];
-            S.ky[0] = t[1];
-            w[0] = 1.0;
-            w[1] = w[2] = w[3] = 0.0;
-        } else {
-            Corners c = bilinear_corners(S.u, S.v, plan.tex_w, plan.tex_h, plan.wrap);
-            S.nc = 4;
-            S.kx = c.x;
-            S.ky = c.y;
-            for (int k = 0; k < 4; ++k)
-                w[k] = c.w[k];
-        }
-        S.z = 0;
-        if (plan.dims == 3 && cx.height)
-            S.z = sample_height(*cx.height, S.u, S.v, plan.tex_w, plan.tex_h, plan.wrap) * cx.job->height_scale;
+        S.z = z ? sample_height(*cx.height, S.u, S.v, plan.tex_w, plan.tex_h, plan.wrap) * cx.job->height_scale : 0.0;
+    }
+    if (plan.interp != InterpMode::nearest) {
+        place_bilinear(plan, count, rs);
+        return;
+    }
+    for (size_t i = 0; i < count; ++i) {
+        const auto t = nearest_texel(rs.s[i].u, rs.s[i].v, plan.tex_w, plan.tex_h, plan.wrap);
+        add_to_run(rs, i, 1, {t[0], 0, 0, 0}, {t[1], 0, 0, 0});
+        double* w = &rs.w[4 * i];
+        w[0] = 1.0;
+        w[1] = w[2] = w[3] = 0.0;
     }
 }
 
 // R at the 4 corners of every sample in one batch, and the fractal weights (eq. 2).
+// A run's corner offsets o(U) are looked up once.
 void fractal_reweight(const Context& cx, const Sources& src, Counters& cnt, size_t count, NoisePrecision precision,
                       RowScratch& rs)
 {
@@ -85,12 +114,20 @@ void fractal_reweight(const Context& cx, const Sources& src, Counters& cnt, size
     rs.qx.resize(4 * count);
     rs.qy.resize(4 * count);
     rs.R.resize(4 * count);
-    for (size_t i = 0; i < count; ++i) {
-        const auto& S = rs.s[i];
+    for (size_t r = 0; r < rs.runs.size(); ++r) {
+        const auto& run = rs.runs[r];
+        double ox[4], oy[4];
         for (int k = 0; k < 4; ++k) {
-            const auto& o = cx.texel_offset[texel_index(plan, S.kx[k], S.ky[k])];
-            rs.qx[4 * i + k] = S.u * is.scale + o[0] / 256.0;
-            rs.qy[4 * i + k] = S.v * is.scale + o[1] / 256.0;
+            const auto& o = cx.texel_offset[texel_index(plan, run.kx[k], run.ky[k])];
+            ox[k] = o[0] / 256.0;
+            oy[k] = o[1] / 256.0;
+        }
+        for (size_t i = run.begin, end = run_end(rs, r, count); i < end; ++i) {
+            const auto& S = rs.s[i];
+            for (int k = 0; k < 4; ++k) {
+                rs.qx[4 * i + k] = S.u * is.scale + ox[k];
+                rs.qy[4 * i + k] = S.v * is.scale + oy[k];
+            }
         }
     }
     if (src.lut) {
@@ -105,6 +142,8 @@ void fractal_reweight(const Context& cx, const Sources& src, Counters& cnt, size
 
 // Which functions each sample needs: a material where one of its weighted corners
 // blends it (m ≥ 0, c > 0), once per sample; f2 where any corner blends (non-uniform).
+// Within a run the needs follow from the zero pattern of the weights alone, so they are
+// looked up again only where that pattern changes (the same lists either way).
 void list_needs(const Plan& plan, size_t materials, size_t count, RowScratch& rs)
 {
     rs.who.resize(materials);
@@ -113,44 +152,44 @@ void list_needs(const Plan& plan, size_t materials, size_t count, RowScratch& rs
         w.clear();
     rs.f2_who.clear();
     const bool uniform = plan.blend == BlendMode::uniform;
-    // A magnified bake has several samples per cell: where a sample's corners and the
-    // zero pattern of its weights are the previous sample's, so are its needs, and they
-    // are replayed instead of looked up again (the same lists either way).
-    int seen[4];
-    int nseen = 0;
-    bool f2_needed = false;
-    const RowScratch::Sample* prev = nullptr;
-    unsigned prev_zero = 0;
-    for (size_t i = 0; i < count; ++i) {
-        const auto& S = rs.s[i];
-        const double* w = &rs.w[4 * i];
-        unsigned zero = 0;
-        for (int k = 0; k < S.nc; ++k)
-            zero |= static_cast<unsigned>(w[k] == 0.0) << k;
-        if (!prev || zero != prev_zero || !same_corners(S, *prev)) {
-            f2_needed = false;
-            nseen = 0;
-            for (int k = 0; k < S.nc; ++k) {
-                if (zero >> k & 1)
-                    continue;
-                const size_t ti = texel_index(plan, S.kx[k], S.ky[k]);
-                const int m = plan.texel_material[ti];
-                if (m < 0 || !(plan.texel_coef[ti] > 0))
-                    continue;
-                f2_needed = true;
-                bool dup = false;
-                for (int j = 0; j < nseen; ++j)
-                    dup = dup || seen[j] == m;
-                if (!dup)
-                    seen[nseen++] = m;
-            }
-            prev = &S;
-            prev_zero = zero;
+    for (size_t r = 0; r < rs.runs.size(); ++r) {
+        const auto& run = rs.runs[r];
+        int blend[4];  // the material corner k blends, or -1
+        for (int k = 0; k < run.nc; ++k) {
+            const size_t ti = texel_index(plan, run.kx[k], run.ky[k]);
+            const int m = plan.texel_material[ti];
+            blend[k] = m >= 0 && plan.texel_coef[ti] > 0 ? m : -1;
         }
-        for (int j = 0; j < nseen; ++j)
-            rs.who[static_cast<size_t>(seen[j])].push_back(static_cast<uint32_t>(i));
-        if (f2_needed && !uniform)
-            rs.f2_who.push_back(static_cast<uint32_t>(i));
+        int seen[4];
+        int nseen = 0;
+        bool f2_needed = false;
+        unsigned prev_zero = ~0u;
+        for (size_t i = run.begin, end = run_end(rs, r, count); i < end; ++i) {
+            const double* w = &rs.w[4 * i];
+            unsigned zero = 0;
+            for (int k = 0; k < run.nc; ++k)
+                zero |= static_cast<unsigned>(w[k] == 0.0) << k;
+            if (zero != prev_zero) {
+                f2_needed = false;
+                nseen = 0;
+                for (int k = 0; k < run.nc; ++k) {
+                    const int m = blend[k];
+                    if (zero >> k & 1 || m < 0)
+                        continue;
+                    f2_needed = true;
+                    bool dup = false;
+                    for (int j = 0; j < nseen; ++j)
+                        dup = dup || seen[j] == m;
+                    if (!dup)
+                        seen[nseen++] = m;
+                }
+                prev_zero = zero;
+            }
+            for (int j = 0; j < nseen; ++j)
+                rs.who[static_cast<size_t>(seen[j])].push_back(static_cast<uint32_t>(i));
+            if (f2_needed && !uniform)
+                rs.f2_who.push_back(static_cast<uint32_t>(i));
+        }
     }
 }
 
@@ -184,25 +223,26 @@ void evaluate_for(const Context& cx, Counters& cnt, const Pattern& p, const LutT
         dst[who[j]] = rs.val[j];
 }
 
-// Eq. 5 at sample i from the evaluated functions: each corner's texel blended with its
-// material's ramp colour (uniform or non-uniform, eq. 3/4), weighted by ŵ_i; the bump
-// height (when asked) from the same pattern values. The reference compose_run reproduces.
-void compose_sample(const Context& cx, size_t i, bool want_height, const RowScratch& rs, SampleOut* out)
+// Eq. 5 at sample i of `run` from the evaluated functions: each corner's texel blended
+// with its material's ramp colour (uniform or non-uniform, eq. 3/4), weighted by ŵ_i;
+// the bump height (when asked) from the same pattern values. The reference compose_run
+// reproduces.
+void compose_sample(const Context& cx, const RowScratch::Run& run, size_t i, bool want_height, const RowScratch& rs,
+                    SampleOut* out)
 {
     const Plan& plan = *cx.plan;
     const Job& job = *cx.job;
     const Image& tex = *cx.tex;
     const bool uniform = plan.blend == BlendMode::uniform;
-    const auto& S = rs.s[i];
     const double f2 = rs.f2[i];
     const double* w = &rs.w[4 * i];
     double acc[4] = {0, 0, 0, 0};
     double bump = 0;
-    for (int k = 0; k < S.nc; ++k) {
+    for (int k = 0; k < run.nc; ++k) {
         if (w[k] == 0.0)
             continue;
-        const size_t ti = texel_index(plan, S.kx[k], S.ky[k]);
-        const float* t = tex.at(static_cast<int>(S.kx[k]), static_cast<int>(S.ky[k]));
+        const size_t ti = texel_index(plan, run.kx[k], run.ky[k]);
+        const float* t = tex.at(static_cast<int>(run.kx[k]), static_cast<int>(run.ky[k]));
         const int m = plan.texel_material[ti];
         const double c = plan.texel_coef[ti];
         double T[3] = {t[0], t[1], t[2]};
@@ -221,23 +261,23 @@ void compose_sample(const Context& cx, size_t i, bool want_height, const RowScra
     for (int ch = 0; ch < 4; ++ch)
         out[i].rgba[ch] = acc[ch];
     if (want_height)
-        out[i].height = base_height(cx, S) + 0.05 * bump;
+        out[i].height = base_height(cx, rs.s[i]) + 0.05 * bump;
 }
 
-// Samples [i, end) with sample i's 4 corners and no zero weight, as compose_run takes
+// Samples [i, end) of `run`, with 4 corners and no zero weight, as compose_run takes
 // them: corner constants in `corner`; false where the run has to go sample by sample.
-bool corner_run(const Context& cx, const RowScratch& rs, size_t i, size_t end, RunCorner corner[4])
+bool corner_run(const Context& cx, const RowScratch& rs, const RowScratch::Run& run, size_t i, size_t end,
+                RunCorner corner[4])
 {
     const Plan& plan = *cx.plan;
-    const auto& S = rs.s[i];
-    if (S.nc != 4)
+    if (run.nc != 4)
         return false;
     for (size_t j = 4 * i; j < 4 * end; ++j)
         if (rs.w[j] == 0.0)
             return false;
     for (int k = 0; k < 4; ++k) {
-        const size_t ti = texel_index(plan, S.kx[k], S.ky[k]);
-        const float* t = cx.tex->at(static_cast<int>(S.kx[k]), static_cast<int>(S.ky[k]));
+        const size_t ti = texel_index(plan, run.kx[k], run.ky[k]);
+        const float* t = cx.tex->at(static_cast<int>(run.kx[k]), static_cast<int>(run.ky[k]));
         const int m = plan.texel_material[ti];
         RunCorner& q = corner[k];
         for (int ch = 0; ch < 4; ++ch)
@@ -254,7 +294,7 @@ bool corner_run(const Context& cx, const RowScratch& rs, size_t i, size_t end, R
     return true;
 }
 
-// Eq. 5 over the row: runs of samples that share their cell (a magnified bake has
+// Eq. 5 over the row: the runs of samples that share their cell (a magnified bake has
 // several per texel) across SIMD lanes (compose_run), the rest sample by sample; the
 // same bits either way.
 void compose(const Context& cx, size_t count, bool want_height, RowScratch& rs, SampleOut* out)
@@ -262,15 +302,13 @@ void compose(const Context& cx, size_t count, bool want_height, RowScratch& rs, 
     const bool uniform = cx.plan->blend == BlendMode::uniform;
     rs.rgba.resize(4 * count);
     rs.bump.resize(count);
-    for (size_t i = 0; i < count;) {
-        const auto& S = rs.s[i];
-        size_t end = i + 1;
-        while (end < count && same_corners(rs.s[end], S))
-            ++end;
+    for (size_t r = 0; r < rs.runs.size(); ++r) {
+        const auto& run = rs.runs[r];
+        const size_t i = run.begin, end = run_end(rs, r, count);
         RunCorner corner[4];
-        if (end - i < 2 || !corner_run(cx, rs, i, end, corner)) {
-            for (; i < end; ++i)
-                compose_sample(cx, i, want_height, rs, out);
+        if (end - i < 2 || !corner_run(cx, rs, run, i, end, corner)) {
+            for (size_t j = i; j < end; ++j)
+                compose_sample(cx, run, j, want_height, rs, out);
             continue;
         }
         compose_run(corner, &rs.w[4 * i], &rs.f2[i], end - i, uniform, rs.rgba.data(),
@@ -281,7 +319,6 @@ void compose(const Context& cx, size_t count, bool want_height, RowScratch& rs, 
             if (want_height)
                 out[i + j].height = base_height(cx, rs.s[i + j]) + 0.05 * rs.bump[j];
         }
-        i = end;
     }
 }
 

@@ -47,18 +47,30 @@ struct Corners {
     std::array<int64_t, 4> y{};
     std::array<double, 4> w{};
 };
+/// One axis of the lattice: i0 = ⌊u − 0.5⌋ (u finite) and t = (u − 0.5) − ⌊u − 0.5⌋ ∈ [0, 1).
+struct LatticeCoord {
+    int64_t i0;
+    double t;
+};
+inline LatticeCoord lattice_coord(double u)
+{
+    double s = u - 0.5;
+    return {lattice_floor(s), s - fast_floor(s)};  // fast_floor: std::floor bit for bit
+}
+/// The bilinear weights w1..w4 of Corners for the cell fractions (tx, ty).
+inline std::array<double, 4> bilinear_weights(double tx, double ty)
+{
+    return {(1 - tx) * (1 - ty), tx * (1 - ty), (1 - tx) * ty, tx * ty};
+}
 inline Corners bilinear_corners(double u, double v, int64_t width, int64_t height, WrapMode mode)
 {
     Corners c;
-    double sx = u - 0.5, sy = v - 0.5;
-    double fx = fast_floor(sx), fy = fast_floor(sy);  // std::floor bit for bit
-    int64_t i0 = lattice_floor(sx), j0 = lattice_floor(sy);
-    double tx = sx - fx, ty = sy - fy;
-    int64_t x0 = wrap_index(i0, width, mode), x1 = wrap_index(i0 + 1, width, mode);
-    int64_t y0 = wrap_index(j0, height, mode), y1 = wrap_index(j0 + 1, height, mode);
+    const LatticeCoord lx = lattice_coord(u), ly = lattice_coord(v);
+    int64_t x0 = wrap_index(lx.i0, width, mode), x1 = wrap_index(lx.i0 + 1, width, mode);
+    int64_t y0 = wrap_index(ly.i0, height, mode), y1 = wrap_index(ly.i0 + 1, height, mode);
     c.x = {x0, x1, x0, x1};
     c.y = {y0, y0, y1, y1};
-    c.w = {(1 - tx) * (1 - ty), tx * (1 - ty), (1 - tx) * ty, tx * ty};
+    c.w = bilinear_weights(lx.t, ly.t);
     return c;
 }
 
