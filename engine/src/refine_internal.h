@@ -61,6 +61,7 @@ struct RowScratch {
     std::vector<Sample> s;
     std::vector<Run> runs;  // in sample order, covering every sample
     std::vector<double> w;  // ŵ_i, corner k of sample i at 4i + k (fractal_weights_row)
+    std::vector<double> fx, fy;  // ⌊u − 0.5⌋, ⌊v − 0.5⌋ per sample (bilinear_row)
     std::vector<double> qx, qy, qz, val;  // batch inputs and outputs
     std::vector<double> R;  // 4 per sample (fractal)
     std::vector<double> f2;  // per sample (1 where not needed)

@@ -55,24 +55,20 @@ size_t run_end(const RowScratch& rs, size_t r, size_t count)
     return r + 1 < rs.runs.size() ? rs.runs[r + 1].begin : count;
 }
 
-// Bilinear corners and weights of every sample, as bilinear_corners gives them; the
-// wrapped corners only where the lattice cell changes (samples of a row arrive cell by
-// cell, so most share the previous sample's).
-void place_bilinear(const Plan& plan, size_t count, RowScratch& rs)
+// Bilinear corners and weights of every sample, as bilinear_corners gives them: the
+// weights and cells across lanes (bilinear_row), the wrapped corners only where the cell
+// changes (samples of a row arrive cell by cell, so most share the previous sample's).
+void place_bilinear(const Plan& plan, const double* us, const double* vs, size_t count, RowScratch& rs)
 {
-    int64_t pi = 0, pj = 0;
+    rs.fx.resize(count);
+    rs.fy.resize(count);
+    bilinear_row(us, vs, count, rs.w.data(), rs.fx.data(), rs.fy.data());
     for (size_t i = 0; i < count; ++i) {
-        const auto& S = rs.s[i];
-        const LatticeCoord lx = lattice_coord(S.u), ly = lattice_coord(S.v);
-        if (i == 0 || lx.i0 != pi || ly.i0 != pj) {
-            const Corners c = bilinear_corners(S.u, S.v, plan.tex_w, plan.tex_h, plan.wrap);
+        // A cell compared by its floors (NaN never equal: such a sample is placed alone).
+        if (i == 0 || rs.fx[i] != rs.fx[i - 1] || rs.fy[i] != rs.fy[i - 1]) {
+            const Corners c = bilinear_corners(us[i], vs[i], plan.tex_w, plan.tex_h, plan.wrap);
             add_to_run(rs, i, 4, c.x, c.y);
-            pi = lx.i0;
-            pj = ly.i0;
         }
-        const auto w = bilinear_weights(lx.t, ly.t);
-        for (int k = 0; k < 4; ++k)
-            rs.w[4 * i + k] = w[k];
     }
 }
 
@@ -92,7 +88,7 @@ void place_samples(const Context& cx, const double* us, const double* vs, size_t
         S.z = z ? sample_height(*cx.height, S.u, S.v, plan.tex_w, plan.tex_h, plan.wrap) * cx.job->height_scale : 0.0;
     }
     if (plan.interp != InterpMode::nearest) {
-        place_bilinear(plan, count, rs);
+        place_bilinear(plan, us, vs, count, rs);
         return;
     }
     for (size_t i = 0; i < count; ++i) {

@@ -1,6 +1,7 @@
-// compose_run (refine_row_simd.h), one copy per instruction set by Highway's
-// foreach_target; the dispatcher is at the end of the file. Lane j is sample j of the
-// run; a corner's constants are broadcast, so the only loads are the weights, f2 and p.
+// compose_run and bilinear_row (refine_row_simd.h), one copy per instruction set by
+// Highway's foreach_target; the dispatchers are at the end of the file. In compose_run
+// lane j is sample j of the run; a corner's constants are broadcast, so the only loads
+// are the weights, f2 and p.
 #undef HWY_TARGET_INCLUDE
 #define HWY_TARGET_INCLUDE "refine_row_simd.cpp"
 #include <hwy/foreach_target.h>  // IWYU pragma: keep
@@ -8,6 +9,7 @@
 
 #include <algorithm>
 
+#include "engine/sample.h"
 #include "refine_row_simd.h"
 
 HWY_BEFORE_NAMESPACE();
@@ -105,6 +107,33 @@ void ComposeRun(const RunCorner* corner, const double* w, const double* f2, size
     }
 }
 
+// bilinear_row: lane j is sample i + j; hn::Floor is floor (roundpd toward −∞, the
+// bits of std::floor and so of fast_floor); the tail goes through the scalar functions.
+void BilinearRow(const double* u, const double* v, size_t n, double* w, double* fx, double* fy)
+{
+    const DF d;
+    const size_t N = hn::Lanes(d);
+    const VF half = hn::Set(d, 0.5), one = hn::Set(d, 1.0);
+    size_t i = 0;
+    for (; i + N <= n; i += N) {
+        const VF sx = hn::Sub(hn::LoadU(d, u + i), half), sy = hn::Sub(hn::LoadU(d, v + i), half);
+        const VF flx = hn::Floor(sx), fly = hn::Floor(sy);
+        const VF tx = hn::Sub(sx, flx), ty = hn::Sub(sy, fly);
+        const VF ux = hn::Sub(one, tx), uy = hn::Sub(one, ty);
+        hn::StoreInterleaved4(hn::Mul(ux, uy), hn::Mul(tx, uy), hn::Mul(ux, ty), hn::Mul(tx, ty), d, w + 4 * i);
+        hn::StoreU(flx, d, fx + i);
+        hn::StoreU(fly, d, fy + i);
+    }
+    for (; i < n; ++i) {
+        const double sx = u[i] - 0.5, sy = v[i] - 0.5;
+        fx[i] = fast_floor(sx);
+        fy[i] = fast_floor(sy);
+        const auto wi = bilinear_weights(sx - fx[i], sy - fy[i]);
+        for (int k = 0; k < 4; ++k)
+            w[4 * i + k] = wi[k];
+    }
+}
+
 }  // namespace procbake::HWY_NAMESPACE
 HWY_AFTER_NAMESPACE();
 
@@ -112,11 +141,17 @@ HWY_AFTER_NAMESPACE();
 namespace procbake {
 
 HWY_EXPORT(ComposeRun);
+HWY_EXPORT(BilinearRow);
 
 void compose_run(const RunCorner corner[4], const double* w, const double* f2, size_t n, bool uniform, double* rgba,
                  double* bump)
 {
     HWY_DYNAMIC_DISPATCH(ComposeRun)(corner, w, f2, n, uniform, rgba, bump);
+}
+
+void bilinear_row(const double* u, const double* v, size_t n, double* w, double* fx, double* fy)
+{
+    HWY_DYNAMIC_DISPATCH(BilinearRow)(u, v, n, w, fx, fy);
 }
 
 }  // namespace procbake

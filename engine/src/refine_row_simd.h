@@ -1,6 +1,7 @@
 #pragma once
-// Eq. 5's composition across SIMD lanes for refine_row (refine_row.cpp), compiled per
-// instruction set with Highway (refine_row_simd.cpp). Internal to the engine.
+// The arithmetic passes of refine_row (refine_row.cpp) across SIMD lanes: the samples'
+// bilinear placement and eq. 5's composition, compiled per instruction set with Highway
+// (refine_row_simd.cpp). Internal to the engine.
 #include <cstddef>
 
 #include "engine/job.h"
@@ -26,5 +27,12 @@ struct RunCorner {
 /// no FMA: bit-identical to it (refine_row.cpp compose_sample) on every instruction set.
 void compose_run(const RunCorner corner[4], const double* w, const double* f2, size_t n, bool uniform, double* rgba,
                  double* bump);
+
+/// The bilinear weights and cells of n samples at texture-space (u[i], v[i]) (finite or
+/// not): per sample i, w[4i + k] = bilinear_weights(tx, ty)[k] and fx[i] = ⌊u[i] − 0.5⌋,
+/// fy[i] = ⌊v[i] − 0.5⌋ as doubles, with tx = (u[i] − 0.5) − fx[i] (sample.h's
+/// lattice_coord). The scalar operations on every lane, no FMA: bit-identical to
+/// lattice_coord and bilinear_weights on every instruction set.
+void bilinear_row(const double* u, const double* v, size_t n, double* w, double* fx, double* fy);
 
 }  // namespace procbake

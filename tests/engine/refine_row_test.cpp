@@ -14,6 +14,7 @@
 
 #include "../../engine/src/refine_internal.h"
 #include "engine/refine.h"
+#include "simd_targets_test_util.h"
 
 using namespace procbake;
 
@@ -142,9 +143,7 @@ void check_row_against_singles(const Job& job, const Image& tex, const Image* he
     }
 }
 
-}  // namespace
-
-TEST_CASE("a row refines every sample to the bits of that sample refined alone", "[refine][row]")
+void check_rows()
 {
     // Textures 1×1, 5×3 and 9×4 (odd widths); magnifications 1, 64 and non-integer (rows
     // crossing texel edges at 2.37 and 0.6 pixels per texel); 1 and 16 samples per pixel;
@@ -176,6 +175,13 @@ TEST_CASE("a row refines every sample to the bits of that sample refined alone",
                     const Image tex = two_colour_texture(sz.tw, sz.th, with_height ? &hf : nullptr);
                     check_row_against_singles(j, tex, with_height ? &hf : nullptr);
                 }
+}
+
+}  // namespace
+
+TEST_CASE("a row refines every sample to the bits of that sample refined alone, on every SIMD target", "[refine][row]")
+{
+    procbake::test::on_every_simd_target(check_rows);
 }
 
 TEST_CASE("a bake's refined image is the same with and without the height output", "[refine][row]")
