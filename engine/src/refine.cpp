@@ -125,12 +125,12 @@ void pixel_rgb(const Context& cx, const Sources& src, Counters& cnt, RowScratch&
     const int n = cx.plan->sample_grid;
     std::vector<double> us(static_cast<size_t>(n * n)), vs(us.size());
     pixel_samples(*cx.plan, x, x + 1, y, us.data(), vs.data());
-    std::vector<SampleOut> s(us.size());
-    refine_row(cx, src, cnt, us.data(), vs.data(), us.size(), false, NoisePrecision::exact, rs, s.data());
+    std::vector<double> rgba(4 * us.size());
+    refine_row(cx, src, cnt, us.data(), vs.data(), us.size(), false, NoisePrecision::exact, rs, {rgba.data(), nullptr});
     double acc[3] = {0, 0, 0};
-    for (const auto& o : s)
+    for (size_t i = 0; i < us.size(); ++i)
         for (int c = 0; c < 3; ++c)
-            acc[c] += o.rgba[c];
+            acc[c] += rgba[4 * i + c];
     for (int c = 0; c < 3; ++c)
         out[c] = pixel_mean(acc[c], n);
 }
@@ -244,20 +244,21 @@ void bake_row(const Context& cx, const Sources& src, Counters& cnt, int y, const
     // allocation each (a 2048-pixel row's samples are ~650 KB).
     thread_local RowScratch rs;
     thread_local std::vector<double> us, vs;
-    thread_local std::vector<SampleOut> outs;
+    thread_local std::vector<double> rgba, hs;
     const size_t count = static_cast<size_t>(hreg.width()) * static_cast<size_t>(n * n);
     us.resize(count);
     vs.resize(count);
     pixel_samples(plan, hreg.x0, hreg.x1, y, us.data(), vs.data());
-    outs.resize(count);
-    refine_row(cx, src, cnt, us.data(), vs.data(), count, want_height, cx.job->precision, rs, outs.data());
+    rgba.resize(4 * count);
+    hs.resize(want_height ? count : 0);
+    refine_row(cx, src, cnt, us.data(), vs.data(), count, want_height, cx.job->precision, rs, {rgba.data(), hs.data()});
     const bool row_inside = y >= reg.y0 && y < reg.y1;
     if (n == 1 && !want_height && row_inside && hreg.x0 == reg.x0 && hreg.x1 == reg.x1) {
         // One sample a pixel: its value is the pixel's sum (0 + s, as below: −0 → +0).
         float* o = refined.at(0, y - reg.y0);
         for (size_t i = 0; i < count; ++i, o += out_ch)
             for (int c = 0; c < out_ch; ++c)
-                o[c] = pixel_mean(0.0 + outs[i].rgba[c], 1);
+                o[c] = pixel_mean(0.0 + rgba[4 * i + c], 1);
         return;
     }
     size_t i = 0;
@@ -266,8 +267,8 @@ void bake_row(const Context& cx, const Sources& src, Counters& cnt, int y, const
         double acc[5] = {0, 0, 0, 0, 0};
         for (int k = 0; k < n * n; ++k, ++i) {
             for (int c = 0; c < 4; ++c)
-                acc[c] += outs[i].rgba[c];
-            acc[4] += want_height ? outs[i].height : 0.0;
+                acc[c] += rgba[4 * i + c];
+            acc[4] += want_height ? hs[i] : 0.0;
         }
         if (inside) {
             float* o = refined.at(x - reg.x0, y - reg.y0);
@@ -441,14 +442,16 @@ ErrorStats sparse_pixel_error(const Context& cx, const BakeFunctions& f)
     }
     Counters scratch = zero_counters(job.materials.size());
     RowScratch rs;
-    std::vector<SampleOut> a(kErrorSamples), b(kErrorSamples);
-    refine_row(cx, f.lut, scratch, us.data(), vs.data(), kErrorSamples, false, NoisePrecision::exact, rs, a.data());
-    refine_row(cx, f.direct, scratch, us.data(), vs.data(), kErrorSamples, false, NoisePrecision::exact, rs, b.data());
+    std::vector<double> a(4 * kErrorSamples), b(4 * kErrorSamples);
+    refine_row(cx, f.lut, scratch, us.data(), vs.data(), kErrorSamples, false, NoisePrecision::exact, rs,
+               {a.data(), nullptr});
+    refine_row(cx, f.direct, scratch, us.data(), vs.data(), kErrorSamples, false, NoisePrecision::exact, rs,
+               {b.data(), nullptr});
     ErrorStats e;
     e.name = "bake";
     for (int i = 0; i < kErrorSamples; ++i)
         for (int c = 0; c < 3; ++c)
-            accumulate(e, a[i].rgba[c] - b[i].rgba[c]);
+            accumulate(e, a[4 * i + c] - b[4 * i + c]);
     finish(e);
     return e;
 }

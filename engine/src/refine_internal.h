@@ -39,9 +39,11 @@ struct Context {
     std::vector<std::array<int, 2>> texel_offset;  // o(U) integers per texel (fractal)
 };
 
-struct SampleOut {
-    double rgba[4];
-    double height;
+/// Where refine_row writes sample i: rgba[4i + ch] (linear RGBA) and height[i] (only
+/// when asked; may be null otherwise).
+struct RowOut {
+    double* rgba;
+    double* height;
 };
 
 /// Per-sample state and batch buffers of refine_row, reused across calls (one per
@@ -49,6 +51,7 @@ struct SampleOut {
 struct RowScratch {
     struct Sample {
         double u, v, z;
+        double h;  // the heightfield at (u, v) (only with one): z's and the bump's base
     };
     /// A run of consecutive samples [begin, next run's begin) in one cell: the same
     /// corner texels (so the same materials, texels and coefficients; their weights
@@ -68,18 +71,18 @@ struct RowScratch {
     std::vector<std::vector<double>> mat;  // per material, per sample
     std::vector<std::vector<uint32_t>> who;  // per material: samples that need it
     std::vector<uint32_t> f2_who;
-    std::vector<double> rgba, bump;  // compose_run's outputs, 4 and 1 per sample of a run
+    std::vector<double> bump;  // compose_run's bump heights, 1 per sample of a run
 };
 
-/// Eq. 5 at the `count` texture-space points (us[i], vs[i]) into out[i]: the one
+/// Eq. 5 at the `count` texture-space points (us[i], vs[i]) into `out`: the one
 /// composition every path uses (a bake's rows, the sparse error estimates; a single
 /// sample is a row of one). Each function is evaluated for all the samples that need it
 /// in one batch call (noise_batch.h, sample_lut_batch), each material at most once per
 /// sample and f2 only where a material blends, which is what `cnt` counts. `precision`
-/// applies to direct evaluation (exact: bit-identical to pattern_value). out[i].height
+/// applies to direct evaluation (exact: bit-identical to pattern_value). out.height
 /// is written only when `want_height`. Deterministic; thread-safe for distinct `cnt`/`rs`.
 void refine_row(const Context& cx, const Sources& src, Counters& cnt, const double* us, const double* vs, size_t count,
-                bool want_height, NoisePrecision precision, RowScratch& rs, SampleOut* out);
+                bool want_height, NoisePrecision precision, RowScratch& rs, RowOut out);
 
 /// The patterns the plan needs, periodic with the job's period (plan.period, SPEC §5:
 /// the direct bake and the tiles evaluate the same functions)

@@ -28,8 +28,7 @@ double sample_height(const Image& h, double u, double v, int tw, int th, WrapMod
 // The bump map's base: the heightfield at the sample, or 0.5 without one.
 double base_height(const Context& cx, const RowScratch::Sample& S)
 {
-    const Plan& plan = *cx.plan;
-    return cx.height ? sample_height(*cx.height, S.u, S.v, plan.tex_w, plan.tex_h, plan.wrap) : 0.5;
+    return cx.height ? S.h : 0.5;
 }
 
 size_t texel_index(const Plan& plan, int64_t x, int64_t y)
@@ -80,12 +79,13 @@ void place_samples(const Context& cx, const double* us, const double* vs, size_t
     rs.s.resize(count);
     rs.w.resize(4 * count);
     rs.runs.clear();
-    const bool z = plan.dims == 3 && cx.height;
+    // The heightfield is sampled once per sample, for z (3-D) and the bump's base.
     for (size_t i = 0; i < count; ++i) {
         auto& S = rs.s[i];
         S.u = us[i];
         S.v = vs[i];
-        S.z = z ? sample_height(*cx.height, S.u, S.v, plan.tex_w, plan.tex_h, plan.wrap) * cx.job->height_scale : 0.0;
+        S.h = cx.height ? sample_height(*cx.height, S.u, S.v, plan.tex_w, plan.tex_h, plan.wrap) : 0.0;
+        S.z = plan.dims == 3 && cx.height ? S.h * cx.job->height_scale : 0.0;
     }
     if (plan.interp != InterpMode::nearest) {
         place_bilinear(plan, us, vs, count, rs);
@@ -224,7 +224,7 @@ void evaluate_for(const Context& cx, Counters& cnt, const Pattern& p, const LutT
 // the bump height (when asked) from the same pattern values. The reference compose_run
 // reproduces.
 void compose_sample(const Context& cx, const RowScratch::Run& run, size_t i, bool want_height, const RowScratch& rs,
-                    SampleOut* out)
+                    RowOut out)
 {
     const Plan& plan = *cx.plan;
     const Job& job = *cx.job;
@@ -255,9 +255,9 @@ void compose_sample(const Context& cx, const RowScratch::Run& run, size_t i, boo
         acc[3] += w[k] * t[3];
     }
     for (int ch = 0; ch < 4; ++ch)
-        out[i].rgba[ch] = acc[ch];
+        out.rgba[4 * i + ch] = acc[ch];
     if (want_height)
-        out[i].height = base_height(cx, rs.s[i]) + 0.05 * bump;
+        out.height[i] = base_height(cx, rs.s[i]) + 0.05 * bump;
 }
 
 // Samples [i, end) of `run`, with 4 corners and no zero weight, as compose_run takes
@@ -293,10 +293,9 @@ bool corner_run(const Context& cx, const RowScratch& rs, const RowScratch::Run& 
 // Eq. 5 over the row: the runs of samples that share their cell (a magnified bake has
 // several per texel) across SIMD lanes (compose_run), the rest sample by sample; the
 // same bits either way.
-void compose(const Context& cx, size_t count, bool want_height, RowScratch& rs, SampleOut* out)
+void compose(const Context& cx, size_t count, bool want_height, RowScratch& rs, RowOut out)
 {
     const bool uniform = cx.plan->blend == BlendMode::uniform;
-    rs.rgba.resize(4 * count);
     rs.bump.resize(count);
     for (size_t r = 0; r < rs.runs.size(); ++r) {
         const auto& run = rs.runs[r];
@@ -307,21 +306,18 @@ void compose(const Context& cx, size_t count, bool want_height, RowScratch& rs, 
                 compose_sample(cx, run, j, want_height, rs, out);
             continue;
         }
-        compose_run(corner, &rs.w[4 * i], &rs.f2[i], end - i, uniform, rs.rgba.data(),
+        compose_run(corner, &rs.w[4 * i], &rs.f2[i], end - i, uniform, out.rgba + 4 * i,
                     want_height ? rs.bump.data() : nullptr);
-        for (size_t j = 0; j < end - i; ++j) {
-            for (int ch = 0; ch < 4; ++ch)
-                out[i + j].rgba[ch] = rs.rgba[4 * j + ch];
-            if (want_height)
-                out[i + j].height = base_height(cx, rs.s[i + j]) + 0.05 * rs.bump[j];
-        }
+        if (want_height)
+            for (size_t j = 0; j < end - i; ++j)
+                out.height[i + j] = base_height(cx, rs.s[i + j]) + 0.05 * rs.bump[j];
     }
 }
 
 }  // namespace
 
 void refine_row(const Context& cx, const Sources& src, Counters& cnt, const double* us, const double* vs, size_t count,
-                bool want_height, NoisePrecision precision, RowScratch& rs, SampleOut* out)
+                bool want_height, NoisePrecision precision, RowScratch& rs, RowOut out)
 {
     const Plan& plan = *cx.plan;
     const size_t nm = cx.job->materials.size();

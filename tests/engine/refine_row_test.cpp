@@ -96,12 +96,6 @@ void odd_points(const Plan& plan, std::vector<double>& us, std::vector<double>& 
     }
 }
 
-void require_same(const SampleOut& a, const SampleOut& b, bool height)
-{
-    REQUIRE(std::memcmp(a.rgba, b.rgba, sizeof a.rgba) == 0);
-    if (height)
-        REQUIRE(std::memcmp(&a.height, &b.height, sizeof a.height) == 0);
-}
 
 // Every test point refined as one row and one sample at a time: the same bits and counts.
 void check_row_against_singles(const Job& job, const Image& tex, const Image* height)
@@ -128,13 +122,17 @@ void check_row_against_singles(const Job& job, const Image& tex, const Image* he
         Counters c_row = EvalCounts{}, c_one = EvalCounts{};
         c_row.material.assign(job.materials.size(), 0);
         c_one.material.assign(job.materials.size(), 0);
-        std::vector<SampleOut> row(us.size()), one(us.size());
-        refine_row(cx, src, c_row, us.data(), vs.data(), us.size(), want_height, job.precision, rs_row, row.data());
-        for (size_t i = 0; i < us.size(); ++i)
-            refine_row(cx, src, c_one, &us[i], &vs[i], 1, want_height, job.precision, rs_one, &one[i]);
-        for (size_t i = 0; i < us.size(); ++i) {
+        const size_t n = us.size();
+        std::vector<double> row(4 * n), one(4 * n), row_h(n), one_h(n);
+        refine_row(cx, src, c_row, us.data(), vs.data(), n, want_height, job.precision, rs_row,
+                   {row.data(), row_h.data()});
+        for (size_t i = 0; i < n; ++i)
+            refine_row(cx, src, c_one, &us[i], &vs[i], 1, want_height, job.precision, rs_one, {&one[4 * i], &one_h[i]});
+        for (size_t i = 0; i < n; ++i) {
             INFO("row " << r << " sample " << i << " at (" << us[i] << ", " << vs[i] << ")");
-            require_same(row[i], one[i], want_height);
+            REQUIRE(std::memcmp(&row[4 * i], &one[4 * i], 4 * sizeof(double)) == 0);
+            if (want_height)
+                REQUIRE(std::memcmp(&row_h[i], &one_h[i], sizeof(double)) == 0);
         }
         REQUIRE(c_row.material == c_one.material);
         REQUIRE(c_row.f2 == c_one.f2);
