@@ -253,12 +253,17 @@ void bake_row(const Context& cx, const Sources& src, Counters& cnt, int y, const
     hs.resize(want_height ? count : 0);
     refine_row(cx, src, cnt, us.data(), vs.data(), count, want_height, cx.job->precision, rs, {rgba.data(), hs.data()});
     const bool row_inside = y >= reg.y0 && y < reg.y1;
-    if (n == 1 && !want_height && row_inside && hreg.x0 == reg.x0 && hreg.x1 == reg.x1) {
-        // One sample a pixel: its value is the pixel's sum (0 + s, as below: −0 → +0).
+    if (n == 1 && row_inside && hreg.x0 == reg.x0 && hreg.x1 == reg.x1) {
+        // One sample a pixel, no apron: a sample's values are its pixel's sums (0 + s, as
+        // below: −0 → +0), written straight into the output rows.
         float* o = refined.at(0, y - reg.y0);
-        for (size_t i = 0; i < count; ++i, o += out_ch)
+        float* h = want_height ? heights.at(0, y - hreg.y0) : nullptr;
+        for (size_t i = 0; i < count; ++i, o += out_ch) {
             for (int c = 0; c < out_ch; ++c)
                 o[c] = pixel_mean(0.0 + rgba[4 * i + c], 1);
+            if (h)
+                h[i] = pixel_mean(0.0 + hs[i], 1);
+        }
         return;
     }
     size_t i = 0;

@@ -182,24 +182,34 @@ TEST_CASE("a row refines every sample to the bits of that sample refined alone, 
     procbake::test::on_every_simd_target(check_rows);
 }
 
-TEST_CASE("a bake's refined image is the same with and without the height output", "[refine][row]")
+TEST_CASE("a bake's refined and height images are the same baked whole and as a region with an apron", "[refine][row]")
 {
-    // With one sample a pixel and no height, bake_row writes the row's values straight
-    // into the output; with the height it takes the general per-pixel sums.
+    // With one sample a pixel and no apron (the whole image), bake_row writes a row's
+    // values straight into the outputs; a region inside the image has the normals'
+    // one-pixel apron of heights and takes the general per-pixel sums.
     for (int samples : {1, 4}) {
         Job j = base_job();
         j.output.scale = 7.5;
         j.output.samples = samples;
         j.interpolation.mode = InterpMode::fractal;
-        const Image tex = two_colour_texture(9, 5, nullptr);
-        BakeInputs in{&tex, nullptr, nullptr};
-        auto plain = bake(j, in, BakeOptions{});
         j.outputs.height = true;
-        auto with_height = bake(j, in, BakeOptions{});
-        REQUIRE(plain.ok());
-        REQUIRE(with_height.ok());
-        REQUIRE(plain->refined.pixels.size() == with_height->refined.pixels.size());
-        REQUIRE(std::memcmp(plain->refined.pixels.data(), with_height->refined.pixels.data(),
-                            plain->refined.pixels.size() * sizeof(float)) == 0);
+        j.outputs.normal = true;
+        Image hf;
+        const Image tex = two_colour_texture(9, 5, &hf);
+        BakeInputs in{&tex, &hf, nullptr};
+        auto whole = bake(j, in, BakeOptions{});
+        REQUIRE(whole.ok());
+        const int W = whole->refined.width, H = whole->refined.height;
+        BakeOptions o;
+        o.region = Region{1, 1, W - 1, H - 1};
+        auto part = bake(j, in, o);
+        REQUIRE(part.ok());
+        for (int y = 1; y < H - 1; ++y)
+            for (int x = 1; x < W - 1; ++x) {
+                INFO("samples " << samples << " pixel " << x << ", " << y);
+                REQUIRE(std::memcmp(whole->refined.at(x, y), part->refined.at(x - 1, y - 1),
+                                    static_cast<size_t>(whole->refined.channels) * sizeof(float)) == 0);
+                REQUIRE(std::memcmp(whole->height.at(x, y), part->height.at(x - 1, y - 1), sizeof(float)) == 0);
+            }
     }
 }
