@@ -102,8 +102,8 @@ void place_samples(const Context& cx, const double* us, const double* vs, size_t
 
 // R at the 4 corners of every sample in one batch, and the fractal weights (eq. 2).
 // A run's corner offsets o(U) are looked up once.
-void fractal_reweight(const Context& cx, const Sources& src, Counters& cnt, size_t count, NoisePrecision precision,
-                      RowScratch& rs)
+void fractal_reweight(const Context& cx, const Sources& src, Counters& cnt, const double* us, const double* vs,
+                      size_t count, NoisePrecision precision, RowScratch& rs)
 {
     const Plan& plan = *cx.plan;
     const InterpSpec& is = cx.job->interpolation;
@@ -118,12 +118,18 @@ void fractal_reweight(const Context& cx, const Sources& src, Counters& cnt, size
             ox[k] = o[0] / 256.0;
             oy[k] = o[1] / 256.0;
         }
+        double* qx = rs.qx.data();
+        double* qy = rs.qy.data();
         for (size_t i = run.begin, end = run_end(rs, r, count); i < end; ++i) {
-            const auto& S = rs.s[i];
-            for (int k = 0; k < 4; ++k) {
-                rs.qx[4 * i + k] = S.u * is.scale + ox[k];
-                rs.qy[4 * i + k] = S.v * is.scale + oy[k];
-            }
+            const double pu = us[i] * is.scale, pv = vs[i] * is.scale;
+            qx[4 * i] = pu + ox[0];
+            qx[4 * i + 1] = pu + ox[1];
+            qx[4 * i + 2] = pu + ox[2];
+            qx[4 * i + 3] = pu + ox[3];
+            qy[4 * i] = pv + oy[0];
+            qy[4 * i + 1] = pv + oy[1];
+            qy[4 * i + 2] = pv + oy[2];
+            qy[4 * i + 3] = pv + oy[3];
         }
     }
     if (src.lut) {
@@ -134,6 +140,18 @@ void fractal_reweight(const Context& cx, const Sources& src, Counters& cnt, size
     }
     cnt.r += 4 * count;
     fractal_weights_row(rs.w.data(), rs.R.data(), count, is.r_min, is.amplitude);
+}
+
+// Bit k set where corner k < nc has weight 0 (the four compares unrolled for nc = 4).
+unsigned zero_pattern(const double* w, int nc)
+{
+    if (nc == 4)
+        return static_cast<unsigned>(w[0] == 0.0) | static_cast<unsigned>(w[1] == 0.0) << 1 |
+               static_cast<unsigned>(w[2] == 0.0) << 2 | static_cast<unsigned>(w[3] == 0.0) << 3;
+    unsigned zero = 0;
+    for (int k = 0; k < nc; ++k)
+        zero |= static_cast<unsigned>(w[k] == 0.0) << k;
+    return zero;
 }
 
 // Which functions each sample needs: a material where one of its weighted corners
@@ -161,10 +179,7 @@ void list_needs(const Plan& plan, size_t materials, size_t count, RowScratch& rs
         bool f2_needed = false;
         unsigned prev_zero = ~0u;
         for (size_t i = run.begin, end = run_end(rs, r, count); i < end; ++i) {
-            const double* w = &rs.w[4 * i];
-            unsigned zero = 0;
-            for (int k = 0; k < run.nc; ++k)
-                zero |= static_cast<unsigned>(w[k] == 0.0) << k;
+            const unsigned zero = zero_pattern(&rs.w[4 * i], run.nc);
             if (zero != prev_zero) {
                 f2_needed = false;
                 nseen = 0;
@@ -324,7 +339,7 @@ void refine_row(const Context& cx, const Sources& src, Counters& cnt, const doub
     cnt.samples += count;
     place_samples(cx, us, vs, count, rs);
     if (plan.interp != InterpMode::nearest && plan.eval_r)
-        fractal_reweight(cx, src, cnt, count, precision, rs);
+        fractal_reweight(cx, src, cnt, us, vs, count, precision, rs);
     list_needs(plan, nm, count, rs);
     for (size_t m = 0; m < nm; ++m) {
         evaluate_for(cx, cnt, src.material[m], src.lut ? src.material_lut[m] : nullptr, src.material_offset[m],
