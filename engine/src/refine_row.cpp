@@ -2,6 +2,7 @@
 // height coordinate), reweight the corners with R (eq. 2), list which functions each
 // sample needs, evaluate each function once for all the samples that need it, compose.
 #include <array>
+#include <numeric>
 
 #include "engine/lut.h"
 #include "engine/material.h"
@@ -154,6 +155,14 @@ unsigned zero_pattern(const double* w, int nc)
     return zero;
 }
 
+// Appends the sample indices [i, j) to a needs list.
+void append_range(std::vector<uint32_t>& list, size_t i, size_t j)
+{
+    const size_t n0 = list.size();
+    list.resize(n0 + (j - i));
+    std::iota(list.begin() + static_cast<std::ptrdiff_t>(n0), list.end(), static_cast<uint32_t>(i));
+}
+
 // Which functions each sample needs: a material where one of its weighted corners
 // blends it (m ≥ 0, c > 0), once per sample; f2 where any corner blends (non-uniform).
 // Within a run the needs follow from the zero pattern of the weights alone, so they are
@@ -178,8 +187,11 @@ void list_needs(const Plan& plan, size_t materials, size_t count, RowScratch& rs
         int nseen = 0;
         bool f2_needed = false;
         unsigned prev_zero = ~0u;
-        for (size_t i = run.begin, end = run_end(rs, r, count); i < end; ++i) {
+        // Stretches [i, j) of one zero pattern: their samples are appended to the lists at once.
+        for (size_t i = run.begin, j = i, end = run_end(rs, r, count); i < end; i = j) {
             const unsigned zero = zero_pattern(&rs.w[4 * i], run.nc);
+            for (j = i + 1; j < end && zero_pattern(&rs.w[4 * j], run.nc) == zero;)
+                ++j;
             if (zero != prev_zero) {
                 f2_needed = false;
                 nseen = 0;
@@ -196,10 +208,10 @@ void list_needs(const Plan& plan, size_t materials, size_t count, RowScratch& rs
                 }
                 prev_zero = zero;
             }
-            for (int j = 0; j < nseen; ++j)
-                rs.who[static_cast<size_t>(seen[j])].push_back(static_cast<uint32_t>(i));
+            for (int q = 0; q < nseen; ++q)
+                append_range(rs.who[static_cast<size_t>(seen[q])], i, j);
             if (f2_needed && !uniform)
-                rs.f2_who.push_back(static_cast<uint32_t>(i));
+                append_range(rs.f2_who, i, j);
         }
     }
 }
