@@ -90,16 +90,23 @@ Counters zero_counters(size_t materials)
     return c;
 }
 
-// The texture-space positions of the sub-samples of output pixel (x, y), in (b, a)
-// order, appended to (us, vs): every path accumulates a pixel's samples in this order.
-void pixel_samples(const Plan& plan, int x, int y, std::vector<double>& us, std::vector<double>& vs)
+// The texture-space positions of the sub-samples of output pixels [x0, x1) of row y,
+// pixel by pixel in (b, a) order, into (us, vs) (n² per pixel): every path accumulates
+// a pixel's samples in this order.
+void pixel_samples(const Plan& plan, int x0, int x1, int y, double* us, double* vs)
 {
     const int n = plan.sample_grid;
     const double sx = static_cast<double>(plan.tex_w) / plan.out_w, sy = static_cast<double>(plan.tex_h) / plan.out_h;
-    for (int b = 0; b < n; ++b)
-        for (int a = 0; a < n; ++a) {
-            us.push_back((x + (a + 0.5) / n) * sx);
-            vs.push_back((y + (b + 0.5) / n) * sy);
+    double off[4];  // (a + 0.5) / n once per a: sample_grid is 1, 2 or 4 (plan.h)
+    for (int a = 0; a < n; ++a)
+        off[a] = (a + 0.5) / n;
+    for (int x = x0; x < x1; ++x)
+        for (int b = 0; b < n; ++b) {
+            const double v = (y + off[b]) * sy;
+            for (int a = 0; a < n; ++a) {
+                *us++ = (x + off[a]) * sx;
+                *vs++ = v;
+            }
         }
 }
 
@@ -117,14 +124,14 @@ float pixel_mean(double sum, int n)
 void pixel_rgb(const Context& cx, const Sources& src, Counters& cnt, RowScratch& rs, int x, int y, float out[3])
 {
     const int n = cx.plan->sample_grid;
-    std::vector<double> us, vs;
-    pixel_samples(*cx.plan, x, y, us, vs);
-    std::vector<SampleOut> s(us.size());
-    refine_row(cx, src, cnt, us.data(), vs.data(), us.size(), false, NoisePrecision::exact, rs, s.data());
+    std::vector<double> us(static_cast<size_t>(n * n)), vs(us.size());
+    pixel_samples(*cx.plan, x, x + 1, y, us.data(), vs.data());
+    std::vector<double> rgba(4 * us.size());
+    refine_row(cx, src, cnt, us.data(), vs.data(), us.size(), false, NoisePrecision::exact, rs, {rgba.data(), nullptr});
     double acc[3] = {0, 0, 0};
-    for (const auto& o : s)
+    for (size_t i = 0; i < us.size(); ++i)
         for (int c = 0; c < 3; ++c)
-            acc[c] += o.rgba[c];
+            acc[c] += rgba[4 * i + c];
     for (int c = 0; c < 3; ++c)
         out[c] = pixel_mean(acc[c], n);
 }
@@ -238,21 +245,36 @@ void bake_row(const Context& cx, const Sources& src, Counters& cnt, int y, const
     // allocation each (a 2048-pixel row's samples are ~650 KB).
     thread_local RowScratch rs;
     thread_local std::vector<double> us, vs;
-    thread_local std::vector<SampleOut> outs;
-    us.clear();
-    vs.clear();
-    for (int x = hreg.x0; x < hreg.x1; ++x)
-        pixel_samples(plan, x, y, us, vs);
-    outs.resize(us.size());
-    refine_row(cx, src, cnt, us.data(), vs.data(), us.size(), want_height, cx.job->precision, rs, outs.data());
+    thread_local std::vector<double> rgba, hs;
+    const size_t count = static_cast<size_t>(hreg.width()) * static_cast<size_t>(n * n);
+    us.resize(count);
+    vs.resize(count);
+    pixel_samples(plan, hreg.x0, hreg.x1, y, us.data(), vs.data());
+    rgba.resize(4 * count);
+    hs.resize(want_height ? count : 0);
+    refine_row(cx, src, cnt, us.data(), vs.data(), count, want_height, cx.job->precision, rs, {rgba.data(), hs.data()});
+    const bool row_inside = y >= reg.y0 && y < reg.y1;
+    if (n == 1 && row_inside && hreg.x0 == reg.x0 && hreg.x1 == reg.x1) {
+        // One sample a pixel, no apron: a sample's values are its pixel's sums (0 + s, as
+        // below: −0 → +0), written straight into the output rows.
+        float* o = refined.at(0, y - reg.y0);
+        float* h = want_height ? heights.at(0, y - hreg.y0) : nullptr;
+        for (size_t i = 0; i < count; ++i, o += out_ch) {
+            for (int c = 0; c < out_ch; ++c)
+                o[c] = pixel_mean(0.0 + rgba[4 * i + c], 1);
+            if (h)
+                h[i] = pixel_mean(0.0 + hs[i], 1);
+        }
+        return;
+    }
     size_t i = 0;
     for (int x = hreg.x0; x < hreg.x1; ++x) {
-        const bool inside = x >= reg.x0 && x < reg.x1 && y >= reg.y0 && y < reg.y1;
+        const bool inside = x >= reg.x0 && x < reg.x1 && row_inside;
         double acc[5] = {0, 0, 0, 0, 0};
         for (int k = 0; k < n * n; ++k, ++i) {
             for (int c = 0; c < 4; ++c)
-                acc[c] += outs[i].rgba[c];
-            acc[4] += want_height ? outs[i].height : 0.0;
+                acc[c] += rgba[4 * i + c];
+            acc[4] += want_height ? hs[i] : 0.0;
         }
         if (inside) {
             float* o = refined.at(x - reg.x0, y - reg.y0);
@@ -426,14 +448,16 @@ ErrorStats sparse_pixel_error(const Context& cx, const BakeFunctions& f)
     }
     Counters scratch = zero_counters(job.materials.size());
     RowScratch rs;
-    std::vector<SampleOut> a(kErrorSamples), b(kErrorSamples);
-    refine_row(cx, f.lut, scratch, us.data(), vs.data(), kErrorSamples, false, NoisePrecision::exact, rs, a.data());
-    refine_row(cx, f.direct, scratch, us.data(), vs.data(), kErrorSamples, false, NoisePrecision::exact, rs, b.data());
+    std::vector<double> a(4 * kErrorSamples), b(4 * kErrorSamples);
+    refine_row(cx, f.lut, scratch, us.data(), vs.data(), kErrorSamples, false, NoisePrecision::exact, rs,
+               {a.data(), nullptr});
+    refine_row(cx, f.direct, scratch, us.data(), vs.data(), kErrorSamples, false, NoisePrecision::exact, rs,
+               {b.data(), nullptr});
     ErrorStats e;
     e.name = "bake";
     for (int i = 0; i < kErrorSamples; ++i)
         for (int c = 0; c < 3; ++c)
-            accumulate(e, a[i].rgba[c] - b[i].rgba[c]);
+            accumulate(e, a[4 * i + c] - b[4 * i + c]);
     finish(e);
     return e;
 }
