@@ -301,18 +301,28 @@ void compose_sample(const Context& cx, const RowScratch::Run& run, size_t i, boo
         out.height[i] = base_height(cx, rs.s[i]) + 0.05 * bump;
 }
 
-// Samples [i, end) of `run`, with 4 corners and no zero weight, as compose_run takes
-// them: corner constants in `corner`; false where the run has to go sample by sample.
+// Samples [i, end) of `run`, with 4 corners (or nearest's one) and no zero weight on
+// them, as compose_run takes them: corner constants in `corner`; false where the run has
+// to go sample by sample.
 bool corner_run(const Context& cx, const RowScratch& rs, const RowScratch::Run& run, size_t i, size_t end,
                 RunCorner corner[4])
 {
     const Plan& plan = *cx.plan;
-    if (run.nc != 4)
+    if (run.nc != 4 && run.nc != 1)
         return false;
-    for (size_t j = 4 * i; j < 4 * end; ++j)
-        if (rs.w[j] == 0.0)
-            return false;
+    for (size_t j = i; j < end; ++j)
+        for (int k = 0; k < run.nc; ++k)
+            if (rs.w[4 * j + k] == 0.0)
+                return false;
     for (int k = 0; k < 4; ++k) {
+        if (k >= run.nc) {
+            // A nearest run (one corner): corners 1–3 are zero texels that never blend, with
+            // weight 0, so each lane sums 0 + ŵ0·T0 + 0·0 + 0·0 + 0·0, the bits of
+            // compose_sample's 0 + ŵ0·T0 (adding +0 changes no value but −0, and 0 + x is
+            // never −0; NaN and Inf stay as they are).
+            corner[k] = RunCorner{{0.0, 0.0, 0.0, 0.0}, false, 0.0, nullptr, nullptr};
+            continue;
+        }
         const size_t ti = texel_index(plan, run.kx[k], run.ky[k]);
         const float* t = cx.tex->at(static_cast<int>(run.kx[k]), static_cast<int>(run.ky[k]));
         const int m = plan.texel_material[ti];
@@ -331,9 +341,9 @@ bool corner_run(const Context& cx, const RowScratch& rs, const RowScratch::Run& 
     return true;
 }
 
-// Eq. 5 over the row: the runs of samples that share their cell (a magnified bake has
-// several per texel) across SIMD lanes (compose_run), the rest sample by sample; the
-// same bits either way.
+// Eq. 5 over the row: the runs of samples that share their cell or, nearest, their
+// texel (a magnified bake has several per texel) across SIMD lanes (compose_run), the
+// rest sample by sample; the same bits either way.
 void compose(const Context& cx, size_t count, bool want_height, RowScratch& rs, RowOut out)
 {
     const bool uniform = cx.plan->blend == BlendMode::uniform;
