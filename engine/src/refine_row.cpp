@@ -93,9 +93,17 @@ void place_samples(const Context& cx, const double* us, const double* vs, size_t
         place_bilinear(plan, us, vs, count, rs);
         return;
     }
+    double fx = 0, fy = 0;
     for (size_t i = 0; i < count; ++i) {
-        const auto t = nearest_texel(rs.s[i].u, rs.s[i].v, plan.tex_w, plan.tex_h, plan.wrap);
-        add_to_run(rs, i, 1, {t[0], 0, 0, 0}, {t[1], 0, 0, 0});
+        // nearest_texel is a function of the floors (lattice_floor of fast_floor): the
+        // texel is wrapped again only where a floor changes (NaN never equal: alone).
+        const double gx = fast_floor(us[i]), gy = fast_floor(vs[i]);
+        if (i == 0 || gx != fx || gy != fy) {
+            const auto t = nearest_texel(us[i], vs[i], plan.tex_w, plan.tex_h, plan.wrap);
+            add_to_run(rs, i, 1, {t[0], 0, 0, 0}, {t[1], 0, 0, 0});
+            fx = gx;
+            fy = gy;
+        }
         double* w = &rs.w[4 * i];
         w[0] = 1.0;
         w[1] = w[2] = w[3] = 0.0;
