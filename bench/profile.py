@@ -42,8 +42,10 @@ STAGES = [
     ("bake: normal map", ("normal_map",)),
     ("plan", ("plan_stage", "make_plan")),
     ("read inputs", ("read_job_inputs",)),
+    # OpenEXR compresses its ZIP blocks on its own pool threads (frames mostly unresolved
+    # there, but zlib's compress2 and Imf's names show).
     ("write (EXR, PNG, report)", ("ArtifactStream", "ImageStreamWriter", "write_run_artifacts", "finish_run",
-                                  "sha256_file")),
+                                  "sha256_file", "compress2", "Imf_3_1::")),
     ("process start (dynamic linking)", ("_dl_start", "_dl_init", "_dl_start_user", "_dl_fixup", "_dl_runtime")),
 ]
 
