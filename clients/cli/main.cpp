@@ -209,6 +209,26 @@ struct ProgressBar {
     }
 };
 
+// The job file parsed and its image files readable (check_job_files).
+Result<Job> load_checked_job(const std::string& path)
+{
+    auto job = load_job(path);
+    if (!job)
+        return job.error();
+    if (Status s = check_job_files(*job); !s)
+        return s.error();
+    return job;
+}
+
+// bake's and bench bake's --threads and --strip-pixels (0: the whole output in one strip).
+RunOptions run_options(long long threads, long long strip_pixels)
+{
+    RunOptions opt;
+    opt.threads = static_cast<int>(threads);
+    opt.stream_strip_pixels = strip_pixels == 0 ? (int64_t(1) << 40) : strip_pixels;
+    return opt;
+}
+
 int cmd_bake(const std::vector<std::string>& args)
 {
     std::string job_path, out;
@@ -233,15 +253,11 @@ int cmd_bake(const std::vector<std::string>& args)
     }
     if (job_path.empty() || out.empty())
         return bad_usage("bake: JOB.json and --out DIR are required");
-    auto job = load_job(job_path);
+    auto job = load_checked_job(job_path);
     if (!job)
         return fail(job.error());
-    if (Status s = check_job_files(*job); !s)
-        return fail(s.error());
-    RunOptions opt;
-    opt.threads = static_cast<int>(threads);
+    RunOptions opt = run_options(threads, strip_pixels);
     opt.verify = verify;
-    opt.stream_strip_pixels = strip_pixels == 0 ? (int64_t(1) << 40) : strip_pixels;
     ProgressBar bar;
     opt.progress = [&bar](double p) { return bar(p); };
     auto r = run_job(*job, out, opt);
@@ -305,14 +321,10 @@ int cmd_bench_bake(const std::vector<std::string>& args)
     }
     if (job_path.empty())
         return bad_usage("bench bake: JOB.json is required");
-    auto job = load_job(job_path);
+    auto job = load_checked_job(job_path);
     if (!job)
         return fail(job.error());
-    if (Status s = check_job_files(*job); !s)
-        return fail(s.error());
-    RunOptions opt;
-    opt.threads = static_cast<int>(threads);
-    opt.stream_strip_pixels = strip_pixels == 0 ? (int64_t(1) << 40) : strip_pixels;
+    const RunOptions opt = run_options(threads, strip_pixels);
     nlohmann::json doc = {{"job", job_path}, {"threads", threads}, {"runs", nlohmann::json::array()}};
     for (long long k = 0; k < runs; ++k) {
         auto r = bake_strips_only(*job, opt);

@@ -22,28 +22,19 @@ import sys
 
 here = os.path.dirname(os.path.abspath(__file__))
 sys.path.insert(0, os.path.join(here, "..", "service"))
+sys.path.insert(0, here)
 import common  # noqa: E402
+import preview_common  # noqa: E402
 
 c = common.Checker("preview_cache_test")
-COLOURS = [(0x30, 0x50, 0xa0), (0xc0, 0xa8, 0x70), (0x4a, 0x7a, 0x30), (0x7a, 0x70, 0x68)]
 
 
 def texture(changed=None, side=24):
-    """side² texels in four bands of the sample's material colours; `changed` = (x, y): that
-    texel one code brighter in red."""
-    def pixel(x, y):
-        r, g, b = COLOURS[(x + 2 * y) * 4 // (3 * side) % 4]
-        return (r + 1, g, b) if (x, y) == changed else (r, g, b)
-    return common.png(side, side, pixel)
+    return preview_common.texture(changed, side, brighter=1)
 
 
 def preview(d, job, tex, token=None, query=""):
-    body, ctype = common.multipart([("job", "job.json", json.dumps(job).encode(), "application/json"),
-                                    ("texture", "texture.png", tex, "image/png")])
-    st, _, png = common.request(d, "POST", "/v1/preview" + query, body, {"Content-Type": ctype}, token=token,
-                                timeout=120)
-    c.check(st == 200 and png[:4] == b"\x89PNG", "preview 200: %s %s" % (st, png[:300]))
-    return png
+    return preview_common.preview(c, d, job, tex, token, query)
 
 
 def cache_metrics(d, token=None, name="preview_cache"):
