@@ -57,9 +57,9 @@ struct Baked {
 };
 
 Baked run(const Job& j, const Image& tex, ValueMemo* memo, std::optional<Region> region = {}, int threads = 1,
-          const std::string& scope = "alice")
+          const std::string& scope = "alice", const Image* heightfield = nullptr)
 {
-    BakeInputs in{&tex, nullptr, nullptr};
+    BakeInputs in{&tex, heightfield, nullptr};
     BakeOptions o;
     o.threads = threads;
     o.measure_lut_error = false;
@@ -141,6 +141,33 @@ TEST_CASE("a bake with the value memo equals the bake without it, move after mov
                         CHECK((on.hits > 0 && on.misses > 0));
                 }
             }
+}
+
+TEST_CASE(
+    "a heightfield makes the points 3-D: the memo stays out, so another heightfield under the same (u, v) is "
+    "evaluated again",
+    "[refine][memo]")
+{
+    // z = height·height_scale is a coordinate of every function but not of the row key
+    // (us, vs): memo_row leaves 3-D plans with a heightfield alone.
+    auto field = [](float level) {
+        Image h(12, 9, 1, ColorSpace::data);
+        for (int y = 0; y < 9; ++y)
+            for (int x = 0; x < 12; ++x)
+                h.at(x, y)[0] = level + 0.05f * static_cast<float>((x + y) % 3);
+        return h;
+    };
+    const Image tex = bands(12, 9), h1 = field(0.2f), h2 = field(0.6f);
+    Job j = session_job();
+    j.heightfield = "height.png";
+    ValueMemo memo(64 << 20, 1 << 16);
+    const Baked first = run(j, tex, &memo, {}, 1, "alice", &h1);
+    const Baked off = run(j, tex, nullptr, {}, 1, "alice", &h2);
+    const Baked on = run(j, tex, &memo, {}, 1, "alice", &h2);
+    CHECK(!same_pixels(first.r.refined, off.r.refined));  // the heightfield matters here
+    CHECK(same_pixels(on.r.refined, off.r.refined));
+    CHECK(same_pixels(on.r.height, off.r.height));
+    CHECK((on.hits == 0 && memo.entries() == 0));
 }
 
 TEST_CASE("the value memo keeps its bounds: 0 MiB is off, 1 entry holds one, and the answers stay right",
