@@ -170,6 +170,26 @@ TEST_CASE(
     CHECK((on.hits == 0 && memo.entries() == 0));
 }
 
+TEST_CASE("another texture size under the same points is another R: its corners wrap elsewhere", "[refine][memo]")
+{
+    // A region by the right edge at output.scale 4 has the same (u, v) points for a 12- and
+    // a 13-texel-wide texture; with the period given (the functions' tables equal) only the
+    // texture size in R's fingerprint tells the two apart: wrap repeat puts the corners of
+    // u ≥ 11.5 on texel 0 of the narrow texture and on texel 12 of the wide one.
+    Job j = session_job();
+    j.interpolation.wrap = WrapMode::repeat;
+    j.period = {PeriodMode::given, 64, 64};
+    const Region edge{40, 0, 48, 8};
+    ValueMemo memo(64 << 20, 1 << 16);
+    const Image narrow = bands(12, 9), wide = bands(13, 9);
+    const Baked first = run(j, narrow, &memo, edge);
+    const Baked off = run(j, wide, nullptr, edge);
+    const Baked on = run(j, wide, &memo, edge);
+    CHECK(same_pixels(on.r.refined, off.r.refined));
+    CHECK(same_pixels(on.r.height, off.r.height));
+    CHECK((first.misses > 0 && on.misses > 0));  // R evaluated again
+}
+
 TEST_CASE("the value memo keeps its bounds: 0 MiB is off, 1 entry holds one, and the answers stay right",
           "[refine][memo]")
 {
