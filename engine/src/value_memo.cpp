@@ -48,9 +48,9 @@ uint64_t hash_spaced(uint64_t h, const T* a, size_t n)
     return hash_bytes(h, a + n - 1, sizeof(T));
 }
 
-// What an entry counts against the byte bound: its arrays and a fixed 256 bytes for the
-// entry, its list and index nodes and allocator headers (so many small entries are bounded
-// too). The interned fingerprints (~4 KB per function) are shared and not counted.
+// What an entry counts against the byte bound: its arrays (and, for a function's values,
+// its fingerprint: see insert) and a fixed 256 bytes for the entry, its list and index
+// nodes and allocator headers (so many small entries are bounded too).
 constexpr size_t kEntryOverhead = 256;
 
 int64_t payload_bytes(size_t doubles, size_t words, size_t chars)
@@ -216,12 +216,15 @@ MemoFunction ValueMemo::function(std::string fingerprint)
         }
     f.bytes = std::make_shared<const std::string>(std::move(fingerprint));
     same_hash.push_back(f.bytes);
-    // Fingerprints no entry or bake holds any more are dropped now and then.
-    if (functions_.size() > 4096)
+    // Fingerprints no entry or bake holds any more are dropped once the map has doubled
+    // since the last sweep, so a sweep (under the lock) is not paid per new fingerprint.
+    if (functions_.size() > prune_at_) {
         for (auto it = functions_.begin(); it != functions_.end();) {
             std::erase_if(it->second, [](const auto& w) { return w.expired(); });
             it = it->second.empty() ? functions_.erase(it) : std::next(it);
         }
+        prune_at_ = std::max<size_t>(4096, 2 * functions_.size());
+    }
     return f;
 }
 

@@ -88,6 +88,7 @@ private:
     Lru lru_;  ///< front: most recently used
     std::unordered_map<uint64_t, Lru::iterator> index_;
     std::unordered_map<uint64_t, std::vector<std::weak_ptr<const std::string>>> functions_;  ///< interned
+    size_t prune_at_ = 4096;  ///< functions_ is swept of expired fingerprints above this size
     int64_t bytes_ = 0;
     uint64_t hits_ = 0, misses_ = 0, next_row_ = 1;
 };
