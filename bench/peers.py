@@ -318,7 +318,6 @@ class Bench:
             "| **floor of end to end** | **%.3f s**: at most %.1f× Blender's end to end |" % (
                 floor, blender_total["median"] / floor),
             ""]
-        self.e2e_floor = (floor, blender_total["median"] / floor)
 
     # --- 3. POV-Ray: our verify.pov at 2048² against our bake of the same job ---------
     def povray(self):
