@@ -167,6 +167,24 @@ void* buffer_allocate(size_t bytes)
     return p;
 }
 
+void buffer_prefault(const void* p, size_t bytes, int part, int parts) noexcept
+{
+#ifdef MADV_POPULATE_WRITE
+    if (!p || bytes < kMappedBufferBytes || parts < 1 || part < 0 || part >= parts)
+        return;
+    const size_t len = mapped_length(bytes);
+    const size_t page = len >= kHugeBufferBytes ? kHugePage : kSmallPage;
+    const size_t pages = len / page;
+    const size_t first = pages * static_cast<size_t>(part) / static_cast<size_t>(parts);
+    const size_t last = pages * static_cast<size_t>(part + 1) / static_cast<size_t>(parts);
+    if (last > first)
+        madvise(const_cast<char*>(static_cast<const char*>(p)) + first * page, (last - first) * page,
+                MADV_POPULATE_WRITE);
+#else
+    (void)p, (void)bytes, (void)part, (void)parts;
+#endif
+}
+
 void buffer_deallocate(void* p, size_t bytes) noexcept
 {
     if (!p)

@@ -6,12 +6,10 @@
 #include "engine/image_io.h"
 #include "engine/noise.h"
 #include "engine/noise_batch.h"
-#include "parallel.h"
 
 namespace procbake {
 
-LutTile bake_lut(const std::string& name, const Pattern& periodic, int nx, int ny, std::array<double, 2> period,
-                 int threads)
+LutTile lut_tile_shell(const std::string& name, int nx, int ny, std::array<double, 2> period)
 {
     LutTile t;
     t.name = name;
@@ -19,29 +17,30 @@ LutTile bake_lut(const std::string& name, const Pattern& periodic, int nx, int n
     t.size_y = std::max(1, ny);
     t.period_x = period[0];
     t.period_y = period[1];
-    size_t n = static_cast<size_t>(t.size_x) * static_cast<size_t>(t.size_y);
+    const size_t n = static_cast<size_t>(t.size_x) * static_cast<size_t>(t.size_y);
     t.codes.resize(n);
     t.values.resize(n);
-    const double step_x = t.period_x / t.size_x, step_y = t.period_y / t.size_y;
-    // One row at a time through the batch API (bit-identical to pattern_value), rows
-    // split by stride across the threads.
-    const int nt = std::max(1, std::min(threads, t.size_y));
-    fan_out(nt, [&](int first) {
-        std::vector<double> x(static_cast<size_t>(t.size_x)), y(x.size()), v(x.size());
-        for (int a = 0; a < t.size_x; ++a)
-            x[static_cast<size_t>(a)] = (a + 0.5) * step_x;
-        for (int b = first; b < t.size_y; b += nt) {
-            std::fill(y.begin(), y.end(), (b + 0.5) * step_y);
-            pattern_batch(periodic, x.data(), y.data(), nullptr, x.size(), 2, v.data());
-            for (int a = 0; a < t.size_x; ++a) {
-                uint16_t code = quantize16(v[static_cast<size_t>(a)]);
-                size_t i = static_cast<size_t>(b) * t.size_x + a;
-                t.codes[i] = code;
-                t.values[i] = code / 65535.0;
-            }
-        }
-    });
     return t;
+}
+
+void fill_lut_rows(LutTile& t, const Pattern& periodic, int b0, int b1)
+{
+    const double step_x = t.period_x / t.size_x, step_y = t.period_y / t.size_y;
+    // One row at a time through the batch API (bit-identical to pattern_value).
+    const size_t nx = static_cast<size_t>(t.size_x);
+    std::vector<double> x(nx), y(nx), v(nx);
+    for (size_t a = 0; a < nx; ++a)
+        x[a] = (static_cast<double>(a) + 0.5) * step_x;
+    for (int b = std::max(0, b0); b < std::min(b1, t.size_y); ++b) {
+        std::fill(y.begin(), y.end(), (b + 0.5) * step_y);
+        pattern_batch(periodic, x.data(), y.data(), nullptr, nx, 2, v.data());
+        const size_t row = static_cast<size_t>(b) * nx;
+        for (size_t a = 0; a < nx; ++a) {
+            const uint16_t code = quantize16(v[a]);
+            t.codes[row + a] = code;
+            t.values[row + a] = code / 65535.0;
+        }
+    }
 }
 
 Image lut_image(const LutTile& t)

@@ -51,18 +51,52 @@ std::shared_ptr<const Tables> build_tables(const NoisePerm& perm)
 
 }  // namespace
 
-std::shared_ptr<const Tables> tables_for(const NoisePerm& perm)
+namespace {
+
+// Built outside the lock (~0.5 ms each): the tiles of a LUT bake each have their own
+// permutation, and threads starting on different tiles build theirs side by side.
+std::shared_ptr<const Tables> shared_tables_for(const NoisePerm& perm)
 {
     static std::mutex mutex;
     static std::vector<std::pair<NoisePerm, std::shared_ptr<const Tables>>> cache;
+    auto find = [&]() -> std::shared_ptr<const Tables> {
+        for (const auto& e : cache)
+            if (std::memcmp(e.first.p, perm.p, sizeof perm.p) == 0)
+                return e.second;
+        return nullptr;
+    };
+    {
+        std::lock_guard<std::mutex> lock(mutex);
+        if (auto t = find())
+            return t;
+    }
+    auto built = build_tables(perm);
     std::lock_guard<std::mutex> lock(mutex);
-    for (const auto& e : cache)
-        if (std::memcmp(e.first.p, perm.p, sizeof perm.p) == 0)
-            return e.second;
+    if (auto t = find())  // another thread built it meanwhile: the same tables
+        return t;
     if (cache.size() >= 8)
         cache.erase(cache.begin());
-    cache.emplace_back(perm, build_tables(perm));
+    cache.emplace_back(perm, std::move(built));
     return cache.back().second;
+}
+
+}  // namespace
+
+const Tables& tables_for(const NoisePerm& perm)
+{
+    // Most recent first; a hit moves to the front.
+    thread_local std::vector<std::pair<NoisePerm, std::shared_ptr<const Tables>>> mine;
+    for (size_t i = 0; i < mine.size(); ++i)
+        if (std::memcmp(mine[i].first.p, perm.p, sizeof perm.p) == 0) {
+            if (i > 0)
+                std::rotate(mine.begin(), mine.begin() + static_cast<std::ptrdiff_t>(i),
+                            mine.begin() + static_cast<std::ptrdiff_t>(i) + 1);
+            return *mine.front().second;
+        }
+    if (mine.size() >= static_cast<size_t>(kThreadTables))
+        mine.pop_back();
+    mine.insert(mine.begin(), {perm, shared_tables_for(perm)});
+    return *mine.front().second;
 }
 
 }  // namespace batch
@@ -200,7 +234,7 @@ void perlin3_batch(const NoisePerm& perm, const double* x, const double* y, cons
             out[i] = perlin3(perm, x[i], y[i], z[i]);
         return;
     }
-    batch::perlin3_simd(*batch::tables_for(perm), x, y, z, n, out);
+    batch::perlin3_simd(batch::tables_for(perm), x, y, z, n, out);
 }
 
 void perlin2_batch(const NoisePerm& perm, const double* x, const double* y, size_t n, double* out,
@@ -213,7 +247,7 @@ void perlin2_batch(const NoisePerm& perm, const double* x, const double* y, size
             out[i] = perlin2(perm, x[i], y[i]);
         return;
     }
-    batch::perlin2_simd(*batch::tables_for(perm), x, y, n, out);
+    batch::perlin2_simd(batch::tables_for(perm), x, y, n, out);
 }
 
 void fractal_batch(FunctionKind kind, const Octaves& t, const double* x, const double* y, const double* z, size_t n,
@@ -236,12 +270,12 @@ void fractal_batch(FunctionKind kind, const Octaves& t, const double* x, const d
             out[i] = eval_fractal(kind, t, x[i], y[i], z ? z[i] : 0.0, dims);
         return;
     }
-    const auto tb = batch::tables_for(t.perm);
+    const batch::Tables& tb = batch::tables_for(t.perm);
     double top = 1.0;
     for (int i = 0; i < t.count; ++i)
         for (int c = 0; c < 3; ++c)
             top = std::max(top, t.freq[i][c]);
-    batch::FractalArgs a{kind, &t, tb.get(), x, y, dims == 3 ? z : nullptr, n, top, dims, out};
+    batch::FractalArgs a{kind, &t, &tb, x, y, dims == 3 ? z : nullptr, n, top, dims, out};
     batch::fractal_simd(a);
 }
 

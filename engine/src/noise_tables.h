@@ -20,8 +20,13 @@ struct Tables {
 };
 
 /// The tables of `perm`, built on first use and cached (a bake uses one or two seeds;
-/// at most 8 are kept). Thread-safe.
-std::shared_ptr<const Tables> tables_for(const NoisePerm& perm);
+/// at most 8 are kept). Thread-safe. Each thread keeps the tables of the last
+/// kThreadTables permutations it asked for, looked up without a lock or a reference
+/// count (per-pixel callers, e.g. the accuracy estimate, call this per sample, and the
+/// process-wide lock and count had two threads take turns); the reference stays valid
+/// until this thread has asked for kThreadTables other permutations.
+inline constexpr int kThreadTables = 8;
+const Tables& tables_for(const NoisePerm& perm);
 
 struct FractalArgs {
     FunctionKind kind;

@@ -4,6 +4,7 @@
 #include <atomic>
 #include <chrono>
 #include <cmath>
+#include <initializer_list>
 #include <mutex>
 
 #include "engine/noise.h"
@@ -23,18 +24,30 @@ struct StageClock {
     StageTime stop(std::string name) const { return {std::move(name), seconds_since(t0), process_cpu_seconds() - c0}; }
 };
 
-// Runs `rows(y0, y1, counters)` over row blocks on `threads` threads; blocks map to
-// fixed rows, so the result does not depend on the thread count.
+// Runs `rows(y0, y1, counters)` over row blocks on `threads` threads. Every row is baked
+// on its own (its pixels do not depend on the block or the thread it falls in, and
+// counters are sums), so the result does not depend on the thread count or the split.
+// Blocks are taken from the front, up to kBlock rows, shrinking towards the end (a
+// quarter of what is left per thread, at least one row) so the threads finish together:
+// with fixed 8-row blocks one thread idled for half a block on average at the end of
+// every strip and stage, a few % of a 2-thread bake.
+// `prefault`: buffers (from buffer_allocate) the rows will write; each thread first faults
+// in its share of their pages (buffer_prefault), so the threads fault pages side by side
+// instead of meeting in the same 2 MiB page.
+struct Span {
+    const void* data;
+    size_t bytes;
+};
 template <typename F>
 bool parallel_rows(int height, int threads, const std::function<bool(double)>& progress,
-                   std::vector<Counters>& per_thread, F&& rows)
+                   std::vector<Counters>& per_thread, F&& rows, std::initializer_list<Span> prefault = {})
 {
     constexpr int kBlock = 8;
-    const int blocks = (height + kBlock - 1) / kBlock;
     std::atomic<int> next{0};
     std::atomic<int> done{0};
     std::atomic<bool> cancel{false};
     std::mutex progress_mutex;
+    const int share = 4 * std::max(1, threads);
     fan_out(threads, [&](int id) {
         // Counted in a thread-local copy, merged once: the LUT path counts every sample,
         // and counters of two threads side by side in memory share cache lines (false
@@ -45,17 +58,23 @@ bool parallel_rows(int height, int threads, const std::function<bool(double)>& p
             Counters& into;
             ~Merge() { into = std::move(from); }
         } merge{local, per_thread[id]};
+        for (const Span& b : prefault)
+            buffer_prefault(b.data, b.bytes, id, threads);
         for (;;) {
             if (cancel.load(std::memory_order_relaxed))
                 return;
-            int b = next.fetch_add(1);
-            if (b >= blocks)
+            int y0 = next.load(std::memory_order_relaxed), n = 0;
+            do {
+                n = std::clamp((height - y0) / share, 1, kBlock);
+            } while (y0 < height && !next.compare_exchange_weak(y0, y0 + n, std::memory_order_relaxed));
+            if (y0 >= height)
                 return;
-            rows(b * kBlock, std::min(height, (b + 1) * kBlock), local);
-            int d = done.fetch_add(1) + 1;
+            const int y1 = std::min(height, y0 + n);
+            rows(y0, y1, local);
+            const int d = done.fetch_add(y1 - y0) + (y1 - y0);
             if (progress) {
                 std::lock_guard<std::mutex> lock(progress_mutex);
-                if (!progress(static_cast<double>(d) / blocks))
+                if (!progress(static_cast<double>(d) / height))
                     cancel = true;
             }
         }
@@ -303,10 +322,14 @@ bool refine_stage(const Context& cx, const Sources& src, const BakeOptions& opt,
         heights = Image(hreg.width(), hreg.height(), 1, ColorSpace::data, Image::uninitialized);
     const int threads = std::max(1, opt.threads);
     std::vector<Counters> per_thread(threads, zero_counters(nm));
-    bool finished = parallel_rows(hreg.height(), threads, opt.progress, per_thread, [&](int r0, int r1, Counters& cnt) {
-        for (int y = hreg.y0 + r0; y < hreg.y0 + r1; ++y)
-            bake_row(cx, src, cnt, y, reg, hreg, res.refined, heights);
-    });
+    auto bytes = [](const Image& im) { return im.pixels.size() * sizeof(float); };
+    bool finished =
+        parallel_rows(hreg.height(), threads, opt.progress, per_thread,
+                      [&](int r0, int r1, Counters& cnt) {
+                          for (int y = hreg.y0 + r0; y < hreg.y0 + r1; ++y)
+                              bake_row(cx, src, cnt, y, reg, hreg, res.refined, heights);
+                      },
+                      {{res.refined.pixels.data(), bytes(res.refined)}, {heights.pixels.data(), bytes(heights)}});
     res.counts = zero_counters(nm);
     for (const auto& c : per_thread)
         add_counts(res.counts, c);
@@ -355,9 +378,10 @@ Image crop(const Image& img, const Region& from, const Region& reg, int threads)
 }
 
 // Each tile against direct evaluation of the function it tabulates (the periodic one: a
-// tile cannot hold any other) at kErrorSamples points: one tile per thread at a time,
-// each tile's sum in its own sample order, so the figures do not depend on the thread
-// count.
+// tile cannot hold any other) at kErrorSamples points. The differences are computed in
+// chunks of points handed out to the threads (one tile's check is ~1 ms and grass's
+// Worley several times that, so one tile per thread left a thread idle) and summed per
+// tile in sample order afterwards, so the figures do not depend on the thread count.
 constexpr int kErrorSamples = 4096;
 std::vector<ErrorStats> tile_errors(const BakeFunctions& f, const Job& job, const Plan& plan, int threads)
 {
@@ -374,19 +398,32 @@ std::vector<ErrorStats> tile_errors(const BakeFunctions& f, const Job& job, cons
         checks.push_back({f.lut.f2_lut, &f.direct.f2, f.direct.f2_offset, false});
     if (plan.eval_r)
         checks.push_back({f.lut.r_lut, &f.direct.r, {0.5, 0.5}, true});
-    std::vector<ErrorStats> out(checks.size());
-    fan_out_rows(static_cast<int>(checks.size()), threads, [&](int k) {
-        const TileCheck& t = checks[static_cast<size_t>(k)];
-        ErrorStats& e = out[static_cast<size_t>(k)];
-        e.name = t.tile->name;
-        for (int i = 0; i < kErrorSamples; ++i) {
-            auto q = sample_point(job.seed + static_cast<uint64_t>(k), i, plan.tex_w, plan.tex_h);
+    constexpr int kChunk = 256;
+    constexpr int kChunks = kErrorSamples / kChunk;
+    static_assert(kErrorSamples % kChunk == 0);
+    std::vector<double> diff(checks.size() * kErrorSamples);
+    std::atomic<int> next{0};
+    const int items = static_cast<int>(checks.size()) * kChunks;
+    fan_out(std::min(threads, items), [&](int) {
+        for (int item; (item = next.fetch_add(1, std::memory_order_relaxed)) < items;) {
+            const int k = item / kChunks;
+            const TileCheck& t = checks[static_cast<size_t>(k)];
             const double sc = t.r ? job.interpolation.scale : 1.0;
-            const double qx = q[0] * sc + t.off[0], qy = q[1] * sc + t.off[1];
-            accumulate(e, sample_lut(*t.tile, qx, qy) - pattern_value(*t.pattern, qx, qy, 0.0, 2));
+            for (int i = (item % kChunks) * kChunk, end = i + kChunk; i < end; ++i) {
+                auto q = sample_point(job.seed + static_cast<uint64_t>(k), i, plan.tex_w, plan.tex_h);
+                const double qx = q[0] * sc + t.off[0], qy = q[1] * sc + t.off[1];
+                diff[static_cast<size_t>(k) * kErrorSamples + i] =
+                    sample_lut(*t.tile, qx, qy) - pattern_value(*t.pattern, qx, qy, 0.0, 2);
+            }
         }
-        finish(e);
     });
+    std::vector<ErrorStats> out(checks.size());
+    for (size_t k = 0; k < checks.size(); ++k) {
+        out[k].name = checks[k].tile->name;
+        for (int i = 0; i < kErrorSamples; ++i)
+            accumulate(out[k], diff[k * kErrorSamples + i]);
+        finish(out[k]);
+    }
     return out;
 }
 

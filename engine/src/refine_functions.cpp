@@ -1,15 +1,18 @@
 // The functions a plan needs: its patterns (direct or periodic), their LUT tiles (built
 // once and shared through a process-wide cache) and the per-texel corner offsets of eq. 2.
 #include <algorithm>
+#include <atomic>
 #include <cmath>
 #include <cstdlib>
 #include <list>
+#include <memory>
 #include <mutex>
 #include <string>
 
 #include "engine/lut.h"
 #include "engine/material.h"
 #include "engine/sample.h"
+#include "parallel.h"
 #include "refine_internal.h"
 
 namespace procbake {
@@ -51,30 +54,33 @@ public:
         return k;
     }
 
-    template <typename Build>
-    std::shared_ptr<const LutTile> get(const std::string& k, Build&& build)
+    /// The tile kept under k (now the most recently used), or null.
+    std::shared_ptr<const LutTile> find(const std::string& k)
     {
-        {
-            std::lock_guard<std::mutex> lock(mutex_);
-            for (auto it = entries_.begin(); it != entries_.end(); ++it)
-                if (it->first == k) {
-                    entries_.splice(entries_.begin(), entries_, it);
-                    return entries_.front().second;
-                }
-        }
-        auto t = std::make_shared<const LutTile>(build());
+        std::lock_guard<std::mutex> lock(mutex_);
+        for (auto it = entries_.begin(); it != entries_.end(); ++it)
+            if (it->first == k) {
+                entries_.splice(entries_.begin(), entries_, it);
+                return entries_.front().second;
+            }
+        return nullptr;
+    }
+
+    /// Keeps t under k unless another bake kept one there meanwhile (the same bits).
+    void put(const std::string& k, std::shared_ptr<const LutTile> t)
+    {
         const size_t bytes = t->values.size() * (sizeof(double) + sizeof(uint16_t));
         std::lock_guard<std::mutex> lock(mutex_);
-        if (bytes <= kCacheBytes / 4) {
-            entries_.emplace_front(k, t);
-            bytes_ += bytes;
-            while (bytes_ > kCacheBytes && !entries_.empty()) {
-                const auto& last = entries_.back().second;
-                bytes_ -= last->values.size() * (sizeof(double) + sizeof(uint16_t));
-                entries_.pop_back();
-            }
+        if (bytes > kCacheBytes / 4 ||
+            std::any_of(entries_.begin(), entries_.end(), [&](const auto& e) { return e.first == k; }))
+            return;
+        entries_.emplace_front(k, std::move(t));
+        bytes_ += bytes;
+        while (bytes_ > kCacheBytes && !entries_.empty()) {
+            const auto& last = entries_.back().second;
+            bytes_ -= last->values.size() * (sizeof(double) + sizeof(uint16_t));
+            entries_.pop_back();
         }
-        return t;
     }
 
 private:
@@ -152,6 +158,31 @@ void apply_test_mutation(Sources& s)
     mutate(s.r);
 }
 
+namespace {
+
+// Fills every row of the shells in `build` from their patterns, the rows of all tiles
+// handed out a few at a time to `threads` threads: one pool for all tiles, so no thread
+// waits at the end of each tile, and a thread the machine slows takes fewer rows.
+void fill_tiles(const std::vector<std::pair<LutTile*, const Pattern*>>& build, int threads)
+{
+    constexpr int kRows = 4;
+    std::vector<int> first(build.size() + 1, 0);  // item index of each tile's first block
+    for (size_t i = 0; i < build.size(); ++i)
+        first[i + 1] = first[i] + (build[i].first->size_y + kRows - 1) / kRows;
+    std::atomic<int> next{0};
+    fan_out(std::min(threads, first.back()), [&](int) {
+        size_t i = 0;
+        for (int item; (item = next.fetch_add(1, std::memory_order_relaxed)) < first.back();) {
+            while (item >= first[i + 1])
+                ++i;
+            const int b = (item - first[i]) * kRows;
+            fill_lut_rows(*build[i].first, *build[i].second, b, b + kRows);
+        }
+    });
+}
+
+}  // namespace
+
 void build_tiles(const Job& job, const Plan& plan, const Sources& periodic, int threads,
                  std::vector<std::shared_ptr<const LutTile>>& luts, Sources& lut,
                  const std::vector<std::shared_ptr<const LutTile>>* prebuilt, bool use_cache)
@@ -172,22 +203,42 @@ void build_tiles(const Job& job, const Plan& plan, const Sources& periodic, int 
                    ((t->period_x == L[0] && t->period_y == L[1]) ||
                     (t->name == "lut_r" && t->period_x == LR[0] && t->period_y == LR[1]));
         });
-    auto cached = [&](const std::string& name, const FunctionSpec& f, uint64_t salt, double fp, const Pattern& p,
-                      std::array<double, 2> period) -> std::shared_ptr<const LutTile> {
+    // Each tile is taken from the caller, else from the cache, else built below.
+    std::vector<std::unique_ptr<LutTile>> shells;
+    std::vector<std::pair<LutTile*, const Pattern*>> build;
+    std::vector<std::pair<size_t, std::string>> keep;  // (index in luts, cache key) of built tiles
+    auto take = [&](const std::string& name, const FunctionSpec& f, uint64_t salt, double fp, const Pattern& p,
+                    std::array<double, 2> period) {
+        std::shared_ptr<const LutTile> t;
+        std::string k;
         if (reuse && (*prebuilt)[next]->name == name)
-            return (*prebuilt)[next++];
-        if (!use_cache)
-            return std::make_shared<const LutTile>(bake_lut(name, p, NX, NY, period, threads));
-        return tile_cache().get(TileCache::key(f, job.seed, salt, fp, NX, NY, period, name),
-                                [&] { return bake_lut(name, p, NX, NY, period, threads); });
+            t = (*prebuilt)[next++];
+        else if (use_cache) {
+            k = TileCache::key(f, job.seed, salt, fp, NX, NY, period, name);
+            t = tile_cache().find(k);
+        }
+        if (!t) {
+            shells.push_back(std::make_unique<LutTile>(lut_tile_shell(name, NX, NY, period)));
+            build.emplace_back(shells.back().get(), &p);
+            if (use_cache)
+                keep.emplace_back(luts.size(), std::move(k));
+        }
+        luts.push_back(std::move(t));  // null until built
     };
     for (int m : plan.materials_used)
-        luts.push_back(cached("lut_f_" + std::to_string(m) + "_" + to_string(job.materials[m].function.kind),
-                              job.materials[m].function, material_salt(m), footprint, periodic.material[m], L));
+        take("lut_f_" + std::to_string(m) + "_" + to_string(job.materials[m].function.kind), job.materials[m].function,
+             material_salt(m), footprint, periodic.material[m], L);
     if (plan.eval_f2)
-        luts.push_back(cached("lut_f2", job.blend.f2, kSaltF2, footprint, periodic.f2, L));
+        take("lut_f2", job.blend.f2, kSaltF2, footprint, periodic.f2, L);
     if (plan.eval_r)
-        luts.push_back(cached("lut_r", r_spec_of(job), kSaltR, footprint * job.interpolation.scale, periodic.r, LR));
+        take("lut_r", r_spec_of(job), kSaltR, footprint * job.interpolation.scale, periodic.r, LR);
+    fill_tiles(build, threads);
+    size_t s = 0;
+    for (auto& t : luts)
+        if (!t)
+            t = std::shared_ptr<const LutTile>(std::move(shells[s++]));
+    for (const auto& [i, k] : keep)
+        tile_cache().put(k, luts[i]);
     lut.lut = true;
     lut.material_lut.assign(nm, nullptr);
     size_t i = 0;

@@ -119,7 +119,7 @@ std::string fingerprint(char role, const Pattern& p, const LutTile* tile, std::a
     f.put(static_cast<int>(precision));
     f.put(tile != nullptr);
     if (tile) {
-        // The tile is bake_lut(p, N_x, N_y, period) (refine_functions.cpp), so these and p
+        // The tile is p at N_x × N_y texel centres over `period` (lut.h, fill_lut_rows), so these and p
         // determine its values.
         f.put(tile->size_x);
         f.put(tile->size_y);

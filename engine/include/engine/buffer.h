@@ -51,6 +51,16 @@ void set_buffer_poison(bool on);
 void* buffer_allocate(size_t bytes);
 void buffer_deallocate(void* p, size_t bytes) noexcept;
 
+/// Faults in, without changing its contents, part `part` (0 ≤ part < parts) of a buffer
+/// from buffer_allocate of `bytes` bytes: the parts are runs of whole pages (2 MiB ones for
+/// huge buffers), so threads that call it for different parts at once fault different
+/// pages side by side. Threads that first-touch a huge buffer row by row instead meet in
+/// the same 2 MiB page, and one waits while the other faults it (2–3.5 ms a page on this
+/// kind of VM). Only mapped buffers (kMappedBufferBytes and up) are touched; pages already
+/// there cost a page-table walk. Advice only: where the kernel has no MADV_POPULATE_WRITE
+/// (before Linux 5.14) it does nothing. Thread-safe.
+void buffer_prefault(const void* p, size_t bytes, int part, int parts) noexcept;
+
 /// A std::allocator replacement whose value-less construct() default-initialises: for a
 /// float, vector(n) and resize(n) leave the values unset instead of writing zeros.
 /// construct with a value (vector(n, 0.0f), assign, push_back) behaves as usual.

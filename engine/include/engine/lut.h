@@ -26,17 +26,21 @@ struct LutTile {
     int size_y = 0;  ///< N_y, rows
     double period_x = 0;  ///< P_x, domain units the tile covers along x (> 0)
     double period_y = 0;  ///< P_y
-    // Buffers that resize() leaves unset (engine/buffer.h): bake_lut's threads write every
+    // Buffers that resize() leaves unset (engine/buffer.h): the threads filling its rows write every
     // texel, so they, not a serial zero-fill, first-touch the pages (that fill and its
     // page faults were ~45% of the "luts" stage, all serial). Whoever fills a tile sets every value.
     std::vector<uint16_t, BufferAllocator<uint16_t>> codes;  ///< N_x·N_y, row-major, the 16-bit codes
     std::vector<double, BufferAllocator<double>> values;  ///< codes[i] / 65535
 };
 
-/// Evaluates a pattern that is periodic with `period` (built with it) at the N_x × N_y
-/// texel centres. `threads` ≥ 1; the result does not depend on it. nx, ny ≥ 1.
-LutTile bake_lut(const std::string& name, const Pattern& periodic, int nx, int ny, std::array<double, 2> period,
-                 int threads);
+/// A tile of a pattern that is periodic with `period` (built with it), in two steps so
+/// several tiles share one pool of threads (build_tiles, engine/src/refine_functions.cpp):
+/// lut_tile_shell sizes the tile (N_x, N_y ≥ 1 enforced) with its buffers unset, and
+/// fill_lut_rows sets rows [b0, b1) of it (clipped to [0, N_y)) to the pattern's values at
+/// their texel centres, quantised. Every row filled once, by any threads in any order,
+/// gives the same tile bit for bit. Threads: distinct rows of one tile may be filled at once.
+LutTile lut_tile_shell(const std::string& name, int nx, int ny, std::array<double, 2> period);
+void fill_lut_rows(LutTile& t, const Pattern& periodic, int b0, int b1);
 
 /// (c mod n) for an integral lattice index c and n ≥ 1, in [0, n).
 inline int64_t lut_wrap(int64_t c, int64_t n)
