@@ -165,3 +165,38 @@ TEST_CASE("the mapping cache holds at most kBufferCacheBytes, and a reused buffe
     buffer_cache_clear();
     CHECK(buffer_cached_bytes() == 0);
 }
+
+TEST_CASE("buffer_prefault faults in its part's pages, and only those, without changing a value", "[buffer]")
+{
+    buffer_cache_clear();  // a fresh mapping: no page there yet
+    // 12 MiB: six huge pages, three per part. Not poisoned (the fill would touch them all).
+    FloatBuffer c((size_t(12) << 20) / 4);
+    const size_t half = c.size() / 2;
+    buffer_prefault(c.data(), c.size() * sizeof(float), 0, 2);
+    // The first part's pages are there: writing them faults nothing (allow a stray one).
+    long f0 = minor_faults();
+    for (size_t i = 0; i < half; i += 1024)
+        c[i] = 1.0f;
+    CHECK(minor_faults() - f0 <= 1);
+    // The second part's are not: at least one fault per huge page.
+    f0 = minor_faults();
+    for (size_t i = half; i < c.size(); i += 1024)
+        c[i] = 1.0f;
+    CHECK(minor_faults() - f0 >= 3);
+    // The contents of a buffer are left alone: a poisoned one with some values written.
+    FloatBuffer b = [] {
+        Poison poison;
+        return FloatBuffer((size_t(12) << 20) / 4);
+    }();
+    for (size_t i = 0; i < b.size(); i += 4096)
+        b[i] = static_cast<float>(i);
+    buffer_prefault(b.data(), b.size() * sizeof(float), 0, 1);
+    size_t changed = 0;
+    for (size_t i = 0; i < b.size(); ++i)
+        changed += i % 4096 == 0 ? b[i] != static_cast<float>(i) : bits(b[i]) != kBufferPoison;
+    CHECK(changed == 0);
+    // Out-of-range parts and small buffers are ignored.
+    buffer_prefault(b.data(), b.size() * sizeof(float), 2, 2);
+    buffer_prefault(b.data(), 64, 0, 1);
+    buffer_prefault(nullptr, 0, 0, 1);
+}
