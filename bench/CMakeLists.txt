@@ -9,3 +9,8 @@ if(LIBNOISE_LIBRARY AND LIBNOISE_INCLUDE)
 else()
   message(WARNING "libnoise-dev not found: procbake_peers is not built (scripts/deps.sh installs it)")
 endif()
+
+# The threads table's yardstick: two threads that share nothing (bench/threads_ceiling.cpp).
+add_executable(procbake_threads_ceiling threads_ceiling.cpp)
+find_package(Threads REQUIRED)
+target_link_libraries(procbake_threads_ceiling PRIVATE Threads::Threads)
