@@ -19,7 +19,6 @@ import platform
 import re
 import shutil
 import socket
-import statistics
 import subprocess
 import sys
 import tempfile
@@ -27,36 +26,11 @@ import threading
 import time
 import uuid
 
+import peers_threads
+from bench_util import fmt_s, run, stats
+
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 SAMPLE = os.path.join(ROOT, "scripts", "sample")
-
-
-def run(cmd, cwd=None, env=None, timeout=1800):
-    """Runs cmd; returns (wall seconds, peak RSS bytes, stdout text). Raises on failure."""
-    t0 = time.perf_counter()
-    p = subprocess.Popen(cmd, cwd=cwd, env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT)
-    out = []
-    reader = threading.Thread(target=lambda: out.append(p.stdout.read()))
-    reader.start()
-    _, status, ru = os.wait4(p.pid, 0)
-    wall = time.perf_counter() - t0
-    reader.join()
-    p.returncode = os.waitstatus_to_exitcode(status)
-    text = out[0].decode(errors="replace") if out else ""
-    if p.returncode != 0:
-        raise RuntimeError("%s exited %d:\n%s" % (" ".join(cmd), p.returncode, text[-3000:]))
-    return wall, ru.ru_maxrss * 1024, text
-
-
-def stats(values):
-    v = sorted(values)
-    return {"median": statistics.median(v), "min": v[0], "max": v[-1], "runs": len(v)}
-
-
-def fmt_s(st):
-    if st["runs"] == 1:
-        return "%.3f s" % st["median"]
-    return "%.3f s (%.3f–%.3f)" % (st["median"], st["min"], st["max"])
 
 
 def blender_equivalent_job(side):
@@ -437,74 +411,9 @@ class Bench:
             self.md += ["Refine stage at %d²: %.1f ns/pixel on 2 threads = %.0f× the write floor (%.2f ns per RGBA float pixel, "
                         "one thread)." % (side, ns, ns / self.noise_floor_ns, self.noise_floor_ns), ""]
 
-    # --- 6. threads ---------------------------------------------------------------------
-    def ceiling_seconds(self, threads):
-        """Wall seconds of bench/threads_ceiling.cpp on `threads` threads, each running the same
-        register-only chain (no memory, nothing shared): 2 × its 1-thread time over its
-        2-thread time is what this machine gives a perfectly parallel loop at that moment."""
-        _, _, out = run([self.ceiling_exe, "--threads", str(threads)])
-        m = re.search(r"seconds\s+([0-9.]+)", out)
-        if not m:
-            raise RuntimeError("procbake_threads_ceiling printed no seconds:\n" + out)
-        return float(m.group(1))
-
+    # --- 6. threads (bench/peers_threads.py) ---------------------------------------------
     def threads(self):
-        side = 128 if self.q else 2048
-        self.md += ["## Threads: the bake stage, 1 against 2 threads", "",
-                    "`procbake bench bake` in a fresh process per run: the strips `procbake bake` bakes, each "
-                    "dropped once baked, so the bake stages run with no writer thread beside them. *Machine*: "
-                    "`procbake_threads_ceiling` (bench/threads_ceiling.cpp) next to each bake of the pair, on the "
-                    "same thread count: every thread runs the same chain of multiply-adds in registers, touching "
-                    "no memory and sharing nothing, so 2 × its 1-thread time over its 2-thread time is what this "
-                    "VM gives a perfectly parallel loop at that moment (its two vCPUs slow down when both are "
-                    "busy, by an amount that moves with what the host runs beside them). *Of the machine's*: "
-                    "the bake's speed-up over the machine's, pair by pair. A bake can beat the machine's figure: "
-                    "part of its time waits on memory, which the vCPUs' slow-down touches less.", ""]
-        rows = []
-        jobs = [("sample, direct", self.sample_job(side, lut=False))]
-        if not self.q:
-            jobs.append(("sample, LUT tiles", self.sample_job(side, lut=True)))
-        pairs = 1 if self.q else max(self.runs, 7)
-        for name, job in jobs:
-            # The bake stages alone (bench bake: no writer thread beside them). 1 and 2
-            # threads back to back, a ratio per pair, the order alternating from pair to
-            # pair: this VM's speed drifts between runs by more than the thread count changes
-            # (a fresh process faults its pages in at a cost that varies), so only
-            # back-to-back runs compare.
-            t1, t2, ratios, machine, share = [], [], [], [], []
-            for i in range(pairs):
-                r, n = {}, {}
-                for t in (1, 2) if i % 2 == 0 else (2, 1):  # each bake next to the machine's loop
-                    r[t] = self.bake_alone("thr%d" % t, job, threads=t, runs=1)["compute"]["median"]
-                    n[t] = self.ceiling_seconds(t)
-                t1.append(r[1])
-                t2.append(r[2])
-                ratios.append(r[1] / r[2])
-                machine.append(2 * n[1] / n[2])
-                share.append(ratios[-1] / machine[-1])
-            rows.append((name, stats(t1), stats(t2), stats(ratios), stats(machine), stats(share)))
-        self.md += ["%d pairs per job (1 thread then 2, then 2 then 1, alternating); medians of the pairs' ratios, "
-                    "their range in parentheses." % pairs, "",
-                    "| job (%d²) | 1 thread | 2 threads | speed-up | machine | of the machine's |" % side,
-                    "|---|---|---|---|---|---|"]
-        rng = lambda st: "**%.2f×** (%.2f–%.2f)" % (st["median"], st["min"], st["max"])
-        for name, s1, s2, sp, mc, sh in rows:
-            self.md.append("| %s | %s | %s | %s | %.2f× (%.2f–%.2f) | %.0f %% (%.0f–%.0f) |" %
-                           (name, fmt_s(s1), fmt_s(s2), rng(sp), mc["median"], mc["min"], mc["max"],
-                            100 * sh["median"], 100 * sh["min"], 100 * sh["max"]))
-        self.md += [""]
-        worst = min(r[3]["median"] for r in rows)
-        machine = min(r[4]["median"] for r in rows)
-        text = ", ".join("%s %.2f× (machine %.2f×, %.0f %% of it)" % (r[0], r[3]["median"], r[4]["median"],
-                                                                     100 * r[5]["median"]) for r in rows)
-        # Below 1.9× where the machine itself gave a loop that shares nothing less than 1.9×
-        # in the same pairs: not this code's to reach on this machine at this time.
-        result = None
-        if worst < 1.9 and machine < 1.9:
-            result = "**cannot be met here**"
-            text += ("; a loop whose threads share nothing scaled %.2f× in the same pairs, below the target "
-                     "itself" % machine)
-        self.target("2 threads ≥ 1.9× one thread on the bake stage", worst >= 1.9, text, result)
+        peers_threads.threads(self)
 
     # --- 7. preview latency -------------------------------------------------------------
     def _daemon(self):
