@@ -100,18 +100,20 @@ class Bench:
     def bake_alone(self, name, job, threads=2, runs=None):
         """The bake stages alone: `procbake bench bake` in a fresh process per run (the same
         strips as `procbake bake`, each dropped once baked: no writer thread beside the bake,
-        as Blender's bake call has none). Returns dict of stats: compute, stages."""
+        as Blender's bake call has none). Returns dict of stats: compute (wall), cpu (process CPU
+        time over the same stages), stages."""
         path = self.job_file(name, job)
         out = os.path.join(self.work, name + ".bench.json")
-        compute, stages = [], {}
+        compute, cpu, stages = [], [], {}
         for _ in range(runs or self.runs):
             run([self.cli, "bench", "bake", path, "--threads", str(threads), "--runs", "1", "--json", out])
             with open(out) as f:
                 r = json.load(f)["runs"][0]
             compute.append(r["bake_stages_seconds"])
+            cpu.append(r["bake_stages_cpu_seconds"])
             for k, v in r["stages"].items():
                 stages.setdefault(k, []).append(v)
-        return {"compute": stats(compute), "stages": {k: stats(v) for k, v in stages.items()}}
+        return {"compute": stats(compute), "cpu": stats(cpu), "stages": {k: stats(v) for k, v in stages.items()}}
 
     def target(self, name, ok, text, result=None):
         """`result` replaces met/missed where a measurement in the same run shows why."""
@@ -277,7 +279,7 @@ class Bench:
                     vals.append(json.load(f)["streaming"]["writer_busy_seconds"])
             busy[fmt] = stats(vals)
         start = stats(starts)
-        bake_cpu = 2 * ours["compute"]["median"]  # 2 threads busy for the bake stages' wall time
+        bake_cpu = ours["cpu"]["median"]  # process CPU time over the bake stages alone, 2 threads
         png, exr = busy["png"]["median"], busy["exr"]["median"]
         floor = start["median"] + max(png, (bake_cpu + png + exr) / 2)
         budget = blender_total["median"] / 10
@@ -291,7 +293,7 @@ class Bench:
             "dependencies, bound at load) | %s |" % (libs, fmt_s(start)),
             "| 16-bit PNG, written alone (writer busy, `output.formats` [\"png\"]) | %s |" % fmt_s(busy["png"]),
             "| EXR half, written alone (writer busy, [\"exr\"]) | %s |" % fmt_s(busy["exr"]),
-            "| bake stages, CPU (2 × their time alone on 2 threads) | %.3f s |" % bake_cpu,
+            "| bake stages, CPU (process CPU time over them, alone on 2 threads) | %.3f s |" % bake_cpu,
             "| **floor of end to end** | **%.3f s**: at most %.1f× Blender's end to end |" % (
                 floor, blender_total["median"] / floor),
             ""]

@@ -27,7 +27,10 @@ def threads(b):
              "no memory and sharing nothing, so 2 × its 1-thread time over its 2-thread time is what this "
              "VM gives a perfectly parallel loop at that moment (its two vCPUs slow down when both are "
              "busy, by an amount that moves with what the host runs beside them). *Of the machine's*: "
-             "the bake's speed-up over the machine's, pair by pair. A bake can beat the machine's figure "
+             "the bake's speed-up over the machine's, pair by pair. *Busy*: the 2-thread bake's CPU time over "
+             "2 × its wall time (1 = neither thread ever waited); *CPU cost*: its CPU time over the 1-thread "
+             "bake's, for the same work (above 1: each thread ran slower beside the other). A bake can beat "
+             "the machine's figure "
              "(a likely reason, not measured: part of a bake's time waits on memory, which a slower "
              "core stretches less).", ""]
     rows = []
@@ -41,32 +44,39 @@ def threads(b):
         # pair: this VM's speed drifts between runs by more than the thread count changes
         # (a fresh process faults its pages in at a cost that varies), so only
         # back-to-back runs compare.
-        t1, t2, ratios, machine, share = [], [], [], [], []
+        t1, t2, ratios, machine, share, busy, cost = [], [], [], [], [], [], []
         for i in range(pairs):
             r, n = {}, {}
             for t in (1, 2) if i % 2 == 0 else (2, 1):  # each bake next to the machine's loop
-                r[t] = b.bake_alone("thr%d" % t, job, threads=t, runs=1)["compute"]["median"]
+                r[t] = b.bake_alone("thr%d" % t, job, threads=t, runs=1)
                 n[t] = ceiling_seconds(b, t)
-            t1.append(r[1])
-            t2.append(r[2])
-            ratios.append(r[1] / r[2])
+            w1, w2 = r[1]["compute"]["median"], r[2]["compute"]["median"]
+            t1.append(w1)
+            t2.append(w2)
+            ratios.append(w1 / w2)
+            busy.append(r[2]["cpu"]["median"] / (2 * w2))
+            cost.append(r[2]["cpu"]["median"] / r[1]["cpu"]["median"])
             machine.append(2 * n[1] / n[2])
             share.append(ratios[-1] / machine[-1])
-        rows.append((name, stats(t1), stats(t2), stats(ratios), stats(machine), stats(share)))
+        rows.append((name, stats(t1), stats(t2), stats(ratios), stats(machine), stats(share), stats(busy),
+                     stats(cost)))
     b.md += ["%d pairs per job (1 thread then 2, then 2 then 1, alternating); medians of the pairs' ratios, "
              "their range in parentheses." % pairs, "",
-             "| job (%d²) | 1 thread | 2 threads | speed-up | machine | of the machine's |" % side,
-             "|---|---|---|---|---|---|"]
+             "| job (%d²) | 1 thread | 2 threads | speed-up | machine | of the machine's | busy | CPU cost |" % side,
+             "|---|---|---|---|---|---|---|---|"]
     rng = lambda st: "**%.2f×** (%.2f–%.2f)" % (st["median"], st["min"], st["max"])
-    for name, s1, s2, sp, mc, sh in rows:
-        b.md.append("| %s | %s | %s | %s | %.2f× (%.2f–%.2f) | %.0f %% (%.0f–%.0f) |" %
+    pct = lambda st: "%.1f %% (%.1f–%.1f)" % (100 * st["median"], 100 * st["min"], 100 * st["max"])
+    for name, s1, s2, sp, mc, sh, bu, co in rows:
+        b.md.append("| %s | %s | %s | %s | %.2f× (%.2f–%.2f) | %.0f %% (%.0f–%.0f) | %s | %.3f (%.3f–%.3f) |" %
                     (name, fmt_s(s1), fmt_s(s2), rng(sp), mc["median"], mc["min"], mc["max"],
-                     100 * sh["median"], 100 * sh["min"], 100 * sh["max"]))
+                     100 * sh["median"], 100 * sh["min"], 100 * sh["max"], pct(bu), co["median"], co["min"],
+                     co["max"]))
     b.md += [""]
     worst = min(r[3]["median"] for r in rows)
     machine = min(r[4]["median"] for r in rows)
-    text = ", ".join("%s %.2f× (machine %.2f×, %.0f %% of it)" % (r[0], r[3]["median"], r[4]["median"],
-                                                                 100 * r[5]["median"]) for r in rows)
+    text = ", ".join("%s %.2f× (machine %.2f×, %.0f %% of it; threads busy %.1f %%)" %
+                     (r[0], r[3]["median"], r[4]["median"], 100 * r[5]["median"], 100 * r[6]["median"])
+                     for r in rows)
     # Below 1.9× where the machine itself gave a loop that shares nothing less than 1.9×
     # in the same pairs: not this code's to reach on this machine at this time.
     result = None

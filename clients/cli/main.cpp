@@ -330,20 +330,25 @@ int cmd_bench_bake(const std::vector<std::string>& args)
         auto r = bake_strips_only(*job, opt);
         if (!r)
             return fail(r.error());
-        double total = 0;
-        nlohmann::json stages = nlohmann::json::object();
+        double total = 0, total_cpu = 0;
+        nlohmann::json stages = nlohmann::json::object(), cpu = nlohmann::json::object();
         std::printf("run %lld:", k + 1);
         for (const auto& st : r->stages) {
             stages[st.name] = st.seconds;
+            cpu[st.name] = st.cpu_seconds;
             std::printf(" %s %.3f s", st.name.c_str(), st.seconds);
-            if (st.name != "plan")
+            if (st.name != "plan") {
                 total += st.seconds;
+                total_cpu += st.cpu_seconds;
+            }
         }
         std::printf("; bake stages %.3f s (%d strip(s) of %d rows, no file written)\n", total, r->strips, r->rows);
         const EvalCounts& c = r->counts;
         doc["runs"].push_back(
             {{"stages", stages},
+             {"stages_cpu", cpu},
              {"bake_stages_seconds", total},
+             {"bake_stages_cpu_seconds", total_cpu},
              {"strips", r->strips},
              {"strip_rows", r->rows},
              {"evaluations", {{"samples", c.samples}, {"f2", c.f2}, {"r", c.r}, {"lut_samples", c.lut_samples}}}});

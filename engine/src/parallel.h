@@ -3,25 +3,36 @@
 // map, LUT tiles) runs through fan_out.
 
 #include <algorithm>
-#include <thread>
-#include <vector>
+#include <type_traits>
 
 namespace procbake {
 
+namespace detail {
+/// Runs fn(ctx, id) for id in [1, threads) on pooled threads and fn(ctx, 0) on the caller,
+/// returning when all have returned (parallel.cpp).
+void run_on_pool(int threads, void (*fn)(void*, int), void* ctx);
+}  // namespace detail
+
 /// Calls work(id) for every id in [0, threads) at once, id 0 on the calling thread, and
 /// returns when all have returned. threads < 1 counts as 1. `work` decides what id
-/// does; it must not throw.
+/// does; it must not throw. The other ids run on a process-wide pool of threads that
+/// wait, parked, between fan-outs: a bake fans out a few times per strip, and a fresh
+/// thread per fan-out cost its start (0.1–3 ms on this kind of VM before it ran), its exit
+/// (its thread-local row scratch unmapped, ~0.8 ms with the caller waiting) and the page
+/// faults of a new scratch per strip. Concurrent and nested fan-outs each take idle pool
+/// threads or add new ones, so none waits for another. Thread-local state of a pool
+/// thread (row scratch) persists between fan-outs.
 template <typename F>
 void fan_out(int threads, F&& work)
 {
-    threads = std::max(1, threads);
-    std::vector<std::thread> pool;
-    pool.reserve(static_cast<size_t>(threads - 1));
-    for (int id = 1; id < threads; ++id)
-        pool.emplace_back([&work, id] { work(id); });
-    work(0);
-    for (auto& t : pool)
-        t.join();
+    if (threads <= 1) {
+        work(0);
+        return;
+    }
+    using W = std::remove_reference_t<F>;
+    detail::run_on_pool(
+        threads, [](void* ctx, int id) { (*static_cast<W*>(ctx))(id); },
+        const_cast<void*>(static_cast<const void*>(&work)));
 }
 
 /// Rows [0, rows) split by stride across `threads` threads: row(y) for every y, each

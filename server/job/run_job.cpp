@@ -42,7 +42,7 @@ const Image& plane_of(const BakeResult& r, int plane)
 // What the strips of a streamed bake did, summed.
 struct StripTotals {
     EvalCounts counts;
-    std::map<std::string, double> stage_s;  // every stage of every strip
+    std::map<std::string, StageTime> stage_s;  // every stage of every strip (wall and CPU seconds)
     double wait_s = 0;  // the baking thread waiting for the writer
     std::vector<ErrorStats> error_rows;  // the whole-pixel LUT error's rows, top to bottom
     std::atomic<double> writer_busy_s{0};
@@ -99,8 +99,11 @@ Status stream_strips(const PreparedRun& p, const RunOptions& opt, int rows, int 
             return write_status;
         add_counts(t.counts, strip->counts);
         t.error_rows.insert(t.error_rows.end(), strip->lut_error_rows.begin(), strip->lut_error_rows.end());
-        for (const auto& st : strip->stages)
-            t.stage_s[st.name] += st.seconds;
+        for (const auto& st : strip->stages) {
+            StageTime& sum = t.stage_s[st.name];
+            sum.seconds += st.seconds;
+            sum.cpu_seconds += st.cpu_seconds;
+        }
         if (!images)
             continue;  // the strip's buffers are freed here, for the next strip to reuse
         writing = std::move(*strip);
@@ -142,12 +145,13 @@ std::vector<StageTime> strip_stages(const std::vector<StageTime>& measured, Stri
     for (auto& st : stages) {
         auto it = t.stage_s.find(st.name);
         if (it != t.stage_s.end()) {
-            st.seconds += it->second;
+            st.seconds += it->second.seconds;
+            st.cpu_seconds += it->second.cpu_seconds;
             t.stage_s.erase(it);
         }
     }
-    for (const auto& [name, seconds] : t.stage_s)
-        stages.push_back({name, seconds});
+    for (const auto& [name, sum] : t.stage_s)
+        stages.push_back({name, sum.seconds, sum.cpu_seconds});
     return stages;
 }
 
@@ -184,8 +188,10 @@ Status finish_lut_error(PreparedRun& p, const RunOptions& opt, int strips, const
     r.lut_errors = std::move(once->lut_errors);
     for (const StageTime& st : once->stages)
         for (StageTime& mine : r.stages)
-            if (st.name == "lut_error" && mine.name == st.name)
+            if (st.name == "lut_error" && mine.name == st.name) {
                 mine.seconds += st.seconds;
+                mine.cpu_seconds += st.cpu_seconds;
+            }
     return {};
 }
 
