@@ -16,7 +16,6 @@ import http.client
 import json
 import os
 import platform
-import re
 import shutil
 import socket
 import subprocess

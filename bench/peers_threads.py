@@ -72,16 +72,19 @@ def threads(b):
                      100 * sh["median"], 100 * sh["min"], 100 * sh["max"], pct(bu), co["median"], co["min"],
                      co["max"]))
     b.md += [""]
-    worst = min(r[3]["median"] for r in rows)
-    machine = min(r[4]["median"] for r in rows)
     text = ", ".join("%s %.2f× (machine %.2f×, %.0f %% of it; threads busy %.1f %%)" %
                      (r[0], r[3]["median"], r[4]["median"], 100 * r[5]["median"], 100 * r[6]["median"])
                      for r in rows)
-    # Below 1.9× where the machine itself gave a loop that shares nothing less than 1.9×
-    # in the same pairs: not this code's to reach on this machine at this time.
+    # Per job: under 1.9× is "cannot be met here" only where, in that job's own pairs, the
+    # loop that shares nothing scaled below 1.9× too and the bake reached at least 95 % of
+    # it (1.9 / 2); any other shortfall is the code's, and reads "missed".
+    short = [r for r in rows if r[3]["median"] < 1.9]
+    excused = [r for r in short if r[4]["median"] < 1.9 and r[5]["median"] >= 0.95]
     result = None
-    if worst < 1.9 and machine < 1.9:
+    if short and len(excused) == len(short):
         result = "**cannot be met here**"
-        text += ("; a loop whose threads share nothing scaled %.2f× in the same pairs, below the target "
-                 "itself" % machine)
-    b.target("2 threads ≥ 1.9× one thread on the bake stage", worst >= 1.9, text, result)
+        text += "; " + ", ".join("%s: the loop that shares nothing scaled %.2f× in its pairs" % (r[0], r[4]["median"])
+                                 for r in short)
+    elif short:
+        text += "; short of the machine's own figure: " + ", ".join(r[0] for r in short if r not in excused)
+    b.target("2 threads ≥ 1.9× one thread on the bake stage", not short, text, result)

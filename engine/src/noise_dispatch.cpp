@@ -49,10 +49,6 @@ std::shared_ptr<const Tables> build_tables(const NoisePerm& perm)
     return t;
 }
 
-}  // namespace
-
-namespace {
-
 // Built outside the lock (~0.5 ms each): the tiles of a LUT bake each have their own
 // permutation, and threads starting on different tiles build theirs side by side.
 std::shared_ptr<const Tables> shared_tables_for(const NoisePerm& perm)

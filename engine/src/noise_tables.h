@@ -19,13 +19,15 @@ struct Tables {
     std::vector<uint32_t> ab, h3, h2;  // 65536 entries each
 };
 
-/// The tables of `perm`, built on first use and cached (a bake uses one or two seeds;
-/// at most 8 are kept). Thread-safe. Each thread keeps the tables of the last
-/// kThreadTables permutations it asked for, looked up without a lock or a reference
-/// count (per-pixel callers, e.g. the accuracy estimate, call this per sample, and the
-/// process-wide lock and count had two threads take turns); the reference stays valid
-/// until this thread has asked for kThreadTables other permutations.
-inline constexpr int kThreadTables = 8;
+/// The tables of `perm` (~776 KiB), built on first use and cached (a bake uses one or
+/// two seeds; at most 8 are kept process-wide). Thread-safe. Each thread also keeps the
+/// tables of the last kThreadTables permutations it asked for (so up to 4 × 776 KiB per
+/// thread, for as long as it lives: fan_out's pooled threads live as long as the
+/// process), looked up without a lock or a reference count (per-pixel callers, e.g. the
+/// accuracy estimate, call this per sample, and the process-wide lock and count had two
+/// threads take turns). The reference stays valid until this thread has asked for
+/// kThreadTables other permutations; a caller holds it for one batch only.
+inline constexpr int kThreadTables = 4;
 const Tables& tables_for(const NoisePerm& perm);
 
 struct FractalArgs {

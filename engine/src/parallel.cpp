@@ -1,10 +1,13 @@
 // The pool behind fan_out (parallel.h): threads created on demand, parked on their own
-// atomic between fan-outs, never destroyed (the pool outlives main's statics, so a
-// fan-out during shutdown still finds it).
+// futex word between fan-outs, never destroyed (the pool outlives main's statics, so a
+// fan-out during shutdown still finds it). A forked child starts with an empty pool.
 #include "parallel.h"
+
+#include <pthread.h>
 
 #include <atomic>
 #include <condition_variable>
+#include <exception>
 #include <mutex>
 #include <thread>
 #include <vector>
@@ -13,23 +16,28 @@ namespace procbake::detail {
 
 namespace {
 
-// One fan-out: what to run, and how many pooled threads have not finished it yet.
+// One fan-out: what to run, how many pooled threads have not finished it yet, and the
+// first exception one of them threw.
 struct Task {
     void (*fn)(void*, int);
     void* ctx;
     std::mutex mutex;
     std::condition_variable done;
     int pending;
+    std::exception_ptr error;
 };
 
 struct Worker {
-    std::atomic<Task*> task{nullptr};
-    int id = 0;  // written before `task` is published, read after it is taken
+    // 1 while a task is posted. A 32-bit word, so waiting on it is a futex of its own
+    // (libstdc++ pools the waiters of wider atomics, and wakes them all).
+    std::atomic<int> posted{0};
+    Task* task = nullptr;  // written before `posted` is set, read after it is seen
+    int id = 0;
 };
 
 class Pool {
 public:
-    // An idle worker, or a new one.
+    // An idle worker, or a new one. Throws std::system_error when no thread can start.
     Worker* take()
     {
         {
@@ -40,20 +48,25 @@ public:
                 return w;
             }
         }
-        auto* w = new Worker;  // never freed: its thread runs until the process ends
-        std::thread([this, w] { loop(w); }).detach();
-        return w;
+        auto w = std::make_unique<Worker>();
+        std::thread([this, w = w.get()] { loop(w); }).detach();
+        return w.release();  // never freed: its thread runs until the process ends
     }
 
 private:
     void loop(Worker* w)
     {
         for (;;) {
-            Task* t;
-            while (!(t = w->task.load(std::memory_order_acquire)))
-                w->task.wait(nullptr, std::memory_order_acquire);
-            w->task.store(nullptr, std::memory_order_relaxed);
-            t->fn(t->ctx, w->id);
+            while (w->posted.load(std::memory_order_acquire) == 0)
+                w->posted.wait(0, std::memory_order_acquire);
+            Task* t = w->task;
+            w->posted.store(0, std::memory_order_relaxed);
+            std::exception_ptr error;
+            try {
+                t->fn(t->ctx, w->id);
+            } catch (...) {
+                error = std::current_exception();
+            }
             {
                 std::lock_guard<std::mutex> lock(mutex_);
                 idle_.push_back(w);
@@ -61,6 +74,8 @@ private:
             // Under the task's lock: the caller cannot return (and destroy *t) before
             // this thread has let go of it.
             std::lock_guard<std::mutex> lock(t->mutex);
+            if (error && !t->error)
+                t->error = error;
             if (--t->pending == 0)
                 t->done.notify_one();
         }
@@ -70,26 +85,52 @@ private:
     std::vector<Worker*> idle_;
 };
 
+Pool* g_pool = nullptr;
+
 Pool& pool()
 {
-    static Pool* p = new Pool;  // never destroyed, like its threads
-    return *p;
+    static std::once_flag once;
+    std::call_once(once, [] {
+        g_pool = new Pool;  // never destroyed, like its threads
+        // The child of a fork has none of the pool's threads (and maybe a held lock).
+        pthread_atfork(nullptr, nullptr, [] { g_pool = new Pool; });
+    });
+    return *g_pool;
 }
 
 }  // namespace
 
 void run_on_pool(int threads, void (*fn)(void*, int), void* ctx)
 {
-    Task t{fn, ctx, {}, {}, threads - 1};
-    for (int id = 1; id < threads; ++id) {
-        Worker* w = pool().take();
-        w->id = id;
-        w->task.store(&t, std::memory_order_release);
-        w->task.notify_one();
+    Task t{fn, ctx, {}, {}, threads - 1, nullptr};
+    // Whatever happens below, return only once every posted worker has let go of t.
+    auto wait_posted = [&] {
+        std::unique_lock<std::mutex> lock(t.mutex);
+        t.done.wait(lock, [&] { return t.pending == 0; });
+    };
+    try {
+        for (int id = 1; id < threads; ++id) {
+            Worker* w;
+            try {
+                w = pool().take();
+            } catch (...) {
+                std::lock_guard<std::mutex> lock(t.mutex);
+                t.pending -= threads - id;  // these ids will not run
+                throw;
+            }
+            w->id = id;
+            w->task = &t;
+            w->posted.store(1, std::memory_order_release);
+            w->posted.notify_one();
+        }
+        fn(ctx, 0);
+    } catch (...) {
+        wait_posted();
+        throw;
     }
-    fn(ctx, 0);
-    std::unique_lock<std::mutex> lock(t.mutex);
-    t.done.wait(lock, [&] { return t.pending == 0; });
+    wait_posted();
+    if (t.error)
+        std::rethrow_exception(t.error);
 }
 
 }  // namespace procbake::detail

@@ -3,6 +3,7 @@
 // map, LUT tiles) runs through fan_out.
 
 #include <algorithm>
+#include <atomic>
 #include <type_traits>
 
 namespace procbake {
@@ -15,7 +16,8 @@ void run_on_pool(int threads, void (*fn)(void*, int), void* ctx);
 
 /// Calls work(id) for every id in [0, threads) at once, id 0 on the calling thread, and
 /// returns when all have returned. threads < 1 counts as 1. `work` decides what id
-/// does; it must not throw. The other ids run on a process-wide pool of threads that
+/// does. If ids throw, the first exception is rethrown here once every id has returned
+/// (so nothing `work` refers to goes away under a running id). The other ids run on a process-wide pool of threads that
 /// wait, parked, between fan-outs: a bake fans out a few times per strip, and a fresh
 /// thread per fan-out cost its start (0.1–3 ms on this kind of VM before it ran), its exit
 /// (its thread-local row scratch unmapped, ~0.8 ms with the caller waiting) and the page
@@ -33,6 +35,20 @@ void fan_out(int threads, F&& work)
     detail::run_on_pool(
         threads, [](void* ctx, int id) { (*static_cast<W*>(ctx))(id); },
         const_cast<void*>(static_cast<const void*>(&work)));
+}
+
+/// item(i) for every i in [0, items), handed out one at a time from a shared counter to
+/// `threads` threads (fewer when there are fewer items): for items of uneven cost, or a
+/// machine that slows one thread down, the threads finish together. The result must not
+/// depend on which thread runs an item.
+template <typename F>
+void fan_out_items(int items, int threads, F&& item)
+{
+    std::atomic<int> next{0};
+    fan_out(std::min(threads, items), [&](int) {
+        for (int i; (i = next.fetch_add(1, std::memory_order_relaxed)) < items;)
+            item(i);
+    });
 }
 
 /// Rows [0, rows) split by stride across `threads` threads: row(y) for every y, each

@@ -24,6 +24,29 @@ struct StageClock {
     StageTime stop(std::string name) const { return {std::move(name), seconds_since(t0), process_cpu_seconds() - c0}; }
 };
 
+// bake_row's buffers, per thread and kept across rows and bakes: fresh vectors per row
+// cost a page-faulting allocation each (a 2048-pixel row's samples are ~650 KB).
+struct RowBuffers {
+    RowScratch rs;
+    std::vector<double> us, vs, rgba, hs;
+};
+RowBuffers& row_buffers()
+{
+    thread_local RowBuffers b;
+    return b;
+}
+
+// Rows of more samples than this leave no buffers behind when a thread is done with a
+// stage (trim_row_buffers): the pool's threads live as long as the process, and a
+// 16384-pixel row at 16 samples would keep ~70 MB in each of them.
+constexpr size_t kKeptRowSamples = size_t(1) << 16;
+void trim_row_buffers()
+{
+    RowBuffers& b = row_buffers();
+    if (b.us.capacity() > kKeptRowSamples)
+        b = RowBuffers{};
+}
+
 // Runs `rows(y0, y1, counters)` over row blocks on `threads` threads. Every row is baked
 // on its own (its pixels do not depend on the block or the thread it falls in, and
 // counters are sums), so the result does not depend on the thread count or the split.
@@ -60,6 +83,9 @@ bool parallel_rows(int height, int threads, const std::function<bool(double)>& p
         } merge{local, per_thread[id]};
         for (const Span& b : prefault)
             buffer_prefault(b.data, b.bytes, id, threads);
+        struct Trim {
+            ~Trim() { trim_row_buffers(); }
+        } trim;
         for (;;) {
             if (cancel.load(std::memory_order_relaxed))
                 return;
@@ -175,7 +201,7 @@ Result<ErrorStats> estimate_against(const Context& cx, const Sources& src, const
     Sources rsrc = make_sources(reference, *rplan);
     Context rcx = make_context(reference, *rplan, in, nullptr);
     std::vector<std::array<double, 3>> diff(static_cast<size_t>(pixels));
-    // At least 64 pixels a thread: below, starting a thread costs more than it saves.
+    // At least 64 pixels a thread: below, waking a pooled thread costs more than it saves.
     const int nt = std::min(std::max(1, threads), std::max(1, pixels / 64));
     fan_out(nt, [&](int id) {
         // Evaluation counts of an estimate are not reported: scratch.
@@ -260,11 +286,9 @@ void bake_row(const Context& cx, const Sources& src, Counters& cnt, int y, const
     const int n = plan.sample_grid;
     const int out_ch = refined.channels;
     const bool want_height = plan.eval_height && !heights.empty();
-    // Per thread, kept across rows: fresh vectors per row cost a page-faulting
-    // allocation each (a 2048-pixel row's samples are ~650 KB).
-    thread_local RowScratch rs;
-    thread_local std::vector<double> us, vs;
-    thread_local std::vector<double> rgba, hs;
+    RowBuffers& b = row_buffers();
+    RowScratch& rs = b.rs;
+    std::vector<double>&us = b.us, &vs = b.vs, &rgba = b.rgba, &hs = b.hs;
     const size_t count = static_cast<size_t>(hreg.width()) * static_cast<size_t>(n * n);
     us.resize(count);
     vs.resize(count);
@@ -402,19 +426,15 @@ std::vector<ErrorStats> tile_errors(const BakeFunctions& f, const Job& job, cons
     constexpr int kChunks = kErrorSamples / kChunk;
     static_assert(kErrorSamples % kChunk == 0);
     std::vector<double> diff(checks.size() * kErrorSamples);
-    std::atomic<int> next{0};
-    const int items = static_cast<int>(checks.size()) * kChunks;
-    fan_out(std::min(threads, items), [&](int) {
-        for (int item; (item = next.fetch_add(1, std::memory_order_relaxed)) < items;) {
-            const int k = item / kChunks;
-            const TileCheck& t = checks[static_cast<size_t>(k)];
-            const double sc = t.r ? job.interpolation.scale : 1.0;
-            for (int i = (item % kChunks) * kChunk, end = i + kChunk; i < end; ++i) {
-                auto q = sample_point(job.seed + static_cast<uint64_t>(k), i, plan.tex_w, plan.tex_h);
-                const double qx = q[0] * sc + t.off[0], qy = q[1] * sc + t.off[1];
-                diff[static_cast<size_t>(k) * kErrorSamples + i] =
-                    sample_lut(*t.tile, qx, qy) - pattern_value(*t.pattern, qx, qy, 0.0, 2);
-            }
+    fan_out_items(static_cast<int>(checks.size()) * kChunks, threads, [&](int item) {
+        const int k = item / kChunks;
+        const TileCheck& t = checks[static_cast<size_t>(k)];
+        const double sc = t.r ? job.interpolation.scale : 1.0;
+        for (int i = (item % kChunks) * kChunk, end = i + kChunk; i < end; ++i) {
+            auto q = sample_point(job.seed + static_cast<uint64_t>(k), i, plan.tex_w, plan.tex_h);
+            const double qx = q[0] * sc + t.off[0], qy = q[1] * sc + t.off[1];
+            diff[static_cast<size_t>(k) * kErrorSamples + i] =
+                sample_lut(*t.tile, qx, qy) - pattern_value(*t.pattern, qx, qy, 0.0, 2);
         }
     });
     std::vector<ErrorStats> out(checks.size());

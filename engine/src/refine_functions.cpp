@@ -1,7 +1,6 @@
 // The functions a plan needs: its patterns (direct or periodic), their LUT tiles (built
 // once and shared through a process-wide cache) and the per-texel corner offsets of eq. 2.
 #include <algorithm>
-#include <atomic>
 #include <cmath>
 #include <cstdlib>
 #include <list>
@@ -169,15 +168,10 @@ void fill_tiles(const std::vector<std::pair<LutTile*, const Pattern*>>& build, i
     std::vector<int> first(build.size() + 1, 0);  // item index of each tile's first block
     for (size_t i = 0; i < build.size(); ++i)
         first[i + 1] = first[i] + (build[i].first->size_y + kRows - 1) / kRows;
-    std::atomic<int> next{0};
-    fan_out(std::min(threads, first.back()), [&](int) {
-        size_t i = 0;
-        for (int item; (item = next.fetch_add(1, std::memory_order_relaxed)) < first.back();) {
-            while (item >= first[i + 1])
-                ++i;
-            const int b = (item - first[i]) * kRows;
-            fill_lut_rows(*build[i].first, *build[i].second, b, b + kRows);
-        }
+    fan_out_items(first.back(), threads, [&](int item) {
+        const size_t i = static_cast<size_t>(std::upper_bound(first.begin(), first.end(), item) - first.begin()) - 1;
+        const int b = (item - first[i]) * kRows;
+        fill_lut_rows(*build[i].first, *build[i].second, b, b + kRows);
     });
 }
 

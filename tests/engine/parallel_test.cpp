@@ -4,9 +4,12 @@
 #include <catch2/catch.hpp>
 
 #include <atomic>
+#include <chrono>
 #include <dirent.h>
 #include <mutex>
 #include <set>
+#include <stdexcept>
+#include <string>
 #include <thread>
 #include <vector>
 
@@ -92,4 +95,31 @@ TEST_CASE("the pool's threads are reused: a thousand fan-outs run on a handful o
     // The caller and the pool's threads (those earlier tests added included), not 3000.
     CHECK(tids.size() <= static_cast<size_t>(before));
     CHECK(thread_count() <= before);
+}
+
+TEST_CASE("an exception from any id reaches the caller once every id has returned", "[parallel]")
+{
+    for (int thrower : {0, 1}) {
+        INFO("id " << thrower << " throws");
+        std::atomic<int> finished{0};
+        bool thrown = false;
+        try {
+            fan_out(3, [&](int id) {
+                if (id == thrower)
+                    throw std::runtime_error("id " + std::to_string(id));
+                // The others take a while: the caller must still wait for them.
+                std::this_thread::sleep_for(std::chrono::milliseconds(30));
+                finished.fetch_add(1);
+            });
+        } catch (const std::runtime_error& e) {
+            thrown = true;
+            CHECK(std::string(e.what()) == "id " + std::to_string(thrower));
+            CHECK(finished.load() == 2);
+        }
+        CHECK(thrown);
+    }
+    // The pool still works afterwards.
+    std::atomic<int> n{0};
+    fan_out(3, [&](int) { n.fetch_add(1); });
+    CHECK(n.load() == 3);
 }

@@ -119,7 +119,9 @@ struct EvalCounts {
 struct StageTime {
     std::string name;
     double seconds = 0;  ///< wall time
-    double cpu_seconds = 0;  ///< process CPU time over the stage (every thread)
+    /// process CPU time over the stage: every thread of the process, so in a streamed bake
+    /// also the writer encoding the previous strip (and in the daemon, other jobs)
+    double cpu_seconds = 0;
 };
 
 struct ErrorStats {
