@@ -16,6 +16,8 @@ namespace procbake::detail {
 
 namespace {
 
+thread_local bool t_pooled = false;  // set once by a pooled thread (on_pool_thread)
+
 // One fan-out: what to run, how many pooled threads have not finished it yet, and the
 // first exception one of them threw.
 struct Task {
@@ -56,6 +58,7 @@ public:
 private:
     void loop(Worker* w)
     {
+        t_pooled = true;
         for (;;) {
             while (w->posted.load(std::memory_order_acquire) == 0)
                 w->posted.wait(0, std::memory_order_acquire);
@@ -134,3 +137,12 @@ void run_on_pool(int threads, void (*fn)(void*, int), void* ctx)
 }
 
 }  // namespace procbake::detail
+
+namespace procbake {
+
+bool on_pool_thread()
+{
+    return detail::t_pooled;
+}
+
+}  // namespace procbake

@@ -14,6 +14,10 @@ namespace detail {
 void run_on_pool(int threads, void (*fn)(void*, int), void* ctx);
 }  // namespace detail
 
+/// True on one of fan_out's pooled threads (which live as long as the process), false on
+/// any other thread (a caller of fan_out runs id 0 itself).
+bool on_pool_thread();
+
 /// Calls work(id) for every id in [0, threads) at once, id 0 on the calling thread, and
 /// returns when all have returned. threads < 1 counts as 1. `work` decides what id
 /// does. If ids throw, the first exception is rethrown here once every id has returned

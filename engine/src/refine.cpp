@@ -36,14 +36,16 @@ RowBuffers& row_buffers()
     return b;
 }
 
-// Rows of more samples than this leave no buffers behind when a thread is done with a
-// stage (trim_row_buffers): the pool's threads live as long as the process, and a
-// 16384-pixel row at 16 samples would keep ~70 MB in each of them.
+// On a pooled thread (parallel.h), rows of more samples than this leave no buffers
+// behind when the thread is done with a stage: those threads live as long as the
+// process, and a 16384-pixel row at 16 samples would keep ~70 MB in each of them. Such
+// rows pay their buffers' page faults once per strip on the pooled threads, as every
+// row did before the pool; the caller's thread keeps its buffers, as it always did.
 constexpr size_t kKeptRowSamples = size_t(1) << 16;
 void trim_row_buffers()
 {
     RowBuffers& b = row_buffers();
-    if (b.us.capacity() > kKeptRowSamples)
+    if (on_pool_thread() && b.us.capacity() > kKeptRowSamples)
         b = RowBuffers{};
 }
 
