@@ -102,3 +102,36 @@ TEST_CASE("LUT tiles built on a shared pool of threads are each texel's pattern 
         }
     }
 }
+
+TEST_CASE("a bake that finds some of its tiles in the cache builds the others and places each where it belongs",
+          "[refine][lut]")
+{
+    const Image tex = three_band_texture(9, 6);
+    BakeInputs in{&tex, nullptr, nullptr};
+    Job a = three_material_job(24, 20);
+    a.seed = 29;  // tiles no other test caches
+    BakeOptions cached;
+    cached.threads = 2;
+    auto ra = bake(a, in, cached);  // a's five tiles now cached
+    REQUIRE(ra.ok());
+    // b bakes rock where a baked sand: that tile is built, the four others come from the cache.
+    Job b = a;
+    b.materials[1].function = {FunctionKind::rock, default_params(FunctionKind::rock)};
+    auto r = bake(b, in, cached);
+    REQUIRE(r.ok());
+    BakeOptions fresh = cached;
+    fresh.tile_cache = false;
+    auto want = bake(b, in, fresh);
+    REQUIRE(want.ok());
+    REQUIRE(r->luts.size() == 5);
+    REQUIRE(want->luts.size() == 5);
+    for (size_t k = 0; k < r->luts.size(); ++k) {
+        INFO(want->luts[k]->name);
+        CHECK(r->luts[k]->name == want->luts[k]->name);
+        CHECK(r->luts[k]->codes == want->luts[k]->codes);
+        // The unchanged tiles are a's own objects, shared; rock's is new.
+        CHECK((r->luts[k] == ra->luts[k]) == (k != 1));
+    }
+    CHECK(r->luts[1]->name == "lut_f_1_rock");
+    CHECK(r->refined.pixels == want->refined.pixels);
+}
