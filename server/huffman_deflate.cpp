@@ -3,6 +3,8 @@
 #include <zlib.h>
 
 #include <algorithm>
+#include <bit>
+#include <cstring>
 #include <functional>
 #include <queue>
 #include <utility>
@@ -87,46 +89,89 @@ std::vector<uint32_t> canonical_codes(const std::vector<int>& len)
     return codes;
 }
 
-// LSB-first bit packing into a buffer sized in advance.
+// LSB-first bit packing into a buffer sized in advance with 8 bytes of slack: the
+// accumulator holds < 8 bits after each flush, which stores all 8 of its bytes at once
+// and advances by the whole bytes held (the slack takes the rest, overwritten later).
 struct BitWriter {
     uint8_t* p;
     uint64_t acc = 0;
     int n = 0;
-    void put(uint32_t v, int bits)
+    void add(uint32_t v, int bits)  // at most 64 − n bits
     {
         acc |= static_cast<uint64_t>(v) << n;
         n += bits;
-        if (n >= 32) {
-            for (int k = 0; k < 4; ++k)
-                *p++ = static_cast<uint8_t>(acc >> (8 * k));
-            acc >>= 32;
-            n -= 32;
-        }
     }
     void flush()
     {
-        for (; n > 0; n -= 8, acc >>= 8)
+        if constexpr (std::endian::native == std::endian::little) {
+            std::memcpy(p, &acc, 8);
+        } else {
+            for (int k = 0; k < 8; ++k)
+                p[k] = static_cast<uint8_t>(acc >> (8 * k));
+        }
+        p += n >> 3;
+        acc = n >= 64 ? 0 : acc >> (n & ~7);
+        n &= 7;
+    }
+    void put(uint32_t v, int bits)  // bits ≤ 32
+    {
+        add(v, bits);
+        flush();
+    }
+    void finish()  // the last partial byte
+    {
+        flush();
+        if (n > 0)
             *p++ = static_cast<uint8_t>(acc);
         n = 0;
     }
 };
 
+// The literals of data[0..n): `per` codes (≤ maxlen bits each, per·maxlen ≤ 57) between
+// flushes, each code and its length from one table entry.
+template <int per>
+void put_literals(BitWriter& w, const uint32_t* sym, const uint8_t* data, size_t n)
+{
+    size_t i = 0;
+    for (; i + per <= n; i += per) {
+#pragma GCC unroll 4
+        for (int k = 0; k < per; ++k) {
+            const uint32_t s = sym[data[i + static_cast<size_t>(k)]];
+            w.add(s & 0xffff, static_cast<int>(s >> 16));
+        }
+        w.flush();
+    }
+    for (; i < n; ++i) {
+        const uint32_t s = sym[data[i]];
+        w.put(s & 0xffff, static_cast<int>(s >> 16));
+    }
+}
+
 }  // namespace
 
-void huffman_zlib(const uint8_t* data, size_t n, std::string& out)
+void huffman_zlib(const uint8_t* data, size_t n, std::string& out, size_t append_after)
 {
     // Literal/length alphabet 0..256 (256: end of block); HLIT = 257, one distance code.
     // Four counts per byte value, summed after: a run of equal bytes would otherwise wait on
-    // its own previous increment.
-    std::vector<uint64_t> freq(257, 0), part(4 * 256, 0);
-    size_t i4 = 0;
-    for (; i4 + 4 <= n; i4 += 4)
-        for (size_t k = 0; k < 4; ++k)
-            ++part[256 * k + data[i4 + k]];
-    for (; i4 < n; ++i4)
-        ++part[data[i4]];
-    for (size_t s = 0; s < 256; ++s)
-        freq[s] = part[s] + part[256 + s] + part[512 + s] + part[768 + s];
+    // its own previous increment. 32-bit counts, added to the totals every 2^30 bytes.
+    std::vector<uint64_t> freq(257, 0);
+    uint32_t part[4][256];
+    for (size_t at = 0; at < n; at += size_t(1) << 30) {
+        const uint8_t* d = data + at;
+        const size_t m = std::min(n - at, size_t(1) << 30);
+        std::memset(part, 0, sizeof part);
+        size_t i4 = 0;
+        for (; i4 + 4 <= m; i4 += 4) {
+            ++part[0][d[i4]];
+            ++part[1][d[i4 + 1]];
+            ++part[2][d[i4 + 2]];
+            ++part[3][d[i4 + 3]];
+        }
+        for (; i4 < m; ++i4)
+            ++part[0][d[i4]];
+        for (size_t s = 0; s < 256; ++s)
+            freq[s] += uint64_t{part[0][s]} + part[1][s] + part[2][s] + part[3][s];
+    }
     freq[256] = 1;
     const std::vector<int> len = code_lengths(freq, 15);
     const std::vector<uint32_t> code = canonical_codes(len);
@@ -151,7 +196,9 @@ void huffman_zlib(const uint8_t* data, size_t n, std::string& out)
     for (int s = 0; s < 257; ++s)
         bits += freq[s] * static_cast<uint64_t>(len[s]);
     const size_t start = out.size();
-    out.resize(start + 2 + static_cast<size_t>((bits + 7) / 8) + 4);
+    const size_t size = 2 + static_cast<size_t>((bits + 7) / 8) + 4;
+    out.reserve(start + size + std::max<size_t>(8, append_after));
+    out.resize(start + size + 8);  // + the writer's slack
     auto* base = reinterpret_cast<uint8_t*>(out.data() + start);
     base[0] = 0x78;  // CMF: deflate, 32 KiB window
     base[1] = 0x01;  // FLG: fastest, (0x7801 % 31 == 0)
@@ -165,29 +212,26 @@ void huffman_zlib(const uint8_t* data, size_t n, std::string& out)
         w.put(static_cast<uint32_t>(cl_len[kOrder[i]]), 3);
     for (int l : seq)
         w.put(cl_code[l], cl_len[l]);
-    // The literals two at a time (≤ 30 bits) between flushes: the writer holds < 32 bits.
+    // Four codes between flushes where they fit in 57 bits (the accumulator keeps < 8),
+    // else three (15 bits at most each).
     uint32_t sym[256];
-    for (int s = 0; s < 256; ++s)
+    int longest = 0;
+    for (int s = 0; s < 256; ++s) {
         sym[s] = code[s] | static_cast<uint32_t>(len[s]) << 16;
-    size_t i = 0;
-    for (; i + 2 <= n; i += 2) {
-        const uint32_t a = sym[data[i]], b = sym[data[i + 1]];
-        w.acc |= static_cast<uint64_t>(a & 0xffff) << w.n;
-        w.n += static_cast<int>(a >> 16);
-        w.acc |= static_cast<uint64_t>(b & 0xffff) << w.n;
-        w.n += static_cast<int>(b >> 16);
-        w.put(0, 0);  // writes 4 bytes when 32 bits are held
+        longest = std::max(longest, len[s]);
     }
-    for (; i < n; ++i)
-        w.put(code[data[i]], len[data[i]]);
+    if (4 * longest <= 57)
+        put_literals<4>(w, sym, data, n);
+    else
+        put_literals<3>(w, sym, data, n);
     w.put(code[256], len[256]);
-    w.flush();
+    w.finish();
     uLong adler = adler32(0L, Z_NULL, 0);
     for (size_t i = 0; i < n; i += size_t(1) << 30)
         adler = adler32(adler, data + i, static_cast<uInt>(std::min(n - i, size_t(1) << 30)));
     for (int k = 3; k >= 0; --k)
         *w.p++ = static_cast<uint8_t>(static_cast<uint32_t>(adler) >> (8 * k));
-    out.resize(static_cast<size_t>(w.p - reinterpret_cast<uint8_t*>(out.data())));  // the computed size
+    out.resize(static_cast<size_t>(w.p - reinterpret_cast<uint8_t*>(out.data())));  // start + size
 }
 
 }  // namespace procbake

@@ -5,6 +5,7 @@
 #include <algorithm>
 #include <cstdint>
 #include <cstring>
+#include <mutex>
 #include <vector>
 
 #include "engine/image_io.h"
@@ -105,16 +106,57 @@ void row_bytes(const Image& img, int y, ColorSpace cs, bool sixteen, std::vector
     }
 }
 
+// The filtered rows' buffers, kept between previews: a fresh 0.8 MB buffer per 512²
+// preview cost its zero-fill and page faults, ~1.6 ms of CPU (issue 17 item 4). At most
+// kKept buffers of at most kKeptBytes each stay (≤ 6 MiB idle, whatever the HTTP threads);
+// a larger image gets a buffer of its own. Contents are never read before being written.
+class ScratchPool {
+public:
+    static constexpr size_t kKept = 4, kKeptBytes = size_t(3) << 19;
+    std::vector<uint8_t> take(size_t n)
+    {
+        std::vector<uint8_t> b;
+        if (n <= kKeptBytes) {
+            std::lock_guard<std::mutex> lock(mu_);
+            if (!free_.empty()) {
+                b = std::move(free_.back());
+                free_.pop_back();
+            }
+        }
+        if (b.size() < n)
+            b.resize(n);
+        return b;
+    }
+    void give(std::vector<uint8_t> b)
+    {
+        if (b.size() > kKeptBytes)
+            return;
+        std::lock_guard<std::mutex> lock(mu_);
+        if (free_.size() < kKept)
+            free_.push_back(std::move(b));
+    }
+
+private:
+    std::mutex mu_;
+    std::vector<std::vector<uint8_t>> free_;
+};
+
+ScratchPool& scratch_pool()
+{
+    static ScratchPool pool;
+    return pool;
+}
+
 // Appends the zlib stream of `data` (zlib's deflate, opt.level and opt.strategy) to `out`.
-Status zlib_deflate(const std::vector<uint8_t>& data, const PreviewPngOptions& opt, std::string& out)
+Status zlib_deflate(const uint8_t* data, size_t n, const PreviewPngOptions& opt, std::string& out)
 {
     z_stream z{};
     if (deflateInit2(&z, std::clamp(opt.level, 0, 9), Z_DEFLATED, 15, 8, opt.strategy) != Z_OK)
         return Error{ErrorKind::internal, "", "preview PNG: deflateInit2 failed"};
     const size_t at = out.size();
-    out.resize(at + deflateBound(&z, static_cast<uLong>(data.size())));
-    z.next_in = const_cast<Bytef*>(data.data());
-    z.avail_in = static_cast<uInt>(data.size());
+    out.resize(at + deflateBound(&z, static_cast<uLong>(n)));
+    z.next_in = const_cast<Bytef*>(data);
+    z.avail_in = static_cast<uInt>(n);
     z.next_out = reinterpret_cast<Bytef*>(out.data() + at);
     z.avail_out = static_cast<uInt>(out.size() - at);
     const int rc = deflate(&z, Z_FINISH);
@@ -140,7 +182,7 @@ Result<std::string> encode_preview_png(const Image& img, ColorSpace colorspace, 
     // Every row filtered into one buffer (raw rows alternate between two: the filters look
     // at the previous raw row), then deflated at once.
     const size_t raw = (row + 1) * static_cast<size_t>(img.height);
-    std::vector<uint8_t> rows(2 * row, 0), filtered(raw);
+    std::vector<uint8_t> rows(2 * row, 0), filtered = scratch_pool().take(raw);
     std::vector<uint16_t> codes16;
     for (int y = 0; y < img.height; ++y) {
         uint8_t* cur = rows.data() + (y % 2) * row;
@@ -149,8 +191,10 @@ Result<std::string> encode_preview_png(const Image& img, ColorSpace colorspace, 
         filter_row(opt.filter, cur, prev, row, bpp, filtered.data() + static_cast<size_t>(y) * (row + 1));
     }
 
+    // huffman_zlib reserves the stream and the 16 bytes after it (one allocation).
+    constexpr size_t kAfterIdat = 4 + 12;  // IDAT's CRC, IEND
     std::string out;
-    out.reserve(raw + raw / 8 + 1024);
+    out.reserve(opt.deflate == PngDeflate::huffman ? 64 : raw + raw / 8 + 1024);
     out.append("\x89PNG\r\n\x1a\n", 8);
     size_t at = open_chunk(out, "IHDR");
     put32(out, static_cast<uint32_t>(img.width));
@@ -166,10 +210,12 @@ Result<std::string> encode_preview_png(const Image& img, ColorSpace colorspace, 
     }
     at = open_chunk(out, "IDAT");
     if (opt.deflate == PngDeflate::huffman) {
-        huffman_zlib(filtered.data(), raw, out);
-    } else if (auto st = zlib_deflate(filtered, opt, out); !st) {
+        huffman_zlib(filtered.data(), raw, out, kAfterIdat);
+    } else if (auto st = zlib_deflate(filtered.data(), raw, opt, out); !st) {
+        scratch_pool().give(std::move(filtered));
         return st.error();
     }
+    scratch_pool().give(std::move(filtered));
     close_chunk(out, at);
     at = open_chunk(out, "IEND");
     close_chunk(out, at);

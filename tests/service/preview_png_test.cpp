@@ -131,6 +131,13 @@ TEST_CASE("the Huffman-only zlib stream inflates to its input, also when the cod
     for (int k = 0; k < 20; ++k)
         deep.insert(deep.end(), size_t(1) << k, static_cast<uint8_t>(k));
     inputs.push_back(deep);
+    // The same after 1–15 bytes of its commonest symbol: the run of its rarest, 15-bit codes
+    // then meets every bit alignment of the writer (four such codes fill 60 of its 64 bits).
+    for (size_t shift = 1; shift < 16; ++shift) {
+        std::vector<uint8_t> shifted(shift, 19);
+        shifted.insert(shifted.end(), deep.begin(), deep.end());
+        inputs.push_back(shifted);
+    }
     std::mt19937 rng(5);
     std::vector<uint8_t> noise(100000);
     for (auto& v : noise)
