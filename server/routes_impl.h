@@ -6,6 +6,7 @@
 /// shared state here is atomic or owned by thread-safe members (store, queue, guard, budget).
 #include <httplib.h>
 
+#include <algorithm>
 #include <atomic>
 #include <optional>
 #include <string>
@@ -14,6 +15,7 @@
 #include <spdlog/spdlog.h>
 
 #include "decode_guard.h"
+#include "engine/selection_memo.h"
 #include "http_guard.h"
 #include "preview_cache.h"
 #include "problem.h"
@@ -30,6 +32,7 @@ struct HttpService::Impl {
     PreviewCache preview_cache;  ///< decoded preview inputs, by their bytes' hash
     PreviewResponseCache preview_responses;  ///< preview PNGs, by the whole request
     ValueMemo preview_values;  ///< function values at preview rows (engine/value_memo.h)
+    SelectionMemo preview_selection;  ///< selection by colour of preview textures (engine/selection_memo.h)
     int bound_port = 0;
     int listen_fd = -1;
     std::atomic<int> previews{0};
@@ -42,7 +45,9 @@ struct HttpService::Impl {
           decode_budget(c.cfg.max_decode_pixels),
           preview_cache(int64_t(c.cfg.preview_cache_mb) << 20, c.cfg.preview_cache_entries),
           preview_responses(int64_t(c.cfg.preview_response_cache_mb) << 20, c.cfg.preview_response_cache_entries),
-          preview_values(int64_t(c.cfg.preview_value_cache_mb) << 20, c.cfg.preview_value_cache_entries)
+          preview_values(int64_t(c.cfg.preview_value_cache_mb) << 20, c.cfg.preview_value_cache_entries),
+          // Beside the decoded inputs it is keyed by: off with them, 1/8 of their bytes.
+          preview_selection(int64_t(c.cfg.preview_cache_mb) << 17, std::min(c.cfg.preview_cache_entries, 16))
     {
     }
 

@@ -63,6 +63,11 @@ void HttpService::Impl::metrics(const httplib::Request&, httplib::Response& res)
          "# TYPE procbake_preview_value_cache gauge\n"
       << "procbake_preview_value_cache{of=\"bytes\"} " << preview_values.bytes() << "\n"
       << "procbake_preview_value_cache{of=\"entries\"} " << preview_values.entries() << "\n";
+    m << "# HELP procbake_preview_selection_cache_total Preview selections by colour looked up (hit) or "
+         "computed (miss).\n"
+      << "# TYPE procbake_preview_selection_cache_total counter\n"
+      << "procbake_preview_selection_cache_total{result=\"hit\"} " << preview_selection.hits() << "\n"
+      << "procbake_preview_selection_cache_total{result=\"miss\"} " << preview_selection.misses() << "\n";
     m << "# HELP procbake_preview_response_cache_total Previews answered from the response cache (hit) or baked "
          "(miss).\n"
       << "# TYPE procbake_preview_response_cache_total counter\n"

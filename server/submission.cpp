@@ -325,7 +325,7 @@ std::optional<Problem> parse_preview_query(const std::string& region, const std:
 
 std::optional<Problem> parse_submission(std::string body, const std::string& content_type, bool preview,
                                         const ServerConfig& cfg, DecodeBudget& budget, Submission& sub,
-                                        PreviewCache* cache)
+                                        PreviewCache* cache, SelectionMemo* selection)
 {
     std::string boundary;
     if (auto p = parse_boundary(content_type, boundary))
@@ -378,7 +378,8 @@ std::optional<Problem> parse_submission(std::string body, const std::string& con
     }
     if (!sub.texture)
         return problem(422, "invalid-input", "Invalid input", "texture", "texture: missing; the job must name one");
-    BakeInputs in{&*sub.texture, sub.heightfield ? &*sub.heightfield : nullptr, sub.labels ? &*sub.labels : nullptr};
+    BakeInputs in{&*sub.texture, sub.heightfield ? &*sub.heightfield : nullptr, sub.labels ? &*sub.labels : nullptr,
+                  selection};
     auto plan = make_plan(sub.job, in);
     if (!plan)
         return from_error(plan.error());

@@ -62,9 +62,10 @@ std::optional<Problem> parse_preview_query(const std::string& region, const std:
 /// before each decode takes its pixels from `budget`; `sub` holds them until destroyed.
 /// `cache` (previews): decoded images are looked up there by their bytes' hash before any
 /// decode (a hit takes nothing from `budget`) and kept there after one; the header
-/// checks run either way. Threads: any; reads `cfg` only.
+/// checks run either way. `selection` (previews): the plan's selection by colour is looked
+/// up there first (engine/selection_memo.h). Threads: any; reads `cfg` only.
 std::optional<Problem> parse_submission(std::string body, const std::string& content_type, bool preview,
                                         const ServerConfig& cfg, DecodeBudget& budget, Submission& sub,
-                                        PreviewCache* cache = nullptr);
+                                        PreviewCache* cache = nullptr, SelectionMemo* selection = nullptr);
 
 }  // namespace procbake

@@ -6,6 +6,7 @@
 
 #include "engine/color.h"
 #include "engine/noise_batch.h"
+#include "engine/selection_memo.h"
 
 namespace procbake {
 
@@ -53,8 +54,8 @@ Status check_finite(const BakeInputs& in)
 }
 
 /// Selection by colour: each texel takes the material whose reference colour is nearest
-/// in CIELAB (ties: the lower index).
-void select_by_colour(const Job& job, const Image& tex, Plan& p)
+/// in CIELAB (ties: the lower index). Returns the texels with a tie.
+int64_t nearest_by_colour(const Job& job, const Image& tex, Plan& p)
 {
     const int nm = static_cast<int>(job.materials.size());
     const size_t n = static_cast<size_t>(tex.width) * tex.height;
@@ -80,6 +81,21 @@ void select_by_colour(const Job& job, const Image& tex, Plan& p)
         }
         ties += tie;
         p.texel_material[i] = best;
+    }
+    return ties;
+}
+
+/// nearest_by_colour, looked up in `memo` first where given (engine/selection_memo.h).
+void select_by_colour(const Job& job, const Image& tex, SelectionMemo* memo, Plan& p)
+{
+    std::vector<double> match;
+    for (const MaterialSpec& m : job.materials)
+        match.insert(match.end(), m.match->begin(), m.match->end());
+    int64_t ties = 0;
+    if (!memo || !memo->find(tex, match, p.texel_material, ties)) {
+        ties = nearest_by_colour(job, tex, p);
+        if (memo)
+            memo->insert(tex, match, p.texel_material, ties);
     }
     if (ties > 0)
         p.notes.push_back(
@@ -131,7 +147,7 @@ Status select_materials(const Job& job, const BakeInputs& in, const Image& tex, 
                 std::fill(p.texel_material.begin(), p.texel_material.end(), 0);
             break;
         case Selection::color_table:
-            select_by_colour(job, tex, p);
+            select_by_colour(job, tex, in.selection_memo, p);
             break;
         case Selection::label_map:
             if (Status st = select_by_label(job, in, tex, p); !st)

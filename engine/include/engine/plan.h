@@ -13,10 +13,14 @@
 
 namespace procbake {
 
+class SelectionMemo;  // engine/selection_memo.h
+
 struct BakeInputs {
     const Image* texture = nullptr;  ///< required, 4 channels, linear
     const Image* heightfield = nullptr;  ///< optional, channel 0 is the height (data)
     const Image* labels = nullptr;  ///< optional, channel 0 holds label/255 (data)
+    /// Optional: selection by colour is looked up there first (the same plan either way).
+    SelectionMemo* selection_memo = nullptr;
 };
 
 struct Plan {
