@@ -168,18 +168,91 @@ uint64_t memo_row(const MemoUse* use, const Plan& plan, bool has_height, const d
 ValueMemo::ValueMemo(int64_t max_bytes, int max_entries)
     : max_bytes_(max_bytes < 0 ? 0 : max_bytes), max_entries_(max_entries < 1 ? 1 : max_entries)
 {
-    if (max_bytes_ > 0)
-        index_.reserve(static_cast<size_t>(std::min(max_entries_, 1 << 16)));
+}
+
+// Fibonacci hashing: the top bits of hash · 2^64/φ (the low bits of a product are weak).
+size_t ValueMemo::home(uint64_t hash) const
+{
+    return static_cast<size_t>((hash * 0x9e3779b97f4a7c15ull) >> (64 - slot_bits_));
+}
+
+ValueMemo::Slot* ValueMemo::slot_of(uint64_t hash)
+{
+    if (slots_.empty())
+        return nullptr;
+    const size_t mask = slots_.size() - 1;
+    for (size_t i = home(hash);; i = (i + 1) & mask) {
+        Slot& s = slots_[i];
+        if (!s.e)
+            return nullptr;
+        if (s.hash == hash)
+            return &s;
+    }
+}
+
+// Backward-shift deletion (linear probing keeps no tombstones): each later slot of the
+// cluster whose home is not cyclically in (hole, slot] moves into the hole.
+void ValueMemo::erase_slot(Slot* s)
+{
+    const size_t mask = slots_.size() - 1;
+    size_t hole = static_cast<size_t>(s - slots_.data());
+    slots_[hole] = Slot{};
+    for (size_t j = (hole + 1) & mask; slots_[j].e; j = (j + 1) & mask) {
+        const size_t k = home(slots_[j].hash);
+        const bool stays = hole <= j ? (hole < k && k <= j) : (hole < k || k <= j);
+        if (stays)
+            continue;
+        slots_[hole] = std::move(slots_[j]);
+        slots_[j] = Slot{};
+        hole = j;
+    }
+}
+
+void ValueMemo::grow()
+{
+    std::vector<Slot> old = std::move(slots_);
+    slot_bits_ = old.empty() ? 10 : slot_bits_ + 1;
+    slots_.assign(size_t(1) << slot_bits_, Slot{});
+    const size_t mask = slots_.size() - 1;
+    for (Slot& s : old) {
+        if (!s.e)
+            continue;
+        size_t i = home(s.hash);
+        while (slots_[i].e)
+            i = (i + 1) & mask;
+        slots_[i] = std::move(s);
+    }
+}
+
+void ValueMemo::link_newest(Entry* e)
+{
+    e->older = newest_;
+    e->newer = nullptr;
+    if (newest_)
+        newest_->newer = e;
+    newest_ = e;
+    if (!oldest_)
+        oldest_ = e;
+}
+
+void ValueMemo::unlink(Entry* e)
+{
+    (e->newer ? e->newer->older : newest_) = e->older;
+    (e->older ? e->older->newer : oldest_) = e->newer;
+    e->newer = e->older = nullptr;
 }
 
 std::shared_ptr<const ValueMemo::Entry> ValueMemo::lookup(uint64_t hash)
 {
     std::lock_guard<std::mutex> lock(mu_);
-    auto it = index_.find(hash);
-    if (it == index_.end())
+    Slot* s = slot_of(hash);
+    if (!s)
         return nullptr;
-    lru_.splice(lru_.begin(), lru_, it->second);
-    return *it->second;
+    if (s->e.get() != newest_) {
+        unlink(s->e.get());
+        link_newest(s->e.get());
+    }
+    return s->e;
 }
 
 void ValueMemo::keep(std::shared_ptr<Entry> e)
@@ -187,20 +260,30 @@ void ValueMemo::keep(std::shared_ptr<Entry> e)
     if (e->bytes > max_bytes_)
         return;
     std::lock_guard<std::mutex> lock(mu_);
-    if (auto it = index_.find(e->hash); it != index_.end()) {
-        bytes_ -= (*it->second)->bytes;
-        lru_.erase(it->second);
-        index_.erase(it);
+    if (Slot* s = slot_of(e->hash)) {
+        bytes_ -= s->e->bytes;
+        --count_;
+        unlink(s->e.get());
+        erase_slot(s);
     }
-    while (!lru_.empty() && (bytes_ + e->bytes > max_bytes_ || static_cast<int>(lru_.size()) >= max_entries_)) {
-        bytes_ -= lru_.back()->bytes;
-        index_.erase(lru_.back()->hash);
-        lru_.pop_back();
+    while (oldest_ && (bytes_ + e->bytes > max_bytes_ || count_ >= max_entries_)) {
+        Entry* old = oldest_;
+        bytes_ -= old->bytes;
+        --count_;
+        unlink(old);
+        erase_slot(slot_of(old->hash));  // the one entry of that hash
     }
+    if (2 * (static_cast<size_t>(count_) + 1) > slots_.size())
+        grow();
     bytes_ += e->bytes;
-    const uint64_t h = e->hash;
-    lru_.push_front(std::move(e));
-    index_[h] = lru_.begin();
+    ++count_;
+    link_newest(e.get());
+    const size_t mask = slots_.size() - 1;
+    size_t i = home(e->hash);
+    while (slots_[i].e)
+        i = (i + 1) & mask;
+    slots_[i].hash = e->hash;
+    slots_[i].e = std::move(e);
 }
 
 MemoFunction ValueMemo::function(std::string fingerprint)
@@ -263,8 +346,8 @@ std::shared_ptr<const std::vector<double>> ValueMemo::find(uint64_t row, const M
         return nullptr;
     const uint64_t h = function_hash(row, f, who, k);
     std::lock_guard<std::mutex> lock(mu_);  // for the compare too: entries leave only under it
-    auto it = index_.find(h);
-    const Entry* e = it == index_.end() ? nullptr : it->second->get();
+    Slot* s = slot_of(h);
+    Entry* e = s ? s->e.get() : nullptr;
     const bool hit =
         e && !e->is_row && e->row == row && e->values.size() == k && e->function == f.bytes &&
         (who ? e->who.size() == k && std::memcmp(e->who.data(), who, k * sizeof(uint32_t)) == 0 : e->who.empty());
@@ -272,11 +355,14 @@ std::shared_ptr<const std::vector<double>> ValueMemo::find(uint64_t row, const M
         ++misses_;
         return nullptr;
     }
-    lru_.splice(lru_.begin(), lru_, it->second);
+    if (e != newest_) {
+        unlink(e);
+        link_newest(e);
+    }
     ++hits_;
     // The values, not copied: the caller reads them where they are (a row's R values are
     // 16 KB), the entry kept alive by the pointer even if it is evicted meanwhile.
-    return std::shared_ptr<const std::vector<double>>(*it->second, &e->values);
+    return std::shared_ptr<const std::vector<double>>(s->e, &e->values);
 }
 
 void ValueMemo::insert(uint64_t row, const MemoFunction& f, const uint32_t* who, size_t k, const double* values)
@@ -315,7 +401,7 @@ int64_t ValueMemo::bytes() const
 int ValueMemo::entries() const
 {
     std::lock_guard<std::mutex> lock(mu_);
-    return static_cast<int>(lru_.size());
+    return count_;
 }
 
 }  // namespace procbake

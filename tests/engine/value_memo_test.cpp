@@ -267,3 +267,39 @@ TEST_CASE("a row's id needs the very points: a change the hash does not see is a
     CHECK(one.entries() == 1);
     CHECK(*held == values);
 }
+
+TEST_CASE("the value memo keeps exactly its most recently used entries through evictions and growth", "[refine][memo]")
+{
+    // 300 rows of one point each, a function's value at every one; the memo holds 64
+    // entries: after each insertion the newest 64 (rows and values, least recently used
+    // out) answer and the rest do not, while its index grows, evicts and closes its gaps.
+    ValueMemo memo(64 << 20, 64);
+    const MemoFunction f = memo.function("f");
+    std::vector<uint64_t> rows;
+    for (int i = 0; i < 300; ++i) {
+        const double u = 0.5 + i, v = 0.25;
+        rows.push_back(memo.row_id("s", &u, &v, 1));
+        const double value = i;
+        memo.insert(rows.back(), f, nullptr, 1, &value);
+        CHECK(memo.entries() == std::min(2 * (i + 1), 64));
+    }
+    // Held now: the rows and values of i = 268..299 (32 of each); a look-up marks its
+    // entry most recently used, so the oldest are looked up first.
+    for (int i = 0; i < 300; ++i) {
+        INFO("row " << i);
+        auto hit = memo.find(rows[static_cast<size_t>(i)], f, nullptr, 1);
+        CHECK(static_cast<bool>(hit) == (i >= 268));
+        if (hit)
+            CHECK((*hit)[0] == i);
+    }
+    // Oldest first now: the row entries of 268..299 (the look-ups above touched values
+    // only), then the values. A new row evicts row 268's entry: its points get a new id,
+    // while row 299's points keep theirs and the value at row 268 still answers.
+    const double u = 1000.5, v = 0.25;
+    memo.row_id("s", &u, &v, 1);
+    const double u268 = 268.5, u299 = 299.5;
+    CHECK(memo.row_id("s", &u268, &v, 1) != rows[268]);
+    CHECK(memo.row_id("s", &u299, &v, 1) == rows[299]);
+    CHECK(memo.find(rows[268], f, nullptr, 1));
+    CHECK(memo.entries() == 64);
+}

@@ -19,11 +19,10 @@
 /// and 256 bytes of bookkeeping per entry, so fingerprints entries share are counted once
 /// each) and `max_entries` entries; least recently used first out; an entry over the byte
 /// bound is not kept; max_bytes 0 turns the memo off (every look-up misses, nothing is
-/// stored). Threads: any; one mutex, held for a look-up (its compare and copy included) or
-/// an insertion; entries are immutable once kept.
+/// stored). Threads: any; one mutex, held for a look-up (its compare included; the values
+/// are not copied) or an insertion; entries are immutable once kept.
 #include <cstddef>
 #include <cstdint>
-#include <list>
 #include <memory>
 #include <mutex>
 #include <string>
@@ -77,16 +76,33 @@ private:
         std::vector<uint32_t> who;  ///< function entries (empty: every sample)
         std::vector<double> values;  ///< function entries
         int64_t bytes = 0;
+        Entry* newer = nullptr;  ///< LRU links (under mu_)
+        Entry* older = nullptr;
     };
-    using Lru = std::list<std::shared_ptr<const Entry>>;
+    /// The index: open addressing with linear probing over a power-of-two table at most
+    /// half full, the hash in the slot (a probe reads no entry); one entry per hash (a
+    /// colliding key replaces it: a collision costs a miss, never a wrong value).
+    struct Slot {
+        uint64_t hash = 0;
+        std::shared_ptr<Entry> e;  ///< null: empty
+    };
     std::shared_ptr<const Entry> lookup(uint64_t hash);  ///< rows
     void keep(std::shared_ptr<Entry> e);
+    size_t home(uint64_t hash) const;
+    Slot* slot_of(uint64_t hash);
+    void erase_slot(Slot* s);
+    void grow();
+    void link_newest(Entry* e);
+    void unlink(Entry* e);
 
     const int64_t max_bytes_;
     const int max_entries_;
     mutable std::mutex mu_;
-    Lru lru_;  ///< front: most recently used
-    std::unordered_map<uint64_t, Lru::iterator> index_;
+    std::vector<Slot> slots_;
+    int slot_bits_ = 0;
+    Entry* newest_ = nullptr;
+    Entry* oldest_ = nullptr;
+    int count_ = 0;
     std::unordered_map<uint64_t, std::vector<std::weak_ptr<const std::string>>> functions_;  ///< interned
     size_t prune_at_ = 4096;  ///< functions_ is swept of expired fingerprints above this size
     int64_t bytes_ = 0;
