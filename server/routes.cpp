@@ -231,7 +231,7 @@ void HttpService::Impl::preview(const httplib::Request& req, httplib::Response& 
                                      : "";
         answer_key = PreviewResponseCache::key(sub.tenant, sub.doc.dump(), sub.images_sha, region, png16);
         if (auto hit = preview_responses.find(answer_key))
-            return send_preview(res, *hit);
+            return send_preview(res, hit);
     }
     Job job = sub.job;
     job.outputs = OutputSet{};  // refined only
@@ -262,17 +262,23 @@ void HttpService::Impl::preview(const httplib::Request& req, httplib::Response& 
     auto png = encode_preview_png(baked->refined, ColorSpace::srgb, po);
     if (!png || png->empty())
         return send_problem(res, problem(500, "internal", "Internal error", "", "cannot encode the preview"));
-    auto answer = std::make_shared<const std::string>(std::move(*png));  // one copy: into the response
+    auto answer = std::make_shared<const std::string>(std::move(*png));  // sent from here (send_preview)
     if (!answer_key.empty())
         preview_responses.insert(answer_key, answer);
-    send_preview(res, *answer);
+    send_preview(res, answer);
 }
 
-void HttpService::Impl::send_preview(httplib::Response& res, const std::string& png)
+void HttpService::Impl::send_preview(httplib::Response& res, std::shared_ptr<const std::string> png)
 {
     res.status = 200;
     res.set_header("Cache-Control", "no-store");
-    res.set_content(png, "image/png");
+    // Sent from the answer itself (shared with the response cache), not copied into the
+    // body: a 512² preview's copy and its fresh pages cost ~0.5 ms of CPU.
+    const size_t n = png->size();
+    res.set_content_provider(n, "image/png",
+                             [png = std::move(png)](size_t offset, size_t length, httplib::DataSink& sink) {
+                                 return sink.write(png->data() + offset, length);
+                             });
 }
 
 void HttpService::Impl::get_job(const httplib::Request& req, httplib::Response& res)

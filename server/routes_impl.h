@@ -59,7 +59,7 @@ struct HttpService::Impl {
     json job_view(const JobRow& r);
     void submit(const httplib::Request& req, httplib::Response& res, const httplib::ContentReader& reader);
     void preview(const httplib::Request&, httplib::Response& res, const httplib::ContentReader& reader);
-    static void send_preview(httplib::Response& res, const std::string& png);
+    static void send_preview(httplib::Response& res, std::shared_ptr<const std::string> png);
     void get_job(const httplib::Request& req, httplib::Response& res);
     void list_jobs(const httplib::Request& req, httplib::Response& res);
     void cancel_job(const httplib::Request& req, httplib::Response& res);
