@@ -58,6 +58,20 @@ int64_t payload_bytes(size_t doubles, size_t words, size_t chars)
     return static_cast<int64_t>(doubles * sizeof(double) + words * sizeof(uint32_t) + chars + kEntryOverhead);
 }
 
+// The sample list 0, 1, …, k − 1 (every sample of the row, as a preview's f2 and most
+// materials have it) is keyed as no list: both mean the values at samples 0..k−1 in order
+// (a function uses one form throughout: R none, the others lists), so such an entry
+// holds and compares no list (a third of an f2 entry's bytes).
+const uint32_t* listed(const uint32_t* who, size_t k)
+{
+    if (!who)
+        return nullptr;
+    for (size_t j = 0; j < k; ++j)
+        if (who[j] != j)
+            return who;
+    return nullptr;
+}
+
 uint64_t function_hash(uint64_t row, const MemoFunction& f, const uint32_t* who, size_t k)
 {
     uint64_t h = mix(mix(0xf0, row), f.hash);
@@ -344,6 +358,7 @@ std::shared_ptr<const std::vector<double>> ValueMemo::find(uint64_t row, const M
 {
     if (row == 0 || !f.bytes)
         return nullptr;
+    who = listed(who, k);
     const uint64_t h = function_hash(row, f, who, k);
     std::lock_guard<std::mutex> lock(mu_);  // for the compare too: entries leave only under it
     Slot* s = slot_of(h);
@@ -370,6 +385,7 @@ void ValueMemo::insert(uint64_t row, const MemoFunction& f, const uint32_t* who,
     if (row == 0 || !f.bytes)
         return;
     auto e = std::make_shared<Entry>();
+    who = listed(who, k);
     e->hash = function_hash(row, f, who, k);
     e->row = row;
     e->function = f.bytes;

@@ -303,3 +303,28 @@ TEST_CASE("the value memo keeps exactly its most recently used entries through e
     CHECK(memo.find(rows[268], f, nullptr, 1));
     CHECK(memo.entries() == 64);
 }
+
+TEST_CASE("a sample list of every sample is keyed as no list, and any other list is not", "[refine][memo]")
+{
+    ValueMemo memo(1 << 20, 64);
+    std::vector<double> us(40), vs(40, 0.5);
+    for (size_t i = 0; i < us.size(); ++i)
+        us[i] = 0.5 + static_cast<double>(i);
+    const uint64_t row = memo.row_id("s", us.data(), vs.data(), us.size());
+    const MemoFunction f = memo.function("f");
+    std::vector<uint32_t> every(40);
+    for (size_t i = 0; i < every.size(); ++i)
+        every[i] = static_cast<uint32_t>(i);
+    const std::vector<double> values(40, 0.75);
+    memo.insert(row, f, every.data(), every.size(), values.data());
+    CHECK(memo.find(row, f, every.data(), every.size()));
+    CHECK(memo.find(row, f, nullptr, every.size()));
+    // The same length, one element off the identity (late in the list): another key.
+    std::vector<uint32_t> other = every;
+    other[37] = 38;
+    CHECK_FALSE(memo.find(row, f, other.data(), other.size()));
+    memo.insert(row, f, other.data(), other.size(), std::vector<double>(40, 0.25).data());
+    auto a = memo.find(row, f, other.data(), other.size()), b = memo.find(row, f, every.data(), every.size());
+    REQUIRE((a && b));
+    CHECK(((*a)[0] == 0.25 && (*b)[0] == 0.75));
+}

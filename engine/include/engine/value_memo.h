@@ -11,7 +11,8 @@
 ///  - a function at a row: that id, the function's fingerprint (every byte its values
 ///    depend on besides the points: kind and every octave table field, range, precision,
 ///    dims, domain offset, LUT tile geometry; for R also the texture size, wrap, scale and
-///    seed that place its corner points) and the list of the row's samples evaluated.
+///    seed that place its corner points) and the list of the row's samples evaluated (the
+///    list 0..k−1 is keyed as no list: both mean samples 0..k−1 in order).
 /// So a hit returns the very doubles an evaluation gives (evaluation is deterministic):
 /// a preview with the memo is bit-identical to one without.
 ///
