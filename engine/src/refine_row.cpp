@@ -169,12 +169,12 @@ unsigned zero_pattern(const double* w, int nc)
     return zero;
 }
 
-// Appends the sample indices [i, j) to a needs list.
+// Appends the sample indices [i, j) to a needs list (pushed one by one into the kept
+// capacity: no zero-fill before the indices are written, as resize + iota had).
 void append_range(std::vector<uint32_t>& list, size_t i, size_t j)
 {
-    const size_t n0 = list.size();
-    list.resize(n0 + (j - i));
-    std::iota(list.begin() + static_cast<std::ptrdiff_t>(n0), list.end(), static_cast<uint32_t>(i));
+    for (size_t s = i; s < j; ++s)
+        list.push_back(static_cast<uint32_t>(s));
 }
 
 // Which functions each sample needs: a material where one of its weighted corners
