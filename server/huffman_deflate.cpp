@@ -1,7 +1,5 @@
 #include "huffman_deflate.h"
 
-#include <zlib.h>
-
 #include <algorithm>
 #include <bit>
 #include <cstring>
@@ -127,23 +125,53 @@ struct BitWriter {
     }
 };
 
-// The literals of data[0..n): `per` codes (≤ maxlen bits each, per·maxlen ≤ 57) between
-// flushes, each code and its length from one table entry.
-template <int per>
-void put_literals(BitWriter& w, const uint32_t* sym, const uint8_t* data, size_t n)
-{
-    size_t i = 0;
-    for (; i + per <= n; i += per) {
-#pragma GCC unroll 4
-        for (int k = 0; k < per; ++k) {
-            const uint32_t s = sym[data[i + static_cast<size_t>(k)]];
-            w.add(s & 0xffff, static_cast<int>(s >> 16));
-        }
-        w.flush();
+// RFC 1950 §8.2's Adler-32, summed beside the literals (one pass over the data instead of
+// two). The sums are reduced mod 65521 at least every 5552 bytes, the most after which s2
+// (< 65521 + n·65520 + 255·n(n+1)/2) still fits in 32 bits.
+constexpr uint32_t kAdlerMod = 65521;
+constexpr size_t kAdlerBlock = 5552;
+
+struct Adler {
+    uint32_t s1 = 1, s2 = 0;
+    void reduce()
+    {
+        s1 %= kAdlerMod;
+        s2 %= kAdlerMod;
     }
-    for (; i < n; ++i) {
-        const uint32_t s = sym[data[i]];
-        w.put(s & 0xffff, static_cast<int>(s >> 16));
+    uint32_t value() const { return s2 << 16 | s1; }
+};
+
+// The literals of data[0..n): `per` codes (≤ maxlen bits each, per·maxlen ≤ 57) between
+// flushes, each code and its length from one table entry; the bytes summed into `adler`.
+template <int per>
+void put_literals(BitWriter& w, const uint32_t* sym, const uint8_t* data, size_t n, Adler& adler)
+{
+    // Blocks of a multiple of `per` bytes, at most kAdlerBlock, between reductions.
+    constexpr size_t block = kAdlerBlock / per * per;
+    for (size_t at = 0; at < n; at += block) {
+        const size_t end = std::min(n, at + block);
+        uint32_t s1 = adler.s1, s2 = adler.s2;
+        size_t i = at;
+        for (; i + per <= end; i += per) {
+#pragma GCC unroll 4
+            for (int k = 0; k < per; ++k) {
+                const uint8_t b = data[i + static_cast<size_t>(k)];
+                const uint32_t s = sym[b];
+                w.add(s & 0xffff, static_cast<int>(s >> 16));
+                s1 += b;
+                s2 += s1;
+            }
+            w.flush();
+        }
+        for (; i < end; ++i) {
+            const uint32_t s = sym[data[i]];
+            w.put(s & 0xffff, static_cast<int>(s >> 16));
+            s1 += data[i];
+            s2 += s1;
+        }
+        adler.s1 = s1;
+        adler.s2 = s2;
+        adler.reduce();
     }
 }
 
@@ -220,17 +248,15 @@ void huffman_zlib(const uint8_t* data, size_t n, std::string& out, size_t append
         sym[s] = code[s] | static_cast<uint32_t>(len[s]) << 16;
         longest = std::max(longest, len[s]);
     }
+    Adler adler;
     if (4 * longest <= 57)
-        put_literals<4>(w, sym, data, n);
+        put_literals<4>(w, sym, data, n, adler);
     else
-        put_literals<3>(w, sym, data, n);
+        put_literals<3>(w, sym, data, n, adler);
     w.put(code[256], len[256]);
     w.finish();
-    uLong adler = adler32(0L, Z_NULL, 0);
-    for (size_t i = 0; i < n; i += size_t(1) << 30)
-        adler = adler32(adler, data + i, static_cast<uInt>(std::min(n - i, size_t(1) << 30)));
     for (int k = 3; k >= 0; --k)
-        *w.p++ = static_cast<uint8_t>(static_cast<uint32_t>(adler) >> (8 * k));
+        *w.p++ = static_cast<uint8_t>(adler.value() >> (8 * k));
     out.resize(static_cast<size_t>(w.p - reinterpret_cast<uint8_t*>(out.data())));  // start + size
 }
 
