@@ -242,8 +242,15 @@ void evaluate_for(const Context& cx, Counters& cnt, const Pattern& p, const LutT
         return;
     dst.resize(count);
     if (auto hit = key ? cx.memo->memo->find(row, *key, who.data(), k) : nullptr) {
-        for (size_t j = 0; j < k; ++j)
-            dst[who[j]] = (*hit)[j];
+        // The list 0..k−1 (every sample: a preview's f2 and most materials) is a plain copy.
+        size_t j = 0;
+        while (j < k && who[j] == j)
+            ++j;
+        if (j == k)
+            std::copy(hit->begin(), hit->end(), dst.begin());
+        else
+            for (j = 0; j < k; ++j)
+                dst[who[j]] = (*hit)[j];
         return;
     }
     rs.val.resize(k);
