@@ -16,9 +16,9 @@ import http.client
 import json
 import os
 import platform
+import re
 import shutil
 import socket
-import statistics
 import subprocess
 import sys
 import tempfile
@@ -26,36 +26,11 @@ import threading
 import time
 import uuid
 
+import peers_threads
+from bench_util import fmt_s, run, stats
+
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 SAMPLE = os.path.join(ROOT, "scripts", "sample")
-
-
-def run(cmd, cwd=None, env=None, timeout=1800):
-    """Runs cmd; returns (wall seconds, peak RSS bytes, stdout text). Raises on failure."""
-    t0 = time.perf_counter()
-    p = subprocess.Popen(cmd, cwd=cwd, env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT)
-    out = []
-    reader = threading.Thread(target=lambda: out.append(p.stdout.read()))
-    reader.start()
-    _, status, ru = os.wait4(p.pid, 0)
-    wall = time.perf_counter() - t0
-    reader.join()
-    p.returncode = os.waitstatus_to_exitcode(status)
-    text = out[0].decode(errors="replace") if out else ""
-    if p.returncode != 0:
-        raise RuntimeError("%s exited %d:\n%s" % (" ".join(cmd), p.returncode, text[-3000:]))
-    return wall, ru.ru_maxrss * 1024, text
-
-
-def stats(values):
-    v = sorted(values)
-    return {"median": statistics.median(v), "min": v[0], "max": v[-1], "runs": len(v)}
-
-
-def fmt_s(st):
-    if st["runs"] == 1:
-        return "%.3f s" % st["median"]
-    return "%.3f s (%.3f–%.3f)" % (st["median"], st["min"], st["max"])
 
 
 def blender_equivalent_job(side):
@@ -75,6 +50,7 @@ class Bench:
         self.cli = os.path.join(self.build, "clients", "cli", "procbake")
         self.daemon = os.path.join(self.build, "server", "procbaked")
         self.peers_exe = os.path.join(self.build, "bench", "procbake_peers")
+        self.ceiling_exe = os.path.join(self.build, "bench", "procbake_threads_ceiling")
         self.work = args.work or tempfile.mkdtemp(prefix="procbake-perf-")
         os.makedirs(self.work, exist_ok=True)
         self.q = args.quick
@@ -137,8 +113,9 @@ class Bench:
                 stages.setdefault(k, []).append(v)
         return {"compute": stats(compute), "stages": {k: stats(v) for k, v in stages.items()}}
 
-    def target(self, name, ok, text):
-        self.targets.append((name, "**met**" if ok else "**missed**", text))
+    def target(self, name, ok, text, result=None):
+        """`result` replaces met/missed where a measurement in the same run shows why."""
+        self.targets.append((name, result or ("**met**" if ok else "**missed**"), text))
 
     # --- 1. noise: libnoise, ours scalar and SIMD, the write floor -------------------
     def noise(self):
@@ -434,40 +411,9 @@ class Bench:
             self.md += ["Refine stage at %d²: %.1f ns/pixel on 2 threads = %.0f× the write floor (%.2f ns per RGBA float pixel, "
                         "one thread)." % (side, ns, ns / self.noise_floor_ns, self.noise_floor_ns), ""]
 
-    # --- 6. threads ---------------------------------------------------------------------
+    # --- 6. threads (bench/peers_threads.py) ---------------------------------------------
     def threads(self):
-        side = 128 if self.q else 2048
-        self.md += ["## Threads: the bake stage, 1 against 2 threads", "",
-                    "`procbake bench bake` in a fresh process per run: the strips `procbake bake` bakes, each "
-                    "dropped once baked, so the bake stages run with no writer thread beside them.", ""]
-        rows = []
-        jobs = [("sample, direct", self.sample_job(side, lut=False))]
-        if not self.q:
-            jobs.append(("sample, LUT tiles", self.sample_job(side, lut=True)))
-        pairs = 1 if self.q else max(self.runs, 5)
-        for name, job in jobs:
-            # The bake stages alone (bench bake: no writer thread beside them). 1 and 2
-            # threads interleaved, a ratio per pair: this VM's speed drifts between runs by
-            # more than the thread count changes (a fresh process faults its pages in at a
-            # cost that varies), so only back-to-back pairs compare.
-            t1, t2, ratios = [], [], []
-            for _ in range(pairs):
-                r1 = self.bake_alone("thr1", job, threads=1, runs=1)
-                r2 = self.bake_alone("thr2", job, threads=2, runs=1)
-                t1.append(r1["compute"]["median"])
-                t2.append(r2["compute"]["median"])
-                ratios.append(t1[-1] / t2[-1])
-            rows.append((name, stats(t1), stats(t2), stats(ratios)))
-        self.md += ["%d interleaved pairs (1 thread, then 2) per job; the speed-up is the median of the pairs' "
-                    "ratios, their range in parentheses." % pairs, "",
-                    "| job (%d²) | 1 thread | 2 threads | speed-up |" % side, "|---|---|---|---|"]
-        for name, s1, s2, sp in rows:
-            self.md.append("| %s | %s | %s | **%.2f×** (%.2f–%.2f) |" % (name, fmt_s(s1), fmt_s(s2), sp["median"],
-                                                                       sp["min"], sp["max"]))
-        self.md += [""]
-        rows = [(r[0], r[1], r[2], r[3]["median"]) for r in rows]
-        self.target("2 threads ≥ 1.8× one thread on the bake stage", min(r[3] for r in rows) >= 1.8,
-                    ", ".join("%s %.2f×" % (r[0], r[3]) for r in rows) + " (shared 2-core machine)")
+        peers_threads.threads(self)
 
     # --- 7. preview latency -------------------------------------------------------------
     def _daemon(self):
