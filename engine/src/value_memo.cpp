@@ -48,6 +48,37 @@ uint64_t hash_spaced(uint64_t h, const T* a, size_t n)
     return hash_bytes(h, a + n - 1, sizeof(T));
 }
 
+// The value of `in` under hash h that `same` accepts, else make()'s, kept for the next
+// caller. Values no entry or caller holds any more are dropped once the map has doubled
+// since the last sweep, so a sweep (under the memo's lock) is not paid per new value.
+template <typename T, typename Same, typename Make>
+std::shared_ptr<const T> intern(MemoInterned<T>& in, uint64_t h, Same same, Make make)
+{
+    auto& same_hash = in.map[h];
+    for (const auto& w : same_hash)
+        if (auto s = w.lock(); s && same(*s))
+            return s;
+    std::shared_ptr<const T> made = make();
+    same_hash.push_back(made);
+    if (in.map.size() > in.prune_at) {
+        for (auto it = in.map.begin(); it != in.map.end();) {
+            std::erase_if(it->second, [](const auto& w) { return w.expired(); });
+            it = it->second.empty() ? in.map.erase(it) : std::next(it);
+        }
+        in.prune_at = std::max<size_t>(4096, 2 * in.map.size());
+    }
+    return made;
+}
+
+// Every v of a row bit for bit equal to the first (a bake's row: one v, sample grid 1).
+bool all_same(const double* v, size_t n)
+{
+    for (size_t i = 1; i < n; ++i)
+        if (std::memcmp(v + i, v, sizeof(double)) != 0)
+            return false;
+    return true;
+}
+
 // What an entry counts against the byte bound: its arrays (and, for a function's values,
 // its fingerprint: see insert) and a fixed 256 bytes for the entry, its list and index
 // nodes and allocator headers (so many small entries are bounded too).
@@ -305,45 +336,47 @@ MemoFunction ValueMemo::function(std::string fingerprint)
     MemoFunction f;
     f.hash = hash_bytes(0x6d656d6f, fingerprint.data(), fingerprint.size());
     std::lock_guard<std::mutex> lock(mu_);
-    auto& same_hash = functions_[f.hash];
-    for (const auto& w : same_hash)
-        if (auto s = w.lock(); s && *s == fingerprint) {
-            f.bytes = std::move(s);
-            return f;
-        }
-    f.bytes = std::make_shared<const std::string>(std::move(fingerprint));
-    same_hash.push_back(f.bytes);
-    // Fingerprints no entry or bake holds any more are dropped once the map has doubled
-    // since the last sweep, so a sweep (under the lock) is not paid per new fingerprint.
-    if (functions_.size() > prune_at_) {
-        for (auto it = functions_.begin(); it != functions_.end();) {
-            std::erase_if(it->second, [](const auto& w) { return w.expired(); });
-            it = it->second.empty() ? functions_.erase(it) : std::next(it);
-        }
-        prune_at_ = std::max<size_t>(4096, 2 * functions_.size());
-    }
+    f.bytes = intern(
+        functions_, f.hash, [&](const std::string& s) { return s == fingerprint; },
+        [&] { return std::make_shared<const std::string>(std::move(fingerprint)); });
     return f;
 }
 
+// A row's points are compared in full on a hit, from memory a bake touches anyway: its us
+// array is interned (compared once with the interned copy, which a bake's rows share, so
+// an entry's us is that very copy) and its vs are one value where they are all equal.
 uint64_t ValueMemo::row_id(const std::string& scope, const double* us, const double* vs, size_t count)
 {
     const int64_t b = payload_bytes(2 * count, 0, scope.size());
     if (max_bytes_ == 0 || b > max_bytes_)
         return 0;
+    const uint64_t hu = hash_spaced(0x7573, us, count);
     uint64_t h = hash_bytes(0x726f77, scope.data(), scope.size());
-    h = hash_spaced(h, us, count);
+    h = mix(h, hu);
     h = hash_spaced(h, vs, count);
-    if (auto e = lookup(h); e && e->is_row && e->scope == scope && e->points.size() == 2 * count &&
-                            std::memcmp(e->points.data(), us, count * sizeof(double)) == 0 &&
-                            std::memcmp(e->points.data() + count, vs, count * sizeof(double)) == 0)
+    const bool vs_const = all_same(vs, count);
+    std::shared_ptr<const std::vector<double>> u;
+    {
+        std::lock_guard<std::mutex> lock(mu_);
+        u = intern(
+            us_, hu,
+            [&](const std::vector<double>& x) {
+                return x.size() == count && (count == 0 || std::memcmp(x.data(), us, count * sizeof(double)) == 0);
+            },
+            [&] { return std::make_shared<const std::vector<double>>(us, us + count); });
+    }
+    if (auto e = lookup(h); e && e->is_row && e->scope == scope && e->us == u && e->vs_const == vs_const &&
+                            e->vs.size() == (vs_const ? std::min<size_t>(count, 1) : count) &&
+                            (e->vs.empty() || std::memcmp(e->vs.data(), vs, e->vs.size() * sizeof(double)) == 0))
         return e->row;
     auto e = std::make_shared<Entry>();
     e->hash = h;
     e->is_row = true;
     e->scope = scope;
-    e->points.assign(us, us + count);
-    e->points.insert(e->points.end(), vs, vs + count);
-    e->bytes = b;
+    e->us = std::move(u);
+    e->vs_const = vs_const;
+    e->vs.assign(vs, vs + (vs_const ? std::min<size_t>(count, 1) : count));
+    e->bytes = b;  // the us array counted in each row that holds it (never under-counted)
     {
         std::lock_guard<std::mutex> lock(mu_);
         e->row = next_row_++;

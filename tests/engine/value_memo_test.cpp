@@ -242,6 +242,16 @@ TEST_CASE("a row's id needs the very points: a change the hash does not see is a
     const uint64_t b = memo.row_id("s", us.data(), vs.data(), us.size());
     CHECK((b != 0 && b != a));
     CHECK(memo.row_id("t", us.data(), vs.data(), us.size()) != b);
+    // The vs too (a row's are all equal, and kept as one value only where all are): one v
+    // off, where the hash does not look, is another row, whichever of the two came first.
+    std::vector<double> vs_off = vs;
+    vs_off[5] = std::nextafter(vs_off[5], 1.0);
+    const uint64_t c = memo.row_id("s", us.data(), vs_off.data(), us.size());
+    CHECK((c != 0 && c != b));
+    CHECK(memo.row_id("s", us.data(), vs_off.data(), us.size()) == c);
+    vs_off[5] = vs[5];
+    vs_off[6] = -vs[6];
+    CHECK(memo.row_id("s", us.data(), vs_off.data(), us.size()) != c);
     // Values of a function at a row: the sample list is compared in full too.
     const MemoFunction f = memo.function("fingerprint");
     std::vector<uint32_t> who(40);

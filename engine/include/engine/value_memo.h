@@ -32,6 +32,14 @@
 
 namespace procbake {
 
+/// Values equal by content sharing one immutable copy while any holder keeps it (the
+/// memo's fingerprints and rows' u arrays); internal to ValueMemo, under its mutex.
+template <typename T>
+struct MemoInterned {
+    std::unordered_map<uint64_t, std::vector<std::weak_ptr<const T>>> map;
+    size_t prune_at = 4096;  ///< swept of expired values above this size
+};
+
 /// One function's memo key part (built once per bake by ValueMemo::function): its
 /// interned fingerprint bytes and their hash.
 struct MemoFunction {
@@ -73,7 +81,9 @@ private:
         bool is_row = false;
         std::string scope;  ///< rows
         std::shared_ptr<const std::string> function;  ///< function entries
-        std::vector<double> points;  ///< rows: us then vs
+        std::shared_ptr<const std::vector<double>> us;  ///< rows: interned (a bake's rows share it)
+        std::vector<double> vs;  ///< rows: every v, or the one v of them all where vs_const
+        bool vs_const = false;
         std::vector<uint32_t> who;  ///< function entries (empty: every sample)
         std::vector<double> values;  ///< function entries
         int64_t bytes = 0;
@@ -104,8 +114,8 @@ private:
     Entry* newest_ = nullptr;
     Entry* oldest_ = nullptr;
     int count_ = 0;
-    std::unordered_map<uint64_t, std::vector<std::weak_ptr<const std::string>>> functions_;  ///< interned
-    size_t prune_at_ = 4096;  ///< functions_ is swept of expired fingerprints above this size
+    MemoInterned<std::string> functions_;
+    MemoInterned<std::vector<double>> us_;
     int64_t bytes_ = 0;
     uint64_t hits_ = 0, misses_ = 0, next_row_ = 1;
 };
