@@ -48,6 +48,37 @@ uint64_t hash_spaced(uint64_t h, const T* a, size_t n)
     return hash_bytes(h, a + n - 1, sizeof(T));
 }
 
+// The value of `in` under hash h that `same` accepts, else make()'s, kept for the next
+// caller. Values no entry or caller holds any more are dropped once the map has doubled
+// since the last sweep, so a sweep (under the memo's lock) is not paid per new value.
+template <typename T, typename Same, typename Make>
+std::shared_ptr<const T> intern(MemoInterned<T>& in, uint64_t h, Same same, Make make)
+{
+    auto& same_hash = in.map[h];
+    for (const auto& w : same_hash)
+        if (auto s = w.lock(); s && same(*s))
+            return s;
+    std::shared_ptr<const T> made = make();
+    same_hash.push_back(made);
+    if (in.map.size() > in.prune_at) {
+        for (auto it = in.map.begin(); it != in.map.end();) {
+            std::erase_if(it->second, [](const auto& w) { return w.expired(); });
+            it = it->second.empty() ? in.map.erase(it) : std::next(it);
+        }
+        in.prune_at = std::max<size_t>(4096, 2 * in.map.size());
+    }
+    return made;
+}
+
+// Every v of a row bit for bit equal to the first (a bake's row: one v, sample grid 1).
+bool all_same(const double* v, size_t n)
+{
+    for (size_t i = 1; i < n; ++i)
+        if (std::memcmp(v + i, v, sizeof(double)) != 0)
+            return false;
+    return true;
+}
+
 // What an entry counts against the byte bound: its arrays (and, for a function's values,
 // its fingerprint: see insert) and a fixed 256 bytes for the entry, its list and index
 // nodes and allocator headers (so many small entries are bounded too).
@@ -56,6 +87,20 @@ constexpr size_t kEntryOverhead = 256;
 int64_t payload_bytes(size_t doubles, size_t words, size_t chars)
 {
     return static_cast<int64_t>(doubles * sizeof(double) + words * sizeof(uint32_t) + chars + kEntryOverhead);
+}
+
+// The sample list 0, 1, …, k − 1 (every sample of the row, as a preview's f2 and most
+// materials have it) is keyed as no list: both mean the values at samples 0..k−1 in order
+// (a function uses one form throughout: R none, the others lists), so such an entry
+// holds and compares no list (a third of an f2 entry's bytes).
+const uint32_t* listed(const uint32_t* who, size_t k)
+{
+    if (!who)
+        return nullptr;
+    for (size_t j = 0; j < k; ++j)
+        if (who[j] != j)
+            return who;
+    return nullptr;
 }
 
 uint64_t function_hash(uint64_t row, const MemoFunction& f, const uint32_t* who, size_t k)
@@ -168,18 +213,91 @@ uint64_t memo_row(const MemoUse* use, const Plan& plan, bool has_height, const d
 ValueMemo::ValueMemo(int64_t max_bytes, int max_entries)
     : max_bytes_(max_bytes < 0 ? 0 : max_bytes), max_entries_(max_entries < 1 ? 1 : max_entries)
 {
-    if (max_bytes_ > 0)
-        index_.reserve(static_cast<size_t>(std::min(max_entries_, 1 << 16)));
+}
+
+// Fibonacci hashing: the top bits of hash · 2^64/φ (the low bits of a product are weak).
+size_t ValueMemo::home(uint64_t hash) const
+{
+    return static_cast<size_t>((hash * 0x9e3779b97f4a7c15ull) >> (64 - slot_bits_));
+}
+
+ValueMemo::Slot* ValueMemo::slot_of(uint64_t hash)
+{
+    if (slots_.empty())
+        return nullptr;
+    const size_t mask = slots_.size() - 1;
+    for (size_t i = home(hash);; i = (i + 1) & mask) {
+        Slot& s = slots_[i];
+        if (!s.e)
+            return nullptr;
+        if (s.hash == hash)
+            return &s;
+    }
+}
+
+// Backward-shift deletion (linear probing keeps no tombstones): each later slot of the
+// cluster whose home is not cyclically in (hole, slot] moves into the hole.
+void ValueMemo::erase_slot(Slot* s)
+{
+    const size_t mask = slots_.size() - 1;
+    size_t hole = static_cast<size_t>(s - slots_.data());
+    slots_[hole] = Slot{};
+    for (size_t j = (hole + 1) & mask; slots_[j].e; j = (j + 1) & mask) {
+        const size_t k = home(slots_[j].hash);
+        const bool stays = hole <= j ? (hole < k && k <= j) : (hole < k || k <= j);
+        if (stays)
+            continue;
+        slots_[hole] = std::move(slots_[j]);
+        slots_[j] = Slot{};
+        hole = j;
+    }
+}
+
+void ValueMemo::grow()
+{
+    std::vector<Slot> old = std::move(slots_);
+    slot_bits_ = old.empty() ? 10 : slot_bits_ + 1;
+    slots_.assign(size_t(1) << slot_bits_, Slot{});
+    const size_t mask = slots_.size() - 1;
+    for (Slot& s : old) {
+        if (!s.e)
+            continue;
+        size_t i = home(s.hash);
+        while (slots_[i].e)
+            i = (i + 1) & mask;
+        slots_[i] = std::move(s);
+    }
+}
+
+void ValueMemo::link_newest(Entry* e)
+{
+    e->older = newest_;
+    e->newer = nullptr;
+    if (newest_)
+        newest_->newer = e;
+    newest_ = e;
+    if (!oldest_)
+        oldest_ = e;
+}
+
+void ValueMemo::unlink(Entry* e)
+{
+    (e->newer ? e->newer->older : newest_) = e->older;
+    (e->older ? e->older->newer : oldest_) = e->newer;
+    e->newer = e->older = nullptr;
 }
 
 std::shared_ptr<const ValueMemo::Entry> ValueMemo::lookup(uint64_t hash)
 {
     std::lock_guard<std::mutex> lock(mu_);
-    auto it = index_.find(hash);
-    if (it == index_.end())
+    Slot* s = slot_of(hash);
+    if (!s)
         return nullptr;
-    lru_.splice(lru_.begin(), lru_, it->second);
-    return *it->second;
+    if (s->e.get() != newest_) {
+        unlink(s->e.get());
+        link_newest(s->e.get());
+    }
+    return s->e;
 }
 
 void ValueMemo::keep(std::shared_ptr<Entry> e)
@@ -187,20 +305,30 @@ void ValueMemo::keep(std::shared_ptr<Entry> e)
     if (e->bytes > max_bytes_)
         return;
     std::lock_guard<std::mutex> lock(mu_);
-    if (auto it = index_.find(e->hash); it != index_.end()) {
-        bytes_ -= (*it->second)->bytes;
-        lru_.erase(it->second);
-        index_.erase(it);
+    if (Slot* s = slot_of(e->hash)) {
+        bytes_ -= s->e->bytes;
+        --count_;
+        unlink(s->e.get());
+        erase_slot(s);
     }
-    while (!lru_.empty() && (bytes_ + e->bytes > max_bytes_ || static_cast<int>(lru_.size()) >= max_entries_)) {
-        bytes_ -= lru_.back()->bytes;
-        index_.erase(lru_.back()->hash);
-        lru_.pop_back();
+    while (oldest_ && (bytes_ + e->bytes > max_bytes_ || count_ >= max_entries_)) {
+        Entry* old = oldest_;
+        bytes_ -= old->bytes;
+        --count_;
+        unlink(old);
+        erase_slot(slot_of(old->hash));  // the one entry of that hash
     }
+    if (2 * (static_cast<size_t>(count_) + 1) > slots_.size())
+        grow();
     bytes_ += e->bytes;
-    const uint64_t h = e->hash;
-    lru_.push_front(std::move(e));
-    index_[h] = lru_.begin();
+    ++count_;
+    link_newest(e.get());
+    const size_t mask = slots_.size() - 1;
+    size_t i = home(e->hash);
+    while (slots_[i].e)
+        i = (i + 1) & mask;
+    slots_[i].hash = e->hash;
+    slots_[i].e = std::move(e);
 }
 
 MemoFunction ValueMemo::function(std::string fingerprint)
@@ -208,45 +336,47 @@ MemoFunction ValueMemo::function(std::string fingerprint)
     MemoFunction f;
     f.hash = hash_bytes(0x6d656d6f, fingerprint.data(), fingerprint.size());
     std::lock_guard<std::mutex> lock(mu_);
-    auto& same_hash = functions_[f.hash];
-    for (const auto& w : same_hash)
-        if (auto s = w.lock(); s && *s == fingerprint) {
-            f.bytes = std::move(s);
-            return f;
-        }
-    f.bytes = std::make_shared<const std::string>(std::move(fingerprint));
-    same_hash.push_back(f.bytes);
-    // Fingerprints no entry or bake holds any more are dropped once the map has doubled
-    // since the last sweep, so a sweep (under the lock) is not paid per new fingerprint.
-    if (functions_.size() > prune_at_) {
-        for (auto it = functions_.begin(); it != functions_.end();) {
-            std::erase_if(it->second, [](const auto& w) { return w.expired(); });
-            it = it->second.empty() ? functions_.erase(it) : std::next(it);
-        }
-        prune_at_ = std::max<size_t>(4096, 2 * functions_.size());
-    }
+    f.bytes = intern(
+        functions_, f.hash, [&](const std::string& s) { return s == fingerprint; },
+        [&] { return std::make_shared<const std::string>(std::move(fingerprint)); });
     return f;
 }
 
+// A row's points are compared in full on a hit, from memory a bake touches anyway: its us
+// array is interned (compared once with the interned copy, which a bake's rows share, so
+// an entry's us is that very copy) and its vs are one value where they are all equal.
 uint64_t ValueMemo::row_id(const std::string& scope, const double* us, const double* vs, size_t count)
 {
     const int64_t b = payload_bytes(2 * count, 0, scope.size());
     if (max_bytes_ == 0 || b > max_bytes_)
         return 0;
+    const uint64_t hu = hash_spaced(0x7573, us, count);
     uint64_t h = hash_bytes(0x726f77, scope.data(), scope.size());
-    h = hash_spaced(h, us, count);
+    h = mix(h, hu);
     h = hash_spaced(h, vs, count);
-    if (auto e = lookup(h); e && e->is_row && e->scope == scope && e->points.size() == 2 * count &&
-                            std::memcmp(e->points.data(), us, count * sizeof(double)) == 0 &&
-                            std::memcmp(e->points.data() + count, vs, count * sizeof(double)) == 0)
+    const bool vs_const = all_same(vs, count);
+    std::shared_ptr<const std::vector<double>> u;
+    {
+        std::lock_guard<std::mutex> lock(mu_);
+        u = intern(
+            us_, hu,
+            [&](const std::vector<double>& x) {
+                return x.size() == count && (count == 0 || std::memcmp(x.data(), us, count * sizeof(double)) == 0);
+            },
+            [&] { return std::make_shared<const std::vector<double>>(us, us + count); });
+    }
+    if (auto e = lookup(h); e && e->is_row && e->scope == scope && e->us == u && e->vs_const == vs_const &&
+                            e->vs.size() == (vs_const ? std::min<size_t>(count, 1) : count) &&
+                            (e->vs.empty() || std::memcmp(e->vs.data(), vs, e->vs.size() * sizeof(double)) == 0))
         return e->row;
     auto e = std::make_shared<Entry>();
     e->hash = h;
     e->is_row = true;
     e->scope = scope;
-    e->points.assign(us, us + count);
-    e->points.insert(e->points.end(), vs, vs + count);
-    e->bytes = b;
+    e->us = std::move(u);
+    e->vs_const = vs_const;
+    e->vs.assign(vs, vs + (vs_const ? std::min<size_t>(count, 1) : count));
+    e->bytes = b;  // the us array counted in each row that holds it (never under-counted)
     {
         std::lock_guard<std::mutex> lock(mu_);
         e->row = next_row_++;
@@ -261,10 +391,11 @@ std::shared_ptr<const std::vector<double>> ValueMemo::find(uint64_t row, const M
 {
     if (row == 0 || !f.bytes)
         return nullptr;
+    who = listed(who, k);
     const uint64_t h = function_hash(row, f, who, k);
     std::lock_guard<std::mutex> lock(mu_);  // for the compare too: entries leave only under it
-    auto it = index_.find(h);
-    const Entry* e = it == index_.end() ? nullptr : it->second->get();
+    Slot* s = slot_of(h);
+    Entry* e = s ? s->e.get() : nullptr;
     const bool hit =
         e && !e->is_row && e->row == row && e->values.size() == k && e->function == f.bytes &&
         (who ? e->who.size() == k && std::memcmp(e->who.data(), who, k * sizeof(uint32_t)) == 0 : e->who.empty());
@@ -272,11 +403,14 @@ std::shared_ptr<const std::vector<double>> ValueMemo::find(uint64_t row, const M
         ++misses_;
         return nullptr;
     }
-    lru_.splice(lru_.begin(), lru_, it->second);
+    if (e != newest_) {
+        unlink(e);
+        link_newest(e);
+    }
     ++hits_;
     // The values, not copied: the caller reads them where they are (a row's R values are
     // 16 KB), the entry kept alive by the pointer even if it is evicted meanwhile.
-    return std::shared_ptr<const std::vector<double>>(*it->second, &e->values);
+    return std::shared_ptr<const std::vector<double>>(s->e, &e->values);
 }
 
 void ValueMemo::insert(uint64_t row, const MemoFunction& f, const uint32_t* who, size_t k, const double* values)
@@ -284,6 +418,7 @@ void ValueMemo::insert(uint64_t row, const MemoFunction& f, const uint32_t* who,
     if (row == 0 || !f.bytes)
         return;
     auto e = std::make_shared<Entry>();
+    who = listed(who, k);
     e->hash = function_hash(row, f, who, k);
     e->row = row;
     e->function = f.bytes;
@@ -315,7 +450,7 @@ int64_t ValueMemo::bytes() const
 int ValueMemo::entries() const
 {
     std::lock_guard<std::mutex> lock(mu_);
-    return static_cast<int>(lru_.size());
+    return count_;
 }
 
 }  // namespace procbake

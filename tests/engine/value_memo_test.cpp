@@ -242,6 +242,16 @@ TEST_CASE("a row's id needs the very points: a change the hash does not see is a
     const uint64_t b = memo.row_id("s", us.data(), vs.data(), us.size());
     CHECK((b != 0 && b != a));
     CHECK(memo.row_id("t", us.data(), vs.data(), us.size()) != b);
+    // The vs too (a row's are all equal, and kept as one value only where all are): one v
+    // off, where the hash does not look, is another row, whichever of the two came first.
+    std::vector<double> vs_off = vs;
+    vs_off[5] = std::nextafter(vs_off[5], 1.0);
+    const uint64_t c = memo.row_id("s", us.data(), vs_off.data(), us.size());
+    CHECK((c != 0 && c != b));
+    CHECK(memo.row_id("s", us.data(), vs_off.data(), us.size()) == c);
+    vs_off[5] = vs[5];
+    vs_off[6] = -vs[6];
+    CHECK(memo.row_id("s", us.data(), vs_off.data(), us.size()) != c);
     // Values of a function at a row: the sample list is compared in full too.
     const MemoFunction f = memo.function("fingerprint");
     std::vector<uint32_t> who(40);
@@ -266,4 +276,65 @@ TEST_CASE("a row's id needs the very points: a change the hash does not see is a
     one.row_id("s", vs.data(), us.data(), us.size());  // another row: the single entry is replaced
     CHECK(one.entries() == 1);
     CHECK(*held == values);
+}
+
+TEST_CASE("the value memo keeps exactly its most recently used entries through evictions and growth", "[refine][memo]")
+{
+    // 300 rows of one point each, a function's value at every one; the memo holds 64
+    // entries: after each insertion the newest 64 (rows and values, least recently used
+    // out) answer and the rest do not, while its index grows, evicts and closes its gaps.
+    ValueMemo memo(64 << 20, 64);
+    const MemoFunction f = memo.function("f");
+    std::vector<uint64_t> rows;
+    for (int i = 0; i < 300; ++i) {
+        const double u = 0.5 + i, v = 0.25;
+        rows.push_back(memo.row_id("s", &u, &v, 1));
+        const double value = i;
+        memo.insert(rows.back(), f, nullptr, 1, &value);
+        CHECK(memo.entries() == std::min(2 * (i + 1), 64));
+    }
+    // Held now: the rows and values of i = 268..299 (32 of each); a look-up marks its
+    // entry most recently used, so the oldest are looked up first.
+    for (int i = 0; i < 300; ++i) {
+        INFO("row " << i);
+        auto hit = memo.find(rows[static_cast<size_t>(i)], f, nullptr, 1);
+        CHECK(static_cast<bool>(hit) == (i >= 268));
+        if (hit)
+            CHECK((*hit)[0] == i);
+    }
+    // Oldest first now: the row entries of 268..299 (the look-ups above touched values
+    // only), then the values. A new row evicts row 268's entry: its points get a new id,
+    // while row 299's points keep theirs and the value at row 268 still answers.
+    const double u = 1000.5, v = 0.25;
+    memo.row_id("s", &u, &v, 1);
+    const double u268 = 268.5, u299 = 299.5;
+    CHECK(memo.row_id("s", &u268, &v, 1) != rows[268]);
+    CHECK(memo.row_id("s", &u299, &v, 1) == rows[299]);
+    CHECK(memo.find(rows[268], f, nullptr, 1));
+    CHECK(memo.entries() == 64);
+}
+
+TEST_CASE("a sample list of every sample is keyed as no list, and any other list is not", "[refine][memo]")
+{
+    ValueMemo memo(1 << 20, 64);
+    std::vector<double> us(40), vs(40, 0.5);
+    for (size_t i = 0; i < us.size(); ++i)
+        us[i] = 0.5 + static_cast<double>(i);
+    const uint64_t row = memo.row_id("s", us.data(), vs.data(), us.size());
+    const MemoFunction f = memo.function("f");
+    std::vector<uint32_t> every(40);
+    for (size_t i = 0; i < every.size(); ++i)
+        every[i] = static_cast<uint32_t>(i);
+    const std::vector<double> values(40, 0.75);
+    memo.insert(row, f, every.data(), every.size(), values.data());
+    CHECK(memo.find(row, f, every.data(), every.size()));
+    CHECK(memo.find(row, f, nullptr, every.size()));
+    // The same length, one element off the identity (late in the list): another key.
+    std::vector<uint32_t> other = every;
+    other[37] = 38;
+    CHECK_FALSE(memo.find(row, f, other.data(), other.size()));
+    memo.insert(row, f, other.data(), other.size(), std::vector<double>(40, 0.25).data());
+    auto a = memo.find(row, f, other.data(), other.size()), b = memo.find(row, f, every.data(), every.size());
+    REQUIRE((a && b));
+    CHECK(((*a)[0] == 0.25 && (*b)[0] == 0.75));
 }

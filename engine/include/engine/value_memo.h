@@ -11,7 +11,8 @@
 ///  - a function at a row: that id, the function's fingerprint (every byte its values
 ///    depend on besides the points: kind and every octave table field, range, precision,
 ///    dims, domain offset, LUT tile geometry; for R also the texture size, wrap, scale and
-///    seed that place its corner points) and the list of the row's samples evaluated.
+///    seed that place its corner points) and the list of the row's samples evaluated (the
+///    list 0..k−1 is keyed as no list: both mean samples 0..k−1 in order).
 /// So a hit returns the very doubles an evaluation gives (evaluation is deterministic):
 /// a preview with the memo is bit-identical to one without.
 ///
@@ -19,11 +20,10 @@
 /// and 256 bytes of bookkeeping per entry, so fingerprints entries share are counted once
 /// each) and `max_entries` entries; least recently used first out; an entry over the byte
 /// bound is not kept; max_bytes 0 turns the memo off (every look-up misses, nothing is
-/// stored). Threads: any; one mutex, held for a look-up (its compare and copy included) or
-/// an insertion; entries are immutable once kept.
+/// stored). Threads: any; one mutex, held for a look-up (its compare included; the values
+/// are not copied) or an insertion; entries are immutable once kept.
 #include <cstddef>
 #include <cstdint>
-#include <list>
 #include <memory>
 #include <mutex>
 #include <string>
@@ -31,6 +31,14 @@
 #include <vector>
 
 namespace procbake {
+
+/// Values equal by content sharing one immutable copy while any holder keeps it (the
+/// memo's fingerprints and rows' u arrays); internal to ValueMemo, under its mutex.
+template <typename T>
+struct MemoInterned {
+    std::unordered_map<uint64_t, std::vector<std::weak_ptr<const T>>> map;
+    size_t prune_at = 4096;  ///< swept of expired values above this size
+};
 
 /// One function's memo key part (built once per bake by ValueMemo::function): its
 /// interned fingerprint bytes and their hash.
@@ -73,22 +81,41 @@ private:
         bool is_row = false;
         std::string scope;  ///< rows
         std::shared_ptr<const std::string> function;  ///< function entries
-        std::vector<double> points;  ///< rows: us then vs
+        std::shared_ptr<const std::vector<double>> us;  ///< rows: interned (a bake's rows share it)
+        std::vector<double> vs;  ///< rows: every v, or the one v of them all where vs_const
+        bool vs_const = false;
         std::vector<uint32_t> who;  ///< function entries (empty: every sample)
         std::vector<double> values;  ///< function entries
         int64_t bytes = 0;
+        Entry* newer = nullptr;  ///< LRU links (under mu_)
+        Entry* older = nullptr;
     };
-    using Lru = std::list<std::shared_ptr<const Entry>>;
+    /// The index: open addressing with linear probing over a power-of-two table at most
+    /// half full, the hash in the slot (a probe reads no entry); one entry per hash (a
+    /// colliding key replaces it: a collision costs a miss, never a wrong value).
+    struct Slot {
+        uint64_t hash = 0;
+        std::shared_ptr<Entry> e;  ///< null: empty
+    };
     std::shared_ptr<const Entry> lookup(uint64_t hash);  ///< rows
     void keep(std::shared_ptr<Entry> e);
+    size_t home(uint64_t hash) const;
+    Slot* slot_of(uint64_t hash);
+    void erase_slot(Slot* s);
+    void grow();
+    void link_newest(Entry* e);
+    void unlink(Entry* e);
 
     const int64_t max_bytes_;
     const int max_entries_;
     mutable std::mutex mu_;
-    Lru lru_;  ///< front: most recently used
-    std::unordered_map<uint64_t, Lru::iterator> index_;
-    std::unordered_map<uint64_t, std::vector<std::weak_ptr<const std::string>>> functions_;  ///< interned
-    size_t prune_at_ = 4096;  ///< functions_ is swept of expired fingerprints above this size
+    std::vector<Slot> slots_;
+    int slot_bits_ = 0;
+    Entry* newest_ = nullptr;
+    Entry* oldest_ = nullptr;
+    int count_ = 0;
+    MemoInterned<std::string> functions_;
+    MemoInterned<std::vector<double>> us_;
     int64_t bytes_ = 0;
     uint64_t hits_ = 0, misses_ = 0, next_row_ = 1;
 };
