@@ -85,10 +85,14 @@ enum class Expect {
 };
 
 struct Move {
+    Move(const char* n, std::function<void(Job&)> c, Expect e, bool odd = false, std::optional<Region> r = {})
+        : name(n), change(std::move(c)), expect(e), odd_texel(odd), region(r)
+    {
+    }
     const char* name;
     std::function<void(Job&)> change;
     Expect expect;
-    bool odd_texel = false;
+    bool odd_texel;
     std::optional<Region> region;
 };
 
