@@ -123,13 +123,15 @@ public:
                 free_.pop_back();
             }
         }
-        if (b.size() < n)
+        if (b.size() < n) {
+            b.reserve(n);  // exactly n: resize alone may double the capacity
             b.resize(n);
+        }
         return b;
     }
     void give(std::vector<uint8_t> b)
     {
-        if (b.size() > kKeptBytes)
+        if (b.capacity() > kKeptBytes)
             return;
         std::lock_guard<std::mutex> lock(mu_);
         if (free_.size() < kKept)

@@ -219,8 +219,10 @@ void HttpService::Impl::preview(const httplib::Request& req, httplib::Response& 
     if (auto p = guard.read_body(reader, body))
         return send_problem(res, *p);
     PreviewCache* cache = preview_cache.max_bytes() > 0 ? &preview_cache : nullptr;
-    if (auto p = parse_submission(std::move(body), t_ctx.content_type, true, ctx.cfg, decode_budget, sub, cache,
-                                  &preview_selection))
+    // Off with preview-cache-mb 0, like the other preview caches (no look-up, no count).
+    SelectionMemo* selection = preview_selection.max_bytes() > 0 ? &preview_selection : nullptr;
+    if (auto p =
+            parse_submission(std::move(body), t_ctx.content_type, true, ctx.cfg, decode_budget, sub, cache, selection))
         return send_problem(res, *p);
     // An identical request (after every check above) is answered with the bytes it got.
     std::string answer_key;
@@ -236,7 +238,7 @@ void HttpService::Impl::preview(const httplib::Request& req, httplib::Response& 
     Job job = sub.job;
     job.outputs = OutputSet{};  // refined only
     BakeInputs in{&*sub.texture, sub.heightfield ? &*sub.heightfield : nullptr, sub.labels ? &*sub.labels : nullptr,
-                  &preview_selection};  // the same plan with or without (engine/selection_memo.h)
+                  selection, &sub.tenant};  // the same plan with or without (engine/selection_memo.h)
     BakeOptions bo;
     bo.threads = 1;
     bo.measure_lut_error = false;

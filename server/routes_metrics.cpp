@@ -64,7 +64,8 @@ void HttpService::Impl::metrics(const httplib::Request&, httplib::Response& res)
       << "procbake_preview_value_cache{of=\"bytes\"} " << preview_values.bytes() << "\n"
       << "procbake_preview_value_cache{of=\"entries\"} " << preview_values.entries() << "\n";
     m << "# HELP procbake_preview_selection_cache_total Preview selections by colour looked up (hit) or "
-         "computed (miss).\n"
+         "computed (miss); a preview plans twice (its checks, then its bake), so a cold one counts a miss "
+         "and a hit.\n"
       << "# TYPE procbake_preview_selection_cache_total counter\n"
       << "procbake_preview_selection_cache_total{result=\"hit\"} " << preview_selection.hits() << "\n"
       << "procbake_preview_selection_cache_total{result=\"miss\"} " << preview_selection.misses() << "\n";

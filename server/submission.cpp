@@ -379,7 +379,7 @@ std::optional<Problem> parse_submission(std::string body, const std::string& con
     if (!sub.texture)
         return problem(422, "invalid-input", "Invalid input", "texture", "texture: missing; the job must name one");
     BakeInputs in{&*sub.texture, sub.heightfield ? &*sub.heightfield : nullptr, sub.labels ? &*sub.labels : nullptr,
-                  selection};
+                  selection, &sub.tenant};
     auto plan = make_plan(sub.job, in);
     if (!plan)
         return from_error(plan.error());

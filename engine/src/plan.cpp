@@ -86,16 +86,18 @@ int64_t nearest_by_colour(const Job& job, const Image& tex, Plan& p)
 }
 
 /// nearest_by_colour, looked up in `memo` first where given (engine/selection_memo.h).
-void select_by_colour(const Job& job, const Image& tex, SelectionMemo* memo, Plan& p)
+void select_by_colour(const Job& job, const Image& tex, SelectionMemo* memo, const std::string* scope, Plan& p)
 {
+    static const std::string kNoScope;
+    const std::string& sc = scope ? *scope : kNoScope;
     std::vector<double> match;
     for (const MaterialSpec& m : job.materials)
         match.insert(match.end(), m.match->begin(), m.match->end());
     int64_t ties = 0;
-    if (!memo || !memo->find(tex, match, p.texel_material, ties)) {
+    if (!memo || !memo->find(sc, tex, match, p.texel_material, ties)) {
         ties = nearest_by_colour(job, tex, p);
         if (memo)
-            memo->insert(tex, match, p.texel_material, ties);
+            memo->insert(sc, tex, match, p.texel_material, ties);
     }
     if (ties > 0)
         p.notes.push_back(
@@ -147,7 +149,7 @@ Status select_materials(const Job& job, const BakeInputs& in, const Image& tex, 
                 std::fill(p.texel_material.begin(), p.texel_material.end(), 0);
             break;
         case Selection::color_table:
-            select_by_colour(job, tex, in.selection_memo, p);
+            select_by_colour(job, tex, in.selection_memo, in.selection_scope, p);
             break;
         case Selection::label_map:
             if (Status st = select_by_label(job, in, tex, p); !st)

@@ -13,9 +13,9 @@ bool same_bits(const void* a, const void* b, size_t bytes)
 }
 
 template <typename E>
-bool same_key(const E& e, const Image& tex, const std::vector<double>& refs)
+bool same_key(const E& e, const std::string& scope, const Image& tex, const std::vector<double>& refs)
 {
-    return e.width == tex.width && e.height == tex.height && e.pixels.size() == tex.pixels.size() &&
+    return e.scope == scope && e.width == tex.width && e.height == tex.height && e.pixels.size() == tex.pixels.size() &&
            e.refs.size() == refs.size() && same_bits(e.refs.data(), refs.data(), refs.size() * sizeof(double)) &&
            same_bits(e.pixels.data(), tex.pixels.data(), tex.pixels.size() * sizeof(float));
 }
@@ -27,11 +27,12 @@ SelectionMemo::SelectionMemo(int64_t max_bytes, int max_entries)
 {
 }
 
-bool SelectionMemo::find(const Image& tex, const std::vector<double>& refs, std::vector<int>& choice, int64_t& ties)
+bool SelectionMemo::find(const std::string& scope, const Image& tex, const std::vector<double>& refs,
+                         std::vector<int>& choice, int64_t& ties)
 {
     std::lock_guard<std::mutex> lock(mu_);
     for (auto it = lru_.begin(); it != lru_.end(); ++it) {
-        if (!same_key(*it, tex, refs))
+        if (!same_key(*it, scope, tex, refs))
             continue;
         choice = it->choice;
         ties = it->ties;
@@ -43,17 +44,18 @@ bool SelectionMemo::find(const Image& tex, const std::vector<double>& refs, std:
     return false;
 }
 
-void SelectionMemo::insert(const Image& tex, const std::vector<double>& refs, const std::vector<int>& choice,
-                           int64_t ties)
+void SelectionMemo::insert(const std::string& scope, const Image& tex, const std::vector<double>& refs,
+                           const std::vector<int>& choice, int64_t ties)
 {
     const int64_t b = static_cast<int64_t>(tex.pixels.size() * sizeof(float) + refs.size() * sizeof(double) +
-                                           choice.size() * sizeof(int) + 256);
+                                           choice.size() * sizeof(int) + scope.size() + 256);
     if (b > max_bytes_)
         return;
-    Entry e{tex.width, tex.height, std::vector<float>(tex.pixels.begin(), tex.pixels.end()), refs, choice, ties, b};
+    Entry e{scope, tex.width, tex.height, std::vector<float>(tex.pixels.begin(), tex.pixels.end()),
+            refs,  choice,    ties,       b};
     std::lock_guard<std::mutex> lock(mu_);
     for (const Entry& k : lru_)
-        if (same_key(k, tex, refs))
+        if (same_key(k, scope, tex, refs))
             return;  // a preview beside this one kept it first
     while (!lru_.empty() && (bytes_ + b > max_bytes_ || static_cast<int>(lru_.size()) >= max_entries_)) {
         bytes_ -= lru_.back().bytes;

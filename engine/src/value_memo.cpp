@@ -49,8 +49,10 @@ uint64_t hash_spaced(uint64_t h, const T* a, size_t n)
 }
 
 // The value of `in` under hash h that `same` accepts, else make()'s, kept for the next
-// caller. Values no entry or caller holds any more are dropped once the map has doubled
-// since the last sweep, so a sweep (under the memo's lock) is not paid per new value.
+// caller. Values no entry or caller holds any more leave their hash's list when a new one
+// joins it (a tuning session has few hashes, each coming back after its entries left), and
+// every list once the map has doubled since the last sweep, so a sweep (under the memo's
+// lock) is not paid per new value.
 template <typename T, typename Same, typename Make>
 std::shared_ptr<const T> intern(MemoInterned<T>& in, uint64_t h, Same same, Make make)
 {
@@ -59,6 +61,7 @@ std::shared_ptr<const T> intern(MemoInterned<T>& in, uint64_t h, Same same, Make
         if (auto s = w.lock(); s && same(*s))
             return s;
     std::shared_ptr<const T> made = make();
+    std::erase_if(same_hash, [](const auto& w) { return w.expired(); });
     same_hash.push_back(made);
     if (in.map.size() > in.prune_at) {
         for (auto it = in.map.begin(); it != in.map.end();) {

@@ -3,6 +3,8 @@
 // reference colour, their order, the coefs), and its bounds hold.
 #include <catch2/catch.hpp>
 
+#include <string>
+
 #include <vector>
 
 #include "engine/plan.h"
@@ -44,9 +46,9 @@ Job colour_job(double coef = 0.4)
     return j;
 }
 
-Plan plan_of(const Job& j, const Image& tex, SelectionMemo* memo)
+Plan plan_of(const Job& j, const Image& tex, SelectionMemo* memo, const std::string* scope = nullptr)
 {
-    BakeInputs in{&tex, nullptr, nullptr, memo};
+    BakeInputs in{&tex, nullptr, nullptr, memo, scope};
     auto p = make_plan(j, in);
     REQUIRE(p.ok());
     return std::move(*p);
@@ -121,4 +123,25 @@ TEST_CASE("the selection memo keeps its bounds and is off at 0 bytes", "[selecti
     plan_of(j, tex, &off);
     CHECK(off.entries() == 0);
     CHECK(off.hits() == 0);
+}
+
+TEST_CASE("selection memo entries are per scope: one tenant's are never another's", "[selection_memo]")
+{
+    SelectionMemo memo(64 << 20, 16);
+    const Image tex = stripes(8, 6);
+    const Job j = colour_job();
+    const std::string alice = "alice", bob = "bob";
+    plan_of(j, tex, &memo, &alice);
+    uint64_t h0 = memo.hits();
+    check_same(plan_of(j, tex, &memo, &bob), plan_of(j, tex, nullptr));
+    CHECK(memo.hits() == h0);  // bob's first plan of the same texture is a miss
+    CHECK(memo.entries() == 2);
+    h0 = memo.hits();
+    plan_of(j, tex, &memo, &alice);
+    plan_of(j, tex, &memo, &bob);
+    CHECK(memo.hits() == h0 + 2);
+    // No scope is a scope of its own.
+    h0 = memo.hits();
+    plan_of(j, tex, &memo);
+    CHECK(memo.hits() == h0);
 }

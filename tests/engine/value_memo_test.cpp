@@ -318,6 +318,34 @@ TEST_CASE("the value memo keeps exactly its most recently used entries through e
     CHECK(memo.entries() == 64);
 }
 
+TEST_CASE("the value memo's index grows past its first size while it evicts, and finds every entry it holds",
+          "[refine][memo]")
+{
+    // 700 entries: more than half of the first 1024 slots, so the index doubles (a rehash
+    // of a full table) and then evicts through it; 1200 rows of one value each.
+    ValueMemo memo(256 << 20, 700);
+    const MemoFunction f = memo.function("g");
+    std::vector<uint64_t> rows;
+    for (int i = 0; i < 1200; ++i) {
+        const double u = 0.5 + i, v = 0.75;
+        rows.push_back(memo.row_id("s", &u, &v, 1));
+        const double value = 2.0 * i;
+        memo.insert(rows.back(), f, nullptr, 1, &value);
+    }
+    CHECK(memo.entries() == 700);
+    // The newest 350 rows and their values are what it holds; every one is found.
+    int found = 0, wrong = 0;
+    for (int i = 0; i < 1200; ++i) {
+        auto hit = memo.find(rows[static_cast<size_t>(i)], f, nullptr, 1);
+        if (hit) {
+            ++found;
+            wrong += (*hit)[0] != 2.0 * i || i < 850;
+        }
+    }
+    CHECK(found == 350);
+    CHECK(wrong == 0);
+}
+
 TEST_CASE("a sample list of every sample is keyed as no list, and any other list is not", "[refine][memo]")
 {
     ValueMemo memo(1 << 20, 64);

@@ -19,8 +19,10 @@ struct BakeInputs {
     const Image* texture = nullptr;  ///< required, 4 channels, linear
     const Image* heightfield = nullptr;  ///< optional, channel 0 is the height (data)
     const Image* labels = nullptr;  ///< optional, channel 0 holds label/255 (data)
-    /// Optional: selection by colour is looked up there first (the same plan either way).
+    /// Optional: selection by colour is looked up there first (the same plan either way),
+    /// among the entries of `selection_scope` (the tenant; null: the empty scope).
     SelectionMemo* selection_memo = nullptr;
+    const std::string* selection_scope = nullptr;
 };
 
 struct Plan {
