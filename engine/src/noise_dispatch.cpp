@@ -49,17 +49,26 @@ std::shared_ptr<const Tables> build_tables(const NoisePerm& perm)
     return t;
 }
 
+using PermTables = std::vector<std::pair<NoisePerm, std::shared_ptr<const Tables>>>;
+
+// The position of perm's tables in `list`, or list.size().
+size_t find_perm(const PermTables& list, const NoisePerm& perm)
+{
+    size_t i = 0;
+    while (i < list.size() && std::memcmp(list[i].first.p, perm.p, sizeof perm.p) != 0)
+        ++i;
+    return i;
+}
+
 // Built outside the lock (~0.5 ms each): the tiles of a LUT bake each have their own
 // permutation, and threads starting on different tiles build theirs side by side.
 std::shared_ptr<const Tables> shared_tables_for(const NoisePerm& perm)
 {
     static std::mutex mutex;
-    static std::vector<std::pair<NoisePerm, std::shared_ptr<const Tables>>> cache;
+    static PermTables cache;
     auto find = [&]() -> std::shared_ptr<const Tables> {
-        for (const auto& e : cache)
-            if (std::memcmp(e.first.p, perm.p, sizeof perm.p) == 0)
-                return e.second;
-        return nullptr;
+        const size_t i = find_perm(cache, perm);
+        return i < cache.size() ? cache[i].second : nullptr;
     };
     {
         std::lock_guard<std::mutex> lock(mutex);
@@ -81,14 +90,12 @@ std::shared_ptr<const Tables> shared_tables_for(const NoisePerm& perm)
 const Tables& tables_for(const NoisePerm& perm)
 {
     // Most recent first; a hit moves to the front.
-    thread_local std::vector<std::pair<NoisePerm, std::shared_ptr<const Tables>>> mine;
-    for (size_t i = 0; i < mine.size(); ++i)
-        if (std::memcmp(mine[i].first.p, perm.p, sizeof perm.p) == 0) {
-            if (i > 0)
-                std::rotate(mine.begin(), mine.begin() + static_cast<std::ptrdiff_t>(i),
-                            mine.begin() + static_cast<std::ptrdiff_t>(i) + 1);
-            return *mine.front().second;
-        }
+    thread_local PermTables mine;
+    if (const size_t i = find_perm(mine, perm); i < mine.size()) {
+        const auto at = mine.begin() + static_cast<std::ptrdiff_t>(i);
+        std::rotate(mine.begin(), at, at + 1);
+        return *mine.front().second;
+    }
     if (mine.size() >= static_cast<size_t>(kThreadTables))
         mine.pop_back();
     mine.insert(mine.begin(), {perm, shared_tables_for(perm)});

@@ -21,13 +21,13 @@ bool on_pool_thread();
 /// Calls work(id) for every id in [0, threads) at once, id 0 on the calling thread, and
 /// returns when all have returned. threads < 1 counts as 1. `work` decides what id
 /// does. If ids throw, the first exception is rethrown here once every id has returned
-/// (so nothing `work` refers to goes away under a running id). The other ids run on a process-wide pool of threads that
-/// wait, parked, between fan-outs: a bake fans out a few times per strip, and a fresh
-/// thread per fan-out cost its start (0.1–3 ms on this kind of VM before it ran), its exit
-/// (its thread-local row scratch unmapped, ~0.8 ms with the caller waiting) and the page
-/// faults of a new scratch per strip. Concurrent and nested fan-outs each take idle pool
-/// threads or add new ones, so none waits for another. Thread-local state of a pool
-/// thread (row scratch) persists between fan-outs.
+/// (so nothing `work` refers to goes away under a running id). The other ids run on a
+/// process-wide pool of threads that wait, parked, between fan-outs: a bake fans out a
+/// few times per strip, and a fresh thread per fan-out cost its start (0.1–3 ms on this
+/// kind of VM before it ran), its exit (its thread-local row scratch unmapped, ~0.8 ms
+/// with the caller waiting) and the page faults of a new scratch per strip. Concurrent
+/// and nested fan-outs each take idle pool threads or add new ones, so none waits for
+/// another. Thread-local state of a pool thread (row scratch) persists between fan-outs.
 template <typename F>
 void fan_out(int threads, F&& work)
 {

@@ -68,7 +68,7 @@ public:
     /// Keeps t under k unless another bake kept one there meanwhile (the same bits).
     void put(const std::string& k, std::shared_ptr<const LutTile> t)
     {
-        const size_t bytes = t->values.size() * (sizeof(double) + sizeof(uint16_t));
+        const size_t bytes = bytes_of(*t);
         std::lock_guard<std::mutex> lock(mutex_);
         if (bytes > kCacheBytes / 4 ||
             std::any_of(entries_.begin(), entries_.end(), [&](const auto& e) { return e.first == k; }))
@@ -77,12 +77,14 @@ public:
         bytes_ += bytes;
         while (bytes_ > kCacheBytes && !entries_.empty()) {
             const auto& last = entries_.back().second;
-            bytes_ -= last->values.size() * (sizeof(double) + sizeof(uint16_t));
+            bytes_ -= bytes_of(*last);
             entries_.pop_back();
         }
     }
 
 private:
+    // What a kept tile costs: its values and its codes.
+    static size_t bytes_of(const LutTile& t) { return t.values.size() * (sizeof(double) + sizeof(uint16_t)); }
     static constexpr size_t kCacheBytes = size_t{256} << 20;
     std::mutex mutex_;
     std::list<std::pair<std::string, std::shared_ptr<const LutTile>>> entries_;
@@ -162,7 +164,7 @@ namespace {
 // Fills every row of the shells in `build` from their patterns, the rows of all tiles
 // handed out a few at a time to `threads` threads: one pool for all tiles, so no thread
 // waits at the end of each tile, and a thread the machine slows takes fewer rows.
-void fill_tiles(const std::vector<std::pair<LutTile*, const Pattern*>>& build, int threads)
+void fill_tiles(const std::vector<std::pair<std::unique_ptr<LutTile>, const Pattern*>>& build, int threads)
 {
     constexpr int kRows = 4;
     std::vector<int> first(build.size() + 1, 0);  // item index of each tile's first block
@@ -198,8 +200,7 @@ void build_tiles(const Job& job, const Plan& plan, const Sources& periodic, int 
                     (t->name == "lut_r" && t->period_x == LR[0] && t->period_y == LR[1]));
         });
     // Each tile is taken from the caller, else from the cache, else built below.
-    std::vector<std::unique_ptr<LutTile>> shells;
-    std::vector<std::pair<LutTile*, const Pattern*>> build;
+    std::vector<std::pair<std::unique_ptr<LutTile>, const Pattern*>> build;  // (shell, its pattern), in luts' order
     std::vector<std::pair<size_t, std::string>> keep;  // (index in luts, cache key) of built tiles
     auto take = [&](const std::string& name, const FunctionSpec& f, uint64_t salt, double fp, const Pattern& p,
                     std::array<double, 2> period) {
@@ -212,8 +213,7 @@ void build_tiles(const Job& job, const Plan& plan, const Sources& periodic, int 
             t = tile_cache().find(k);
         }
         if (!t) {
-            shells.push_back(std::make_unique<LutTile>(lut_tile_shell(name, NX, NY, period)));
-            build.emplace_back(shells.back().get(), &p);
+            build.emplace_back(std::make_unique<LutTile>(lut_tile_shell(name, NX, NY, period)), &p);
             if (use_cache)
                 keep.emplace_back(luts.size(), std::move(k));
         }
@@ -230,7 +230,7 @@ void build_tiles(const Job& job, const Plan& plan, const Sources& periodic, int 
     size_t s = 0;
     for (auto& t : luts)
         if (!t)
-            t = std::shared_ptr<const LutTile>(std::move(shells[s++]));
+            t = std::shared_ptr<const LutTile>(std::move(build[s++].first));
     for (const auto& [i, k] : keep)
         tile_cache().put(k, luts[i]);
     lut.lut = true;

@@ -39,6 +39,13 @@ const Image& plane_of(const BakeResult& r, int plane)
     return plane == 0 ? r.refined : plane == 1 ? r.height : r.normal;
 }
 
+// Adds `from`'s wall and CPU seconds to `into`'s (one stage over several bakes).
+void add_time(StageTime& into, const StageTime& from)
+{
+    into.seconds += from.seconds;
+    into.cpu_seconds += from.cpu_seconds;
+}
+
 // What the strips of a streamed bake did, summed.
 struct StripTotals {
     EvalCounts counts;
@@ -99,11 +106,8 @@ Status stream_strips(const PreparedRun& p, const RunOptions& opt, int rows, int 
             return write_status;
         add_counts(t.counts, strip->counts);
         t.error_rows.insert(t.error_rows.end(), strip->lut_error_rows.begin(), strip->lut_error_rows.end());
-        for (const auto& st : strip->stages) {
-            StageTime& sum = t.stage_s[st.name];
-            sum.seconds += st.seconds;
-            sum.cpu_seconds += st.cpu_seconds;
-        }
+        for (const auto& st : strip->stages)
+            add_time(t.stage_s[st.name], st);
         if (!images)
             continue;  // the strip's buffers are freed here, for the next strip to reuse
         writing = std::move(*strip);
@@ -145,8 +149,7 @@ std::vector<StageTime> strip_stages(const std::vector<StageTime>& measured, Stri
     for (auto& st : stages) {
         auto it = t.stage_s.find(st.name);
         if (it != t.stage_s.end()) {
-            st.seconds += it->second.seconds;
-            st.cpu_seconds += it->second.cpu_seconds;
+            add_time(st, it->second);
             t.stage_s.erase(it);
         }
     }
@@ -188,10 +191,8 @@ Status finish_lut_error(PreparedRun& p, const RunOptions& opt, int strips, const
     r.lut_errors = std::move(once->lut_errors);
     for (const StageTime& st : once->stages)
         for (StageTime& mine : r.stages)
-            if (st.name == "lut_error" && mine.name == st.name) {
-                mine.seconds += st.seconds;
-                mine.cpu_seconds += st.cpu_seconds;
-            }
+            if (st.name == "lut_error" && mine.name == st.name)
+                add_time(mine, st);
     return {};
 }
 
