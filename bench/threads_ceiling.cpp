@@ -33,18 +33,20 @@ int main(int argc, char** argv)
     long threads = 1, iterations = 300000000;
     for (int i = 1; i < argc; ++i) {
         const std::string a = argv[i];
-        if (a == "--threads" && i + 1 < argc)
-            threads = std::strtol(argv[++i], nullptr, 10);
-        else if (a == "--iterations" && i + 1 < argc)
-            iterations = std::strtol(argv[++i], nullptr, 10);
-        else {
+        long* to = a == "--threads" ? &threads : a == "--iterations" ? &iterations : nullptr;
+        if (!to || i + 1 >= argc) {
             std::fprintf(stderr, "usage: procbake_threads_ceiling [--threads N] [--iterations N]\n");
             return 2;
         }
-    }
-    if (threads < 1 || threads > 256 || iterations < 1 || iterations > 100000000000L) {
-        std::fprintf(stderr, "procbake_threads_ceiling: --threads must be in [1, 256], --iterations in [1, 1e11]\n");
-        return 2;
+        const long hi = to == &threads ? 256 : 100000000000L;
+        const char* v = argv[++i];
+        char* end = nullptr;
+        *to = std::strtol(v, &end, 10);
+        if (end == v || *end != '\0' || *to < 1 || *to > hi) {
+            std::fprintf(stderr, "procbake_threads_ceiling: %s \"%s\": must be an integer in [1, %ld]\n", a.c_str(), v,
+                         hi);
+            return 2;
+        }
     }
     const auto t0 = std::chrono::steady_clock::now();
     std::vector<std::thread> pool;
