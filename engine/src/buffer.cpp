@@ -54,13 +54,20 @@ void* map_plain(size_t len)
 }
 
 // The mapped length of a buffer of `bytes` (≥ kMappedBufferBytes): whole 4 KiB pages
-// while that stays below kHugeBufferBytes (a plain mapping), else whole huge pages (a
-// huge one). Plain lengths are below kHugeBufferBytes and huge ones at or above it, so a
-// length in the cache names its kind: a huge buffer never gets a plain mapping.
+// while that stays below kHugeBufferBytes, else whole huge pages. A length that is a whole
+// number of huge pages gets a huge mapping (is_huge): every one from kHugeBufferBytes up,
+// and below it exactly 2 MiB (a 512² LUT tile of doubles), which huge pages hold with
+// nothing to spare. So a length in the cache names its kind: a huge buffer never gets a
+// plain mapping.
 size_t mapped_length(size_t bytes)
 {
     const size_t plain = round_up(bytes, kSmallPage);
     return plain < kHugeBufferBytes ? plain : round_up(bytes, kHugePage);
+}
+
+bool is_huge(size_t len)
+{
+    return len % kHugePage == 0;
 }
 
 // Freed mappings kept for the next allocation of the same mapped length (the next
@@ -155,7 +162,7 @@ void* buffer_allocate(size_t bytes)
         const size_t len = mapped_length(bytes);
         p = take_cached(len);
         if (!p)
-            p = len >= kHugeBufferBytes ? map_huge(len) : map_plain(len);
+            p = is_huge(len) ? map_huge(len) : map_plain(len);
     } else {
         p = ::operator new(bytes);
     }
@@ -173,7 +180,7 @@ void buffer_prefault(const void* p, size_t bytes, int part, int parts) noexcept
     if (!p || bytes < kMappedBufferBytes || parts < 1 || part < 0 || part >= parts)
         return;
     const size_t len = mapped_length(bytes);
-    const size_t page = len >= kHugeBufferBytes ? kHugePage : kSmallPage;
+    const size_t page = is_huge(len) ? kHugePage : kSmallPage;
     const size_t pages = len / page;
     const size_t first = pages * static_cast<size_t>(part) / static_cast<size_t>(parts);
     const size_t last = pages * static_cast<size_t>(part + 1) / static_cast<size_t>(parts);

@@ -18,7 +18,6 @@ LutTile lut_tile_shell(const std::string& name, int nx, int ny, std::array<doubl
     t.period_x = period[0];
     t.period_y = period[1];
     const size_t n = static_cast<size_t>(t.size_x) * static_cast<size_t>(t.size_y);
-    t.codes.resize(n);
     t.values.resize(n);
     return t;
 }
@@ -35,11 +34,8 @@ void fill_lut_rows(LutTile& t, const Pattern& periodic, int b0, int b1)
         std::fill(y.begin(), y.end(), (b + 0.5) * step_y);
         pattern_batch(periodic, x.data(), y.data(), nullptr, nx, 2, v.data());
         const size_t row = static_cast<size_t>(b) * nx;
-        for (size_t a = 0; a < nx; ++a) {
-            const uint16_t code = quantize16(v[a]);
-            t.codes[row + a] = code;
-            t.values[row + a] = code / 65535.0;
-        }
+        for (size_t a = 0; a < nx; ++a)
+            t.values[row + a] = quantize16(v[a]) / 65535.0;
     }
 }
 

@@ -9,6 +9,7 @@
 #include <condition_variable>
 #include <exception>
 #include <mutex>
+#include <system_error>
 #include <thread>
 #include <vector>
 
@@ -50,12 +51,36 @@ public:
                 return w;
             }
         }
+        return start();
+    }
+
+    // Starts idle workers until `n` are idle (or fails quietly: take() starts them later).
+    void reserve(int n)
+    {
+        int missing;
+        {
+            std::lock_guard<std::mutex> lock(mutex_);
+            missing = n - static_cast<int>(idle_.size());
+        }
+        try {
+            for (; missing > 0; --missing) {
+                Worker* w = start();
+                std::lock_guard<std::mutex> lock(mutex_);
+                idle_.push_back(w);
+            }
+        } catch (const std::system_error&) {
+        }
+    }
+
+private:
+    // A new worker, its thread started and waiting for a task.
+    Worker* start()
+    {
         auto w = std::make_unique<Worker>();
         std::thread([this, w = w.get()] { loop(w); }).detach();
         return w.release();  // never freed: its thread runs until the process ends
     }
 
-private:
     void loop(Worker* w)
     {
         t_pooled = true;
@@ -139,6 +164,12 @@ void run_on_pool(int threads, void (*fn)(void*, int), void* ctx)
 }  // namespace procbake::detail
 
 namespace procbake {
+
+void reserve_fan_out(int threads)
+{
+    if (threads > 1)
+        detail::pool().reserve(threads - 1);
+}
 
 bool on_pool_thread()
 {

@@ -14,6 +14,12 @@ namespace detail {
 void run_on_pool(int threads, void (*fn)(void*, int), void* ctx);
 }  // namespace detail
 
+/// Starts, without waiting for them, the pooled threads a fan_out over `threads` would
+/// need now and not find idle, so a first fan-out does not wait for its threads to
+/// start (~0.7-0.9 ms a thread on this kind of VM, measured); bake() calls it before it
+/// plans. Best effort: where a thread cannot start, fan_out tries again (and throws).
+void reserve_fan_out(int threads);
+
 /// True on one of fan_out's pooled threads (which live as long as the process), false on
 /// any other thread (a caller of fan_out runs id 0 itself).
 bool on_pool_thread();
@@ -45,14 +51,24 @@ void fan_out(int threads, F&& work)
 /// `threads` threads (fewer when there are fewer items): for items of uneven cost, or a
 /// machine that slows one thread down, the threads finish together. The result must not
 /// depend on which thread runs an item.
-template <typename F>
-void fan_out_items(int items, int threads, F&& item)
+/// With `start`: each of the n threads that take part first calls start(id, n), id in
+/// [0, n) (e.g. to fault in its share of the memory the items write).
+template <typename S, typename F>
+void fan_out_items(int items, int threads, S&& start, F&& item)
 {
     std::atomic<int> next{0};
-    fan_out(std::min(threads, items), [&](int) {
+    const int n = std::max(1, std::min(threads, items));
+    fan_out(n, [&](int id) {
+        start(id, n);
         for (int i; (i = next.fetch_add(1, std::memory_order_relaxed)) < items;)
             item(i);
     });
+}
+template <typename F>
+void fan_out_items(int items, int threads, F&& item)
+{
+    auto no_start = [](int, int) {};
+    fan_out_items(items, threads, no_start, item);
 }
 
 /// Rows [0, rows) split by stride across `threads` threads: row(y) for every y, each

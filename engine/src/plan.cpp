@@ -233,7 +233,7 @@ Status plan_lut(const Job& job, Plan& p)
         return invalid("lut", "lut: " + std::to_string(p.lut_tiles) + " tile(s) of " + std::to_string(nx) + "x" +
                                   std::to_string(ny) + " texels exceed the memory cap of " +
                                   std::to_string(kMaxLutTexels) +
-                                  " texels (10 bytes each); lower lut.density or lut.size");
+                                  " texels (8 bytes each); lower lut.density or lut.size");
     p.lut_nx = static_cast<int>(nx);
     p.lut_ny = static_cast<int>(ny);
     return {};

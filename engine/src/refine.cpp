@@ -110,12 +110,15 @@ bool parallel_rows(int height, int threads, const std::function<bool(double)>& p
     return !cancel.load();
 }
 
-// Fixed, quasi-random sample positions for error measurements (deterministic).
+}  // namespace
+
 std::array<double, 2> sample_point(uint64_t seed, int i, double w, double h)
 {
     uint64_t a = hash_combine(hash64(seed ^ 0xe770ull), static_cast<uint64_t>(i));
     return {hash_to_unit(a) * w, hash_to_unit(hash64(a)) * h};
 }
+
+namespace {
 
 void accumulate(ErrorStats& e, double d)
 {
@@ -165,28 +168,38 @@ float pixel_mean(double sum, int n)
 
 // ---- Sparse estimates ----------------------------------------------------------------
 
-// One output pixel exactly as bake() computes it (same sub-sample order and float
-// rounding; direct evaluation exact), so a sparse estimate reads the numbers a full
-// bake would write.
-void pixel_rgb(const Context& cx, const Sources& src, Counters& cnt, RowScratch& rs, int x, int y, float out[3])
+// The RGB of output pixels (xs[k], ys[k]), k < n, into out[3k..3k+2], exactly as bake()
+// computes them (same sub-sample order and float rounding; direct evaluation exact), so a
+// sparse estimate reads the numbers a full bake would write. All their samples go through
+// one refine_row (each sample's value does not depend on the others in the batch).
+void pixels_rgb(const Context& cx, const Sources& src, Counters& cnt, RowScratch& rs, const int* xs, const int* ys,
+                int n, std::vector<double>& us, std::vector<double>& vs, std::vector<double>& rgba, float* out)
 {
-    const int n = cx.plan->sample_grid;
-    std::vector<double> us(static_cast<size_t>(n * n)), vs(us.size());
-    pixel_samples(*cx.plan, x, x + 1, y, us.data(), vs.data());
-    std::vector<double> rgba(4 * us.size());
+    const int g = cx.plan->sample_grid;
+    const size_t per = static_cast<size_t>(g) * static_cast<size_t>(g);
+    us.resize(per * static_cast<size_t>(n));
+    vs.resize(us.size());
+    rgba.resize(4 * us.size());
+    for (int k = 0; k < n; ++k)
+        pixel_samples(*cx.plan, xs[k], xs[k] + 1, ys[k], us.data() + per * k, vs.data() + per * k);
     refine_row(cx, src, cnt, us.data(), vs.data(), us.size(), false, NoisePrecision::exact, rs, {rgba.data(), nullptr});
-    double acc[3] = {0, 0, 0};
-    for (size_t i = 0; i < us.size(); ++i)
+    for (int k = 0; k < n; ++k) {
+        double acc[3] = {0, 0, 0};
+        for (size_t i = per * k; i < per * (k + 1); ++i)
+            for (int c = 0; c < 3; ++c)
+                acc[c] += rgba[4 * i + c];
         for (int c = 0; c < 3; ++c)
-            acc[c] += rgba[4 * i + c];
-    for (int c = 0; c < 3; ++c)
-        out[c] = pixel_mean(acc[c], n);
+            out[3 * k + c] = pixel_mean(acc[c], g);
+    }
 }
 
 // The error of the job behind (cx, src) against `reference` (evaluated directly) on
 // sparse pixels. Positions depend on the reference's seed only, so every setting of a
-// job is measured on the same pixels. Pixels split by stride across `threads`; their
-// differences are accumulated in pixel order, so the figure does not depend on it.
+// job is measured on the same pixels. Pixels are evaluated in blocks of kBlock, one
+// refine_row per side (one a pixel had cost ~20 % more: 6.0-6.7 against 5.0-5.2 ms for
+// 1024 pixels on one thread), handed out from a counter (split by stride, one thread had
+// finished 2.5 ms after the other); their differences are accumulated in pixel order, so
+// the figure does not depend on the threads.
 Result<ErrorStats> estimate_against(const Context& cx, const Sources& src, const Job& reference, const BakeInputs& in,
                                     int pixels, int threads)
 {
@@ -203,22 +216,32 @@ Result<ErrorStats> estimate_against(const Context& cx, const Sources& src, const
     Sources rsrc = make_sources(reference, *rplan);
     Context rcx = make_context(reference, *rplan, in, nullptr);
     std::vector<std::array<double, 3>> diff(static_cast<size_t>(pixels));
-    // At least 64 pixels a thread: below, waking a pooled thread costs more than it saves.
-    const int nt = std::min(std::max(1, threads), std::max(1, pixels / 64));
-    fan_out(nt, [&](int id) {
+    constexpr int kBlock = 32;
+    const int blocks = (pixels + kBlock - 1) / kBlock;
+    // At least two blocks a thread: below, waking a pooled thread costs more than it saves.
+    const int nt = std::min(std::max(1, threads), std::max(1, blocks / 2));
+    std::atomic<int> next{0};
+    fan_out(nt, [&](int) {
         // Evaluation counts of an estimate are not reported: scratch.
         Counters scratch = zero_counters(cx.job->materials.size());
         Counters rscratch = zero_counters(reference.materials.size());
         RowScratch rs;
-        for (int i = id; i < pixels; i += nt) {
-            auto q = sample_point(reference.seed ^ 0xacc0ull, i, plan.out_w, plan.out_h);
-            int x = std::min(plan.out_w - 1, static_cast<int>(q[0]));
-            int y = std::min(plan.out_h - 1, static_cast<int>(q[1]));
-            float a[3], b[3];
-            pixel_rgb(cx, src, scratch, rs, x, y, a);
-            pixel_rgb(rcx, rsrc, rscratch, rs, x, y, b);
-            for (int c = 0; c < 3; ++c)
-                diff[static_cast<size_t>(i)][static_cast<size_t>(c)] = static_cast<double>(a[c]) - b[c];
+        std::vector<double> us, vs, rgba;
+        int xs[kBlock], ys[kBlock];
+        float a[3 * kBlock], b[3 * kBlock];
+        for (int blk; (blk = next.fetch_add(1, std::memory_order_relaxed)) < blocks;) {
+            const int i0 = blk * kBlock, n = std::min(kBlock, pixels - i0);
+            for (int k = 0; k < n; ++k) {
+                const auto p = accuracy_pixel(reference.seed, i0 + k, plan.out_w, plan.out_h);
+                xs[k] = p[0];
+                ys[k] = p[1];
+            }
+            pixels_rgb(cx, src, scratch, rs, xs, ys, n, us, vs, rgba, a);
+            pixels_rgb(rcx, rsrc, rscratch, rs, xs, ys, n, us, vs, rgba, b);
+            for (int k = 0; k < n; ++k)
+                for (int c = 0; c < 3; ++c)
+                    diff[static_cast<size_t>(i0 + k)][static_cast<size_t>(c)] =
+                        static_cast<double>(a[3 * k + c]) - b[3 * k + c];
         }
     });
     ErrorStats e;
@@ -590,6 +613,7 @@ Result<BakeResult> bake(const Job& job, const BakeInputs& in, const BakeOptions&
 {
     BakeResult res;
     StageClock t0;
+    reserve_fan_out(opt.threads);  // the threads start while the plan is made
     if (Status st = plan_stage(job, in, opt, res); !st)
         return st.error();
     const Plan& plan = res.plan;

@@ -83,8 +83,8 @@ public:
     }
 
 private:
-    // What a kept tile costs: its values and its codes.
-    static size_t bytes_of(const LutTile& t) { return t.values.size() * (sizeof(double) + sizeof(uint16_t)); }
+    // What a kept tile costs: its values.
+    static size_t bytes_of(const LutTile& t) { return t.values.size() * sizeof(double); }
     static constexpr size_t kCacheBytes = size_t{256} << 20;
     std::mutex mutex_;
     std::list<std::pair<std::string, std::shared_ptr<const LutTile>>> entries_;
@@ -164,13 +164,25 @@ namespace {
 // Fills every row of the shells in `build` from their patterns, the rows of all tiles
 // handed out a few at a time to `threads` threads: one pool for all tiles, so no thread
 // waits at the end of each tile, and a thread the machine slows takes fewer rows.
+// Each thread first faults in its share of every tile's pages (buffer_prefault), the
+// share rotating from tile to tile: a 512² tile is one 2 MiB page, so tile i's goes to
+// one thread and tile i + 1's to the next. Otherwise both threads start on tile 0's rows
+// and meet in its page, one waiting (~2-3 ms a page on this kind of VM) while the other
+// faults it, tile after tile.
 void fill_tiles(const std::vector<std::pair<std::unique_ptr<LutTile>, const Pattern*>>& build, int threads)
 {
     constexpr int kRows = 4;
     std::vector<int> first(build.size() + 1, 0);  // item index of each tile's first block
     for (size_t i = 0; i < build.size(); ++i)
         first[i + 1] = first[i] + (build[i].first->size_y + kRows - 1) / kRows;
-    fan_out_items(first.back(), threads, [&](int item) {
+    auto prefault = [&](int id, int n) {
+        for (size_t i = 0; i < build.size(); ++i) {
+            const auto& v = build[i].first->values;
+            buffer_prefault(v.data(), v.size() * sizeof(double), static_cast<int>((static_cast<size_t>(id) + i) % n),
+                            n);
+        }
+    };
+    fan_out_items(first.back(), threads, prefault, [&](int item) {
         const size_t i = static_cast<size_t>(std::upper_bound(first.begin(), first.end(), item) - first.begin()) - 1;
         const int b = (item - first[i]) * kRows;
         fill_lut_rows(*build[i].first, *build[i].second, b, b + kRows);

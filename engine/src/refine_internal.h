@@ -3,6 +3,7 @@
 // row of samples) and refine_functions.cpp (the patterns and tiles a plan needs).
 // Internal to the engine; the public contract is engine/refine.h.
 
+#include <algorithm>
 #include <array>
 #include <cstdint>
 #include <memory>
@@ -41,6 +42,18 @@ struct Context {
     std::vector<std::array<int, 2>> texel_offset;  // o(U) integers per texel (fractal)
     const MemoUse* memo = nullptr;  // BakeOptions::value_memo's (the bake's rows only)
 };
+
+/// Fixed, quasi-random sample positions for error measurements (deterministic): point i
+/// of `seed`, in [0, w) × [0, h).
+std::array<double, 2> sample_point(uint64_t seed, int i, double w, double h);
+
+/// The sparse accuracy estimate's pixel i (BakeOptions::accuracy_reference) for a
+/// reference job of seed `reference_seed` and an output of w × h pixels.
+inline std::array<int, 2> accuracy_pixel(uint64_t reference_seed, int i, int w, int h)
+{
+    const auto q = sample_point(reference_seed ^ 0xacc0ull, i, w, h);
+    return {std::min(w - 1, static_cast<int>(q[0])), std::min(h - 1, static_cast<int>(q[1]))};
+}
 
 /// Where refine_row writes sample i: rgba[4i + ch] (linear RGBA) and height[i] (only
 /// when asked; may be null otherwise).

@@ -5,6 +5,8 @@
 #include <cmath>
 #include <cstdint>
 #include <cstring>
+#include <fstream>
+#include <string>
 #include <vector>
 
 #include <sys/resource.h>
@@ -139,6 +141,37 @@ TEST_CASE("a freed 3 MiB buffer (a 512² RGB preview) serves the next one of tha
         FloatBuffer small((kMappedBufferBytes - 4096) / 4);
     }
     CHECK(buffer_cached_bytes() == 0);
+}
+
+TEST_CASE("a buffer of exactly 2 MiB (a 512² LUT tile) is one huge page; 4 KiB less is a plain mapping", "[buffer]")
+{
+    buffer_cache_clear();  // fresh mappings: every page is faulted in by the writes below
+    // Faulted as one 2 MiB page (a THP fault; 4 KiB pages would fault ≥ 32 times even with
+    // the kernel's fault-around). Only where the kernel gives this process huge pages.
+    const bool thp = [] {
+        std::ifstream f("/sys/kernel/mm/transparent_hugepage/enabled");
+        std::string s;
+        std::getline(f, s);
+        return s.find("[always]") != std::string::npos || s.find("[madvise]") != std::string::npos;
+    }();
+    {
+        FloatBuffer tile((size_t(2) << 20) / 4);
+        CHECK(reinterpret_cast<uintptr_t>(tile.data()) % (size_t(2) << 20) == 0);
+        const long faults = faults_writing(tile);
+        INFO("faults " << faults << ", THP " << thp);
+        if (thp)
+            CHECK(faults <= 4);
+    }
+    CHECK(buffer_cached_bytes() == (size_t(2) << 20));
+    {
+        FloatBuffer plain(((size_t(2) << 20) - 4096) / 4);
+        const long faults = faults_writing(plain);
+        INFO("faults " << faults);
+        CHECK(faults >= 16);  // 511 pages of 4 KiB, at most 16 a fault with fault-around
+    }
+    // Two lengths, two entries: the 2 MiB mapping did not serve the plain request.
+    CHECK(buffer_cached_bytes() == (size_t(4) << 20) - 4096);
+    buffer_cache_clear();
 }
 
 TEST_CASE("the mapping cache holds at most kBufferCacheBytes, and a reused buffer is poisoned too", "[buffer]")

@@ -95,7 +95,7 @@ TEST_CASE("LUT tiles built on a shared pool of threads are each texel's pattern 
                         const double x = (a + 0.5) * (t->period_x / nx), y = (b + 0.5) * (t->period_y / ny);
                         const uint16_t want = quantize16(pattern_value(p, x, y, 0.0, 2));
                         const size_t i = static_cast<size_t>(b) * nx + a;
-                        wrong += t->codes[i] != want || t->values[i] != want / 65535.0;
+                        wrong += t->code(i) != want || t->values[i] != want / 65535.0;
                     }
                 CHECK(wrong == 0);
             }
@@ -128,10 +128,22 @@ TEST_CASE("a bake that finds some of its tiles in the cache builds the others an
     for (size_t k = 0; k < r->luts.size(); ++k) {
         INFO(want->luts[k]->name);
         CHECK(r->luts[k]->name == want->luts[k]->name);
-        CHECK(r->luts[k]->codes == want->luts[k]->codes);
+        CHECK(r->luts[k]->values == want->luts[k]->values);
         // The unchanged tiles are a's own objects, shared; rock's is new.
         CHECK((r->luts[k] == ra->luts[k]) == (k != 1));
     }
     CHECK(r->luts[1]->name == "lut_f_1_rock");
     CHECK(r->refined.pixels == want->refined.pixels);
+}
+
+TEST_CASE("a tile's code(i) gives back every 16-bit code its value was made from", "[lut]")
+{
+    LutTile t = lut_tile_shell("t", 256, 256, {1.0, 1.0});
+    REQUIRE(t.values.size() == 65536);
+    for (size_t k = 0; k < t.values.size(); ++k)
+        t.values[k] = static_cast<double>(65535 - k) / 65535.0;
+    size_t wrong = 0;
+    for (size_t k = 0; k < t.values.size(); ++k)
+        wrong += t.code(k) != 65535 - k;
+    CHECK(wrong == 0);
 }

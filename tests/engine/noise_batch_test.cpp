@@ -226,12 +226,9 @@ TEST_CASE("sample_lut_batch equals sample_lut bit for bit", "[noise_batch][lut]"
         t.size_y = sh.ny;
         t.period_x = sh.px;
         t.period_y = sh.py;
-        t.codes.resize(static_cast<size_t>(sh.nx) * sh.ny);
-        t.values.resize(t.codes.size());
-        for (size_t i = 0; i < t.codes.size(); ++i) {
-            t.codes[i] = static_cast<uint16_t>(rng() & 65535);
-            t.values[i] = t.codes[i] / 65535.0;
-        }
+        t.values.resize(static_cast<size_t>(sh.nx) * sh.ny);
+        for (double& v : t.values)
+            v = static_cast<double>(rng() & 65535) / 65535.0;
         for (size_t n : {size_t(1), size_t(7), size_t(17), size_t(100003)}) {
             std::vector<double> x(n), y(n), got(n);
             for (size_t i = 0; i < n; ++i) {

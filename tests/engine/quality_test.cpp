@@ -3,6 +3,7 @@
 
 #include <cmath>
 
+#include "../../engine/src/refine_internal.h"
 #include "engine/quality.h"
 #include "engine/refine.h"
 
@@ -100,6 +101,47 @@ TEST_CASE("the sparse estimate reads the pixels a full bake writes", "[quality]"
     const double full = full_rmse(baked->refined, full_ref->refined);
     INFO("sparse " << baked->accuracy->rmse << " full " << full);
     CHECK(baked->accuracy->rmse == Approx(full).epsilon(0.25));
+}
+
+TEST_CASE("the sparse estimate's differences are the full bakes' at its pixels, bit for bit", "[quality]")
+{
+    Image tex = two_regions();
+    BakeInputs in{&tex, nullptr, nullptr};
+    Job j = job_of();
+    j.lut = LutSpec::with_size(32, 32);
+    j.period = {PeriodMode::given, 4, 4};
+    j.output.samples = 4;  // 2×2 samples a pixel: a pixel's samples must stay together
+    const Job ref = reference_job(j, false);
+    BakeOptions ro;
+    ro.lut_evaluation = LutEvaluation::direct;
+    auto full_ref = bake(ref, in, ro);
+    REQUIRE(full_ref);
+    for (int threads : {1, 3}) {
+        INFO("threads " << threads);
+        BakeOptions o;
+        o.threads = threads;
+        o.accuracy_reference = &ref;
+        o.accuracy_pixels = 777;  // 24 blocks of 32 and a last one of 9
+        auto baked = bake(j, in, o);
+        REQUIRE(baked);
+        REQUIRE(baked->accuracy);
+        const Image& a = baked->refined;
+        const Image& b = full_ref->refined;
+        REQUIRE(a.width == b.width);
+        double sum = 0, max = 0;
+        for (int i = 0; i < o.accuracy_pixels; ++i) {
+            const auto p = accuracy_pixel(ref.seed, i, a.width, a.height);
+            for (int c = 0; c < 3; ++c) {
+                const double d = std::fabs(static_cast<double>(a.at(p[0], p[1])[c]) - b.at(p[0], p[1])[c]);
+                sum += d * d;
+                max = std::max(max, d);
+            }
+        }
+        CHECK(baked->accuracy->samples == 777 * 3);
+        CHECK(baked->accuracy->max == max);
+        CHECK(baked->accuracy->rmse == std::sqrt(sum / (777 * 3)));
+        CHECK(max > 0);
+    }
 }
 
 TEST_CASE("direct evaluation of a LUT job is the periodic functions, which tiles approach", "[quality][lut]")

@@ -403,7 +403,7 @@ TEST_CASE("prebuilt LUT tiles are used as they are; a list that does not fit is 
     for (size_t i = 0; i < whole.luts.size(); ++i) {
         CHECK(again->luts[i]->size_x == 64);
         CHECK(again->luts[i]->size_y == 64);
-        CHECK(again->luts[i]->codes == whole.luts[i]->codes);
+        CHECK(again->luts[i]->values == whole.luts[i]->values);
     }
     CHECK(std::memcmp(again->refined.pixels.data(), strip->refined.pixels.data(),
                       strip->refined.pixels.size() * sizeof(float)) == 0);
@@ -450,13 +450,13 @@ TEST_CASE("every pixel of a bake is written: buffers poisoned at allocation keep
                 CHECK(poisoned(r->height) == 0);
                 CHECK(poisoned(r->normal) == 0);
                 // The tiles' values are unset buffers too (lut.h): every texel written,
-                // and each value its code's (so the codes were written as well).
+                // each value a 16-bit code over 65535.
                 for (const auto& t : r->luts) {
                     size_t bad = 0;
                     for (size_t i = 0; i < t->values.size(); ++i) {
                         uint32_t w[2];
                         std::memcpy(w, &t->values[i], 8);
-                        bad += w[0] == kBufferPoison || w[1] == kBufferPoison || t->values[i] != t->codes[i] / 65535.0;
+                        bad += w[0] == kBufferPoison || w[1] == kBufferPoison || t->values[i] != t->code(i) / 65535.0;
                     }
                     INFO(t->name);
                     CHECK(bad == 0);

@@ -1,9 +1,11 @@
 #pragma once
 /// Storage for large float buffers (images, heights, normals): an allocator that does not
 /// zero-fill, so the threads that write a buffer are the first to touch its pages.
-/// Allocations of kHugeBufferBytes or more are 2 MiB-aligned anonymous mappings with
+/// Allocations of kHugeBufferBytes or more, and those of exactly 2 MiB (a 512² LUT tile of
+/// doubles: one huge page with nothing to spare), are 2 MiB-aligned anonymous mappings with
 /// madvise(MADV_HUGEPAGE): on a system with transparent huge pages in `madvise` mode a
-/// 64 MiB output then takes ~32 page faults instead of ~16384. Freed mappings are kept (up
+/// 64 MiB output then takes ~32 page faults instead of ~16384, a 512² tile 1 instead of 512
+/// (each 4 KiB fault cost ~10 µs on this kind of VM: a third of a LUT job's "luts" stage). Freed mappings are kept (up
 /// to kBufferCacheBytes, oldest unmapped first) and handed to the next allocation of the
 /// same length in 2 MiB pages, so strip after strip and job after job reuse pages that
 /// are already there instead of faulting fresh ones. Buffers from kMappedBufferBytes up
@@ -23,10 +25,11 @@
 namespace procbake {
 
 /// Buffers of at least this many bytes (or within 4 KiB below it) get their own
-/// huge-page mapping.
+/// huge-page mapping; below it, only those of 2 MiB (or within 4 KiB below it).
 inline constexpr size_t kHugeBufferBytes = size_t(4) << 20;
 /// Buffers of at least this many bytes whose length in 4 KiB pages stays below
-/// kHugeBufferBytes get their own 4 KiB-page mapping, kept for reuse like the huge ones.
+/// kHugeBufferBytes (2 MiB excepted) get their own 4 KiB-page mapping, kept for reuse like
+/// the huge ones.
 inline constexpr size_t kMappedBufferBytes = size_t(1) << 20;
 
 /// At most this many bytes of freed mappings (huge and plain) are kept for reuse.

@@ -72,8 +72,8 @@ bool is_material(FunctionKind k);
 constexpr int kMaxOctaves = 16;
 constexpr int kMaxLutSize = 8192;  ///< texels per tile axis
 constexpr int kMinLutSize = 1;
-/// Texels of all of a bake's tiles together (each costs 10 bytes: a 16-bit code and a
-/// double): 2^25 texels ≈ 320 MiB.
+/// Texels of all of a bake's tiles together (each costs 8 bytes, a double): 2^25 texels
+/// = 256 MiB.
 constexpr int64_t kMaxLutTexels = int64_t(1) << 25;
 constexpr double kMaxPeriod = 1048576.0;  ///< domain units per axis
 constexpr int kMaxDimension = 65536;

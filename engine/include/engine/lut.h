@@ -8,6 +8,7 @@
 /// what the 16-bit PNG artifact holds, so a bake from the tile and a render from the PNG
 /// read the same numbers.
 #include <array>
+#include <cmath>
 #include <cstddef>
 #include <cstdint>
 #include <string>
@@ -26,11 +27,16 @@ struct LutTile {
     int size_y = 0;  ///< N_y, rows
     double period_x = 0;  ///< P_x, domain units the tile covers along x (> 0)
     double period_y = 0;  ///< P_y
-    // Buffers that resize() leaves unset (engine/buffer.h): the threads filling its rows write every
+    // A buffer that resize() leaves unset (engine/buffer.h): the threads filling its rows write every
     // texel, so they, not a serial zero-fill, first-touch the pages (that fill and its
     // page faults were ~45% of the "luts" stage, all serial). Whoever fills a tile sets every value.
-    std::vector<uint16_t, BufferAllocator<uint16_t>> codes;  ///< N_x·N_y, row-major, the 16-bit codes
-    std::vector<double, BufferAllocator<double>> values;  ///< codes[i] / 65535
+    // Only the values are stored (a tile of 512² is then exactly one 2 MiB page; the 16-bit
+    // codes beside them were read by nothing but tests, and cost 128 more page faults a tile).
+    std::vector<double, BufferAllocator<double>> values;  ///< N_x·N_y, row-major: code(i) / 65535
+
+    /// The 16-bit code of texel i, in [0, 65535]: values[i] · 65535 rounded (the product is
+    /// within an ulp of the integer code).
+    uint16_t code(size_t i) const { return static_cast<uint16_t>(std::lround(values[i] * 65535.0)); }
 };
 
 /// A tile of a pattern that is periodic with `period` (built with it), in two steps so
