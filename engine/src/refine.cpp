@@ -72,7 +72,10 @@ bool parallel_rows(int height, int threads, const std::function<bool(double)>& p
     std::atomic<int> done{0};
     std::atomic<bool> cancel{false};
     std::mutex progress_mutex;
-    const int share = 4 * std::max(1, threads);
+    // No more threads than rows: a one-pixel bake (run_job's measured bake) would wake a
+    // thread that finds nothing to do.
+    threads = std::max(1, std::min(threads, height));
+    const int share = 4 * threads;
     fan_out(threads, [&](int id) {
         // Counted in a thread-local copy, merged once: the LUT path counts every sample,
         // and counters of two threads side by side in memory share cache lines (false
