@@ -37,7 +37,9 @@ def threads(b):
     jobs = [("sample, direct", b.sample_job(side, lut=False))]
     if not b.q:
         jobs.append(("sample, LUT tiles", b.sample_job(side, lut=True)))
-    pairs = 1 if b.q else max(b.runs, 7)
+    # 11 pairs: on this VM one pair's ratio ranged 1.42-2.43 within an hour (2026-12-17), so
+    # the median of 7 still moved by a few % from run to run.
+    pairs = 1 if b.q else max(b.runs, 11)
     for name, job in jobs:
         # The bake stages alone (bench bake: no writer thread beside them). 1 and 2
         # threads back to back, a ratio per pair, the order alternating from pair to
