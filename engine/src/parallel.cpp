@@ -9,7 +9,6 @@
 #include <condition_variable>
 #include <exception>
 #include <mutex>
-#include <system_error>
 #include <thread>
 #include <vector>
 
@@ -54,21 +53,26 @@ public:
         return start();
     }
 
-    // Starts idle workers until `n` are idle (or fails quietly: take() starts them later).
+    // Starts idle workers until `n` are idle. Throws (std::system_error, std::bad_alloc)
+    // when a thread cannot start; every worker started by then is idle and usable.
+    // Concurrent callers may each start some: the pool then holds what the fan-outs
+    // running at once need, as take() would make it.
     void reserve(int n)
     {
         int missing;
         {
             std::lock_guard<std::mutex> lock(mutex_);
             missing = n - static_cast<int>(idle_.size());
+            // Room first, so push_back below does not allocate with a thread started (a
+            // failing allocation there would leave that thread parked where nobody posts).
+            // Concurrent reserves may still grow the list past it; take() never allocates.
+            if (missing > 0)
+                idle_.reserve(idle_.size() + static_cast<size_t>(missing));
         }
-        try {
-            for (; missing > 0; --missing) {
-                Worker* w = start();
-                std::lock_guard<std::mutex> lock(mutex_);
-                idle_.push_back(w);
-            }
-        } catch (const std::system_error&) {
+        for (; missing > 0; --missing) {
+            Worker* w = start();
+            std::lock_guard<std::mutex> lock(mutex_);
+            idle_.push_back(w);
         }
     }
 
@@ -165,10 +169,14 @@ void run_on_pool(int threads, void (*fn)(void*, int), void* ctx)
 
 namespace procbake {
 
-void reserve_fan_out(int threads)
+void reserve_fan_out(int threads) noexcept
 {
-    if (threads > 1)
+    if (threads <= 1)
+        return;
+    try {
         detail::pool().reserve(threads - 1);
+    } catch (...) {  // no thread or no memory: fan_out starts its threads itself, and throws there
+    }
 }
 
 bool on_pool_thread()

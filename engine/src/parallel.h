@@ -14,11 +14,13 @@ namespace detail {
 void run_on_pool(int threads, void (*fn)(void*, int), void* ctx);
 }  // namespace detail
 
-/// Starts, without waiting for them, the pooled threads a fan_out over `threads` would
-/// need now and not find idle, so a first fan-out does not wait for its threads to
-/// start (~0.7-0.9 ms a thread on this kind of VM, measured); bake() calls it before it
-/// plans. Best effort: where a thread cannot start, fan_out tries again (and throws).
-void reserve_fan_out(int threads);
+/// Creates the pooled threads a fan_out over `threads` would need now and not find idle,
+/// without waiting for them to run, so a first fan-out does not wait for its threads to
+/// start (the first fan-out of a fresh process waited 0.7-0.9 ms for its thread on this
+/// kind of VM, measured). The creation itself runs on the caller; bake() calls it before it
+/// plans, so the threads' start-up overlaps the plan. Best effort, never throws: where a
+/// thread cannot start, fan_out tries again (and throws there).
+void reserve_fan_out(int threads) noexcept;
 
 /// True on one of fan_out's pooled threads (which live as long as the process), false on
 /// any other thread (a caller of fan_out runs id 0 itself).

@@ -4,8 +4,11 @@
 
 #include <cmath>
 #include <cstdint>
+#include <cstdio>
 #include <cstring>
 #include <fstream>
+#include <set>
+#include <sstream>
 #include <string>
 #include <vector>
 
@@ -39,6 +42,31 @@ long faults_writing(FloatBuffer& b)
     for (size_t i = 0; i < b.size(); i += 1024)
         b[i] = 1.0f;
     return minor_faults() - f0;
+}
+
+// The VmFlags of the mapping that holds p (/proc/self/smaps), e.g. {"rd", "wr", "hg"};
+// empty if no mapping holds it.
+std::set<std::string> vm_flags_of(const void* p)
+{
+    const auto a = reinterpret_cast<uintptr_t>(p);
+    std::ifstream f("/proc/self/smaps");
+    std::string line;
+    bool inside = false;
+    while (std::getline(f, line)) {
+        unsigned long lo = 0, hi = 0;
+        if (std::sscanf(line.c_str(), "%lx-%lx ", &lo, &hi) == 2 && line.find(' ') > line.find('-')) {
+            inside = a >= lo && a < hi;
+            continue;
+        }
+        if (inside && line.rfind("VmFlags:", 0) == 0) {
+            std::istringstream in(line.substr(8));
+            std::set<std::string> out;
+            for (std::string w; in >> w;)
+                out.insert(w);
+            return out;
+        }
+    }
+    return {};
 }
 
 struct Poison {
@@ -143,31 +171,26 @@ TEST_CASE("a freed 3 MiB buffer (a 512² RGB preview) serves the next one of tha
     CHECK(buffer_cached_bytes() == 0);
 }
 
-TEST_CASE("a buffer of exactly 2 MiB (a 512² LUT tile) is one huge page; 4 KiB less is a plain mapping", "[buffer]")
+TEST_CASE("a buffer of exactly 2 MiB (a 512² LUT tile) is a huge-page mapping; 4 KiB less is a plain one", "[buffer]")
 {
-    buffer_cache_clear();  // fresh mappings: every page is faulted in by the writes below
-    // Faulted as one 2 MiB page (a THP fault; 4 KiB pages would fault ≥ 32 times even with
-    // the kernel's fault-around). Only where the kernel gives this process huge pages.
-    const bool thp = [] {
-        std::ifstream f("/sys/kernel/mm/transparent_hugepage/enabled");
-        std::string s;
-        std::getline(f, s);
-        return s.find("[always]") != std::string::npos || s.find("[madvise]") != std::string::npos;
-    }();
+    buffer_cache_clear();  // fresh mappings
     {
         FloatBuffer tile((size_t(2) << 20) / 4);
         CHECK(reinterpret_cast<uintptr_t>(tile.data()) % (size_t(2) << 20) == 0);
+        // The kind, from the kernel: madvise(MADV_HUGEPAGE) shows as "hg" in its VmFlags,
+        // whatever the system's THP settings give the mapping afterwards.
+        CHECK(vm_flags_of(tile.data()).count("hg") == 1);
+        // How many faults the writes take depends on THP (1 with a huge page, 512 without).
         const long faults = faults_writing(tile);
-        INFO("faults " << faults << ", THP " << thp);
-        if (thp)
-            CHECK(faults <= 4);
+        INFO("faults writing 2 MiB: " << faults);
+        CHECK(faults >= 1);
     }
     CHECK(buffer_cached_bytes() == (size_t(2) << 20));
     {
         FloatBuffer plain(((size_t(2) << 20) - 4096) / 4);
-        const long faults = faults_writing(plain);
-        INFO("faults " << faults);
-        CHECK(faults >= 16);  // 511 pages of 4 KiB, at most 16 a fault with fault-around
+        const auto flags = vm_flags_of(plain.data());
+        CHECK(flags.count("rd") == 1);  // the mapping was found
+        CHECK(flags.count("hg") == 0);
     }
     // Two lengths, two entries: the 2 MiB mapping did not serve the plain request.
     CHECK(buffer_cached_bytes() == (size_t(4) << 20) - 4096);

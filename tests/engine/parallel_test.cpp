@@ -14,6 +14,7 @@
 #include <vector>
 
 #include <sys/syscall.h>
+#include <sys/wait.h>
 #include <unistd.h>
 
 #include "../../engine/src/parallel.h"
@@ -122,4 +123,34 @@ TEST_CASE("an exception from any id reaches the caller once every id has returne
     std::atomic<int> n{0};
     fan_out(3, [&](int) { n.fetch_add(1); });
     CHECK(n.load() == 3);
+}
+
+TEST_CASE("reserve_fan_out starts the threads a fan-out will need, once, and a forked child gets its own", "[parallel]")
+{
+    // More threads than the process has, so the pool cannot hold enough idle ones yet.
+    const int n = thread_count() + 4;
+    reserve_fan_out(n);
+    const int after = thread_count();
+    CHECK(after >= n);  // the caller and at least n - 1 pooled threads
+    reserve_fan_out(n);  // all idle now: nothing to start
+    CHECK(thread_count() == after);
+    std::atomic<int> ran{0};
+    fan_out(n, [&](int) { ++ran; });
+    CHECK(ran == n);
+    CHECK(thread_count() == after);  // the fan-out found its threads started
+
+    // A forked child has none of the pool's threads: reserving there starts its own.
+    const pid_t pid = fork();
+    REQUIRE(pid >= 0);
+    if (pid == 0) {
+        const int before = thread_count();  // 1: fork copies the calling thread only
+        reserve_fan_out(3);
+        std::atomic<int> ran{0};
+        fan_out(3, [&](int) { ++ran; });
+        _exit(before == 1 && thread_count() == 3 && ran == 3 ? 0 : 1);
+    }
+    int status = 0;
+    REQUIRE(waitpid(pid, &status, 0) == pid);
+    CHECK(WIFEXITED(status));
+    CHECK(WEXITSTATUS(status) == 0);
 }

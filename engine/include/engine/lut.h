@@ -35,7 +35,7 @@ struct LutTile {
     std::vector<double, BufferAllocator<double>> values;  ///< N_x·N_y, row-major: code(i) / 65535
 
     /// The 16-bit code of texel i, in [0, 65535]: values[i] · 65535 rounded (the product is
-    /// within an ulp of the integer code).
+    /// within an ulp of the integer code). values[i] must be set (a filled tile's are).
     uint16_t code(size_t i) const { return static_cast<uint16_t>(std::lround(values[i] * 65535.0)); }
 };
 
