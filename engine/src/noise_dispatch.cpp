@@ -32,20 +32,24 @@ std::shared_ptr<const Tables> build_tables(const NoisePerm& perm)
         t->p[i] = p[i];
         t->qq[i] = p[p[i]];
     }
-    t->ab.resize(65536);
-    t->h3.resize(65536);
-    t->h2.resize(65536);
+    t->storage.resize((size_t(2) << 20) / sizeof(uint32_t));  // unset: every entry used is written below
+    uint32_t* ab = t->storage.data();
+    uint32_t* h3 = ab + 65536;
+    uint32_t* h2 = h3 + 65536;
     for (uint32_t X = 0; X < 256; ++X)
         for (uint32_t Y = 0; Y < 256; ++Y) {
             uint32_t A = (p[X] + Y) & 255, B = (p[X + 1] + Y) & 255;
-            t->ab[X * 256 + Y] = A | B << 8;
-            t->h2[X * 256 + Y] = p[p[A]] | p[p[B]] << 8 | p[p[A + 1]] << 16 | static_cast<uint32_t>(p[p[B + 1]]) << 24;
+            ab[X * 256 + Y] = A | B << 8;
+            h2[X * 256 + Y] = p[p[A]] | p[p[B]] << 8 | p[p[A + 1]] << 16 | static_cast<uint32_t>(p[p[B + 1]]) << 24;
         }
     for (uint32_t A = 0; A < 256; ++A)
         for (uint32_t Z = 0; Z < 256; ++Z) {
             uint32_t AA = p[A] + Z, AB = p[A + 1] + Z;
-            t->h3[A * 256 + Z] = p[AA] | p[AA + 1] << 8 | p[AB] << 16 | static_cast<uint32_t>(p[AB + 1]) << 24;
+            h3[A * 256 + Z] = p[AA] | p[AA + 1] << 8 | p[AB] << 16 | static_cast<uint32_t>(p[AB + 1]) << 24;
         }
+    t->ab = ab;
+    t->h3 = h3;
+    t->h2 = h2;
     return t;
 }
 

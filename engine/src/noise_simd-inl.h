@@ -160,10 +160,10 @@ HWY_INLINE VI widen(VU32 v)
 {
     return hn::BitCast(DI(), hn::PromoteTo(DU(), v));
 }
-HWY_INLINE VU32 gather32(const std::vector<uint32_t>& t, VU32 i)
+HWY_INLINE VU32 gather32(const uint32_t* t, VU32 i)
 {
     const DU32 d;
-    return hn::GatherIndex(d, t.data(), hn::BitCast(hn::RebindToSigned<DU32>(), i));
+    return hn::GatherIndex(d, t, hn::BitCast(hn::RebindToSigned<DU32>(), i));
 }
 
 // One point's lattice cell (indices in [0, 255]) and fractions, as split() gives them.

@@ -7,6 +7,7 @@
 #include <memory>
 #include <vector>
 
+#include "engine/buffer.h"
 #include "engine/fractal.h"
 #include "engine/noise.h"
 
@@ -16,12 +17,23 @@ namespace procbake::batch {
 struct Tables {
     alignas(64) int64_t p[512];  // p[i] (periodic kernels)
     alignas(64) int64_t qq[512];  // p[p[i]] (periodic 2-D kernel)
-    std::vector<uint32_t> ab, h3, h2;  // 65536 entries each
+    // ab, h3 and h2, 65536 entries each, in one buffer of exactly 2 MiB: a huge page
+    // (engine/buffer.h), so building them takes one page fault. As three vectors they took
+    // 192 faults of 4 KiB, 2.3-3.2 ms a build on this kind of VM (measured), paid before the
+    // first batch of every fresh process; the buffer's last 1.25 MiB are not used.
+    std::vector<uint32_t, BufferAllocator<uint32_t>> storage;
+    const uint32_t* ab = nullptr;
+    const uint32_t* h3 = nullptr;
+    const uint32_t* h2 = nullptr;
+
+    Tables() = default;
+    Tables(const Tables&) = delete;  // ab, h3, h2 point into storage
+    Tables& operator=(const Tables&) = delete;
 };
 
-/// The tables of `perm` (~776 KiB), built on first use and cached (a bake uses one or
+/// The tables of `perm` (2 MiB), built on first use and cached (a bake uses one or
 /// two seeds; at most 8 are kept process-wide). Thread-safe. Each thread also keeps the
-/// tables of the last kThreadTables permutations it asked for (so up to 4 × 776 KiB per
+/// tables of the last kThreadTables permutations it asked for (so up to 4 × 2 MiB per
 /// thread, for as long as it lives: fan_out's pooled threads live as long as the
 /// process), looked up without a lock or a reference count (per-pixel callers, e.g. the
 /// accuracy estimate, call this per sample, and the process-wide lock and count had two
