@@ -16,7 +16,8 @@
 //   h3[A·256 + Z]  = p[p[A]+Z] | p[p[A]+Z+1] << 8 | p[p[A+1]+Z] << 16 | p[p[A+1]+Z+1] << 24
 //   h2[X·256 + Y]  = the four corner hashes of the 2-D cell (z = 0)
 // so a 3-D sample takes 3 gathers and a 2-D sample 1 (p[i + 256] = p[i] makes every index
-// exact mod 256). Tables are 768 KiB per seed, built once and cached.
+// exact mod 256). Tables are 768 KiB per seed (in one 2 MiB huge page, noise_tables.h),
+// built once and cached.
 #undef HWY_TARGET_INCLUDE
 #define HWY_TARGET_INCLUDE "noise_batch.cpp"
 #define HWY_COMPILE_ALL_ATTAINABLE  // the scalar emulation too, so tests can compare every target
