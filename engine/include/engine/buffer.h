@@ -5,11 +5,12 @@
 /// doubles: one huge page with nothing to spare), are 2 MiB-aligned anonymous mappings with
 /// madvise(MADV_HUGEPAGE): on a system with transparent huge pages in `madvise` mode a
 /// 64 MiB output then takes ~32 page faults instead of ~16384, a 512² tile 1 instead of 512
-/// (each 4 KiB fault cost ~10 µs on this kind of VM: a third of a LUT job's "luts" stage). Freed mappings are kept (up
-/// to kBufferCacheBytes, oldest unmapped first) and handed to the next allocation of the
-/// same length in 2 MiB pages, so strip after strip and job after job reuse pages that
-/// are already there instead of faulting fresh ones. Buffers from kMappedBufferBytes up
-/// to kHugeBufferBytes are plain (4 KiB-page) mappings kept the same way (a preview's
+/// (each 4 KiB fault cost ~10 µs on this kind of VM: a third of a LUT job's "luts" stage).
+/// Freed mappings are kept (up to kBufferCacheBytes, oldest unmapped first) and handed to
+/// the next allocation of the same length in 2 MiB pages, so strip after strip and job
+/// after job reuse pages that are already there instead of faulting fresh ones. Other
+/// buffers from kMappedBufferBytes up to kHugeBufferBytes are plain (4 KiB-page) mappings
+/// kept the same way (a preview's
 /// 3 MiB output reuses the last preview's pages: the daemon's malloc would map and
 /// unmap it afresh each time, issue 15). Smaller ones use operator new.
 /// Threads: allocate/deallocate are thread-safe. Contents after allocation are unspecified:
