@@ -74,13 +74,24 @@ TEST_CASE("a job measured against itself has no error; against its reference it 
     CHECK(vs_ref->max >= vs_ref->rmse);
 }
 
+namespace {
+
+// job_of() with 32×32 LUT tiles over a period of 4.
+Job lut_job_of()
+{
+    Job j = job_of();
+    j.lut = LutSpec::with_size(32, 32);
+    j.period = {PeriodMode::given, 4, 4};
+    return j;
+}
+
+}  // namespace
+
 TEST_CASE("the sparse estimate reads the pixels a full bake writes", "[quality]")
 {
     Image tex = two_regions();
     BakeInputs in{&tex, nullptr, nullptr};
-    Job j = job_of();
-    j.lut = LutSpec::with_size(32, 32);
-    j.period = {PeriodMode::given, 4, 4};
+    const Job j = lut_job_of();
     const Job ref = reference_job(j, false);
     BakeOptions o;
     o.accuracy_reference = &ref;
@@ -107,9 +118,7 @@ TEST_CASE("the sparse estimate's differences are the full bakes' at its pixels, 
 {
     Image tex = two_regions();
     BakeInputs in{&tex, nullptr, nullptr};
-    Job j = job_of();
-    j.lut = LutSpec::with_size(32, 32);
-    j.period = {PeriodMode::given, 4, 4};
+    Job j = lut_job_of();
     j.output.samples = 4;  // 2×2 samples a pixel: a pixel's samples must stay together
     const Job ref = reference_job(j, false);
     BakeOptions ro;
