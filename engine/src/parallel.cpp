@@ -39,18 +39,29 @@ struct Worker {
 
 class Pool {
 public:
-    // An idle worker, or a new one. Throws std::system_error when no thread can start.
-    Worker* take()
+    // n workers into `out`, idle ones or new ones, none of them posted yet. Throws
+    // (std::system_error, std::bad_alloc) when a thread cannot start, the workers taken
+    // by then back in the idle list.
+    void take(int n, std::vector<Worker*>& out)
     {
+        out.clear();
+        out.reserve(static_cast<size_t>(n));  // push_back below cannot throw
         {
             std::lock_guard<std::mutex> lock(mutex_);
-            if (!idle_.empty()) {
-                Worker* w = idle_.back();
+            while (static_cast<int>(out.size()) < n && !idle_.empty()) {
+                out.push_back(idle_.back());
                 idle_.pop_back();
-                return w;
             }
         }
-        return start();
+        try {
+            while (static_cast<int>(out.size()) < n)
+                out.push_back(start());
+        } catch (...) {
+            std::lock_guard<std::mutex> lock(mutex_);
+            idle_.insert(idle_.end(), out.begin(), out.end());
+            out.clear();
+            throw;
+        }
     }
 
     // Starts idle workers until `n` are idle. Throws (std::system_error, std::bad_alloc)
@@ -134,27 +145,26 @@ Pool& pool()
 
 void run_on_pool(int threads, void (*fn)(void*, int), void* ctx)
 {
+    // Every worker is taken before any is posted, so each id runs on a thread of its own,
+    // all at once. Posted as they were taken, a worker that had returned from its id could
+    // be taken again for a later id (seen: 25 threads for 26 ids), and ids that wait for
+    // one another would then wait for ever.
+    std::vector<Worker*> workers;
+    pool().take(threads - 1, workers);  // throws before any id runs
     Task t{fn, ctx, {}, {}, threads - 1, nullptr};
     // Whatever happens below, return only once every posted worker has let go of t.
     auto wait_posted = [&] {
         std::unique_lock<std::mutex> lock(t.mutex);
         t.done.wait(lock, [&] { return t.pending == 0; });
     };
+    for (int id = 1; id < threads; ++id) {
+        Worker* w = workers[static_cast<size_t>(id - 1)];
+        w->id = id;
+        w->task = &t;
+        w->posted.store(1, std::memory_order_release);
+        w->posted.notify_one();
+    }
     try {
-        for (int id = 1; id < threads; ++id) {
-            Worker* w;
-            try {
-                w = pool().take();
-            } catch (...) {
-                std::lock_guard<std::mutex> lock(t.mutex);
-                t.pending -= threads - id;  // these ids will not run
-                throw;
-            }
-            w->id = id;
-            w->task = &t;
-            w->posted.store(1, std::memory_order_release);
-            w->posted.notify_one();
-        }
         fn(ctx, 0);
     } catch (...) {
         wait_posted();

@@ -63,6 +63,24 @@ TEST_CASE("fan_out runs every id once, each on its own thread, and returns after
     }
 }
 
+TEST_CASE("ids that return at once still run on threads of their own, one each", "[parallel]")
+{
+    // A worker that has returned from its id must not be taken again for a later id of the
+    // same fan-out (ids that wait for one another would then wait for ever).
+    int shared = 0;
+    for (int k = 0; k < 200; ++k) {
+        std::mutex m;
+        std::set<long> tids;
+        fan_out(12, [&](int) {
+            const long tid = syscall(SYS_gettid);
+            std::lock_guard<std::mutex> lock(m);
+            tids.insert(tid);
+        });
+        shared += tids.size() != 12;
+    }
+    CHECK(shared == 0);
+}
+
 TEST_CASE("fan_outs run at once from several threads and inside one another", "[parallel]")
 {
     std::atomic<long> sum{0};
