@@ -76,7 +76,7 @@ public:
             missing = n - static_cast<int>(idle_.size());
             // Room first, so push_back below does not allocate with a thread started (a
             // failing allocation there would leave that thread parked where nobody posts).
-            // Concurrent reserves may still grow the list past it; take() never allocates.
+            // Concurrent reserves, and a take() that fails, may still grow the list past it.
             if (missing > 0)
                 idle_.reserve(idle_.size() + static_cast<size_t>(missing));
         }
