@@ -64,8 +64,11 @@ size_t find_perm(const PermTables& list, const NoisePerm& perm)
     return i;
 }
 
-// Built outside the lock (~0.5 ms each): the tiles of a LUT bake each have their own
-// permutation, and threads starting on different tiles build theirs side by side.
+// Built outside the lock (~0.5 ms of work and one 2 MiB page each), so a thread that
+// misses holds up no other thread asking for other tables. Threads that miss the same
+// permutation at once each build it and all but the first copy are dropped: a LUT bake's
+// tiles share one permutation, so its first fan-out builds it twice on two threads
+// (measured: 1 build on one thread, 2 on two).
 std::shared_ptr<const Tables> shared_tables_for(const NoisePerm& perm)
 {
     static std::mutex mutex;

@@ -8,8 +8,9 @@
 /// Key, compared in full on every hit: the scope (the daemon's tenant: one tenant's
 /// entries are never found by another, so a preview's speed tells nothing of what others
 /// sent), the texture's width, height and the bits of every pixel value (all four
-/// channels), and the bits of every material's reference colour in order. So a hit gives the very choices and tie count the selection computes (it reads
-/// nothing else and is deterministic): a plan with the memo equals one without.
+/// channels), and the bits of every material's reference colour in order. So a hit gives
+/// the very choices and tie count the selection computes (it reads nothing else and is
+/// deterministic): a plan with the memo equals one without.
 ///
 /// Bounds: at most `max_bytes` (the key's copy, the choices and 256 bytes per entry) and
 /// `max_entries` entries; least recently used first out; an entry over the byte bound is
