@@ -1,10 +1,12 @@
 #pragma once
 // The pieces of bake() shared by refine.cpp (the stages), refine_row.cpp (eq. 5 over a
-// row of samples) and refine_functions.cpp (the patterns and tiles a plan needs).
+// row of samples), refine_functions.cpp (the patterns and tiles a plan needs) and
+// refine_estimate.cpp (the sparse error estimates).
 // Internal to the engine; the public contract is engine/refine.h.
 
 #include <algorithm>
 #include <array>
+#include <cmath>
 #include <cstdint>
 #include <memory>
 #include <vector>
@@ -120,5 +122,60 @@ void build_tiles(const Job& job, const Plan& plan, const Sources& periodic, int 
 /// The per-texel corner offsets o(U) of eq. 2 (fractal only); `offsets` (may be null)
 /// receives them as an image for the offset-map artifact.
 Context make_context(const Job& job, const Plan& plan, const BakeInputs& in, Image* offsets);
+
+// ---- Shared by the stages (refine.cpp) and the estimates (refine_estimate.cpp) ----
+
+/// A difference into e: d² summed into rmse until finish() takes the root, |d| into max.
+inline void accumulate(ErrorStats& e, double d)
+{
+    d = std::fabs(d);
+    e.rmse += d * d;
+    e.max = std::max(e.max, d);
+    ++e.samples;
+}
+
+/// rmse from the sum of squares accumulate() left there.
+inline void finish(ErrorStats& e)
+{
+    e.rmse = e.samples > 0 ? std::sqrt(e.rmse / e.samples) : 0.0;
+}
+
+inline Counters zero_counters(size_t materials)
+{
+    Counters c;
+    c.material.assign(materials, 0);
+    return c;
+}
+
+/// The texture-space positions of the sub-samples of output pixels [x0, x1) of row y,
+/// pixel by pixel in (b, a) order, into (us, vs) (n² per pixel): every path accumulates
+/// a pixel's samples in this order.
+inline void pixel_samples(const Plan& plan, int x0, int x1, int y, double* us, double* vs)
+{
+    const int n = plan.sample_grid;
+    const double sx = static_cast<double>(plan.tex_w) / plan.out_w, sy = static_cast<double>(plan.tex_h) / plan.out_h;
+    double off[4];  // (a + 0.5) / n once per a: sample_grid is 1, 2 or 4 (plan.h)
+    for (int a = 0; a < n; ++a)
+        off[a] = (a + 0.5) / n;
+    for (int x = x0; x < x1; ++x)
+        for (int b = 0; b < n; ++b) {
+            const double v = (y + off[b]) * sy;
+            for (int a = 0; a < n; ++a) {
+                *us++ = (x + off[a]) * sx;
+                *vs++ = v;
+            }
+        }
+}
+
+/// The mean of one pixel's n² samples, as a bake writes it (float, n = 1 unscaled).
+inline float pixel_mean(double sum, int n)
+{
+    return static_cast<float>(n == 1 ? sum : sum * (1.0 / (n * n)));
+}
+
+/// The error of the job behind (cx, src) against `reference` (evaluated directly) on
+/// `pixels` sparse pixels (BakeOptions::accuracy_reference; refine_estimate.cpp).
+Result<ErrorStats> estimate_against(const Context& cx, const Sources& src, const Job& reference, const BakeInputs& in,
+                                    int pixels, int threads);
 
 }  // namespace procbake

@@ -96,6 +96,7 @@ Status stream_strips(const PreparedRun& p, const RunOptions& opt, int rows, int 
         so.measure_lut_error = p.deferred_lut_error;
         so.whole_pixel_error = BakeOptions::WholePixelError::region_rows;
         so.prebuilt_luts = &r.luts;  // the one-pixel bake's tiles, never rebuilt per strip
+        so.prebuilt_plan = &r.plan;  // and its plan
         if (opt.progress)
             so.progress = [&, y0, y1](double q) { return opt.progress((y0 + q * (y1 - y0)) / out_h); };
         auto strip = bake(job, in, so);
@@ -185,6 +186,7 @@ Status finish_lut_error(PreparedRun& p, const RunOptions& opt, int strips, const
     }
     BakeOptions bo = one_pixel_options(opt);
     bo.prebuilt_luts = &r.luts;
+    bo.prebuilt_plan = &r.plan;
     auto once = bake(p.measured.job, p.inputs.view(), bo);
     if (!once)
         return once.error();
@@ -241,6 +243,9 @@ int stream_strip_rows(int out_w, int64_t strip_pixels)
 
 Result<PreparedRun> prepare_run(const Job& job, const RunOptions& opt, bool defer_lut_error)
 {
+    // The pool's threads start while the inputs are read and decoded: started by bake(),
+    // their start (0.3-0.7 ms on the caller here) had run serially in the plan stage.
+    prepare_bake_threads(opt.threads);
     auto ji = read_job_inputs(job, opt);
     if (!ji)
         return ji.error();

@@ -409,6 +409,56 @@ TEST_CASE("prebuilt LUT tiles are used as they are; a list that does not fit is 
                       strip->refined.pixels.size() * sizeof(float)) == 0);
 }
 
+TEST_CASE("a prebuilt plan is used as it is; one of another size is ignored", "[refine]")
+{
+    Image tex = checker(16, 12);
+    const Job j = two_material_job();
+    const BakeResult whole = run(j, tex, 1);
+    BakeInputs in{&tex, nullptr, nullptr};
+    BakeOptions o;
+    o.threads = 2;
+    o.region = Region{0, 8, whole.plan.out_w, 24};
+    auto same_rows = [&](const BakeResult& strip) {
+        for (int y = 8; y < 24; ++y)
+            if (std::memcmp(strip.refined.at(0, y - 8), whole.refined.at(0, y),
+                            sizeof(float) * whole.refined.channels * whole.plan.out_w) != 0)
+                return false;
+        return true;
+    };
+    // The whole bake's own plan: the strip's rows are the whole bake's, bit for bit.
+    o.prebuilt_plan = &whole.plan;
+    auto strip = bake(j, in, o);
+    REQUIRE(strip);
+    CHECK(same_rows(*strip));
+    CHECK(strip->plan.texel_material == whole.plan.texel_material);
+    // Taken as it is: a plan whose texels all select sand bakes sand where water was.
+    Plan sand = whole.plan;
+    std::fill(sand.texel_material.begin(), sand.texel_material.end(), 1);
+    std::fill(sand.texel_coef.begin(), sand.texel_coef.end(), j.materials[1].coef);
+    o.prebuilt_plan = &sand;
+    auto forced = bake(j, in, o);
+    REQUIRE(forced);
+    CHECK(forced->plan.texel_material == sand.texel_material);
+    CHECK_FALSE(same_rows(*forced));
+    // A plan of another texture size (or output size) is not taken: the bake makes its own.
+    Image small = checker(8, 6);
+    const BakeResult other = run(j, small, 1);
+    for (const Plan* wrong : {&other.plan}) {
+        o.prebuilt_plan = wrong;
+        auto again = bake(j, in, o);
+        REQUIRE(again);
+        CHECK(again->plan.tex_w == 16);
+        CHECK(same_rows(*again));
+    }
+    Plan resized = whole.plan;
+    resized.out_w += 1;
+    o.prebuilt_plan = &resized;
+    auto again = bake(j, in, o);
+    REQUIRE(again);
+    CHECK(again->plan.out_w == whole.plan.out_w);
+    CHECK(same_rows(*again));
+}
+
 TEST_CASE("every pixel of a bake is written: buffers poisoned at allocation keep no poison", "[refine][buffer]")
 {
     // The output, height and normal images are allocated without zero fill

@@ -95,6 +95,13 @@ struct BakeOptions {
     /// of one streamed bake share one set, whatever the tile cache holds. A list that
     /// does not match the plan's tiles (count, names, N_x, N_y, periods) is ignored.
     const std::vector<std::shared_ptr<const LutTile>>* prebuilt_luts = nullptr;
+    /// The plan of an earlier bake of the same job and inputs (its BakeResult::plan),
+    /// copied instead of made again: the strips of one streamed bake share the measured
+    /// bake's plan. Making one classifies every texel (~90 ns a texel: 0.3-0.4 ms for the
+    /// sample's 64² texture, per strip, serial while the other threads wait); the copy
+    /// is 12 bytes a texel. A plan whose texture or output size is not what this job and
+    /// these inputs give is ignored (the plan is made).
+    const Plan* prebuilt_plan = nullptr;
     /// false: every tile is built afresh, not looked up in (or added to) the process-wide
     /// tile cache, so the "luts" stage shows the full build cost (benchmarks).
     bool tile_cache = true;
@@ -163,6 +170,12 @@ void add_counts(EvalCounts& into, const EvalCounts& c);
 
 /// Runs the whole bake. Errors: invalid inputs (named), canceled.
 Result<BakeResult> bake(const Job& job, const BakeInputs& in, const BakeOptions& opt);
+
+/// Starts the pooled threads a bake on `threads` threads will use, if they are not
+/// running yet, without waiting for them (bake() does it too, before it plans): a caller
+/// with other work before its first bake (reading the inputs) calls it first, so their
+/// start overlaps that work. Never throws.
+void prepare_bake_threads(int threads) noexcept;
 
 /// Estimated error of `job` against `reference` on `pixels` sparse output pixels
 /// (fixed hashed positions, the same for both; each pixel averaged over its own job's
