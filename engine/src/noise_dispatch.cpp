@@ -116,6 +116,9 @@ namespace {
 
 std::atomic<bool> g_simd{true};
 
+// pattern_batch's second fBm values (sand, grass), per thread and kept.
+thread_local std::vector<double> t_aux;
+
 inline double unit(double v)
 {
     return std::clamp(v, 0.0, 1.0);
@@ -289,6 +292,13 @@ void fractal_batch(FunctionKind kind, const Octaves& t, const double* x, const d
     batch::fractal_simd(a);
 }
 
+void release_batch_scratch(size_t keep_samples)
+{
+    if (t_aux.capacity() > keep_samples)
+        std::vector<double>().swap(t_aux);
+    release_worley_scratch(keep_samples);
+}
+
 void pattern_batch(const Pattern& p, const double* x, const double* y, const double* z, size_t n, int dims, double* out,
                    NoisePrecision precision)
 {
@@ -339,7 +349,7 @@ void pattern_batch(const Pattern& p, const double* x, const double* y, const dou
         case FunctionKind::grass: {
             // Per thread and kept: a fresh vector per row is an allocation per call (at
             // 8192² rows, above malloc's mmap threshold: page faults every row).
-            thread_local std::vector<double> aux;
+            std::vector<double>& aux = t_aux;
             aux.resize(n);
             fractal_batch(FunctionKind::fbm, t, x, y, z, n, dims, out, precision);
             fractal_batch(FunctionKind::fbm, p.aux, x, y, z, n, dims, aux.data(), precision);

@@ -8,6 +8,7 @@
 #include <mutex>
 
 #include "engine/noise.h"
+#include "engine/noise_batch.h"
 #include "engine/util.h"
 #include "parallel.h"
 #include "refine_internal.h"
@@ -37,16 +38,20 @@ RowBuffers& row_buffers()
 }
 
 // On a pooled thread (parallel.h), rows of more samples than this leave no buffers
-// behind when the thread is done with a stage: those threads live as long as the
-// process, and a 16384-pixel row at 16 samples would keep ~70 MB in each of them. Such
-// rows pay their buffers' page faults once per strip on the pooled threads, as every
-// row did before the pool; the caller's thread keeps its buffers, as it always did.
+// behind when the thread is done with a stage (its row buffers, and the noise batches'
+// scratch): those threads live as long as the process, and a 16384-pixel row at 16
+// samples would keep ~70 MB in each of them. Such rows pay their buffers' page faults
+// once per strip on the pooled threads, as every row did before the pool; the caller's
+// thread keeps its buffers, as it always did.
 constexpr size_t kKeptRowSamples = size_t(1) << 16;
 void trim_row_buffers()
 {
+    if (!on_pool_thread())
+        return;
     RowBuffers& b = row_buffers();
-    if (on_pool_thread() && b.us.capacity() > kKeptRowSamples)
+    if (b.us.capacity() > kKeptRowSamples)
         b = RowBuffers{};
+    release_batch_scratch(kKeptRowSamples);
 }
 
 // Runs `rows(y0, y1, counters)` over row blocks on `threads` threads. Every row is baked

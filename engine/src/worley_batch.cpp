@@ -26,12 +26,19 @@ void search_row(uint64_t seed, const double* x, const double* y, const double* z
 }
 
 // Per thread, kept across calls (no allocation per row once grown): an octave's points
-// and every octave's values.
+// and every octave's values. release_worley_scratch frees it.
 struct Scratch {
     std::vector<double> x, y, z, values;
 };
+thread_local Scratch t_scratch;
 
 }  // namespace
+
+void release_worley_scratch(size_t keep_samples)
+{
+    if (t_scratch.x.capacity() > keep_samples || t_scratch.values.capacity() > keep_samples)
+        t_scratch = Scratch{};
+}
 
 void worley2_batch(uint64_t seed, const double* x, const double* y, size_t n, int64_t px, int64_t py, Worley* out)
 {
@@ -63,7 +70,7 @@ bool worley_batch_kind(FunctionKind kind, const Octaves& t)
 void worley_fractal_batch(FunctionKind kind, const Octaves& t, const double* x, const double* y, const double* z,
                           size_t n, int dims, double* out)
 {
-    thread_local Scratch s;
+    Scratch& s = t_scratch;
     s.x.resize(n);
     s.y.resize(n);
     s.z.resize(n);

@@ -87,6 +87,12 @@ inline void fbm_batch(const Octaves& t, const double* x, const double* y, const 
 void pattern_batch(const Pattern& p, const double* x, const double* y, const double* z, size_t n, int dims, double* out,
                    NoisePrecision precision = NoisePrecision::exact);
 
+/// pattern_batch and fractal_batch keep per-thread scratch (a second fBm's values, the
+/// Worley points), grown to the largest batch the thread has evaluated. This frees the
+/// calling thread's scratch that has grown past `keep_samples` points (bake() calls it on
+/// its pooled threads, which live as long as the process).
+void release_batch_scratch(size_t keep_samples);
+
 /// What NoisePrecision::fast evaluates of pattern_batch for f, where fast_noise_target()
 /// has a kernel: "fast" (every noise sum on the float32 kernel), "partly fast (…)" or
 /// "exact (no fast kernel for …)". Periodic and aperiodic tables alike.
