@@ -155,13 +155,10 @@ PovScope scene_scope(const EmitContext& c, std::vector<int>& code)
 {
     const PovInputs& in = c.in;
     const Job& job = c.job;
-    const BakeResult& rb = c.rb;
     const Plan& plan = c.plan;
     const bool direct = c.direct, fractal = c.fractal, any_material = c.any_material, f2 = c.f2, hf = c.hf,
                height3d = c.height3d;
     const int nm = static_cast<int>(job.materials.size());
-    (void)rb;
-    (void)hf;
     // Every tile of a bake has the same N_x × N_y over one period of its function: the
     // job's (P_x, P_y), R's scaled by s_r (its domain is q = P·s_r + o).
     const std::array<double, 2> L = plan.period;
@@ -273,14 +270,9 @@ PovScope scene_scope(const EmitContext& c, std::vector<int>& code)
 void data_files(const EmitContext& c, const std::vector<int>& code, std::vector<PovFile>& files)
 {
     const PovInputs& in = c.in;
-    const Job& job = c.job;
     const BakeResult& rb = c.rb;
     const Plan& plan = c.plan;
-    const bool direct = c.direct, fractal = c.fractal, any_material = c.any_material, f2 = c.f2, hf = c.hf,
-               height3d = c.height3d;
-    const int nm = static_cast<int>(job.materials.size());
-    (void)height3d;
-    (void)nm;
+    const bool direct = c.direct, fractal = c.fractal, any_material = c.any_material, f2 = c.f2, hf = c.hf;
     const auto& tile_m = c.tile_m;
     const LutTile* tile_f2 = c.tile_f2;
     const LutTile* tile_r = c.tile_r;
