@@ -54,8 +54,8 @@ Status check_finite(const BakeInputs& in)
 }
 
 /// Selection by colour: each texel takes the material whose reference colour is nearest
-/// in CIELAB (ties: the lower index). Returns the texels with a tie.
-int64_t nearest_by_colour(const Job& job, const Image& tex, Plan& p)
+/// in CIELAB (ties: the lower index), into `material`. Returns the texels with a tie.
+int64_t nearest_by_colour(const Job& job, const Image& tex, std::vector<int>& material)
 {
     const int nm = static_cast<int>(job.materials.size());
     const size_t n = static_cast<size_t>(tex.width) * tex.height;
@@ -80,13 +80,14 @@ int64_t nearest_by_colour(const Job& job, const Image& tex, Plan& p)
             }
         }
         ties += tie;
-        p.texel_material[i] = best;
+        material[i] = best;
     }
     return ties;
 }
 
 /// nearest_by_colour, looked up in `memo` first where given (engine/selection_memo.h).
-void select_by_colour(const Job& job, const Image& tex, SelectionMemo* memo, const std::string* scope, Plan& p)
+void select_by_colour(const Job& job, const Image& tex, SelectionMemo* memo, const std::string* scope,
+                      std::vector<int>& material, Plan& p)
 {
     static const std::string kNoScope;
     const std::string& sc = scope ? *scope : kNoScope;
@@ -94,10 +95,10 @@ void select_by_colour(const Job& job, const Image& tex, SelectionMemo* memo, con
     for (const MaterialSpec& m : job.materials)
         match.insert(match.end(), m.match->begin(), m.match->end());
     int64_t ties = 0;
-    if (!memo || !memo->find(sc, tex, match, p.texel_material, ties)) {
-        ties = nearest_by_colour(job, tex, p);
+    if (!memo || !memo->find(sc, tex, match, material, ties)) {
+        ties = nearest_by_colour(job, tex, material);
         if (memo)
-            memo->insert(sc, tex, match, p.texel_material, ties);
+            memo->insert(sc, tex, match, material, ties);
     }
     if (ties > 0)
         p.notes.push_back(
@@ -107,7 +108,7 @@ void select_by_colour(const Job& job, const Image& tex, SelectionMemo* memo, con
 }
 
 /// Selection by label map: each texel takes the material naming its 8-bit label (-1: none).
-Status select_by_label(const Job& job, const BakeInputs& in, const Image& tex, Plan& p)
+Status select_by_label(const Job& job, const BakeInputs& in, const Image& tex, std::vector<int>& material, Plan& p)
 {
     const int nm = static_cast<int>(job.materials.size());
     const size_t n = static_cast<size_t>(tex.width) * tex.height;
@@ -125,7 +126,7 @@ Status select_by_label(const Job& job, const BakeInputs& in, const Image& tex, P
     for (size_t i = 0; i < n; ++i) {
         double v = in.labels->pixels[i * in.labels->channels];
         int label = static_cast<int>(std::clamp(std::floor(v * 255.0 + 0.5), 0.0, 255.0));
-        p.texel_material[i] = by_label[label];
+        material[i] = by_label[label];
         unmatched += by_label[label] < 0;
     }
     if (unmatched > 0)
@@ -140,26 +141,29 @@ Status select_materials(const Job& job, const BakeInputs& in, const Image& tex, 
 {
     const size_t n = static_cast<size_t>(tex.width) * tex.height;
     const int nm = static_cast<int>(job.materials.size());
-    p.texel_material.assign(n, -1);
-    p.texel_coef.assign(n, 0.0);
+    auto texels = std::make_shared<Plan::Texels>();
+    std::vector<int>& material = texels->material;
+    std::vector<double>& coef = texels->coef;
+    material.assign(n, -1);
+    coef.assign(n, 0.0);
     p.texels_per_material.assign(nm, 0);
     switch (p.selection) {
         case Selection::single:
             if (nm > 0)
-                std::fill(p.texel_material.begin(), p.texel_material.end(), 0);
+                std::fill(material.begin(), material.end(), 0);
             break;
         case Selection::color_table:
-            select_by_colour(job, tex, in.selection_memo, in.selection_scope, p);
+            select_by_colour(job, tex, in.selection_memo, in.selection_scope, material, p);
             break;
         case Selection::label_map:
-            if (Status st = select_by_label(job, in, tex, p); !st)
+            if (Status st = select_by_label(job, in, tex, material, p); !st)
                 return st;
             break;
     }
     for (size_t i = 0; i < n; ++i) {
-        int m = p.texel_material[i];
+        int m = material[i];
         if (m >= 0) {
-            p.texel_coef[i] = job.materials[m].coef;
+            coef[i] = job.materials[m].coef;
             ++p.texels_per_material[m];
         }
     }
@@ -173,6 +177,7 @@ Status select_materials(const Job& job, const BakeInputs& in, const Image& tex, 
             p.notes.push_back("material " + std::to_string(m) + " (" + to_string(job.materials[m].function.kind) +
                               "): coef 0; never evaluated");
     }
+    p.texels = std::move(texels);
     return {};
 }
 

@@ -127,8 +127,8 @@ bool plan_fits(const Plan& p, const Job& job, const BakeInputs& in)
         return false;
     int w = 0, h = 0;
     output_size(job, p.tex_w, p.tex_h, &w, &h);
-    return w == p.out_w && h == p.out_h &&
-           p.texel_material.size() == static_cast<size_t>(p.tex_w) * static_cast<size_t>(p.tex_h);
+    return w == p.out_w && h == p.out_h && p.texels &&
+           p.texels->material.size() == static_cast<size_t>(p.tex_w) * static_cast<size_t>(p.tex_h);
 }
 
 // Stage "plan": the plan, and the region to bake (the whole output unless opt.region).

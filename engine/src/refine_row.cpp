@@ -183,6 +183,7 @@ void append_range(std::vector<uint32_t>& list, size_t i, size_t j)
 // looked up again only where that pattern changes (the same lists either way).
 void list_needs(const Plan& plan, size_t materials, size_t count, RowScratch& rs)
 {
+    const Plan::Texels& texels = *plan.texels;
     rs.who.resize(materials);
     rs.mat.resize(materials);
     for (auto& w : rs.who)
@@ -194,8 +195,8 @@ void list_needs(const Plan& plan, size_t materials, size_t count, RowScratch& rs
         int blend[4];  // the material corner k blends, or -1
         for (int k = 0; k < run.nc; ++k) {
             const size_t ti = texel_index(plan, run.kx[k], run.ky[k]);
-            const int m = plan.texel_material[ti];
-            blend[k] = m >= 0 && plan.texel_coef[ti] > 0 ? m : -1;
+            const int m = texels.material[ti];
+            blend[k] = m >= 0 && texels.coef[ti] > 0 ? m : -1;
         }
         int seen[4];
         int nseen = 0;
@@ -283,6 +284,7 @@ void compose_sample(const Context& cx, const RowScratch::Run& run, size_t i, boo
                     RowOut out)
 {
     const Plan& plan = *cx.plan;
+    const Plan::Texels& texels = *plan.texels;
     const Job& job = *cx.job;
     const Image& tex = *cx.tex;
     const bool uniform = plan.blend == BlendMode::uniform;
@@ -295,8 +297,8 @@ void compose_sample(const Context& cx, const RowScratch::Run& run, size_t i, boo
             continue;
         const size_t ti = texel_index(plan, run.kx[k], run.ky[k]);
         const float* t = tex.at(static_cast<int>(run.kx[k]), static_cast<int>(run.ky[k]));
-        const int m = plan.texel_material[ti];
-        const double c = plan.texel_coef[ti];
+        const int m = texels.material[ti];
+        const double c = texels.coef[ti];
         double T[3] = {t[0], t[1], t[2]};
         if (m >= 0 && c > 0) {
             double p = rs.mat[static_cast<size_t>(m)][i];
@@ -325,6 +327,7 @@ bool corner_run(const Context& cx, const RowScratch& rs, const RowScratch::Run& 
     const Plan& plan = *cx.plan;
     if (run.nc != 4 && run.nc != 1)
         return false;
+    const Plan::Texels& texels = *plan.texels;
     for (size_t j = i; j < end; ++j)
         for (int k = 0; k < run.nc; ++k)
             if (rs.w[4 * j + k] == 0.0)
@@ -340,11 +343,11 @@ bool corner_run(const Context& cx, const RowScratch& rs, const RowScratch::Run& 
         }
         const size_t ti = texel_index(plan, run.kx[k], run.ky[k]);
         const float* t = cx.tex->at(static_cast<int>(run.kx[k]), static_cast<int>(run.ky[k]));
-        const int m = plan.texel_material[ti];
+        const int m = texels.material[ti];
         RunCorner& q = corner[k];
         for (int ch = 0; ch < 4; ++ch)
             q.t[ch] = t[ch];
-        q.c = plan.texel_coef[ti];
+        q.c = texels.coef[ti];
         q.blends = m >= 0 && q.c > 0;
         q.ramp = q.blends ? &cx.job->materials[static_cast<size_t>(m)].ramp : nullptr;
         q.p = q.blends ? rs.mat[static_cast<size_t>(m)].data() + i : nullptr;

@@ -280,8 +280,9 @@ void data_files(const EmitContext& c, const std::vector<int>& code, std::vector<
     files.push_back(image_file("texture.png", channels_of(*in.texture, 3, ColorSpace::linear), ColorSpace::linear));
     if (any_material) {
         Image mi(plan.tex_w, plan.tex_h, 1, ColorSpace::data);
-        for (size_t i = 0; i < plan.texel_material.size(); ++i) {
-            int m = plan.texel_material[i];
+        const std::vector<int>& material = plan.texels->material;
+        for (size_t i = 0; i < material.size(); ++i) {
+            int m = material[i];
             mi.pixels[i] = static_cast<float>((m >= 0 ? code[m] : 0) / 65535.0);
         }
         files.push_back(image_file("materials.png", std::move(mi), ColorSpace::data));

@@ -158,7 +158,7 @@ std::vector<PovWindow> verify_windows(const Job& job, const Plan& plan, const Im
             for (int x = 0; x + 1 < tw; ++x) {
                 const size_t a = static_cast<size_t>(y) * tw + x;
                 double score = 0;
-                if (!plan.texel_material.empty() && plan.texel_material[a] != plan.texel_material[a + 1])
+                if (plan.texels && plan.texels->material[a] != plan.texels->material[a + 1])
                     score = 10;
                 for (int c = 0; c < 3; ++c)
                     score += std::fabs(texture.at(x, y)[c] - texture.at(x + 1, y)[c]);

@@ -409,7 +409,7 @@ TEST_CASE("prebuilt LUT tiles are used as they are; a list that does not fit is 
                       strip->refined.pixels.size() * sizeof(float)) == 0);
 }
 
-TEST_CASE("a prebuilt plan is used as it is; one of another size is ignored", "[refine]")
+TEST_CASE("a prebuilt plan is used as it is, its texel table shared; one of another size is ignored", "[refine]")
 {
     Image tex = checker(16, 12);
     const Job j = two_material_job();
@@ -430,15 +430,18 @@ TEST_CASE("a prebuilt plan is used as it is; one of another size is ignored", "[
     auto strip = bake(j, in, o);
     REQUIRE(strip);
     CHECK(same_rows(*strip));
-    CHECK(strip->plan.texel_material == whole.plan.texel_material);
+    REQUIRE(whole.plan.texels);
+    CHECK(strip->plan.texels == whole.plan.texels);  // the same table, not a copy
     // Taken as it is: a plan whose texels all select sand bakes sand where water was.
     Plan sand = whole.plan;
-    std::fill(sand.texel_material.begin(), sand.texel_material.end(), 1);
-    std::fill(sand.texel_coef.begin(), sand.texel_coef.end(), j.materials[1].coef);
+    auto all_sand = std::make_shared<Plan::Texels>(*whole.plan.texels);
+    std::fill(all_sand->material.begin(), all_sand->material.end(), 1);
+    std::fill(all_sand->coef.begin(), all_sand->coef.end(), j.materials[1].coef);
+    sand.texels = all_sand;
     o.prebuilt_plan = &sand;
     auto forced = bake(j, in, o);
     REQUIRE(forced);
-    CHECK(forced->plan.texel_material == sand.texel_material);
+    CHECK(forced->plan.texels == sand.texels);
     CHECK_FALSE(same_rows(*forced));
     // A plan of another texture size (or output size) is not taken: the bake makes its own.
     Image small = checker(8, 6);
@@ -448,6 +451,7 @@ TEST_CASE("a prebuilt plan is used as it is; one of another size is ignored", "[
         auto again = bake(j, in, o);
         REQUIRE(again);
         CHECK(again->plan.tex_w == 16);
+        CHECK(again->plan.texels != other.plan.texels);
         CHECK(same_rows(*again));
     }
     Plan resized = whole.plan;

@@ -58,8 +58,10 @@ Plan plan_of(const Job& j, const Image& tex, SelectionMemo* memo, const std::str
 // materials in use and the notes (ties included).
 void check_same(const Plan& a, const Plan& b)
 {
-    CHECK(a.texel_material == b.texel_material);
-    CHECK(a.texel_coef == b.texel_coef);
+    REQUIRE(a.texels);
+    REQUIRE(b.texels);
+    CHECK(a.texels->material == b.texels->material);
+    CHECK(a.texels->coef == b.texels->coef);
     CHECK(a.texels_per_material == b.texels_per_material);
     CHECK(a.materials_used == b.materials_used);
     CHECK(a.notes == b.notes);

@@ -4,6 +4,7 @@
 /// evaluate and which it skips, and why; `refine` evaluates nothing outside it.
 #include <array>
 #include <cstdint>
+#include <memory>
 #include <string>
 #include <vector>
 
@@ -39,8 +40,15 @@ struct Plan {
     int sample_grid = 1;  ///< side of the stratified grid: 1, 2 or 4 (samples = grid²)
     bool band_limit = true;
     bool has_alpha = false;  ///< some texel has alpha ≠ 1
-    std::vector<int> texel_material;  ///< per texel: material index, −1 for none
-    std::vector<double> texel_coef;  ///< per texel: coef of its material (0 for none)
+    /// Per texel (tex_w × tex_h, row by row): the material it selects and its coef.
+    struct Texels {
+        std::vector<int> material;  ///< material index, −1 for none
+        std::vector<double> coef;  ///< coef of its material (0 for none)
+    };
+    /// Shared, never changed once made: copies of a plan (the strips of one streamed bake,
+    /// BakeOptions::prebuilt_plan) hold one table, not 12 bytes a texel each. Set by
+    /// make_plan; null in a default Plan.
+    std::shared_ptr<const Texels> texels;
     std::vector<int64_t> texels_per_material;
     std::vector<int> materials_used;  ///< materials some texel uses with coef > 0
     bool eval_f2 = false;  ///< non-uniform blend with some material in use

@@ -96,11 +96,11 @@ struct BakeOptions {
     /// does not match the plan's tiles (count, names, N_x, N_y, periods) is ignored.
     const std::vector<std::shared_ptr<const LutTile>>* prebuilt_luts = nullptr;
     /// The plan of an earlier bake of the same job and inputs (its BakeResult::plan),
-    /// copied instead of made again: the strips of one streamed bake share the measured
+    /// used instead of making it again: the strips of one streamed bake share the measured
     /// bake's plan. Making one classifies every texel (~90 ns a texel: 0.3-0.4 ms for the
-    /// sample's 64² texture, per strip, serial while the other threads wait); the copy
-    /// is 12 bytes a texel. A plan whose texture or output size is not what this job and
-    /// these inputs give is ignored (the plan is made).
+    /// sample's 64² texture, per strip, serial while the other threads wait); the copy in
+    /// BakeResult::plan shares its per-texel table (Plan::texels). A plan whose texture or
+    /// output size is not what this job and these inputs give is ignored (the plan is made).
     const Plan* prebuilt_plan = nullptr;
     /// false: every tile is built afresh, not looked up in (or added to) the process-wide
     /// tile cache, so the "luts" stage shows the full build cost (benchmarks).
