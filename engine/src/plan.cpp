@@ -284,7 +284,7 @@ Result<Plan> make_plan(const Job& job, const BakeInputs& in)
     p.blend = job.blend.mode;
     p.use_lut = job.lut.has_value();
     p.samples = job.output.samples;
-    p.sample_grid = p.samples >= 16 ? 4 : (p.samples >= 4 ? 2 : 1);
+    p.sample_grid = sample_grid_of(p.samples);
     p.samples = p.sample_grid * p.sample_grid;
     p.band_limit = job.output.band_limit;
     if (in.heightfield && p.use_lut)

@@ -120,15 +120,20 @@ bool parallel_rows(int height, int threads, const std::function<bool(double)>& p
 
 // ---- The stages of bake() ------------------------------------------------------------
 
-// Whether `p` can be the plan of `job` on `in` as far as sizes tell (BakeOptions::prebuilt_plan).
+// Whether `p` can be the plan of `job` on `in` as far as cheap checks tell
+// (BakeOptions::prebuilt_plan: the caller vouches for the rest): texture and output sizes,
+// a texel table of the texture's size, one count per material, the job's sample grid and
+// evaluation (direct or LUT).
 bool plan_fits(const Plan& p, const Job& job, const BakeInputs& in)
 {
     if (!in.texture || in.texture->width != p.tex_w || in.texture->height != p.tex_h)
         return false;
     int w = 0, h = 0;
     output_size(job, p.tex_w, p.tex_h, &w, &h);
-    return w == p.out_w && h == p.out_h && p.texels &&
-           p.texels->material.size() == static_cast<size_t>(p.tex_w) * static_cast<size_t>(p.tex_h);
+    const size_t texels = static_cast<size_t>(p.tex_w) * static_cast<size_t>(p.tex_h);
+    return w == p.out_w && h == p.out_h && p.texels && p.texels->material.size() == texels &&
+           p.texels->coef.size() == texels && p.texels_per_material.size() == job.materials.size() &&
+           p.sample_grid == sample_grid_of(job.output.samples) && p.use_lut == job.lut.has_value();
 }
 
 // Stage "plan": the plan, and the region to bake (the whole output unless opt.region).
@@ -346,8 +351,8 @@ std::vector<ErrorStats> tile_errors(const BakeFunctions& f, const Job& job, cons
     for (size_t k = 0; k < checks.size(); ++k) {
         out[k].name = checks[k].tile->name;
         for (int i = 0; i < kErrorSamples; ++i)
-            accumulate(out[k], diff[k * kErrorSamples + i]);
-        finish(out[k]);
+            add_error(out[k], diff[k * kErrorSamples + i]);
+        finish_error(out[k]);
     }
     return out;
 }
@@ -389,7 +394,7 @@ bool whole_pixel_rows(const Context& cx, const BakeFunctions& f, const BakeOptio
             ErrorStats& pe = part[static_cast<size_t>(y - ya)];
             for (int x = 0; x < plan.out_w; ++x)
                 for (int c = 0; c < 3; ++c)
-                    accumulate(pe, static_cast<double>(lut.at(x, ly)[c]) - b.at(x, 0)[c]);
+                    add_error(pe, static_cast<double>(lut.at(x, ly)[c]) - b.at(x, 0)[c]);
         }
     });
 }
@@ -419,8 +424,8 @@ ErrorStats sparse_pixel_error(const Context& cx, const BakeFunctions& f)
     e.name = "bake";
     for (int i = 0; i < kErrorSamples; ++i)
         for (int c = 0; c < 3; ++c)
-            accumulate(e, a[4 * i + c] - b[4 * i + c]);
-    finish(e);
+            add_error(e, a[4 * i + c] - b[4 * i + c]);
+    finish_error(e);
     return e;
 }
 
@@ -461,11 +466,11 @@ ErrorStats whole_pixel_error_of(const std::vector<ErrorStats>& rows)
     ErrorStats e;
     e.name = "bake";
     for (const auto& pe : rows) {
-        e.rmse += pe.rmse;  // sums of squares until finish()
+        e.rmse += pe.rmse;  // sums of squares until finish_error()
         e.max = std::max(e.max, pe.max);
         e.samples += pe.samples;
     }
-    finish(e);
+    finish_error(e);
     return e;
 }
 

@@ -102,8 +102,8 @@ Result<ErrorStats> estimate_against(const Context& cx, const Sources& src, const
     e.name = "accuracy";
     for (const auto& d : diff)
         for (double v : d)
-            accumulate(e, v);
-    finish(e);
+            add_error(e, v);
+    finish_error(e);
     return e;
 }
 

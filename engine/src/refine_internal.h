@@ -125,8 +125,8 @@ Context make_context(const Job& job, const Plan& plan, const BakeInputs& in, Ima
 
 // ---- Shared by the stages (refine.cpp) and the estimates (refine_estimate.cpp) ----
 
-/// A difference into e: d² summed into rmse until finish() takes the root, |d| into max.
-inline void accumulate(ErrorStats& e, double d)
+/// A difference into e: d² summed into rmse until finish_error() takes the root, |d| into max.
+inline void add_error(ErrorStats& e, double d)
 {
     d = std::fabs(d);
     e.rmse += d * d;
@@ -134,8 +134,8 @@ inline void accumulate(ErrorStats& e, double d)
     ++e.samples;
 }
 
-/// rmse from the sum of squares accumulate() left there.
-inline void finish(ErrorStats& e)
+/// rmse from the sum of squares add_error() left there.
+inline void finish_error(ErrorStats& e)
 {
     e.rmse = e.samples > 0 ? std::sqrt(e.rmse / e.samples) : 0.0;
 }

@@ -36,7 +36,9 @@ thread_local Scratch t_scratch;
 
 void release_worley_scratch(size_t keep_samples)
 {
-    if (t_scratch.x.capacity() > keep_samples || t_scratch.values.capacity() > keep_samples)
+    // By points: `values` holds one per point and octave, so it stays within kMaxOctaves ×
+    // keep_samples when x does.
+    if (t_scratch.x.capacity() > keep_samples)
         t_scratch = Scratch{};
 }
 

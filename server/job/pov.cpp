@@ -323,6 +323,8 @@ Result<std::vector<PovFile>> emit_pov(const PovInputs& in, std::string* unsuppor
         return Error{ErrorKind::internal, "pov", "emit_pov: a direct bake needs its functions"};
     if (in.texture->width != plan.tex_w || in.texture->height != plan.tex_h)
         return Error{ErrorKind::internal, "pov", "emit_pov: texture size differs from the plan"};
+    if (!plan.texels)
+        return Error{ErrorKind::internal, "pov", "emit_pov: the plan has no texel table"};
     if (in.reference->width != plan.out_w || in.reference->height != plan.out_h)
         return Error{ErrorKind::internal, "pov", "emit_pov: reference size differs from the plan"};
 

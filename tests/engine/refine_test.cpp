@@ -9,54 +9,12 @@
 #include "engine/noise_batch.h"
 #include "engine/refine.h"
 #include "engine/sample.h"
+#include "refine_fixtures.h"
 
 using namespace procbake;
+using namespace procbake::test;
 
 namespace {
-
-Image checker(int w, int h)
-{
-    Image img(w, h, 4, ColorSpace::linear);
-    for (int y = 0; y < h; ++y)
-        for (int x = 0; x < w; ++x) {
-            float* p = img.at(x, y);
-            bool water = ((x / 2 + y / 3) % 2) == 0;
-            p[0] = water ? 0.03f : 0.5f;
-            p[1] = water ? 0.08f : 0.4f;
-            p[2] = water ? 0.35f : 0.16f;
-            p[3] = 1.0f;
-        }
-    return img;
-}
-
-Job two_material_job()
-{
-    Job j;
-    j.output.scale = 4;
-    j.interpolation.mode = InterpMode::fractal;
-    MaterialSpec water;
-    water.function = {FunctionKind::water, default_params(FunctionKind::water)};
-    water.coef = 0.4;
-    water.match = Rgb{0.03, 0.08, 0.35};
-    MaterialSpec sand;
-    sand.function = {FunctionKind::sand, default_params(FunctionKind::sand)};
-    sand.coef = 0.5;
-    sand.match = Rgb{0.5, 0.4, 0.16};
-    j.materials = {water, sand};
-    j.blend.mode = BlendMode::nonuniform;
-    j.seed = 7;
-    return j;
-}
-
-BakeResult run(const Job& j, const Image& tex, int threads = 1)
-{
-    BakeInputs in{&tex, nullptr, nullptr};
-    BakeOptions o;
-    o.threads = threads;
-    auto r = bake(j, in, o);
-    REQUIRE(r.ok());
-    return std::move(*r);
-}
 
 // Reference bilinear magnification written from SPEC §1-2 directly.
 double bilinear_ref(const Image& t, double u, double v, int c, WrapMode wrap)
@@ -370,97 +328,6 @@ TEST_CASE("precision fast: within 1e-6 of exact, the same evaluations, thread-in
         else
             CHECK(same_image(fast.refined, exact.refined));
     }
-}
-
-TEST_CASE("prebuilt LUT tiles are used as they are; a list that does not fit is ignored", "[refine][lut]")
-{
-    Image tex = checker(16, 12);
-    Job j = two_material_job();
-    j.lut = LutSpec::with_size(64, 64);
-    j.period = {PeriodMode::given, 4, 4};
-    BakeResult whole = run(j, tex, 1);
-    REQUIRE(!whole.luts.empty());
-    BakeInputs in{&tex, nullptr, nullptr};
-    BakeOptions o;
-    o.region = Region{0, 8, whole.plan.out_w, 24};
-    o.prebuilt_luts = &whole.luts;
-    auto strip = bake(j, in, o);
-    REQUIRE(strip);
-    REQUIRE(strip->luts.size() == whole.luts.size());
-    for (size_t i = 0; i < whole.luts.size(); ++i)
-        CHECK(strip->luts[i].get() == whole.luts[i].get());  // the same tiles, not copies
-    for (int y = 8; y < 24; ++y)
-        CHECK(std::memcmp(strip->refined.at(0, y - 8), whole.refined.at(0, y),
-                          sizeof(float) * whole.refined.channels * whole.plan.out_w) == 0);
-    // Tiles of another size: not taken, the bake builds (or looks up) its own.
-    Job other = j;
-    other.lut = LutSpec::with_size(32, 32);
-    other.period = {PeriodMode::given, 4, 4};
-    BakeResult small = run(other, tex, 1);
-    o.prebuilt_luts = &small.luts;
-    auto again = bake(j, in, o);
-    REQUIRE(again);
-    for (size_t i = 0; i < whole.luts.size(); ++i) {
-        CHECK(again->luts[i]->size_x == 64);
-        CHECK(again->luts[i]->size_y == 64);
-        CHECK(again->luts[i]->values == whole.luts[i]->values);
-    }
-    CHECK(std::memcmp(again->refined.pixels.data(), strip->refined.pixels.data(),
-                      strip->refined.pixels.size() * sizeof(float)) == 0);
-}
-
-TEST_CASE("a prebuilt plan is used as it is, its texel table shared; one of another size is ignored", "[refine]")
-{
-    Image tex = checker(16, 12);
-    const Job j = two_material_job();
-    const BakeResult whole = run(j, tex, 1);
-    BakeInputs in{&tex, nullptr, nullptr};
-    BakeOptions o;
-    o.threads = 2;
-    o.region = Region{0, 8, whole.plan.out_w, 24};
-    auto same_rows = [&](const BakeResult& strip) {
-        for (int y = 8; y < 24; ++y)
-            if (std::memcmp(strip.refined.at(0, y - 8), whole.refined.at(0, y),
-                            sizeof(float) * whole.refined.channels * whole.plan.out_w) != 0)
-                return false;
-        return true;
-    };
-    // The whole bake's own plan: the strip's rows are the whole bake's, bit for bit.
-    o.prebuilt_plan = &whole.plan;
-    auto strip = bake(j, in, o);
-    REQUIRE(strip);
-    CHECK(same_rows(*strip));
-    REQUIRE(whole.plan.texels);
-    CHECK(strip->plan.texels == whole.plan.texels);  // the same table, not a copy
-    // Taken as it is: a plan whose texels all select sand bakes sand where water was.
-    Plan sand = whole.plan;
-    auto all_sand = std::make_shared<Plan::Texels>(*whole.plan.texels);
-    std::fill(all_sand->material.begin(), all_sand->material.end(), 1);
-    std::fill(all_sand->coef.begin(), all_sand->coef.end(), j.materials[1].coef);
-    sand.texels = all_sand;
-    o.prebuilt_plan = &sand;
-    auto forced = bake(j, in, o);
-    REQUIRE(forced);
-    CHECK(forced->plan.texels == sand.texels);
-    CHECK_FALSE(same_rows(*forced));
-    // A plan of another texture size (or output size) is not taken: the bake makes its own.
-    Image small = checker(8, 6);
-    const BakeResult other = run(j, small, 1);
-    for (const Plan* wrong : {&other.plan}) {
-        o.prebuilt_plan = wrong;
-        auto again = bake(j, in, o);
-        REQUIRE(again);
-        CHECK(again->plan.tex_w == 16);
-        CHECK(again->plan.texels != other.plan.texels);
-        CHECK(same_rows(*again));
-    }
-    Plan resized = whole.plan;
-    resized.out_w += 1;
-    o.prebuilt_plan = &resized;
-    auto again = bake(j, in, o);
-    REQUIRE(again);
-    CHECK(again->plan.out_w == whole.plan.out_w);
-    CHECK(same_rows(*again));
 }
 
 TEST_CASE("every pixel of a bake is written: buffers poisoned at allocation keep no poison", "[refine][buffer]")

@@ -8,6 +8,7 @@
 #include <cstdio>
 
 #include "../../engine/src/parallel.h"
+#include "engine/noise_batch.h"
 #include "engine/refine.h"
 
 using namespace procbake;
@@ -79,6 +80,8 @@ void bake_on_pool(const Job& job, const Image& tex)
 
 TEST_CASE("a bake of wide rows keeps no row scratch on the pooled threads", "[refine][parallel]")
 {
+    // Without SIMD the Worley kinds take the scalar path, which keeps no scratch.
+    REQUIRE(simd_target() != "off");
     const Image tex = two_colours(16, 12);
     // The same job on narrow rows first: pooled threads, noise tables, arenas exist.
     bake_on_pool(wide_job(64), tex);
@@ -90,5 +93,6 @@ TEST_CASE("a bake of wide rows keeps no row scratch on the pooled threads", "[re
     const size_t after = malloc_in_use();
     const double grown_mib = (static_cast<double>(after) - static_cast<double>(before)) / (1 << 20);
     std::printf("malloc in use after a 16384-pixel-row bake on pooled threads: %+.2f MiB\n", grown_mib);
-    CHECK(grown_mib < 1.0);
+    // Glibc's per-thread caches may hold a little; a kept scratch is > 10 MiB.
+    CHECK(grown_mib < 4.0);
 }

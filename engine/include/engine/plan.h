@@ -68,6 +68,13 @@ struct Plan {
     std::vector<std::string> notes;  ///< what was skipped and why, ties, fallbacks
 };
 
+/// The side of the stratified sample grid for `samples` requested per pixel: 4 from 16 up,
+/// 2 from 4 up, else 1 (Plan::sample_grid).
+inline int sample_grid_of(int samples)
+{
+    return samples >= 16 ? 4 : (samples >= 4 ? 2 : 1);
+}
+
 /// Resolves the plan. Errors: missing texture, label selection without a label map,
 /// a label map whose size differs from the texture's, `lut` with period none or with a
 /// heightfield (a 3-D domain cannot be tabulated), LUT tiles over kMaxLutSize per axis or
