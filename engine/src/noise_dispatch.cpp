@@ -33,9 +33,9 @@ std::shared_ptr<const Tables> build_tables(const NoisePerm& perm)
         t->qq[i] = p[p[i]];
     }
     t->storage.resize((size_t(2) << 20) / sizeof(uint32_t));  // unset: every entry used is written below
-    uint32_t* ab = t->storage.data();
-    uint32_t* h3 = ab + 65536;
-    uint32_t* h2 = h3 + 65536;
+    uint32_t* ab = t->storage.data();  // where ab(), h3() and h2() read them
+    uint32_t* h3 = ab + Tables::kEntries;
+    uint32_t* h2 = h3 + Tables::kEntries;
     for (uint32_t X = 0; X < 256; ++X)
         for (uint32_t Y = 0; Y < 256; ++Y) {
             uint32_t A = (p[X] + Y) & 255, B = (p[X + 1] + Y) & 255;
@@ -47,9 +47,6 @@ std::shared_ptr<const Tables> build_tables(const NoisePerm& perm)
             uint32_t AA = p[A] + Z, AB = p[A + 1] + Z;
             h3[A * 256 + Z] = p[AA] | p[AA + 1] << 8 | p[AB] << 16 | static_cast<uint32_t>(p[AB + 1]) << 24;
         }
-    t->ab = ab;
-    t->h3 = h3;
-    t->h2 = h2;
     return t;
 }
 

@@ -201,7 +201,7 @@ HWY_INLINE void perlin3v_cells(const batch::Tables& tb, const Cell* c, VF* out)
     PROCBAKE_EACH
     {
         z32[s] = narrow(c[s].Z);
-        ab[s] = gather32(tb.ab, hn::Or(hn::ShiftLeft<8>(narrow(c[s].X)), narrow(c[s].Y)));
+        ab[s] = gather32(tb.ab(), hn::Or(hn::ShiftLeft<8>(narrow(c[s].X)), narrow(c[s].Y)));
     }
     PROCBAKE_EACH
     {
@@ -212,8 +212,8 @@ HWY_INLINE void perlin3v_cells(const batch::Tables& tb, const Cell* c, VF* out)
     // Bytes 0…3: p[AA], p[AA+1], p[AB], p[AB+1] (hA) and the same for B (hB).
     PROCBAKE_EACH
     {
-        hA[s] = widen(gather32(tb.h3, hn::Or(hn::ShiftLeft<8>(hn::And(ab[s], m)), z32[s])));
-        hB[s] = widen(gather32(tb.h3, hn::Or(hn::And(ab[s], hn::Set(du, 0xff00)), z32[s])));
+        hA[s] = widen(gather32(tb.h3(), hn::Or(hn::ShiftLeft<8>(hn::And(ab[s], m)), z32[s])));
+        hB[s] = widen(gather32(tb.h3(), hn::Or(hn::And(ab[s], hn::Set(du, 0xff00)), z32[s])));
     }
     const VF one = hn::Set(df, 1.0);
     PROCBAKE_EACH
@@ -254,7 +254,7 @@ HWY_INLINE void perlin2v_cells(const batch::Tables& tb, const Cell* c, VF* out)
     PROCBAKE_GRAD_SETUP;
     VI h[S];
     // Bytes 0…3: p[AA], p[BA], p[AB], p[BB] of the z = 0 face.
-    PROCBAKE_EACH h[s] = widen(gather32(tb.h2, hn::Or(hn::ShiftLeft<8>(narrow(c[s].X)), narrow(c[s].Y))));
+    PROCBAKE_EACH h[s] = widen(gather32(tb.h2(), hn::Or(hn::ShiftLeft<8>(narrow(c[s].X)), narrow(c[s].Y))));
     const VF one = hn::Set(df, 1.0), zero = hn::Zero(df);
     PROCBAKE_EACH
     {

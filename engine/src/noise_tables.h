@@ -21,14 +21,11 @@ struct Tables {
     // (engine/buffer.h), so building them takes one page fault. As three vectors they took
     // 192 faults of 4 KiB, 2.3-3.2 ms a build on this kind of VM (measured), paid before the
     // first batch of every fresh process; the buffer's last 1.25 MiB are not used.
+    static constexpr size_t kEntries = 65536;  // per table
     std::vector<uint32_t, BufferAllocator<uint32_t>> storage;
-    const uint32_t* ab = nullptr;
-    const uint32_t* h3 = nullptr;
-    const uint32_t* h2 = nullptr;
-
-    Tables() = default;
-    Tables(const Tables&) = delete;  // ab, h3, h2 point into storage
-    Tables& operator=(const Tables&) = delete;
+    const uint32_t* ab() const { return storage.data(); }
+    const uint32_t* h3() const { return storage.data() + kEntries; }
+    const uint32_t* h2() const { return storage.data() + 2 * kEntries; }
 };
 
 /// The tables of `perm` (2 MiB), built on first use and cached (a bake uses one or

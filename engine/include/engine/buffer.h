@@ -10,9 +10,9 @@
 /// the next allocation of the same length in 2 MiB pages, so strip after strip and job
 /// after job reuse pages that are already there instead of faulting fresh ones. Other
 /// buffers from kMappedBufferBytes up to kHugeBufferBytes are plain (4 KiB-page) mappings
-/// kept the same way (a preview's
-/// 3 MiB output reuses the last preview's pages: the daemon's malloc would map and
-/// unmap it afresh each time, issue 15). Smaller ones use operator new.
+/// kept the same way (a preview's 3 MiB output reuses the last preview's pages: the
+/// daemon's malloc would map and unmap it afresh each time, issue 15). Smaller ones use
+/// operator new.
 /// Threads: allocate/deallocate are thread-safe. Contents after allocation are unspecified:
 /// zeros or a freed buffer's values from kMappedBufferBytes up, whatever the heap held before
 /// below it (in the daemon, possibly another request's pixels either way), the poison NaN
